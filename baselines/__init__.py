@@ -1,0 +1,10 @@
+"""Baseline policies of the paper and beyond (SPEC.md section 5).
+
+Each is a :class:`marl_aris.policies.Policy`, usable by ``marl-aris evaluate --policy NAME`` and
+``marl-aris record``.
+"""
+
+from baselines.closed_form import ClosedFormPolicy
+from baselines.simple import HoverRandomPhasePolicy, RandomPolicy
+
+__all__ = ["ClosedFormPolicy", "HoverRandomPhasePolicy", "RandomPolicy"]

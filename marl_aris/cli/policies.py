@@ -1,0 +1,27 @@
+"""``--policy NAME`` -> a :class:`~marl_aris.policies.Policy`."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from baselines import ClosedFormPolicy, HoverRandomPhasePolicy, RandomPolicy
+from marl_aris.cli.common import Source
+from marl_aris.errors import UserError
+from marl_aris.policies import Policy
+
+POLICIES: dict[str, Callable[[Source], Policy]] = {
+    "random": lambda src: RandomPolicy(),
+    "hover_random_ps": lambda src: HoverRandomPhasePolicy(),
+    "closed_form": lambda src: ClosedFormPolicy(),
+}
+"""policy name -> factory taking the resolved CONFIG | RUN_DIR | CHECKPOINT"""
+
+
+def make_policy(name: str, source: Source) -> Policy:
+    """Build the named policy, or a UserError listing the known names."""
+    try:
+        factory = POLICIES[name]
+    except KeyError:
+        raise UserError(f"--policy {name!r} is not known; choose one of "
+                        + ", ".join(sorted(POLICIES))) from None
+    return factory(source)

@@ -1,0 +1,269 @@
+"""Load, override, check and save configs.
+
+A config comes from YAML (a path), a nested dict, or a :class:`Config`; overrides are
+``{"dotted.key": value}`` or ``["dotted.key=value", ...]`` with values parsed as YAML, so
+``--set scenario.obstacles=[[10,20],[30,-5]]`` works. Unknown keys are rejected with the closest
+known key suggested, values are type-checked against the dataclass annotations, and ranges are
+checked by :func:`validate`. Every failure is a :class:`~marl_aris.errors.ConfigError` whose
+message names the key.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import difflib
+import math
+import types
+import typing
+from pathlib import Path
+from typing import Any, Literal, Union
+
+import yaml
+
+from marl_aris.config.schema import Config
+from marl_aris.errors import ConfigError
+from marl_aris.io import atomic_write_text
+
+ConfigSource = Union[str, Path, dict, Config, None]
+
+
+def load_config(source: ConfigSource = None, overrides: dict | list[str] | None = None) -> Config:
+    """Build a checked :class:`Config`.
+
+    Args:
+        source: a YAML path, a nested dict, a ``Config`` (copied), or None for the paper defaults.
+        overrides: ``{"section.key": value}`` or ``["section.key=value", ...]`` applied on top.
+
+    Raises:
+        ConfigError: unknown key, wrong type, value out of range, unreadable file.
+    """
+    if isinstance(source, Config):
+        data = config_to_dict(source)
+    elif isinstance(source, dict):
+        data = copy.deepcopy(source)
+    elif source is None:
+        data = {}
+    else:
+        data = _read_yaml(Path(source))
+    if isinstance(overrides, (list, tuple)):
+        overrides = parse_overrides(overrides)
+    for key, value in (overrides or {}).items():
+        _set_dotted(data, key, value)
+    cfg = _build(Config, data, "")
+    validate(cfg)
+    return cfg
+
+
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    """Turn ``["a.b=v", ...]`` into ``{"a.b": yaml(v)}``."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set {item!r}: expected key=value, e.g. channel.tx_power_dbm=10")
+        try:
+            out[key.strip()] = yaml.safe_load(raw) if raw.strip() else None
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"--set {key}: value {raw!r} is not valid YAML ({exc.problem})") from None
+    return out
+
+
+def config_to_dict(cfg: Config) -> dict:
+    """The config as a nested dict of plain values (what ``config.yaml`` holds)."""
+    return dataclasses.asdict(cfg)
+
+
+def save_config(cfg: Config, path: str | Path) -> None:
+    """Write the resolved config as YAML, atomically."""
+    atomic_write_text(path, yaml.safe_dump(config_to_dict(cfg), sort_keys=False))
+
+
+def all_keys(cls: type = Config, prefix: str = "") -> list[str]:
+    """Every dotted key of a config dataclass, sections included."""
+    keys = []
+    for f in dataclasses.fields(cls):
+        name = prefix + f.name
+        keys.append(name)
+        hint = typing.get_type_hints(cls)[f.name]
+        if dataclasses.is_dataclass(hint):
+            keys.extend(all_keys(hint, name + "."))
+    return keys
+
+
+# ---------------------------------------------------------------------------------------------
+# reading and building
+# ---------------------------------------------------------------------------------------------
+
+
+def _read_yaml(path: Path) -> dict:
+    if not path.is_file():
+        raise ConfigError(f"config file {str(path)!r} does not exist")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ConfigError(f"config file {str(path)!r} is not valid YAML: {first}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"config file {str(path)!r} must hold a mapping of sections")
+    return data
+
+
+def _unknown(key: str) -> ConfigError:
+    close = difflib.get_close_matches(key, all_keys(), n=1, cutoff=0.6)
+    if not close:  # try the last component alone (a key put under the wrong section)
+        last = key.rsplit(".", 1)[-1]
+        close = [k for k in all_keys() if k.rsplit(".", 1)[-1] == last][:1]
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    return ConfigError(f"unknown config key {key!r}{hint}")
+
+
+def _set_dotted(data: dict, key: str, value: Any) -> None:
+    parts = key.split(".")
+    node = data
+    for part in parts[:-1]:
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise _unknown(key)
+        node = child
+    node[parts[-1]] = value
+
+
+def _build(cls: type, data: Any, prefix: str):
+    where = prefix.rstrip(".") or "config"
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: expected a mapping of keys, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    for key in data:
+        if key not in names:
+            raise _unknown(prefix + str(key))
+    kwargs = {}
+    for name in names:
+        if name not in data:
+            continue
+        hint = hints[name]
+        if dataclasses.is_dataclass(hint):
+            kwargs[name] = _build(hint, data[name], prefix + name + ".")
+        else:
+            kwargs[name] = _coerce(data[name], hint, prefix + name)
+    return cls(**kwargs)
+
+
+def _describe(hint: Any) -> str:
+    origin = typing.get_origin(hint)
+    if origin is Literal:
+        return "one of " + ", ".join(repr(a) for a in typing.get_args(hint))
+    if origin in (Union, types.UnionType):
+        parts = [_describe(a) for a in typing.get_args(hint) if a is not type(None)]
+        return " or ".join(parts) + " or null"
+    if origin is list:
+        return f"a list of {_describe(typing.get_args(hint)[0])}"
+    return {float: "a number", int: "an integer", bool: "true or false", str: "a string"}.get(
+        hint, str(hint)
+    )
+
+
+def _coerce(value: Any, hint: Any, key: str):
+    """Check ``value`` against the annotation ``hint``; return it converted (int -> float)."""
+    origin = typing.get_origin(hint)
+    bad = ConfigError(f"{key}: expected {_describe(hint)}, got {value!r}")
+    if origin in (Union, types.UnionType):
+        args = typing.get_args(hint)
+        if value is None and type(None) in args:
+            return None
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _coerce(value, arg, key)
+            except ConfigError:
+                continue
+        raise bad
+    if origin is Literal:
+        if value not in typing.get_args(hint):
+            raise bad
+        return value
+    if origin is list:
+        if not isinstance(value, (list, tuple)):
+            raise bad
+        (item,) = typing.get_args(hint)
+        return [_coerce(v, item, f"{key}[{i}]") for i, v in enumerate(value)]
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise bad
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise bad
+        return value
+    if hint is float:
+        if isinstance(value, str):  # YAML 1.1 reads "1e-3" as a string
+            try:
+                value = float(value)
+            except ValueError:
+                raise bad from None
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad
+        if not math.isfinite(value):
+            raise ConfigError(f"{key}: must be a finite number, got {value!r}")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise bad
+        return value
+    raise TypeError(f"unsupported config annotation {hint!r} for {key}")  # programming error
+
+
+# ---------------------------------------------------------------------------------------------
+# ranges
+# ---------------------------------------------------------------------------------------------
+
+
+def _require(ok: bool, key: str, allowed: str, value: Any) -> None:
+    if not ok:
+        raise ConfigError(f"{key}: must be {allowed}, got {value!r}")
+
+
+def validate(cfg: Config) -> None:
+    """Check value ranges that types cannot express. Geometry is checked by the layout builder."""
+    s, c, y, a, t, b = cfg.scenario, cfg.channel, cfg.system, cfg.agents, cfg.train, cfg.baseline
+    positive = [
+        ("scenario.num_cells", s.num_cells), ("scenario.num_uavs", s.num_uavs),
+        ("scenario.ris_elements", s.ris_elements), ("scenario.slots", s.slots),
+        ("scenario.step_m", s.step_m), ("scenario.area_m", s.area_m),
+        ("scenario.cell_radius_m", s.cell_radius_m), ("scenario.isd_m", s.isd_m),
+        ("channel.bandwidth_hz", c.bandwidth_hz), ("train.episodes", t.episodes),
+        ("train.num_envs", t.num_envs), ("train.lr", t.lr), ("train.epochs", t.epochs),
+        ("train.minibatch_size", t.minibatch_size), ("train.hidden", t.hidden),
+        ("baseline.grid_m", b.grid_m), ("baseline.mc_samples", b.mc_samples),
+        ("baseline.lam_grid_step", b.lam_grid_step),
+    ]
+    for key, value in positive:
+        _require(value > 0, key, "> 0", value)
+    nonneg = [
+        ("scenario.num_obstacles", s.num_obstacles), ("scenario.forbidden_radius_m",
+        s.forbidden_radius_m), ("scenario.uav_separation_m", s.uav_separation_m),
+        ("scenario.bs_height_m", s.bs_height_m), ("scenario.uav_height_m", s.uav_height_m),
+        ("scenario.obstacle_height_m", s.obstacle_height_m), ("system.k_viol", y.k_viol),
+        ("system.rate_min_center_bps_hz", y.rate_min_center_bps_hz),
+        ("system.rate_min_edge_bps_hz", y.rate_min_edge_bps_hz),
+        ("agents.obs_users", a.obs_users), ("agents.obs_obstacles", a.obs_obstacles),
+        ("agents.obs_uavs", a.obs_uavs), ("agents.obs_bs", a.obs_bs),
+    ]
+    for key, value in nonneg:
+        _require(value >= 0, key, ">= 0", value)
+    for key, value in [("baseline.lam", b.lam), ("system.initial_lam", y.initial_lam)]:
+        _require(0.5 < value < 1.0, key, "inside (0.5, 1)", value)
+    _require(b.lam_grid_step < 0.5, "baseline.lam_grid_step", "< 0.5", b.lam_grid_step)
+    if c.phase_bits is not None:
+        _require(1 <= c.phase_bits <= 16, "channel.phase_bits", "an integer in 1..16 or null",
+                 c.phase_bits)
+    _require(0.0 < t.gamma <= 1.0, "train.gamma", "in (0, 1]", t.gamma)
+    _require(0.0 < t.clip_coef < 1.0, "train.clip_coef", "in (0, 1)", t.clip_coef)
+    for key in ("alpha_direct", "alpha_interference", "alpha_ris", "alpha_edge_direct"):
+        _require(getattr(c, key) > 0, f"channel.{key}", "> 0", getattr(c, key))

@@ -1,0 +1,183 @@
+"""Typed configuration of a marl_aris run.
+
+Each section is a dataclass with a docstring under every field. The defaults reproduce the paper's
+single-agent setup (``../shared/paper.tex`` Sec. IV and Table I); every departure from the paper is
+a switch below. Keys are addressed as ``section.field`` (``channel.tx_power_dbm``), both in YAML and
+in ``--set`` overrides. Positions are ``[x, y]`` pairs in metres on the ground plane; heights come
+from the ``*_height_m`` keys.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from marl_aris.config.train import TrainConfig
+
+Position = list[float]
+"""An ``[x, y]`` pair in metres."""
+
+
+@dataclass
+class ScenarioConfig:
+    """Geometry: area, base stations, users, obstacles and UAVs (SPEC.md sections 1 and 4)."""
+
+    layout: Literal["paper", "explicit", "line", "hex"] = "paper"
+    """how positions are made: ``paper`` (two BSs at (-35,-35) and (35,35), UAV start (0,35),
+    users and obstacles drawn from ``layout_seed``), ``explicit`` (every position given below),
+    ``line`` / ``hex`` (scale-out grids at ``isd_m``)"""
+    num_cells: int = 2
+    """I, the number of cells (one BS and one centre user per cell)"""
+    num_uavs: int = 1
+    """M, the number of UAV-mounted RIS (ARIS)"""
+    ris_elements: int = 120
+    """K, reflecting elements per ARIS (uniform linear array along x, half-wavelength spacing)"""
+    num_obstacles: int = 2
+    """O, obstacles drawn by the ``paper``, ``line`` and ``hex`` layouts (paper: O = 2)"""
+    bs_positions: list[Position] | None = None
+    """one ``[x, y]`` per BS; required by ``explicit``, replaces the generated ones otherwise"""
+    center_users: list[Position] | None = None
+    """one ``[x, y]`` per cell, in cell order; each must lie inside its own cell's disk"""
+    edge_users: list[Position] | None = None
+    """one ``[x, y]`` per CoMP cluster; each must lie outside every cell's disk"""
+    obstacles: list[Position] | None = None
+    """``[x, y]`` of each obstacle centre (its forbidden disk has radius ``forbidden_radius_m``)"""
+    uav_start: list[Position] | None = None
+    """one ``[x, y]`` start per UAV; must lie in the area and outside every forbidden disk"""
+    clusters: list[list[int]] | None = None
+    """CoMP clusters as lists of BS indices, one per edge user (``explicit`` default: BSs paired
+    in index order, (0, 1), (2, 3), ...; paper: a single cluster {0, 1})"""
+    layout_seed: int = 0
+    """seed of the random draws of the layout (users, obstacles)"""
+    resample_layout: bool = False
+    """draw a new layout every episode from the environment's RNG (paper: keep one layout)"""
+    slots: int = 250
+    """T, time slots per episode; the episode is truncated after T slots"""
+    step_m: float = 1.0
+    """distance a UAV moves per slot in metres (paper: unit moves)"""
+    area_m: float = 150.0
+    """L, side of the square area A = [-L/2, L/2]^2 in metres (``line`` / ``hex`` grow it)"""
+    cell_radius_m: float = 30.0
+    """r, radius of each cell's disk in metres (not given in the paper: our assumption)"""
+    bs_height_m: float = 25.0
+    """H_B, BS antenna height in metres"""
+    uav_height_m: float = 50.0
+    """H_R, ARIS flight altitude in metres"""
+    obstacle_height_m: float = 30.0
+    """H_O, obstacle height in metres (not given in the paper; drawn only, the forbidden zone is a
+    disk on the ground plane)"""
+    forbidden_radius_m: float = 10.0
+    """d_min, radius of each obstacle's forbidden disk in metres"""
+    uav_separation_m: float = 5.0
+    """minimum horizontal distance between two UAVs in metres (M > 1)"""
+    isd_m: float = 70.0
+    """inter-site distance of the ``line`` and ``hex`` layouts in metres"""
+
+
+@dataclass
+class ChannelConfig:
+    """Radio channel (paper eqs. 1-3, Table I)."""
+
+    tx_power_dbm: float = 20.0
+    """P_t, transmit power of every BS in dBm (the paper's figures sweep it)"""
+    bandwidth_hz: float = 10e6
+    """BW, system bandwidth in Hz"""
+    noise_psd_dbm_hz: float = -174.0
+    """thermal noise density in dBm/Hz; sigma^2 = noise_psd_dbm_hz + 10 log10(BW) dBm"""
+    rho0_db: float = -30.0
+    """rho_0, path gain at the 1 m reference distance in dB"""
+    kappa_db: float = 3.0
+    """kappa, Rician factor of the BS -> ARIS and ARIS -> user links in dB"""
+    alpha_direct: float = 3.0
+    """path-loss exponent of BS i -> its own centre user"""
+    alpha_interference: float = 3.5
+    """path-loss exponent of BS i -> another cell's centre user (inter-cell interference)"""
+    alpha_ris: float = 2.2
+    """path-loss exponent of the BS -> ARIS and ARIS -> user links"""
+    alpha_edge_direct: float = 3.5
+    """path-loss exponent of BS -> edge user, used only when ``edge_direct_blocked`` is false
+    (not in the paper: our assumption, the interference exponent)"""
+    edge_direct_blocked: bool = True
+    """BS -> edge user direct links are blocked, h = 0 (the paper's special case)"""
+    phase_bits: int | None = None
+    """b: quantise every RIS phase to 2^b uniform levels in [-pi, pi) (null: continuous phases)"""
+    dtype: Literal["complex64", "complex128"] = "complex64"
+    """precision of the simulated channels"""
+
+
+@dataclass
+class SystemConfig:
+    """Multiple access, RIS switch, QoS and reward (paper eqs. 5-12)."""
+
+    access: Literal["noma", "oma"] = "noma"
+    """``noma``: CoMP-NOMA with SIC (the paper); ``oma``: each BS time-shares the slot equally"""
+    ris: bool = True
+    """false removes every reflected term (the no-RIS baseline)"""
+    enforce_sic: bool = False
+    """cap the edge user's SINR by the SIC SINR at every centre user of its cluster"""
+    interference_via_ris: bool = False
+    """inter-cell interference at centre users goes through the full effective channel H, not
+    only the direct link (the paper uses the direct link)"""
+    rate_min_center_bps_hz: float = 0.5
+    """R_c^min, QoS rate of a centre user in bps/Hz"""
+    rate_min_edge_bps_hz: float = 0.2
+    """R_f^min, QoS rate of an edge user in bps/Hz"""
+    k_viol: float = 7.0
+    """K_viol, reward penalty per UAV safety violation (eq. 12)"""
+    initial_lam: float = 0.75
+    """lambda reported in the observation before the first action (midpoint of (0.5, 1))"""
+
+
+@dataclass
+class AgentsConfig:
+    """Who acts, and which variant of the problem they face (SPEC.md section 2)."""
+
+    mode: Literal["joint", "per_entity"] = "joint"
+    """``joint``: one agent, the paper's state and action; ``per_entity``: agents ``power_<i>``
+    and ``uav_<m>`` with local observations"""
+    phase_mode: Literal["learned", "random", "closed_form"] = "learned"
+    """RIS phases from the agent, drawn uniformly each slot, or CSI-aware co-phasing"""
+    trajectory: Literal["learned", "hover"] = "learned"
+    """``hover`` keeps every UAV at its start (the H-PPO baseline)"""
+    obs_users: int = 3
+    """per-entity observations: nearest users seen by each agent"""
+    obs_obstacles: int = 2
+    """per-entity observations: nearest obstacles seen by each UAV agent"""
+    obs_uavs: int = 2
+    """per-entity observations: nearest UAVs seen by each agent (other UAVs for a UAV agent)"""
+    obs_bs: int = 2
+    """per-entity observations: nearest BSs seen by each UAV agent"""
+    agent_id_features: bool = False
+    """append a one-hot agent index to per-entity observations (breaks size transfer if on)"""
+
+
+@dataclass
+class BaselineConfig:
+    """Settings of the non-learning policies (SPEC.md section 5)."""
+
+    lam: float = 0.8
+    """fixed lambda of ``hover_random_ps``, in (0.5, 1)"""
+    lam_grid_step: float = 0.005
+    """step of the fine lambda grid searched by ``closed_form`` and ``exhaustive``"""
+    grid_m: float = 1.0
+    """exhaustive search: spacing of the position grid in metres"""
+    mc_samples: int = 64
+    """exhaustive search: fading draws per grid cell for the expected reward"""
+
+
+@dataclass
+class Config:
+    """A whole run: scenario, channel, system, agents, training and baselines."""
+
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    """geometry and episode length"""
+    channel: ChannelConfig = field(default_factory=ChannelConfig)
+    """radio channel"""
+    system: SystemConfig = field(default_factory=SystemConfig)
+    """access scheme, RIS switch, QoS and reward"""
+    agents: AgentsConfig = field(default_factory=AgentsConfig)
+    """agent mode and problem variants"""
+    train: TrainConfig = field(default_factory=TrainConfig)
+    """MO-PPO hyperparameters (paper Table I)"""
+    baseline: BaselineConfig = field(default_factory=BaselineConfig)
+    """non-learning policies"""

@@ -1,0 +1,102 @@
+"""Small-scale fading: Rayleigh direct links and Rician RIS links (paper eqs. 1-2).
+
+The simulator draws standard complex Gaussians ``g ~ CN(0, 1)`` in one block per slot and turns
+them into channels here, so the same functions serve the simulator, the baselines and the tests.
+
+Rician link of mean gain ``beta = rho_0 / d^alpha`` (paper eq. 2):
+
+.. math::
+
+    \\mathbf{h} = \\sqrt{\\beta}\\left(\\sqrt{\\tfrac{\\kappa}{1+\\kappa}}\\,\\mathbf{a}(\\omega)
+        + \\sqrt{\\tfrac{1}{1+\\kappa}}\\,\\mathbf{g}\\right)
+      = \\underbrace{\\sqrt{\\tfrac{\\beta}{1+\\kappa}}}_{\\text{rician_scale}}
+        \\underbrace{\\left(\\sqrt{\\kappa}\\,\\mathbf{a}(\\omega) + \\mathbf{g}\\right)}_{
+        \\text{rician_normalized_}}
+
+with the half-wavelength ULA steering vector ``a(w)_k = exp(j k pi sin w)``, k = 0..K-1.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+
+def _split(K: int) -> tuple[int, int]:
+    """K = P * Q with Q the divisor of K nearest sqrt(K) (P * Q >= K when K is prime)."""
+    q = max(d for d in range(1, math.isqrt(K) + 1) if K % d == 0)
+    if q == 1 and K > 3:  # prime K: pad and slice
+        q = math.isqrt(K)
+        return -(-K // q), q
+    return K // q, q
+
+
+def unit_phasor(x: torch.Tensor) -> torch.Tensor:
+    """``exp(j x)`` as a complex tensor (cos and sin written side by side; faster than
+    ``torch.polar`` on the CPU).
+
+    Args:
+        x: ``[...]`` float, radians. Returns: ``[...]`` complex.
+    """
+    out = torch.empty(*x.shape, 2, dtype=x.dtype, device=x.device)
+    torch.cos(x, out=out[..., 0])
+    torch.sin(x, out=out[..., 1])
+    return torch.view_as_complex(out)
+
+
+def steering_vector(sin_w: torch.Tensor, K: int) -> torch.Tensor:
+    """ULA response ``a(w)_k = exp(j k pi sin w)``, k = 0..K-1 (paper eq. 2, g^LoS).
+
+    Computed as an outer product ``exp(j pi sin w Q p) exp(j pi sin w q)`` with k = Q p + q, which
+    needs P + Q complex exponentials per link instead of K.
+
+    Args:
+        sin_w: ``[...]`` float, sine of the angle of arrival/departure along the array axis.
+        K: number of elements.
+
+    Returns:
+        ``[..., K]`` complex, dtype matching ``sin_w`` (float32 -> complex64).
+    """
+    P, Q = _split(K)
+    phase = math.pi * sin_w.unsqueeze(-1)
+    q = torch.arange(Q, device=sin_w.device, dtype=sin_w.dtype)
+    p = torch.arange(P, device=sin_w.device, dtype=sin_w.dtype) * Q
+    inner = unit_phasor(phase * q)  # [..., Q]
+    outer = unit_phasor(phase * p)  # [..., P]
+    a = (outer.unsqueeze(-1) * inner.unsqueeze(-2)).flatten(-2)
+    return a if P * Q == K else a[..., :K]
+
+
+def rician_normalized_(g: torch.Tensor, sin_w: torch.Tensor, kappa: float) -> torch.Tensor:
+    """In place ``g <- sqrt(kappa) a(w) + g``: the bracket of eq. 2 times sqrt(1 + kappa).
+
+    Args:
+        g: ``[..., K]`` complex, standard CN(0, 1) draws; overwritten and returned.
+        sin_w: ``[...]`` float, steering angle of each link.
+        kappa: linear Rician factor.
+    """
+    return g.add_(steering_vector(sin_w, g.shape[-1]), alpha=math.sqrt(kappa))
+
+
+def rician_scale(gain: torch.Tensor, kappa: float) -> torch.Tensor:
+    """``sqrt(beta / (1 + kappa))``: the factor that turns :func:`rician_normalized_` into h."""
+    return (gain / (1.0 + kappa)).sqrt()
+
+
+def rician_channel(
+    gain: torch.Tensor, sin_w: torch.Tensor, kappa: float, g: torch.Tensor
+) -> torch.Tensor:
+    """The Rician channel of eq. 2, ``[..., K]`` complex (not in place; for tests and tools)."""
+    scale = rician_scale(gain, kappa).unsqueeze(-1)
+    return scale * rician_normalized_(g.clone(), sin_w, kappa)
+
+
+def sin_aoa(ris_xyz: torch.Tensor, other_xyz: torch.Tensor, distance_m: torch.Tensor) -> torch.Tensor:
+    """``sin w = (x_other - x_m) / d_3D``: the far end's offset along the array (x) axis.
+
+    Args:
+        ris_xyz: ``[..., 3]`` ARIS positions; other_xyz: ``[..., 3]`` BS or user positions.
+        distance_m: ``[...]`` their 3-D distance.
+    """
+    return (other_xyz[..., 0] - ris_xyz[..., 0]) / distance_m

@@ -1,0 +1,114 @@
+"""Best NOMA power split lambda on a fine grid, given the slot's channel gains (CSI-aware).
+
+Used by the ``closed_form`` and ``exhaustive`` baselines. The rates of cluster f's users (its edge
+user and the centre users of its BSs) depend only on the lambdas of its own BSs, so every cluster
+is searched independently and all clusters at once. Each cluster maximises its share of eq. 12,
+
+    J_f(lam_S) = (sum_{u in U_f} R_u) (1 - sum_{u in U_f} zeta_u / |U_f|),
+
+which is the eq.-12 reward itself when one cluster holds every user (the paper's setup).
+The grid is ``lam_j = 0.5 + j * step``, j = 1..J-1 (open interval (0.5, 1)). The search is
+coarse-to-fine: every ``stride``-th grid value jointly over the cluster's BSs, then the full-step
+grid within one coarse spacing of the coarse optimum. Clusters of more than ``MAX_JOINT_BS`` BSs
+search one lambda shared by their BSs.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import torch
+
+from marl_aris.physics.rates import noma_rates
+from marl_aris.physics.reward import qos_violations
+
+MAX_JOINT_BS = 2
+"""clusters up to this size search every BS's lambda jointly; larger ones share one lambda"""
+COARSE_SPACING = 0.05
+"""lambda spacing of the coarse stage"""
+
+
+class LambdaSearch:
+    """Reusable grid search for one cluster structure.
+
+    Args:
+        membership: ``[F, I]`` bool, BS i in cluster f.
+        rate_min: ``[U]`` float, QoS rates of the users.
+        step: fine grid step of lambda.
+        inv_rho: 1/rho. enforce_sic: as :func:`~marl_aris.physics.rates.noma_rates`.
+    """
+
+    def __init__(
+        self,
+        membership: torch.Tensor,
+        rate_min: torch.Tensor,
+        step: float,
+        inv_rho: float,
+        enforce_sic: bool = False,
+    ):
+        device = membership.device
+        F, I = membership.shape
+        self.membership = membership
+        self.rate_min = rate_min
+        self.inv_rho = inv_rho
+        self.enforce_sic = enforce_sic
+        self.step = step
+        self.J = int(round(0.5 / step))
+        largest = int(membership.sum(1).max()) if F else 1
+        self.slots = 1 if largest > MAX_JOINT_BS else max(largest, 1)
+        # (cluster, slot) of every BS; slot = rank of the BS within its cluster (or 0 if shared)
+        cluster = torch.full((I,), -1, dtype=torch.long, device=device)
+        slot = torch.zeros(I, dtype=torch.long, device=device)
+        for f in range(F):
+            idx = torch.nonzero(membership[f]).flatten()
+            cluster[idx] = f
+            if self.slots > 1:
+                slot[idx] = torch.arange(len(idx), device=device)
+        self.bs_cluster = cluster.clamp_min(0)
+        self.bs_slot = slot
+        self.clustered = cluster >= 0
+        # user -> cluster incidence [U, F]: centre users of member BSs, and the edge user
+        centre = membership.t().to(rate_min.dtype)  # [I, F]
+        edge = torch.eye(F, dtype=rate_min.dtype, device=device)
+        self.incidence = torch.cat([centre, edge], 0)
+        self.stride = max(int(round(COARSE_SPACING / step)), 1)
+        coarse = torch.arange(max(self.stride // 2, 1), self.J, self.stride, device=device)
+        self.coarse = torch.tensor(
+            list(itertools.product(coarse.tolist(), repeat=self.slots)), device=device
+        )  # [C1, slots] grid indices
+        offs = range(-self.stride, self.stride + 1)
+        self.offsets = torch.tensor(list(itertools.product(offs, repeat=self.slots)), device=device)
+
+    def _lam(self, j: torch.Tensor) -> torch.Tensor:
+        """Grid indices ``[..., F, slots]`` -> lambdas ``[..., I]`` (0 for unclustered BSs)."""
+        per_bs = j[..., self.bs_cluster, self.bs_slot]
+        return (0.5 + per_bs.to(self.rate_min.dtype) * self.step) * self.clustered
+
+    def _objective(self, gain, gain_int, lam) -> torch.Tensor:
+        """J_f for candidate lambdas ``lam [N, C, I]`` -> ``[N, C, F]``."""
+        rates, _ = noma_rates(
+            gain.unsqueeze(1), gain_int.unsqueeze(1), lam, self.membership, self.inv_rho,
+            self.enforce_sic,
+        )
+        zeta = qos_violations(rates, self.rate_min).to(rates.dtype)
+        r_sum = rates @ self.incidence
+        share_ok = 1.0 - (zeta @ self.incidence) / self.incidence.sum(0)
+        return r_sum * share_ok
+
+    def __call__(self, gain: torch.Tensor, gain_int: torch.Tensor) -> torch.Tensor:
+        """Best lambdas for one slot's gains.
+
+        Args:
+            gain, gain_int: ``[N, I, U]`` float, as :func:`~marl_aris.physics.rates.noma_sinr`.
+
+        Returns:
+            ``[N, I]`` float lambdas on the grid (0 for BSs outside every cluster).
+        """
+        N, F = gain.shape[0], self.membership.shape[0]
+        coarse = self.coarse.view(1, -1, 1, self.slots).expand(N, -1, F, -1)  # [N, C1, F, S]
+        best = self._objective(gain, gain_int, self._lam(coarse)).argmax(1)  # [N, F]
+        j0 = self.coarse[best]  # [N, F, S]
+        fine = (j0.unsqueeze(1) + self.offsets.view(1, -1, 1, self.slots)).clamp(1, self.J - 1)
+        best = self._objective(gain, gain_int, self._lam(fine)).argmax(1)  # [N, F]
+        j = torch.gather(fine, 1, best.view(N, 1, F, 1).expand(-1, 1, -1, self.slots)).squeeze(1)
+        return self._lam(j)

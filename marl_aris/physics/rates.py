@@ -1,0 +1,121 @@
+"""SINRs and achievable rates of CoMP-NOMA and CoMP-OMA (paper eqs. 5-9, SPEC.md section 1).
+
+All functions broadcast over leading dimensions ``[...]`` (environments, candidate power splits).
+Users are indexed centre users first (u = i for the centre user c_i of BS i), then the F edge
+users (u = I + f). Gains are linear power gains |H|^2 of the effective channels.
+
+CoMP-NOMA, edge user f of cluster S (eq. 5 generalised)::
+
+    gamma_f = sum_{i in S} lam_i |H_if|^2
+              / ( sum_{i in S} (1 - lam_i) |H_if|^2 + sum_{i not in S} |H_if|^2 + 1/rho )
+
+centre user c_i after SIC (eq. 8), and its SIC SINR for decoding x_f (eq. 7)::
+
+    gamma_ci     = (1 - lam_i) |H_ici|^2 / ( sum_{i' != i} |G_i'ci|^2 + 1/rho )
+    gamma_ci->f  = lam_i |H_ici|^2 / ( (1 - lam_i) |H_ici|^2 + sum_{i' != i} |G_i'ci|^2 + 1/rho )
+
+A BS outside every cluster has lam_i = 0 (all power to its centre user).
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def _centre_terms(gain: torch.Tensor, gain_int: torch.Tensor, num_cells: int):
+    """Own-BS gain ``[..., I]`` and inter-cell interference ``[..., I]`` at each centre user."""
+    own = torch.diagonal(gain[..., :num_cells], dim1=-2, dim2=-1)
+    off = ~torch.eye(num_cells, dtype=torch.bool, device=gain.device)
+    interference = (gain_int[..., :num_cells] * off).sum(-2)
+    return own, interference
+
+
+def noma_sinr(
+    gain: torch.Tensor,
+    gain_int: torch.Tensor,
+    lam: torch.Tensor,
+    membership: torch.Tensor,
+    inv_rho: float,
+):
+    """SINRs of CoMP-NOMA (paper eqs. 5, 7, 8).
+
+    Args:
+        gain: ``[..., I, U]`` float, |H_iu|^2 of the effective channels.
+        gain_int: ``[..., I, U]`` float, |G_iu|^2 of the links counted as inter-cell interference
+            at centre users (the direct links, or H when ``interference_via_ris``).
+        lam: ``[..., I]`` float, power fraction each BS gives its cluster's edge user.
+        membership: ``[F, I]`` bool, BS i in cluster f.
+        inv_rho: 1/rho, noise power over transmit power.
+
+    Returns:
+        ``gamma`` ``[..., U]`` (SINR of every user), ``gamma_sic`` ``[..., I]`` (gamma_ci->f of
+        each clustered BS, 0 for an unclustered one), ``sic_ok`` ``[..., F]`` bool
+        (gamma_ci->f >= gamma_f at every centre user of the cluster).
+    """
+    num_cells = gain.shape[-2]
+    member_t = membership.t().to(gain.dtype)  # [I, F]
+    clustered = membership.any(0).to(gain.dtype)  # [I]
+    lam = lam * clustered
+    own, interference = _centre_terms(gain, gain_int, num_cells)
+    noise_int = interference + inv_rho
+    gamma_c = (1.0 - lam) * own / noise_int
+    gamma_sic = lam * own / ((1.0 - lam) * own + noise_int)
+
+    g_edge = gain[..., num_cells:]  # [..., I, F]
+    lam_e = lam.unsqueeze(-1)
+    signal = (lam_e * g_edge * member_t).sum(-2)
+    own_cluster_rest = ((1.0 - lam_e) * g_edge * member_t).sum(-2)
+    other_clusters = (g_edge * (1.0 - member_t)).sum(-2)
+    gamma_f = signal / (own_cluster_rest + other_clusters + inv_rho)
+
+    member_b = membership.t()  # [I, F] bool
+    sic_ok = (~member_b | (gamma_sic.unsqueeze(-1) >= gamma_f.unsqueeze(-2))).all(-2)
+    gamma = torch.cat([gamma_c, gamma_f], dim=-1)
+    return gamma, gamma_sic, sic_ok
+
+
+def noma_rates(
+    gain: torch.Tensor,
+    gain_int: torch.Tensor,
+    lam: torch.Tensor,
+    membership: torch.Tensor,
+    inv_rho: float,
+    enforce_sic: bool = False,
+):
+    """Rates R_u = log2(1 + gamma_u) of CoMP-NOMA in bps/Hz (paper eq. 9).
+
+    With ``enforce_sic`` the edge rate is log2(1 + min(gamma_f, min_{i in S} gamma_ci->f)).
+    Arguments as :func:`noma_sinr`. Returns ``rates`` ``[..., U]`` and ``sic_ok`` ``[..., F]``.
+    """
+    gamma, gamma_sic, sic_ok = noma_sinr(gain, gain_int, lam, membership, inv_rho)
+    if enforce_sic:
+        num_cells = gain.shape[-2]
+        member_b = membership.t()  # [I, F]
+        inf = torch.full((), float("inf"), dtype=gain.dtype, device=gain.device)
+        cap = torch.where(member_b, gamma_sic.unsqueeze(-1), inf).amin(-2)  # [..., F]
+        gamma = torch.cat([gamma[..., :num_cells], torch.minimum(gamma[..., num_cells:], cap)], -1)
+    return torch.log2(1.0 + gamma), sic_ok
+
+
+def oma_rates(
+    gain: torch.Tensor,
+    gain_int: torch.Tensor,
+    membership: torch.Tensor,
+    inv_rho: float,
+) -> torch.Tensor:
+    """Rates of CoMP-OMA in bps/Hz (SPEC.md section 1): equal time sharing at full power.
+
+    ``R_ci = share_i log2(1 + |H_ici|^2 / (sum |G|^2 + 1/rho))`` with share 1/2 for a clustered BS
+    and 1 otherwise; ``R_f = 1/2 log2(1 + sum_{i in S} |H_if|^2 / (sum_{i not in S} |H_if|^2 +
+    1/rho))``. Arguments as :func:`noma_sinr`; returns ``[..., U]``.
+    """
+    num_cells = gain.shape[-2]
+    member_t = membership.t().to(gain.dtype)
+    share = 1.0 - 0.5 * membership.any(0).to(gain.dtype)
+    own, interference = _centre_terms(gain, gain_int, num_cells)
+    r_c = share * torch.log2(1.0 + own / (interference + inv_rho))
+    g_edge = gain[..., num_cells:]
+    signal = (g_edge * member_t).sum(-2)
+    other = (g_edge * (1.0 - member_t)).sum(-2)
+    r_f = 0.5 * torch.log2(1.0 + signal / (other + inv_rho))
+    return torch.cat([r_c, r_f], dim=-1)

@@ -1,0 +1,38 @@
+"""The shared reward of paper eq. 12 and its QoS / safety indicators."""
+
+from __future__ import annotations
+
+import torch
+
+
+def qos_violations(rates: torch.Tensor, rate_min: torch.Tensor) -> torch.Tensor:
+    """zeta_u = 1{R_u <= R_u^min} (paper eq. 12), ``[..., U]`` bool.
+
+    Args:
+        rates: ``[..., U]`` bps/Hz. rate_min: ``[U]`` bps/Hz (R_c^min for centre users, R_f^min
+            for edge users).
+    """
+    return rates <= rate_min
+
+
+def reward(
+    rates: torch.Tensor,
+    rate_min: torch.Tensor,
+    safety_violations: torch.Tensor,
+    k_viol: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """r = R_sum (1 - sum_u zeta_u / |U|) - K_viol sum_m xi_m (paper eq. 12, one term per UAV).
+
+    Args:
+        rates: ``[..., U]`` bps/Hz.
+        rate_min: ``[U]`` bps/Hz.
+        safety_violations: ``[..., M]`` bool, xi_m (a cancelled move).
+        k_viol: K_viol, penalty per violation.
+
+    Returns:
+        ``reward`` ``[...]`` and ``zeta`` ``[..., U]`` bool.
+    """
+    zeta = qos_violations(rates, rate_min)
+    qos_factor = 1.0 - zeta.to(rates.dtype).mean(-1)
+    r = rates.sum(-1) * qos_factor - k_viol * safety_violations.to(rates.dtype).sum(-1)
+    return r, zeta

@@ -1,0 +1,115 @@
+"""RIS reflection, effective channels and CSI-aware co-phasing (paper eqs. 3, 4, 6).
+
+Shapes use N environments, I BSs, M ARIS, U users, K elements. Channels are kept as a unit-free
+"normalised" part and a real scale per link (see :mod:`marl_aris.physics.fading`), so that the
+cascaded sum over K runs once on the normalised draws and the scales are applied to the small
+``[N, I, M, U]`` result.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from marl_aris.physics.fading import unit_phasor
+
+
+def wrap_phase(theta: torch.Tensor) -> torch.Tensor:
+    """Map any phase to [-pi, pi)."""
+    return torch.remainder(theta + math.pi, 2.0 * math.pi) - math.pi
+
+
+def quantize_phase(theta: torch.Tensor, bits: int) -> torch.Tensor:
+    """Round phases to the 2^b uniform levels ``-pi + 2 pi q / 2^b`` (practical RIS)."""
+    levels = 2 ** bits
+    step = 2.0 * math.pi / levels
+    q = torch.round((wrap_phase(theta) + math.pi) / step).remainder(levels)
+    return q * step - math.pi
+
+
+def reflection(theta: torch.Tensor) -> torch.Tensor:
+    """Diagonal of Theta = diag(exp(j theta_k)) with unit amplitude (paper eq. 3).
+
+    Args:
+        theta: ``[..., K]`` float, phases in radians.
+
+    Returns:
+        ``[..., K]`` complex.
+    """
+    return unit_phasor(theta)
+
+
+def reflected_channel(
+    g_br: torch.Tensor,
+    scale_br: torch.Tensor,
+    g_ru: torch.Tensor,
+    scale_ru: torch.Tensor,
+    s: torch.Tensor,
+) -> torch.Tensor:
+    """Cascaded channel through every ARIS, ``sum_m h_mu^T Theta_m h_im`` (paper eq. 4, 6).
+
+    Args:
+        g_br: ``[N, I, M, K]`` complex, normalised BS i -> ARIS m channels.
+        scale_br: ``[N, I, M]`` float, their real scales (h = scale * g).
+        g_ru: ``[N, M, U, K]`` complex, normalised ARIS m -> user u channels.
+        scale_ru: ``[N, M, U]`` float, their real scales.
+        s: ``[N, M, K]`` complex, reflection coefficients exp(j theta_mk).
+
+    Returns:
+        ``[N, I, U]`` complex, the reflected part of the effective channel H_iu.
+    """
+    N, I, M, K = g_br.shape
+    U = g_ru.shape[2]
+    lhs = (g_br * s.unsqueeze(1)).permute(0, 2, 1, 3).reshape(N * M, I, K)
+    rhs = g_ru.reshape(N * M, U, K).transpose(1, 2)
+    per_ris = torch.bmm(lhs, rhs).view(N, M, I, U)  # sum over k
+    weight = scale_br.permute(0, 2, 1).unsqueeze(-1) * scale_ru.unsqueeze(2)  # [N, M, I, U]
+    return (per_ris * weight).sum(1)
+
+
+def cophase(
+    g_br: torch.Tensor,
+    scale_br: torch.Tensor,
+    g_ru: torch.Tensor,
+    scale_ru: torch.Tensor,
+    members: torch.Tensor,
+    member_mask: torch.Tensor,
+    edge_user: torch.Tensor,
+    target: torch.Tensor,
+) -> torch.Tensor:
+    """CSI-aware co-phasing: each ARIS steers its reflection toward one edge user.
+
+    For edge user f served by cluster S, stack the cascaded channels of every ARIS that targets f,
+    ``c_i = h_if^R (.) h_iR`` for i in S (length M'K), and maximise the non-coherent JT signal
+    ``sum_{i in S} |c_i^T s|^2 = ||C s||^2`` over unit-modulus s. With one BS the optimum is exact,
+    ``s_k = exp(-j arg c_k)``; with several BSs s is the unit-modulus projection of the principal
+    eigenvector ``v = C^H w`` of ``C^H C``, where w is the principal eigenvector of the small
+    ``|S| x |S|`` Gram matrix ``C C^H``.
+
+    Args:
+        g_br, scale_br, g_ru, scale_ru: normalised channels and scales as in
+            :func:`reflected_channel`.
+        members: ``[F, S]`` long, the BS indices of each cluster, padded with 0.
+        member_mask: ``[F, S]`` bool, True for real members.
+        edge_user: ``[F]`` long, user index of each cluster's edge user.
+        target: ``[N, M]`` long, the cluster (edge user) each ARIS serves.
+
+    Returns:
+        ``[N, M, K]`` float, phases theta in [-pi, pi).
+    """
+    N, I, M, K = g_br.shape
+    F = members.shape[0]
+    h_br = g_br * scale_br.unsqueeze(-1)  # [N, I, M, K]
+    h_rf = g_ru[:, :, edge_user] * scale_ru[:, :, edge_user].unsqueeze(-1)  # [N, M, F, K]
+    assigned = (target.unsqueeze(-1) == torch.arange(F, device=target.device))  # [N, M, F]
+    weight = assigned.permute(0, 2, 1).unsqueeze(2).unsqueeze(-1) * member_mask.view(1, F, -1, 1, 1)
+    cascaded = h_br[:, members] * h_rf.permute(0, 2, 1, 3).unsqueeze(2)  # [N, F, S, M, K]
+    C = (cascaded * weight).flatten(-2)  # [N, F, S, M*K]
+    # only directions matter: rescale so the Gram matrix is O(1) whatever the path gains
+    C = C / C.abs().amax(dim=(-2, -1), keepdim=True).clamp_min(torch.finfo(scale_br.dtype).tiny)
+    gram = C @ C.conj().transpose(-1, -2)  # [N, F, S, S]
+    _, vecs = torch.linalg.eigh(gram)
+    w = vecs[..., -1]  # principal eigenvector, [N, F, S]
+    v = (C.conj() * w.unsqueeze(-1)).sum(2).sum(1)  # disjoint ARIS supports: sum over f, [N, M*K]
+    return torch.angle(v).view(N, M, K)

@@ -1,0 +1,56 @@
+"""The policy interface shared by baselines, trained checkpoints, evaluation and recording.
+
+A policy acts on a :class:`~marl_aris.sim.BatchedSimulator` for all N environments at once. Its
+:class:`Action` may hold tensors or CSI-aware functions of the slot's channels (see
+:meth:`BatchedSimulator.step`), so baselines with perfect CSI (the paper's assumption) and learned
+policies that only see observations use the same loop::
+
+    policy.reset(sim, seed)
+    while not done:
+        out = sim.step(*policy.act(sim))
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar, NamedTuple
+
+import torch
+
+from marl_aris.sim.simulator import BatchedSimulator, LamArg, PhaseArg
+
+
+class Action(NamedTuple):
+    """One slot's decisions for N environments.
+
+    Attributes:
+        move: ``[N, M]`` long, move index per UAV (0 left, 1 right, 2 down, 3 up, 4 hover).
+        theta: ``[N, M, K]`` phases in radians, or a function of the slot's channels.
+        lam: ``[N, I]`` lambdas, or a function ``(gain, gain_int) -> [N, I]``.
+    """
+
+    move: torch.Tensor
+    theta: PhaseArg
+    lam: LamArg | None
+
+
+class Policy(ABC):
+    """A decision rule for every environment of a simulator."""
+
+    name: ClassVar[str] = "policy"
+    """the ``--policy`` name"""
+    overrides: ClassVar[dict] = {}
+    """config overrides the policy needs (e.g. ``{"system.ris": False}`` for no-RIS)"""
+
+    def reset(self, sim: BatchedSimulator, seed: int) -> None:  # noqa: B027 - optional hook
+        """Called at the start of every batch of episodes, with a seed for the policy's own RNG."""
+
+    @abstractmethod
+    def act(self, sim: BatchedSimulator) -> Action:
+        """The decisions for the coming slot, from the simulator's current state."""
+
+
+def uniform_phases(sim: BatchedSimulator, gen: torch.Generator) -> torch.Tensor:
+    """``[N, M, K]`` phases uniform in [-pi, pi) from ``gen``."""
+    u = torch.rand(sim.num_envs, sim.M, sim.K, generator=gen, dtype=sim.dtype, device=sim.device)
+    return (2.0 * u - 1.0) * torch.pi

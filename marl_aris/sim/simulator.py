@@ -1,0 +1,414 @@
+"""The batched simulator: N environments of one scenario, stepped together on one device.
+
+It owns the state (UAV positions, slot counter, last lambdas and rates), draws each slot's
+channels, applies the UAV moves with their safety constraints, the RIS phases and the NOMA power
+split, and returns rates, the eq.-12 reward and the QoS / safety / SIC flags. Every adapter (the
+PettingZoo and Gymnasium environments, the training vector env), every baseline and the recorder
+run on it, so there is one implementation of the system model.
+
+A slot, in order (paper Algorithm 1, lines 5-10):
+
+1. each UAV moves (an illegal move is cancelled and flagged, xi_m = 1);
+2. the slot's channels are drawn at the new positions (i.i.d. fading, eqs. 1-2);
+3. the RIS phases are set (agent, random or CSI-aware co-phasing; optional quantisation);
+4. rates (eqs. 5-9), reward (eq. 12), flags; the slot counter advances, truncation at T.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from marl_aris.config.schema import Config
+from marl_aris.physics.fading import rician_normalized_, rician_scale
+from marl_aris.physics.mobility import HOVER, apply_moves
+from marl_aris.physics.power import LambdaSearch
+from marl_aris.physics.rates import noma_rates, oma_rates
+from marl_aris.physics.reward import reward as eq12_reward
+from marl_aris.physics.ris import cophase, quantize_phase, reflected_channel, reflection
+from marl_aris.physics.units import db_to_linear, noise_power_dbm, transmit_snr
+from marl_aris.scenario.layout import Layout
+from marl_aris.scenario.layouts import build_layout
+from marl_aris.sim.noise import NoiseStream
+
+
+@dataclass
+class SlotChannels:
+    """The channels of one slot (CSI), for N environments.
+
+    ``h = scale * g`` for the RIS links; the tensors of a slot are fresh, never overwritten later.
+
+    Attributes:
+        uav_xy: ``[N, M, 2]`` float, ARIS positions of the slot (metres).
+        h_direct: ``[N, I, U]`` complex, direct BS -> user channels (0 where blocked).
+        g_br: ``[N, I, M, K]`` complex, normalised BS -> ARIS channels (None without RIS).
+        scale_br: ``[N, I, M]`` float, their scales sqrt(rho0 d^-alpha / (1 + kappa)).
+        g_ru: ``[N, M, U, K]`` complex, normalised ARIS -> user channels (None without RIS).
+        scale_ru: ``[N, M, U]`` float, their scales.
+        uniform_phase: ``[N, M, K]`` float, this slot's uniform phases (``phase_mode: random``).
+    """
+
+    uav_xy: torch.Tensor
+    h_direct: torch.Tensor
+    g_br: torch.Tensor | None
+    scale_br: torch.Tensor | None
+    g_ru: torch.Tensor | None
+    scale_ru: torch.Tensor | None
+    uniform_phase: torch.Tensor | None = None
+
+
+@dataclass
+class StepOutput:
+    """What one slot produced, for N environments (every field a fresh tensor).
+
+    Attributes:
+        rates: ``[N, U]`` bps/Hz, R_u of every user (centre users c0.., then edge users f0..).
+        sum_rate: ``[N]`` bps/Hz, R_sum.
+        reward: ``[N]``, eq. 12.
+        qos_violation: ``[N, U]`` bool, zeta_u = 1{R_u <= R_u^min}.
+        safety_violation: ``[N, M]`` bool, xi_m (move cancelled).
+        sic_ok: ``[N, F]`` bool, gamma_ci->f >= gamma_f at every centre user of the cluster.
+        uav_xy: ``[N, M, 2]`` metres, positions after the move.
+        theta: ``[N, M, K]`` rad, phases applied (after quantisation).
+        lam: ``[N, I]``, lambdas applied (0 for BSs outside every cluster).
+        t: ``[N]`` long, slots elapsed in the episode after this one.
+        truncated: ``[N]`` bool, the episode reached T slots.
+        channels: the slot's :class:`SlotChannels`.
+    """
+
+    rates: torch.Tensor
+    sum_rate: torch.Tensor
+    reward: torch.Tensor
+    qos_violation: torch.Tensor
+    safety_violation: torch.Tensor
+    sic_ok: torch.Tensor
+    uav_xy: torch.Tensor
+    theta: torch.Tensor
+    lam: torch.Tensor
+    t: torch.Tensor
+    truncated: torch.Tensor
+    channels: SlotChannels
+
+
+PhaseArg = torch.Tensor | Callable[[SlotChannels], torch.Tensor] | None
+LamArg = torch.Tensor | Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+class BatchedSimulator:
+    """N environments of the scenario ``cfg`` describes.
+
+    Args:
+        cfg: a checked :class:`~marl_aris.config.Config`.
+        num_envs: N.
+        device: torch device of every tensor.
+        seed: seed of the noise stream (and of layout resampling).
+        per_env_rng: one generator per environment, so that environment j equals a single
+            environment seeded ``seed + j`` (slower; see :mod:`marl_aris.sim.noise`).
+        prefetch: draw the next slot's noise on a worker thread (default: on for the CPU).
+        layout: use this layout instead of building one from ``cfg.scenario``.
+    """
+
+    def __init__(
+        self,
+        cfg: Config,
+        num_envs: int = 1,
+        device: torch.device | str = "cpu",
+        seed: int = 0,
+        per_env_rng: bool = False,
+        prefetch: bool | None = None,
+        layout: Layout | None = None,
+    ):
+        self.cfg = cfg
+        self.num_envs = N = int(num_envs)
+        self.device = torch.device(device)
+        self.cdtype = torch.complex64 if cfg.channel.dtype == "complex64" else torch.complex128
+        self.dtype = torch.float32 if self.cdtype == torch.complex64 else torch.float64
+        self.layout = layout if layout is not None else build_layout(cfg.scenario)
+        lay = self.layout
+        self.I, self.M, self.U = lay.num_cells, lay.num_uavs, lay.num_users
+        self.F, self.O, self.K = lay.num_edge_users, lay.num_obstacles, cfg.scenario.ris_elements
+        self.T = cfg.scenario.slots
+        self.per_env_rng = per_env_rng
+
+        ch, sy = cfg.channel, cfg.system
+        self.kappa = db_to_linear(ch.kappa_db)
+        self.rho0 = db_to_linear(ch.rho0_db)
+        self.noise_dbm = noise_power_dbm(ch.noise_psd_dbm_hz, ch.bandwidth_hz)
+        self.rho = transmit_snr(ch.tx_power_dbm, self.noise_dbm)
+        self.inv_rho = 1.0 / self.rho
+        self.use_ris = sy.ris
+
+        # cluster structure, shared by every environment
+        dev = self.device
+        self.membership = torch.as_tensor(lay.membership, device=dev)  # [F, I]
+        self.clustered = self.membership.any(0)  # [I]
+        s_max = max((len(c) for c in lay.clusters), default=1)
+        members = np.zeros((self.F, s_max), dtype=np.int64)
+        mask = np.zeros((self.F, s_max), dtype=bool)
+        for f, c in enumerate(lay.clusters):
+            members[f, : len(c)] = c
+            mask[f, : len(c)] = True
+        self.members = torch.as_tensor(members, device=dev)
+        self.member_mask = torch.as_tensor(mask, device=dev)
+        self.edge_user = torch.arange(self.I, self.U, device=dev)
+        self.rate_min = torch.tensor(
+            [sy.rate_min_center_bps_hz] * self.I + [sy.rate_min_edge_bps_hz] * self.F,
+            dtype=self.dtype, device=dev,
+        )
+        self.lambda_search = LambdaSearch(
+            self.membership, self.rate_min, cfg.baseline.lam_grid_step, self.inv_rho,
+            sy.enforce_sic,
+        )
+        self._alpha_direct = torch.as_tensor(self._direct_exponents(), dtype=self.dtype, device=dev)
+        blocked = np.zeros((self.I, self.U), dtype=bool)
+        if ch.edge_direct_blocked:
+            blocked[:, self.I:] = True
+        self._direct_open = torch.as_tensor(~blocked, device=dev)
+
+        # per-environment geometry [N, ...]
+        self.bs_xy = torch.empty(N, self.I, 2, dtype=self.dtype, device=dev)
+        self.user_xy = torch.empty(N, self.U, 2, dtype=self.dtype, device=dev)
+        self.obstacles_xy = torch.empty(N, self.O, 2, dtype=self.dtype, device=dev)
+        self.uav_start_xy = torch.empty(N, self.M, 2, dtype=self.dtype, device=dev)
+        self._direct_scale = torch.empty(N, self.I, self.U, dtype=self.dtype, device=dev)
+        self._write_layout(lay, slice(None))
+
+        # state
+        self.uav_xy = self.uav_start_xy.clone()
+        self.t = torch.zeros(N, dtype=torch.long, device=dev)
+        self.lam = torch.zeros(N, self.I, dtype=self.dtype, device=dev)
+        self.rates = torch.zeros(N, self.U, dtype=self.dtype, device=dev)
+
+        width = self.I * self.U + (self.I * self.M * self.K + self.M * self.U * self.K) * self.use_ris
+        uniform = self.M * self.K if cfg.agents.phase_mode == "random" else 0
+        self.noise = NoiseStream(N, width, uniform, self.cdtype, self.device, per_env_rng, prefetch)
+        self._layout_rngs: list[np.random.Generator | None] = [None] * (N if per_env_rng else 1)
+        self._violated = torch.zeros(N, self.M, dtype=torch.bool, device=dev)
+        self.reset(seed=seed)
+
+    # ---------------------------------------------------------------------------------------
+    # geometry
+    # ---------------------------------------------------------------------------------------
+
+    def _direct_exponents(self) -> np.ndarray:
+        """``[I, U]`` path-loss exponents of the direct links (paper Sec. IV-A)."""
+        ch = self.cfg.channel
+        alpha = np.full((self.I, self.U), ch.alpha_interference)
+        alpha[np.arange(self.I), np.arange(self.I)] = ch.alpha_direct
+        alpha[:, self.I:] = ch.alpha_edge_direct
+        return alpha
+
+    def _write_layout(self, lay: Layout, rows) -> None:
+        """Copy a layout's positions into environment rows ``rows`` and refresh direct gains."""
+        as_t = lambda a: torch.as_tensor(a, dtype=self.dtype, device=self.device)  # noqa: E731
+        self.bs_xy[rows] = as_t(lay.bs_xy)
+        self.user_xy[rows] = as_t(lay.user_xy)
+        self.obstacles_xy[rows] = as_t(lay.obstacles_xy).reshape(self.O, 2)
+        self.uav_start_xy[rows] = as_t(lay.uav_start_xy)
+        dz = lay.bs_height_m  # users at height 0
+        d = ((self.bs_xy[rows].unsqueeze(2) - self.user_xy[rows].unsqueeze(1)).square().sum(-1)
+             + dz**2).sqrt()
+        scale = (self.rho0 * d.pow(-self._alpha_direct)).sqrt() * self._direct_open
+        self._direct_scale[rows] = scale
+
+    # ---------------------------------------------------------------------------------------
+    # reset
+    # ---------------------------------------------------------------------------------------
+
+    def reset(self, seed: int | Sequence[int] | None = None, env_ids: Sequence[int] | None = None):
+        """Start new episodes in ``env_ids`` (all when None).
+
+        Args:
+            seed: reseed the noise stream (an int for the batch; with ``per_env_rng`` an int gives
+                env j the seed ``seed + j``, a sequence one seed per env in ``env_ids``).
+            env_ids: environments to reset.
+        """
+        ids = list(range(self.num_envs)) if env_ids is None else [int(j) for j in env_ids]
+        resample = self.cfg.scenario.resample_layout
+        if seed is not None:
+            self.noise.seed(seed, None if env_ids is None else ids)
+            if resample:
+                base = self.cfg.scenario.layout_seed
+                if self.per_env_rng:
+                    seeds = [seed + j for j in ids] if isinstance(seed, int) else list(seed)
+                    for j, s in zip(ids, seeds):
+                        self._layout_rngs[j] = np.random.default_rng([int(s), base])
+                else:
+                    self._layout_rngs[0] = np.random.default_rng([int(seed), base])
+        if resample:
+            for j in ids:
+                rng = self._layout_rngs[j if self.per_env_rng else 0]
+                self._write_layout(build_layout(self.cfg.scenario, rng), j)
+        rows = torch.as_tensor(ids, device=self.device)
+        self.uav_xy[rows] = self.uav_start_xy[rows]
+        self.t[rows] = 0
+        init = self.cfg.system.initial_lam * self.clustered.to(self.dtype)
+        self.lam[rows] = init
+        self.rates[rows] = 0.0
+        self._violated[rows] = False
+
+    # ---------------------------------------------------------------------------------------
+    # step
+    # ---------------------------------------------------------------------------------------
+
+    def step(self, move: torch.Tensor, theta: PhaseArg = None, lam: LamArg | None = None) -> StepOutput:
+        """Advance every environment by one slot.
+
+        Args:
+            move: ``[N, M]`` long, move index per UAV (0 left, 1 right, 2 down, 3 up, 4 hover);
+                ignored with ``trajectory: hover``.
+            theta: ``[N, M, K]`` float phases in radians, in [-pi, pi) (used as given: the
+                reflection is 2 pi-periodic; the adapters wrap user input),
+                or a function of the slot's :class:`SlotChannels` returning them (CSI-aware
+                policies, e.g. :meth:`cophase`). Ignored with ``phase_mode`` random or closed_form.
+            lam: ``[N, I]`` float lambdas in (0.5, 1) (entries of unclustered BSs are ignored), or
+                a function ``(gain, gain_int) -> lam`` of the slot's channel gains (e.g.
+                :attr:`lambda_search`).
+        """
+        channels = self.advance(move)
+        return self.finish(channels, theta, lam)
+
+    def advance(self, move: torch.Tensor) -> SlotChannels:
+        """Steps 1-2 of a slot: move the UAVs and draw the slot's channels (the CSI)."""
+        sc = self.cfg.scenario
+        if self.cfg.agents.trajectory == "hover":
+            move = torch.full_like(move, HOVER)
+        self.uav_xy, self._violated = apply_moves(
+            self.uav_xy, move, sc.step_m, self.layout.area_m / 2.0, self.obstacles_xy,
+            sc.forbidden_radius_m, sc.uav_separation_m,
+        )
+        return self.draw_channels(self.uav_xy)
+
+    def draw_channels(self, uav_xy: torch.Tensor) -> SlotChannels:
+        """One slot's channels with the ARIS at ``uav_xy`` ``[N, M, 2]`` (consumes the stream)."""
+        N, I, M, U, K = self.num_envs, self.I, self.M, self.U, self.K
+        normal, uniform = self.noise.next()
+        h_direct = normal[:, : I * U].view(N, I, U) * self._direct_scale
+        if not self.use_ris:
+            return SlotChannels(uav_xy, h_direct, None, None, None, None)
+        sc = self.cfg.scenario
+        dz_b = sc.uav_height_m - sc.bs_height_m
+        dz_u = sc.uav_height_m
+        rel_b = self.bs_xy.unsqueeze(2) - uav_xy.unsqueeze(1)  # [N, I, M, 2]
+        rel_u = self.user_xy.unsqueeze(1) - uav_xy.unsqueeze(2)  # [N, M, U, 2]
+        d_br = (rel_b.square().sum(-1) + dz_b**2).sqrt()
+        d_ru = (rel_u.square().sum(-1) + dz_u**2).sqrt()
+        alpha = self.cfg.channel.alpha_ris
+        g_br = normal[:, I * U: I * U + I * M * K].view(N, I, M, K)
+        g_ru = normal[:, I * U + I * M * K:].view(N, M, U, K)
+        rician_normalized_(g_br, rel_b[..., 0] / d_br, self.kappa)  # sin w = dx / d_3D
+        rician_normalized_(g_ru, rel_u[..., 0] / d_ru, self.kappa)
+        scale_br = rician_scale(self.rho0 * d_br.pow(-alpha), self.kappa)
+        scale_ru = rician_scale(self.rho0 * d_ru.pow(-alpha), self.kappa)
+        phase = None if uniform is None else uniform.view(N, M, K)
+        return SlotChannels(uav_xy, h_direct, g_br, scale_br, g_ru, scale_ru, phase)
+
+    def gains(self, channels: SlotChannels, theta: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Effective gains ``|H|^2`` and interference gains ``|G|^2``, both ``[N, I, U]``.
+
+        ``H_iu = h_iu + sum_m h_mu^T Theta_m h_im`` (eq. 4); G = h (direct links only, as in the
+        paper) or G = H with ``interference_via_ris``.
+        """
+        h = channels.h_direct
+        if self.use_ris:
+            H = h + reflected_channel(channels.g_br, channels.scale_br, channels.g_ru,
+                                      channels.scale_ru, reflection(theta))
+        else:
+            H = h
+        gain = H.real.square() + H.imag.square()
+        if self.cfg.system.interference_via_ris:
+            return gain, gain
+        return gain, h.real.square() + h.imag.square()
+
+    def phases(self, channels: SlotChannels, theta: PhaseArg) -> torch.Tensor:
+        """Step 3: the phases of the slot, ``[N, M, K]``, after ``phase_mode`` and quantisation."""
+        mode = self.cfg.agents.phase_mode
+        if mode == "random":
+            theta = channels.uniform_phase
+        elif mode == "closed_form":
+            theta = self.cophase(channels)
+        elif callable(theta):
+            theta = theta(channels)
+        elif theta is None:
+            if self.use_ris:
+                raise ValueError("phase_mode 'learned' needs phases: pass theta [N, M, K]")
+            theta = torch.zeros(self.num_envs, self.M, self.K, dtype=self.dtype, device=self.device)
+        theta = theta.to(self.dtype)
+        bits = self.cfg.channel.phase_bits
+        return theta if bits is None else quantize_phase(theta, bits)
+
+    def finish(self, channels: SlotChannels, theta: PhaseArg, lam: LamArg | None) -> StepOutput:
+        """Steps 3-4 of a slot: phases, rates, reward and flags; advances the slot counter."""
+        theta = self.phases(channels, theta)
+        gain, gain_int = self.gains(channels, theta)
+        if callable(lam):
+            lam = lam(gain, gain_int)
+        elif lam is None:
+            lam = self.lam
+        lam = lam.to(self.dtype) * self.clustered
+        sy = self.cfg.system
+        if sy.access == "noma":
+            rates, sic_ok = noma_rates(gain, gain_int, lam, self.membership, self.inv_rho,
+                                       sy.enforce_sic)
+        else:
+            rates = oma_rates(gain, gain_int, self.membership, self.inv_rho)
+            sic_ok = torch.ones(self.num_envs, self.F, dtype=torch.bool, device=self.device)
+        r, zeta = eq12_reward(rates, self.rate_min, self._violated, sy.k_viol)
+        self.t = self.t + 1
+        self.lam = lam
+        self.rates = rates
+        return StepOutput(
+            rates=rates, sum_rate=rates.sum(-1), reward=r, qos_violation=zeta,
+            safety_violation=self._violated, sic_ok=sic_ok, uav_xy=self.uav_xy, theta=theta,
+            lam=lam, t=self.t, truncated=self.t >= self.T, channels=channels,
+        )
+
+    # ---------------------------------------------------------------------------------------
+    # CSI-aware helpers (closed-form phases, nearest edge user)
+    # ---------------------------------------------------------------------------------------
+
+    def target_cluster(self, uav_xy: torch.Tensor) -> torch.Tensor:
+        """``[N, M]`` long: the cluster whose edge user is nearest each ARIS (its co-phasing
+        target)."""
+        edge_xy = self.user_xy[:, self.I:]  # [N, F, 2]
+        d = (uav_xy.unsqueeze(2) - edge_xy.unsqueeze(1)).square().sum(-1)
+        return d.argmin(-1)
+
+    def cophase(self, channels: SlotChannels) -> torch.Tensor:
+        """CSI-aware co-phasing of every ARIS toward its nearest edge user's cluster
+        (:func:`~marl_aris.physics.ris.cophase`), ``[N, M, K]``."""
+        if not self.use_ris or self.F == 0:
+            return torch.zeros(self.num_envs, self.M, self.K, dtype=self.dtype, device=self.device)
+        return cophase(channels.g_br, channels.scale_br, channels.g_ru, channels.scale_ru,
+                       self.members, self.member_mask, self.edge_user,
+                       self.target_cluster(channels.uav_xy))
+
+    def close(self) -> None:
+        """Stop the noise worker thread."""
+        self.noise.close()
+
+    # ---------------------------------------------------------------------------------------
+    # convenience
+    # ---------------------------------------------------------------------------------------
+
+    @property
+    def user_names(self) -> list[str]:
+        """``c0..c<I-1>, f0..f<F-1>``."""
+        return self.layout.user_names
+
+    def hover(self) -> torch.Tensor:
+        """``[N, M]`` long, hover for every UAV."""
+        return torch.full((self.num_envs, self.M), HOVER, dtype=torch.long, device=self.device)
+
+    @property
+    def half_area_m(self) -> float:
+        """L/2."""
+        return self.layout.area_m / 2.0
+
+    def __repr__(self) -> str:
+        return (f"BatchedSimulator(N={self.num_envs}, I={self.I}, M={self.M}, U={self.U}, "
+                f"K={self.K}, O={self.O}, device={self.device})")
+

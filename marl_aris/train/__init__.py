@@ -1,0 +1,1 @@
+"""MO-PPO training: trainer, checkpoints."""

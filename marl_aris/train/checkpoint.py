@@ -1,0 +1,54 @@
+"""Checkpoint files: one ``torch.save`` dict, written atomically.
+
+Format ``marl_aris.checkpoint.v1``: ``{"format", "config" (resolved config dict), ...}``; the
+trainer adds model and optimiser state. Loading never trusts a file blindly: a missing, truncated
+or foreign file is a :class:`~marl_aris.errors.CheckpointError` naming it.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import torch
+
+from marl_aris.errors import CheckpointError
+from marl_aris.io import atomic_write_bytes
+
+FORMAT = "marl_aris.checkpoint.v1"
+"""value of the ``format`` key of every checkpoint"""
+CHECKPOINT_NAME = "checkpoint.pt"
+"""file name of the latest checkpoint in a run folder"""
+
+
+def save_checkpoint(path: str | Path, payload: dict) -> None:
+    """Write ``payload`` (plus the format tag) to ``path`` atomically."""
+    buf = io.BytesIO()
+    torch.save({"format": FORMAT, **payload}, buf)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
+    """Read a checkpoint, or raise CheckpointError saying why it cannot be used."""
+    p = Path(path)
+    if not p.is_file():
+        raise CheckpointError(f"checkpoint {str(p)!r} does not exist")
+    try:
+        data = torch.load(p, map_location=map_location, weights_only=True)
+    except Exception as exc:  # torch raises many types for a corrupt file
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise CheckpointError(f"checkpoint {str(p)!r} is corrupt or unreadable ({reason[:120]})") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise CheckpointError(f"{str(p)!r} is not a marl_aris checkpoint (format {FORMAT})")
+    return data
+
+
+def checkpoint_config(path: str | Path) -> dict:
+    """The resolved config stored in a checkpoint."""
+    return load_checkpoint(path)["config"]
+
+
+def latest_checkpoint(run_dir: str | Path) -> Path | None:
+    """The run folder's latest checkpoint, None when it has none yet."""
+    p = Path(run_dir) / CHECKPOINT_NAME
+    return p if p.is_file() else None
