@@ -5,7 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 
-from marl_aris.cli.common import add_device_argument, add_set_argument, resolve_device, resolve_source
+from marl_aris.cli.common import (
+    add_device_argument,
+    add_set_argument,
+    resolve_device,
+    resolve_source,
+)
 from marl_aris.cli.policies import POLICIES, make_policy
 from marl_aris.errors import UserError
 from marl_aris.evaluation import run_episodes, summarize

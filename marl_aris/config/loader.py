@@ -25,7 +25,7 @@ from marl_aris.config.schema import Config
 from marl_aris.errors import ConfigError
 from marl_aris.io import atomic_write_text
 
-ConfigSource = Union[str, Path, dict, Config, None]
+ConfigSource = str | Path | dict | Config | None
 
 
 def load_config(source: ConfigSource = None, overrides: dict | list[str] | None = None) -> Config:
