@@ -119,7 +119,25 @@ class NoiseStream:
 
     def _launch(self) -> None:
         if self._pool is not None:
+            self._state_before_pending = [g.get_state() for g in self.generators]
             self._pending = self._pool.submit(self._draw)
+
+    def get_state(self) -> list[torch.Tensor]:
+        """Generator states as of the next block to be consumed (a prefetched block that has not
+        been handed out yet is not counted), for exact checkpoint / resume."""
+        if self._pending is not None:
+            self._pending.result()
+            return [s.clone() for s in self._state_before_pending]
+        return [g.get_state() for g in self.generators]
+
+    def set_state(self, states: list[torch.Tensor]) -> None:
+        """Restore :meth:`get_state`: the next block drawn is the one that was next then."""
+        if len(states) != len(self.generators):
+            raise ValueError(f"got {len(states)} generator states for {len(self.generators)}")
+        self._take()
+        for g, s in zip(self.generators, states):
+            g.set_state(s)
+        self._launch()
 
     def _take(self) -> tuple[torch.Tensor, torch.Tensor | None] | None:
         pending, self._pending = self._pending, None

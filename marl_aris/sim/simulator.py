@@ -386,6 +386,19 @@ class BatchedSimulator:
                        self.members, self.member_mask, self.edge_user,
                        self.target_cluster(channels.uav_xy))
 
+    def rng_state(self) -> dict:
+        """Everything random the simulator holds, for exact checkpoint / resume."""
+        return {"noise": self.noise.get_state(),
+                "layout": [None if g is None else g.bit_generator.state for g in self._layout_rngs]}
+
+    def set_rng_state(self, state: dict) -> None:
+        """Restore :meth:`rng_state`."""
+        self.noise.set_state(state["noise"])
+        for j, st in enumerate(state["layout"]):
+            if st is not None:
+                self._layout_rngs[j] = np.random.default_rng()
+                self._layout_rngs[j].bit_generator.state = st
+
     def close(self) -> None:
         """Stop the noise worker thread."""
         self.noise.close()
