@@ -1,7 +1,6 @@
-"""Layout builders: ``paper`` and ``explicit`` (SPEC.md section 4).
+"""Layout builders ``paper`` and ``explicit`` and the drawing helpers all builders share.
 
-:func:`build_layout` turns the ``scenario`` config section into a checked :class:`Layout`. Random
-positions come from a numpy ``Generator`` (``layout_seed``, or the environment's RNG when
+Random positions come from a numpy ``Generator`` (``layout_seed``, or the environment's RNG when
 ``resample_layout`` is on); any position list given in the config replaces the drawn one.
 """
 
@@ -23,27 +22,7 @@ MAX_DRAWS = 100_000
 """rejection-sampling attempts before a layout is declared infeasible"""
 
 
-def build_layout(cfg: ScenarioConfig, rng: np.random.Generator | None = None) -> Layout:
-    """Build and check the layout that ``cfg`` describes.
-
-    Args:
-        cfg: the ``scenario`` config section.
-        rng: source of the random positions; default ``np.random.default_rng(cfg.layout_seed)``.
-    """
-    rng = np.random.default_rng(cfg.layout_seed) if rng is None else rng
-    try:
-        builder = LAYOUT_BUILDERS[cfg.layout]
-    except KeyError:
-        raise ConfigError(
-            f"scenario.layout: {cfg.layout!r} is not available; use one of "
-            + ", ".join(sorted(LAYOUT_BUILDERS))
-        ) from None
-    layout = builder(cfg, rng)
-    layout.check(cfg.uav_separation_m)
-    return layout
-
-
-def _given(cfg: ScenarioConfig, key: str, count: int | None) -> np.ndarray | None:
+def given_positions(cfg: ScenarioConfig, key: str, count: int | None) -> np.ndarray | None:
     """The ``[n, 2]`` array of position list ``scenario.<key>``, None when not given."""
     value = getattr(cfg, key)
     if value is None:
@@ -80,6 +59,7 @@ def rejection_sample(
 def draw_users_and_obstacles(
     cfg: ScenarioConfig,
     rng: np.random.Generator,
+    area_m: float,
     bs_xy: np.ndarray,
     uav_xy: np.ndarray,
     num_edge: int,
@@ -89,10 +69,10 @@ def draw_users_and_obstacles(
 
     Centre user i is uniform in its cell's disk (and in A); edge user f is uniform in A outside
     every disk, or near ``edge_near(f)`` (within one cell radius) when given; obstacle centres are
-    uniform in A with every UAV start outside their forbidden disks. Draw order is fixed (centre
-    users, edge users, obstacles), so a layout is a function of the seed.
+    uniform in A (side ``area_m``) with every UAV start outside their forbidden disks. Draw order is
+    fixed (centre users, edge users, obstacles), so a layout is a function of the seed.
     """
-    half = cfg.area_m / 2.0
+    half = area_m / 2.0
     r = cfg.cell_radius_m
 
     def in_area(p: np.ndarray) -> bool:
@@ -101,14 +81,14 @@ def draw_users_and_obstacles(
     def outside_cells(p: np.ndarray) -> bool:
         return in_area(p) and bool(np.all(np.linalg.norm(bs_xy - p, axis=1) > r))
 
-    center = _given(cfg, "center_users", len(bs_xy))
+    center = given_positions(cfg, "center_users", len(bs_xy))
     if center is None:
         center = np.stack([
             rejection_sample(rng, lambda c=c: uniform_in_disk(rng, c, r), in_area,
                              f"centre user {i}")
             for i, c in enumerate(bs_xy)
         ]) if len(bs_xy) else np.zeros((0, 2))
-    edge = _given(cfg, "edge_users", num_edge)
+    edge = given_positions(cfg, "edge_users", num_edge)
     if edge is None:
         def draw_edge(f: int) -> np.ndarray:
             if edge_near is None:
@@ -119,7 +99,7 @@ def draw_users_and_obstacles(
             rejection_sample(rng, lambda f=f: draw_edge(f), outside_cells, f"edge user {f}")
             for f in range(num_edge)
         ]) if num_edge else np.zeros((0, 2))
-    obstacles = _given(cfg, "obstacles", None)
+    obstacles = given_positions(cfg, "obstacles", None)
     if obstacles is None:
         d_min = cfg.forbidden_radius_m
 
@@ -168,12 +148,13 @@ def paper_layout(cfg: ScenarioConfig, rng: np.random.Generator) -> Layout:
             f"scenario.layout 'paper' has 2 cells and 1 UAV (got num_cells={cfg.num_cells}, "
             f"num_uavs={cfg.num_uavs}); use layout explicit, line or hex for other sizes"
         )
-    bs_xy = _given(cfg, "bs_positions", 2)
+    bs_xy = given_positions(cfg, "bs_positions", 2)
     bs_xy = PAPER_BS_XY.copy() if bs_xy is None else bs_xy
-    uav_xy = _given(cfg, "uav_start", 1)
+    uav_xy = given_positions(cfg, "uav_start", 1)
     uav_xy = PAPER_UAV_START_XY.copy() if uav_xy is None else uav_xy
     clusters = cfg.clusters if cfg.clusters is not None else [[0, 1]]
-    center, edge, obstacles = draw_users_and_obstacles(cfg, rng, bs_xy, uav_xy, len(clusters))
+    center, edge, obstacles = draw_users_and_obstacles(cfg, rng, cfg.area_m, bs_xy, uav_xy,
+                                                       len(clusters))
     return make_layout(cfg, cfg.area_m, bs_xy, center, edge, clusters, obstacles, uav_xy)
 
 
@@ -186,8 +167,8 @@ def explicit_layout(cfg: ScenarioConfig, rng: np.random.Generator) -> Layout:
             "scenario.layout 'explicit' needs every position list; missing: "
             + ", ".join(f"scenario.{k}" for k in missing)
         )
-    bs_xy = _given(cfg, "bs_positions", None)
-    uav_xy = _given(cfg, "uav_start", None)
+    bs_xy = given_positions(cfg, "bs_positions", None)
+    uav_xy = given_positions(cfg, "uav_start", None)
     if len(bs_xy) != cfg.num_cells:
         raise ConfigError(
             f"scenario.num_cells = {cfg.num_cells} does not match scenario.bs_positions "
@@ -198,7 +179,7 @@ def explicit_layout(cfg: ScenarioConfig, rng: np.random.Generator) -> Layout:
             f"scenario.num_uavs = {cfg.num_uavs} does not match scenario.uav_start "
             f"({len(uav_xy)} positions)"
         )
-    edge = _given(cfg, "edge_users", None)
+    edge = given_positions(cfg, "edge_users", None)
     if cfg.clusters is not None:
         clusters = cfg.clusters
     elif 2 * len(edge) <= len(bs_xy):
@@ -208,12 +189,5 @@ def explicit_layout(cfg: ScenarioConfig, rng: np.random.Generator) -> Layout:
             f"scenario.clusters: {len(edge)} edge users need clusters but only {len(bs_xy)} BSs "
             "can be paired; give scenario.clusters explicitly"
         )
-    center, edge, obstacles = draw_users_and_obstacles(cfg, rng, bs_xy, uav_xy, len(edge))
+    center, edge, obstacles = draw_users_and_obstacles(cfg, rng, cfg.area_m, bs_xy, uav_xy, len(edge))
     return make_layout(cfg, cfg.area_m, bs_xy, center, edge, clusters, obstacles, uav_xy)
-
-
-LAYOUT_BUILDERS: dict[str, Callable[[ScenarioConfig, np.random.Generator], Layout]] = {
-    "paper": paper_layout,
-    "explicit": explicit_layout,
-}
-"""Layout name -> builder; ``line`` and ``hex`` are registered by the scale-out module."""

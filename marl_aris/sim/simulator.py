@@ -30,8 +30,8 @@ from marl_aris.physics.rates import noma_rates, oma_rates
 from marl_aris.physics.reward import reward as eq12_reward
 from marl_aris.physics.ris import cophase, quantize_phase, reflected_channel, reflection
 from marl_aris.physics.units import db_to_linear, noise_power_dbm, transmit_snr
+from marl_aris.scenario.build import build_layout
 from marl_aris.scenario.layout import Layout
-from marl_aris.scenario.layouts import build_layout
 from marl_aris.sim.noise import NoiseStream
 
 

@@ -1,0 +1,41 @@
+"""Turn the ``scenario`` config section into a checked :class:`~marl_aris.scenario.Layout`."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from marl_aris.config.schema import ScenarioConfig
+from marl_aris.errors import ConfigError
+from marl_aris.scenario.grids import hex_layout, line_layout
+from marl_aris.scenario.layout import Layout
+from marl_aris.scenario.layouts import explicit_layout, paper_layout
+
+LAYOUT_BUILDERS: dict[str, Callable[[ScenarioConfig, np.random.Generator], Layout]] = {
+    "paper": paper_layout,
+    "explicit": explicit_layout,
+    "line": line_layout,
+    "hex": hex_layout,
+}
+"""``scenario.layout`` name -> builder"""
+
+
+def build_layout(cfg: ScenarioConfig, rng: np.random.Generator | None = None) -> Layout:
+    """Build and check the layout that ``cfg`` describes.
+
+    Args:
+        cfg: the ``scenario`` config section.
+        rng: source of the random positions; default ``np.random.default_rng(cfg.layout_seed)``.
+    """
+    rng = np.random.default_rng(cfg.layout_seed) if rng is None else rng
+    try:
+        builder = LAYOUT_BUILDERS[cfg.layout]
+    except KeyError:
+        raise ConfigError(
+            f"scenario.layout: {cfg.layout!r} is not available; use one of "
+            + ", ".join(sorted(LAYOUT_BUILDERS))
+        ) from None
+    layout = builder(cfg, rng)
+    layout.check(cfg.uav_separation_m)
+    return layout
