@@ -130,48 +130,11 @@ class VectorEnv:
         self.num_envs = num_envs
         self.device = self.sim.device
         self.sizes = LocalSizes.from_config(cfg.agents)
-        self.groups = self._specs()
+        self.groups = group_specs(self.sim)
         s = self.sim
         self.state_dim = joint_state_dim(s.M, s.O, s.I, s.U)
-        self._clustered_bs = torch.as_tensor(s.layout.clustered_bs, device=self.device)
         self._acc = self._zero_accumulators()
         self._episodes_done = 0
-
-    # ---------------------------------------------------------------------------------------
-    # spaces
-    # ---------------------------------------------------------------------------------------
-
-    def _specs(self) -> dict[str, GroupSpec]:
-        s, a, cfg = self.sim, self.cfg.agents, self.cfg
-        moves = a.trajectory == "learned"
-        phases = a.phase_mode == "learned" and cfg.system.ris
-        lams = cfg.system.access == "noma"
-        P = len(s.layout.clustered_bs)
-        dt = s.dtype
-
-        def bounds(n_phase: int, n_lam: int):
-            low = [-math.pi] * n_phase + [0.5] * n_lam
-            high = [math.pi] * n_phase + [1.0] * n_lam
-            return (torch.tensor(low, dtype=dt, device=self.device),
-                    torch.tensor(high, dtype=dt, device=self.device))
-
-        if a.mode == "joint":
-            n_phase = s.M * s.K if phases else 0
-            low, high = bounds(n_phase, P if lams else 0)
-            dim = joint_state_dim(s.M, s.O, s.I, s.U)
-            return {"joint": GroupSpec("joint", ("joint",), dim, s.M if moves else 0, low, high,
-                                       n_phase)}
-        ids = a.agent_id_features
-        uav_agents = tuple(f"uav_{m}" for m in range(s.M))
-        power_agents = tuple(f"power_{i}" for i in s.layout.clustered_bs)
-        low_u, high_u = bounds(s.K if phases else 0, 0)
-        low_p, high_p = bounds(0, 1 if lams else 0)
-        return {
-            "uav": GroupSpec("uav", uav_agents, self.sizes.uav_dim + (s.M if ids else 0),
-                             1 if moves else 0, low_u, high_u, s.K if phases else 0),
-            "power": GroupSpec("power", power_agents, self.sizes.power_dim + (P if ids else 0),
-                               0, low_p, high_p, 0),
-        }
 
     # ---------------------------------------------------------------------------------------
     # observations
@@ -179,16 +142,7 @@ class VectorEnv:
 
     def observations(self) -> dict[str, torch.Tensor]:
         """group -> ``[N, A, obs_dim]`` from the simulator's current state."""
-        if "joint" in self.groups:
-            return {"joint": joint_state(self.sim).unsqueeze(1)}
-        obs = {"uav": uav_observations(self.sim, self.sizes),
-               "power": power_observations(self.sim, self.sizes)}
-        if self.cfg.agents.agent_id_features:
-            for name, x in obs.items():
-                A = x.shape[1]
-                eye = torch.eye(A, dtype=x.dtype, device=x.device).expand(x.shape[0], A, A)
-                obs[name] = torch.cat([x, eye], -1)
-        return obs
+        return observations(self.sim, self.groups)
 
     def state(self) -> torch.Tensor:
         """``[N, S]`` global state (the joint observation generalised)."""
@@ -206,27 +160,7 @@ class VectorEnv:
 
     def to_sim_action(self, actions: dict[str, GroupAction]):
         """Group actions -> the simulator's ``(move [N, M], theta [N, M, K], lam [N, I])``."""
-        s = self.sim
-        N = self.num_envs
-        move = s.hover()
-        theta = None
-        lam = None
-        for name, spec in self.groups.items():
-            act = actions.get(name, GroupAction())
-            if spec.num_moves:
-                mv = _require(act.move, name, "move")
-                move = mv.reshape(N, s.M) if name == "joint" else mv[..., 0]
-            if spec.cont_dim:
-                c = _require(act.cont, name, "cont")
-                if torch.isnan(c).any():
-                    raise ValueError(f"NaN in the continuous action of agent group {name!r}")
-                if spec.num_phases:
-                    theta = c[..., : spec.num_phases].reshape(N, s.M, s.K)
-                if spec.cont_dim > spec.num_phases:
-                    lam_c = c[..., spec.num_phases:].reshape(N, -1)  # [N, P]
-                    lam = s.lam.clone()
-                    lam[:, self._clustered_bs] = lam_c
-        return move, theta, lam
+        return to_sim_action(self.sim, self.groups, actions)
 
     def step(self, actions: dict[str, GroupAction]) -> VecStep:
         """Apply the actions of every group for one slot; truncated environments are reset."""
@@ -279,6 +213,88 @@ class VectorEnv:
 
     def close(self) -> None:
         self.sim.close()
+
+
+# ---------------------------------------------------------------------------------------------
+# the same views for any simulator of the config (used by VectorEnv and by trained policies)
+# ---------------------------------------------------------------------------------------------
+
+
+def group_specs(sim: BatchedSimulator) -> dict[str, GroupSpec]:
+    """The agent groups of ``sim.cfg.agents.mode`` with their active action parts."""
+    s, cfg = sim, sim.cfg
+    a = cfg.agents
+    moves = a.trajectory == "learned"
+    phases = a.phase_mode == "learned" and cfg.system.ris
+    lams = cfg.system.access == "noma"
+    P = len(s.layout.clustered_bs)
+    dt, dev = s.dtype, s.device
+    sizes = LocalSizes.from_config(a)
+
+    def bounds(n_phase: int, n_lam: int):
+        low = [-math.pi] * n_phase + [0.5] * n_lam
+        high = [math.pi] * n_phase + [1.0] * n_lam
+        return (torch.tensor(low, dtype=dt, device=dev), torch.tensor(high, dtype=dt, device=dev))
+
+    if a.mode == "joint":
+        n_phase = s.M * s.K if phases else 0
+        low, high = bounds(n_phase, P if lams else 0)
+        dim = joint_state_dim(s.M, s.O, s.I, s.U)
+        return {"joint": GroupSpec("joint", ("joint",), dim, s.M if moves else 0, low, high,
+                                   n_phase)}
+    ids = a.agent_id_features
+    uav_agents = tuple(f"uav_{m}" for m in range(s.M))
+    power_agents = tuple(f"power_{i}" for i in s.layout.clustered_bs)
+    low_u, high_u = bounds(s.K if phases else 0, 0)
+    low_p, high_p = bounds(0, 1 if lams else 0)
+    return {
+        "uav": GroupSpec("uav", uav_agents, sizes.uav_dim + (s.M if ids else 0),
+                         1 if moves else 0, low_u, high_u, s.K if phases else 0),
+        "power": GroupSpec("power", power_agents, sizes.power_dim + (P if ids else 0),
+                           0, low_p, high_p, 0),
+    }
+
+
+def observations(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[str, torch.Tensor]:
+    """group -> ``[N, A, obs_dim]`` observations of ``sim``'s current state (``groups`` from
+    :func:`group_specs`)."""
+    if "joint" in groups:
+        return {"joint": joint_state(sim).unsqueeze(1)}
+    sizes = LocalSizes.from_config(sim.cfg.agents)
+    obs = {"uav": uav_observations(sim, sizes), "power": power_observations(sim, sizes)}
+    if sim.cfg.agents.agent_id_features:
+        for name, x in obs.items():
+            A = x.shape[1]
+            eye = torch.eye(A, dtype=x.dtype, device=x.device).expand(x.shape[0], A, A)
+            obs[name] = torch.cat([x, eye], -1)
+    return obs
+
+
+def to_sim_action(sim: BatchedSimulator, groups: dict[str, GroupSpec],
+                  actions: dict[str, GroupAction]):
+    """Group actions -> the simulator's ``(move [N, M], theta [N, M, K] | None, lam [N, I] | None)``
+    (None: the simulator's default for an inactive part)."""
+    s = sim
+    N = s.num_envs
+    move = s.hover()
+    theta = None
+    lam = None
+    for name, spec in groups.items():
+        act = actions.get(name, GroupAction())
+        if spec.num_moves:
+            mv = _require(act.move, name, "move")
+            move = mv.reshape(N, s.M) if name == "joint" else mv[..., 0]
+        if spec.cont_dim:
+            c = _require(act.cont, name, "cont")
+            if torch.isnan(c).any():
+                raise ValueError(f"NaN in the continuous action of agent group {name!r}")
+            if spec.num_phases:
+                theta = c[..., : spec.num_phases].reshape(N, s.M, s.K)
+            if spec.cont_dim > spec.num_phases:
+                lam_c = c[..., spec.num_phases:].reshape(N, -1)  # [N, P]
+                lam = s.lam.clone()
+                lam[:, torch.as_tensor(s.layout.clustered_bs, device=s.device)] = lam_c
+    return move, theta, lam
 
 
 def _require(x: torch.Tensor | None, group: str, part: str) -> torch.Tensor:
