@@ -72,4 +72,4 @@ baseline:
   lam: 0.8                   # hover_random_ps
   lam_grid_step: 0.005
   grid_m: 1.0
-  mc_samples: 64
+  mc_samples: 32

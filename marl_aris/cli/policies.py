@@ -4,7 +4,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from baselines import ClosedFormPolicy, HoverRandomPhasePolicy, RandomPolicy
+from baselines import (
+    ClosedFormPolicy,
+    ExhaustivePolicy,
+    HoverRandomPhasePolicy,
+    NoRisPolicy,
+    RandomPolicy,
+)
 from marl_aris.cli.common import Source
 from marl_aris.errors import UserError
 from marl_aris.policies import Policy
@@ -13,6 +19,8 @@ POLICIES: dict[str, Callable[[Source], Policy]] = {
     "random": lambda src: RandomPolicy(),
     "hover_random_ps": lambda src: HoverRandomPhasePolicy(),
     "closed_form": lambda src: ClosedFormPolicy(),
+    "exhaustive": lambda src: ExhaustivePolicy(),
+    "no_ris": lambda src: NoRisPolicy(),
 }
 """policy name -> factory taking the resolved CONFIG | RUN_DIR | CHECKPOINT"""
 

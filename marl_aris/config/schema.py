@@ -161,8 +161,9 @@ class BaselineConfig:
     """step of the fine lambda grid searched by ``closed_form`` and ``exhaustive``"""
     grid_m: float = 1.0
     """exhaustive search: spacing of the position grid in metres"""
-    mc_samples: int = 64
-    """exhaustive search: fading draws per grid cell for the expected reward"""
+    mc_samples: int = 32
+    """exhaustive search: fading draws per grid cell for the expected reward (shared by all
+    cells: common random numbers)"""
 
 
 @dataclass

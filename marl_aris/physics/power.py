@@ -9,7 +9,8 @@ is searched independently and all clusters at once. Each cluster maximises its s
 which is the eq.-12 reward itself when one cluster holds every user (the paper's setup).
 The grid is ``lam_j = 0.5 + j * step``, j = 1..J-1 (open interval (0.5, 1)). The search is
 coarse-to-fine: every ``stride``-th grid value jointly over the cluster's BSs, then the full-step
-grid within one coarse spacing of the coarse optimum. Clusters of more than ``MAX_JOINT_BS`` BSs
+grid within half a coarse spacing of the coarse optimum (the region that lies nearer to it than
+to any other coarse point). Clusters of more than ``MAX_JOINT_BS`` BSs
 search one lambda shared by their BSs.
 """
 
@@ -19,7 +20,7 @@ import itertools
 
 import torch
 
-from marl_aris.physics.rates import noma_rates
+from marl_aris.physics.rates import NomaTerms, noma_terms, rates_from_sinr, sinr_from_terms
 from marl_aris.physics.reward import qos_violations
 
 MAX_JOINT_BS = 2
@@ -76,7 +77,7 @@ class LambdaSearch:
         self.coarse = torch.tensor(
             list(itertools.product(coarse.tolist(), repeat=self.slots)), device=device
         )  # [C1, slots] grid indices
-        offs = range(-self.stride, self.stride + 1)
+        offs = range(-(self.stride // 2), self.stride // 2 + 1)  # the coarse optimum's own cell
         self.offsets = torch.tensor(list(itertools.product(offs, repeat=self.slots)), device=device)
 
     def _lam(self, j: torch.Tensor) -> torch.Tensor:
@@ -84,12 +85,10 @@ class LambdaSearch:
         per_bs = j[..., self.bs_cluster, self.bs_slot]
         return (0.5 + per_bs.to(self.rate_min.dtype) * self.step) * self.clustered
 
-    def _objective(self, gain, gain_int, lam) -> torch.Tensor:
+    def _objective(self, terms: NomaTerms, lam: torch.Tensor) -> torch.Tensor:
         """J_f for candidate lambdas ``lam [N, C, I]`` -> ``[N, C, F]``."""
-        rates, _ = noma_rates(
-            gain.unsqueeze(1), gain_int.unsqueeze(1), lam, self.membership, self.inv_rho,
-            self.enforce_sic,
-        )
+        gamma, gamma_sic, _ = sinr_from_terms(terms, lam)
+        rates = rates_from_sinr(gamma, gamma_sic, terms.member, self.enforce_sic)
         zeta = qos_violations(rates, self.rate_min).to(rates.dtype)
         r_sum = rates @ self.incidence
         share_ok = 1.0 - (zeta @ self.incidence) / self.incidence.sum(0)
@@ -105,10 +104,12 @@ class LambdaSearch:
             ``[N, I]`` float lambdas on the grid (0 for BSs outside every cluster).
         """
         N, F = gain.shape[0], self.membership.shape[0]
+        terms = noma_terms(gain, gain_int, self.membership, self.inv_rho)
+        terms = NomaTerms(*(t.unsqueeze(1) for t in terms[:3]), *terms[3:])  # candidate dim
         coarse = self.coarse.view(1, -1, 1, self.slots).expand(N, -1, F, -1)  # [N, C1, F, S]
-        best = self._objective(gain, gain_int, self._lam(coarse)).argmax(1)  # [N, F]
+        best = self._objective(terms, self._lam(coarse)).argmax(1)  # [N, F]
         j0 = self.coarse[best]  # [N, F, S]
         fine = (j0.unsqueeze(1) + self.offsets.view(1, -1, 1, self.slots)).clamp(1, self.J - 1)
-        best = self._objective(gain, gain_int, self._lam(fine)).argmax(1)  # [N, F]
+        best = self._objective(terms, self._lam(fine)).argmax(1)  # [N, F]
         j = torch.gather(fine, 1, best.view(N, 1, F, 1).expand(-1, 1, -1, self.slots)).squeeze(1)
         return self._lam(j)

@@ -19,7 +19,29 @@ A BS outside every cluster has lam_i = 0 (all power to its centre user).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import torch
+
+
+class NomaTerms(NamedTuple):
+    """The lambda-independent parts of the CoMP-NOMA SINRs (see :func:`noma_terms`).
+
+    Attributes:
+        own: ``[..., I]`` |H_ici|^2, centre user c_i's gain from its own BS.
+        noise_int: ``[..., I]`` sum_{i' != i} |G_i'ci|^2 + 1/rho at c_i.
+        g_edge: ``[..., I, F]`` |H_if|^2, every BS's gain at every edge user.
+        member: ``[I, F]`` float, 1 where BS i belongs to cluster f.
+        clustered: ``[I]`` float, 1 where BS i belongs to a cluster.
+        inv_rho: 1/rho.
+    """
+
+    own: torch.Tensor
+    noise_int: torch.Tensor
+    g_edge: torch.Tensor
+    member: torch.Tensor
+    clustered: torch.Tensor
+    inv_rho: float
 
 
 def _centre_terms(gain: torch.Tensor, gain_int: torch.Tensor, num_cells: int):
@@ -28,6 +50,44 @@ def _centre_terms(gain: torch.Tensor, gain_int: torch.Tensor, num_cells: int):
     off = ~torch.eye(num_cells, dtype=torch.bool, device=gain.device)
     interference = (gain_int[..., :num_cells] * off).sum(-2)
     return own, interference
+
+
+def noma_terms(gain: torch.Tensor, gain_int: torch.Tensor, membership: torch.Tensor,
+               inv_rho: float) -> NomaTerms:
+    """Split the gains into the parts of eqs. 5, 7, 8 that do not depend on lambda.
+
+    Args:
+        gain: ``[..., I, U]`` float, |H_iu|^2 of the effective channels.
+        gain_int: ``[..., I, U]`` float, |G_iu|^2 of the links counted as inter-cell interference
+            at centre users (the direct links, or H when ``interference_via_ris``).
+        membership: ``[F, I]`` bool, BS i in cluster f.
+        inv_rho: 1/rho, noise power over transmit power.
+    """
+    num_cells = gain.shape[-2]
+    own, interference = _centre_terms(gain, gain_int, num_cells)
+    return NomaTerms(own, interference + inv_rho, gain[..., num_cells:],
+                     membership.t().to(gain.dtype), membership.any(0).to(gain.dtype), inv_rho)
+
+
+def sinr_from_terms(terms: NomaTerms, lam: torch.Tensor):
+    """SINRs of CoMP-NOMA for power splits ``lam`` ``[..., I]`` (paper eqs. 5, 7, 8).
+
+    ``lam`` may carry extra leading dimensions (e.g. candidate splits) that broadcast against the
+    terms. Returns ``gamma [..., U]``, ``gamma_sic [..., I]`` (0 for an unclustered BS) and
+    ``sic_ok [..., F]`` bool, as :func:`noma_sinr`.
+    """
+    lam = lam * terms.clustered
+    gamma_c = (1.0 - lam) * terms.own / terms.noise_int
+    gamma_sic = lam * terms.own / ((1.0 - lam) * terms.own + terms.noise_int)
+    lam_e = lam.unsqueeze(-1)
+    weighted = terms.g_edge * terms.member
+    signal = (lam_e * weighted).sum(-2)
+    own_cluster_rest = ((1.0 - lam_e) * weighted).sum(-2)
+    other_clusters = (terms.g_edge * (1.0 - terms.member)).sum(-2)
+    gamma_f = signal / (own_cluster_rest + other_clusters + terms.inv_rho)
+    member_b = terms.member > 0
+    sic_ok = (~member_b | (gamma_sic.unsqueeze(-1) >= gamma_f.unsqueeze(-2))).all(-2)
+    return torch.cat([gamma_c, gamma_f], dim=-1), gamma_sic, sic_ok
 
 
 def noma_sinr(
@@ -52,26 +112,19 @@ def noma_sinr(
         each clustered BS, 0 for an unclustered one), ``sic_ok`` ``[..., F]`` bool
         (gamma_ci->f >= gamma_f at every centre user of the cluster).
     """
-    num_cells = gain.shape[-2]
-    member_t = membership.t().to(gain.dtype)  # [I, F]
-    clustered = membership.any(0).to(gain.dtype)  # [I]
-    lam = lam * clustered
-    own, interference = _centre_terms(gain, gain_int, num_cells)
-    noise_int = interference + inv_rho
-    gamma_c = (1.0 - lam) * own / noise_int
-    gamma_sic = lam * own / ((1.0 - lam) * own + noise_int)
+    return sinr_from_terms(noma_terms(gain, gain_int, membership, inv_rho), lam)
 
-    g_edge = gain[..., num_cells:]  # [..., I, F]
-    lam_e = lam.unsqueeze(-1)
-    signal = (lam_e * g_edge * member_t).sum(-2)
-    own_cluster_rest = ((1.0 - lam_e) * g_edge * member_t).sum(-2)
-    other_clusters = (g_edge * (1.0 - member_t)).sum(-2)
-    gamma_f = signal / (own_cluster_rest + other_clusters + inv_rho)
 
-    member_b = membership.t()  # [I, F] bool
-    sic_ok = (~member_b | (gamma_sic.unsqueeze(-1) >= gamma_f.unsqueeze(-2))).all(-2)
-    gamma = torch.cat([gamma_c, gamma_f], dim=-1)
-    return gamma, gamma_sic, sic_ok
+def rates_from_sinr(gamma: torch.Tensor, gamma_sic: torch.Tensor, member: torch.Tensor,
+                    enforce_sic: bool) -> torch.Tensor:
+    """R_u = log2(1 + gamma_u) in bps/Hz (paper eq. 9); with ``enforce_sic`` the edge SINR is
+    capped by min_{i in S} gamma_ci->f. ``member``: ``[I, F]`` float or bool."""
+    if enforce_sic:
+        num_cells = gamma_sic.shape[-1]
+        inf = torch.full((), float("inf"), dtype=gamma.dtype, device=gamma.device)
+        cap = torch.where(member > 0, gamma_sic.unsqueeze(-1), inf).amin(-2)  # [..., F]
+        gamma = torch.cat([gamma[..., :num_cells], torch.minimum(gamma[..., num_cells:], cap)], -1)
+    return torch.log2(1.0 + gamma)
 
 
 def noma_rates(
@@ -88,13 +141,7 @@ def noma_rates(
     Arguments as :func:`noma_sinr`. Returns ``rates`` ``[..., U]`` and ``sic_ok`` ``[..., F]``.
     """
     gamma, gamma_sic, sic_ok = noma_sinr(gain, gain_int, lam, membership, inv_rho)
-    if enforce_sic:
-        num_cells = gain.shape[-2]
-        member_b = membership.t()  # [I, F]
-        inf = torch.full((), float("inf"), dtype=gain.dtype, device=gain.device)
-        cap = torch.where(member_b, gamma_sic.unsqueeze(-1), inf).amin(-2)  # [..., F]
-        gamma = torch.cat([gamma[..., :num_cells], torch.minimum(gamma[..., num_cells:], cap)], -1)
-    return torch.log2(1.0 + gamma), sic_ok
+    return rates_from_sinr(gamma, gamma_sic, membership.t(), enforce_sic), sic_ok
 
 
 def oma_rates(

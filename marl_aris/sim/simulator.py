@@ -282,10 +282,20 @@ class BatchedSimulator:
         )
         return self.draw_channels(self.uav_xy)
 
-    def draw_channels(self, uav_xy: torch.Tensor) -> SlotChannels:
-        """One slot's channels with the ARIS at ``uav_xy`` ``[N, M, 2]`` (consumes the stream)."""
+    def draw_channels(self, uav_xy: torch.Tensor, normal: torch.Tensor | None = None) -> SlotChannels:
+        """One slot's channels with the ARIS at ``uav_xy`` ``[N, M, 2]``.
+
+        Args:
+            uav_xy: ``[N, M, 2]`` ARIS positions in metres.
+            normal: ``[N, width]`` complex standard normals to build the fading from (consumed
+                in place); default: the next block of the noise stream. Passing the same draws
+                for different positions gives common random numbers (used by exhaustive search).
+        """
         N, I, M, U, K = self.num_envs, self.I, self.M, self.U, self.K
-        normal, uniform = self.noise.next()
+        if normal is None:
+            normal, uniform = self.noise.next()
+        else:
+            uniform = None
         h_direct = normal[:, : I * U].view(N, I, U) * self._direct_scale
         if not self.use_ris:
             return SlotChannels(uav_xy, h_direct, None, None, None, None)
