@@ -4,8 +4,9 @@
    expected per-slot reward of an ARIS hovering in each cell, estimated by Monte Carlo over
    ``baseline.mc_samples`` fading draws, each with CSI-aware co-phasing and the best lambda on the
    fine grid (exactly what the ``closed_form`` policy does at its position). Every cell uses the
-   same draws (common random numbers), so the path follows geometry rather than sampling noise. When ``grid_m`` is
-   coarser than ``scenario.step_m`` the map is interpolated bilinearly onto the move grid.
+   same draws (common random numbers), so the path follows geometry rather than sampling noise.
+   When ``grid_m`` is coarser than ``scenario.step_m`` the map is interpolated bilinearly onto the
+   move grid.
 2. **Trajectory.** Dynamic programming over the move grid for the T-slot path of unit moves from
    the start that maximises the summed expected reward, moving only through legal cells (inside
    A, outside every forbidden disk): ``V_t(x) = max_{y in N(x)} r(y) + V_{t+1}(y)``, where N(x) is x
