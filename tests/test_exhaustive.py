@@ -1,0 +1,94 @@
+"""Exhaustive search: DP optimality on hand-made maps, legality, plan consistency, cache."""
+
+import itertools
+
+import pytest
+import torch
+
+from baselines.exhaustive import ExhaustivePolicy, best_path, plan
+from marl_aris.config import load_config
+from marl_aris.errors import UserError
+from marl_aris.evaluation import run_episodes
+from marl_aris.physics.mobility import MOVES
+
+NEG = float("-inf")
+
+
+def _walk(moves, start):
+    i, j = start
+    cells = []
+    for m in moves:
+        dx, dy = MOVES[m]
+        i, j = i + int(dy), j + int(dx)
+        cells.append((i, j))
+    return cells
+
+
+def test_dp_matches_brute_force_on_a_small_map():
+    g = torch.Generator().manual_seed(3)
+    r = torch.rand(3, 4, generator=g, dtype=torch.float64)
+    r[1, 2] = NEG  # an illegal cell
+    T, start = 4, (0, 0)
+    moves, value = best_path(r, start, T)
+    best = NEG
+    for seq in itertools.product(range(5), repeat=T):
+        total = 0.0
+        for i, j in _walk(seq, start):
+            if not (0 <= i < 3 and 0 <= j < 4) or r[i, j] == NEG:
+                total = NEG
+                break
+            total += float(r[i, j])
+        best = max(best, total)
+    assert value == pytest.approx(best)
+    assert sum(float(r[c]) for c in _walk(moves.tolist(), start)) == pytest.approx(best)
+
+
+def test_dp_walks_to_the_best_cell_and_stays_around_walls():
+    r = torch.zeros(5, 5, dtype=torch.float64)
+    r[4, 4] = 10.0
+    r[:4, 2] = NEG  # a wall with a gap in the bottom row
+    moves, value = best_path(r, (0, 0), 20)
+    cells = _walk(moves.tolist(), (0, 0))
+    assert all(r[c] != NEG for c in cells)
+    assert cells[-1] == (4, 4)
+    assert value == pytest.approx(10.0 * (20 - 8 + 1))  # at (4, 4) after slot 8 of 20, then hover
+
+
+@pytest.fixture
+def small_cfg():
+    return load_config("configs/paper.yaml", {
+        "baseline.grid_m": 10.0, "baseline.mc_samples": 8, "scenario.slots": 30,
+    })
+
+
+def test_plan_path_is_legal_and_consistent(small_cfg, tmp_path, monkeypatch):
+    monkeypatch.setenv("MARL_ARIS_CACHE", str(tmp_path))
+    p = plan(small_cfg)
+    half = 75.0
+    assert p.moves.shape == (30,) and p.path.shape == (30, 2)
+    assert torch.all(p.path.abs() <= half)
+    step = torch.diff(torch.cat([torch.tensor([[0.0, 35.0]], dtype=torch.float64), p.path]), dim=0)
+    assert torch.all(step.abs().sum(1) <= 1.0 + 1e-9)  # unit moves or hover
+    # the summed map along the path is the reported expected return
+    ix = torch.searchsorted(p.xs, p.path[:, 0].contiguous())
+    iy = torch.searchsorted(p.ys, p.path[:, 1].contiguous())
+    assert float(p.reward_map[iy, ix].sum()) == pytest.approx(p.expected_return)
+    assert list((tmp_path / "exhaustive").glob("*.pt"))  # cached
+    again = plan(small_cfg)
+    assert torch.equal(again.moves, p.moves)
+
+
+def test_exhaustive_policy_beats_hover_closed_form(small_cfg, tmp_path, monkeypatch):
+    monkeypatch.setenv("MARL_ARIS_CACHE", str(tmp_path))
+    from baselines import ClosedFormPolicy
+
+    ex = run_episodes(small_cfg, ExhaustivePolicy(), 32, seed=5).reward.mean()
+    cf = run_episodes(small_cfg, ClosedFormPolicy(), 32, seed=5).reward.mean()
+    assert ex >= cf - 1.0  # moving optimally can only help (hover is one of its paths)
+
+
+def test_exhaustive_needs_one_uav():
+    cfg = load_config(None, {"scenario.layout": "line", "scenario.num_cells": 2,
+                             "scenario.num_uavs": 2})
+    with pytest.raises(UserError, match="num_uavs"):
+        plan(cfg)
