@@ -1,0 +1,125 @@
+"""``marl-aris record`` (episodes of a policy to .rrd) and ``marl-aris play`` (open one in rerun).
+
+``record CONFIG|RUN_DIR|CHECKPOINT --policy NAME --out FILE.rrd [--episodes N]`` writes one .rrd
+per episode: FILE.rrd for one, FILE_ep000.rrd, FILE_ep001.rrd, ... for several
+(:mod:`marl_aris.record.recorder`). ``play FILE.rrd`` opens the native viewer; ``play FILE.rrd
+--web`` serves the web viewer on localhost only (``rerun --serve-web --bind 127.0.0.1``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from marl_aris.cli.common import (
+    Source,
+    add_device_argument,
+    add_set_argument,
+    resolve_device,
+    resolve_source,
+)
+from marl_aris.cli.policies import POLICIES, make_policy
+from marl_aris.errors import UserError
+from marl_aris.evaluation import summarize
+from marl_aris.record.recorder import RRD_SUFFIX, episode_paths, record_episodes
+
+LOCALHOST = "127.0.0.1"
+"""the only address ``play --web`` binds"""
+WEB_VIEWER_PORT = 9090
+"""default HTTP port of the web viewer (rerun's default)"""
+GRPC_PORT = 9876
+"""default port of the gRPC server that feeds the web viewer (rerun's default)"""
+
+
+def register(sub) -> None:
+    p = sub.add_parser("record", help="record episodes of a policy to rerun .rrd files",
+                       description=__doc__)
+    p.add_argument("source", metavar="CONFIG|RUN_DIR|CHECKPOINT")
+    p.add_argument("--policy", required=True, help="one of: " + ", ".join(POLICIES))
+    p.add_argument("--out", required=True, metavar="FILE.rrd",
+                   help="recording file; with --episodes N > 1, FILE_ep000.rrd ... FILE_ep<N-1>.rrd")
+    p.add_argument("--episodes", type=int, default=1, help="episodes to record (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="evaluation seed (default 0)")
+    add_set_argument(p)
+    add_device_argument(p)
+    p.set_defaults(func=run_record)
+
+    q = sub.add_parser("play", help="open a .rrd recording in the rerun viewer",
+                       description=__doc__)
+    q.add_argument("file", metavar="FILE.rrd")
+    q.add_argument("--web", action="store_true",
+                   help=f"serve the web viewer on http://{LOCALHOST}:PORT instead of the native one")
+    q.add_argument("--web-port", type=int, default=WEB_VIEWER_PORT,
+                   help=f"web viewer HTTP port (default {WEB_VIEWER_PORT})")
+    q.add_argument("--grpc-port", type=int, default=GRPC_PORT,
+                   help=f"port of the gRPC server behind the web viewer (default {GRPC_PORT})")
+    q.set_defaults(func=run_play)
+
+
+def run_name(source: Source, path: str) -> str:
+    """The ``<run>`` part of recording names: the run folder's name, a checkpoint's folder's
+    name, or the config file's stem."""
+    if source.run_dir is not None:
+        return source.run_dir.resolve().name
+    if source.checkpoint is not None:
+        return source.checkpoint.resolve().parent.name
+    return Path(path).stem
+
+
+def run_record(args: argparse.Namespace) -> int:
+    episode_paths(args.out, args.episodes)  # bad --out / --episodes fail before any work
+    source = resolve_source(args.source, args.overrides)
+    device = resolve_device(args.device, source.config)
+    policy = make_policy(args.policy, source)
+    written, stats = record_episodes(source.config, policy, args.out, args.episodes, args.seed,
+                                     device, run_name(source, args.source), args.policy)
+    summary = summarize(stats, args.policy, args.seed)
+    print(f"policy {args.policy}: {len(written)} episode(s), mean reward "
+          f"{summary['mean_reward']:.2f}, mean sum rate {summary['mean_sum_rate']:.3f} bps/Hz")
+    for path in written:
+        print(f"  wrote {path}")
+    print(f"play with: marl-aris play {written[0]}")
+    return 0
+
+
+def rerun_executable() -> str:
+    """The ``rerun`` CLI of this environment (beside the Python interpreter, else on PATH)."""
+    beside = Path(sys.executable).with_name("rerun")
+    if beside.is_file():
+        return str(beside)
+    found = shutil.which("rerun")
+    if found is None:
+        raise UserError("the rerun viewer was not found: install rerun-sdk (pip install "
+                        "'rerun-sdk>=0.41,<0.42')")
+    return found
+
+
+def viewer_command(file: str | Path, web: bool, web_port: int = WEB_VIEWER_PORT,
+                   grpc_port: int = GRPC_PORT) -> list[str]:
+    """The ``rerun`` command line that plays ``file``.
+
+    Raises:
+        UserError: the file is missing, is not a ``.rrd`` file, or a port is out of range.
+    """
+    path = Path(file)
+    if not path.is_file():
+        raise UserError(f"{str(file)!r} does not exist (expected a {RRD_SUFFIX} recording)")
+    if path.suffix != RRD_SUFFIX:
+        raise UserError(f"{str(file)!r} is not a {RRD_SUFFIX} recording")
+    if not web:
+        return [rerun_executable(), str(path)]
+    for flag, port in (("--web-port", web_port), ("--grpc-port", grpc_port)):
+        if not 1 <= port <= 65535:
+            raise UserError(f"{flag} must be in 1..65535, got {port}")
+    return [rerun_executable(), "--serve-web", "--bind", LOCALHOST, "--web-viewer-port",
+            str(web_port), "--port", str(grpc_port), str(path)]
+
+
+def run_play(args: argparse.Namespace) -> int:
+    cmd = viewer_command(args.file, args.web, args.web_port, args.grpc_port)
+    if args.web:
+        print(f"serving the web viewer on http://{LOCALHOST}:{args.web_port} (Ctrl-C to stop)")
+    return subprocess.run(cmd).returncode
