@@ -73,6 +73,7 @@ class NoiseStream:
             if pending is not None and len(ids) < self.num_envs:
                 # the other rows of the block already drawn stay valid; redraw the reseeded ones
                 for j in ids:
+                    self._state_before_pending[j] = self.generators[j].get_state()  # for get_state
                     self._fill_row(*pending, j)
                 self._pending = _done(pending)
                 return

@@ -241,7 +241,7 @@ class BatchedSimulator:
         if resample:
             for j in ids:
                 rng = self._layout_rngs[j if self.per_env_rng else 0]
-                self._write_layout(build_layout(self.cfg.scenario, rng), j)
+                self._write_layout(build_layout(self.cfg.scenario, rng), [j])  # keep the env dim
         rows = torch.as_tensor(ids, device=self.device)
         self.uav_xy[rows] = self.uav_start_xy[rows]
         self.t[rows] = 0
