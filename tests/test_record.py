@@ -397,3 +397,22 @@ def test_collector_keeps_copies(paper_cfg):
     np.testing.assert_array_equal(traces[1].uav_xy, torch.stack(xy)[:, 1].numpy())
     with pytest.raises(RuntimeError, match="more than"):
         col.add(out)
+
+
+def test_resampled_layouts_each_file_its_own_geometry(tmp_path, paper_cfg):
+    cfg = load_config(paper_cfg, {"scenario.resample_layout": True, "scenario.slots": 3})
+    files = episode_files(tmp_path / "r.rrd", 2, "paper", "random", 0)
+    users = []
+
+    def hook(sim, out, first):
+        if not users:
+            users.append(sim.user_xy.numpy().copy())  # [N, U, 2], the episodes' layouts
+        recorder(sim, out, first)
+
+    recorder = EpisodeRecorder(files)
+    run_episodes(cfg, RandomPolicy(), 2, seed=5, hook=hook)
+    (users,) = users
+    assert not np.allclose(users[0], users[1])
+    for e, path in enumerate(recorder.written):
+        center = np.array(static_value(path, "/world/users/center", "Points3D:positions"))
+        np.testing.assert_allclose(center[:, :2], users[e, :2], atol=1e-4)
