@@ -1,6 +1,11 @@
-"""Thin adapters over the batched simulator: the training vector env (and the PettingZoo /
-Gymnasium environments)."""
+"""Thin adapters over the batched simulator: the PettingZoo ParallelEnv, the Gymnasium env and the
+training vector env."""
 
+from marl_aris.envs.gym_env import GYM_ID, ArisCompNomaEnv, gym_env
+from marl_aris.envs.parallel_env import ArisCompNomaParallelEnv, parallel_env
 from marl_aris.envs.vector import GroupAction, GroupSpec, VecStep, VectorEnv
 
-__all__ = ["GroupAction", "GroupSpec", "VecStep", "VectorEnv"]
+__all__ = [
+    "GYM_ID", "ArisCompNomaEnv", "ArisCompNomaParallelEnv", "GroupAction", "GroupSpec", "VecStep",
+    "VectorEnv", "gym_env", "parallel_env",
+]

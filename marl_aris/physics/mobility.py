@@ -7,6 +7,8 @@ to another UAV is cancelled: the UAV stays and its safety flag xi_m is set.
 
 from __future__ import annotations
 
+import functools
+
 import torch
 
 MOVES = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0), (0.0, 0.0))
@@ -16,8 +18,9 @@ HOVER = 4
 MOVE_NAMES = ("left", "right", "down", "up", "hover")
 
 
+@functools.cache
 def move_table(dtype: torch.dtype, device: torch.device | str) -> torch.Tensor:
-    """``[5, 2]`` float, the unit moves of :data:`MOVES`."""
+    """``[5, 2]`` float, the unit moves of :data:`MOVES` (cached per dtype and device: read-only)."""
     return torch.tensor(MOVES, dtype=dtype, device=device)
 
 

@@ -19,6 +19,12 @@ from concurrent.futures import Future, ThreadPoolExecutor
 
 import torch
 
+PREFETCH_MIN_ENVS = 512
+"""smallest batch whose noise is prefetched by default: below it the hand-off to the worker thread
+(and its contention for the GIL) costs more than drawing the block in line saves (measured on a
+2-core CPU: in line is faster at N <= 256 -- 1.3x at N = 1 --, the worker 1.15-1.6x faster at
+N = 1024)"""
+
 
 class NoiseStream:
     """Blocks of ``[N, width]`` complex normals (and ``[N, uniform_width]`` uniform phases).
@@ -30,7 +36,8 @@ class NoiseStream:
         dtype: complex dtype of the Gaussians (their real counterpart for the phases).
         device: torch device.
         per_env: one generator per environment instead of one for the batch.
-        prefetch: draw the next block on a worker thread (default: on for the CPU).
+        prefetch: draw the next block on a worker thread (default: on for the CPU with at least
+            :data:`PREFETCH_MIN_ENVS` environments).
     """
 
     def __init__(
@@ -52,7 +59,9 @@ class NoiseStream:
         self.per_env = per_env
         count = num_envs if per_env else 1
         self.generators = [torch.Generator(device=device) for _ in range(count)]
-        self.prefetch = (device.type == "cpu") if prefetch is None else prefetch
+        if prefetch is None:
+            prefetch = device.type == "cpu" and num_envs >= PREFETCH_MIN_ENVS
+        self.prefetch = prefetch
         self._pool = ThreadPoolExecutor(1, thread_name_prefix="marl-aris-noise") if self.prefetch else None
         self._pending: Future | None = None
         self.seed(0)

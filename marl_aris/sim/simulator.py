@@ -16,6 +16,7 @@ A slot, in order (paper Algorithm 1, lines 5-10):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -23,7 +24,7 @@ import numpy as np
 import torch
 
 from marl_aris.config.schema import Config
-from marl_aris.physics.fading import rician_normalized_, rician_scale
+from marl_aris.physics.fading import rician_scale, steering_vector
 from marl_aris.physics.mobility import HOVER, apply_moves
 from marl_aris.physics.power import LambdaSearch
 from marl_aris.physics.rates import noma_rates, oma_rates
@@ -107,7 +108,8 @@ class BatchedSimulator:
         seed: seed of the noise stream (and of layout resampling).
         per_env_rng: one generator per environment, so that environment j equals a single
             environment seeded ``seed + j`` (slower; see :mod:`marl_aris.sim.noise`).
-        prefetch: draw the next slot's noise on a worker thread (default: on for the CPU).
+        prefetch: draw the next slot's noise on a worker thread (default: on for the CPU from
+            :data:`~marl_aris.sim.noise.PREFETCH_MIN_ENVS` environments).
         layout: use this layout instead of building one from ``cfg.scenario``.
     """
 
@@ -174,6 +176,12 @@ class BatchedSimulator:
         self.obstacles_xy = torch.empty(N, self.O, 2, dtype=self.dtype, device=dev)
         self.uav_start_xy = torch.empty(N, self.M, 2, dtype=self.dtype, device=dev)
         self._direct_scale = torch.empty(N, self.I, self.U, dtype=self.dtype, device=dev)
+        # far ends of the two hops of every ARIS, BSs then users [N, I + U, 2], and the squared
+        # height differences ARIS - BS, ARIS - user [I + U] (users at 0 m)
+        self._far_xy = torch.empty(N, self.I + self.U, 2, dtype=self.dtype, device=dev)
+        sc = cfg.scenario
+        dz_far = [sc.uav_height_m - sc.bs_height_m] * self.I + [sc.uav_height_m] * self.U
+        self._far_dz2 = torch.tensor(dz_far, dtype=self.dtype, device=dev).square()
         self._write_layout(lay, slice(None))
 
         # state
@@ -213,6 +221,7 @@ class BatchedSimulator:
              + dz**2).sqrt()
         scale = (self.rho0 * d.pow(-self._alpha_direct)).sqrt() * self._direct_open
         self._direct_scale[rows] = scale
+        self._far_xy[rows] = torch.cat([self.bs_xy[rows], self.user_xy[rows]], -2)
 
     # ---------------------------------------------------------------------------------------
     # reset
@@ -242,13 +251,16 @@ class BatchedSimulator:
             for j in ids:
                 rng = self._layout_rngs[j if self.per_env_rng else 0]
                 self._write_layout(build_layout(self.cfg.scenario, rng), [j])  # keep the env dim
-        rows = torch.as_tensor(ids, device=self.device)
-        self.uav_xy[rows] = self.uav_start_xy[rows]
-        self.t[rows] = 0
+        rows = (torch.as_tensor(ids, device=self.device),)
+        # out of place: the tensors handed out in earlier StepOutputs keep their values
+        zero = torch.zeros((), dtype=self.dtype, device=self.device)
+        self.uav_xy = self.uav_xy.index_put(rows, self.uav_start_xy[rows])
+        self.t = self.t.index_put(rows, torch.zeros((), dtype=torch.long, device=self.device))
         init = self.cfg.system.initial_lam * self.clustered.to(self.dtype)
-        self.lam[rows] = init
-        self.rates[rows] = 0.0
-        self._violated[rows] = False
+        self.lam = self.lam.index_put(rows, init)
+        self.rates = self.rates.index_put(rows, zero)
+        self._violated = self._violated.index_put(rows, torch.zeros((), dtype=torch.bool,
+                                                                   device=self.device))
 
     # ---------------------------------------------------------------------------------------
     # step
@@ -299,18 +311,18 @@ class BatchedSimulator:
         h_direct = normal[:, : I * U].view(N, I, U) * self._direct_scale
         if not self.use_ris:
             return SlotChannels(uav_xy, h_direct, None, None, None, None)
-        sc = self.cfg.scenario
-        dz_b = sc.uav_height_m - sc.bs_height_m
-        dz_u = sc.uav_height_m
-        rel_b = self.bs_xy.unsqueeze(2) - uav_xy.unsqueeze(1)  # [N, I, M, 2]
-        rel_u = self.user_xy.unsqueeze(1) - uav_xy.unsqueeze(2)  # [N, M, U, 2]
-        d_br = (rel_b.square().sum(-1) + dz_b**2).sqrt()
-        d_ru = (rel_u.square().sum(-1) + dz_u**2).sqrt()
-        alpha = self.cfg.channel.alpha_ris
+        # both hops of every ARIS at once: far ends = BSs then users, [N, M, I + U]
+        rel = self._far_xy.unsqueeze(1) - uav_xy.unsqueeze(2)  # [N, M, I + U, 2]
+        d = (rel.square().sum(-1) + self._far_dz2).sqrt()  # 3-D distances
+        # g <- sqrt(kappa) a(w) + g (eq. 2, as rician_normalized_), sin w = dx / d_3D
+        a = steering_vector(rel[..., 0] / d, K)  # [N, M, I + U, K]
         g_br = normal[:, I * U: I * U + I * M * K].view(N, I, M, K)
         g_ru = normal[:, I * U + I * M * K:].view(N, M, U, K)
-        rician_normalized_(g_br, rel_b[..., 0] / d_br, self.kappa)  # sin w = dx / d_3D
-        rician_normalized_(g_ru, rel_u[..., 0] / d_ru, self.kappa)
+        g_br.add_(a[:, :, :I].transpose(1, 2), alpha=math.sqrt(self.kappa))
+        g_ru.add_(a[:, :, I:], alpha=math.sqrt(self.kappa))
+        d_br = d[:, :, :I].transpose(1, 2).contiguous()  # [N, I, M]
+        d_ru = d[:, :, I:].contiguous()  # [N, M, U]
+        alpha = self.cfg.channel.alpha_ris
         scale_br = rician_scale(self.rho0 * d_br.pow(-alpha), self.kappa)
         scale_ru = rician_scale(self.rho0 * d_ru.pow(-alpha), self.kappa)
         phase = None if uniform is None else uniform.view(N, M, K)

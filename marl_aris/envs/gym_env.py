@@ -1,0 +1,129 @@
+"""The Gymnasium env of the paper's single agent (SPEC.md section 2, ``agents.mode: joint``)."""
+
+from __future__ import annotations
+
+import gymnasium
+import torch
+
+from marl_aris.config import load_config
+from marl_aris.config.loader import ConfigSource
+from marl_aris.envs.single import JOINT_AGENT, SingleEnv
+from marl_aris.errors import ConfigError
+
+GYM_ID = "marl_aris/ArisCompNoma-v0"
+"""Gymnasium id (namespace ``marl_aris``, name ``ArisCompNoma``, version 0)"""
+
+
+class ArisCompNomaEnv(gymnasium.Env):
+    """Aerial RIS in a CoMP-NOMA network: the paper's single-agent MDP (Sec. III-A).
+
+    ## Description
+
+    One agent (the CPU of the paper) flies M UAV-mounted RIS, sets their K phases and splits the
+    power of every clustered BS between its centre and edge user, to maximise the sum rate under
+    QoS and safety constraints. The same environment as the ``joint`` mode of
+    :class:`~marl_aris.envs.parallel_env.ArisCompNomaParallelEnv`, without the agent dicts.
+
+    ## Action Space
+
+    ``Dict(move, phase, power)``; with M = 1 ``move = Discrete(5)`` (0 left, 1 right, 2 down,
+    3 up, 4 hover; ``scenario.step_m`` metres) and ``phase = Box(-pi, pi, (K,))`` radians, with
+    M > 1 ``MultiDiscrete([5] * M)`` and ``Box(-pi, pi, (M, K))``; ``power = Box(0.5, 1, (P,))``,
+    lambda_i of each clustered BS (P = 2 in the paper). Finite phases are wrapped into
+    [-pi, pi); NaN, a lambda outside [0.5, 1] or a move outside 0..4 raise ``ValueError``.
+    ``trajectory: hover`` ignores the moves, ``phase_mode: random | closed_form`` and
+    ``ris: false`` the phases, ``access: oma`` the lambdas.
+
+    ## Observation Space
+
+    The paper's state (eq. 11), float32, 9 values for the paper's setup:
+
+    ====================  ======  ==============================================  =====  ======
+    index                 count   observation                                     min    max
+    ====================  ======  ==============================================  =====  ======
+    0 .. 2M-1             2M      UAV position x_m/(L/2), y_m/(L/2)               -1     1
+    next                  M*O     horizontal UAV-obstacle distance / L            0      sqrt 2
+    next                  I       lambda_i applied (0 for an unclustered BS)      0      1
+    next                  U       R_u of the last slot (c0.., f0..), bps/Hz       0      inf
+    ====================  ======  ==============================================  =====  ======
+
+    ## Rewards
+
+    Paper eq. 12: ``r = R_sum (1 - sum_u zeta_u / |U|) - K_viol sum_m xi_m``, zeta_u =
+    1{R_u <= R_u^min}, xi_m = 1 for a cancelled (unsafe) move, K_viol = 7; r in [-K_viol M, R_sum].
+
+    ## Starting State
+
+    UAVs at ``scenario.uav_start`` ((0, 35) m in the paper), lambdas ``system.initial_lam``,
+    rates 0; the layout is fixed by ``scenario.layout_seed`` unless ``resample_layout``.
+
+    ## Episode End
+
+    Truncation after T = ``scenario.slots`` (250) slots; never terminated.
+
+    ## Arguments
+
+    ``marl_aris.gym_env(config=None, overrides=None, render_mode=None, device="cpu")`` or
+    ``gymnasium.make("marl_aris/ArisCompNoma-v0", config=..., overrides=...)`` after
+    ``import marl_aris``. ``config`` is a YAML path, dict or Config with ``agents.mode: joint``;
+    ``render_mode`` None or ``"ansi"``. ``info`` after a step: ``rates``, ``sum_rate``,
+    ``qos_violation``, ``safety_violation``, ``sic_ok``, ``lambdas``, ``t`` (see the
+    ParallelEnv).
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["ansi"]}
+
+    def __init__(self, config: ConfigSource = None, overrides: dict | list[str] | None = None,
+                 render_mode: str | None = None, device: torch.device | str = "cpu"):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
+        cfg = load_config(config, overrides)
+        if cfg.agents.mode != "joint":
+            raise ConfigError(f"agents.mode: the Gymnasium env is the single (joint) agent; got "
+                              f"{cfg.agents.mode!r} (use marl_aris.parallel_env for per_entity)")
+        self.cfg = cfg
+        self.render_mode = render_mode
+        self._env = SingleEnv(cfg, device, seed=cfg.train.seed)
+        self.observation_space = self._env.observation_spaces[JOINT_AGENT]
+        self.action_space = self._env.action_spaces[JOINT_AGENT]
+
+    @property
+    def sim(self):
+        """The underlying :class:`~marl_aris.sim.BatchedSimulator` (one environment)."""
+        return self._env.sim
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._env.reset(seed)
+        return self._env.state(), {}
+
+    def step(self, action):
+        out = self._env.step({JOINT_AGENT: action})
+        return (self._env.state(), float(out.reward[0]), False, bool(out.truncated[0]),
+                self._env.info(out))
+
+    def render(self) -> str | None:
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; "
+                                  "use gym_env(..., render_mode='ansi')")
+            return None
+        return self._env.render_text()
+
+    def close(self) -> None:
+        self._env.close()
+
+
+def gym_env(config: ConfigSource = None, overrides: dict | list[str] | None = None,
+            **kwargs) -> ArisCompNomaEnv:
+    """The Gymnasium env of ``config`` (joint mode; see :class:`ArisCompNomaEnv`).
+
+    Args:
+        config: a YAML path, a nested dict or a Config; None for the paper's defaults.
+        overrides: ``{"dotted.key": value}`` (or ``["key=value", ...]``), as ``--set``.
+        **kwargs: ``render_mode`` (None or ``"ansi"``), ``device``.
+    """
+    return ArisCompNomaEnv(config, overrides, **kwargs)

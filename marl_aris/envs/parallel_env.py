@@ -1,0 +1,208 @@
+"""The PettingZoo ParallelEnv of an aerial-RIS-assisted CoMP-NOMA network (SPEC.md section 2)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import gymnasium
+import numpy as np
+import torch
+from pettingzoo import ParallelEnv
+
+from marl_aris.config import load_config
+from marl_aris.config.loader import ConfigSource
+from marl_aris.envs.single import SingleEnv
+
+ENV_NAME = "aris_comp_noma_v0"
+"""PettingZoo's versioned environment name"""
+
+
+class ArisCompNomaParallelEnv(ParallelEnv):
+    """Aerial RIS in a CoMP-NOMA network, as a PettingZoo ParallelEnv.
+
+    ## Description
+
+    I cells, each a BS serving its centre user and (when the BS is in a CoMP cluster) the
+    cluster's edge user by two-user downlink NOMA; M UAVs each carry a K-element RIS (ARIS) that
+    reflects every BS signal to every user (paper Sec. II, generalised as in SPEC.md section 1).
+    Every slot each UAV moves one step, every RIS sets its K phases and every clustered BS splits
+    its power with lambda_i (the edge user's share); fading is redrawn i.i.d. every slot. The
+    physics run in :class:`~marl_aris.sim.BatchedSimulator` (one environment).
+
+    Two agent modes (``agents.mode``):
+
+    * ``joint`` (the paper, Sec. III-A): one agent ``"joint"`` decides everything and observes the
+      paper's state.
+    * ``per_entity``: agents ``power_<i>`` (one per clustered BS i, in BS order) then ``uav_<m>``
+      (one per UAV), each with a fixed-size local observation whose size does not depend on I,
+      M, O or F, so one shared policy per agent type transfers across layouts.
+
+    ## Action Space
+
+    ``joint``: ``Dict(move, phase, power)``; with M = 1 ``move = Discrete(5)`` and
+    ``phase = Box(-pi, pi, (K,))``, with M > 1 ``move = MultiDiscrete([5] * M)`` and
+    ``phase = Box(-pi, pi, (M, K))``; ``power = Box(0.5, 1, (P,))``, one lambda per clustered BS
+    in BS order (P = I for the paper).
+
+    ``power_<i>``: ``Box(0.5, 1, (1,))`` -> lambda_i.
+    ``uav_<m>``: ``Dict(move=Discrete(5), phase=Box(-pi, pi, (K,)))``.
+
+    Moves: 0 left (-1, 0), 1 right (1, 0), 2 down (0, -1), 3 up (0, 1), 4 hover, times
+    ``scenario.step_m`` metres. Phases in radians; any finite value is wrapped into [-pi, pi)
+    (quantised to 2^b levels with ``channel.phase_bits``). A lambda outside [0.5, 1], a move
+    outside 0..4, a NaN anywhere or a wrong shape raises ``ValueError`` naming the agent.
+    Variants ignore parts of the (always complete, always checked) action: ``trajectory: hover``
+    the moves, ``phase_mode: random | closed_form`` and ``ris: false`` the phases,
+    ``access: oma`` the lambdas.
+
+    ## Observation Space
+
+    ``joint`` (the paper's state, eq. 11; 9 values for I = 2, M = 1, O = 2, one edge user),
+    float32:
+
+    ====================  ======  ==============================================  =====  ======
+    index                 count   observation                                     min    max
+    ====================  ======  ==============================================  =====  ======
+    0 .. 2M-1             2M      UAV position x_m/(L/2), y_m/(L/2)               -1     1
+    next                  M*O     horizontal UAV-obstacle distance / L            0      sqrt 2
+    next                  I       lambda_i applied (0 for an unclustered BS)      0      1
+    next                  U       R_u of the last slot (c0.., f0..), bps/Hz       0      inf
+    ====================  ======  ==============================================  =====  ======
+
+    Before the first slot the rates are 0 and the lambdas ``system.initial_lam``.
+
+    ``uav_<m>`` (``3 + 4 n_o + 5 n_u + 4 n_b + 3 n_v`` values with ``n_o, n_u, n_b, n_v`` =
+    ``agents.obs_obstacles, obs_users, obs_bs, obs_uavs``; 40 by default), offsets divided by
+    s = 75 m:
+
+    ====================  ==============================================  =========  =========
+    block                 observation                                     min        max
+    ====================  ==============================================  =========  =========
+    3                     own x/(L/2), y/(L/2), slot fraction t/T         -1 / 0     1
+    4 per obstacle        dx, dy, clearance (d - d_min)/s, present        -L/s       L/s
+    5 per user            dx, dy, last rate (bps/Hz), is-edge, present    -L/s / 0   L/s / inf
+    4 per BS              dx, dy, last lambda, present                    -L/s / 0   L/s / 1
+    3 per other UAV       dx, dy, present                                 -L/s       L/s
+    ====================  ==============================================  =========  =========
+
+    ``power_<i>`` (``9 + 3 n_v`` values; 15 by default): own lambda, the mean lambda of the rest
+    of its cluster, last R_ci and R_f (bps/Hz, [0, inf)), offsets BS -> own centre user
+    ([-r/s, r/s]) and BS -> edge user ([-L/s, L/s]), t/T, then the nearest UAVs (dx, dy,
+    present). Neighbours are sorted nearest first; missing ones are zeros with present = 0.
+    With ``agents.agent_id_features`` a one-hot agent index is appended (the size then depends
+    on M or P). Exact bounds: :mod:`marl_aris.envs.spaces`.
+
+    ``state()`` returns the joint observation (the global state of a centralised critic) in both
+    modes, with ``state_space`` its Box.
+
+    ## Rewards
+
+    Every agent gets the team reward of paper eq. 12,
+    ``r = R_sum (1 - sum_u zeta_u / |U|) - K_viol sum_m xi_m``, with zeta_u = 1{R_u <= R_u^min}
+    (R_c^min = 0.5, R_f^min = 0.2 bps/Hz) and xi_m = 1 when UAV m's move was cancelled
+    (K_viol = 7). It lies in [-K_viol M, R_sum].
+
+    ## Starting State
+
+    Every UAV at ``scenario.uav_start`` (paper: (0, 35) m), lambdas at ``system.initial_lam``,
+    rates 0. The layout is drawn once from ``scenario.layout_seed`` and kept
+    (``resample_layout: true`` draws a new one per episode from the env's seeded RNG).
+
+    ## Episode End
+
+    No termination. The episode is truncated after T = ``scenario.slots`` slots (250): every
+    agent then gets ``truncated = True`` (treat it as a time limit: bootstrap the value) and
+    ``agents`` becomes empty; call ``reset()`` for a new episode.
+
+    ## Arguments
+
+    ``marl_aris.parallel_env(config=None, overrides=None, render_mode=None, device="cpu")``:
+    ``config`` a YAML path, a dict or a :class:`~marl_aris.config.Config` (None: the paper's
+    defaults); ``overrides`` ``{"dotted.key": value}`` as ``--set``; ``render_mode`` None or
+    ``"ansi"`` (``render()`` returns a text summary of the slot); ``device`` the torch device.
+    ``reset(seed=s)`` reseeds every random draw (fading, random phases, layout resampling);
+    without a seed the stream continues (it starts from ``train.seed``). ``infos[agent]`` after a
+    step: ``rates`` {user: bps/Hz}, ``sum_rate``, ``qos_violation`` {user: bool},
+    ``safety_violation`` {uav: bool}, ``sic_ok`` {edge user: bool}, ``lambdas`` {power agent:
+    lambda}, ``t``.
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata = {"name": ENV_NAME, "render_modes": ["ansi"], "is_parallelizable": True}
+
+    def __init__(self, config: ConfigSource = None, overrides: dict | list[str] | None = None,
+                 render_mode: str | None = None, device: torch.device | str = "cpu"):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
+        self.cfg = cfg = load_config(config, overrides)
+        self.render_mode = render_mode
+        self._env = SingleEnv(cfg, device, seed=cfg.train.seed)
+        self.possible_agents = list(self._env.agents)
+        self.agents: list[str] = []
+        self.state_space = self._env.state_space
+
+    @property
+    def sim(self):
+        """The underlying :class:`~marl_aris.sim.BatchedSimulator` (one environment)."""
+        return self._env.sim
+
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        """The observation Box of ``agent`` (the same object on every call)."""
+        return self._env.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Space:
+        """The action space of ``agent`` (the same object on every call)."""
+        return self._env.action_spaces[agent]
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        """Start an episode; returns ``(observations, infos)`` (infos are empty dicts)."""
+        self._env.reset(seed)
+        self.agents = list(self.possible_agents)
+        return self._env.observations(), {a: {} for a in self.agents}
+
+    def step(self, actions: Mapping):
+        """One slot for every agent: ``(obs, rewards, terminations, truncations, infos)``."""
+        out = self._env.step(actions)
+        reward = float(out.reward[0])
+        truncated = bool(out.truncated[0])
+        info = self._env.info(out)
+        agents = self.agents
+        obs = self._env.observations()
+        rewards = dict.fromkeys(agents, reward)
+        terminations = dict.fromkeys(agents, False)
+        truncations = dict.fromkeys(agents, truncated)
+        infos = {a: dict(info) for a in agents}
+        if truncated:
+            self.agents = []
+        return obs, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        """The global state (the paper's state, eq. 11), float32 ``[2M + M*O + I + U]``."""
+        return self._env.state()
+
+    def render(self) -> str | None:
+        """``render_mode="ansi"``: a text summary of the current slot; None otherwise."""
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; "
+                                  "use parallel_env(..., render_mode='ansi')")
+            return None
+        return self._env.render_text()
+
+    def close(self) -> None:
+        self._env.close()
+
+
+def parallel_env(config: ConfigSource = None, overrides: dict | list[str] | None = None,
+                 **kwargs) -> ArisCompNomaParallelEnv:
+    """The PettingZoo ParallelEnv of ``config`` (see :class:`ArisCompNomaParallelEnv`).
+
+    Args:
+        config: a YAML path, a nested dict or a :class:`~marl_aris.config.Config`; None for the
+            paper's defaults (``configs/paper.yaml``).
+        overrides: ``{"dotted.key": value}`` (or ``["key=value", ...]``), as ``--set``.
+        **kwargs: ``render_mode`` (None or ``"ansi"``), ``device``.
+    """
+    return ArisCompNomaParallelEnv(config, overrides, **kwargs)

@@ -1,0 +1,194 @@
+"""One environment seen through agents: what the PettingZoo and Gymnasium adapters share.
+
+:class:`SingleEnv` wraps a :class:`~marl_aris.sim.BatchedSimulator` with ``num_envs = 1``. It
+names the agents, builds their spaces once, checks and maps their actions, and turns the
+simulator's state into numpy observations and per-agent ``infos``. It has no opinion on API
+conventions (dicts of agents, auto-reset): that is the adapters' job.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+import torch
+
+from marl_aris.config import Config
+from marl_aris.envs.spaces import (
+    ActionMapper,
+    joint_action_space,
+    joint_state_space,
+    power_action_space,
+    power_observation_space,
+    uav_action_space,
+    uav_observation_space,
+)
+from marl_aris.envs.vector import group_specs
+from marl_aris.envs.vector import observations as group_observations
+from marl_aris.sim.observations import LocalSizes, joint_state
+from marl_aris.sim.simulator import BatchedSimulator, StepOutput
+
+JOINT_AGENT = "joint"
+"""name of the single agent of ``agents.mode: joint``"""
+
+
+class SingleEnv:
+    """One environment of ``cfg``: agents, spaces, checked actions, observations, infos.
+
+    Args:
+        cfg: a checked config; ``cfg.agents.mode`` picks the agents.
+        device: torch device of the simulator.
+        seed: seed of the noise stream until the first ``reset(seed=...)``.
+
+    The simulator runs under ``torch.inference_mode`` (no autograd bookkeeping: about a quarter
+    less overhead per slot at one environment), so its tensors are inference tensors: read them
+    freely, but step or reset the simulator only through this class.
+
+    Attributes:
+        sim: the simulator (``num_envs = 1``).
+        agents: agent names: ``["joint"]``, or ``power_<i>`` for every clustered BS i (in BS
+            order) followed by ``uav_<m>`` for every UAV.
+        observation_spaces, action_spaces: agent -> space, built once (the adapters hand out
+            these very objects).
+        state_space: Box of :meth:`state`.
+    """
+
+    @torch.inference_mode()
+    def __init__(self, cfg: Config, device: torch.device | str = "cpu", seed: int = 0):
+        self.cfg = cfg
+        self.sim = sim = BatchedSimulator(cfg, num_envs=1, device=device, seed=seed)
+        self.mode = cfg.agents.mode
+        self.sizes = LocalSizes.from_config(cfg.agents)
+        self.mapper = ActionMapper(sim)
+        self._groups = group_specs(sim)
+        self.power_agents = [f"power_{i}" for i in sim.layout.clustered_bs]
+        self.uav_agents = [f"uav_{m}" for m in range(sim.M)]
+        self.state_space = joint_state_space(sim)
+        if self.mode == "joint":
+            self.agents = [JOINT_AGENT]
+            self.observation_spaces = {JOINT_AGENT: self.state_space}
+            self.action_spaces = {JOINT_AGENT: joint_action_space(sim.M, sim.K,
+                                                                  len(self.power_agents))}
+        else:
+            ids = cfg.agents.agent_id_features
+            uav_obs = uav_observation_space(sim, self.sizes, sim.M if ids else 0)
+            pow_obs = power_observation_space(sim, self.sizes, len(self.power_agents) if ids else 0)
+            self.agents = self.power_agents + self.uav_agents
+            self.observation_spaces = {**dict.fromkeys(self.power_agents, pow_obs),
+                                       **dict.fromkeys(self.uav_agents, uav_obs)}
+            self.action_spaces = {**{a: power_action_space() for a in self.power_agents},
+                                  **{a: uav_action_space(sim.K) for a in self.uav_agents}}
+        self._user_names = sim.user_names
+        self._edge_names = self._user_names[sim.I:]
+        self.last: StepOutput | None = None
+
+    # ---------------------------------------------------------------------------------------
+    # observations
+    # ---------------------------------------------------------------------------------------
+
+    @torch.inference_mode()
+    def state(self) -> np.ndarray:
+        """``[2M + M*O + I + U]`` float32, the paper's state (see :func:`joint_state_space`)."""
+        return joint_state(self.sim)[0].to(torch.float32).cpu().numpy()
+
+    @torch.inference_mode()
+    def observations(self) -> dict[str, np.ndarray]:
+        """agent -> float32 observation of the current state (the training vector env's
+        :func:`~marl_aris.envs.vector.observations`, one environment)."""
+        if self.mode == "joint":
+            return {JOINT_AGENT: self.state()}
+        obs = group_observations(self.sim, self._groups)
+        power = obs["power"][0].to(torch.float32).cpu().numpy()  # [P, D_pow]
+        uav = obs["uav"][0].to(torch.float32).cpu().numpy()  # [M, D_uav]
+        out = dict(zip(self.power_agents, power))
+        out.update(zip(self.uav_agents, uav))
+        return out
+
+    # ---------------------------------------------------------------------------------------
+    # reset / step
+    # ---------------------------------------------------------------------------------------
+
+    @torch.inference_mode()
+    def reset(self, seed: int | None = None) -> None:
+        """Start a new episode (reseeding the noise stream when ``seed`` is given)."""
+        self.sim.reset(seed=None if seed is None else int(seed))
+        self.last = None
+
+    @torch.inference_mode()
+    def step(self, actions: Mapping) -> StepOutput:
+        """Check and apply one slot of actions (``{agent: action}`` for every agent)."""
+        if self.done:
+            raise RuntimeError("the episode is over (truncated after scenario.slots slots); "
+                               "call reset() first")
+        if not isinstance(actions, Mapping):
+            raise ValueError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
+        if len(actions) != len(self.agents) or any(a not in actions for a in self.agents):
+            missing = [a for a in self.agents if a not in actions]
+            unknown = [a for a in actions if a not in self.action_spaces]
+            raise ValueError(f"actions: missing agents {missing}, unknown agents {unknown}; "
+                             f"every agent of {self.agents} acts every slot")
+        if self.mode == "joint":
+            inputs = self.mapper.joint(actions[JOINT_AGENT])
+        else:
+            inputs = self.mapper.per_entity(actions, self.uav_agents, self.power_agents)
+        self.last = self.sim.step(*inputs)
+        return self.last
+
+    @property
+    def done(self) -> bool:
+        """Whether the episode has reached T slots."""
+        return self.last is not None and bool(self.last.truncated[0])
+
+    # ---------------------------------------------------------------------------------------
+    # infos and text rendering
+    # ---------------------------------------------------------------------------------------
+
+    def info(self, out: StepOutput) -> dict:
+        """What one slot produced, as plain Python values.
+
+        Keys: ``rates`` {user: R_u bps/Hz}, ``sum_rate`` (bps/Hz), ``qos_violation`` {user:
+        zeta_u}, ``safety_violation`` {uav_<m>: xi_m}, ``sic_ok`` {edge user: SIC holds at every
+        centre user of its cluster}, ``lambdas`` {power_<i>: lambda_i applied}, ``t`` (slots
+        elapsed).
+        """
+        users = self._user_names
+        lam = out.lam[0].tolist()
+        return {
+            "rates": dict(zip(users, out.rates[0].tolist())),
+            "sum_rate": float(out.sum_rate[0]),
+            "qos_violation": dict(zip(users, out.qos_violation[0].tolist())),
+            "safety_violation": dict(zip(self.uav_agents, out.safety_violation[0].tolist())),
+            "sic_ok": dict(zip(self._edge_names, out.sic_ok[0].tolist())),
+            "lambdas": {a: lam[i] for a, i in zip(self.power_agents, self.sim.layout.clustered_bs)},
+            "t": int(out.t[0]),
+        }
+
+    @torch.inference_mode()
+    def render_text(self) -> str:
+        """A few lines describing the current slot (``render_mode="ansi"``)."""
+        sim = self.sim
+        lines = [f"slot {int(sim.t[0])}/{sim.T}"]
+        out = self.last
+        if out is not None:
+            lines[0] += (f"  reward {float(out.reward[0]):.3f}  sum rate "
+                         f"{float(out.sum_rate[0]):.3f} bps/Hz")
+        for m, (x, y) in enumerate(sim.uav_xy[0].tolist()):
+            flag = ""
+            if out is not None and bool(out.safety_violation[0, m]):
+                flag = "  (move cancelled: safety)"
+            lines.append(f"uav_{m} at ({x:.1f}, {y:.1f}) m{flag}")
+        lam = sim.lam[0].tolist()
+        lines.append("lambda " + "  ".join(f"BS{i} {lam[i]:.3f}" for i in sim.layout.clustered_bs))
+        rates = sim.rates[0].tolist()
+        lines.append("rates  " + "  ".join(f"{u} {r:.3f}" for u, r in zip(self._user_names, rates))
+                     + " bps/Hz")
+        if out is not None:
+            bad = [u for u, z in zip(self._user_names, out.qos_violation[0].tolist()) if z]
+            sic = [f for f, ok in zip(self._edge_names, out.sic_ok[0].tolist()) if not ok]
+            lines.append(f"QoS violated: {', '.join(bad) or 'none'}   SIC fails at: "
+                         f"{', '.join(sic) or 'none'}")
+        return "\n".join(lines) + "\n"
+
+    def close(self) -> None:
+        self.sim.close()
+

@@ -1,0 +1,286 @@
+"""Spaces of the PettingZoo and Gymnasium environments, and the checked mapping of their actions.
+
+Observation spaces are honest Boxes: each bound is what the simulator can produce (positions lie
+in the area A, lambdas in [0, 1]), and the rates of the last slot have no finite upper bound (a
+deep fade-free slot can give any SINR), so their upper bound is ``inf``. Bounds that are not
+integers are rounded up to the next float32 so that float32 observations computed at the very
+edge of A stay inside.
+
+Action spaces always hold every part of the paper's action; variants that do not use a part
+(``trajectory: hover``, ``phase_mode`` random / closed_form, ``ris: false``, ``access: oma``)
+ignore it, exactly as the training vector env does, but every part is still checked.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from gymnasium import spaces
+
+from marl_aris.physics.mobility import HOVER, MOVES
+from marl_aris.sim.observations import LOCAL_SCALE_M, LocalSizes, joint_state_dim
+from marl_aris.sim.simulator import BatchedSimulator
+
+NUM_MOVES = len(MOVES)
+"""choices of one UAV's move: left, right, down, up, hover (paper Sec. III-A)"""
+LAM_LOW, LAM_HIGH = 0.5, 1.0
+"""bounds of a power-split action lambda_i (paper constraint 10f, closed at the ends)"""
+
+INF = np.float32(np.inf)
+
+
+def _up(x: float) -> np.float32:
+    """``x`` rounded up to the next float32 (a bound that float32 rounding cannot cross)."""
+    return np.nextafter(np.float32(x), INF)
+
+
+def _box(low: list[float], high: list[float]) -> spaces.Box:
+    return spaces.Box(np.asarray(low, dtype=np.float32), np.asarray(high, dtype=np.float32),
+                      dtype=np.float32)
+
+
+# ---------------------------------------------------------------------------------------------
+# observation spaces
+# ---------------------------------------------------------------------------------------------
+
+
+def joint_state_space(sim: BatchedSimulator) -> spaces.Box:
+    """Box of :func:`~marl_aris.sim.observations.joint_state` (the paper's state, eq. 11).
+
+    ========================  ======  ==========================================  ====  ======
+    index                     count   meaning                                     min   max
+    ========================  ======  ==========================================  ====  ======
+    0 .. 2M-1                 2M      x_m / (L/2), y_m / (L/2) per UAV            -1    1
+    2M .. 2M+MO-1             M*O     horizontal UAV-obstacle distance / L        0     sqrt 2
+    2M+MO .. 2M+MO+I-1        I       lambda_i (0 for a BS outside every          0     1
+                                      cluster)
+    2M+MO+I .. end            U       R_u of the last slot, bps/Hz                0     inf
+    ========================  ======  ==========================================  ====  ======
+    """
+    M, O, I, U = sim.M, sim.O, sim.I, sim.U
+    low = [-1.0] * (2 * M) + [0.0] * (M * O) + [0.0] * I + [0.0] * U
+    high = [1.0] * (2 * M) + [_up(math.sqrt(2.0))] * (M * O) + [1.0] * I + [INF] * U
+    assert len(low) == joint_state_dim(M, O, I, U)
+    return _box(low, high)
+
+
+def uav_observation_space(sim: BatchedSimulator, sizes: LocalSizes, id_features: int) -> spaces.Box:
+    """Box of one row of :func:`~marl_aris.sim.observations.uav_observations`.
+
+    Offsets between two points of A are at most L per axis, so ``dx, dy`` (divided by
+    ``LOCAL_SCALE_M`` = s) lie in [-L/s, L/s]; a clearance ``(d - d_min) / s`` lies in
+    [-d_min/s, sqrt(2) L/s] (moves never enter a forbidden disk, so it is >= 0 up to rounding).
+    ``present`` and ``is_edge`` flags are 0 or 1. ``id_features`` one-hot entries follow.
+    """
+    s, L = LOCAL_SCALE_M, sim.layout.area_m
+    off = _up(L / s)
+    clear_lo = -_up(sim.cfg.scenario.forbidden_radius_m / s)
+    low = [-1.0, -1.0, 0.0]  # x, y, t/T
+    high = [1.0, 1.0, 1.0]
+    low += [-off, -off, clear_lo, 0.0] * sizes.obstacles
+    high += [off, off, _up(math.sqrt(2.0) * L / s), 1.0] * sizes.obstacles
+    low += [-off, -off, 0.0, 0.0, 0.0] * sizes.users  # dx, dy, rate, is_edge, present
+    high += [off, off, INF, 1.0, 1.0] * sizes.users
+    low += [-off, -off, 0.0, 0.0] * sizes.bs  # dx, dy, lambda, present
+    high += [off, off, 1.0, 1.0] * sizes.bs
+    low += [-off, -off, 0.0] * sizes.uavs
+    high += [off, off, 1.0] * sizes.uavs
+    low += [0.0] * id_features
+    high += [1.0] * id_features
+    assert len(low) == sizes.uav_dim + id_features
+    return _box(low, high)
+
+
+def power_observation_space(sim: BatchedSimulator, sizes: LocalSizes,
+                            id_features: int) -> spaces.Box:
+    """Box of one row of :func:`~marl_aris.sim.observations.power_observations`.
+
+    Own and partner lambda in [0, 1]; rates R_ci, R_f in [0, inf) bps/Hz; the offset to the own
+    centre user lies in the cell disk ([-r/s, r/s]), the one to the edge user in [-L/s, L/s];
+    t/T in [0, 1]; nearest UAVs ``dx, dy`` in [-L/s, L/s] and ``present``; then ``id_features``
+    one-hot entries.
+    """
+    s, L = LOCAL_SCALE_M, sim.layout.area_m
+    off = _up(L / s)
+    cell = _up(sim.layout.cell_radius_m / s)
+    low = [0.0, 0.0, 0.0, 0.0, -cell, -cell, -off, -off, 0.0]
+    high = [1.0, 1.0, INF, INF, cell, cell, off, off, 1.0]
+    low += [-off, -off, 0.0] * sizes.uavs
+    high += [off, off, 1.0] * sizes.uavs
+    low += [0.0] * id_features
+    high += [1.0] * id_features
+    assert len(low) == sizes.power_dim + id_features
+    return _box(low, high)
+
+
+# ---------------------------------------------------------------------------------------------
+# action spaces
+# ---------------------------------------------------------------------------------------------
+
+
+def phase_box(shape: tuple[int, ...]) -> spaces.Box:
+    """RIS phases in radians; any finite value is accepted and wrapped into [-pi, pi)."""
+    return spaces.Box(-np.pi, np.pi, shape, dtype=np.float32)
+
+
+def uav_action_space(K: int) -> spaces.Dict:
+    """``Dict(move=Discrete(5), phase=Box(-pi, pi, (K,)))`` of one UAV agent."""
+    return spaces.Dict({"move": spaces.Discrete(NUM_MOVES), "phase": phase_box((K,))})
+
+
+def power_action_space() -> spaces.Box:
+    """``Box(0.5, 1, (1,))``: lambda_i of one power agent."""
+    return spaces.Box(LAM_LOW, LAM_HIGH, (1,), dtype=np.float32)
+
+
+def joint_action_space(M: int, K: int, P: int) -> spaces.Dict:
+    """The paper's action (Sec. III-A): move, phases and one lambda per clustered BS.
+
+    With M = 1: ``move=Discrete(5)``, ``phase=Box(-pi, pi, (K,))`` (the paper's shapes); with
+    M > 1: ``move=MultiDiscrete([5] * M)``, ``phase=Box(-pi, pi, (M, K))``. ``power`` is
+    ``Box(0.5, 1, (P,))``, P the number of clustered BSs, in BS index order.
+    """
+    if M == 1:
+        move: spaces.Space = spaces.Discrete(NUM_MOVES)
+        phase = phase_box((K,))
+    else:
+        move = spaces.MultiDiscrete([NUM_MOVES] * M)
+        phase = phase_box((M, K))
+    return spaces.Dict({"move": move, "phase": phase,
+                        "power": spaces.Box(LAM_LOW, LAM_HIGH, (P,), dtype=np.float32)})
+
+
+# ---------------------------------------------------------------------------------------------
+# actions -> simulator inputs
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ActiveParts:
+    """Which parts of an action the config uses (the others are checked, then ignored)."""
+
+    move: bool
+    """``trajectory: learned``"""
+    phase: bool
+    """``phase_mode: learned`` with a RIS"""
+    power: bool
+    """``access: noma``"""
+
+    @classmethod
+    def of(cls, sim: BatchedSimulator) -> ActiveParts:
+        cfg = sim.cfg
+        return cls(cfg.agents.trajectory == "learned",
+                   cfg.agents.phase_mode == "learned" and cfg.system.ris,
+                   cfg.system.access == "noma")
+
+
+class ActionMapper:
+    """Checks agents' actions and turns them into one slot's simulator inputs.
+
+    Every part of every action is checked (a NaN anywhere, a move outside 0..4, a lambda outside
+    [0.5, 1], a wrong shape: ``ValueError`` naming the agent); phases may be any finite value and
+    are wrapped into [-pi, pi).
+    """
+
+    def __init__(self, sim: BatchedSimulator):
+        self.sim = sim
+        self.active = ActiveParts.of(sim)
+        self.clustered_bs = sim.layout.clustered_bs  # [P] BS index of each power agent
+        self.np_dtype = np.float32 if sim.dtype == torch.float32 else np.float64
+
+    # -- parts -------------------------------------------------------------------------------
+
+    @staticmethod
+    def _mapping(agent: str, action, keys: tuple[str, ...]) -> Mapping:
+        if not isinstance(action, Mapping):
+            raise ValueError(f"agent {agent!r}: the action must be a dict with keys "
+                             f"{', '.join(keys)}, got {type(action).__name__}")
+        missing = [k for k in keys if k not in action]
+        if missing:
+            raise ValueError(f"agent {agent!r}: the action misses {', '.join(missing)}")
+        return action
+
+    def moves(self, agent: str, value, count: int) -> np.ndarray:
+        """``[count]`` int64 move indices in 0..4."""
+        arr = np.asarray(value)
+        if arr.size != count:
+            raise ValueError(f"agent {agent!r}: 'move' needs {count} value(s), got shape {arr.shape}")
+        if arr.dtype.kind == "f" and np.isnan(arr).any():
+            raise ValueError(f"agent {agent!r}: NaN in 'move'")
+        flat = arr.reshape(count)
+        moves = flat.astype(np.int64)
+        if arr.dtype.kind not in "iub" and not np.array_equal(moves, flat):
+            raise ValueError(f"agent {agent!r}: 'move' must be integers in 0..4, got {flat}")
+        if ((moves < 0) | (moves >= NUM_MOVES)).any():
+            raise ValueError(f"agent {agent!r}: 'move' must be in 0..4 (left, right, down, up, "
+                             f"hover), got {flat}")
+        return moves
+
+    def phases(self, agent: str, value, shape: tuple[int, ...]) -> np.ndarray:
+        """Phases of ``shape`` wrapped into [-pi, pi) (in float64, then cast to the simulator's
+        float dtype)."""
+        arr = np.asarray(value, dtype=np.float64)
+        if arr.size != math.prod(shape):
+            raise ValueError(f"agent {agent!r}: 'phase' needs shape {shape}, got {arr.shape}")
+        if not np.isfinite(arr).all():
+            kind = "NaN" if np.isnan(arr).any() else "an infinite value"
+            raise ValueError(f"agent {agent!r}: {kind} in 'phase'")
+        wrapped = np.remainder(arr.reshape(shape) + np.pi, 2.0 * np.pi) - np.pi
+        return wrapped.astype(self.np_dtype)
+
+    def lambdas(self, agent: str, value, count: int, key: str) -> np.ndarray:
+        """``[count]`` lambdas in [0.5, 1]."""
+        arr = np.asarray(value, dtype=np.float64)
+        if arr.size != count:
+            raise ValueError(f"agent {agent!r}: {key} needs {count} value(s), got shape {arr.shape}")
+        flat = arr.reshape(count)
+        if np.isnan(flat).any():
+            raise ValueError(f"agent {agent!r}: NaN in {key}")
+        if ((flat < LAM_LOW) | (flat > LAM_HIGH)).any():
+            raise ValueError(f"agent {agent!r}: {key} must lie in [0.5, 1] (paper constraint "
+                             f"10f), got {flat}")
+        return flat
+
+    # -- whole actions -----------------------------------------------------------------------
+
+    def joint(self, action) -> tuple:
+        """The joint agent's Dict action -> ``(move [1, M], theta [1, M, K] | None, lam)``."""
+        s = self.sim
+        a = self._mapping("joint", action, ("move", "phase", "power"))
+        move = self.moves("joint", a["move"], s.M)
+        theta = self.phases("joint", a["phase"], (s.M, s.K))
+        lam = self.lambdas("joint", a["power"], len(self.clustered_bs), "'power'")
+        return self._inputs(move, theta, lam)
+
+    def per_entity(self, actions: Mapping, uav_agents: list[str], power_agents: list[str]) -> tuple:
+        """``{uav_<m>: Dict, power_<i>: Box}`` -> the simulator's inputs."""
+        s = self.sim
+        move = np.empty(s.M, dtype=np.int64)
+        theta = np.empty((s.M, s.K), dtype=self.np_dtype)
+        for m, agent in enumerate(uav_agents):
+            a = self._mapping(agent, actions[agent], ("move", "phase"))
+            move[m] = self.moves(agent, a["move"], 1)[0]
+            theta[m] = self.phases(agent, a["phase"], (s.K,))
+        lam = np.empty(len(power_agents))
+        for p, agent in enumerate(power_agents):
+            lam[p] = self.lambdas(agent, actions[agent], 1, "the power split")[0]
+        return self._inputs(move, theta, lam)
+
+    def _inputs(self, move: np.ndarray, theta: np.ndarray, lam_clustered: np.ndarray) -> tuple:
+        """Simulator inputs for one environment; inactive parts become None / hover."""
+        s = self.sim
+        dev = s.device
+        if not self.active.move:
+            move = np.full(s.M, HOVER, dtype=np.int64)
+        move_t = torch.from_numpy(move).view(1, s.M).to(dev)
+        theta_t = torch.from_numpy(theta).view(1, s.M, s.K).to(dev) if self.active.phase else None
+        lam_t = None
+        if self.active.power:
+            lam = np.zeros(s.I, dtype=self.np_dtype)
+            lam[self.clustered_bs] = lam_clustered
+            lam_t = torch.from_numpy(lam).view(1, s.I).to(dev)
+        return move_t, theta_t, lam_t
