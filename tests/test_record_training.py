@@ -181,3 +181,34 @@ def test_real_trainer_with_both_callbacks(tmp_path, tiny_cfg):
         assert episodes == [int(r["episode"]) for r in csv.DictReader(fh)] == [1, 2]
     assert sorted(p.name for p in (run / "rollouts").iterdir()) == [
         "episode_00001.rrd", "episode_00002.rrd"]
+
+
+def test_train_cli_rerun_and_record_every(tmp_path, capsys):
+    """`train --rerun --record-every 1` end to end, then `record RUN --policy checkpoint`."""
+    pytest.importorskip("marl_aris.cli.train")
+    from marl_aris.cli import main
+
+    run = tmp_path / "run"
+    tiny = ["--set", "train.episodes=2", "--set", "scenario.slots=8", "--set",
+            "scenario.ris_elements=8", "--set", "train.epochs=1"]
+    assert main(["train", str(PAPER), "--out", str(run), *tiny, "--rerun", "--record-every", "1",
+                 "--no-progress", "--device", "cpu"]) == 0
+    episodes, reward = series(run / "training.rrd", "/training/reward")
+    with open(run / "metrics.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert episodes == [1, 2]
+    np.testing.assert_allclose(np.array(reward)[:, 0], [float(r["reward"]) for r in rows])
+    rollouts = sorted((run / "rollouts").iterdir())
+    assert [p.name for p in rollouts] == ["episode_00001.rrd", "episode_00002.rrd"]
+    slots = {ch.entity_path: ch.num_rows for ch in RrdReader(rollouts[-1]).stream()
+             if not ch.is_static}
+    assert slots["/phases/uav_0"] == 8
+
+    out = tmp_path / "trained.rrd"
+    assert main(["record", str(run), "--policy", "checkpoint", "--out", str(out)]) == 0
+    assert len(RrdReader(out).blueprints()) == 1
+
+    capsys.readouterr()
+    assert main(["train", str(PAPER), "--out", str(tmp_path / "bad"), "--record-every", "0"]) == 2
+    assert "--record-every must be >= 1" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
