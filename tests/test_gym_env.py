@@ -12,7 +12,7 @@ import marl_aris
 from marl_aris.envs.gym_env import ArisCompNomaEnv
 from marl_aris.errors import ConfigError
 
-SHORT = {"scenario.slots": 6, "scenario.ris_elements": 16}
+SHORT = {"scenario.slots": 10, "scenario.ris_elements": 16}
 
 
 def test_registered_under_the_marl_aris_namespace():
@@ -29,7 +29,7 @@ def test_registered_under_the_marl_aris_namespace():
         obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
         assert not terminated and isinstance(reward, float)
         steps += 1
-    assert steps == 6 and info["t"] == 6 and set(info["rates"]) == {"c0", "c1", "f0"}
+    assert steps == 10 and info["t"] == 10 and set(info["rates"]) == {"c0", "c1", "f0"}
 
 
 # the checker's advice does not apply: actions are in physical units (radians, power fractions)
@@ -55,13 +55,13 @@ def test_equals_the_joint_parallel_env():
     obs_p, _ = par_env.reset(seed=21)
     np.testing.assert_array_equal(obs_g, obs_p["joint"])
     gym_env.action_space.seed(0)
-    for _ in range(6):
+    for _ in range(10):
         action = gym_env.action_space.sample()
         obs_g, r_g, _, trunc_g, info_g = gym_env.step(action)
         obs_p, r_p, _, trunc_p, info_p = par_env.step({"joint": action})
         np.testing.assert_array_equal(obs_g, obs_p["joint"])
         assert (r_g, trunc_g, info_g) == (r_p["joint"], trunc_p["joint"], info_p["joint"])
-    assert trunc_g and gym_env.render().startswith("slot 6/6")
+    assert trunc_g and gym_env.render().startswith("slot 10/10")
 
 
 def test_per_entity_config_is_rejected_with_the_key():

@@ -14,7 +14,7 @@ import marl_aris
 from marl_aris.envs.parallel_env import ENV_NAME, ArisCompNomaParallelEnv
 from marl_aris.envs.spaces import ActionMapper
 
-SHORT = {"scenario.slots": 12, "scenario.ris_elements": 16}
+SHORT = {"scenario.slots": 10, "scenario.ris_elements": 16}
 """short episodes and a small RIS keep the tests fast (the API does not depend on either)"""
 
 SCALE_OUT = {
@@ -91,7 +91,7 @@ def rollout(env, seed: int, steps: int, action_seed: int = 0):
 @pytest.mark.parametrize("mode", ["joint", "per_entity"])
 def test_parallel_api_at_the_paper_size(mode):
     env = make({"agents.mode": mode})
-    parallel_api_test(env, num_cycles=30)  # more than T = 12: runs through truncation
+    parallel_api_test(env, num_cycles=30)  # more than T = 10: runs through truncation
 
 
 @pytest.mark.parametrize("mode", ["joint", "per_entity"])
@@ -109,10 +109,10 @@ def test_metadata_and_render_modes():
     assert env.metadata["name"] == ENV_NAME == "aris_comp_noma_v0"
     env.reset(seed=0)
     first = env.render()
-    assert first.startswith("slot 0/12") and "uav_0 at (0.0, 35.0) m" in first
+    assert first.startswith("slot 0/10") and "uav_0 at (0.0, 35.0) m" in first
     env.step(random_actions(env, np.random.default_rng(0)))
     text = env.render()
-    assert text.startswith("slot 1/12") and "reward" in text and "f0" in text
+    assert text.startswith("slot 1/10") and "reward" in text and "f0" in text
     with pytest.raises(ValueError, match="render_mode"):
         make(render_mode="human")
 
@@ -310,14 +310,14 @@ def test_per_entity_agents_share_the_team_reward_and_global_state():
 
 
 def test_truncation_after_T_slots_without_termination():
-    env = make({"scenario.slots": 3})
+    env = make()
     env.reset(seed=0)
     rng = np.random.default_rng(0)
-    for t in range(3):
+    for t in range(10):
         _, _, term, trunc, infos = env.step(random_actions(env, rng))
         assert term == {"joint": False}
-        assert trunc == {"joint": t == 2}
-    assert env.agents == [] and infos["joint"]["t"] == 3
+        assert trunc == {"joint": t == 9}
+    assert env.agents == [] and infos["joint"]["t"] == 10
     with pytest.raises(RuntimeError, match="reset"):
         env.step(_joint())
     env.reset()
@@ -335,7 +335,7 @@ def test_truncation_after_T_slots_without_termination():
     (_joint(power=(0.8, np.nan)), "agent 'joint': NaN in 'power'"),
     (_joint(power=(0.8, 0.4)), r"agent 'joint': 'power' must lie in \[0.5, 1\]"),
     (_joint(power=(0.8, 1.2)), r"agent 'joint': 'power' must lie in \[0.5, 1\]"),
-    (_joint(move=5), "agent 'joint': 'move' must be in 0..4"),
+    (_joint(move=5), "agent 'joint': 'move' must be an integer in 0..4"),
     (_joint(move=float("nan")), "agent 'joint': NaN in 'move'"),
     (_joint(phase=np.zeros(15)), r"agent 'joint': 'phase' needs shape \(1, 16\)"),
     ({"joint": [0, 1]}, "agent 'joint': the action must be a dict"),
@@ -358,7 +358,7 @@ def test_bad_per_entity_actions_name_the_agent():
         ("power_1", np.array([np.nan]), "agent 'power_1': NaN in the power split"),
         ("power_0", np.array([0.45]), r"agent 'power_0': the power split must lie in \[0.5, 1\]"),
         ("uav_0", {"move": 4, "phase": np.full(16, np.nan)}, "agent 'uav_0': NaN in 'phase'"),
-        ("uav_0", {"move": -1, "phase": np.zeros(16)}, "agent 'uav_0': 'move' must be in 0..4"),
+        ("uav_0", {"move": -1, "phase": np.zeros(16)}, "agent 'uav_0': 'move' must be an integer in 0..4"),
     ]:
         with pytest.raises(ValueError, match=message):
             env.step({**good, agent: bad})
@@ -378,7 +378,7 @@ def test_finite_phases_are_wrapped_into_minus_pi_pi():
     _, ra, *_ = a.step(_joint(phase=phase))
     _, rb, *_ = b.step(_joint(phase=shifted))
     assert ra["joint"] == pytest.approx(rb["joint"], rel=1e-5)
-    wrapped = ActionMapper(b.sim).phases("joint", shifted, (16,))
+    wrapped = ActionMapper(b.sim).phases(["joint"], [shifted], (16,))[0]
     assert wrapped.dtype == np.float32
     assert ((wrapped >= -math.pi - 1e-6) & (wrapped <= math.pi + 1e-6)).all()
     np.testing.assert_allclose(wrapped, phase, atol=1e-5)
@@ -410,18 +410,19 @@ def test_variants_ignore_the_parts_they_do_not_use():
 def test_supersuit_vector_wrappers_on_the_joint_env():
     """The joint env (one agent: a homogeneous agent set) goes through supersuit's vector
     wrappers, autoreset and terminal observations included."""
-    env = make({"scenario.slots": 3})
+    env = make()
     venv = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), 2, num_cpus=0,
                                  base_class="gymnasium")
     obs, _ = venv.reset(seed=0)
     assert obs.shape == (2, 9) and venv.num_envs == 2
     action = {"move": np.array([1, 4]), "phase": np.zeros((2, 16), np.float32),
               "power": np.full((2, 2), 0.8, np.float32)}
-    for _ in range(3):
+    for _ in range(10):
         obs, rew, term, trunc, infos = venv.step(action)
         assert obs.shape == (2, 9) and rew.shape == (2,) and not term.any()
     assert trunc.all() and "terminal_observation" in infos[0]
-    np.testing.assert_allclose(infos[0]["terminal_observation"][:2], [3 / 75, 35 / 75], rtol=1e-6)
+    np.testing.assert_allclose(infos[0]["terminal_observation"][:2], [10 / 75, 35 / 75],
+                               rtol=1e-6)
     np.testing.assert_allclose(obs[:, :2], [[0, 35 / 75]] * 2, rtol=1e-6)  # reset after T
     # the two copies were seeded 0 and 1 by concat_vec_envs: different fading
     assert rew[0] != rew[1]

@@ -13,7 +13,7 @@ import marl_aris
 from marl_aris.config import load_config
 from marl_aris.envs.vector import GroupAction, VectorEnv
 
-SHORT = {"scenario.slots": 4, "scenario.ris_elements": 16}
+SHORT = {"scenario.slots": 10, "scenario.ris_elements": 16}
 SCALE_OUT = {
     "scenario.layout": "explicit",
     "scenario.num_cells": 5,

@@ -192,7 +192,8 @@ class ActionMapper:
         self.clustered_bs = sim.layout.clustered_bs  # [P] BS index of each power agent
         self.np_dtype = np.float32 if sim.dtype == torch.float32 else np.float64
 
-    # -- parts -------------------------------------------------------------------------------
+    # -- parts: each checks one part for a list of agents (stacked along the first axis) ----
+    #    and names the first agent at fault
 
     @staticmethod
     def _mapping(agent: str, action, keys: tuple[str, ...]) -> Mapping:
@@ -204,46 +205,70 @@ class ActionMapper:
             raise ValueError(f"agent {agent!r}: the action misses {', '.join(missing)}")
         return action
 
-    def moves(self, agent: str, value, count: int) -> np.ndarray:
-        """``[count]`` int64 move indices in 0..4."""
-        arr = np.asarray(value)
-        if arr.size != count:
-            raise ValueError(f"agent {agent!r}: 'move' needs {count} value(s), got shape {arr.shape}")
-        if arr.dtype.kind == "f" and np.isnan(arr).any():
-            raise ValueError(f"agent {agent!r}: NaN in 'move'")
-        flat = arr.reshape(count)
-        moves = flat.astype(np.int64)
-        if arr.dtype.kind not in "iub" and not np.array_equal(moves, flat):
-            raise ValueError(f"agent {agent!r}: 'move' must be integers in 0..4, got {flat}")
-        if ((moves < 0) | (moves >= NUM_MOVES)).any():
-            raise ValueError(f"agent {agent!r}: 'move' must be in 0..4 (left, right, down, up, "
-                             f"hover), got {flat}")
-        return moves
+    @staticmethod
+    def _stack(agents: list[str], values: list, key: str, shape: tuple[int, ...],
+               dtype=None) -> np.ndarray:
+        """``[A, *shape]`` array of the agents' ``values``; a wrong shape names its agent."""
+        try:
+            arr = np.asarray(values, dtype=dtype)
+        except (ValueError, TypeError):
+            arr = None
+        size = math.prod(shape)
+        if arr is None or arr.size != len(agents) * size:
+            for agent, v in zip(agents, values):
+                got = np.shape(v)
+                if math.prod(got) != size:
+                    raise ValueError(f"agent {agent!r}: {key} needs shape {shape}, got {got}") \
+                        from None
+            raise ValueError(f"agents {agents}: {key} must be numbers") from None
+        return arr.reshape(len(agents), *shape)
 
-    def phases(self, agent: str, value, shape: tuple[int, ...]) -> np.ndarray:
-        """Phases of ``shape`` wrapped into [-pi, pi) (in float64, then cast to the simulator's
-        float dtype)."""
-        arr = np.asarray(value, dtype=np.float64)
-        if arr.size != math.prod(shape):
-            raise ValueError(f"agent {agent!r}: 'phase' needs shape {shape}, got {arr.shape}")
-        if not np.isfinite(arr).all():
-            kind = "NaN" if np.isnan(arr).any() else "an infinite value"
-            raise ValueError(f"agent {agent!r}: {kind} in 'phase'")
-        wrapped = np.remainder(arr.reshape(shape) + np.pi, 2.0 * np.pi) - np.pi
-        return wrapped.astype(self.np_dtype)
+    @staticmethod
+    def _first_bad(agents: list[str], bad: np.ndarray) -> str:
+        """The agent of the first True row of ``bad`` ``[A, ...]``."""
+        return agents[int(np.argmax(bad.reshape(len(agents), -1).any(-1)))]
 
-    def lambdas(self, agent: str, value, count: int, key: str) -> np.ndarray:
-        """``[count]`` lambdas in [0.5, 1]."""
-        arr = np.asarray(value, dtype=np.float64)
-        if arr.size != count:
-            raise ValueError(f"agent {agent!r}: {key} needs {count} value(s), got shape {arr.shape}")
-        flat = arr.reshape(count)
-        if np.isnan(flat).any():
-            raise ValueError(f"agent {agent!r}: NaN in {key}")
-        if ((flat < LAM_LOW) | (flat > LAM_HIGH)).any():
-            raise ValueError(f"agent {agent!r}: {key} must lie in [0.5, 1] (paper constraint "
-                             f"10f), got {flat}")
-        return flat
+    def moves(self, agents: list[str], values: list, count: int) -> np.ndarray:
+        """``[A * count]`` int64 move indices in 0..4 (``count`` per agent)."""
+        arr = self._stack(agents, values, "'move'", (count,))
+        if arr.dtype.kind in "iub":
+            moves = arr.astype(np.int64).reshape(-1)
+            if moves.min() >= 0 and moves.max() < NUM_MOVES:
+                return moves
+        else:
+            arr = arr.astype(np.float64)
+            if np.isnan(arr).any():
+                raise ValueError(f"agent {self._first_bad(agents, np.isnan(arr))!r}: NaN in 'move'")
+        bad = (arr < 0) | (arr >= NUM_MOVES) | (arr != np.round(arr))
+        agent = self._first_bad(agents, bad)
+        raise ValueError(f"agent {agent!r}: 'move' must be an integer in 0..4 (left, right, "
+                         f"down, up, hover), got {arr[agents.index(agent)].tolist()}")
+
+    def phases(self, agents: list[str], values: list, shape: tuple[int, ...]) -> np.ndarray:
+        """``[A, *shape]`` phases wrapped into [-pi, pi) (computed in float64, stored in the
+        simulator's float dtype)."""
+        arr = self._stack(agents, values, "'phase'", shape, np.float64)
+        if not math.isfinite(arr.sum()):  # a NaN or inf anywhere (or an overflowing sum)
+            for bad, kind in ((np.isnan(arr), "NaN"), (np.isinf(arr), "an infinite value")):
+                if bad.any():
+                    raise ValueError(f"agent {self._first_bad(agents, bad)!r}: {kind} in 'phase'")
+        wrapped = arr + math.pi
+        np.remainder(wrapped, 2.0 * math.pi, out=wrapped)
+        out = np.empty(arr.shape, dtype=self.np_dtype)
+        np.subtract(wrapped, math.pi, out=out, casting="same_kind")
+        return out
+
+    def lambdas(self, agents: list[str], values: list, count: int, key: str) -> np.ndarray:
+        """``[A * count]`` lambdas in [0.5, 1]."""
+        arr = self._stack(agents, values, key, (count,), np.float64).reshape(-1)
+        if arr.size == 0 or (arr.min() >= LAM_LOW and arr.max() <= LAM_HIGH):
+            return arr
+        per = arr.reshape(len(agents), count)
+        if np.isnan(arr).any():
+            raise ValueError(f"agent {self._first_bad(agents, np.isnan(per))!r}: NaN in {key}")
+        agent = self._first_bad(agents, (per < LAM_LOW) | (per > LAM_HIGH))
+        raise ValueError(f"agent {agent!r}: {key} must lie in [0.5, 1] (paper constraint 10f), "
+                         f"got {per[agents.index(agent)].tolist()}")
 
     # -- whole actions -----------------------------------------------------------------------
 
@@ -251,36 +276,36 @@ class ActionMapper:
         """The joint agent's Dict action -> ``(move [1, M], theta [1, M, K] | None, lam)``."""
         s = self.sim
         a = self._mapping("joint", action, ("move", "phase", "power"))
-        move = self.moves("joint", a["move"], s.M)
-        theta = self.phases("joint", a["phase"], (s.M, s.K))
-        lam = self.lambdas("joint", a["power"], len(self.clustered_bs), "'power'")
+        agent = ["joint"]
+        move = self.moves(agent, [a["move"]], s.M)
+        theta = self.phases(agent, [a["phase"]], (s.M, s.K))
+        lam = self.lambdas(agent, [a["power"]], len(self.clustered_bs), "'power'")
         return self._inputs(move, theta, lam)
 
     def per_entity(self, actions: Mapping, uav_agents: list[str], power_agents: list[str]) -> tuple:
         """``{uav_<m>: Dict, power_<i>: Box}`` -> the simulator's inputs."""
         s = self.sim
-        move = np.empty(s.M, dtype=np.int64)
-        theta = np.empty((s.M, s.K), dtype=self.np_dtype)
-        for m, agent in enumerate(uav_agents):
-            a = self._mapping(agent, actions[agent], ("move", "phase"))
-            move[m] = self.moves(agent, a["move"], 1)[0]
-            theta[m] = self.phases(agent, a["phase"], (s.K,))
-        lam = np.empty(len(power_agents))
-        for p, agent in enumerate(power_agents):
-            lam[p] = self.lambdas(agent, actions[agent], 1, "the power split")[0]
+        uav = [self._mapping(agent, actions[agent], ("move", "phase")) for agent in uav_agents]
+        move = self.moves(uav_agents, [a["move"] for a in uav], 1)
+        theta = self.phases(uav_agents, [a["phase"] for a in uav], (s.K,))
+        lam = self.lambdas(power_agents, [actions[agent] for agent in power_agents], 1,
+                           "the power split")
         return self._inputs(move, theta, lam)
 
     def _inputs(self, move: np.ndarray, theta: np.ndarray, lam_clustered: np.ndarray) -> tuple:
         """Simulator inputs for one environment; inactive parts become None / hover."""
         s = self.sim
-        dev = s.device
         if not self.active.move:
             move = np.full(s.M, HOVER, dtype=np.int64)
-        move_t = torch.from_numpy(move).view(1, s.M).to(dev)
-        theta_t = torch.from_numpy(theta).view(1, s.M, s.K).to(dev) if self.active.phase else None
+        move_t = self._tensor(move, (1, s.M))
+        theta_t = self._tensor(theta, (1, s.M, s.K)) if self.active.phase else None
         lam_t = None
         if self.active.power:
             lam = np.zeros(s.I, dtype=self.np_dtype)
             lam[self.clustered_bs] = lam_clustered
-            lam_t = torch.from_numpy(lam).view(1, s.I).to(dev)
+            lam_t = self._tensor(lam, (1, s.I))
         return move_t, theta_t, lam_t
+
+    def _tensor(self, arr: np.ndarray, shape: tuple[int, ...]) -> torch.Tensor:
+        t = torch.from_numpy(arr).view(shape)
+        return t if self.sim.device.type == "cpu" else t.to(self.sim.device)
