@@ -57,8 +57,10 @@ class Scenario:
 
 
 def _cn(rng: np.random.Generator, shape) -> np.ndarray:
-    """Standard circularly-symmetric complex Gaussians, E|z|^2 = 1."""
-    return (rng.standard_normal(shape) + 1j * rng.standard_normal(shape)) / np.sqrt(2.0)
+    """Standard circularly-symmetric complex Gaussians, E|z|^2 = 1 (complex64: the reference
+    averages rates over many slots, single precision is ample and twice as fast)."""
+    pairs = rng.standard_normal((*shape, 2), dtype=np.float32) * np.float32(np.sqrt(0.5))
+    return pairs.view(np.complex64)[..., 0]
 
 
 def _dist(a_xy, a_h, b_xy, b_h) -> np.ndarray:
@@ -107,13 +109,14 @@ def effective_channels(sc: Scenario, n: int, rng: np.random.Generator):
         return h, h
     kap = db_to_lin(sc.kappa_db)
     los, nlos = np.sqrt(kap / (1 + kap)), np.sqrt(1 / (1 + kap))
+    f32, c64 = np.float32, np.complex64  # the K-element arrays in single precision
     H = h.copy()
     for m in range(M):
-        h_im = np.sqrt(beta_br[:, m])[None, :, None] * (
-            los * steering(sin_br[:, m], K)[None] + nlos * _cn(rng, (n, I, K)))
-        h_mu = np.sqrt(beta_ru[m])[None, :, None] * (
-            los * steering(sin_ru[m], K)[None] + nlos * _cn(rng, (n, U, K)))
-        theta = rng.uniform(-np.pi, np.pi, (n, 1, K))
+        h_im = np.sqrt(beta_br[:, m]).astype(f32)[None, :, None] * (
+            (los * steering(sin_br[:, m], K)).astype(c64)[None] + f32(nlos) * _cn(rng, (n, I, K)))
+        h_mu = np.sqrt(beta_ru[m]).astype(f32)[None, :, None] * (
+            (los * steering(sin_ru[m], K)).astype(c64)[None] + f32(nlos) * _cn(rng, (n, U, K)))
+        theta = rng.uniform(-np.pi, np.pi, (n, 1, K)).astype(f32)
         # sum_k h_im[k] e^{j theta_k} h_mu[k], no conjugation (h^T Theta h)
         H = H + (h_im * np.exp(1j * theta)) @ h_mu.transpose(0, 2, 1)
     return H, h

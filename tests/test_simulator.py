@@ -16,7 +16,7 @@ from marl_aris.sim.simulator import BatchedSimulator
 
 
 def make(overrides=None, n=3, seed=0, base=LAYOUT_A, **kwargs) -> BatchedSimulator:
-    over = {**layout_overrides(base), "scenario.ris_elements": 6, "scenario.slots": 5}
+    over = {**layout_overrides(base), "scenario.ris_elements": 6, "scenario.slots": 10}
     over.update(overrides or {})
     return BatchedSimulator(load_config(None, over), num_envs=n, seed=seed, **kwargs)
 
@@ -136,15 +136,15 @@ def test_partial_reset_of_per_env_stream_only_changes_that_env():
 
 
 def test_truncation_at_T_and_reset():
-    sim = make(n=2)
-    for s in range(1, 6):
+    sim = make(n=2)  # T = 10
+    for s in range(1, 11):
         out = sim.step(*actions(sim, s))
         assert out.t.tolist() == [s, s]
-        assert out.truncated.tolist() == [s >= 5] * 2
+        assert out.truncated.tolist() == [s >= 10] * 2
     sim.reset()
+    np.testing.assert_array_equal(sim.uav_xy[:, 0].numpy(), [[0.0, 35.0]] * 2)
     out = sim.step(*actions(sim, 0))
     assert out.t.tolist() == [1, 1] and not out.truncated.any()
-    np.testing.assert_array_equal(sim.reset() or sim.uav_xy[:, 0].numpy(), [[0.0, 35.0]] * 2)
 
 
 def test_reset_env_ids_only_touches_those_envs():
@@ -329,7 +329,7 @@ def test_enforce_sic_caps_the_edge_rate():
 
 
 def paper_sim(resample: bool, seed=0, n=2, per_env=False):
-    over = {"scenario.ris_elements": 4, "scenario.slots": 3, "scenario.resample_layout": resample}
+    over = {"scenario.ris_elements": 4, "scenario.slots": 10, "scenario.resample_layout": resample}
     return BatchedSimulator(load_config(None, over), num_envs=n, seed=seed, prefetch=False,
                             per_env_rng=per_env)
 
@@ -374,7 +374,7 @@ def test_resample_layout_rng_state_round_trip():
 
 def test_hover_gives_start_position_and_no_violation_over_episode():
     sim = make(n=2)
-    for _ in range(5):
+    for _ in range(10):
         out = sim.step(torch.full((2, 1), HOVER), *actions(sim, 0)[1:])
         assert not out.safety_violation.any()
     assert out.uav_xy[:, 0].tolist() == [[0.0, 35.0]] * 2
