@@ -160,7 +160,7 @@ def power_observations(sim, sizes: LocalSizes) -> torch.Tensor:
     lam = sim.lam[:, bs_t]  # [N, P]
     members = sim.membership[cluster].to(lam.dtype)  # [P, I]
     others = members.clone()
-    others[torch.arange(P), bs_t] = 0.0
+    others[torch.arange(P, device=sim.device), bs_t] = 0.0
     count = others.sum(-1)
     partner = torch.where(count > 0, (sim.lam @ others.t()) / count.clamp_min(1.0), lam)
     r_c = sim.rates[:, bs_t]

@@ -1,0 +1,216 @@
+"""Sweep machinery: grid parsing, job names, run_jobs on the local process pool (skip finished
+jobs, record a failing job, resume), result files, and the CLI's input errors.
+
+The jobs here run a stand-in job function (``fake_job``) in the pool's worker processes, so the
+machinery is tested apart from training; tests/test_sweep_train.py runs real training jobs.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import pytest
+
+from marl_aris.cli import main
+from marl_aris.config import load_config, save_config
+from marl_aris.errors import UserError
+from marl_aris.sweep import job_name, make_jobs, parse_grid, run_jobs, write_results
+from marl_aris.sweep.aggregate import ci95_t, t975
+from marl_aris.sweep.jobs import ERROR_NAME, JOB_NAME, SUMMARY_NAME, check_run_dir
+
+FAIL_DBM = 13.0
+"""``fake_job`` raises for this transmit power"""
+PT = "channel.tx_power_dbm"
+
+
+def fake_job(job) -> dict:
+    """Stand-in for training: counts its calls, fails at FAIL_DBM, writes config and summary."""
+    job.run_dir.mkdir(parents=True, exist_ok=True)
+    with open(job.run_dir / "calls.txt", "a") as fh:
+        fh.write("call\n")
+    pt = job.config.channel.tx_power_dbm
+    if pt == FAIL_DBM:
+        raise RuntimeError(f"injected failure at {pt} dBm")
+    save_config(job.config, job.run_dir / "config.yaml")
+    summary = {"final": {"reward": pt + job.seed, "sum_rate": 2.0 * pt}, "episodes": 2,
+               "policy": "fake"}
+    (job.run_dir / SUMMARY_NAME).write_text(json.dumps(summary))
+    return summary
+
+
+def read_csv(path) -> list[dict]:
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+def calls(job) -> int:
+    return len((job.run_dir / "calls.txt").read_text().splitlines())
+
+
+# ---------------------------------------------------------------------------------------------
+# grid and names
+# ---------------------------------------------------------------------------------------------
+
+
+def test_parse_grid_splits_outside_brackets():
+    grid = parse_grid(["channel.tx_power_dbm=10,20.5", "scenario.uav_start=[[0,35]],[[20,35]]",
+                       "system.access=noma, oma"])
+    assert grid == {PT: [10, 20.5], "scenario.uav_start": [[[0, 35]], [[20, 35]]],
+                    "system.access": ["noma", "oma"]}
+
+
+@pytest.mark.parametrize("item, message", [
+    ("channel.tx_power_dbm", "expected key=v1,v2"),
+    ("=1,2", "expected key=v1,v2"),
+    ("channel.tx_power_dbm=", "expected key=v1,v2"),
+    ("channel.tx_power_dbm=10,,20", "empty value"),
+    ("scenario.uav_start=[[0,35],[1,2]", "unbalanced"),
+])
+def test_parse_grid_rejects_malformed(item, message):
+    with pytest.raises(UserError, match=message):
+        parse_grid([item])
+
+
+def test_parse_grid_rejects_repeated_key():
+    with pytest.raises(UserError, match="given twice"):
+        parse_grid([f"{PT}=10", f"{PT}=20"])
+
+
+def test_make_jobs_product_names_and_seeds(tmp_path):
+    jobs = make_jobs("configs/paper.yaml", {PT: [10, 20], "scenario.ris_elements": [60]}, 2,
+                     tmp_path, overrides={"train.seed": 5})
+    names = [j.name for j in jobs]
+    assert names == ["tx_power_dbm=10__ris_elements=60__seed5", "tx_power_dbm=10__ris_elements=60__seed6",
+                     "tx_power_dbm=20__ris_elements=60__seed5", "tx_power_dbm=20__ris_elements=60__seed6"]
+    assert [j.seed for j in jobs] == [5, 6, 5, 6]
+    assert jobs[2].config.channel.tx_power_dbm == 20.0 and jobs[2].config.scenario.ris_elements == 60
+    assert jobs[0].params == {PT: 10.0, "scenario.ris_elements": 60}  # canonical types
+    assert jobs[3].run_dir == tmp_path / "runs" / names[3]
+    # the same point typed differently (10 / 10.0) is the same job
+    again = make_jobs("configs/paper.yaml", {"scenario.ris_elements": [60], PT: [10.0]}, [5], tmp_path)
+    assert again[0].name == names[0]
+
+
+def test_job_name_is_safe_and_distinct_for_lists():
+    a = job_name({"scenario.uav_start": [[0.0, 35.0]]}, 0)
+    b = job_name({"scenario.uav_start": [[0.0, 36.0]]}, 0)
+    assert a != b and "/" not in a and " " not in a and a.endswith("__seed0")
+    assert job_name({"scenario.uav_start": [[0.0, 35.0]]}, 0) == a
+    # keys sharing a last component keep their section
+    both = job_name({"x.lam": 0.6, "y.lam": 0.7}, 1)
+    assert both == "x.lam=0.6__y.lam=0.7__seed1"
+
+
+@pytest.mark.parametrize("grid, message", [
+    ({"scenario.ris_elementz": [60]}, "did you mean 'scenario.ris_elements'"),
+    ({"scenario.ris_elements": [60, 0]}, "scenario.ris_elements: must be > 0"),
+    ({"train.seed": [1, 2]}, "--seeds"),
+    ({PT: []}, "no values"),
+])
+def test_make_jobs_rejects_bad_grids(tmp_path, grid, message):
+    with pytest.raises(UserError, match=message):
+        make_jobs("configs/paper.yaml", grid, 1, tmp_path)
+
+
+# ---------------------------------------------------------------------------------------------
+# running: local pool, skip finished, failing job, resume
+# ---------------------------------------------------------------------------------------------
+
+
+def test_local_sweep_two_points_two_seeds_then_resume(tmp_path):
+    # first call: seed 0 only, as if the sweep had been stopped half-way
+    first = make_jobs("configs/paper.yaml", {PT: [10, 20]}, 1, tmp_path)
+    res = run_jobs(first, "local", max_workers=2, job_fn=fake_job)
+    assert [r.status for r in res] == ["done", "done"]
+    assert all(r.backend == "local" and r.host for r in res)
+    assert all((j.run_dir / JOB_NAME).is_file() for j in first)
+
+    # second call: 2 points x 2 seeds; the two seed-0 runs are found and not rerun
+    jobs = make_jobs("configs/paper.yaml", {PT: [10, 20]}, 2, tmp_path)
+    seen = []
+    res = run_jobs(jobs, "local", max_workers=2, job_fn=fake_job, on_result=seen.append)
+    assert [r.status for r in res] == ["skipped", "done", "skipped", "done"]
+    assert [calls(j) for j in jobs] == [1, 1, 1, 1]
+    assert [r.status for r in seen[:2]] == ["skipped", "skipped"]  # reported before the runs
+    assert res[0].backend == "local" and res[0].summary["final"]["reward"] == 10.0
+
+    results_csv, aggregate_csv = write_results(res, tmp_path)
+    rows = read_csv(results_csv)
+    assert [r["name"] for r in rows] == [j.name for j in jobs]
+    assert [float(r[PT]) for r in rows] == [10, 10, 20, 20]
+    assert [int(r["seed"]) for r in rows] == [0, 1, 0, 1]
+    assert [float(r["final.reward"]) for r in rows] == [10, 11, 20, 21]
+    assert {r["backend"] for r in rows} == {"local"} and all(r["error"] == "" for r in rows)
+    agg = read_csv(aggregate_csv)
+    assert [float(r[PT]) for r in agg] == [10, 20]
+    assert [int(r["seeds"]) for r in agg] == [2, 2]
+    assert [float(r["final.reward_mean"]) for r in agg] == [10.5, 20.5]
+    # t interval of {10, 11}: t(0.975, 1) * s / sqrt(2) with s = 1 / sqrt(2)
+    assert float(agg[0]["final.reward_ci95"]) == pytest.approx(12.706 * 0.5)
+    assert float(agg[1]["final.sum_rate_ci95"]) == 0.0
+    assert "policy_mean" not in agg[0]  # text entries of the summary are not metrics
+
+    # third call: nothing left to run, no backend started
+    res = run_jobs(jobs, "local", max_workers=1, job_fn=fake_job)
+    assert all(r.status == "skipped" for r in res) and [calls(j) for j in jobs] == [1, 1, 1, 1]
+
+
+def test_failing_job_is_reported_and_others_finish(tmp_path):
+    jobs = make_jobs("configs/paper.yaml", {PT: [10, FAIL_DBM]}, 1, tmp_path)
+    res = run_jobs(jobs, "local", max_workers=2, job_fn=fake_job)
+    assert [r.status for r in res] == ["done", "failed"]
+    bad = res[1]
+    assert bad.error == "RuntimeError: injected failure at 13.0 dBm" and bad.summary is None
+    assert "Traceback" in (bad.job.run_dir / ERROR_NAME).read_text()
+    results_csv, aggregate_csv = write_results(res, tmp_path)
+    rows = read_csv(results_csv)
+    assert rows[1]["status"] == "failed" and "injected failure" in rows[1]["error"]
+    assert rows[1]["final.reward"] == ""
+    agg = read_csv(aggregate_csv)
+    assert [(int(r["seeds"]), int(r["failed"])) for r in agg] == [(1, 0), (0, 1)]
+    assert agg[1]["final.reward_mean"] == "" and agg[0]["final.reward_ci95"] == ""
+
+    # a second call retries only the failed job
+    res = run_jobs(jobs, "local", max_workers=1, job_fn=fake_job)
+    assert [r.status for r in res] == ["skipped", "failed"]
+    assert [calls(j) for j in jobs] == [1, 2]
+
+
+def test_reused_folder_with_another_config_is_refused(tmp_path):
+    (job,) = make_jobs("configs/paper.yaml", {PT: [10]}, 1, tmp_path)
+    save_config(load_config(job.config, {"scenario.ris_elements": 30}), job.run_dir / "config.yaml")
+    with pytest.raises(UserError, match=r"different config \(scenario.ris_elements: 30 there, 120 now"):
+        check_run_dir(job)
+    save_config(load_config(job.config, {"train.device": "cuda"}), job.run_dir / "config.yaml")
+    check_run_dir(job)  # where it trained does not matter
+
+
+def test_t_quantiles_and_interval():
+    scipy_stats = pytest.importorskip("scipy.stats")
+    for df in (1, 2, 5, 29, 30, 31, 50, 200):
+        assert t975(df) == pytest.approx(scipy_stats.t.ppf(0.975, df), abs=2e-3)
+    assert math.isnan(ci95_t([1.0]))
+    assert ci95_t([1.0, 2.0, 3.0]) == pytest.approx(4.303 * 1.0 / math.sqrt(3))
+
+
+# ---------------------------------------------------------------------------------------------
+# CLI input errors: one line, exit 2, nothing written
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--grid", "channel.tx_power_dbm"], "--grid 'channel.tx_power_dbm': expected key=v1,v2"),
+    (["--grid", "channel.tx_powr_dbm=10,20"], "did you mean 'channel.tx_power_dbm'"),
+    (["--grid", "scenario.ris_elements=60,-1"], "scenario.ris_elements: must be > 0"),
+    (["--seeds", "0"], "--seeds must be >= 1"),
+    (["--address", "127.0.0.1:6379"], "--address is for --backend ray"),
+    (["--workers", "0"], "--workers must be >= 1"),
+])
+def test_cli_bad_input_is_one_line_exit_2(tmp_path, capsys, extra, message):
+    out = tmp_path / "sweep"
+    code = main(["sweep", "configs/paper.yaml", "--out", str(out), *extra])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+    assert not (out / "results.csv").exists()
