@@ -3,7 +3,8 @@
 1. **Reward map.** On a grid over A (spacing ``baseline.grid_m``, anchored at the UAV start), the
    expected per-slot reward of an ARIS hovering in each cell, estimated by Monte Carlo over
    ``baseline.mc_samples`` fading draws, each with CSI-aware co-phasing and the best lambda on the
-   fine grid (exactly what the ``closed_form`` policy does at its position). Every cell uses the
+   fine grid (what the ``closed_form`` policy does at its position; the map uses the
+   coarse-to-fine lambda search for speed, the policy the exact one). Every cell uses the
    same draws (common random numbers), so the path follows geometry rather than sampling noise.
    When ``grid_m`` is coarser than ``scenario.step_m`` the map is interpolated bilinearly onto the
    move grid.
@@ -84,6 +85,10 @@ def reward_map(cfg: Config, xs: torch.Tensor, ys: torch.Tensor, seed: int,
     gen = torch.Generator(device=sim.device).manual_seed(seed)
     draws = torch.randn(mc, sim.noise.width, dtype=sim.cdtype, device=sim.device, generator=gen)
     use_search = cfg.system.access == "noma"
+
+    def fast_search(gain, gain_int):  # coarse-to-fine: ~99.9% of the grid optimum, ~40x cheaper
+        return sim.lambda_search(gain, gain_int, exact=False)
+
     total = torch.empty(len(cells), dtype=torch.float64)
     for start in range(0, len(cells), per_chunk):
         chunk = cells[start:start + per_chunk]
@@ -92,7 +97,7 @@ def reward_map(cfg: Config, xs: torch.Tensor, ys: torch.Tensor, seed: int,
         if n < per_chunk:  # pad the last chunk to the simulator's batch size
             uav = torch.cat([uav, uav[:1].expand(sim.num_envs - len(uav), -1)])
         channels = sim.draw_channels(uav.unsqueeze(1), draws.repeat(per_chunk, 1))
-        out = sim.finish(channels, sim.cophase, sim.lambda_search if use_search else None)
+        out = sim.finish(channels, sim.cophase, fast_search if use_search else None)
         total[start:start + n] = out.reward[: n * mc].view(n, mc).double().mean(1).cpu()
     sim.close()
     return total.view(len(ys), len(xs))

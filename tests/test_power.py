@@ -136,8 +136,6 @@ def test_qos_cliff_case_brute_force_is_at_the_cliff():
     assert cluster_objective(gain, gain_int, [0.505, 0.765], [[0, 1]], 0.1, 0) < best * 0.7
 
 
-@pytest.mark.xfail(strict=True, reason="coarse-to-fine search misses a grid optimum that lies next "
-                   "to a QoS cliff (SPEC section 5 asks for the best lambda on the fine grid)")
 def test_two_bs_cluster_default_step_finds_optimum_next_to_qos_cliff():
     gain, gain_int = qos_cliff_case()
     search = make_search([[0, 1]], 2, 0.005, 0.1)
@@ -177,3 +175,18 @@ def test_three_bs_cluster_shares_one_lambda_at_its_grid_optimum():
         misses += got < best - 1e-12
     # a 1-D search over a shared lambda: exact unless a QoS cliff splits a coarse cell
     assert misses <= 2
+
+
+def test_coarse_to_fine_search_is_near_optimal_and_never_beats_the_grid():
+    # the fast mode used by the exhaustive baseline's reward map
+    rng = np.random.default_rng(7)
+    gain, gain_int = random_gains(rng, 40, 2, 3)
+    search = make_search([[0, 1]], 2, 0.01, 0.1)
+    fast = search(torch.tensor(gain), torch.tensor(gain_int), exact=False).numpy()
+    ratios = []
+    for n in range(len(gain)):
+        (best,) = brute_force(gain[n], gain_int[n], [[0, 1]], 0.1, 0.01)
+        got = cluster_objective(gain[n], gain_int[n], fast[n], [[0, 1]], 0.1, 0)
+        assert got <= best + 1e-12
+        ratios.append(got / best)
+    assert np.mean(ratios) >= 0.99

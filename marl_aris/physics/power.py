@@ -7,11 +7,13 @@ is searched independently and all clusters at once. Each cluster maximises its s
     J_f(lam_S) = (sum_{u in U_f} R_u) (1 - sum_{u in U_f} zeta_u / |U_f|),
 
 which is the eq.-12 reward itself when one cluster holds every user (the paper's setup).
-The grid is ``lam_j = 0.5 + j * step``, j = 1..J-1 (open interval (0.5, 1)). The search is
-coarse-to-fine: every ``stride``-th grid value jointly over the cluster's BSs, then the full-step
-grid within half a coarse spacing of the coarse optimum (the region that lies nearer to it than
-to any other coarse point). Clusters of more than ``MAX_JOINT_BS`` BSs
-search one lambda shared by their BSs.
+The grid is ``lam_j = 0.5 + j * step``, j = 1..J-1 (open interval (0.5, 1)). By default the
+search is exact: every grid combination of the cluster's lambdas is evaluated (rows in chunks of
+``EXACT_BUDGET`` candidate evaluations). ``exact=False`` trades exactness for speed (the
+exhaustive baseline's Monte Carlo reward map, ~10^6 rows): every ``stride``-th grid value jointly,
+then the full-step grid within half a coarse spacing of the coarse optimum; it reaches ~99.9% of
+the grid optimum on average but can miss an optimum that sits next to a QoS cliff. Clusters of
+more than ``MAX_JOINT_BS`` BSs search one lambda shared by their BSs.
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ MAX_JOINT_BS = 2
 """clusters up to this size search every BS's lambda jointly; larger ones share one lambda"""
 COARSE_SPACING = 0.05
 """lambda spacing of the coarse stage"""
+EXACT_BUDGET = 2**22
+"""candidate evaluations (rows x grid combinations) per chunk of the exact search"""
 
 
 class LambdaSearch:
@@ -79,6 +83,8 @@ class LambdaSearch:
         )  # [C1, slots] grid indices
         offs = range(-(self.stride // 2), self.stride // 2 + 1)  # the coarse optimum's own cell
         self.offsets = torch.tensor(list(itertools.product(offs, repeat=self.slots)), device=device)
+        full = range(1, self.J)
+        self.full = torch.tensor(list(itertools.product(full, repeat=self.slots)), device=device)
 
     def _lam(self, j: torch.Tensor) -> torch.Tensor:
         """Grid indices ``[..., F, slots]`` -> lambdas ``[..., I]`` (0 for unclustered BSs)."""
@@ -94,18 +100,36 @@ class LambdaSearch:
         share_ok = 1.0 - (zeta @ self.incidence) / self.incidence.sum(0)
         return r_sum * share_ok
 
-    def __call__(self, gain: torch.Tensor, gain_int: torch.Tensor) -> torch.Tensor:
+    def __call__(self, gain: torch.Tensor, gain_int: torch.Tensor, exact: bool = True) -> torch.Tensor:
         """Best lambdas for one slot's gains.
 
         Args:
             gain, gain_int: ``[N, I, U]`` float, as :func:`~marl_aris.physics.rates.noma_sinr`.
+            exact: evaluate every grid combination (default), or search coarse-to-fine.
 
         Returns:
             ``[N, I]`` float lambdas on the grid (0 for BSs outside every cluster).
         """
-        N, F = gain.shape[0], self.membership.shape[0]
+        if not exact:
+            return self._coarse_to_fine(gain, gain_int)
+        rows = max(EXACT_BUDGET // len(self.full), 1)
+        return torch.cat([self._best_of(gain[a:a + rows], gain_int[a:a + rows], self.full)
+                          for a in range(0, gain.shape[0], rows)])
+
+    def _terms(self, gain: torch.Tensor, gain_int: torch.Tensor) -> NomaTerms:
         terms = noma_terms(gain, gain_int, self.membership, self.inv_rho)
-        terms = NomaTerms(*(t.unsqueeze(1) for t in terms[:3]), *terms[3:])  # candidate dim
+        return NomaTerms(*(t.unsqueeze(1) for t in terms[:3]), *terms[3:])  # candidate dim
+
+    def _best_of(self, gain, gain_int, candidates: torch.Tensor) -> torch.Tensor:
+        """The best of grid-index combinations ``candidates [C, S]`` shared by every row."""
+        N, F = gain.shape[0], self.membership.shape[0]
+        cand = candidates.view(1, -1, 1, self.slots).expand(N, -1, F, -1)  # [N, C, F, S]
+        best = self._objective(self._terms(gain, gain_int), self._lam(cand)).argmax(1)  # [N, F]
+        return self._lam(candidates[best])
+
+    def _coarse_to_fine(self, gain: torch.Tensor, gain_int: torch.Tensor) -> torch.Tensor:
+        N, F = gain.shape[0], self.membership.shape[0]
+        terms = self._terms(gain, gain_int)
         coarse = self.coarse.view(1, -1, 1, self.slots).expand(N, -1, F, -1)  # [N, C1, F, S]
         best = self._objective(terms, self._lam(coarse)).argmax(1)  # [N, F]
         j0 = self.coarse[best]  # [N, F, S]
