@@ -57,15 +57,27 @@ agents:
   obs_uavs: 2
   obs_bs: 2
   agent_id_features: false
-train:                       # Table I
+train:                       # MO-PPO, Table I (marl_aris/config/train.py documents each key)
   episodes: 750              # N
-  num_envs: 1
+  num_envs: 25               # paper: 1 -- 25 envs x 10 slots = the paper's 250 transitions
+  rollout_slots: 10          # per update (T^; paper: 250); same updates and Adam steps in all
   lr: 2.75e-4
   clip_coef: 0.1
   gamma: 0.98
   epochs: 20                 # E
   minibatch_size: 128        # B
   hidden: 64
+  advantage: nstep           # eq. 14 (A3C n-step return to the segment end); or gae
+  gae_lambda: 0.95
+  vf_coef: 0.5
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  adam_eps: 1.0e-5
+  log_std_init: 0.0
+  norm_adv: true
+  norm_obs: true
+  norm_value: true
+  checkpoint_every: 1        # rounds of num_envs episodes
   seed: 0
   device: auto
 baseline:

@@ -15,7 +15,20 @@ from marl_aris.cli.common import Source
 from marl_aris.errors import UserError
 from marl_aris.policies import Policy
 
+
+def checkpoint_policy(source: Source) -> Policy:
+    """The trained actors of a RUN_DIR's latest checkpoint or of a CHECKPOINT file."""
+    from marl_aris.train.policy import CheckpointPolicy
+
+    if source.checkpoint is None:
+        if source.run_dir is not None:
+            raise UserError(f"run folder {str(source.run_dir)!r} has no checkpoint yet")
+        raise UserError("--policy checkpoint needs a RUN_DIR or a CHECKPOINT, not a config file")
+    return CheckpointPolicy(source.checkpoint, source.config)
+
+
 POLICIES: dict[str, Callable[[Source], Policy]] = {
+    "checkpoint": checkpoint_policy,
     "random": lambda src: RandomPolicy(),
     "hover_random_ps": lambda src: HoverRandomPhasePolicy(),
     "closed_form": lambda src: ClosedFormPolicy(),

@@ -265,5 +265,14 @@ def validate(cfg: Config) -> None:
                  c.phase_bits)
     _require(0.0 < t.gamma <= 1.0, "train.gamma", "in (0, 1]", t.gamma)
     _require(0.0 < t.clip_coef < 1.0, "train.clip_coef", "in (0, 1)", t.clip_coef)
+    for key, value in [("train.rollout_slots", t.rollout_slots), ("train.max_grad_norm",
+                       t.max_grad_norm), ("train.adam_eps", t.adam_eps),
+                       ("train.checkpoint_every", t.checkpoint_every)]:
+        _require(value > 0, key, "> 0", value)
+    _require(s.slots % t.rollout_slots == 0, "train.rollout_slots",
+             f"a divisor of scenario.slots ({s.slots})", t.rollout_slots)
+    for key, value in [("train.vf_coef", t.vf_coef), ("train.ent_coef", t.ent_coef)]:
+        _require(value >= 0, key, ">= 0", value)
+    _require(0.0 <= t.gae_lambda <= 1.0, "train.gae_lambda", "in [0, 1]", t.gae_lambda)
     for key in ("alpha_direct", "alpha_interference", "alpha_ris", "alpha_edge_direct"):
         _require(getattr(c, key) > 0, f"channel.{key}", "> 0", getattr(c, key))

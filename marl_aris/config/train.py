@@ -1,4 +1,15 @@
-"""MO-PPO training hyperparameters (paper Table I and Sec. III-B)."""
+"""MO-PPO training hyperparameters (paper Table I and Sec. III-B).
+
+The paper's values are the defaults (lr, clip, gamma, N, E, B, neurons). Each PPO update
+learns from ``num_envs x rollout_slots`` transitions: partial trajectories of T^ slots from
+environments stepped together (Algorithm 1, "a set of partial trajectories with T^ transitions",
+A3C-style). The paper steps one environment and updates after each 250-slot episode; the
+defaults step 25 environments for 10 slots, a documented departure for speed that keeps what the
+optimisation sees: 250 transitions, E = 20 epochs of minibatches of B = 128 per update, 750
+updates and N T E / B ~ 30k Adam steps in all. ``num_envs: 1, rollout_slots: 250`` is the
+paper's schedule exactly. Details the paper leaves open (normalisation, gradient clipping,
+initial log-std) follow CleanRL's ``ppo_continuous_action.py`` and are listed with their source.
+"""
 
 from __future__ import annotations
 
@@ -8,16 +19,20 @@ from typing import Literal
 
 @dataclass
 class TrainConfig:
-    """Hyperparameters of MO-PPO; the defaults are the paper's (Table I)."""
+    """Hyperparameters of MO-PPO; the defaults are the paper's (Table I) where it gives them."""
 
     episodes: int = 750
     """N, training episodes in total (summed over the parallel environments)"""
-    num_envs: int = 1
-    """environments stepped together; each finished episode is one row of metrics.csv"""
+    num_envs: int = 25
+    """environments stepped together (paper: 1, see the module docstring); each finished
+    episode is one row of metrics.csv"""
+    rollout_slots: int = 10
+    """T^, slots each environment runs between two PPO updates (paper: 250, one episode); must
+    divide ``scenario.slots``"""
     lr: float = 2.75e-4
     """Adam learning rate"""
     clip_coef: float = 0.1
-    """epsilon, PPO clipping parameter"""
+    """epsilon, PPO clipping parameter of both surrogate objectives"""
     gamma: float = 0.98
     """discount factor"""
     epochs: int = 20
@@ -26,6 +41,30 @@ class TrainConfig:
     """B, transitions per minibatch"""
     hidden: int = 64
     """neurons per hidden layer"""
+    advantage: Literal["nstep", "gae"] = "nstep"
+    """advantage estimator: ``nstep`` is the paper's eq. 14, the n-step return to the end of the
+    T^-slot segment (A3C); ``gae`` is generalised advantage estimation with ``gae_lambda``"""
+    gae_lambda: float = 0.95
+    """lambda of GAE (``advantage: gae``; CleanRL's default)"""
+    vf_coef: float = 0.5
+    """c_v, weight of the value loss in the single Adam objective (CleanRL)"""
+    ent_coef: float = 0.0
+    """c_H, weight of the entropy bonus of both policies (CleanRL's continuous-action default)"""
+    max_grad_norm: float = 0.5
+    """global gradient-norm clipping threshold (CleanRL)"""
+    adam_eps: float = 1e-5
+    """Adam epsilon (CleanRL)"""
+    log_std_init: float = 0.0
+    """initial log sigma of the Gaussian pre-actions (CleanRL: sigma = 1)"""
+    norm_adv: bool = True
+    """standardise the advantages of each rollout to zero mean and unit variance"""
+    norm_obs: bool = True
+    """standardise observations and the critic's state with running statistics"""
+    norm_value: bool = True
+    """the critic predicts returns standardised with running statistics (MAPPO's ValueNorm)"""
+    checkpoint_every: int = 1
+    """write the checkpoint after every this many rounds of ``num_envs`` episodes (and after the
+    last); a resumed run restarts from the last one"""
     seed: int = 0
     """seed of the run (environment noise, layout resampling, network initialisation)"""
     device: Literal["auto", "cpu", "cuda"] = "auto"

@@ -52,3 +52,25 @@ def latest_checkpoint(run_dir: str | Path) -> Path | None:
     """The run folder's latest checkpoint, None when it has none yet."""
     p = Path(run_dir) / CHECKPOINT_NAME
     return p if p.is_file() else None
+
+
+def load_state_matching(module: torch.nn.Module, state: dict, path: str | Path, prefix: str = "") -> None:
+    """Load ``state`` into ``module`` after checking that every tensor is there with its shape.
+
+    Raises:
+        CheckpointError: one line naming the first missing, unexpected or mis-shaped tensor.
+    """
+    where = f"checkpoint {str(path)!r} does not fit the config"
+    own = module.state_dict()
+    for key, tensor in own.items():
+        if key not in state:
+            raise CheckpointError(f"{where}: it has no {prefix}{key}")
+        got = tuple(torch.as_tensor(state[key]).shape)
+        if got != tuple(tensor.shape):
+            raise CheckpointError(
+                f"{where}: {prefix}{key} is {list(got)} in the checkpoint but {list(tensor.shape)} "
+                "for this config (scenario sizes, agents.* or train.hidden differ from the run's)")
+    extra = sorted(set(state) - set(own))
+    if extra:
+        raise CheckpointError(f"{where}: unexpected {prefix}{extra[0]}")
+    module.load_state_dict(state)

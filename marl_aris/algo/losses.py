@@ -1,0 +1,169 @@
+"""The MO-PPO objective (paper eq. 15 and Algorithm 1) and its gradient in closed form.
+
+Each agent group's discrete and continuous policies have their own importance ratios
+``r^d = pi_d(a|s) / pi_d_old(a|s)`` and ``r^c = pi_c(u|s) / pi_c_old(u|s)`` and their own clipped
+surrogate objectives (eq. 15; the paper's continuous one "is expressed similarly")::
+
+    L^CLIP = E_t[ min(r_t A_t, clip(r_t, 1 - eps, 1 + eps) A_t) ]
+
+They are not one joint log-probability: the two policies are optimised as independent
+distributions (Sec. III-B, after Algorithm 1). In multi-agent mode every agent of a group
+contributes its own ratios per sample with the team advantage (as MAPPO), and E_t is the mean
+over the B samples and A agents. One Adam step minimises the sum over groups of both negated
+surrogates and entropy bonuses, plus the value loss::
+
+    loss = sum_g [ -L_d^CLIP - L_c^CLIP - c_H (H_d + H_c) ] + c_v 1/2 E[(V(s) - G)^2]
+
+:func:`moppo_terms` evaluates these terms as written (for the logged diagnostics).
+:func:`moppo_backward` accumulates the gradient of ``loss`` for a minibatch: the update takes
+about 29k minibatch steps (Table I), and in eager PyTorch the cost of a step is the number of
+tensor operations, so the gradient with respect to the networks' *outputs* is written out and
+only the networks themselves are differentiated by autograd. With ``n = B A``, ``m = 1`` where
+the unclipped term is the minimum (``r A <= clip(r) A``, also inside the clip range) and
+``m = 0`` where the clipped, constant term is::
+
+    d(-L^CLIP)/d log pi      = -m r A / n
+    d log pi_d / d z_hk      = 1{k = a_h} - p_hk                 (z: logits, p = softmax(z))
+    d H_d / d z_hk           = -p_hk (log p_hk + H_h)             (H_h: entropy of head h)
+    d log pi_c / d mu        = (u - mu) / sigma^2
+    d log pi_c / d log sigma = ((u - mu) / sigma)^2 - 1,    d H_c / d log sigma = 1
+    d (1/2 E[(V - G)^2]) / d V = (V - G) / B
+
+``tests/test_algo.py`` checks them against autograd on :func:`moppo_terms`.
+
+Diagnostics, as CleanRL names them (``docs/rl-algorithms/ppo.md``): ``approx_kl`` is the
+low-variance estimator ``E[(r - 1) - log r]`` of KL(pi_old || pi)
+(http://joschu.net/blog/kl-approx.html) and ``clipfrac`` the fraction of samples whose ratio
+lies outside [1 - eps, 1 + eps].
+"""
+
+from __future__ import annotations
+
+import torch
+
+from marl_aris.algo.distributions import (
+    LOG_SQRT_2PI,
+    categorical_log_prob_entropy,
+    gaussian_entropy,
+    gaussian_log_prob,
+)
+from marl_aris.algo.networks import ActorCritic
+from marl_aris.envs.vector import NUM_MOVES
+
+TERMS = ("pg_loss_discrete", "pg_loss_continuous", "approx_kl_discrete", "approx_kl_continuous",
+         "clipfrac_discrete", "clipfrac_continuous", "entropy_discrete", "entropy_continuous",
+         "value_loss")
+"""names of the entries of :func:`moppo_terms`"""
+
+
+def clipped_surrogate(logp: torch.Tensor, logp_old: torch.Tensor, adv: torch.Tensor,
+                      clip_coef: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``-L^CLIP`` (eq. 15), approx_kl and clipfrac of one policy (scalars).
+
+    Args:
+        logp, logp_old: ``[B, A]`` log-probabilities of the sampled actions under the current
+            policy and under the one that collected them.
+        adv: ``[B, 1]`` advantages.
+        clip_coef: epsilon.
+    """
+    logratio = logp - logp_old
+    ratio = logratio.exp()
+    surrogate = torch.min(ratio * adv, ratio.clamp(1.0 - clip_coef, 1.0 + clip_coef) * adv)
+    approx_kl = ((ratio - 1.0) - logratio).mean()
+    clipfrac = ((ratio - 1.0).abs() > clip_coef).mean(dtype=ratio.dtype)
+    return -surrogate.mean(), approx_kl, clipfrac
+
+
+def moppo_terms(model: ActorCritic, mb: dict[str, torch.Tensor],
+                clip_coef: float) -> dict[str, torch.Tensor]:
+    """The terms of the MO-PPO loss on a batch, evaluated as written in the module docstring.
+
+    Args:
+        model: the actors and critic.
+        mb: B transitions: ``state [B, S]`` (normalised), ``adv [B]``, ``ret [B]`` (critic
+            targets, normalised like the critic's output) and, per group g, ``g/obs [B, A, D]``,
+            ``g/move [B, A, H]`` long, ``g/u [B, A, C]``, ``g/logp_old [B, A, 2]`` (discrete,
+            continuous).
+        clip_coef: epsilon.
+
+    Returns:
+        name in :data:`TERMS` -> scalar: the negated surrogates and the entropies (nats per
+        agent) summed over groups, approx_kl and clipfrac averaged over the groups that have
+        that policy (0 where none has), and the value loss. The loss is
+        ``pg_loss_discrete + pg_loss_continuous - c_H (entropy_discrete + entropy_continuous)
+        + c_v value_loss``.
+    """
+    adv = mb["adv"].unsqueeze(-1)
+    parts: dict[str, list[torch.Tensor]] = {k: [] for k in TERMS}
+    for name, actor in model.actors.items():
+        logits, mean = actor(mb[f"{name}/obs"])
+        old = mb[f"{name}/logp_old"]
+        policies = []
+        if actor.num_moves:
+            logp, ent = categorical_log_prob_entropy(logits, mb[f"{name}/move"])
+            policies.append(("discrete", logp, old[..., 0], ent.mean()))
+        if actor.cont_dim:
+            logp = gaussian_log_prob(mb[f"{name}/u"], mean, actor.log_std)
+            policies.append(("continuous", logp, old[..., 1], gaussian_entropy(actor.log_std)))
+        for kind, logp, logp_old, ent in policies:
+            pg, kl, cf = clipped_surrogate(logp, logp_old, adv, clip_coef)
+            for key, value in (("pg_loss", pg), ("approx_kl", kl), ("clipfrac", cf),
+                               ("entropy", ent)):
+                parts[f"{key}_{kind}"].append(value)
+    parts["value_loss"].append(0.5 * (model.critic(mb["state"]) - mb["ret"]).square().mean())
+    zero = adv.new_zeros(())
+    return {k: (torch.stack(v).mean() if k.startswith(("approx_kl", "clipfrac"))
+                else torch.stack(v).sum()) if v else zero for k, v in parts.items()}
+
+
+def _surrogate_grad(logp: torch.Tensor, logp_old: torch.Tensor, adv: torch.Tensor,
+                    clip_coef: float) -> torch.Tensor:
+    """``d(-L^CLIP)/d logp = -m r A / n`` for ``[B, A]`` log-probabilities (module docstring)."""
+    ratio = (logp - logp_old).exp_()
+    unclipped = ratio * adv
+    clipped = ratio.clamp_(1.0 - clip_coef, 1.0 + clip_coef).mul_(adv)
+    return unclipped.mul_(unclipped <= clipped).mul_(-1.0 / logp.numel())
+
+
+@torch.no_grad()
+def moppo_backward(model: ActorCritic, mb: dict[str, torch.Tensor], clip_coef: float,
+                   vf_coef: float, ent_coef: float) -> None:
+    """Write the gradient of the MO-PPO loss of minibatch ``mb`` (keys as :func:`moppo_terms`,
+    plus ``g/onehot [B, A, H, 5]``, the one-hot moves) into the parameters' ``.grad``: the
+    closed-form gradient with respect to the network outputs (module docstring),
+    backpropagated by :meth:`~marl_aris.algo.networks.MLP.backward`."""
+    adv = mb["adv"].unsqueeze(-1)  # [B, 1], the team advantage of every agent
+    B = adv.shape[0]
+    for name, actor in model.actors.items():
+        net, log_std, H, C = actor.net, actor.log_std, actor.num_moves, actor.cont_dim
+        obs = mb[name + "/obs"]
+        A = obs.shape[1]
+        acts = net.activations(obs)
+        out = acts[-1].view(B, A, -1)  # [B, A, 5 H + C]
+        old = mb[name + "/logp_old"]
+        k = H * NUM_MOVES
+        grad_out = torch.empty_like(out)
+        if H:  # pi_d: softmax over 5 moves per head
+            logp_all = out[..., :k].unflatten(-1, (H, NUM_MOVES)).log_softmax(-1)
+            p = logp_all.exp()  # [B, A, H, 5]
+            onehot = mb[name + "/onehot"]
+            logp = (onehot * logp_all).sum((-1, -2))  # [B, A]
+            g = _surrogate_grad(logp, old[..., 0], adv, clip_coef)
+            g_logits = (onehot - p).mul_(g[..., None, None])
+            if ent_coef:
+                ent_h = (p * logp_all).sum(-1, keepdim=True).neg_()
+                g_logits += (ent_coef / (B * A)) * p * (logp_all + ent_h)
+            grad_out[..., :k] = g_logits.flatten(-2)
+        if C:  # pi_c: diagonal Gaussian of the pre-actions u
+            inv_std = torch.exp(-log_std)
+            z = (mb[name + "/u"] - out[..., k:]).mul_(inv_std)  # [B, A, C]
+            z2 = z.square()
+            logp = z2.sum(-1).mul_(-0.5).sub_(log_std.sum() + LOG_SQRT_2PI * C)
+            g = _surrogate_grad(logp, old[..., 1], adv, clip_coef).unsqueeze_(-1)
+            torch.mul(z.mul_(inv_std), g, out=grad_out[..., k:])
+            torch.sub(z2.sub_(1.0).mul_(g).sum((0, 1)), ent_coef, out=log_std.grad)
+        net.backward(acts, grad_out.view(B * A, -1))
+    net = model.critic.net
+    acts = net.activations(mb["state"])
+    grad_v = (acts[-1].squeeze(-1) - mb["ret"]).mul_(vf_coef / B)
+    net.backward(acts, grad_v.unsqueeze(-1))

@@ -1,0 +1,71 @@
+"""``marl-aris train CONFIG``: train MO-PPO into a run folder (SPEC.md section 7).
+
+Writes ``config.yaml`` (resolved), ``metrics.csv`` (a row per episode), ``updates.csv`` (a row per
+PPO update), ``checkpoint.pt`` (atomic) and ``summary.json`` into ``--out``, with a progress bar.
+``--resume`` continues an interrupted run from its last complete checkpoint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from marl_aris.cli.common import add_device_argument, add_set_argument, resolve_device
+from marl_aris.config import load_config
+from marl_aris.errors import UserError
+
+RUNS_DIR = Path("runs")
+"""parent of the default run folders, ``runs/<config name>-seed<N>``"""
+
+
+def register(sub) -> None:
+    p = sub.add_parser("train", help="train MO-PPO (single-agent or shared-critic multi-agent)",
+                       description=__doc__)
+    p.add_argument("config", metavar="CONFIG", help="config YAML, e.g. configs/paper.yaml")
+    p.add_argument("--out", type=Path, default=None,
+                   help="run folder (default: runs/<config name>-seed<N>)")
+    p.add_argument("--seed", type=int, default=None, help="train.seed (default: the config's)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from its last complete checkpoint")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--rerun", action="store_true",
+                   help="log every metrics row to RUN/training.rrd on an 'episode' timeline")
+    p.add_argument("--record-every", type=int, default=None, metavar="N",
+                   help="every N training episodes, record one evaluation episode of the current "
+                        "policy to RUN/rollouts/episode_<k>.rrd")
+    add_set_argument(p)
+    add_device_argument(p)
+    p.set_defaults(func=run)
+
+
+def build_callbacks(args: argparse.Namespace, cfg, out: Path) -> list:
+    """Trainer callbacks requested on the command line: ``--rerun`` and ``--record-every N``
+    (:mod:`marl_aris.record.training`)."""
+    from marl_aris.record.training import RolloutRecorder, TrainingLogger
+
+    callbacks: list = []
+    if args.rerun:
+        callbacks.append(TrainingLogger(out))
+    if args.record_every is not None:
+        callbacks.append(RolloutRecorder(cfg, out, args.record_every))
+    return callbacks
+
+
+def run(args: argparse.Namespace) -> int:
+    overrides = list(args.overrides)
+    if args.seed is not None:
+        overrides.append(f"train.seed={args.seed}")
+    if args.device is not None:
+        overrides.append(f"train.device={args.device}")
+    if not Path(args.config).is_file() or Path(args.config).suffix not in (".yaml", ".yml"):
+        raise UserError(f"CONFIG {args.config!r} must be an existing .yaml file")
+    cfg = load_config(args.config, overrides)
+    out = args.out or RUNS_DIR / f"{Path(args.config).stem}-seed{cfg.train.seed}"
+    device = resolve_device(args.device, cfg)
+    from marl_aris.train.trainer import train
+
+    summary = train(cfg, out, resume=args.resume, device=device, progress=not args.no_progress,
+                    callbacks=build_callbacks(args, cfg, out))
+    print(json.dumps({"run_dir": str(out), **summary}, indent=2))
+    return 0

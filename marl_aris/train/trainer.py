@@ -1,0 +1,557 @@
+"""MO-PPO trainer: the paper's Algorithm 1, single-agent (``agents.mode: joint``) and
+shared-critic multi-agent (``agents.mode: per_entity``), over the batched training vector env.
+
+One iteration (read :meth:`Trainer.run` top to bottom):
+
+1. **Rollout** -- N = ``train.num_envs`` environments run T^ = ``train.rollout_slots`` slots
+   together (Algorithm 1's "partial trajectories with T^ transitions"). Every slot each learning
+   group's actor samples its moves from pi_d and its Gaussian pre-actions u from pi_c; u is mapped
+   to phases in [-pi, pi) and lambdas in (0.5, 1) (:mod:`marl_aris.algo.distributions`) and the
+   log-probabilities of what was sampled are stored. The centralised critic evaluates V on the
+   global state (in joint mode the paper's state). Episodes end by truncation after T slots; the
+   environments reset themselves and V of the final state is kept for bootstrapping.
+2. **Advantages** -- eq. 14, the n-step return to the end of the segment (or GAE), bootstrapped at
+   the segment's end and at truncation (:mod:`marl_aris.algo.advantages`), then standardised.
+3. **Update** -- E = ``train.epochs`` passes over the N T^ transitions in minibatches of B; per
+   minibatch one Adam step on both clipped surrogate objectives, the value loss and the entropy
+   bonus (:func:`marl_aris.algo.losses.moppo_backward`), after global gradient-norm clipping.
+4. **Log and checkpoint** -- a row per PPO update in ``updates.csv``; when a round of N episodes
+   ends (every T / T^ updates), a row per episode in ``metrics.csv`` and the checkpoint.
+
+The paper's schedule is N = 1, T^ = T (an update after every episode); the defaults keep its 250
+transitions per update and its number of updates and Adam steps (:mod:`marl_aris.config.train`).
+The number of episodes stays ``train.episodes``: the last round uses only as many environments as
+episodes remain.
+
+Observations and the critic's state are standardised once, when they arrive, with running
+statistics updated from every observation the policy acts on (:mod:`marl_aris.algo.normalizers`).
+
+Files of a run folder (SPEC.md section 7):
+
+* ``config.yaml`` -- the resolved config;
+* ``metrics.csv`` -- one row per training episode: ``episode``, ``env_steps`` (episode x T),
+  ``reward`` (cumulative eq.-12 reward), ``sum_rate`` (mean R_sum per slot, bps/Hz),
+  ``rate_<user>`` (mean R_u per slot), ``qos_violations`` (user-slots with R_u <= R_u^min),
+  ``safety_violations`` (cancelled UAV moves), ``wall_s`` (training wall time so far);
+* ``updates.csv`` -- one row per PPO update: ``update``, ``episodes`` and ``env_steps`` done so
+  far, then CleanRL's diagnostics, evaluated for the updated networks on the update's whole batch
+  (so they say how far this update moved the policy): ``pg_loss_discrete`` /
+  ``pg_loss_continuous`` (negated surrogates), ``approx_kl_*`` (KL(old || new) estimate, large
+  values mean a large policy change), ``clipfrac_*`` (fraction of ratios outside the clip
+  range), ``entropy_discrete`` / ``entropy_continuous`` (nats per agent), ``value_loss`` (1/2
+  squared error of the normalised value), ``explained_variance`` (1 - Var[G - V] / Var[G] before
+  the update, 1 is a perfect critic), ``grad_norm`` (mean global gradient norm before clipping),
+  ``log_std_mean`` (mean log sigma of the Gaussians), ``steps_per_s`` (env-steps per second of
+  the iteration, rollout and update), ``wall_s``;
+* ``checkpoint.pt`` -- networks, optimiser, normalisers, every RNG state and the counters, written
+  atomically after every ``train.checkpoint_every`` rounds of episodes and after the last;
+* ``summary.json`` -- episodes, env-steps, wall time, throughput, rewards of the first and last
+  tenth of training.
+
+Resume (``resume=True``) continues from the checkpoint with the CSV files cut back to the rows it
+covers; a seeded run resumed gives the same rows (but ``wall_s`` and ``steps_per_s``) as one never
+interrupted.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from tqdm import tqdm
+
+from marl_aris.algo.advantages import advantages
+from marl_aris.algo.distributions import (
+    categorical_log_prob,
+    gaussian_log_prob,
+    sample_categorical,
+    sample_gaussian,
+    to_bounds,
+)
+from marl_aris.algo.losses import TERMS, moppo_backward, moppo_terms
+from marl_aris.algo.networks import ActorCritic, clip_grad_norm_, flatten_parameters
+from marl_aris.algo.normalizers import RunningMeanStd
+from marl_aris.algo.storage import PackedBatch, RolloutStorage
+from marl_aris.config import Config, config_to_dict, load_config, save_config
+from marl_aris.envs.vector import NUM_MOVES, GroupAction, VectorEnv
+from marl_aris.errors import CheckpointError, UserError
+from marl_aris.io import atomic_write, atomic_write_text
+from marl_aris.train.checkpoint import (
+    CHECKPOINT_NAME,
+    load_checkpoint,
+    load_state_matching,
+    save_checkpoint,
+)
+from marl_aris.train.policy import NetworkPolicy
+
+METRICS_NAME = "metrics.csv"
+UPDATES_NAME = "updates.csv"
+SUMMARY_NAME = "summary.json"
+CONFIG_NAME = "config.yaml"
+ADV_EPS = 1e-8
+"""added to the advantage standard deviation (CleanRL)"""
+UPDATE_COLUMNS = ("update", "episodes", "env_steps", *TERMS, "explained_variance", "grad_norm",
+                  "log_std_mean", "steps_per_s", "wall_s")
+"""columns of updates.csv (see the module docstring)"""
+
+
+def resolve_torch_device(device: str | torch.device | None, cfg: Config) -> torch.device:
+    """``device`` or ``cfg.train.device``; ``auto`` is cuda when available."""
+    name = str(device) if device is not None else cfg.train.device
+    if name == "auto":
+        name = "cuda" if torch.cuda.is_available() else "cpu"
+    return torch.device(name)
+
+
+def _seeds(seed: int) -> tuple[int, int, int]:
+    """Independent seeds of the environment noise, the policy's sampling and the network init."""
+    env, policy, init = np.random.SeedSequence(seed).generate_state(3)
+    return int(env), int(policy), int(init)
+
+
+class Trainer:
+    """MO-PPO on ``cfg`` writing into ``out_dir`` (see the module docstring).
+
+    Args:
+        cfg: the run's config (``cfg.train`` holds the hyperparameters).
+        out_dir: the run folder.
+        device: torch device (None: ``cfg.train.device``).
+        callbacks: objects with optional ``on_episode(row)``, ``on_update(trainer)``, ``close()``.
+        progress: show a progress bar.
+
+    Attributes:
+        episodes_done: training episodes finished and logged.
+        updates_done: PPO updates done.
+        env_steps: environment steps learned from.
+        device: the torch device of simulator and networks.
+    """
+
+    def __init__(self, cfg: Config, out_dir: str | Path, device: str | torch.device | None = None,
+                 callbacks: Sequence = (), progress: bool = True):
+        t = cfg.train
+        self.cfg, self.out_dir = cfg, Path(out_dir)
+        self.device = resolve_torch_device(device, cfg)
+        self.callbacks = list(callbacks)
+        self.progress = progress
+        self.env_seed, policy_seed, init_seed = _seeds(t.seed)
+
+        # -- environments, networks, optimiser, normalisers -------------------------------------
+        self.env = VectorEnv(cfg, t.num_envs, self.device, seed=self.env_seed)
+        self.groups = {name: g for name, g in self.env.groups.items() if g.learns}
+        if not self.groups:
+            raise UserError("nothing to learn: agents.trajectory is hover, phases are not learned "
+                            "(agents.phase_mode / system.ris) and there is no lambda (system.access)")
+        with torch.random.fork_rng(devices=[]):  # network init from the run's seed only
+            torch.manual_seed(init_seed)
+            self.model = ActorCritic(self.groups, self.env.state_dim, t.hidden, t.log_std_init)
+        self.model.to(self.device)
+        self.flat_params = flatten_parameters(self.model)  # one tensor for Adam and clipping
+        fused = {"fused": True} if self.device.type in ("cpu", "cuda") else {}
+        self.optimizer = torch.optim.Adam([self.flat_params], lr=t.lr, eps=t.adam_eps, **fused)
+        self.obs_norm = {n: RunningMeanStd((g.obs_dim,), self.device) for n, g in self.groups.items()}
+        self.state_norm = RunningMeanStd((self.env.state_dim,), self.device)
+        self.value_norm = RunningMeanStd((), self.device)
+        self.gen = torch.Generator(device=self.device).manual_seed(policy_seed)
+        self.storage = RolloutStorage(self.groups, t.rollout_slots, t.num_envs,
+                                      self.env.state_dim, self.device)
+
+        # -- counters and the current observations -------------------------------------------------
+        self.episodes_done = 0
+        self.updates_done = 0
+        self.env_steps = 0
+        self.slot = 0  # slots elapsed in the current episodes (every environment in step)
+        self.wall_before = 0.0  # training wall time of earlier sessions (resume)
+        self.user_names = self.env.sim.user_names
+        self._layout_rng_before_reset = self.env.sim.rng_state()["layout"]
+        self._observe(*self.env.reset(seed=self.env_seed))
+
+    # ===========================================================================================
+    # the policy and the normalised inputs
+    # ===========================================================================================
+
+    def policy(self) -> NetworkPolicy:
+        """The current actors as a deterministic :class:`~marl_aris.policies.Policy` (a copy)."""
+        return NetworkPolicy(self.model.actors, self.obs_norm if self.cfg.train.norm_obs else None)
+
+    def _observe(self, obs: dict[str, torch.Tensor], state: torch.Tensor, update: bool = True) -> None:
+        """Standardise newly arrived observations ``[N, A, D]`` and state ``[N, S]`` (updating the
+        statistics unless ``update`` is false) into ``self.obs`` and ``self.state``."""
+        self.obs = {name: self._normalize(self.obs_norm[name], obs[name], update)
+                    for name in self.groups}
+        self.state = self._normalize(self.state_norm, state, update)
+
+    def _normalize(self, norm: RunningMeanStd, x: torch.Tensor, update: bool) -> torch.Tensor:
+        x = x.float()
+        if not self.cfg.train.norm_obs:
+            return x
+        if update:
+            norm.update(x)
+        return norm.normalize(x)
+
+    def _value(self, state: torch.Tensor) -> torch.Tensor:
+        """V(s) in reward units from a normalised state ``[..., S]``."""
+        v = self.model.critic(state)
+        return self.value_norm.denormalize(v) if self.cfg.train.norm_value else v
+
+    # ===========================================================================================
+    # 1. rollout
+    # ===========================================================================================
+
+    @torch.no_grad()
+    def collect(self) -> list[dict]:
+        """T^ slots in each of the N environments with the stochastic policies; fills the storage
+        and returns the metric dicts of the episodes that ended (environment order)."""
+        st, T = self.storage, self.cfg.scenario.slots
+        finished: list[dict] = []
+        for t in range(self.cfg.train.rollout_slots):
+            actions = {}
+            for name, actor in self.model.actors.items():
+                obs = self.obs[name]  # [N, A, D], normalised
+                logits, mean = actor(obs)
+                st[f"{name}/obs"][t] = obs
+                move = cont = None
+                if actor.num_moves:
+                    move = sample_categorical(logits, self.gen)  # [N, A, H]
+                    st[f"{name}/move"][t] = move
+                    st[f"{name}/logp_old"][t, ..., 0] = categorical_log_prob(logits, move)
+                if actor.cont_dim:
+                    u = sample_gaussian(mean, actor.log_std, self.gen)  # [N, A, C]
+                    st[f"{name}/u"][t] = u
+                    st[f"{name}/logp_old"][t, ..., 1] = gaussian_log_prob(u, mean, actor.log_std)
+                    cont = to_bounds(u, self.groups[name].num_phases)
+                actions[name] = GroupAction(move, cont)
+            st["state"][t] = self.state
+            st["value"][t] = self._value(self.state)
+            if self.slot == T - 1:  # the environments reset inside this step (layout resampling)
+                self._layout_rng_before_reset = self.env.sim.rng_state()["layout"]
+            step = self.env.step(actions)
+            self.slot = (self.slot + 1) % T
+            st["reward"][t] = step.reward
+            st["truncated"][t] = step.truncated
+            if step.final_state is not None:  # truncation: bootstrap from the final state
+                final = self._normalize(self.state_norm, step.final_state, update=False)
+                st["final_value"][t] = self._value(final)
+                finished += step.episodes
+            self._observe(step.obs, step.state)
+        st.last_value.copy_(self._value(self.state))
+        return finished
+
+    # ===========================================================================================
+    # 2.-3. advantages and update
+    # ===========================================================================================
+
+    def update(self, num_envs: int) -> dict:
+        """PPO update on the first ``num_envs`` environments of the rollout; returns the
+        diagnostics of updates.csv."""
+        t, st = self.cfg.train, self.storage
+        n = num_envs
+        values = st["value"][:, :n]
+        adv, ret = advantages(st["reward"][:, :n], values, st["truncated"][:, :n],
+                              st["final_value"][:, :n], st.last_value[:n], t.gamma,
+                              1.0 if t.advantage == "nstep" else t.gae_lambda)
+        explained_var = 1.0 - float((ret - values).var() / ret.var().clamp(min=ADV_EPS))
+        if t.norm_value:
+            self.value_norm.update(ret)
+            ret = self.value_norm.normalize(ret, clip=None)
+        if t.norm_adv:
+            adv = (adv - adv.mean()) / (adv.std() + ADV_EPS)
+        batch = st.batch(n, adv=adv, ret=ret)
+        for name, actor in self.model.actors.items():
+            if actor.num_moves:
+                batch[f"{name}/onehot"] = F.one_hot(batch[f"{name}/move"], NUM_MOVES).float()
+        packed = PackedBatch(batch)
+        grad = self.flat_params.grad
+        grad_norm = torch.zeros((), device=self.device)
+        steps = 0
+        for _epoch in range(t.epochs):
+            perm = torch.randperm(packed.size, generator=self.gen, device=self.device)
+            for mb in packed.minibatches(perm, t.minibatch_size):
+                grad.zero_()
+                moppo_backward(self.model, mb, t.clip_coef, t.vf_coef, t.ent_coef)
+                grad_norm += clip_grad_norm_(grad, t.max_grad_norm)
+                self.optimizer.step()
+                steps += 1
+        self.updates_done += 1
+        self.env_steps += packed.size
+
+        # diagnostics of the updated policy on the whole batch (one pass, no gradient)
+        with torch.no_grad():
+            row = {k: float(v) for k, v in moppo_terms(self.model, batch, t.clip_coef).items()}
+        log_std = [a.log_std.detach() for a in self.model.actors.values() if a.cont_dim]
+        row["explained_variance"] = explained_var
+        row["grad_norm"] = float(grad_norm) / steps
+        row["log_std_mean"] = float(torch.cat(log_std).mean()) if log_std else 0.0
+        return row
+
+    # ===========================================================================================
+    # 4. the training loop, logging and checkpoints
+    # ===========================================================================================
+
+    def run(self, resume: bool = False) -> dict:
+        """Train until ``train.episodes`` episodes are done; returns the summary."""
+        cfg, t = self.cfg, self.cfg.train
+        self._prepare_run_dir(resume)
+        metrics = open(self.out_dir / METRICS_NAME, "a", newline="")
+        updates = open(self.out_dir / UPDATES_NAME, "a", newline="")
+        metric_writer = csv.DictWriter(metrics, self.metric_columns())
+        update_writer = csv.DictWriter(updates, UPDATE_COLUMNS)
+        bar = tqdm(total=t.episodes, initial=self.episodes_done, unit="ep", disable=not self.progress,
+                   dynamic_ncols=True, desc="train")
+        T = cfg.scenario.slots
+        start, start_steps = time.perf_counter(), self.env_steps
+        try:
+            while self.episodes_done < t.episodes:
+                tic = time.perf_counter()
+                used = min(t.num_envs, t.episodes - self.episodes_done)  # fixed within a round
+                finished = self.collect()[:used]
+                for row in finished:  # a round of episodes ended: one metrics row each
+                    self.episodes_done += 1
+                    row["episode"] = self.episodes_done
+                    row["env_steps"] = self.episodes_done * T
+                    row["wall_s"] = round(self.wall_before + time.perf_counter() - start, 3)
+                    metric_writer.writerow(row)
+                    for cb in self.callbacks:
+                        if hasattr(cb, "on_episode"):
+                            cb.on_episode(dict(row))
+                diag = self.update(used)
+                wall = self.wall_before + time.perf_counter() - start
+                diag.update(update=self.updates_done, episodes=self.episodes_done,
+                            env_steps=self.env_steps, wall_s=round(wall, 3),
+                            steps_per_s=used * t.rollout_slots / (time.perf_counter() - tic))
+                update_writer.writerow(diag)
+                if finished:  # the environments have just reset: a point to resume from
+                    rounds = math.ceil(self.episodes_done / t.num_envs)
+                    if self.episodes_done >= t.episodes or rounds % t.checkpoint_every == 0:
+                        for fh in (metrics, updates):  # the rows a checkpoint covers go first
+                            fh.flush()
+                            os.fsync(fh.fileno())
+                        self.save(self.out_dir / CHECKPOINT_NAME, wall)
+                    sps = (self.env_steps - start_steps) / (time.perf_counter() - start)
+                    bar.update(len(finished))
+                    bar.set_postfix(reward=f"{np.mean([r['reward'] for r in finished]):.0f}",
+                                    sum_rate=f"{np.mean([r['sum_rate'] for r in finished]):.2f}",
+                                    steps_s=f"{sps:.0f}")
+                for cb in self.callbacks:
+                    if hasattr(cb, "on_update"):
+                        cb.on_update(self)
+        finally:
+            bar.close()
+            metrics.close()
+            updates.close()
+            self.env.close()
+            for cb in self.callbacks:
+                if hasattr(cb, "close"):
+                    cb.close()
+        session_s = time.perf_counter() - start
+        summary = self.summary(session_s, self.env_steps - start_steps)
+        atomic_write_text(self.out_dir / SUMMARY_NAME, json.dumps(summary, indent=2) + "\n")
+        return summary
+
+    def metric_columns(self) -> list[str]:
+        """Columns of metrics.csv."""
+        return (["episode", "env_steps", "reward", "sum_rate"]
+                + [f"rate_{u}" for u in self.user_names]
+                + ["qos_violations", "safety_violations", "wall_s"])
+
+    def summary(self, session_s: float, session_steps: int) -> dict:
+        """summary.json: counters, wall time, throughput and the learning curve's ends."""
+        rows = _read_rows(self.out_dir / METRICS_NAME)
+        rewards = np.array([float(r["reward"]) for r in rows])
+        tenth = max(1, len(rewards) // 10)
+        t = self.cfg.train
+        return {
+            "episodes": self.episodes_done,
+            "env_steps": self.env_steps,
+            "updates": self.updates_done,
+            "num_envs": t.num_envs,
+            "rollout_slots": t.rollout_slots,
+            "seed": t.seed,
+            "device": str(self.device),
+            "wall_s": round(self.wall_before + session_s, 3),
+            "session_wall_s": round(session_s, 3),
+            "train_env_steps_per_s": session_steps / session_s if session_s > 0 else 0.0,
+            "reward_first_tenth": float(rewards[:tenth].mean()) if len(rewards) else None,
+            "reward_last_tenth": float(rewards[-tenth:].mean()) if len(rewards) else None,
+            "best_reward": float(rewards.max()) if len(rewards) else None,
+            "checkpoint": CHECKPOINT_NAME,
+        }
+
+    # -- checkpoint / resume ----------------------------------------------------------------------
+
+    def state_dict(self) -> dict:
+        """Everything a resumed run needs to continue exactly (taken when the environments have
+        just reset, at the end of a round of episodes)."""
+        norm = self.cfg.train.norm_obs
+        return {
+            "config": config_to_dict(self.cfg),
+            "model": {"actors": {n: a.state_dict() for n, a in self.model.actors.items()},
+                      "critic": self.model.critic.state_dict()},
+            "optimizer": self.optimizer.state_dict(),
+            "normalizers": {
+                "obs": {n: s.state_dict() for n, s in self.obs_norm.items()} if norm else None,
+                "state": self.state_norm.state_dict(),
+                "value": self.value_norm.state_dict(),
+            },
+            "rng": {"policy": self.gen.get_state(), "noise": self.env.sim.rng_state()["noise"],
+                    "layout_before_reset": self._layout_rng_before_reset},
+            "progress": {"episodes": self.episodes_done, "updates": self.updates_done,
+                         "env_steps": self.env_steps},
+        }
+
+    def save(self, path: Path, wall_s: float) -> None:
+        data = self.state_dict()
+        data["progress"]["wall_s"] = wall_s
+        save_checkpoint(path, data)
+
+    def load(self, path: Path) -> None:
+        """Restore a checkpoint of this config (CheckpointError when it does not fit)."""
+        data = load_checkpoint(path, map_location=self.device)
+        _check_same_config(data["config"], self.cfg, path)
+        try:
+            for name, actor in self.model.actors.items():
+                load_state_matching(actor, data["model"]["actors"][name], path, f"actors.{name}.")
+            load_state_matching(self.model.critic, data["model"]["critic"], path, "critic.")
+            self.optimizer.load_state_dict(data["optimizer"])
+            norms = data["normalizers"]
+            if norms["obs"] is not None:
+                for name, s in self.obs_norm.items():
+                    s.load_state_dict(norms["obs"][name])
+            self.state_norm.load_state_dict(norms["state"])
+            self.value_norm.load_state_dict(norms["value"])
+            rng = data["rng"]
+            self.gen.set_state(rng["policy"])
+            progress = data["progress"]
+            self.episodes_done = int(progress["episodes"])
+            self.updates_done = int(progress["updates"])
+            self.env_steps = int(progress["env_steps"])
+            self.wall_before = float(progress["wall_s"])
+        except (KeyError, ValueError, RuntimeError) as exc:
+            raise CheckpointError(f"checkpoint {str(path)!r} cannot be resumed: {exc}") from None
+        # the environments were reset right after the checkpointed round: replay that reset,
+        # whose observations the statistics already hold
+        self.env.sim.set_rng_state({"noise": rng["noise"], "layout": rng["layout_before_reset"]})
+        self._observe(*self.env.reset(), update=False)
+        self._layout_rng_before_reset = rng["layout_before_reset"]
+        self.slot = 0
+
+    def _prepare_run_dir(self, resume: bool) -> None:
+        """Write config.yaml and the CSV headers, or cut the CSVs back to the checkpoint."""
+        out = self.out_dir
+        ckpt = out / CHECKPOINT_NAME
+        existing = [n for n in (CHECKPOINT_NAME, METRICS_NAME) if (out / n).exists()]
+        if existing and not resume:
+            raise UserError(f"run folder {str(out)!r} already holds a run ({existing[0]}); "
+                            "pass --resume to continue it or choose another --out")
+        out.mkdir(parents=True, exist_ok=True)
+        if resume and ckpt.is_file():
+            self.load(ckpt)
+            _truncate_csv(out / METRICS_NAME, self.metric_columns(), self.episodes_done, ckpt)
+            _truncate_csv(out / UPDATES_NAME, list(UPDATE_COLUMNS), self.updates_done, ckpt)
+            return
+        save_config(self.cfg, out / CONFIG_NAME)
+        for name, columns in ((METRICS_NAME, self.metric_columns()), (UPDATES_NAME, UPDATE_COLUMNS)):
+            _truncate_csv(out / name, list(columns), 0, None)
+
+
+# ===============================================================================================
+# helpers
+# ===============================================================================================
+
+
+def _check_same_config(stored: dict, cfg: Config, path: Path) -> None:
+    """A resumed run must use the checkpoint's config (the device may change)."""
+    try:
+        stored_cfg = load_config(stored)
+    except UserError as exc:
+        raise CheckpointError(f"checkpoint {str(path)!r} holds an invalid config: {exc}") from None
+    a, b = config_to_dict(stored_cfg), config_to_dict(cfg)
+    for section in a:
+        for key in a[section]:
+            if (section, key) == ("train", "device"):
+                continue
+            if a[section][key] != b[section][key]:
+                raise CheckpointError(
+                    f"--resume: {section}.{key} is {b[section][key]!r} but the run in "
+                    f"{str(path.parent)!r} used {a[section][key]!r}; resume with the run's config")
+
+
+def _read_rows(path: Path) -> list[dict]:
+    """Complete rows of a CSV file (a line cut by a crash is dropped)."""
+    if not path.is_file():
+        return []
+    with open(path, newline="") as fh:
+        reader = csv.DictReader(fh)
+        return [r for r in reader if None not in r.values() and None not in r]
+
+
+def _truncate_csv(path: Path, columns: list[str], rows: int, ckpt: Path | None) -> None:
+    """Rewrite ``path`` atomically with the header and its first ``rows`` complete rows."""
+    kept = _read_rows(path)[:rows]
+    if len(kept) < rows:
+        raise CheckpointError(f"{str(path)!r} holds {len(kept)} rows but checkpoint "
+                              f"{str(ckpt)!r} covers {rows}; the run folder is damaged")
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", newline="") as fh:
+            writer = csv.DictWriter(fh, columns)
+            writer.writeheader()
+            writer.writerows(kept)
+
+    atomic_write(path, write)
+
+
+# ===============================================================================================
+# public entry points
+# ===============================================================================================
+
+
+def train(cfg: Config, out_dir: str | Path, resume: bool = False,
+          device: str | torch.device | None = None, progress: bool = True,
+          callbacks: Sequence = ()) -> dict:
+    """Train MO-PPO on ``cfg`` into the run folder ``out_dir``; returns the summary.
+
+    Args:
+        cfg: the resolved config.
+        out_dir: run folder (config.yaml, metrics.csv, updates.csv, checkpoint.pt, summary.json).
+        resume: continue the run in ``out_dir`` from its checkpoint (from scratch if it has none).
+        device: torch device (None: ``cfg.train.device``).
+        progress: show a progress bar (episode, reward, sum rate, steps/s).
+        callbacks: objects with optional ``on_episode(row)`` (after each metrics.csv row),
+            ``on_update(trainer)`` (after each update; see :class:`Trainer`) and ``close()``.
+
+    Raises:
+        UserError: ``out_dir`` holds a run and ``resume`` is false.
+        CheckpointError: the checkpoint is corrupt or belongs to another config.
+    """
+    return Trainer(cfg, out_dir, device, callbacks, progress).run(resume)
+
+
+def training_throughput(cfg: Config, env_steps: int = 25 * 250,
+                        device: str | torch.device = "cpu") -> dict:
+    """End-to-end training speed (rollout, updates, logging, checkpoints) with ``cfg``'s
+    hyperparameters, over at least ``env_steps`` environment steps in a temporary folder.
+
+    It trains whole rounds of ``train.num_envs`` episodes, as many as ``env_steps`` needs.
+
+    Returns:
+        ``{"train_env_steps_per_s", "env_steps", "wall_s", "episodes", "num_envs", "updates"}``.
+    """
+    N, T = cfg.train.num_envs, cfg.scenario.slots
+    episodes = N * max(1, math.ceil(env_steps / (N * T)))
+    run_cfg = load_config(cfg, {"train.episodes": episodes})
+    with tempfile.TemporaryDirectory(prefix="marl-aris-bench-") as tmp:
+        tic = time.perf_counter()
+        summary = train(run_cfg, Path(tmp) / "run", device=device, progress=False)
+        wall = time.perf_counter() - tic
+    steps = summary["env_steps"]
+    return {"train_env_steps_per_s": steps / wall, "env_steps": steps, "wall_s": wall,
+            "episodes": episodes, "num_envs": N, "updates": summary["updates"]}

@@ -1,0 +1,283 @@
+"""MO-PPO building blocks on tiny hand-made inputs: action map, log-probabilities, the clipped
+objectives, the closed-form gradients against autograd, advantages, normalisers, flat Adam."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+from marl_aris.algo.advantages import advantages
+from marl_aris.algo.distributions import (
+    categorical_log_prob,
+    categorical_log_prob_entropy,
+    gaussian_entropy,
+    gaussian_log_prob,
+    sample_categorical,
+    sample_gaussian,
+    to_bounds,
+)
+from marl_aris.algo.losses import clipped_surrogate, moppo_backward, moppo_terms
+from marl_aris.algo.networks import MLP, ActorCritic, clip_grad_norm_, flatten_parameters
+from marl_aris.algo.normalizers import RunningMeanStd
+from marl_aris.algo.storage import PackedBatch
+from marl_aris.envs.vector import GroupSpec
+
+# ---------------------------------------------------------------------------------------------
+# action map and distributions
+# ---------------------------------------------------------------------------------------------
+
+
+def test_to_bounds_maps_phases_by_wrapping_and_lambdas_into_the_open_interval():
+    u = torch.tensor([[-7.0, -math.pi, 0.5, math.pi, 9.0, -8.0, 0.0, 8.0]])
+    a = to_bounds(u, num_phases=5)
+    theta, lam = a[0, :5], a[0, 5:]
+    assert torch.all(theta >= -math.pi) and torch.all(theta < math.pi)
+    # wrapping keeps the phase: exp(j theta) = exp(j u)
+    assert torch.allclose(torch.cos(theta), torch.cos(u[0, :5]), atol=1e-5)
+    assert torch.allclose(torch.sin(theta), torch.sin(u[0, :5]), atol=1e-5)
+    assert theta[3] == pytest.approx(-math.pi)  # pi is the same phase as -pi
+    assert lam[1] == pytest.approx(0.75)  # u = 0 -> midpoint of (0.5, 1)
+    assert torch.all(lam > 0.5) and torch.all(lam < 1.0)
+    u2 = torch.linspace(-8, 8, 50).unsqueeze(-1)
+    lam2 = to_bounds(u2, 0)[:, 0]
+    assert torch.all(lam2[1:] > lam2[:-1]) and torch.all(lam2 > 0.5) and torch.all(lam2 < 1.0)
+
+
+def test_log_probs_and_entropies_match_torch_distributions():
+    g = torch.Generator().manual_seed(0)
+    logits = torch.randn(6, 2, 3, 5, generator=g)
+    moves = torch.randint(0, 5, (6, 2, 3), generator=g)
+    cat = torch.distributions.Categorical(logits=logits)
+    assert torch.allclose(categorical_log_prob(logits, moves), cat.log_prob(moves).sum(-1), atol=1e-6)
+    logp, ent = categorical_log_prob_entropy(logits, moves)
+    assert torch.allclose(logp, cat.log_prob(moves).sum(-1), atol=1e-6)
+    assert torch.allclose(ent, cat.entropy().sum(-1), atol=1e-6)
+    mean = torch.randn(6, 2, 4, generator=g)
+    log_std = torch.tensor([0.0, -0.5, 0.3, 1.0])
+    u = torch.randn(6, 2, 4, generator=g)
+    normal = torch.distributions.Normal(mean, log_std.exp())
+    assert torch.allclose(gaussian_log_prob(u, mean, log_std), normal.log_prob(u).sum(-1), atol=1e-5)
+    assert gaussian_entropy(log_std) == pytest.approx(float(normal.entropy()[0, 0].sum()), abs=1e-5)
+
+
+def test_samplers_follow_their_distributions():
+    g = torch.Generator().manual_seed(1)
+    logits = torch.log(torch.tensor([0.1, 0.2, 0.3, 0.4, 0.0]) + 1e-12).expand(20000, 1, 5)
+    moves = sample_categorical(logits, g)
+    freq = torch.bincount(moves.flatten(), minlength=5).float() / moves.numel()
+    assert torch.allclose(freq, torch.tensor([0.1, 0.2, 0.3, 0.4, 0.0]), atol=0.015)
+    u = sample_gaussian(torch.full((20000, 2), 1.5), torch.tensor([0.0, math.log(0.2)]), g)
+    assert u.mean(0).tolist() == pytest.approx([1.5, 1.5], abs=0.03)
+    assert u.std(0).tolist() == pytest.approx([1.0, 0.2], rel=0.03)
+
+
+# ---------------------------------------------------------------------------------------------
+# the clipped objectives
+# ---------------------------------------------------------------------------------------------
+
+
+def test_clipped_surrogate_on_a_hand_made_batch():
+    """eps = 0.1; ratios 0.5, 1.05, 1.5 with advantages +1 and -1."""
+    ratio = torch.tensor([[0.5], [1.05], [1.5], [0.5], [1.05], [1.5]])
+    adv = torch.tensor([[1.0], [1.0], [1.0], [-1.0], [-1.0], [-1.0]])
+    logp_old = torch.zeros(6, 1)
+    neg, kl, cf = clipped_surrogate(ratio.log(), logp_old, adv, 0.1)
+    # min(r A, clip(r) A): A > 0 -> 0.5, 1.05, 1.1; A < 0 -> -0.9, -1.05, -1.5
+    expected = (0.5 + 1.05 + 1.1 - 0.9 - 1.05 - 1.5) / 6
+    assert float(neg) == pytest.approx(-expected)
+    assert float(cf) == pytest.approx(4 / 6)
+    r = ratio.flatten()
+    assert float(kl) == pytest.approx(float(((r - 1) - r.log()).mean()))
+
+
+def _tiny_batch(groups, B=9, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    model = ActorCritic(groups, state_dim=5, hidden=8, log_std_init=-0.3)
+    mb = {"state": torch.randn(B, 5, generator=g), "adv": torch.randn(B, generator=g),
+          "ret": torch.randn(B, generator=g)}
+    for name, spec in groups.items():
+        A = spec.num_agents
+        obs = torch.randn(B, A, spec.obs_dim, generator=g)
+        with torch.no_grad():
+            logits, mean = model.actors[name](obs)
+        move = torch.randint(0, 5, (B, A, spec.num_moves), generator=g)
+        u = mean + torch.randn(B, A, spec.cont_dim, generator=g)
+        lp_d = categorical_log_prob(logits, move) + 0.2 * torch.randn(B, A, generator=g)
+        lp_c = gaussian_log_prob(u, mean, model.actors[name].log_std.detach())
+        lp_c = lp_c + 0.2 * torch.randn(B, A, generator=g)
+        mb.update({f"{name}/obs": obs, f"{name}/move": move, f"{name}/u": u,
+                   f"{name}/logp_old": torch.stack([lp_d, lp_c], -1),
+                   f"{name}/onehot": F.one_hot(move, 5).float()})
+    return model, mb
+
+
+def _spec(name, agents, obs_dim, moves, n_phase, n_lam):
+    low = torch.tensor([-math.pi] * n_phase + [0.5] * n_lam)
+    high = torch.tensor([math.pi] * n_phase + [1.0] * n_lam)
+    return GroupSpec(name, tuple(f"{name}_{i}" for i in range(agents)), obs_dim, moves, low, high,
+                     n_phase)
+
+
+JOINT = {"joint": _spec("joint", 1, 6, 2, 4, 2)}
+PER_ENTITY = {"uav": _spec("uav", 3, 7, 1, 4, 0), "power": _spec("power", 2, 4, 0, 0, 1)}
+
+
+def test_discrete_and_continuous_objectives_are_separate_not_one_joint_ratio():
+    """A discrete ratio far above 1 + eps is clipped on its own; the continuous one still
+    carries its gradient (a joint ratio r_d r_c would be clipped as a whole)."""
+    model, mb = _tiny_batch(JOINT, B=4)
+    actor = model.actors["joint"]
+    with torch.no_grad():
+        logits, mean = actor(mb["joint/obs"])
+        lp_d = categorical_log_prob(logits, mb["joint/move"])
+        lp_c = gaussian_log_prob(mb["joint/u"], mean, actor.log_std)
+    mb["adv"] = torch.ones(4)
+    mb["joint/logp_old"] = torch.stack([lp_d - 2.0, lp_c], -1)  # r_d = e^2, r_c = 1
+    with torch.no_grad():
+        terms = moppo_terms(model, mb, 0.1)
+    assert float(terms["clipfrac_discrete"]) == 1.0 and float(terms["clipfrac_continuous"]) == 0.0
+    assert float(terms["pg_loss_discrete"]) == pytest.approx(-1.1)  # -clip(e^2) A
+    assert float(terms["pg_loss_continuous"]) == pytest.approx(-1.0)
+    flat = flatten_parameters(model)
+    moppo_backward(model, mb, 0.1, vf_coef=0.0, ent_coef=0.0)
+    head = actor.net.layers[-1].weight.grad
+    assert torch.all(head[:10] == 0)  # the clipped discrete policy gets no gradient
+    assert head[10:].abs().sum() > 0  # the continuous one does
+    assert flat.grad.abs().sum() > 0
+
+
+@pytest.mark.parametrize("groups", [JOINT, PER_ENTITY], ids=["joint", "per_entity"])
+@pytest.mark.parametrize("ent_coef", [0.0, 0.05])
+def test_closed_form_gradient_equals_autograd_of_the_loss(groups, ent_coef):
+    model, mb = _tiny_batch(groups)
+    model.double()
+    mb = {k: v.double() if v.is_floating_point() else v for k, v in mb.items()}
+    flat = flatten_parameters(model)
+    moppo_backward(model, mb, 0.1, vf_coef=0.5, ent_coef=ent_coef)
+    manual = flat.grad.clone()
+    flat.grad.zero_()
+    t = moppo_terms(model, mb, 0.1)
+    loss = (t["pg_loss_discrete"] + t["pg_loss_continuous"] + 0.5 * t["value_loss"]
+            - ent_coef * (t["entropy_discrete"] + t["entropy_continuous"]))
+    loss.backward()
+    assert torch.allclose(manual, flat.grad, atol=1e-12, rtol=1e-9)
+    assert flat.grad.abs().max() > 1e-3
+
+
+def test_mlp_backward_equals_autograd():
+    torch.manual_seed(0)
+    net = MLP(5, 7, 3, 1.0).double()
+    x = torch.randn(11, 5, dtype=torch.float64)
+    w = torch.randn(11, 3, dtype=torch.float64)
+    (net(x) * w).sum().backward()
+    expected = [p.grad.clone() for p in net.parameters()]
+    for p in net.parameters():
+        p.grad.zero_()
+    with torch.no_grad():
+        net.backward(net.activations(x), w)
+    for p, e in zip(net.parameters(), expected):
+        assert torch.allclose(p.grad, e, atol=1e-12)
+
+
+def test_flat_parameters_share_storage_and_clip_like_torch():
+    torch.manual_seed(0)
+    model = ActorCritic(JOINT, 5, 8, 0.0)
+    reference = [p.detach().clone() for p in model.parameters()]
+    flat = flatten_parameters(model)
+    assert all(torch.equal(p, r) for p, r in zip(model.parameters(), reference))
+    flat.data.add_(1.0)
+    assert all(torch.equal(p, r + 1.0) for p, r in zip(model.parameters(), reference))
+    flat.grad.normal_()
+    copies = [torch.nn.Parameter(p.detach().clone()) for p in model.parameters()]
+    for c, p in zip(copies, model.parameters()):
+        c.grad = p.grad.clone()
+    expected = torch.nn.utils.clip_grad_norm_(copies, 0.5)
+    norm = clip_grad_norm_(flat.grad, 0.5)
+    assert float(norm) == pytest.approx(float(expected), rel=1e-5)
+    for c, p in zip(copies, model.parameters()):  # the grads are views into flat.grad
+        assert torch.allclose(p.grad, c.grad, rtol=1e-5, atol=1e-7)
+
+
+# ---------------------------------------------------------------------------------------------
+# advantages
+# ---------------------------------------------------------------------------------------------
+
+
+def test_nstep_advantage_is_eq14_to_the_segment_end():
+    gamma = 0.5
+    rewards = torch.tensor([[1.0], [2.0], [3.0], [4.0]])
+    values = torch.tensor([[10.0], [20.0], [30.0], [40.0]])
+    no_cut = torch.zeros(4, 1, dtype=torch.bool)
+    last = torch.tensor([100.0])  # V of the state after the segment
+    adv, ret = advantages(rewards, values, no_cut, torch.zeros(4, 1), last, gamma, 1.0)
+    # G_3 = 4 + 0.5 * 100, G_t = r_t + 0.5 G_{t+1}
+    assert ret[:, 0].tolist() == pytest.approx([9.5, 17.0, 30.0, 54.0])
+    assert adv[:, 0].tolist() == pytest.approx([-0.5, -3.0, 0.0, 14.0])
+
+
+def test_truncation_bootstraps_from_the_final_state_and_returns_stay_in_their_episode():
+    gamma = 0.5
+    rewards = torch.tensor([[1.0], [2.0], [3.0], [4.0]])
+    values = torch.tensor([[10.0], [20.0], [30.0], [40.0]])
+    cut = torch.tensor([[False], [True], [False], [False]])  # the episode ends after slot 1
+    final = torch.tensor([[0.0], [50.0], [0.0], [0.0]])  # V of that episode's final state
+    last = torch.tensor([100.0])
+    _, ret = advantages(rewards, values, cut, final, last, gamma, 1.0)
+    assert ret[:, 0].tolist() == pytest.approx([1 + 0.5 * 27.0, 2 + 0.5 * 50.0, 30.0, 54.0])
+    td, _ = advantages(rewards, values, cut, final, last, gamma, 0.0)
+    assert td[1, 0] == pytest.approx(2 + 0.5 * 50 - 20)  # r + gamma V(final), not V(s_2)
+    assert td[3, 0] == pytest.approx(4 + 0.5 * 100 - 40)
+
+
+def test_gae_equals_its_definition_as_a_discounted_sum_of_td_errors():
+    g = torch.Generator().manual_seed(0)
+    T, gamma, lam = 6, 0.9, 0.7
+    rewards, values = torch.randn(T, 3, generator=g), torch.randn(T, 3, generator=g)
+    last = torch.randn(3, generator=g)
+    adv, ret = advantages(rewards, values, torch.zeros(T, 3, dtype=torch.bool), torch.zeros(T, 3),
+                          last, gamma, lam)
+    v_next = torch.cat([values[1:], last.unsqueeze(0)])
+    delta = rewards + gamma * v_next - values
+    expected = torch.stack([sum((gamma * lam) ** k * delta[t + k] for k in range(T - t))
+                            for t in range(T)])
+    assert torch.allclose(adv, expected, atol=1e-5)
+    assert torch.allclose(ret, adv + values)
+
+
+# ---------------------------------------------------------------------------------------------
+# normalisers and storage
+# ---------------------------------------------------------------------------------------------
+
+
+def test_running_mean_std_matches_numpy_over_batches():
+    rng = np.random.default_rng(0)
+    data = rng.normal(3.0, 2.0, size=(300, 4))
+    rms = RunningMeanStd((4,))
+    for chunk in np.array_split(data, 7):
+        rms.update(torch.as_tensor(chunk))
+    assert rms.mean.numpy() == pytest.approx(data.mean(0), rel=1e-6)
+    assert rms.var.numpy() == pytest.approx(data.var(0), rel=1e-3)
+    y = rms.normalize(torch.as_tensor(data, dtype=torch.float32))
+    assert y.mean(0).abs().max() < 1e-3 and (y.std(0) - 1).abs().max() < 0.01
+    other = RunningMeanStd((4,))
+    other.load_state_dict(rms.state_dict())
+    assert torch.equal(other.mean, rms.mean) and other.count == rms.count
+    with pytest.raises(ValueError, match="shape"):
+        RunningMeanStd((3,)).load_state_dict(rms.state_dict())
+
+
+def test_packed_minibatch_equals_direct_indexing():
+    g = torch.Generator().manual_seed(0)
+    batch = {"a": torch.randn(10, 2, 3, generator=g), "m": torch.randint(0, 5, (10, 2, 1), generator=g),
+             "s": torch.randn(10, generator=g), "e": torch.zeros(10, 2, 0)}
+    packed = PackedBatch(batch)
+    perm = torch.tensor([7, 0, 3, 9, 1, 2, 8, 4, 6, 5])
+    minibatches = list(packed.minibatches(perm, 4))
+    assert [len(mb["s"]) for mb in minibatches] == [4, 4, 2]
+    for mb, idx in zip(minibatches, perm.split(4)):
+        for k, v in batch.items():
+            assert mb[k].dtype == v.dtype and torch.equal(mb[k], v[idx])
