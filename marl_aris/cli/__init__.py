@@ -12,7 +12,7 @@ import sys
 
 from marl_aris.errors import UserError
 
-COMMANDS = ["train", "evaluate", "record", "sweep", "bench"]
+COMMANDS = ["train", "evaluate", "record", "sweep", "bench", "reproduce"]
 """sub-command modules under ``marl_aris.cli``, in help order"""
 
 

@@ -1,0 +1,68 @@
+"""``marl-aris reproduce paper [--out DIR] [--quick]``: the paper's Figs. 2-5 in one command.
+
+Writes into DIR (default ``results/paper``, or ``results/paper_quick`` with ``--quick``):
+``fig2_reward.csv``, ``fig3_rate_vs_pt.csv``, ``fig4_rate_vs_k.csv``, ``fig5_trajectory.csv``,
+a PNG per figure, ``summary.md`` (every method at every point, mean +- 95% CI over seeds, and the
+paper's findings checked on the data) and ``results.json``; training runs under ``DIR/runs``,
+evaluation results under ``DIR/points``. A second call with the same DIR recomputes nothing that
+finished. ``--quick`` (about 15 minutes on 2 cores) runs fewer points, seeds and episodes; see
+``marl_aris/reproduce/points.py`` for both budgets. Exit status 1 when a training run failed
+(the others still run and the figures show what finished).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+from marl_aris.cli.common import add_device_argument, add_set_argument, resolve_device
+from marl_aris.config import load_config
+from marl_aris.errors import UserError
+from marl_aris.reproduce import BUDGETS, TARGETS
+
+REPO_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "paper.yaml"
+"""the paper config of a source checkout, the default ``--config``"""
+DEFAULT_OUT = Path("results")
+"""parent of the default output folders ``results/<target>[_quick]``"""
+
+
+def register(sub) -> None:
+    p = sub.add_parser("reproduce", help="reproduce the paper's figures (CSVs, PNGs, summary.md)",
+                       description=__doc__)
+    p.add_argument("target", choices=sorted(TARGETS), help="what to reproduce: paper = Figs. 2-5")
+    p.add_argument("--out", default=None,
+                   help="output folder (default results/<target>, results/<target>_quick)")
+    p.add_argument("--quick", action="store_true",
+                   help="the quick budget: fewer points, 2 seeds, shorter training (~15 min on 2 cores)")
+    p.add_argument("--config", default=None,
+                   help=f"paper config every method starts from (default {REPO_CONFIG})")
+    p.add_argument("--backend", choices=["local", "ray"], default="local",
+                   help="sweep backend of the training runs (default local)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local backend: training runs at a time (default: cores / 2)")
+    add_set_argument(p)
+    add_device_argument(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    config = Path(args.config) if args.config else REPO_CONFIG
+    if not config.is_file():
+        raise UserError(f"--config {str(config)!r} does not exist (give the paper config, "
+                        "configs/paper.yaml of the repository)")
+    base = load_config(config, args.overrides)
+    budget = BUDGETS["quick" if args.quick else "full"]
+    out = Path(args.out) if args.out else DEFAULT_OUT / (args.target + ("_quick" if args.quick else ""))
+    device = resolve_device(args.device, base)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
+    report = TARGETS[args.target](out, budget, base, device, args.backend, args.workers)
+    print(f"reproduce {args.target} ({budget.name}): {report.wall_s / 60:.1f} min, "
+          f"files in {report.out}/ (summary.md)")
+    mark = {True: "holds", False: "DOES NOT HOLD", None: "not measured"}
+    for f in report.findings:
+        print(f"  [{mark[f.holds]}] {f.claim}: {f.detail}")
+    if report.failed:
+        print(f"  {len(report.failed)} training run(s) failed: {', '.join(report.failed)}")
+        return 1
+    return 0

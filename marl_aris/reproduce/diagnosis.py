@@ -1,0 +1,127 @@
+"""Where MO-PPO loses against exhaustive search: the trained policy with one part replaced.
+
+The trained MO-PPO policy decides three things each slot: the move, the K phases and lambda.
+Evaluating it with one decision swapped for a reference shows what each part costs, on the same
+evaluation fading (simulator seed ``EVAL_SEED_BASE + s``) as the cells of the figures:
+
+========================  ======================================================================
+variant                   what changes
+========================  ======================================================================
+``as_trained``            nothing (the Fig. 2 / Fig. 3 number)
+``los_phases``            phases co-phased on the line-of-sight part of the RIS links only: the
+                          best a policy without CSI can do with its phases (they depend only on
+                          the ARIS position)
+``csi_phases``            CSI-aware co-phasing every slot (what exhaustive search uses)
+``best_lambda``           the best lambda of the slot on the fine grid (CSI-aware)
+``trajectory_only``       CSI co-phasing and the best lambda: only the learned moves remain;
+                          against ``closed_form`` (same, hovering) it shows whether the learned
+                          trajectory beats staying at the start, against ``exhaustive`` how far it
+                          is from the best path
+========================  ======================================================================
+
+The observation holds the last slot's rates, so a swapped part can also change the moves the
+policy takes; the variants bound what each part costs rather than split the gap exactly.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Literal
+
+import torch
+
+from marl_aris.config import load_config
+from marl_aris.evaluation import run_episodes
+from marl_aris.io import atomic_write_text
+from marl_aris.policies import Action, Policy
+from marl_aris.reproduce.jobs import run_dir
+from marl_aris.reproduce.points import EVAL_SEED_BASE, PAPER_POINT, Budget
+from marl_aris.reproduce.results import POINTS_DIR, RESULT_FORMAT, LambdaMeter, load_result
+from marl_aris.sim.simulator import BatchedSimulator, SlotChannels
+from marl_aris.train.checkpoint import CHECKPOINT_NAME
+from marl_aris.train.policy import CheckpointPolicy
+
+PhaseSource = Literal["policy", "los", "csi"]
+PowerSource = Literal["policy", "best"]
+
+VARIANTS: dict[str, tuple[PhaseSource, PowerSource]] = {
+    "as_trained": ("policy", "policy"),
+    "los_phases": ("los", "policy"),
+    "csi_phases": ("csi", "policy"),
+    "best_lambda": ("policy", "best"),
+    "trajectory_only": ("csi", "best"),
+}
+"""variant -> (where the phases come from, where lambda comes from); see the module docstring"""
+LABELS = {
+    "as_trained": "MO-PPO as trained",
+    "los_phases": "+ line-of-sight co-phasing (no CSI)",
+    "csi_phases": "+ CSI co-phasing",
+    "best_lambda": "+ best lambda (CSI)",
+    "trajectory_only": "+ CSI co-phasing and best lambda (learned moves only)",
+}
+"""row labels of the summary table"""
+
+
+def los_phases(sim: BatchedSimulator, channels: SlotChannels) -> torch.Tensor:
+    """Co-phasing on the deterministic line-of-sight part of the slot's RIS links.
+
+    With every fading draw zero, the Rician links reduce to ``sqrt(kappa) a(w)`` times their
+    scale (:mod:`marl_aris.physics.fading`), which depends only on where the ARIS is.
+    """
+    zero = torch.zeros(sim.num_envs, sim.noise.width, dtype=sim.cdtype, device=sim.device)
+    return sim.cophase(sim.draw_channels(channels.uav_xy, zero))
+
+
+class Ablated(Policy):
+    """``inner``'s moves, with its phases and lambda taken from ``inner`` or a reference."""
+
+    name = "ablated"
+
+    def __init__(self, inner: Policy, phases: PhaseSource, power: PowerSource):
+        self.inner, self.phase_source, self.power_source = inner, phases, power
+
+    def reset(self, sim: BatchedSimulator, seed: int) -> None:
+        self.inner.reset(sim, seed)
+
+    def act(self, sim: BatchedSimulator) -> Action:
+        a = self.inner.act(sim)
+        theta = {"policy": a.theta, "csi": sim.cophase,
+                 "los": lambda ch: los_phases(sim, ch)}[self.phase_source]
+        lam = a.lam if self.power_source == "policy" else sim.lambda_search
+        return Action(a.move, theta, lam)
+
+
+def diagnosis_path(out: Path, seed: int) -> Path:
+    """Where the diagnosis of MO-PPO's seed ``seed`` is stored (beside its evaluation)."""
+    return out / POINTS_DIR / "mo_ppo" / PAPER_POINT.key / f"diagnosis_seed{seed}.json"
+
+
+def diagnose(out: Path, seed: int, budget: Budget, device: str | torch.device = "cpu") -> dict | None:
+    """Mean episode reward and sum rate of every variant for MO-PPO's run of ``seed`` at the paper
+    point (stored, reused like a cell's result); None when the run has not finished."""
+    settings = {"format": RESULT_FORMAT, "seed": seed, "eval_seed": EVAL_SEED_BASE + seed,
+                "eval_episodes": budget.eval_episodes, "train_episodes": budget.train_episodes,
+                "variants": list(VARIANTS)}
+    path = diagnosis_path(out, seed)
+    stored = load_result(path, settings)
+    if stored is not None:
+        return stored
+    rdir = run_dir(out, "mo_ppo", PAPER_POINT, seed)
+    if not (rdir / "summary.json").is_file():
+        return None
+    cfg = load_config(rdir / "config.yaml")
+    inner = CheckpointPolicy(rdir / CHECKPOINT_NAME, cfg)
+    result: dict = {"settings": settings}
+    for name, (phases, power) in VARIANTS.items():
+        lam = LambdaMeter()
+        stats = run_episodes(cfg, Ablated(inner, phases, power), budget.eval_episodes,
+                             EVAL_SEED_BASE + seed, device, hook=lam)
+        result[name] = {"mean_reward": float(stats.reward.mean()),
+                        "mean_sum_rate": float(stats.sum_rate.mean()),
+                        "mean_rates": dict(zip(stats.user_names, stats.rates.mean(0).tolist())),
+                        "qos_violation_rate": float(stats.qos_violation_rate.mean()),
+                        "safety_violations": float(stats.safety_violations.mean()),
+                        "mean_lambda": lam.mean()}
+    atomic_write_text(path, json.dumps(result, indent=2))
+    return result

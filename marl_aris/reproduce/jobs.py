@@ -1,0 +1,61 @@
+"""The MO-PPO training runs of ``reproduce paper``, handed to the sweep machinery.
+
+One :class:`~marl_aris.sweep.TrainJob` per trained method, point and seed (the paper config's
+training schedule, ``train.episodes`` from the budget), in
+``OUT/runs/<method>/<point>/seed<s>``; :func:`marl_aris.sweep.run_jobs` skips the runs that
+already hold a ``summary.json`` (resumability), resumes interrupted ones from their checkpoints,
+and reports a failing run without stopping the others.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from marl_aris.config import Config, load_config
+from marl_aris.reproduce.points import METHODS, Budget, Point
+from marl_aris.sweep import JobResult, TrainJob, run_jobs
+
+log = logging.getLogger("marl_aris.reproduce")
+
+
+def run_dir(out: Path, method: str, point: Point, seed: int) -> Path:
+    """The run folder of one training run."""
+    return out / "runs" / method / point.key / f"seed{seed}"
+
+
+def training_config(base: Config, method: str, point: Point, seed: int, budget: Budget) -> Config:
+    """The paper config at ``point`` with the method's switches, the budget and the seed."""
+    m = METHODS[method]
+    assert m.trained, f"{method} is not trained"
+    return load_config(base, {
+        **point.overrides, **m.overrides, "train.episodes": budget.train_episodes, "train.seed": seed,
+    })
+
+
+def training_jobs(base: Config, budget: Budget, out: Path, device: str) -> list[TrainJob]:
+    """Every training run the budget's trained (method, point) cells need, seeds innermost."""
+    jobs = []
+    for method, point in budget.cells():
+        if not METHODS[method].trained:
+            continue
+        for seed in range(budget.seeds):
+            cfg = training_config(base, method, point, seed, budget)
+            name = f"{method}_{point.key}_seed{seed}"
+            params = {"method": method, "tx_power_dbm": point.tx_power_dbm,
+                      "ris_elements": point.ris_elements}
+            jobs.append(TrainJob(name, cfg, run_dir(out, method, point, seed), params, device))
+    return jobs
+
+
+def train_all(jobs: list[TrainJob], backend: str = "local", workers: int | None = None) -> list[JobResult]:
+    """Run the jobs that have not finished (:func:`marl_aris.sweep.run_jobs`), logging each
+    result as it arrives; failed runs come back as ``failed`` results."""
+
+    def report(res: JobResult) -> None:
+        if res.status == "failed":
+            log.warning("training %s failed: %s (see %s)", res.job.name, res.error, res.job.run_dir)
+        else:
+            log.info("training %s %s (%.0f s)", res.job.name, res.status, res.wall_s)
+
+    return run_jobs(jobs, backend=backend, max_workers=workers, on_result=report)
