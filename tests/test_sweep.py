@@ -18,7 +18,7 @@ from marl_aris.config import load_config, save_config
 from marl_aris.errors import UserError
 from marl_aris.sweep import job_name, make_jobs, parse_grid, run_jobs, write_results
 from marl_aris.sweep.aggregate import ci95_t, t975
-from marl_aris.sweep.jobs import ERROR_NAME, JOB_NAME, SUMMARY_NAME, check_run_dir
+from marl_aris.sweep.jobs import ERROR_NAME, JOB_INFO_NAME, SUMMARY_NAME, check_run_dir
 
 FAIL_DBM = 13.0
 """``fake_job`` raises for this transmit power"""
@@ -125,7 +125,7 @@ def test_local_sweep_two_points_two_seeds_then_resume(tmp_path):
     res = run_jobs(first, "local", max_workers=2, job_fn=fake_job)
     assert [r.status for r in res] == ["done", "done"]
     assert all(r.backend == "local" and r.host for r in res)
-    assert all((j.run_dir / JOB_NAME).is_file() for j in first)
+    assert all((j.run_dir / JOB_INFO_NAME).is_file() for j in first)
 
     # second call: 2 points x 2 seeds; the two seed-0 runs are found and not rerun
     jobs = make_jobs("configs/paper.yaml", {PT: [10, 20]}, 2, tmp_path)
@@ -214,3 +214,13 @@ def test_cli_bad_input_is_one_line_exit_2(tmp_path, capsys, extra, message):
     err = capsys.readouterr().err
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1
     assert not (out / "results.csv").exists()
+
+
+def test_cli_unreachable_ray_address_fails_fast(tmp_path, capsys):
+    pytest.importorskip("ray", reason="Ray is not installed (pip install '.[ray]')")
+    out = tmp_path / "sweep"
+    code = main(["sweep", "configs/paper.yaml", "--backend", "ray", "--address", "127.0.0.1:1",
+                 "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "--address 127.0.0.1:1: no Ray cluster answers there" in err
+    assert not out.exists()

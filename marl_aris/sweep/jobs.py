@@ -44,7 +44,7 @@ METRICS_NAME = "metrics.csv"
 """the trainer's per-episode metrics (SPEC.md section 7)"""
 CONFIG_NAME = "config.yaml"
 """the resolved config the trainer writes into a run folder"""
-JOB_NAME = "job.json"
+JOB_INFO_NAME = "job.json"
 """written beside the summary when a job succeeds: where and how long it ran"""
 CURVE_COUNTERS = ("episode", "env_steps", "wall_s")
 """columns of metrics.csv that count progress rather than measure the policy"""
@@ -109,7 +109,7 @@ class JobResult:
     error: str = ""
     """one line, ``ExceptionType: message``, when failed"""
     wall_s: float = 0.0
-    """seconds the job ran (for a skipped job: when it ran)"""
+    """seconds the job ran (for a skipped job: in the call that ran it)"""
     backend: str = ""
     """backend that ran it (for a skipped job: the one that ran it first)"""
     host: str = ""
@@ -151,7 +151,7 @@ def execute(job_fn: JobFn, job: TrainJob, backend: str) -> JobResult:
     wall_s = time.perf_counter() - start
     info = {"name": job.name, "backend": backend, "host": host, "wall_s": wall_s,
             "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
-    atomic_write_text(job.run_dir / JOB_NAME, json.dumps(info, indent=2))
+    atomic_write_text(job.run_dir / JOB_INFO_NAME, json.dumps(info, indent=2))
     (job.run_dir / ERROR_NAME).unlink(missing_ok=True)
     return JobResult(job, "done", summary, "", wall_s, backend, host, run_metrics(summary, job.run_dir))
 
@@ -169,7 +169,7 @@ def finished_result(job: TrainJob) -> JobResult | None:
     except (OSError, ValueError):
         return None
     try:
-        info = json.loads((job.run_dir / JOB_NAME).read_text())
+        info = json.loads((job.run_dir / JOB_INFO_NAME).read_text())
     except (OSError, ValueError):
         info = {}
     return JobResult(job, "skipped", summary, "", float(info.get("wall_s", 0.0)),
@@ -318,7 +318,7 @@ def run_jobs(
         address: Ray only: a running cluster's address (``auto``, ``host:port``,
             ``ray://host:10001``); None starts a local Ray instance for the call.
         max_workers: local only: jobs at a time (default: cores // ``resources.num_cpus``, and
-            GPUs // ``resources.num_gpus`` when jobs use GPUs).
+            1 // ``resources.num_gpus`` when jobs use the GPU).
         resources: per-job CPU / GPU needs (default :meth:`JobResources.for_device`: a GPU per
             job when a job's device is ``cuda``, or ``auto`` and the workers have GPUs).
         job_fn: what a job runs (default :func:`train_job`); a module-level function.

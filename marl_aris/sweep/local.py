@@ -2,8 +2,9 @@
 
 A fresh process per job keeps jobs apart (torch thread settings, CUDA context, memory) at the
 cost of one interpreter start and ``import torch`` per job, small next to a training run. The
-pool runs ``cores // num_cpus`` jobs at a time (and no more than ``GPUs // num_gpus`` when jobs
-use GPUs), where the cores are those this process may run on.
+pool runs ``cores // num_cpus`` jobs at a time, where the cores are those this process may run
+on. CUDA jobs all use the default GPU, so they run at most ``1 // num_gpus`` at a time (four
+with ``num_gpus = 0.25``); the ``ray`` backend spreads jobs over several GPUs.
 """
 
 from __future__ import annotations
@@ -24,11 +25,11 @@ def available_cores() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
-def default_workers(resources: JobResources, gpus: int) -> int:
-    """Jobs at a time that fit this machine's cores (and GPUs), at least 1."""
+def default_workers(resources: JobResources) -> int:
+    """Jobs at a time that fit this machine's cores (and the default GPU), at least 1."""
     n = math.floor(available_cores() / resources.num_cpus)
     if resources.num_gpus > 0:
-        n = min(n, math.floor(gpus / resources.num_gpus))
+        n = min(n, math.floor(1.0 / resources.num_gpus))
     return max(1, n)
 
 
@@ -54,12 +55,12 @@ class LocalBackend:
 
     def start(self, resources: JobResources) -> str:
         """Start the pool."""
-        workers = self.max_workers or default_workers(resources, torch.cuda.device_count())
+        workers = self.max_workers or default_workers(resources)
         self._pool = ProcessPoolExecutor(
             max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
             max_tasks_per_child=1,
         )
-        gpu = f", {resources.num_gpus:g} GPU" if resources.num_gpus else ""
+        gpu = f", {resources.num_gpus:g} of the default GPU" if resources.num_gpus else ""
         return (f"local backend: process pool of {workers} worker(s) on {available_cores()} "
                 f"core(s), {resources.num_cpus:g} core(s){gpu} per job")
 

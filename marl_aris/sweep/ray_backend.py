@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import os
+import socket
 from collections.abc import Callable
 from concurrent.futures import Future
 
@@ -27,6 +28,23 @@ def _ray():
         raise UserError("--backend ray needs Ray: pip install 'marl-aris[ray]' "
                         "(or use --backend local)") from None
     return ray
+
+
+PROBE_TIMEOUT_S = 5.0
+"""seconds to wait for a cluster address to accept a connection (Ray itself retries for minutes)"""
+
+
+def _probe(address: str) -> None:
+    """Fail fast when ``host:port`` (or ``ray://host:port``) accepts no connection."""
+    hostport = address.removeprefix("ray://")
+    host, sep, port = hostport.rpartition(":")
+    if address == "auto" or not sep or not port.isdigit():
+        return  # "auto" and bare names: Ray resolves them and fails quickly itself
+    try:
+        socket.create_connection((host, int(port)), timeout=PROBE_TIMEOUT_S).close()
+    except OSError as exc:
+        reason = exc.strerror or str(exc) or type(exc).__name__
+        raise UserError(f"--address {address}: no Ray cluster answers there ({reason})") from None
 
 
 class RayBackend:
@@ -53,6 +71,8 @@ class RayBackend:
         kwargs: dict = {"address": self.address}
         if self.address is None:
             kwargs["include_dashboard"] = False
+        else:
+            _probe(self.address)
         try:
             ray.init(**kwargs)
         except ConnectionError as exc:
