@@ -22,7 +22,7 @@ import time
 
 import torch
 
-from marl_aris.config import Config
+from marl_aris.config import Config, load_config
 from marl_aris.envs.parallel_env import ArisCompNomaParallelEnv
 from marl_aris.envs.vector import GroupAction, VectorEnv
 from marl_aris.sim.noise import NoiseStream
@@ -136,13 +136,14 @@ def run_benchmark(cfg: Config, device: torch.device, quick: bool = False,
     Args:
         cfg: the config (``marl-aris bench`` uses the paper's).
         device: torch device (the CLI sets one intra-op thread on the CPU).
-        quick: a few seconds in all (fewer steps, N = 256): for tests, not for figures.
+        quick: a few seconds in all (fewer steps, N = 256, training with two environments): for
+            tests, not for figures.
         num_envs: N of the batched simulator and vector env (default 4096, quick 256).
     """
     N = num_envs or (256 if quick else 4096)
     pz_steps = 300 if quick else 3000
     batch_steps = 8 if quick else 40
-    train_steps = cfg.scenario.slots if quick else 4 * cfg.scenario.slots
+    train_steps = cfg.scenario.slots  # one round of episodes of every training environment
     tic = time.perf_counter()
     pz = pettingzoo_steps_per_s(cfg, pz_steps, device)
     batched, prefetch = batched_steps_per_s(cfg, N, batch_steps, device)
@@ -150,7 +151,9 @@ def run_benchmark(cfg: Config, device: torch.device, quick: bool = False,
     noise_steps, samples = noise_bound(cfg, N, batch_steps, device)
     from marl_aris.train.trainer import training_throughput
 
-    train = training_throughput(cfg, train_steps, device)
+    # quick: one round of two environments instead of train.num_envs (a smoke test)
+    train_cfg = load_config(cfg, {"train.num_envs": min(cfg.train.num_envs, 2)}) if quick else cfg
+    train = training_throughput(train_cfg, train_steps, device)
     return {
         "pettingzoo_env_steps_per_s": pz,
         "batched_env_steps_per_s": batched,

@@ -19,7 +19,8 @@ def test_bench_quick_json_has_the_spec_keys(capsys):
     assert result["batched_over_pettingzoo"] == pytest.approx(
         result["batched_env_steps_per_s"] / result["pettingzoo_env_steps_per_s"])
     assert result["agents_mode"] == "joint" and result["ris_elements"] == 120  # the paper config
-    assert result["torch_threads"] == 1 and result["train"]["env_steps"] == 250
+    assert result["torch_threads"] == 1
+    assert result["train"]["num_envs"] == 2 and result["train"]["env_steps"] == 2 * 250
 
 
 def test_bench_text_output_and_bad_arguments(capsys):
