@@ -40,7 +40,7 @@ from marl_aris.sim.simulator import BatchedSimulator
 
 ROWS_PER_CHUNK = 4096
 """simulator rows (cells x fading draws) evaluated at once"""
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 """bump when the plan computation changes, to invalidate old cache files"""
 
 
@@ -101,6 +101,21 @@ def reward_map(cfg: Config, xs: torch.Tensor, ys: torch.Tensor, seed: int,
         total[start:start + n] = out.reward[: n * mc].view(n, mc).double().mean(1).cpu()
     sim.close()
     return total.view(len(ys), len(xs))
+
+
+def bilinear(coarse: torch.Tensor, cx: torch.Tensor, cy: torch.Tensor, xs: torch.Tensor,
+             ys: torch.Tensor) -> torch.Tensor:
+    """``coarse [Gy', Gx']`` given on the axes (cx, cy), sampled bilinearly at the coordinates
+    (xs, ys) -> ``[Gy, Gx]``; beyond the coarse grid's extent the edge value is held."""
+
+    def normalised(at: torch.Tensor, axis: torch.Tensor) -> torch.Tensor:  # axis ends -> -1, +1
+        span = axis[-1] - axis[0]
+        return (at - axis[0]) / span * 2.0 - 1.0 if span > 0 else torch.zeros_like(at)
+
+    gx, gy = torch.meshgrid(normalised(xs, cx), normalised(ys, cy), indexing="xy")
+    where = torch.stack([gx, gy], -1).to(coarse.dtype)[None]  # [1, Gy, Gx, 2], (x, y) order
+    return torch.nn.functional.grid_sample(coarse[None, None], where, mode="bilinear",
+                                           padding_mode="border", align_corners=True)[0, 0]
 
 
 def legal_mask(cfg: Config, layout, xs: torch.Tensor, ys: torch.Tensor) -> torch.Tensor:
@@ -179,10 +194,7 @@ def plan(cfg: Config, seed: int = 0, device: torch.device | str = "cpu",
         r = reward_map(cfg, xs, ys, seed, device)
     else:  # Monte Carlo on the coarse grid, bilinear onto the move grid
         cx, cy = _axis(start[0], half, g), _axis(start[1], half, g)
-        coarse = reward_map(cfg, cx, cy, seed, device)
-        r = torch.nn.functional.interpolate(
-            coarse[None, None], size=(len(ys), len(xs)), mode="bilinear", align_corners=True
-        )[0, 0]
+        r = bilinear(reward_map(cfg, cx, cy, seed, device), cx, cy, xs, ys)
     r = torch.where(legal_mask(cfg, layout, xs, ys), r, torch.tensor(float("-inf"), dtype=r.dtype))
     start_ij = (int(torch.argmin((ys - start[1]).abs())), int(torch.argmin((xs - start[0]).abs())))
     moves, ret = best_path(r, start_ij, cfg.scenario.slots)

@@ -92,3 +92,19 @@ def test_exhaustive_needs_one_uav():
                              "scenario.num_uavs": 2})
     with pytest.raises(UserError, match="num_uavs"):
         plan(cfg)
+
+
+def test_coarse_map_is_interpolated_at_the_true_coordinates():
+    # a 10 m grid from x = 0 ends at +-70 m while the 1 m move grid ends at +-75 m: a linear map
+    # must come back exactly inside the coarse extent and be held at its edge outside
+    from baselines.exhaustive import _axis, bilinear
+
+    cx, cy = _axis(0.0, 75.0, 10.0), _axis(35.0, 75.0, 10.0)
+    xs, ys = _axis(0.0, 75.0, 1.0), _axis(35.0, 75.0, 1.0)
+    coarse = (cx.view(1, -1) + 2.0 * cy.view(-1, 1)).double()
+    fine = bilinear(coarse, cx, cy, xs, ys)
+    inside_x, inside_y = xs.abs() <= 70.0, (ys >= cy[0]) & (ys <= cy[-1])
+    expect = xs.view(1, -1) + 2.0 * ys.view(-1, 1)
+    assert torch.allclose(fine[inside_y][:, inside_x], expect[inside_y][:, inside_x])
+    assert torch.allclose(fine[:, xs > 70.0], 70.0 + 2.0 * ys.clamp(cy[0], cy[-1]).view(-1, 1)
+                          .expand(-1, int((xs > 70.0).sum())))
