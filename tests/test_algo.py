@@ -70,9 +70,11 @@ def test_samplers_follow_their_distributions():
     moves = sample_categorical(logits, g)
     freq = torch.bincount(moves.flatten(), minlength=5).float() / moves.numel()
     assert torch.allclose(freq, torch.tensor([0.1, 0.2, 0.3, 0.4, 0.0]), atol=0.015)
-    u = sample_gaussian(torch.full((20000, 2), 1.5), torch.tensor([0.0, math.log(0.2)]), g)
+    mean, log_std = torch.full((20000, 2), 1.5), torch.tensor([0.0, math.log(0.2)])
+    u, logp = sample_gaussian(mean, log_std, g)
     assert u.mean(0).tolist() == pytest.approx([1.5, 1.5], abs=0.03)
     assert u.std(0).tolist() == pytest.approx([1.0, 0.2], rel=0.03)
+    assert torch.allclose(logp, gaussian_log_prob(u, mean, log_std), atol=1e-4)
 
 
 # ---------------------------------------------------------------------------------------------

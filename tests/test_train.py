@@ -315,3 +315,21 @@ def test_a_short_training_run_beats_the_untrained_and_the_random_policy(tmp_path
                              ("random", RandomPolicy()))}
     assert score["trained"] > 1.03 * score["untrained"], score
     assert score["trained"] > 1.03 * score["random"], score
+
+
+@pytest.mark.slow
+def test_paper_training_learns_and_beats_random_and_hover_random_phases(tmp_path):
+    """The full paper config (750 episodes x 250 slots); a few minutes on 2 CPU cores."""
+    from baselines import HoverRandomPhasePolicy
+
+    cfg = load_config(PAPER)
+    summary = train(cfg, tmp_path, device="cpu", progress=False)
+    rows = read_csv(tmp_path / "metrics.csv")
+    assert len(rows) == 750 and summary["env_steps"] == 750 * 250
+    assert summary["reward_last_tenth"] > 1.03 * summary["reward_first_tenth"]
+    trained = CheckpointPolicy(tmp_path / CHECKPOINT_NAME, cfg)
+    score = {name: run_episodes(cfg, p, 20, seed=123).reward.mean()
+             for name, p in (("trained", trained), ("random", RandomPolicy()),
+                             ("hover_random_ps", HoverRandomPhasePolicy()))}
+    assert score["trained"] > 1.05 * score["random"], score
+    assert score["trained"] > score["hover_random_ps"], score

@@ -67,10 +67,14 @@ def gaussian_entropy(log_std: torch.Tensor) -> torch.Tensor:
     return log_std.sum() + (0.5 + LOG_SQRT_2PI) * log_std.numel()
 
 
-def sample_gaussian(mean: torch.Tensor, log_std: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
-    """``u = mu + sigma eps``, eps ~ N(0, I): mean ``[..., C]``, log_std ``[C]`` -> ``[..., C]``."""
+def sample_gaussian(mean: torch.Tensor, log_std: torch.Tensor,
+                    gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """``u = mu + sigma eps``, eps ~ N(0, I), and its log-density ``log pi_c(u|s)``
+    ``= -|eps|^2 / 2 - sum log sigma - C log sqrt(2 pi)``: mean ``[..., C]``, log_std ``[C]`` ->
+    u ``[..., C]`` and ``[...]``."""
     eps = torch.randn(mean.shape, generator=gen, dtype=mean.dtype, device=mean.device)
-    return mean + log_std.exp() * eps
+    logp = eps.square().sum(-1).mul_(-0.5).sub_(log_std.sum() + LOG_SQRT_2PI * mean.shape[-1])
+    return torch.addcmul(mean, log_std.exp(), eps), logp
 
 
 def to_bounds(u: torch.Tensor, num_phases: int) -> torch.Tensor:

@@ -16,7 +16,7 @@ surrogates and entropy bonuses, plus the value loss::
 
 :func:`moppo_terms` evaluates these terms as written (for the logged diagnostics).
 :func:`moppo_backward` accumulates the gradient of ``loss`` for a minibatch: the update takes
-about 29k minibatch steps (Table I), and in eager PyTorch the cost of a step is the number of
+about 30k minibatch steps (Table I), and in eager PyTorch the cost of a step is the number of
 tensor operations, so the gradient with respect to the networks' *outputs* is written out and
 only the networks themselves are differentiated by autograd. With ``n = B A``, ``m = 1`` where
 the unclipped term is the minimum (``r A <= clip(r) A``, also inside the clip range) and

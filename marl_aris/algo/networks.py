@@ -13,7 +13,7 @@
   sharing among the agents of a group) and the critic.
 
 Both are :class:`MLP` s, whose backward pass is written out (:meth:`MLP.backward`): the update
-runs about 29k minibatch steps (paper Table I) on networks of some 20k weights, where autograd's
+runs about 30k minibatch steps (paper Table I) on networks of some 20k weights, where autograd's
 bookkeeping costs more than the arithmetic. ``tests/test_algo.py`` checks it against autograd.
 
 Initialisation as CleanRL ``ppo_continuous_action.py``: orthogonal weights with gain sqrt(2) in

@@ -36,6 +36,12 @@ class RunningMeanStd:
         self.mean = torch.zeros(self.shape, dtype=torch.float64, device=device)
         self.var = torch.ones(self.shape, dtype=torch.float64, device=device)
         self.count = COUNT_INIT
+        self._refresh()
+
+    def _refresh(self) -> None:
+        """Cache mean and std in float32, the dtype of the networks' inputs."""
+        self._mean32 = self.mean.float()
+        self._std32 = self.std.float()
 
     def update(self, x: torch.Tensor) -> None:
         """Merge the samples ``x [..., *shape]`` into the statistics."""
@@ -50,6 +56,7 @@ class RunningMeanStd:
         self.mean = self.mean + delta * (n / total)
         self.var = (self.var * self.count + var_b * n + delta.square() * (self.count * n / total)) / total
         self.count = total
+        self._refresh()
 
     @property
     def std(self) -> torch.Tensor:
@@ -57,17 +64,18 @@ class RunningMeanStd:
         return (self.var + VAR_EPS).sqrt()
 
     def normalize(self, x: torch.Tensor, clip: float | None = OBS_CLIP) -> torch.Tensor:
-        """``(x - mean) / std``, optionally clipped to ``[-clip, clip]``, in ``x``'s dtype."""
-        y = (x - self.mean.to(x.dtype)) / self.std.to(x.dtype)
-        return y if clip is None else y.clamp(-clip, clip)
+        """``(x - mean) / std`` of float32 ``x``, optionally clipped to ``[-clip, clip]``."""
+        y = (x - self._mean32).div_(self._std32)
+        return y if clip is None else y.clamp_(-clip, clip)
 
     def denormalize(self, y: torch.Tensor) -> torch.Tensor:
-        """Inverse of :meth:`normalize` without clipping: ``y std + mean``."""
-        return y * self.std.to(y.dtype) + self.mean.to(y.dtype)
+        """Inverse of :meth:`normalize` without clipping: ``y std + mean`` (float32)."""
+        return torch.addcmul(self._mean32, y, self._std32)
 
     def to(self, device: torch.device | str) -> RunningMeanStd:
         """Move the statistics to ``device`` (in place); returns self."""
         self.mean, self.var = self.mean.to(device), self.var.to(device)
+        self._refresh()
         return self
 
     def state_dict(self) -> dict:
@@ -81,3 +89,4 @@ class RunningMeanStd:
         self.mean = mean.to(self.mean)
         self.var = torch.as_tensor(state["var"]).to(self.var)
         self.count = float(state["count"])
+        self._refresh()

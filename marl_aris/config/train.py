@@ -4,10 +4,11 @@ The paper's values are the defaults (lr, clip, gamma, N, E, B, neurons). Each PP
 learns from ``num_envs x rollout_slots`` transitions: partial trajectories of T^ slots from
 environments stepped together (Algorithm 1, "a set of partial trajectories with T^ transitions",
 A3C-style). The paper steps one environment and updates after each 250-slot episode; the
-defaults step 25 environments for 10 slots, a documented departure for speed that keeps what the
-optimisation sees: 250 transitions, E = 20 epochs of minibatches of B = 128 per update, 750
-updates and N T E / B ~ 30k Adam steps in all. ``num_envs: 1, rollout_slots: 250`` is the
-paper's schedule exactly. Details the paper leaves open (normalisation, gradient clipping,
+defaults step 25 environments for 10 slots, a documented departure for speed that keeps the size
+and number of the updates: 250 transitions, E = 20 epochs of minibatches of B = 128 (128 + 122) per
+update, 750 updates and 750 x 20 x 2 = 30k Adam steps in all. ``num_envs: 1, rollout_slots:
+250`` is the paper's schedule exactly (several times slower on a CPU: one environment per
+simulator step). Details the paper leaves open (normalisation, gradient clipping,
 initial log-std) follow CleanRL's ``ppo_continuous_action.py`` and are listed with their source.
 """
 

@@ -72,7 +72,6 @@ from tqdm import tqdm
 from marl_aris.algo.advantages import advantages
 from marl_aris.algo.distributions import (
     categorical_log_prob,
-    gaussian_log_prob,
     sample_categorical,
     sample_gaussian,
     to_bounds,
@@ -158,7 +157,10 @@ class Trainer:
         fused = {"fused": True} if self.device.type in ("cpu", "cuda") else {}
         self.optimizer = torch.optim.Adam([self.flat_params], lr=t.lr, eps=t.adam_eps, **fused)
         self.obs_norm = {n: RunningMeanStd((g.obs_dim,), self.device) for n, g in self.groups.items()}
-        self.state_norm = RunningMeanStd((self.env.state_dim,), self.device)
+        # in joint mode the critic's input is the agent's observation (the paper's state)
+        self.joint = "joint" in self.groups
+        self.state_norm = (self.obs_norm["joint"] if self.joint
+                           else RunningMeanStd((self.env.state_dim,), self.device))
         self.value_norm = RunningMeanStd((), self.device)
         self.gen = torch.Generator(device=self.device).manual_seed(policy_seed)
         self.storage = RolloutStorage(self.groups, t.rollout_slots, t.num_envs,
@@ -187,7 +189,10 @@ class Trainer:
         statistics unless ``update`` is false) into ``self.obs`` and ``self.state``."""
         self.obs = {name: self._normalize(self.obs_norm[name], obs[name], update)
                     for name in self.groups}
-        self.state = self._normalize(self.state_norm, state, update)
+        if self.joint:  # the same values: standardise once
+            self.state = self.obs["joint"][:, 0]
+        else:
+            self.state = self._normalize(self.state_norm, state, update)
 
     def _normalize(self, norm: RunningMeanStd, x: torch.Tensor, update: bool) -> torch.Tensor:
         x = x.float()
@@ -224,9 +229,9 @@ class Trainer:
                     st[f"{name}/move"][t] = move
                     st[f"{name}/logp_old"][t, ..., 0] = categorical_log_prob(logits, move)
                 if actor.cont_dim:
-                    u = sample_gaussian(mean, actor.log_std, self.gen)  # [N, A, C]
+                    u, logp = sample_gaussian(mean, actor.log_std, self.gen)  # [N, A, C]
                     st[f"{name}/u"][t] = u
-                    st[f"{name}/logp_old"][t, ..., 1] = gaussian_log_prob(u, mean, actor.log_std)
+                    st[f"{name}/logp_old"][t, ..., 1] = logp
                     cont = to_bounds(u, self.groups[name].num_phases)
                 actions[name] = GroupAction(move, cont)
             st["state"][t] = self.state
@@ -265,10 +270,10 @@ class Trainer:
         if t.norm_adv:
             adv = (adv - adv.mean()) / (adv.std() + ADV_EPS)
         batch = st.batch(n, adv=adv, ret=ret)
-        for name, actor in self.model.actors.items():
-            if actor.num_moves:
-                batch[f"{name}/onehot"] = F.one_hot(batch[f"{name}/move"], NUM_MOVES).float()
-        packed = PackedBatch(batch)
+        onehots = {f"{name}/onehot": F.one_hot(batch[f"{name}/move"], NUM_MOVES).float()
+                   for name, actor in self.model.actors.items() if actor.num_moves}
+        packed = PackedBatch({**{k: v for k, v in batch.items() if not k.endswith("/move")},
+                              **onehots})  # what moppo_backward reads
         grad = self.flat_params.grad
         grad_norm = torch.zeros((), device=self.device)
         steps = 0
@@ -352,7 +357,7 @@ class Trainer:
                 if hasattr(cb, "close"):
                     cb.close()
         session_s = time.perf_counter() - start
-        summary = self.summary(session_s, self.env_steps - start_steps)
+        summary = self.summary(session_s)
         atomic_write_text(self.out_dir / SUMMARY_NAME, json.dumps(summary, indent=2) + "\n")
         return summary
 
@@ -362,12 +367,14 @@ class Trainer:
                 + [f"rate_{u}" for u in self.user_names]
                 + ["qos_violations", "safety_violations", "wall_s"])
 
-    def summary(self, session_s: float, session_steps: int) -> dict:
-        """summary.json: counters, wall time, throughput and the learning curve's ends."""
+    def summary(self, session_s: float) -> dict:
+        """summary.json: counters, wall time (all sessions of a resumed run), end-to-end
+        throughput and the learning curve's ends."""
         rows = _read_rows(self.out_dir / METRICS_NAME)
         rewards = np.array([float(r["reward"]) for r in rows])
         tenth = max(1, len(rewards) // 10)
         t = self.cfg.train
+        wall = self.wall_before + session_s
         return {
             "episodes": self.episodes_done,
             "env_steps": self.env_steps,
@@ -376,9 +383,9 @@ class Trainer:
             "rollout_slots": t.rollout_slots,
             "seed": t.seed,
             "device": str(self.device),
-            "wall_s": round(self.wall_before + session_s, 3),
+            "wall_s": round(wall, 3),
             "session_wall_s": round(session_s, 3),
-            "train_env_steps_per_s": session_steps / session_s if session_s > 0 else 0.0,
+            "train_env_steps_per_s": self.env_steps / wall if wall > 0 else 0.0,
             "reward_first_tenth": float(rewards[:tenth].mean()) if len(rewards) else None,
             "reward_last_tenth": float(rewards[-tenth:].mean()) if len(rewards) else None,
             "best_reward": float(rewards.max()) if len(rewards) else None,
