@@ -93,7 +93,8 @@ class ArisCompNomaEnv(gymnasium.Env):
 
     @property
     def sim(self):
-        """The underlying :class:`~marl_aris.sim.BatchedSimulator` (one environment)."""
+        """The underlying :class:`~marl_aris.sim.BatchedSimulator` (one environment), to read:
+        step and reset it through this env (its tensors are inference tensors)."""
         return self._env.sim
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):

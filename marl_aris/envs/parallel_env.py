@@ -146,7 +146,8 @@ class ArisCompNomaParallelEnv(ParallelEnv):
 
     @property
     def sim(self):
-        """The underlying :class:`~marl_aris.sim.BatchedSimulator` (one environment)."""
+        """The underlying :class:`~marl_aris.sim.BatchedSimulator` (one environment), to read:
+        step and reset it through this env (its tensors are inference tensors)."""
         return self._env.sim
 
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
