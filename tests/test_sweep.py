@@ -1,5 +1,5 @@
 """Sweep machinery: grid parsing, job names, run_jobs on the local process pool (skip finished
-jobs, record a failing job, resume), result files, and the CLI's input errors.
+jobs, resume), result files, and the CLI's input errors.
 
 The jobs here run a stand-in job function (``fake_job``) in the pool's worker processes, so the
 machinery is tested apart from training; tests/test_sweep_train.py runs real training jobs.
@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 
 import pytest
 
@@ -18,26 +19,29 @@ from marl_aris.config import load_config, save_config
 from marl_aris.errors import UserError
 from marl_aris.sweep import job_name, make_jobs, parse_grid, run_jobs, write_results
 from marl_aris.sweep.aggregate import ci95_t, t975
-from marl_aris.sweep.jobs import ERROR_NAME, JOB_INFO_NAME, SUMMARY_NAME, check_run_dir
+from marl_aris.sweep.jobs import JOB_INFO_NAME, SUMMARY_NAME, check_run_dir
 
-FAIL_DBM = 13.0
-"""``fake_job`` raises for this transmit power"""
 PT = "channel.tx_power_dbm"
 
 
 def fake_job(job) -> dict:
-    """Stand-in for training: counts its calls, fails at FAIL_DBM, writes config and summary."""
+    """Stand-in for training: counts its calls, writes config and summary."""
     job.run_dir.mkdir(parents=True, exist_ok=True)
     with open(job.run_dir / "calls.txt", "a") as fh:
         fh.write("call\n")
     pt = job.config.channel.tx_power_dbm
-    if pt == FAIL_DBM:
-        raise RuntimeError(f"injected failure at {pt} dBm")
     save_config(job.config, job.run_dir / "config.yaml")
     summary = {"final": {"reward": pt + job.seed, "sum_rate": 2.0 * pt}, "episodes": 2,
                "policy": "fake"}
     (job.run_dir / SUMMARY_NAME).write_text(json.dumps(summary))
     return summary
+
+
+def crash_job(job) -> dict:
+    """Stand-in for a job whose process dies (killed, out of memory) at 13 dBm."""
+    if job.config.channel.tx_power_dbm == 13.0:
+        os._exit(3)
+    return fake_job(job)
 
 
 def read_csv(path) -> list[dict]:
@@ -157,25 +161,13 @@ def test_local_sweep_two_points_two_seeds_then_resume(tmp_path):
     assert all(r.status == "skipped" for r in res) and [calls(j) for j in jobs] == [1, 1, 1, 1]
 
 
-def test_failing_job_is_reported_and_others_finish(tmp_path):
-    jobs = make_jobs("configs/paper.yaml", {PT: [10, FAIL_DBM]}, 1, tmp_path)
-    res = run_jobs(jobs, "local", max_workers=2, job_fn=fake_job)
-    assert [r.status for r in res] == ["done", "failed"]
-    bad = res[1]
-    assert bad.error == "RuntimeError: injected failure at 13.0 dBm" and bad.summary is None
-    assert "Traceback" in (bad.job.run_dir / ERROR_NAME).read_text()
-    results_csv, aggregate_csv = write_results(res, tmp_path)
-    rows = read_csv(results_csv)
-    assert rows[1]["status"] == "failed" and "injected failure" in rows[1]["error"]
-    assert rows[1]["final.reward"] == ""
-    agg = read_csv(aggregate_csv)
-    assert [(int(r["seeds"]), int(r["failed"])) for r in agg] == [(1, 0), (0, 1)]
-    assert agg[1]["final.reward_mean"] == "" and agg[0]["final.reward_ci95"] == ""
-
-    # a second call retries only the failed job
-    res = run_jobs(jobs, "local", max_workers=1, job_fn=fake_job)
-    assert [r.status for r in res] == ["skipped", "failed"]
-    assert [calls(j) for j in jobs] == [1, 2]
+def test_a_dying_job_process_fails_alone(tmp_path):
+    jobs = make_jobs("configs/paper.yaml", {PT: [13, 10]}, 1, tmp_path)
+    res = run_jobs(jobs, "local", max_workers=2, job_fn=crash_job)
+    assert [r.status for r in res] == ["failed", "done"]
+    assert res[0].error == ("worker lost: ChildProcessError: the job's process ended with exit "
+                            "code 3 before returning a result")
+    assert res[1].summary["final"]["reward"] == 10.0
 
 
 def test_reused_folder_with_another_config_is_refused(tmp_path):

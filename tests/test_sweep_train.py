@@ -25,27 +25,33 @@ def read_csv(path) -> list[dict]:
 
 def test_local_sweep_failing_job_then_resume(tmp_path, capsys):
     out = tmp_path / "sweep"
-    blocked = out / "runs" / "tx_power_dbm=20__seed0"
-    blocked.parent.mkdir(parents=True)
-    blocked.write_text("a file where the run folder should be")  # this job cannot write its run
+    broken = out / "runs" / "tx_power_dbm=20__seed0"
+    broken.mkdir(parents=True)
+    (broken / "checkpoint.pt").write_bytes(b"not a checkpoint")  # this job cannot resume
 
     code = main(["sweep", "configs/paper.yaml", *GRID, "--seeds", "1", "--out", str(out), *TINY])
     text = capsys.readouterr().out
     assert code == 1
-    assert "FAILED tx_power_dbm=20__seed0" in text and "done tx_power_dbm=10__seed0" in text
+    assert "FAILED tx_power_dbm=20__seed0: CheckpointError" in text
+    assert "done tx_power_dbm=10__seed0" in text
     rows = read_csv(out / "results.csv")
     assert [r["status"] for r in rows] == ["done", "failed"]
-    assert "FileExistsError" in rows[1]["error"] or "NotADirectoryError" in rows[1]["error"]
+    assert rows[1]["error"].startswith("CheckpointError: checkpoint") and "corrupt" in rows[1]["error"]
+    assert rows[1]["reward_last_tenth"] == "" and "Traceback" in (broken / "error.txt").read_text()
     assert float(rows[0]["episodes"]) == 2 and rows[0]["reward_last_tenth"] != ""
+    agg = read_csv(out / "aggregate.csv")
+    assert [(int(r["seeds"]), int(r["failed"])) for r in agg] == [(1, 0), (0, 1)]
+    assert agg[1]["reward_last_tenth_mean"] == "" and agg[0]["reward_last_tenth_ci95"] == ""
     first_summary = out / "runs" / NAMES[0] / "summary.json"
     stamp = first_summary.stat().st_mtime_ns
 
     # second call, now 2 points x 2 seeds: the finished job is not rerun, the failed one is
-    blocked.unlink()
+    (broken / "checkpoint.pt").unlink()
     code = main(["sweep", "configs/paper.yaml", *GRID, "--seeds", "2", "--out", str(out), *TINY])
     text = capsys.readouterr().out
     assert code == 0, text
     assert "1 finished earlier, 0 failed" in text and "3 job(s) ran" in text
+    assert not (broken / "error.txt").exists()
     assert first_summary.stat().st_mtime_ns == stamp
     for name in NAMES:
         summary = json.loads((out / "runs" / name / "summary.json").read_text())

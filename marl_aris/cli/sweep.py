@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import signal
 import sys
 from pathlib import Path
 
@@ -79,6 +80,10 @@ def _print_aggregate(results: list[JobResult]) -> None:
         print(f"  {point}: {row['seeds']} seed(s){failed}" + (": " + ", ".join(stats) if stats else ""))
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def run(args: argparse.Namespace) -> int:
     base = load_config(args.config, args.overrides)
     device = args.device or base.train.device
@@ -106,10 +111,14 @@ def run(args: argparse.Namespace) -> int:
     logger = logging.getLogger("marl_aris.sweep")
     logger.addHandler(handler)
     logger.setLevel(logging.INFO)
+    # SIGTERM (timeout, a batch scheduler) stops the sweep like Ctrl-C: running jobs are ended,
+    # not left behind, and resume from their checkpoints on the next call
+    previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         final = run_jobs(jobs, backend=args.backend, address=args.address, max_workers=args.workers,
                          resources=_resources(args, device), on_result=on_result)
     finally:
+        signal.signal(signal.SIGTERM, previous)
         logger.removeHandler(handler)
     paths = write_results(final, out)
     counts = {s: sum(r.status == s for r in final) for s in ("done", "skipped", "failed")}

@@ -1,10 +1,16 @@
-"""The ``local`` backend: a process pool on this machine, a fresh ``spawn`` process per job.
+"""The ``local`` backend: jobs on this machine, each in a fresh ``spawn`` process.
 
-A fresh process per job keeps jobs apart (torch thread settings, CUDA context, memory) at the
-cost of one interpreter start and ``import torch`` per job, small next to a training run. The
-pool runs ``cores // num_cpus`` jobs at a time, where the cores are those this process may run
-on. CUDA jobs all use the default GPU, so they run at most ``1 // num_gpus`` at a time (four
-with ``num_gpus = 0.25``); the ``ray`` backend spreads jobs over several GPUs.
+A ``concurrent.futures.ThreadPoolExecutor`` of ``workers`` threads schedules the jobs; each thread
+starts one process per job and waits for its result. A fresh process per job keeps jobs apart
+(torch thread settings, CUDA context, memory) at the cost of one interpreter start and
+``import torch`` per job, small next to a training run, and a job whose process dies (killed, out
+of memory, a crash in native code) fails alone: a ``ProcessPoolExecutor`` would mark every
+other running job failed with it. The processes are daemonic (ended with the sweep), so a job
+cannot start processes of its own.
+
+The pool runs ``cores // num_cpus`` jobs at a time, where the cores are those this process may run
+on. CUDA jobs all use the default GPU, so they run at most ``1 // num_gpus`` at a time (four with
+``num_gpus = 0.25``); the ``ray`` backend spreads jobs over several GPUs.
 """
 
 from __future__ import annotations
@@ -12,12 +18,16 @@ from __future__ import annotations
 import math
 import multiprocessing
 import os
+import threading
 from collections.abc import Callable
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
+from multiprocessing.connection import Connection
 
 import torch
 
 from marl_aris.sweep.jobs import JobResources
+
+_SPAWN = multiprocessing.get_context("spawn")
 
 
 def available_cores() -> int:
@@ -33,8 +43,16 @@ def default_workers(resources: JobResources) -> int:
     return max(1, n)
 
 
+def _child(conn: Connection, fn: Callable, args: tuple) -> None:
+    """In the job's process: send back ``fn(*args)`` (nothing if it raises or the process dies)."""
+    try:
+        conn.send(fn(*args))
+    finally:
+        conn.close()
+
+
 class LocalBackend:
-    """``concurrent.futures.ProcessPoolExecutor`` (spawn, one job per worker process).
+    """Fresh ``spawn`` processes scheduled by a thread pool.
 
     Args:
         max_workers: jobs at a time (default :func:`default_workers`).
@@ -44,33 +62,62 @@ class LocalBackend:
 
     def __init__(self, max_workers: int | None = None):
         self.max_workers = max_workers
-        self._pool: ProcessPoolExecutor | None = None
+        self._pool: ThreadPoolExecutor | None = None
+        self._live: set = set()
+        self._lock = threading.Lock()
+        self._closing = False
 
     def connect(self) -> None:
-        """Nothing to reach: the workers are started by :meth:`start`."""
+        """Nothing to reach: the processes are started per job."""
 
     def gpus(self) -> float:
         """GPUs this machine has."""
         return float(torch.cuda.device_count())
 
     def start(self, resources: JobResources) -> str:
-        """Start the pool."""
+        """Start the scheduling threads."""
         workers = self.max_workers or default_workers(resources)
-        self._pool = ProcessPoolExecutor(
-            max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-            max_tasks_per_child=1,
-        )
+        self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="marl-aris-sweep")
         gpu = f", {resources.num_gpus:g} of the default GPU" if resources.num_gpus else ""
-        return (f"local backend: process pool of {workers} worker(s) on {available_cores()} "
-                f"core(s), {resources.num_cpus:g} core(s){gpu} per job")
+        return (f"local backend: {workers} job(s) at a time on {available_cores()} core(s), "
+                f"{resources.num_cpus:g} core(s){gpu} per job, a fresh process each")
 
     def submit(self, fn: Callable, *args) -> Future:
-        """Run ``fn(*args)`` in a fresh worker process."""
+        """Run ``fn(*args)`` in a fresh process once a worker thread is free."""
         assert self._pool is not None, "start() first"
-        return self._pool.submit(fn, *args)
+        return self._pool.submit(self._run, fn, args)
+
+    def _run(self, fn: Callable, args: tuple):
+        recv, send = _SPAWN.Pipe(duplex=False)
+        proc = _SPAWN.Process(target=_child, args=(send, fn, args), daemon=True)
+        with self._lock:
+            if self._closing:
+                raise ChildProcessError("the sweep was cancelled before the job started")
+            proc.start()
+            self._live.add(proc)
+        send.close()
+        try:
+            return recv.recv()
+        except EOFError:
+            proc.join()
+            raise ChildProcessError(f"the job's process ended with exit code {proc.exitcode} "
+                                    "before returning a result") from None
+        finally:
+            recv.close()
+            proc.join()
+            with self._lock:
+                self._live.discard(proc)
 
     def close(self, cancel: bool) -> None:
-        """Shut the pool down (without waiting for running jobs when ``cancel``)."""
-        if self._pool is not None:
-            self._pool.shutdown(wait=not cancel, cancel_futures=cancel)
-            self._pool = None
+        """Wait for the running jobs, or with ``cancel`` drop the queued ones and end the running
+        processes (their checkpoints let the next call resume them)."""
+        if self._pool is None:
+            return
+        if cancel:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            with self._lock:
+                self._closing = True
+                for proc in self._live:
+                    proc.terminate()
+        self._pool.shutdown(wait=True)
+        self._pool = None
