@@ -9,8 +9,8 @@ part-way resumes from its checkpoint the next time.
 
 Backends (:mod:`marl_aris.sweep.local`, :mod:`marl_aris.sweep.ray_backend`):
 
-* ``local``: a ``concurrent.futures.ProcessPoolExecutor`` with the ``spawn`` start method and a
-  fresh process per job, sized to the cores of this machine divided by the cores a job occupies;
+* ``local``: a fresh ``spawn`` process per job, scheduled by a ``concurrent.futures`` thread
+  pool sized to the cores of this machine divided by the cores a job occupies;
 * ``ray``: a Ray task per job (``ray.init()`` starts a local instance, or ``address`` connects to
   a running cluster) with the job's CPU and GPU needs as the task's resources; every worker must
   have ``marl_aris`` installed and see the run folders (a shared file system on a cluster).
