@@ -37,6 +37,16 @@ TINY = {
 """three rounds of four 20-slot episodes, two updates per round"""
 
 
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """One intra-op thread, as the CLI sets on the CPU (``resolve_device``): the networks are
+    small and a second thread only adds synchronisation."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 def tiny(**extra):
     return load_config(PAPER, {**TINY, **extra})
 
@@ -108,6 +118,15 @@ def test_the_last_round_uses_only_the_episodes_that_remain(tmp_path):
     summary = train(tiny(**{"train.episodes": 6}), tmp_path, device="cpu", progress=False)
     assert len(read_csv(tmp_path / "metrics.csv")) == 6
     assert summary["env_steps"] == 6 * 20
+
+
+def test_rollouts_end_with_the_episode_when_rollout_slots_does_not_divide_it(tmp_path):
+    cfg = tiny(**{"scenario.slots": 25, "train.episodes": 8})  # rollouts of 10, 10 and 5 slots
+    summary = train(cfg, tmp_path, device="cpu", progress=False)
+    assert summary["updates"] == 2 * 3 and summary["env_steps"] == 8 * 25
+    assert [int(u["env_steps"]) for u in read_csv(tmp_path / "updates.csv")] == [
+        40, 80, 100, 140, 180, 200]
+    assert len(read_csv(tmp_path / "metrics.csv")) == 8
 
 
 # ---------------------------------------------------------------------------------------------

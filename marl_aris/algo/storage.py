@@ -1,4 +1,4 @@
-"""Rollout storage: a segment of T = ``train.rollout_slots`` slots of N environments,
+"""Rollout storage: a segment of up to T = ``train.rollout_slots`` slots of N environments,
 preallocated on the training device.
 
 Per learning group g with A agents, D observation values, H moves and C continuous pre-actions:
@@ -63,12 +63,13 @@ class RolloutStorage:
     def __getitem__(self, key: str) -> torch.Tensor:
         return self.data[key]
 
-    def batch(self, num_envs: int, **extra: torch.Tensor) -> dict[str, torch.Tensor]:
-        """What the loss reads of the first ``num_envs`` environments (observations, actions,
-        old log-probabilities, state), flattened to ``[T * num_envs, ...]``; ``extra``: more
-        ``[T, num_envs]`` tensors (advantages, returns) flattened the same way."""
+    def batch(self, slots: int, num_envs: int, **extra: torch.Tensor) -> dict[str, torch.Tensor]:
+        """What the loss reads of the first ``slots`` slots of the first ``num_envs``
+        environments (observations, actions, old log-probabilities, state), flattened to
+        ``[slots * num_envs, ...]``; ``extra``: more ``[slots, num_envs]`` tensors (advantages,
+        returns) flattened the same way."""
         items = {**self.data, **extra}
-        return {k: v[:, :num_envs].flatten(0, 1) for k, v in items.items()
+        return {k: v[:slots, :num_envs].flatten(0, 1) for k, v in items.items()
                 if k not in ("value", "reward", "truncated", "final_value")}
 
 

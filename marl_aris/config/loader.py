@@ -269,8 +269,6 @@ def validate(cfg: Config) -> None:
                        t.max_grad_norm), ("train.adam_eps", t.adam_eps),
                        ("train.checkpoint_every", t.checkpoint_every)]:
         _require(value > 0, key, "> 0", value)
-    _require(s.slots % t.rollout_slots == 0, "train.rollout_slots",
-             f"a divisor of scenario.slots ({s.slots})", t.rollout_slots)
     for key, value in [("train.vf_coef", t.vf_coef), ("train.ent_coef", t.ent_coef)]:
         _require(value >= 0, key, ">= 0", value)
     _require(0.0 <= t.gae_lambda <= 1.0, "train.gae_lambda", "in [0, 1]", t.gae_lambda)

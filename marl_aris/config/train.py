@@ -28,8 +28,9 @@ class TrainConfig:
     """environments stepped together (paper: 1, see the module docstring); each finished
     episode is one row of metrics.csv"""
     rollout_slots: int = 10
-    """T^, slots each environment runs between two PPO updates (paper: 250, one episode); must
-    divide ``scenario.slots``"""
+    """T^, slots each environment runs between two PPO updates (paper: 250, one episode); a
+    rollout also ends with the episode, so the last one of an episode is shorter when T^ does
+    not divide ``scenario.slots``"""
     lr: float = 2.75e-4
     """Adam learning rate"""
     clip_coef: float = 0.1

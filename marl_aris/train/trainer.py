@@ -4,7 +4,8 @@ shared-critic multi-agent (``agents.mode: per_entity``), over the batched traini
 One iteration (read :meth:`Trainer.run` top to bottom):
 
 1. **Rollout** -- N = ``train.num_envs`` environments run T^ = ``train.rollout_slots`` slots
-   together (Algorithm 1's "partial trajectories with T^ transitions"). Every slot each learning
+   together, or what remains of their episodes when that is less (Algorithm 1's "partial
+   trajectories with T^ transitions"; every rollout lies inside one episode). Every slot each learning
    group's actor samples its moves from pi_d and its Gaussian pre-actions u from pi_c; u is mapped
    to phases in [-pi, pi) and lambdas in (0.5, 1) (:mod:`marl_aris.algo.distributions`) and the
    log-probabilities of what was sampled are stored. The centralised critic evaluates V on the
@@ -16,7 +17,7 @@ One iteration (read :meth:`Trainer.run` top to bottom):
    minibatch one Adam step on both clipped surrogate objectives, the value loss and the entropy
    bonus (:func:`marl_aris.algo.losses.moppo_backward`), after global gradient-norm clipping.
 4. **Log and checkpoint** -- a row per PPO update in ``updates.csv``; when a round of N episodes
-   ends (every T / T^ updates), a row per episode in ``metrics.csv`` and the checkpoint.
+   ends (every ceil(T / T^) updates), a row per episode in ``metrics.csv`` and the checkpoint.
 
 The paper's schedule is N = 1, T^ = T (an update after every episode); the defaults keep its 250
 transitions per update and its number of updates and Adam steps (:mod:`marl_aris.config.train`).
@@ -212,12 +213,14 @@ class Trainer:
     # ===========================================================================================
 
     @torch.no_grad()
-    def collect(self) -> list[dict]:
-        """T^ slots in each of the N environments with the stochastic policies; fills the storage
-        and returns the metric dicts of the episodes that ended (environment order)."""
+    def collect(self) -> tuple[int, list[dict]]:
+        """T^ slots (or the rest of the episodes) in each of the N environments with the
+        stochastic policies; fills the storage and returns the number of slots and the metric
+        dicts of the episodes that ended (environment order)."""
         st, T = self.storage, self.cfg.scenario.slots
+        slots = min(self.cfg.train.rollout_slots, T - self.slot)
         finished: list[dict] = []
-        for t in range(self.cfg.train.rollout_slots):
+        for t in range(slots):
             actions = {}
             for name, actor in self.model.actors.items():
                 obs = self.obs[name]  # [N, A, D], normalised
@@ -248,20 +251,20 @@ class Trainer:
                 finished += step.episodes
             self._observe(step.obs, step.state)
         st.last_value.copy_(self._value(self.state))
-        return finished
+        return slots, finished
 
     # ===========================================================================================
     # 2.-3. advantages and update
     # ===========================================================================================
 
-    def update(self, num_envs: int) -> dict:
-        """PPO update on the first ``num_envs`` environments of the rollout; returns the
-        diagnostics of updates.csv."""
+    def update(self, slots: int, num_envs: int) -> dict:
+        """PPO update on the first ``slots`` slots of the first ``num_envs`` environments of the
+        rollout; returns the diagnostics of updates.csv."""
         t, st = self.cfg.train, self.storage
-        n = num_envs
-        values = st["value"][:, :n]
-        adv, ret = advantages(st["reward"][:, :n], values, st["truncated"][:, :n],
-                              st["final_value"][:, :n], st.last_value[:n], t.gamma,
+        L, n = slots, num_envs
+        values = st["value"][:L, :n]
+        adv, ret = advantages(st["reward"][:L, :n], values, st["truncated"][:L, :n],
+                              st["final_value"][:L, :n], st.last_value[:n], t.gamma,
                               1.0 if t.advantage == "nstep" else t.gae_lambda)
         explained_var = 1.0 - float((ret - values).var() / ret.var().clamp(min=ADV_EPS))
         if t.norm_value:
@@ -269,7 +272,7 @@ class Trainer:
             ret = self.value_norm.normalize(ret, clip=None)
         if t.norm_adv:
             adv = (adv - adv.mean()) / (adv.std() + ADV_EPS)
-        batch = st.batch(n, adv=adv, ret=ret)
+        batch = st.batch(L, n, adv=adv, ret=ret)
         onehots = {f"{name}/onehot": F.one_hot(batch[f"{name}/move"], NUM_MOVES).float()
                    for name, actor in self.model.actors.items() if actor.num_moves}
         packed = PackedBatch({**{k: v for k, v in batch.items() if not k.endswith("/move")},
@@ -317,7 +320,8 @@ class Trainer:
             while self.episodes_done < t.episodes:
                 tic = time.perf_counter()
                 used = min(t.num_envs, t.episodes - self.episodes_done)  # fixed within a round
-                finished = self.collect()[:used]
+                slots, finished = self.collect()
+                finished = finished[:used]
                 for row in finished:  # a round of episodes ended: one metrics row each
                     self.episodes_done += 1
                     row["episode"] = self.episodes_done
@@ -327,11 +331,11 @@ class Trainer:
                     for cb in self.callbacks:
                         if hasattr(cb, "on_episode"):
                             cb.on_episode(dict(row))
-                diag = self.update(used)
+                diag = self.update(slots, used)
                 wall = self.wall_before + time.perf_counter() - start
                 diag.update(update=self.updates_done, episodes=self.episodes_done,
                             env_steps=self.env_steps, wall_s=round(wall, 3),
-                            steps_per_s=used * t.rollout_slots / (time.perf_counter() - tic))
+                            steps_per_s=used * slots / (time.perf_counter() - tic))
                 update_writer.writerow(diag)
                 if finished:  # the environments have just reset: a point to resume from
                     rounds = math.ceil(self.episodes_done / t.num_envs)
@@ -534,6 +538,10 @@ def train(cfg: Config, out_dir: str | Path, resume: bool = False,
         progress: show a progress bar (episode, reward, sum rate, steps/s).
         callbacks: objects with optional ``on_episode(row)`` (after each metrics.csv row),
             ``on_update(trainer)`` (after each update; see :class:`Trainer`) and ``close()``.
+
+    On the CPU, run it with one torch intra-op thread (``torch.set_num_threads(1)``, as every
+    ``marl-aris`` command does): the networks are small and a second thread only adds
+    synchronisation (about 10x slower on 2 cores).
 
     Raises:
         UserError: ``out_dir`` holds a run and ``resume`` is false.
