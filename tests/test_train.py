@@ -326,7 +326,9 @@ def test_a_short_training_run_beats_the_untrained_and_the_random_policy(tmp_path
     cfg = load_config(PAPER, {"scenario.ris_elements": 8, "scenario.slots": 50,
                               "train.episodes": 200, "train.num_envs": 20,
                               "train.rollout_slots": 10, "train.lr": 1e-3})
-    untrained = Trainer(cfg, tmp_path / "untrained", device="cpu", progress=False).policy()
+    fresh = Trainer(cfg, tmp_path / "untrained", device="cpu", progress=False)
+    untrained = fresh.policy()
+    fresh.close()
     train(cfg, tmp_path / "run", device="cpu", progress=False)
     trained = CheckpointPolicy(tmp_path / "run" / CHECKPOINT_NAME, cfg)
     score = {name: run_episodes(cfg, p, 16, seed=123).reward.mean()

@@ -14,11 +14,12 @@ surrogates and entropy bonuses, plus the value loss::
 
     loss = sum_g [ -L_d^CLIP - L_c^CLIP - c_H (H_d + H_c) ] + c_v 1/2 E[(V(s) - G)^2]
 
-:func:`moppo_terms` evaluates these terms as written (for the logged diagnostics).
-:func:`moppo_backward` accumulates the gradient of ``loss`` for a minibatch: the update takes
-about 30k minibatch steps (Table I), and in eager PyTorch the cost of a step is the number of
-tensor operations, so the gradient with respect to the networks' *outputs* is written out and
-only the networks themselves are differentiated by autograd. With ``n = B A``, ``m = 1`` where
+:func:`moppo_terms` evaluates these terms as written (for the logged diagnostics, and as the
+reference the tests differentiate with autograd). :func:`moppo_backward` writes the gradient of
+``loss`` for a minibatch: the update takes about 30k minibatch steps (Table I), and in eager
+PyTorch the cost of a step is the number of tensor operations, so the gradient with respect to
+the networks' *outputs* is written out below and backpropagated through the MLPs by
+:meth:`~marl_aris.algo.networks.MLP.backward`, without autograd. With ``n = B A``, ``m = 1`` where
 the unclipped term is the minimum (``r A <= clip(r) A``, also inside the clip range) and
 ``m = 0`` where the clipped, constant term is::
 

@@ -148,6 +148,7 @@ class Trainer:
         self.env = VectorEnv(cfg, t.num_envs, self.device, seed=self.env_seed)
         self.groups = {name: g for name, g in self.env.groups.items() if g.learns}
         if not self.groups:
+            self.env.close()
             raise UserError("nothing to learn: agents.trajectory is hover, phases are not learned "
                             "(agents.phase_mode / system.ris) and there is no lambda (system.access)")
         with torch.random.fork_rng(devices=[]):  # network init from the run's seed only
@@ -356,7 +357,7 @@ class Trainer:
             bar.close()
             metrics.close()
             updates.close()
-            self.env.close()
+            self.close()
             for cb in self.callbacks:
                 if hasattr(cb, "close"):
                     cb.close()
@@ -364,6 +365,10 @@ class Trainer:
         summary = self.summary(session_s)
         atomic_write_text(self.out_dir / SUMMARY_NAME, json.dumps(summary, indent=2) + "\n")
         return summary
+
+    def close(self) -> None:
+        """Release the environments (:meth:`run` does it when it ends)."""
+        self.env.close()
 
     def metric_columns(self) -> list[str]:
         """Columns of metrics.csv."""
@@ -425,7 +430,7 @@ class Trainer:
 
     def load(self, path: Path) -> None:
         """Restore a checkpoint of this config (CheckpointError when it does not fit)."""
-        data = load_checkpoint(path, map_location=self.device)
+        data = load_checkpoint(path)  # on the CPU: RNG states must be CPU tensors
         _check_same_config(data["config"], self.cfg, path)
         try:
             for name, actor in self.model.actors.items():
