@@ -172,7 +172,10 @@ def test_rollout_recorder_rejects_bad_every(tmp_path, tiny_cfg):
 def test_real_trainer_with_both_callbacks(tmp_path, tiny_cfg):
     """The trainer's own callback calls: rows on the episode timeline, a rollout every episode."""
     train = pytest.importorskip("marl_aris.train.trainer").train
-    cfg = load_config(tiny_cfg, {"train.episodes": 2, "train.epochs": 1, "train.device": "cpu"})
+    # one environment, so the two episodes finish in two updates (batched episodes finish together
+    # and get one recording per update that crosses a multiple of every)
+    cfg = load_config(tiny_cfg, {"train.episodes": 2, "train.epochs": 1, "train.device": "cpu",
+                                 "train.num_envs": 1})
     run = tmp_path / "run"
     callbacks = [TrainingLogger(run, min_interval_s=0.0), RolloutRecorder(cfg, run, every=1)]
     train(cfg, run, progress=False, callbacks=callbacks)
@@ -190,7 +193,7 @@ def test_train_cli_rerun_and_record_every(tmp_path, capsys):
 
     run = tmp_path / "run"
     tiny = ["--set", "train.episodes=2", "--set", "scenario.slots=8", "--set",
-            "scenario.ris_elements=8", "--set", "train.epochs=1"]
+            "scenario.ris_elements=8", "--set", "train.epochs=1", "--set", "train.num_envs=1"]
     assert main(["train", str(PAPER), "--out", str(run), *tiny, "--rerun", "--record-every", "1",
                  "--no-progress", "--device", "cpu"]) == 0
     episodes, reward = series(run / "training.rrd", "/training/reward")
@@ -212,3 +215,29 @@ def test_train_cli_rerun_and_record_every(tmp_path, capsys):
     assert main(["train", str(PAPER), "--out", str(tmp_path / "bad"), "--record-every", "0"]) == 2
     assert "--record-every must be >= 1" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
+
+
+def test_rollout_recorder_records_once_per_update_that_crosses_a_multiple(tmp_path, tiny_cfg):
+    """Batched episodes (25 per update) cross several multiples of every at once: one file each
+    update, named by the episode count reached."""
+
+    class FakeTrainer:
+        device = "cpu"
+
+        def __init__(self):
+            from baselines import HoverRandomPhasePolicy
+
+            self.episodes_done = 0
+            self._policy = HoverRandomPhasePolicy()
+
+        def policy(self):
+            return self._policy
+
+    cfg = load_config(tiny_cfg, {"scenario.slots": 4})
+    rec = RolloutRecorder(cfg, tmp_path, every=10)
+    trainer = FakeTrainer()
+    for done in (25, 50, 55, 60):
+        trainer.episodes_done = done
+        rec.on_update(trainer)
+    assert [p.name for p in rec.written] == ["episode_00025.rrd", "episode_00050.rrd",
+                                             "episode_00060.rrd"]
