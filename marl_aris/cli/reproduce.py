@@ -1,6 +1,9 @@
-"""``marl-aris reproduce paper [--out DIR] [--quick]``: the paper's Figs. 2-5 in one command.
+"""``marl-aris reproduce paper|scale [--out DIR] [--quick]``: the paper's Figs. 2-5 in one command,
+or the scale-out study (``scale``: shared-critic MO-PPO, closed form and no RIS vs the number of
+cells I and ARIS M, and zero-shot transfer across sizes; files ``scale.csv``, ``scale.png``,
+``scale.md``, see :mod:`marl_aris.reproduce.scale`).
 
-Writes into DIR (default ``results/paper``, or ``results/paper_quick`` with ``--quick``):
+``paper`` writes into DIR (default ``results/paper``, or ``results/paper_quick`` with ``--quick``):
 ``fig2_reward.csv``, ``fig3_rate_vs_pt.csv``, ``fig4_rate_vs_k.csv``, ``fig5_trajectory.csv``,
 a PNG per figure, ``summary.md`` (every method at every point, mean +- 95% CI over seeds, and the
 paper's findings checked on the data) and ``results.json``; training runs under ``DIR/runs``,
@@ -19,7 +22,7 @@ from pathlib import Path
 from marl_aris.cli.common import add_device_argument, add_set_argument, resolve_device
 from marl_aris.config import load_config
 from marl_aris.errors import UserError
-from marl_aris.reproduce import BUDGETS, TARGETS
+from marl_aris.reproduce import TARGET_BUDGETS, TARGET_SUMMARIES, TARGETS
 
 REPO_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "paper.yaml"
 """the paper config of a source checkout, the default ``--config``"""
@@ -30,7 +33,8 @@ DEFAULT_OUT = Path("results")
 def register(sub) -> None:
     p = sub.add_parser("reproduce", help="reproduce the paper's figures (CSVs, PNGs, summary.md)",
                        description=__doc__)
-    p.add_argument("target", choices=sorted(TARGETS), help="what to reproduce: paper = Figs. 2-5")
+    p.add_argument("target", choices=sorted(TARGETS),
+                   help="what to reproduce: paper = Figs. 2-5, scale = the scale-out study")
     p.add_argument("--out", default=None,
                    help="output folder (default results/<target>, results/<target>_quick)")
     p.add_argument("--quick", action="store_true",
@@ -52,13 +56,13 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--config {str(config)!r} does not exist (give the paper config, "
                         "configs/paper.yaml of the repository)")
     base = load_config(config, args.overrides)
-    budget = BUDGETS["quick" if args.quick else "full"]
+    budget = TARGET_BUDGETS[args.target]["quick" if args.quick else "full"]
     out = Path(args.out) if args.out else DEFAULT_OUT / (args.target + ("_quick" if args.quick else ""))
     device = resolve_device(args.device, base)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
     report = TARGETS[args.target](out, budget, base, device, args.backend, args.workers)
     print(f"reproduce {args.target} ({budget.name}): {report.wall_s / 60:.1f} min, "
-          f"files in {report.out}/ (summary.md)")
+          f"files in {report.out}/ ({TARGET_SUMMARIES[args.target]})")
     mark = {True: "holds", False: "DOES NOT HOLD", None: "not measured"}
     for f in report.findings:
         print(f"  [{mark[f.holds]}] {f.claim}: {f.detail}")

@@ -1,16 +1,26 @@
 """One-command reproduction of the paper's results: ``marl-aris reproduce TARGET``.
 
-Targets (:data:`TARGETS`): ``paper``, the paper's Figs. 2-5 (:mod:`marl_aris.reproduce.paper`).
+Targets (:data:`TARGETS`): ``paper``, the paper's Figs. 2-5 (:mod:`marl_aris.reproduce.paper`);
+``scale``, shared-critic MO-PPO vs the baselines over sizes and zero-shot transfer
+(:mod:`marl_aris.reproduce.scale`, its own budgets).
 What runs is in :mod:`marl_aris.reproduce.points` (methods, sweep points, the ``full`` and
 ``quick`` budgets); training goes through :mod:`marl_aris.sweep`, evaluation results are stored
 one file per method, point and seed (:mod:`marl_aris.reproduce.results`), so a second call
 recomputes nothing that finished.
 """
 
-from marl_aris.reproduce.paper import Report, reproduce_paper
+from marl_aris.reproduce.paper import SUMMARY_NAME, Report, reproduce_paper
 from marl_aris.reproduce.points import BUDGETS, FULL, QUICK, Budget
+from marl_aris.reproduce.scale import BUDGETS as SCALE_BUDGETS
+from marl_aris.reproduce.scale import SUMMARY_NAME as SCALE_SUMMARY_NAME
+from marl_aris.reproduce.scale import reproduce_scale
 
-TARGETS = {"paper": reproduce_paper}
+TARGETS = {"paper": reproduce_paper, "scale": reproduce_scale}
 """reproduction target name -> ``fn(out, budget, base, device, backend, workers) -> Report``"""
+TARGET_BUDGETS = {"paper": BUDGETS, "scale": SCALE_BUDGETS}
+"""reproduction target name -> its budgets by name (``full``, ``quick``)"""
+TARGET_SUMMARIES = {"paper": SUMMARY_NAME, "scale": SCALE_SUMMARY_NAME}
+"""reproduction target name -> the markdown file it writes"""
 
-__all__ = ["BUDGETS", "FULL", "QUICK", "TARGETS", "Budget", "Report", "reproduce_paper"]
+__all__ = ["BUDGETS", "FULL", "QUICK", "SCALE_BUDGETS", "TARGETS", "TARGET_BUDGETS",
+           "TARGET_SUMMARIES", "Budget", "Report", "reproduce_paper", "reproduce_scale"]
