@@ -2,16 +2,31 @@
 
 ``marl_aris.parallel_env(config, overrides)`` is the PettingZoo ParallelEnv, ``marl_aris.gym_env``
 the Gymnasium single-agent env; importing the package registers the latter with gymnasium as
-``marl_aris/ArisCompNoma-v0``.
+``marl_aris/ArisCompNoma-v0``. Both are imported on first use, so ``import marl_aris`` (and the
+CLI's argument and config checks) stay light.
 """
 
 __version__ = "0.1.0"
 
 import gymnasium as _gymnasium
 
-from marl_aris.envs import GYM_ID, gym_env, parallel_env
+GYM_ID = "marl_aris/ArisCompNoma-v0"
+"""gymnasium id of the joint-mode env"""
 
 if GYM_ID not in _gymnasium.registry:
     _gymnasium.register(id=GYM_ID, entry_point="marl_aris.envs.gym_env:ArisCompNomaEnv")
+
+
+def __getattr__(name: str):
+    if name == "parallel_env":
+        from marl_aris.envs.parallel_env import parallel_env
+
+        return parallel_env
+    if name == "gym_env":
+        from marl_aris.envs.gym_env import gym_env
+
+        return gym_env
+    raise AttributeError(f"module 'marl_aris' has no attribute {name!r}")
+
 
 __all__ = ["GYM_ID", "__version__", "gym_env", "parallel_env"]

@@ -6,7 +6,6 @@ from __future__ import annotations
 import argparse
 import json
 
-from marl_aris.benchmark import run_benchmark
 from marl_aris.cli.common import add_device_argument, add_set_argument, resolve_device
 from marl_aris.config import load_config
 from marl_aris.errors import UserError
@@ -32,6 +31,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--num-envs must be >= 1, got {args.num_envs}")
     cfg = load_config(args.config, args.overrides)
     device = resolve_device(args.device, cfg)
+    from marl_aris.benchmark import run_benchmark
+
     result = run_benchmark(cfg, device, quick=args.quick, num_envs=args.num_envs)
     if args.json:
         print(json.dumps(result, indent=2))

@@ -7,8 +7,6 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-import torch
-
 from marl_aris.config import Config, load_config
 from marl_aris.errors import UserError
 
@@ -56,8 +54,10 @@ def resolve_source(path: str, overrides: list[str]) -> Source:
     return Source(load_config(checkpoint_config(p), overrides), p, None)
 
 
-def resolve_device(requested: str | None, cfg: Config) -> torch.device:
+def resolve_device(requested: str | None, cfg: Config):
     """``auto`` -> cuda when available, else cpu; ``cuda`` without a GPU is a UserError."""
+    import torch  # here, not at import: argument and config errors come back without loading torch
+
     name = requested or cfg.train.device
     if name == "auto":
         name = "cuda" if torch.cuda.is_available() else "cpu"

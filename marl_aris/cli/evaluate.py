@@ -13,7 +13,6 @@ from marl_aris.cli.common import (
 )
 from marl_aris.cli.policies import POLICIES, make_policy
 from marl_aris.errors import UserError
-from marl_aris.evaluation import run_episodes, summarize
 
 
 def register(sub) -> None:
@@ -35,6 +34,8 @@ def run(args: argparse.Namespace) -> int:
     source = resolve_source(args.source, args.overrides)
     device = resolve_device(args.device, source.config)
     policy = make_policy(args.policy, source)
+    from marl_aris.evaluation import run_episodes, summarize
+
     stats = run_episodes(source.config, policy, args.episodes, args.seed, device)
     summary = summarize(stats, args.policy, args.seed)
     if args.json:

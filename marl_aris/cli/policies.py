@@ -3,17 +3,24 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
-from baselines import (
-    ClosedFormPolicy,
-    ExhaustivePolicy,
-    HoverRandomPhasePolicy,
-    NoRisPolicy,
-    RandomPolicy,
-)
 from marl_aris.cli.common import Source
 from marl_aris.errors import UserError
-from marl_aris.policies import Policy
+
+if TYPE_CHECKING:  # the policies import torch; the CLI loads them only when one is made
+    from marl_aris.policies import Policy
+
+
+def _baseline(class_name: str) -> Callable[[Source], Policy]:
+    """A factory for the parameterless baseline ``baselines.<class_name>``."""
+
+    def make(source: Source) -> Policy:
+        import baselines
+
+        return getattr(baselines, class_name)()
+
+    return make
 
 
 def checkpoint_policy(source: Source) -> Policy:
@@ -29,11 +36,11 @@ def checkpoint_policy(source: Source) -> Policy:
 
 POLICIES: dict[str, Callable[[Source], Policy]] = {
     "checkpoint": checkpoint_policy,
-    "random": lambda src: RandomPolicy(),
-    "hover_random_ps": lambda src: HoverRandomPhasePolicy(),
-    "closed_form": lambda src: ClosedFormPolicy(),
-    "exhaustive": lambda src: ExhaustivePolicy(),
-    "no_ris": lambda src: NoRisPolicy(),
+    "random": _baseline("RandomPolicy"),
+    "hover_random_ps": _baseline("HoverRandomPhasePolicy"),
+    "closed_form": _baseline("ClosedFormPolicy"),
+    "exhaustive": _baseline("ExhaustivePolicy"),
+    "no_ris": _baseline("NoRisPolicy"),
 }
 """policy name -> factory taking the resolved CONFIG | RUN_DIR | CHECKPOINT"""
 

@@ -23,8 +23,9 @@ from marl_aris.cli.common import (
 )
 from marl_aris.cli.policies import POLICIES, make_policy
 from marl_aris.errors import UserError
-from marl_aris.evaluation import summarize
-from marl_aris.record.recorder import RRD_SUFFIX, episode_paths, record_episodes
+
+RRD_SUFFIX = ".rrd"
+"""suffix of rerun recordings (as :data:`marl_aris.record.recorder.RRD_SUFFIX`)"""
 
 LOCALHOST = "127.0.0.1"
 """the only address ``play --web`` binds"""
@@ -70,6 +71,10 @@ def run_name(source: Source, path: str) -> str:
 
 
 def run_record(args: argparse.Namespace) -> int:
+    # rerun and torch load here, not when the CLI starts
+    from marl_aris.evaluation import summarize
+    from marl_aris.record.recorder import episode_paths, record_episodes
+
     episode_paths(args.out, args.episodes)  # bad --out / --episodes fail before any work
     source = resolve_source(args.source, args.overrides)
     device = resolve_device(args.device, source.config)

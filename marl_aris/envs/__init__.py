@@ -1,7 +1,8 @@
 """Thin adapters over the batched simulator: the PettingZoo ParallelEnv, the Gymnasium env and the
 training vector env."""
 
-from marl_aris.envs.gym_env import GYM_ID, ArisCompNomaEnv, gym_env
+from marl_aris import GYM_ID
+from marl_aris.envs.gym_env import ArisCompNomaEnv, gym_env
 from marl_aris.envs.parallel_env import ArisCompNomaParallelEnv, parallel_env
 from marl_aris.envs.vector import GroupAction, GroupSpec, VecStep, VectorEnv
 

@@ -10,9 +10,6 @@ from marl_aris.config.loader import ConfigSource
 from marl_aris.envs.single import JOINT_AGENT, SingleEnv
 from marl_aris.errors import ConfigError
 
-GYM_ID = "marl_aris/ArisCompNoma-v0"
-"""Gymnasium id (namespace ``marl_aris``, name ``ArisCompNoma``, version 0)"""
-
 
 class ArisCompNomaEnv(gymnasium.Env):
     """Aerial RIS in a CoMP-NOMA network: the paper's single-agent MDP (Sec. III-A).
