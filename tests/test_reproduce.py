@@ -16,6 +16,7 @@ from marl_aris.evaluation import run_episodes
 from marl_aris.reproduce import FULL, QUICK, Budget, reproduce_paper
 from marl_aris.reproduce import results as results_mod
 from marl_aris.reproduce.diagnosis import Ablated
+from marl_aris.reproduce.jobs import job_resources, training_jobs
 from marl_aris.reproduce.points import FIG2_METHODS, METHODS, PAPER_POINT, Point
 from marl_aris.reproduce.results import TrajectoryRecorder, evaluate_cell, result_path
 from marl_aris.reproduce.tables import (
@@ -83,6 +84,21 @@ def test_quick_trains_the_methods_compared_at_its_highest_power():
 def test_point_keys_name_distinct_folders():
     keys = {p.key for b in (FULL, QUICK) for p in b.fig3_points() + b.fig4_points()}
     assert "pt20_k120" in keys and "pt10_k240" in keys
+
+
+def test_training_jobs_cover_the_trained_cells_and_take_one_core(tmp_path):
+    base = load_config(CONFIG)
+    budget = tiny_budget(seeds=2, trained_tx_powers_dbm=(20.0,))
+    jobs = training_jobs(base, budget, tmp_path, "cpu")
+    trained = [(m, p) for m, p in budget.cells() if METHODS[m].trained]
+    assert len(jobs) == 2 * len(trained) == 8  # Fig. 2's three methods and H-PPO, 2 seeds
+    job = next(j for j in jobs if j.name == "h_ppo_pt20_k120_seed1")
+    assert job.config.agents.trajectory == "hover" and job.config.train.seed == 1
+    assert job.config.train.episodes == budget.train_episodes
+    assert job.run_dir == tmp_path / "runs" / "h_ppo" / "pt20_k120" / "seed1"
+    assert job_resources(jobs).num_cpus == 1.0  # 25 environments: no noise thread
+    big = [dataclasses.replace(jobs[0], config=load_config(base, {"train.num_envs": 1024}))]
+    assert job_resources(big) is None
 
 
 # ------------------------------------------------------------------------------------------

@@ -14,7 +14,8 @@ from pathlib import Path
 
 from marl_aris.config import Config, load_config
 from marl_aris.reproduce.points import METHODS, Budget, Point
-from marl_aris.sweep import JobResult, TrainJob, run_jobs
+from marl_aris.sim.noise import PREFETCH_MIN_ENVS
+from marl_aris.sweep import JobResources, JobResult, TrainJob, run_jobs
 
 log = logging.getLogger("marl_aris.reproduce")
 
@@ -48,6 +49,15 @@ def training_jobs(base: Config, budget: Budget, out: Path, device: str) -> list[
     return jobs
 
 
+def job_resources(jobs: list[TrainJob]) -> JobResources | None:
+    """One core per CPU job that steps fewer environments than the simulator's noise-prefetch
+    threshold (no noise thread, :data:`marl_aris.sim.noise.PREFETCH_MIN_ENVS`); otherwise None,
+    the sweep's default (a core for the noise thread as well)."""
+    if all(j.device == "cpu" and j.config.train.num_envs < PREFETCH_MIN_ENVS for j in jobs):
+        return JobResources(num_cpus=1.0)
+    return None
+
+
 def train_all(jobs: list[TrainJob], backend: str = "local", workers: int | None = None) -> list[JobResult]:
     """Run the jobs that have not finished (:func:`marl_aris.sweep.run_jobs`), logging each
     result as it arrives; failed runs come back as ``failed`` results."""
@@ -58,4 +68,5 @@ def train_all(jobs: list[TrainJob], backend: str = "local", workers: int | None 
         else:
             log.info("training %s %s (%.0f s)", res.job.name, res.status, res.wall_s)
 
-    return run_jobs(jobs, backend=backend, max_workers=workers, on_result=report)
+    return run_jobs(jobs, backend=backend, max_workers=workers, resources=job_resources(jobs),
+                    on_result=report)

@@ -156,6 +156,8 @@ def findings(cells: Cells, budget: Budget, curves: dict[str, list[np.ndarray]],
                  f"MO-PPO > CoMP-OMA in sum rate {at} (NOMA beats OMA)"),
         _greater(cells, "mo_ppo", "comp_oma", PAPER_POINT, "mean_reward",
                  "Fig. 2: CoMP-NOMA reaches a higher episode reward than CoMP-OMA"),
+        _greater(cells, "mo_ppo", "mo_ppo_random_ps", PAPER_POINT, "mean_reward",
+                 "Fig. 2: learned phases end above random phases (MO-PPO > MO-PPO, random PS)"),
     ]
     beaten = []
     lost = []
