@@ -327,17 +327,20 @@ def _entry(cells: ScaleCells, key: tuple, metric: str, digits: int) -> str:
 def findings(cells: ScaleCells, budget: ScaleBudget) -> list[Finding]:
     """What the data say: MO-PPO against the baselines at each trained size, and transfer."""
     out = []
-    metric = "sum_rate_per_user"
+    compared = (("sum_rate_per_user", "sum rate per user", 3, " bps/Hz"),
+                ("mean_reward", "episode reward (eq. 12, the objective it is trained on)", 0, ""))
     for p in budget.trained:
         mo = cells.get(("mo_ppo", p, p))
         for ref in BASELINES:
             c = cells.get((ref, p, None))
-            claim = f"MO-PPO beats {SCALE_METHODS[ref]} in sum rate per user at {p.label}"
-            if not (mo and mo.results and c and c.results):
-                out.append(Finding(claim, None, "not run"))
-                continue
-            a, b = mo.stat(metric), c.stat(metric)
-            out.append(Finding(claim, a[0] > b[0], f"{fmt(*a, 3)} vs {fmt(*b, 3)} bps/Hz"))
+            for key, what, digits, unit in compared:
+                claim = f"MO-PPO beats {SCALE_METHODS[ref]} in {what} at {p.label}"
+                if not (mo and mo.results and c and c.results):
+                    out.append(Finding(claim, None, "not run"))
+                    continue
+                a, b = mo.stat(key), c.stat(key)
+                out.append(Finding(claim, a[0] > b[0], f"{fmt(*a, digits)} vs {fmt(*b, digits)}{unit}"))
+    metric = "sum_rate_per_user"
     if budget.headline() is None:
         return out
     src, dst = budget.headline()
