@@ -162,7 +162,7 @@ evaluated zero-shot at the two other sizes; about 45-60 min on 2 cores"""
 QUICK = ScaleBudget(name="quick", seeds=2, train_episodes=200, eval_episodes=5,
                     points=(ScalePoint(4, 2), *TRANSFER), trained=TRANSFER)
 """about 10-15 minutes on 2 cores: 2 seeds, MO-PPO trained for 200 episodes only at the two
-transfer sizes (4 runs of about 1.5 and 2.5 min, two at a time), the baselines at three sizes
+transfer sizes (4 runs of about 1 and 2 min, two at a time), the baselines at three sizes
 with 5 evaluation episodes per seed (1,250 slots of i.i.d. fading each)"""
 BUDGETS = {b.name: b for b in (FULL, QUICK)}
 """budgets by name"""
