@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -50,6 +51,8 @@ FIGSIZE_IN = (6.4, 4.4)
 """width, height of Figs. 2-4 in inches"""
 FIG5_SIZE_IN = (8.6, 6.0)
 """width, height of Fig. 5 in inches (a square map and its legend beside it)"""
+LABEL_SPACING_M = 6.0
+"""Fig. 5 labels a marker with its slot only this far (metres) from the last labelled one"""
 COLORS = {"mo_ppo": "C0", "mo_ppo_random_ps": "C1", "h_ppo": "C2", "comp_oma": "C3",
           "exhaustive": "k", "closed_form": "C4", "no_ris": "C7"}
 """one colour per method, the same in every figure"""
@@ -195,9 +198,11 @@ def fig5(out: Path, layout: Layout, trajectory: dict | None, exhaustive: dict | 
             ax.plot(traj["x"], traj["y"], marker="o", color=color, ms=4, lw=1.2, label=label,
                     ls="--" if traj is exhaustive else "-")
     if trajectory:
+        last = None
         for s, x, y in zip(trajectory["slot"], trajectory["x"], trajectory["y"]):
-            if s and s % (2 * FIG5_EVERY_SLOTS) == 0:  # label every other marker
+            if s and (last is None or math.dist(last, (x, y)) >= LABEL_SPACING_M):
                 ax.annotate(str(s), (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
+                last = (x, y)
     ax.set_xlim(-half, half)
     ax.set_ylim(-half, half)
     ax.set_aspect("equal")

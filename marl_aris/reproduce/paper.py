@@ -127,7 +127,9 @@ def reproduce_paper(out: str | Path, budget: Budget, base: Config, device: torch
     layout = build_layout(baseline_config(base, PAPER_POINT, budget).scenario)
     mo = cells.get(("mo_ppo", PAPER_POINT))
     ex = cells.get(("exhaustive", PAPER_POINT))
-    trajectory = mo.results[0]["trajectory"] if mo and mo.results else None
+    # Fig. 5 shows one trained policy: the first seed that finished
+    trajectory = {**mo.results[0]["trajectory"], "seed": mo.results[0]["settings"]["seed"]} \
+        if mo and mo.results else None
     figures.fig2(out, curves, cells, SMOOTH_EPISODES)
     figures.fig3(out, cells, budget)
     figures.fig4(out, cells, budget)

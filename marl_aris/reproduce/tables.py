@@ -298,7 +298,7 @@ def summary_markdown(cells: Cells, budget: Budget, found: list[Finding], curves_
         same = ("identical in every episode" if dev < 1e-6 else
                 f"episodes stray up to {dev:.1f} m from the mean")
         lines += [f"Position every {FIG5_EVERY_SLOTS} slots, mean of {trajectory['episodes']} deterministic "
-                  f"evaluation episodes of seed 0 ({same}).", "",
+                  f"evaluation episodes of seed {trajectory['seed']} ({same}).", "",
                   "| slot | " + " | ".join(str(s) for s in trajectory["slot"]) + " |",
                   "|---" * (len(trajectory["slot"]) + 1) + "|",
                   "| x [m] | " + " | ".join(f"{v:.1f}" for v in trajectory["x"]) + " |",
