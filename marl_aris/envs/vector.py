@@ -14,7 +14,9 @@ with ``phase_mode`` random / closed_form or without RIS, no lambda with ``access
 parts take their defaults (hover, the simulator's phase rule, the last lambda).
 
 Continuous actions are in physical units (phases in [-pi, pi), lambdas in (0.5, 1)); mapping a
-policy's unbounded samples into these bounds is the trainer's job. Episodes end by truncation
+policy's unbounded samples into these bounds is the trainer's job. With ``agents.phase_param:
+linear`` an ARIS's phase action is an offset and a per-element increment (two numbers, whatever
+K is) that :func:`phases_from_action` turns into the K phases. Episodes end by truncation
 after T slots only; the env then resets those environments itself and hands back the final
 observations and state for value bootstrapping.
 """
@@ -27,6 +29,7 @@ from dataclasses import dataclass, field
 import torch
 
 from marl_aris.config import Config
+from marl_aris.physics.ris import wrap_phase
 from marl_aris.sim.observations import (
     LocalSizes,
     joint_state,
@@ -38,6 +41,8 @@ from marl_aris.sim.simulator import BatchedSimulator, StepOutput
 
 NUM_MOVES = 5
 """size of each discrete move action (left, right, down, up, hover)"""
+LINEAR_PHASE_PARAMS = 2
+"""phase actions per ARIS with ``agents.phase_param: linear`` (offset and increment)"""
 
 
 @dataclass(frozen=True)
@@ -236,8 +241,9 @@ def group_specs(sim: BatchedSimulator) -> dict[str, GroupSpec]:
         high = [math.pi] * n_phase + [1.0] * n_lam
         return (torch.tensor(low, dtype=dt, device=dev), torch.tensor(high, dtype=dt, device=dev))
 
+    per_ris = (LINEAR_PHASE_PARAMS if a.phase_param == "linear" else s.K) if phases else 0
     if a.mode == "joint":
-        n_phase = s.M * s.K if phases else 0
+        n_phase = s.M * per_ris
         low, high = bounds(n_phase, P if lams else 0)
         dim = joint_state_dim(s.M, s.O, s.I, s.U)
         return {"joint": GroupSpec("joint", ("joint",), dim, s.M if moves else 0, low, high,
@@ -245,11 +251,11 @@ def group_specs(sim: BatchedSimulator) -> dict[str, GroupSpec]:
     ids = a.agent_id_features
     uav_agents = tuple(f"uav_{m}" for m in range(s.M))
     power_agents = tuple(f"power_{i}" for i in s.layout.clustered_bs)
-    low_u, high_u = bounds(s.K if phases else 0, 0)
+    low_u, high_u = bounds(per_ris, 0)
     low_p, high_p = bounds(0, 1 if lams else 0)
     return {
         "uav": GroupSpec("uav", uav_agents, sizes.uav_dim + (s.M if ids else 0),
-                         1 if moves else 0, low_u, high_u, s.K if phases else 0),
+                         1 if moves else 0, low_u, high_u, per_ris),
         "power": GroupSpec("power", power_agents, sizes.power_dim + (P if ids else 0),
                            0, low_p, high_p, 0),
     }
@@ -289,12 +295,25 @@ def to_sim_action(sim: BatchedSimulator, groups: dict[str, GroupSpec],
             if torch.isnan(c).any():
                 raise ValueError(f"NaN in the continuous action of agent group {name!r}")
             if spec.num_phases:
-                theta = c[..., : spec.num_phases].reshape(N, s.M, s.K)
+                linear = s.cfg.agents.phase_param == "linear"
+                theta = phases_from_action(c[..., : spec.num_phases].reshape(N, s.M, -1), s.K, linear)
             if spec.cont_dim > spec.num_phases:
                 lam_c = c[..., spec.num_phases:].reshape(N, -1)  # [N, P]
                 lam = s.lam.clone()
                 lam[:, torch.as_tensor(s.layout.clustered_bs, device=s.device)] = lam_c
     return move, theta, lam
+
+
+def phases_from_action(p: torch.Tensor, K: int, linear: bool) -> torch.Tensor:
+    """The K phases of every ARIS from its phase action ``p [N, M, P]``, radians ``[N, M, K]``.
+
+    ``agents.phase_param: elementwise`` (P = K): the phases themselves. ``linear`` (P = 2):
+    offset and increment, ``theta_k = wrap(offset + k * increment)``, k = 0..K-1.
+    """
+    if not linear:
+        return p
+    k = torch.arange(K, dtype=p.dtype, device=p.device)
+    return wrap_phase(p[..., :1] + p[..., 1:] * k)
 
 
 def _require(x: torch.Tensor | None, group: str, part: str) -> torch.Tensor:
