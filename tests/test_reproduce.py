@@ -4,6 +4,8 @@ import csv
 import dataclasses
 import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -300,3 +302,13 @@ def test_cli_rejects_a_misspelt_override(tmp_path, capsys):
                  "--out", str(tmp_path / "out")]) == 2
     assert "tx_power_dbm" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_cli_names_every_target_without_loading_the_training_stack():
+    code = ("import sys, marl_aris.cli as c; c.build_parser(); "
+            "assert 'torch' not in sys.modules, 'the CLI parser imported torch'")
+    subprocess.run([sys.executable, "-c", code], check=True)
+    from marl_aris.cli.reproduce import TARGET_NAMES
+    from marl_aris.reproduce import TARGETS
+
+    assert set(TARGET_NAMES) == set(TARGETS)

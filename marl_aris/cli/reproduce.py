@@ -22,10 +22,12 @@ from pathlib import Path
 from marl_aris.cli.common import add_device_argument, add_set_argument, resolve_device
 from marl_aris.config import load_config
 from marl_aris.errors import UserError
-from marl_aris.reproduce import TARGET_BUDGETS, TARGET_SUMMARIES, TARGETS
 
 REPO_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "paper.yaml"
 """the paper config of a source checkout, the default ``--config``"""
+TARGET_NAMES = ("paper", "scale")
+"""the targets of :data:`marl_aris.reproduce.TARGETS` (imported when a target runs, so that
+``marl-aris --help`` does not load the training stack)"""
 DEFAULT_OUT = Path("results")
 """parent of the default output folders ``results/<target>[_quick]``"""
 
@@ -33,7 +35,7 @@ DEFAULT_OUT = Path("results")
 def register(sub) -> None:
     p = sub.add_parser("reproduce", help="reproduce the paper's figures (CSVs, PNGs, summary.md)",
                        description=__doc__)
-    p.add_argument("target", choices=sorted(TARGETS),
+    p.add_argument("target", choices=TARGET_NAMES,
                    help="what to reproduce: paper = Figs. 2-5, scale = the scale-out study")
     p.add_argument("--out", default=None,
                    help="output folder (default results/<target>, results/<target>_quick)")
@@ -51,6 +53,8 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from marl_aris.reproduce import TARGET_BUDGETS, TARGET_SUMMARIES, TARGETS
+
     config = Path(args.config) if args.config else REPO_CONFIG
     if not config.is_file():
         raise UserError(f"--config {str(config)!r} does not exist (give the paper config, "
