@@ -110,6 +110,14 @@ def test_key_under_wrong_section_suggests_right_one():
     assert "channel.ris_elements" in msg and "scenario.ris_elements" in msg
 
 
+def test_unknown_key_in_a_known_section_without_a_close_match_lists_that_section():
+    msg = config_error(PAPER, {"channel.foo": 1})
+    assert "channel.foo" in msg and "did you mean" not in msg
+    assert "tx_power_dbm" in msg and "phase_bits" in msg and "ris_elements" not in msg
+    msg = config_error(PAPER, {"foo": 1})
+    assert "scenario" in msg and "baseline" in msg
+
+
 def test_unknown_section_and_unknown_key_in_yaml(tmp_path):
     assert "bogus" in config_error(PAPER, {"bogus": 1})
     f = tmp_path / "bad.yaml"

@@ -112,11 +112,26 @@ def _read_yaml(path: Path) -> dict:
 
 
 def _unknown(key: str) -> ConfigError:
-    close = difflib.get_close_matches(key, all_keys(), n=1, cutoff=0.6)
-    if not close:  # try the last component alone (a key put under the wrong section)
-        last = key.rsplit(".", 1)[-1]
-        close = [k for k in all_keys() if k.rsplit(".", 1)[-1] == last][:1]
-    hint = f"; did you mean {close[0]!r}?" if close else ""
+    keys = all_keys()
+    section, _, name = key.rpartition(".")
+    if section in keys:  # a known section: the closest key in it, else the list of its keys
+        names = [k[len(section) + 1:] for k in keys
+                 if k.startswith(section + ".") and "." not in k[len(section) + 1:]]
+        close = [f"{section}.{n}" for n in difflib.get_close_matches(name, names, n=1, cutoff=0.6)]
+    else:
+        names = []
+        close = difflib.get_close_matches(key, [k for k in keys if k.count(".") == key.count(".")],
+                                          n=1, cutoff=0.6)
+    if not close:  # a key put under the wrong section
+        close = [k for k in keys if k.rsplit(".", 1)[-1] == name][:1]
+    if close:
+        hint = f"; did you mean {close[0]!r}?"
+    elif names:
+        hint = f"; the keys of {section!r} are {', '.join(names)}"
+    elif not section:
+        hint = f"; the sections are {', '.join(k for k in keys if '.' not in k)}"
+    else:
+        hint = ""
     return ConfigError(f"unknown config key {key!r}{hint}")
 
 
