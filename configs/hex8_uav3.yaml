@@ -52,6 +52,7 @@ agents:
   mode: per_entity           # power_<i> and uav_<m> agents, shared actors, one critic on state()
   phase_mode: learned
   trajectory: learned
+  phase_param: elementwise   # the paper's K phases per ARIS (linear: offset + increment)
   obs_users: 3
   obs_obstacles: 2
   obs_uavs: 2

@@ -181,3 +181,19 @@ def test_yaml_that_is_not_a_mapping(tmp_path):
 def test_malformed_override_string():
     assert "expected key=value" in config_error(PAPER, ["channel.tx_power_dbm"])
     assert "channel.tx_power_dbm" in config_error(PAPER, ["channel.tx_power_dbm=[1,"])
+
+
+def test_paper_yaml_lists_every_key():
+    """configs/paper.yaml says it lists every key of the config: keep that true."""
+    import yaml
+
+    def leaves(d, prefix=""):
+        for k, v in d.items():
+            if isinstance(v, dict):
+                yield from leaves(v, f"{prefix}{k}.")
+            else:
+                yield prefix + k
+
+    listed = set(leaves(yaml.safe_load(PAPER.read_text())))
+    sections = {k for k in all_keys() if "." not in k}
+    assert sorted(set(all_keys()) - sections - listed) == []
