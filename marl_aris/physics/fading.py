@@ -18,6 +18,7 @@ with the half-wavelength ULA steering vector ``a(w)_k = exp(j k pi sin w)``, k =
 
 from __future__ import annotations
 
+import functools
 import math
 
 import torch
@@ -60,12 +61,21 @@ def steering_vector(sin_w: torch.Tensor, K: int) -> torch.Tensor:
     """
     P, Q = _split(K)
     phase = math.pi * sin_w.unsqueeze(-1)
-    q = torch.arange(Q, device=sin_w.device, dtype=sin_w.dtype)
-    p = torch.arange(P, device=sin_w.device, dtype=sin_w.dtype) * Q
+    q, p = _ula_indices(P, Q, sin_w.dtype, sin_w.device)
     inner = unit_phasor(phase * q)  # [..., Q]
     outer = unit_phasor(phase * p)  # [..., P]
     a = (outer.unsqueeze(-1) * inner.unsqueeze(-2)).flatten(-2)
     return a if P * Q == K else a[..., :K]
+
+
+@functools.cache
+def _ula_indices(P: int, Q: int, dtype: torch.dtype, device: torch.device) -> tuple:
+    """``q = 0..Q-1`` and ``p = Q * (0..P-1)`` of :func:`steering_vector` (cached per shape,
+    dtype and device: read-only)."""
+    with torch.inference_mode(False), torch.no_grad():
+        q = torch.arange(Q, device=device, dtype=dtype)
+        p = torch.arange(P, device=device, dtype=dtype) * Q
+    return q, p
 
 
 def rician_normalized_(g: torch.Tensor, sin_w: torch.Tensor, kappa: float) -> torch.Tensor:

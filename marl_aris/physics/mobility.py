@@ -24,6 +24,13 @@ def move_table(dtype: torch.dtype, device: torch.device | str) -> torch.Tensor:
     return torch.tensor(MOVES, dtype=dtype, device=device)
 
 
+@functools.cache
+def _step_table(dtype: torch.dtype, device: torch.device, step_m: float) -> torch.Tensor:
+    """``[5, 2]`` the moves of :data:`MOVES` times ``step_m`` (cached: read-only)."""
+    with torch.inference_mode(False), torch.no_grad():
+        return step_m * move_table(dtype, device)
+
+
 def _sq_dist(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """``[N, A, B]`` squared distances between ``[N, A, 2]`` and ``[N, B, 2]`` points (exact)."""
     return (a.unsqueeze(2) - b.unsqueeze(1)).square().sum(-1)
@@ -57,7 +64,7 @@ def apply_moves(
     Returns:
         ``new_pos`` ``[N, M, 2]`` and ``violated`` ``[N, M]`` bool (xi_m).
     """
-    proposed = pos + step_m * move_table(pos.dtype, pos.device)[move]
+    proposed = pos + _step_table(pos.dtype, pos.device, float(step_m))[move]
     moving = move != HOVER
     ok = (proposed.abs() <= half_area_m).all(-1)
     if obstacles.shape[1]:

@@ -19,6 +19,7 @@ A BS outside every cluster has lam_i = 0 (all power to its centre user).
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import torch
@@ -34,6 +35,8 @@ class NomaTerms(NamedTuple):
         member: ``[I, F]`` float, 1 where BS i belongs to cluster f.
         clustered: ``[I]`` float, 1 where BS i belongs to a cluster.
         inv_rho: 1/rho.
+        outside: ``[I, F]`` float, ``1 - member`` (None: computed from ``member``).
+        not_member: ``[I, F]`` bool, ``member == 0`` (None: computed from ``member``).
     """
 
     own: torch.Tensor
@@ -42,18 +45,50 @@ class NomaTerms(NamedTuple):
     member: torch.Tensor
     clustered: torch.Tensor
     inv_rho: float
+    outside: torch.Tensor | None = None
+    not_member: torch.Tensor | None = None
+
+
+class ClusterWeights(NamedTuple):
+    """The cluster structure as the float / bool masks the SINRs use (see
+    :func:`cluster_weights`); a simulator computes them once instead of every slot.
+
+    Attributes:
+        member: ``[I, F]`` float, 1 where BS i belongs to cluster f.
+        clustered: ``[I]`` float, 1 where BS i belongs to a cluster.
+        outside: ``[I, F]`` float, ``1 - member``.
+        not_member: ``[I, F]`` bool, BS i is not in cluster f.
+    """
+
+    member: torch.Tensor
+    clustered: torch.Tensor
+    outside: torch.Tensor
+    not_member: torch.Tensor
+
+
+def cluster_weights(membership: torch.Tensor, dtype: torch.dtype) -> ClusterWeights:
+    """The :class:`ClusterWeights` of ``membership`` ``[F, I]`` bool, floats in ``dtype``."""
+    member = membership.t().to(dtype)
+    return ClusterWeights(member, membership.any(0).to(dtype), 1.0 - member, ~(member > 0))
+
+
+@functools.cache
+def _off_diagonal(n: int, device: torch.device) -> torch.Tensor:
+    """``[n, n]`` bool, True off the diagonal (cached per size and device: read-only)."""
+    with torch.inference_mode(False), torch.no_grad():
+        return ~torch.eye(n, dtype=torch.bool, device=device)
 
 
 def _centre_terms(gain: torch.Tensor, gain_int: torch.Tensor, num_cells: int):
     """Own-BS gain ``[..., I]`` and inter-cell interference ``[..., I]`` at each centre user."""
     own = torch.diagonal(gain[..., :num_cells], dim1=-2, dim2=-1)
-    off = ~torch.eye(num_cells, dtype=torch.bool, device=gain.device)
+    off = _off_diagonal(num_cells, gain.device)
     interference = (gain_int[..., :num_cells] * off).sum(-2)
     return own, interference
 
 
 def noma_terms(gain: torch.Tensor, gain_int: torch.Tensor, membership: torch.Tensor,
-               inv_rho: float) -> NomaTerms:
+               inv_rho: float, weights: ClusterWeights | None = None) -> NomaTerms:
     """Split the gains into the parts of eqs. 5, 7, 8 that do not depend on lambda.
 
     Args:
@@ -62,11 +97,15 @@ def noma_terms(gain: torch.Tensor, gain_int: torch.Tensor, membership: torch.Ten
             at centre users (the direct links, or H when ``interference_via_ris``).
         membership: ``[F, I]`` bool, BS i in cluster f.
         inv_rho: 1/rho, noise power over transmit power.
+        weights: ``cluster_weights(membership, gain.dtype)`` if already at hand.
     """
     num_cells = gain.shape[-2]
     own, interference = _centre_terms(gain, gain_int, num_cells)
-    return NomaTerms(own, interference + inv_rho, gain[..., num_cells:],
-                     membership.t().to(gain.dtype), membership.any(0).to(gain.dtype), inv_rho)
+    if weights is None:
+        return NomaTerms(own, interference + inv_rho, gain[..., num_cells:],
+                         membership.t().to(gain.dtype), membership.any(0).to(gain.dtype), inv_rho)
+    return NomaTerms(own, interference + inv_rho, gain[..., num_cells:], weights.member,
+                     weights.clustered, inv_rho, weights.outside, weights.not_member)
 
 
 def sinr_from_terms(terms: NomaTerms, lam: torch.Tensor):
@@ -77,16 +116,17 @@ def sinr_from_terms(terms: NomaTerms, lam: torch.Tensor):
     ``sic_ok [..., F]`` bool, as :func:`noma_sinr`.
     """
     lam = lam * terms.clustered
-    gamma_c = (1.0 - lam) * terms.own / terms.noise_int
-    gamma_sic = lam * terms.own / ((1.0 - lam) * terms.own + terms.noise_int)
-    lam_e = lam.unsqueeze(-1)
+    rest = 1.0 - lam
+    gamma_c = rest * terms.own / terms.noise_int
+    gamma_sic = lam * terms.own / (rest * terms.own + terms.noise_int)
     weighted = terms.g_edge * terms.member
-    signal = (lam_e * weighted).sum(-2)
-    own_cluster_rest = ((1.0 - lam_e) * weighted).sum(-2)
-    other_clusters = (terms.g_edge * (1.0 - terms.member)).sum(-2)
+    signal = (lam.unsqueeze(-1) * weighted).sum(-2)
+    own_cluster_rest = (rest.unsqueeze(-1) * weighted).sum(-2)
+    outside = 1.0 - terms.member if terms.outside is None else terms.outside
+    other_clusters = (terms.g_edge * outside).sum(-2)
     gamma_f = signal / (own_cluster_rest + other_clusters + terms.inv_rho)
-    member_b = terms.member > 0
-    sic_ok = (~member_b | (gamma_sic.unsqueeze(-1) >= gamma_f.unsqueeze(-2))).all(-2)
+    not_member = ~(terms.member > 0) if terms.not_member is None else terms.not_member
+    sic_ok = (not_member | (gamma_sic.unsqueeze(-1) >= gamma_f.unsqueeze(-2))).all(-2)
     return torch.cat([gamma_c, gamma_f], dim=-1), gamma_sic, sic_ok
 
 
@@ -96,6 +136,7 @@ def noma_sinr(
     lam: torch.Tensor,
     membership: torch.Tensor,
     inv_rho: float,
+    weights: ClusterWeights | None = None,
 ):
     """SINRs of CoMP-NOMA (paper eqs. 5, 7, 8).
 
@@ -106,13 +147,14 @@ def noma_sinr(
         lam: ``[..., I]`` float, power fraction each BS gives its cluster's edge user.
         membership: ``[F, I]`` bool, BS i in cluster f.
         inv_rho: 1/rho, noise power over transmit power.
+        weights: ``cluster_weights(membership, gain.dtype)`` if already at hand (same result).
 
     Returns:
         ``gamma`` ``[..., U]`` (SINR of every user), ``gamma_sic`` ``[..., I]`` (gamma_ci->f of
         each clustered BS, 0 for an unclustered one), ``sic_ok`` ``[..., F]`` bool
         (gamma_ci->f >= gamma_f at every centre user of the cluster).
     """
-    return sinr_from_terms(noma_terms(gain, gain_int, membership, inv_rho), lam)
+    return sinr_from_terms(noma_terms(gain, gain_int, membership, inv_rho, weights), lam)
 
 
 def rates_from_sinr(gamma: torch.Tensor, gamma_sic: torch.Tensor, member: torch.Tensor,
@@ -134,14 +176,16 @@ def noma_rates(
     membership: torch.Tensor,
     inv_rho: float,
     enforce_sic: bool = False,
+    weights: ClusterWeights | None = None,
 ):
     """Rates R_u = log2(1 + gamma_u) of CoMP-NOMA in bps/Hz (paper eq. 9).
 
     With ``enforce_sic`` the edge rate is log2(1 + min(gamma_f, min_{i in S} gamma_ci->f)).
     Arguments as :func:`noma_sinr`. Returns ``rates`` ``[..., U]`` and ``sic_ok`` ``[..., F]``.
     """
-    gamma, gamma_sic, sic_ok = noma_sinr(gain, gain_int, lam, membership, inv_rho)
-    return rates_from_sinr(gamma, gamma_sic, membership.t(), enforce_sic), sic_ok
+    gamma, gamma_sic, sic_ok = noma_sinr(gain, gain_int, lam, membership, inv_rho, weights)
+    member = membership.t() if weights is None else weights.member
+    return rates_from_sinr(gamma, gamma_sic, member, enforce_sic), sic_ok
 
 
 def oma_rates(

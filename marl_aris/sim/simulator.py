@@ -27,7 +27,7 @@ from marl_aris.config.schema import Config
 from marl_aris.physics.fading import rician_scale, steering_vector
 from marl_aris.physics.mobility import HOVER, apply_moves
 from marl_aris.physics.power import LambdaSearch
-from marl_aris.physics.rates import noma_rates, oma_rates
+from marl_aris.physics.rates import cluster_weights, noma_rates, oma_rates
 from marl_aris.physics.reward import reward as eq12_reward
 from marl_aris.physics.ris import cophase, quantize_phase, reflected_channel, reflection
 from marl_aris.physics.units import db_to_linear, noise_power_dbm, transmit_snr
@@ -98,6 +98,12 @@ PhaseArg = torch.Tensor | Callable[[SlotChannels], torch.Tensor] | None
 LamArg = torch.Tensor | Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
 
+def _abs2(z: torch.Tensor) -> torch.Tensor:
+    """``|z|^2 = re^2 + im^2`` of a complex tensor (as ``z.real.square() + z.imag.square()``,
+    in fewer ops)."""
+    return torch.view_as_real(z).square().sum(-1)
+
+
 class BatchedSimulator:
     """N environments of the scenario ``cfg`` describes.
 
@@ -160,6 +166,7 @@ class BatchedSimulator:
             [sy.rate_min_center_bps_hz] * self.I + [sy.rate_min_edge_bps_hz] * self.F,
             dtype=self.dtype, device=dev,
         )
+        self._weights = cluster_weights(self.membership, self.dtype)
         self.lambda_search = LambdaSearch(
             self.membership, self.rate_min, cfg.baseline.lam_grid_step, self.inv_rho,
             sy.enforce_sic,
@@ -340,10 +347,10 @@ class BatchedSimulator:
                                       channels.scale_ru, reflection(theta))
         else:
             H = h
-        gain = H.real.square() + H.imag.square()
+        gain = _abs2(H)
         if self.cfg.system.interference_via_ris:
             return gain, gain
-        return gain, h.real.square() + h.imag.square()
+        return gain, _abs2(h)
 
     def phases(self, channels: SlotChannels, theta: PhaseArg) -> torch.Tensor:
         """Step 3: the phases of the slot, ``[N, M, K]``, after ``phase_mode`` and quantisation."""
@@ -374,7 +381,7 @@ class BatchedSimulator:
         sy = self.cfg.system
         if sy.access == "noma":
             rates, sic_ok = noma_rates(gain, gain_int, lam, self.membership, self.inv_rho,
-                                       sy.enforce_sic)
+                                       sy.enforce_sic, self._weights)
         else:
             rates = oma_rates(gain, gain_int, self.membership, self.inv_rho)
             sic_ok = torch.ones(self.num_envs, self.F, dtype=torch.bool, device=self.device)
