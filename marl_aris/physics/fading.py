@@ -24,6 +24,7 @@ import math
 import torch
 
 
+@functools.cache
 def _split(K: int) -> tuple[int, int]:
     """K = P * Q with Q the divisor of K nearest sqrt(K) (P * Q >= K when K is prime)."""
     q = max(d for d in range(1, math.isqrt(K) + 1) if K % d == 0)
@@ -41,8 +42,8 @@ def unit_phasor(x: torch.Tensor) -> torch.Tensor:
         x: ``[...]`` float, radians. Returns: ``[...]`` complex.
     """
     out = torch.empty(*x.shape, 2, dtype=x.dtype, device=x.device)
-    torch.cos(x, out=out[..., 0])
-    torch.sin(x, out=out[..., 1])
+    torch.cos(x, out=out.select(-1, 0))
+    torch.sin(x, out=out.select(-1, 1))
     return torch.view_as_complex(out)
 
 
@@ -65,7 +66,7 @@ def steering_vector(sin_w: torch.Tensor, K: int) -> torch.Tensor:
     inner = unit_phasor(phase * q)  # [..., Q]
     outer = unit_phasor(phase * p)  # [..., P]
     a = (outer.unsqueeze(-1) * inner.unsqueeze(-2)).flatten(-2)
-    return a if P * Q == K else a[..., :K]
+    return a if P * Q == K else a.narrow(-1, 0, K)
 
 
 @functools.cache

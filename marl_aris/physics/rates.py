@@ -116,7 +116,7 @@ def sinr_from_terms(terms: NomaTerms, lam: torch.Tensor):
     ``sic_ok [..., F]`` bool, as :func:`noma_sinr`.
     """
     lam = lam * terms.clustered
-    rest = 1.0 - lam
+    rest = torch.rsub(lam, 1.0)  # 1 - lam
     gamma_c = rest * terms.own / terms.noise_int
     gamma_sic = lam * terms.own / (rest * terms.own + terms.noise_int)
     weighted = terms.g_edge * terms.member

@@ -33,6 +33,6 @@ def reward(
         ``reward`` ``[...]`` and ``zeta`` ``[..., U]`` bool.
     """
     zeta = qos_violations(rates, rate_min)
-    qos_factor = 1.0 - zeta.to(rates.dtype).mean(-1)
+    qos_factor = torch.rsub(zeta.to(rates.dtype).mean(-1), 1.0)  # 1 - mean zeta
     r = rates.sum(-1) * qos_factor - k_viol * safety_violations.to(rates.dtype).sum(-1)
     return r, zeta

@@ -315,20 +315,20 @@ class BatchedSimulator:
             normal, uniform = self.noise.next()
         else:
             uniform = None
-        h_direct = normal[:, : I * U].view(N, I, U) * self._direct_scale
+        h_direct = normal.narrow(1, 0, I * U).view(N, I, U) * self._direct_scale
         if not self.use_ris:
             return SlotChannels(uav_xy, h_direct, None, None, None, None)
         # both hops of every ARIS at once: far ends = BSs then users, [N, M, I + U]
         rel = self._far_xy.unsqueeze(1) - uav_xy.unsqueeze(2)  # [N, M, I + U, 2]
         d = (rel.square().sum(-1) + self._far_dz2).sqrt()  # 3-D distances
         # g <- sqrt(kappa) a(w) + g (eq. 2, as rician_normalized_), sin w = dx / d_3D
-        a = steering_vector(rel[..., 0] / d, K)  # [N, M, I + U, K]
-        g_br = normal[:, I * U: I * U + I * M * K].view(N, I, M, K)
-        g_ru = normal[:, I * U + I * M * K:].view(N, M, U, K)
-        g_br.add_(a[:, :, :I].transpose(1, 2), alpha=math.sqrt(self.kappa))
-        g_ru.add_(a[:, :, I:], alpha=math.sqrt(self.kappa))
-        d_br = d[:, :, :I].transpose(1, 2).contiguous()  # [N, I, M]
-        d_ru = d[:, :, I:].contiguous()  # [N, M, U]
+        a = steering_vector(rel.select(-1, 0) / d, K)  # [N, M, I + U, K]
+        g_br = normal.narrow(1, I * U, I * M * K).view(N, I, M, K)
+        g_ru = normal.narrow(1, I * U + I * M * K, M * U * K).view(N, M, U, K)
+        g_br.add_(a.narrow(2, 0, I).transpose(1, 2), alpha=math.sqrt(self.kappa))
+        g_ru.add_(a.narrow(2, I, U), alpha=math.sqrt(self.kappa))
+        d_br = d.narrow(2, 0, I).transpose(1, 2).contiguous()  # [N, I, M]
+        d_ru = d.narrow(2, I, U).contiguous()  # [N, M, U]
         alpha = self.cfg.channel.alpha_ris
         scale_br = rician_scale(self.rho0 * d_br.pow(-alpha), self.kappa)
         scale_ru = rician_scale(self.rho0 * d_ru.pow(-alpha), self.kappa)
@@ -365,7 +365,8 @@ class BatchedSimulator:
             if self.use_ris:
                 raise ValueError("phase_mode 'learned' needs phases: pass theta [N, M, K]")
             theta = torch.zeros(self.num_envs, self.M, self.K, dtype=self.dtype, device=self.device)
-        theta = theta.to(self.dtype)
+        if theta.dtype != self.dtype:
+            theta = theta.to(self.dtype)
         bits = self.cfg.channel.phase_bits
         return theta if bits is None else quantize_phase(theta, bits)
 
@@ -377,7 +378,9 @@ class BatchedSimulator:
             lam = lam(gain, gain_int)
         elif lam is None:
             lam = self.lam
-        lam = lam.to(self.dtype) * self.clustered
+        if lam.dtype != self.dtype:
+            lam = lam.to(self.dtype)
+        lam = lam * self.clustered
         sy = self.cfg.system
         if sy.access == "noma":
             rates, sic_ok = noma_rates(gain, gain_int, lam, self.membership, self.inv_rho,
