@@ -101,7 +101,7 @@ class ArisCompNomaEnv(gymnasium.Env):
 
     def step(self, action):
         out = self._env.step({JOINT_AGENT: action})
-        return (self._env.state(), float(out.reward[0]), False, bool(out.truncated[0]),
+        return (self._env.state(), self._env.reward(out), False, self._env.truncated(out),
                 self._env.info(out))
 
     def render(self) -> str | None:

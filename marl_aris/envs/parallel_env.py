@@ -167,8 +167,8 @@ class ArisCompNomaParallelEnv(ParallelEnv):
     def step(self, actions: Mapping):
         """One slot for every agent: ``(obs, rewards, terminations, truncations, infos)``."""
         out = self._env.step(actions)
-        reward = float(out.reward[0])
-        truncated = bool(out.truncated[0])
+        reward = self._env.reward(out)
+        truncated = self._env.truncated(out)
         info = self._env.info(out)
         agents = self.agents
         obs = self._env.observations()

@@ -80,16 +80,34 @@ class SingleEnv:
                                   **{a: uav_action_space(sim.K) for a in self.uav_agents}}
         self._user_names = sim.user_names
         self._edge_names = self._user_names[sim.I:]
+        self._lam_index = list(sim.layout.clustered_bs)
+        U, M, F = sim.U, sim.M, sim.F
+        # slices of _values(): reward, truncated, t, sum_rate, then rates, lam, qos, safety, sic
+        o = 4
+        self._slices = {}
+        for key, n in (("rates", U), ("lam", sim.I), ("qos", U), ("safety", M), ("sic", F)):
+            self._slices[key] = slice(o, o + n)
+            o += n
+        self._fast_numpy = sim.device.type == "cpu" and sim.dtype == torch.float32
+        self._t_exact = sim.T < 2**24  # the slot counter survives the float32 row of _values
         self.last: StepOutput | None = None
+        self._last_values: tuple[StepOutput, list] | None = None
 
     # ---------------------------------------------------------------------------------------
     # observations
     # ---------------------------------------------------------------------------------------
 
+    def _numpy32(self, x: torch.Tensor) -> np.ndarray:
+        """Environment 0 of ``x`` ``[1, ...]`` as float32 numpy (a view where x is already
+        float32 on the CPU: x is a fresh tensor)."""
+        if self._fast_numpy:
+            return x.numpy()[0]
+        return x[0].to(torch.float32).cpu().numpy()
+
     @torch.inference_mode()
     def state(self) -> np.ndarray:
         """``[2M + M*O + I + U]`` float32, the paper's state (see :func:`joint_state_space`)."""
-        return joint_state(self.sim)[0].to(torch.float32).cpu().numpy()
+        return self._numpy32(joint_state(self.sim))
 
     @torch.inference_mode()
     def observations(self) -> dict[str, np.ndarray]:
@@ -98,8 +116,8 @@ class SingleEnv:
         if self.mode == "joint":
             return {JOINT_AGENT: self.state()}
         obs = group_observations(self.sim, self._groups)
-        power = obs["power"][0].to(torch.float32).cpu().numpy()  # [P, D_pow]
-        uav = obs["uav"][0].to(torch.float32).cpu().numpy()  # [M, D_uav]
+        power = self._numpy32(obs["power"])  # [P, D_pow]
+        uav = self._numpy32(obs["uav"])  # [M, D_uav]
         out = dict(zip(self.power_agents, power))
         out.update(zip(self.uav_agents, uav))
         return out
@@ -137,7 +155,28 @@ class SingleEnv:
     @property
     def done(self) -> bool:
         """Whether the episode has reached T slots."""
-        return self.last is not None and bool(self.last.truncated[0])
+        return self.last is not None and self.truncated(self.last)
+
+    def _values(self, out: StepOutput) -> list:
+        """Every scalar of environment 0 that the adapters hand out, as one Python list (one
+        tensor -> Python conversion per slot; see ``_slices``); cached for the last output."""
+        cached = self._last_values
+        if cached is not None and cached[0] is out:
+            return cached[1]
+        with torch.inference_mode():
+            row = torch.cat([out.reward.view(-1, 1), out.truncated.view(-1, 1), out.t.view(-1, 1),
+                             out.sum_rate.view(-1, 1), out.rates, out.lam, out.qos_violation,
+                             out.safety_violation, out.sic_ok], -1)[0].tolist()
+        self._last_values = (out, row)
+        return row
+
+    def reward(self, out: StepOutput) -> float:
+        """The slot's reward (eq. 12) as a Python float."""
+        return self._values(out)[0]
+
+    def truncated(self, out: StepOutput) -> bool:
+        """Whether the slot ended the episode (T slots)."""
+        return self._values(out)[1] != 0.0
 
     # ---------------------------------------------------------------------------------------
     # infos and text rendering
@@ -152,15 +191,16 @@ class SingleEnv:
         elapsed).
         """
         users = self._user_names
-        lam = out.lam[0].tolist()
+        v, sl = self._values(out), self._slices
+        lam = v[sl["lam"]]
         return {
-            "rates": dict(zip(users, out.rates[0].tolist())),
-            "sum_rate": float(out.sum_rate[0]),
-            "qos_violation": dict(zip(users, out.qos_violation[0].tolist())),
-            "safety_violation": dict(zip(self.uav_agents, out.safety_violation[0].tolist())),
-            "sic_ok": dict(zip(self._edge_names, out.sic_ok[0].tolist())),
-            "lambdas": {a: lam[i] for a, i in zip(self.power_agents, self.sim.layout.clustered_bs)},
-            "t": int(out.t[0]),
+            "rates": dict(zip(users, v[sl["rates"]])),
+            "sum_rate": v[3],
+            "qos_violation": dict(zip(users, [x != 0.0 for x in v[sl["qos"]]])),
+            "safety_violation": dict(zip(self.uav_agents, [x != 0.0 for x in v[sl["safety"]]])),
+            "sic_ok": dict(zip(self._edge_names, [x != 0.0 for x in v[sl["sic"]]])),
+            "lambdas": {a: lam[i] for a, i in zip(self.power_agents, self._lam_index)},
+            "t": int(v[2]) if self._t_exact else int(out.t[0]),
         }
 
     @torch.inference_mode()

@@ -98,11 +98,20 @@ def _nearest(origin: torch.Tensor, points: torch.Tensor, k: int, exclude_self: b
         d2 = torch.cat([d2, d2.new_full((N, A, pad), float("inf"))], -1)
     d2_k, idx = torch.topk(d2, k, dim=-1, largest=False, sorted=True)
     present = torch.isfinite(d2_k)
-    idx = idx.clamp_max(max(B - 1, 0))
+    if pad > 0:  # only padding can point past the last point
+        idx = idx.clamp_max(max(B - 1, 0))
     if B == 0:
         return origin.new_zeros(N, A, k, 2), idx, present
     off = torch.gather(offset, 2, idx.unsqueeze(-1).expand(-1, -1, -1, 2))
+    if _all_present(B, k, exclude_self):
+        return off, idx, present
     return off * present.unsqueeze(-1), idx, present
+
+
+def _all_present(num_points: int, k: int, exclude_self: bool = False) -> bool:
+    """Whether :func:`_nearest` finds k real neighbours for every origin (no padding), so that
+    masking by ``present`` changes nothing."""
+    return k <= num_points - 1 if exclude_self else k <= num_points
 
 
 def uav_observations(sim, sizes: LocalSizes) -> torch.Tensor:
@@ -124,18 +133,26 @@ def uav_observations(sim, sizes: LocalSizes) -> torch.Tensor:
     t = (sim.t.to(pos.dtype) / sim.T).view(N, 1, 1).expand(N, M, 1)
     parts = [pos / (L / 2.0), t]
 
+    # masking by ``present`` is skipped where every neighbour is real (x * 1 == x)
     off, _, present = _nearest(pos, sim.obstacles_xy, sizes.obstacles)
-    clearance = (off.norm(dim=-1) - sim.cfg.scenario.forbidden_radius_m) / s * present
+    clearance = (off.norm(dim=-1) - sim.cfg.scenario.forbidden_radius_m) / s
+    if not _all_present(sim.O, sizes.obstacles):
+        clearance = clearance * present
     parts += [_flat(torch.cat([off / s, clearance.unsqueeze(-1), present.unsqueeze(-1)], -1))]
 
     off, idx, present = _nearest(pos, sim.user_xy, sizes.users)
-    rate = torch.gather(sim.rates.unsqueeze(1).expand(N, M, -1), 2, idx) * present
-    is_edge = (idx >= sim.I) & present
+    rate = torch.gather(sim.rates.unsqueeze(1).expand(N, M, -1), 2, idx)
+    is_edge = idx >= sim.I
+    if not _all_present(sim.U, sizes.users):
+        rate = rate * present
+        is_edge = is_edge & present
     parts += [_flat(torch.cat([off / s, rate.unsqueeze(-1), is_edge.unsqueeze(-1),
                                present.unsqueeze(-1)], -1))]
 
     off, idx, present = _nearest(pos, sim.bs_xy, sizes.bs)
-    lam = torch.gather(sim.lam.unsqueeze(1).expand(N, M, -1), 2, idx) * present
+    lam = torch.gather(sim.lam.unsqueeze(1).expand(N, M, -1), 2, idx)
+    if not _all_present(sim.I, sizes.bs):
+        lam = lam * present
     parts += [_flat(torch.cat([off / s, lam.unsqueeze(-1), present.unsqueeze(-1)], -1))]
 
     off, _, present = _nearest(pos, pos, sizes.uavs, exclude_self=True)
@@ -153,26 +170,51 @@ def power_observations(sim, sizes: LocalSizes) -> torch.Tensor:
     """
     N = sim.num_envs
     s = LOCAL_SCALE_M
-    bs = sim.layout.clustered_bs
-    cluster = torch.as_tensor(sim.layout.cluster_of_bs[bs], device=sim.device)
-    bs_t = torch.as_tensor(bs, device=sim.device)
-    P = len(bs)
+    c = _power_constants(sim)
+    bs_t, P = c.bs, c.num_agents
     lam = sim.lam[:, bs_t]  # [N, P]
-    members = sim.membership[cluster].to(lam.dtype)  # [P, I]
-    others = members.clone()
-    others[torch.arange(P, device=sim.device), bs_t] = 0.0
-    count = others.sum(-1)
-    partner = torch.where(count > 0, (sim.lam @ others.t()) / count.clamp_min(1.0), lam)
+    partner = torch.where(c.has_others, (sim.lam @ c.others_t) / c.count, lam)
     r_c = sim.rates[:, bs_t]
-    r_f = sim.rates[:, sim.I + cluster]
+    r_f = sim.rates[:, c.edge_user]
     bs_xy = sim.bs_xy[:, bs_t]  # [N, P, 2]
     to_c = (sim.user_xy[:, bs_t] - bs_xy) / s
-    to_f = (sim.user_xy[:, sim.I + cluster] - bs_xy) / s
+    to_f = (sim.user_xy[:, c.edge_user] - bs_xy) / s
     t = (sim.t.to(lam.dtype) / sim.T).view(N, 1).expand(N, P)
     off, _, present = _nearest(bs_xy, sim.uav_xy, sizes.uavs)
     uavs = _flat(torch.cat([off / s, present.unsqueeze(-1).to(lam.dtype)], -1))
     scalars = torch.stack([lam, partner, r_c, r_f], -1)
     return torch.cat([scalars, to_c, to_f, t.unsqueeze(-1), uavs], -1)
+
+
+@dataclass(frozen=True)
+class _PowerConstants:
+    """What :func:`power_observations` needs of the cluster structure (fixed per simulator)."""
+
+    num_agents: int
+    bs: torch.Tensor  # [P] long, BS index of each power agent
+    edge_user: torch.Tensor  # [P] long, user index of its cluster's edge user
+    others_t: torch.Tensor  # [I, P] float, the other BSs of its cluster (transposed view)
+    count: torch.Tensor  # [P] float, how many (at least 1)
+    has_others: torch.Tensor  # [P] bool
+
+
+def _power_constants(sim) -> _PowerConstants:
+    """The simulator's :class:`_PowerConstants`, built on first use and kept on ``sim`` (its
+    layout's cluster structure never changes; resampled layouts keep it too)."""
+    c = getattr(sim, "_power_obs_constants", None)
+    if c is not None:
+        return c
+    with torch.inference_mode(False), torch.no_grad():
+        bs = sim.layout.clustered_bs
+        cluster = torch.as_tensor(sim.layout.cluster_of_bs[bs], device=sim.device)
+        bs_t = torch.as_tensor(bs, device=sim.device)
+        P = len(bs)
+        others = sim.membership[cluster].to(sim.dtype)  # [P, I]
+        others[torch.arange(P, device=sim.device), bs_t] = 0.0
+        count = others.sum(-1)
+        c = _PowerConstants(P, bs_t, sim.I + cluster, others.t(), count.clamp_min(1.0), count > 0)
+    sim._power_obs_constants = c
+    return c
 
 
 def _flat(x: torch.Tensor) -> torch.Tensor:
