@@ -179,10 +179,13 @@ def test_reused_folder_with_another_config_is_refused(tmp_path):
     check_run_dir(job)  # where it trained does not matter
 
 
+T975 = {1: 12.7062, 2: 4.3027, 5: 2.5706, 29: 2.0452, 30: 2.0423, 31: 2.0395, 50: 2.0086, 200: 1.9719}
+"""Student t 0.975 quantiles (scipy.stats.t.ppf(0.975, df), as printed in t tables)"""
+
+
 def test_t_quantiles_and_interval():
-    scipy_stats = pytest.importorskip("scipy.stats")
-    for df in (1, 2, 5, 29, 30, 31, 50, 200):
-        assert t975(df) == pytest.approx(scipy_stats.t.ppf(0.975, df), abs=2e-3)
+    for df, q in T975.items():
+        assert t975(df) == pytest.approx(q, abs=2e-3)
     assert math.isnan(ci95_t([1.0]))
     assert ci95_t([1.0, 2.0, 3.0]) == pytest.approx(4.303 * 1.0 / math.sqrt(3))
 
