@@ -6,13 +6,12 @@ from __future__ import annotations
 import gymnasium
 import numpy as np
 import pytest
+from env_scenarios import SHORT
 from gymnasium.utils.env_checker import check_env
 
 import marl_aris
 from marl_aris.envs.gym_env import ArisCompNomaEnv
 from marl_aris.errors import ConfigError
-
-SHORT = {"scenario.slots": 10, "scenario.ris_elements": 16}
 
 
 def test_registered_under_the_marl_aris_namespace():

@@ -8,27 +8,12 @@ import math
 import numpy as np
 import pytest
 import supersuit as ss
+from env_scenarios import SCALE_OUT, SHORT
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 import marl_aris
 from marl_aris.envs.parallel_env import ENV_NAME, ArisCompNomaParallelEnv
 from marl_aris.envs.spaces import ActionMapper
-
-SHORT = {"scenario.slots": 10, "scenario.ris_elements": 16}
-"""short episodes and a small RIS keep the tests fast (the API does not depend on either)"""
-
-SCALE_OUT = {
-    "scenario.layout": "explicit",
-    "scenario.num_cells": 5,
-    "scenario.num_uavs": 2,
-    "scenario.bs_positions": [[-50, -40], [10, -40], [-50, 40], [10, 40], [60, -50]],
-    "scenario.center_users": [[-45, -35], [15, -45], [-55, 45], [5, 35], [55, -45]],
-    "scenario.edge_users": [[-20, -5], [-20, 72]],
-    "scenario.clusters": [[0, 1], [2, 3]],
-    "scenario.obstacles": [[40, 0], [-20, 20], [60, 60]],
-    "scenario.uav_start": [[-20, -20], [30, 30]],
-}
-"""I = 5 cells (BS 4 outside every cluster), F = 2 CoMP clusters, M = 2 UAVs, O = 3 obstacles"""
 
 KNOWN = {
     "scenario.layout": "explicit",

@@ -125,18 +125,20 @@ def test_general_formula_reduces_to_paper_two_cell_equations_on_random_gains():
 # the general I-cell formula
 # ---------------------------------------------------------------------------------------------
 
+# I = 3, cluster S = {0, 2} serves f0; BS 1 is outside every cluster
+#          c0    c1    c2    f0
+GAIN_3 = [[4.0, 0.0, 0.0, 1.0],
+          [0.0, 2.0, 0.0, 0.6],
+          [0.0, 0.0, 5.0, 2.0]]
+GAIN_INT_3 = [[0.0, 0.1, 0.05, 0.0],
+              [0.5, 0.0, 0.15, 0.0],
+              [0.2, 0.3, 0.0, 0.0]]
+
 
 def test_three_cells_cluster_0_2_and_unclustered_bs_by_hand():
     # I = 3, cluster S = {0, 2} serves f0; BS 1 is outside every cluster (all power to c1).
-    #          c0    c1    c2    f0
-    gain = [[4.0, 0.0, 0.0, 1.0],
-            [0.0, 2.0, 0.0, 0.6],
-            [0.0, 0.0, 5.0, 2.0]]
-    gain_int = [[0.0, 0.1, 0.05, 0.0],
-                [0.5, 0.0, 0.15, 0.0],
-                [0.2, 0.3, 0.0, 0.0]]
     lam = [0.7, 0.99, 0.8]  # BS 1's entry must be ignored
-    gamma, gamma_sic, sic_ok = noma_sinr(t(gain), t(gain_int), t(lam), membership([[0, 2]], 3), 0.1)
+    gamma, gamma_sic, sic_ok = noma_sinr(t(GAIN_3), t(GAIN_INT_3), t(lam), membership([[0, 2]], 3), 0.1)
     gamma_c0 = 0.3 * 4.0 / (0.5 + 0.2 + 0.1)  # interference from BS1 and BS2 = 1.5
     gamma_c1 = 1.0 * 2.0 / (0.1 + 0.3 + 0.1)  # lambda_1 = 0: full power = 4
     gamma_c2 = 0.2 * 5.0 / (0.05 + 0.15 + 0.1)  # = 10/3
@@ -207,13 +209,7 @@ def test_oma_two_cells_by_hand():
 
 
 def test_oma_unclustered_bs_gets_whole_slot_and_interferes_at_edge_user():
-    gain = [[4.0, 0.0, 0.0, 1.0],
-            [0.0, 2.0, 0.0, 0.6],
-            [0.0, 0.0, 5.0, 2.0]]
-    gain_int = [[0.0, 0.1, 0.05, 0.0],
-                [0.5, 0.0, 0.15, 0.0],
-                [0.2, 0.3, 0.0, 0.0]]
-    rates = oma_rates(t(gain), t(gain_int), membership([[0, 2]], 3), 0.1)
+    rates = oma_rates(t(GAIN_3), t(GAIN_INT_3), membership([[0, 2]], 3), 0.1)
     expected = [
         0.5 * math.log2(1 + 4.0 / 0.8),
         1.0 * math.log2(1 + 2.0 / 0.5),  # BS 1 serves only c1: the whole slot

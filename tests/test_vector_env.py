@@ -8,24 +8,11 @@ import math
 import numpy as np
 import pytest
 import torch
+from env_scenarios import SCALE_OUT, SHORT
 
 import marl_aris
 from marl_aris.config import load_config
 from marl_aris.envs.vector import GroupAction, VectorEnv
-
-SHORT = {"scenario.slots": 10, "scenario.ris_elements": 16}
-SCALE_OUT = {
-    "scenario.layout": "explicit",
-    "scenario.num_cells": 5,
-    "scenario.num_uavs": 2,
-    "scenario.bs_positions": [[-50, -40], [10, -40], [-50, 40], [10, 40], [60, -50]],
-    "scenario.center_users": [[-45, -35], [15, -45], [-55, 45], [5, 35], [55, -45]],
-    "scenario.edge_users": [[-20, -5], [-20, 72]],
-    "scenario.clusters": [[0, 1], [2, 3]],
-    "scenario.obstacles": [[40, 0], [-20, 20], [60, 60]],
-    "scenario.uav_start": [[-20, -20], [30, 30]],
-}
-"""I = 5 (BS 4 unclustered), F = 2, M = 2, O = 3"""
 
 
 def random_group_actions(venv: VectorEnv, gen: torch.Generator) -> dict[str, GroupAction]:

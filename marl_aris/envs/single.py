@@ -82,14 +82,13 @@ class SingleEnv:
         self._edge_names = self._user_names[sim.I:]
         self._lam_index = list(sim.layout.clustered_bs)
         U, M, F = sim.U, sim.M, sim.F
-        # slices of _values(): reward, truncated, t, sum_rate, then rates, lam, qos, safety, sic
-        o = 4
+        # slices of _values(): reward, truncated, sum_rate, then rates, lam, qos, safety, sic
+        o = 3
         self._slices = {}
         for key, n in (("rates", U), ("lam", sim.I), ("qos", U), ("safety", M), ("sic", F)):
             self._slices[key] = slice(o, o + n)
             o += n
         self._fast_numpy = sim.device.type == "cpu" and sim.dtype == torch.float32
-        self._t_exact = sim.T < 2**24  # the slot counter survives the float32 row of _values
         self.last: StepOutput | None = None
         self._last_values: tuple[StepOutput, list] | None = None
 
@@ -164,7 +163,7 @@ class SingleEnv:
         if cached is not None and cached[0] is out:
             return cached[1]
         with torch.inference_mode():
-            row = torch.cat([out.reward.view(-1, 1), out.truncated.view(-1, 1), out.t.view(-1, 1),
+            row = torch.cat([out.reward.view(-1, 1), out.truncated.view(-1, 1),
                              out.sum_rate.view(-1, 1), out.rates, out.lam, out.qos_violation,
                              out.safety_violation, out.sic_ok], -1)[0].tolist()
         self._last_values = (out, row)
@@ -195,12 +194,12 @@ class SingleEnv:
         lam = v[sl["lam"]]
         return {
             "rates": dict(zip(users, v[sl["rates"]])),
-            "sum_rate": v[3],
+            "sum_rate": v[2],
             "qos_violation": dict(zip(users, [x != 0.0 for x in v[sl["qos"]]])),
             "safety_violation": dict(zip(self.uav_agents, [x != 0.0 for x in v[sl["safety"]]])),
             "sic_ok": dict(zip(self._edge_names, [x != 0.0 for x in v[sl["sic"]]])),
             "lambdas": {a: lam[i] for a, i in zip(self.power_agents, self._lam_index)},
-            "t": int(v[2]) if self._t_exact else int(out.t[0]),
+            "t": int(out.t[0]),
         }
 
     @torch.inference_mode()

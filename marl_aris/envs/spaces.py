@@ -191,8 +191,6 @@ class ActionMapper:
         self.active = ActiveParts.of(sim)
         self.clustered_bs = sim.layout.clustered_bs  # [P] BS index of each power agent
         self.np_dtype = np.float32 if sim.dtype == torch.float32 else np.float64
-        # every BS clustered, in order (the paper): the lambdas need no scatter
-        self._all_clustered = list(self.clustered_bs) == list(range(sim.I))
 
     # -- parts: each checks one part for a list of agents (stacked along the first axis) ----
     #    and names the first agent at fault
@@ -235,7 +233,7 @@ class ActionMapper:
         arr = self._stack(agents, values, "'move'", (count,))
         if arr.dtype.kind in "iub":
             moves = arr.astype(np.int64).reshape(-1)
-            if moves.view(np.uint64).max() < NUM_MOVES:  # negatives wrap to huge values
+            if moves.min() >= 0 and moves.max() < NUM_MOVES:
                 return moves
         else:
             arr = arr.astype(np.float64)
@@ -303,11 +301,8 @@ class ActionMapper:
         theta_t = self._tensor(theta, (1, s.M, s.K)) if self.active.phase else None
         lam_t = None
         if self.active.power:
-            if self._all_clustered:
-                lam = lam_clustered.astype(self.np_dtype)
-            else:
-                lam = np.zeros(s.I, dtype=self.np_dtype)
-                lam[self.clustered_bs] = lam_clustered
+            lam = np.zeros(s.I, dtype=self.np_dtype)
+            lam[self.clustered_bs] = lam_clustered
             lam_t = self._tensor(lam, (1, s.I))
         return move_t, theta_t, lam_t
 

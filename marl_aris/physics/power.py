@@ -94,7 +94,7 @@ class LambdaSearch:
     def _objective(self, terms: NomaTerms, lam: torch.Tensor) -> torch.Tensor:
         """J_f for candidate lambdas ``lam [N, C, I]`` -> ``[N, C, F]``."""
         gamma, gamma_sic, _ = sinr_from_terms(terms, lam)
-        rates = rates_from_sinr(gamma, gamma_sic, terms.member, self.enforce_sic)
+        rates = rates_from_sinr(gamma, gamma_sic, terms.weights.member, self.enforce_sic)
         zeta = qos_violations(rates, self.rate_min).to(rates.dtype)
         r_sum = rates @ self.incidence
         share_ok = 1.0 - (zeta @ self.incidence) / self.incidence.sum(0)

@@ -25,30 +25,6 @@ from typing import NamedTuple
 import torch
 
 
-class NomaTerms(NamedTuple):
-    """The lambda-independent parts of the CoMP-NOMA SINRs (see :func:`noma_terms`).
-
-    Attributes:
-        own: ``[..., I]`` |H_ici|^2, centre user c_i's gain from its own BS.
-        noise_int: ``[..., I]`` sum_{i' != i} |G_i'ci|^2 + 1/rho at c_i.
-        g_edge: ``[..., I, F]`` |H_if|^2, every BS's gain at every edge user.
-        member: ``[I, F]`` float, 1 where BS i belongs to cluster f.
-        clustered: ``[I]`` float, 1 where BS i belongs to a cluster.
-        inv_rho: 1/rho.
-        outside: ``[I, F]`` float, ``1 - member`` (None: computed from ``member``).
-        not_member: ``[I, F]`` bool, ``member == 0`` (None: computed from ``member``).
-    """
-
-    own: torch.Tensor
-    noise_int: torch.Tensor
-    g_edge: torch.Tensor
-    member: torch.Tensor
-    clustered: torch.Tensor
-    inv_rho: float
-    outside: torch.Tensor | None = None
-    not_member: torch.Tensor | None = None
-
-
 class ClusterWeights(NamedTuple):
     """The cluster structure as the float / bool masks the SINRs use (see
     :func:`cluster_weights`); a simulator computes them once instead of every slot.
@@ -70,6 +46,24 @@ def cluster_weights(membership: torch.Tensor, dtype: torch.dtype) -> ClusterWeig
     """The :class:`ClusterWeights` of ``membership`` ``[F, I]`` bool, floats in ``dtype``."""
     member = membership.t().to(dtype)
     return ClusterWeights(member, membership.any(0).to(dtype), 1.0 - member, ~(member > 0))
+
+
+class NomaTerms(NamedTuple):
+    """The lambda-independent parts of the CoMP-NOMA SINRs (see :func:`noma_terms`).
+
+    Attributes:
+        own: ``[..., I]`` |H_ici|^2, centre user c_i's gain from its own BS.
+        noise_int: ``[..., I]`` sum_{i' != i} |G_i'ci|^2 + 1/rho at c_i.
+        g_edge: ``[..., I, F]`` |H_if|^2, every BS's gain at every edge user.
+        weights: the cluster structure (:class:`ClusterWeights`).
+        inv_rho: 1/rho.
+    """
+
+    own: torch.Tensor
+    noise_int: torch.Tensor
+    g_edge: torch.Tensor
+    weights: ClusterWeights
+    inv_rho: float
 
 
 @functools.cache
@@ -102,10 +96,8 @@ def noma_terms(gain: torch.Tensor, gain_int: torch.Tensor, membership: torch.Ten
     num_cells = gain.shape[-2]
     own, interference = _centre_terms(gain, gain_int, num_cells)
     if weights is None:
-        return NomaTerms(own, interference + inv_rho, gain[..., num_cells:],
-                         membership.t().to(gain.dtype), membership.any(0).to(gain.dtype), inv_rho)
-    return NomaTerms(own, interference + inv_rho, gain[..., num_cells:], weights.member,
-                     weights.clustered, inv_rho, weights.outside, weights.not_member)
+        weights = cluster_weights(membership, gain.dtype)
+    return NomaTerms(own, interference + inv_rho, gain[..., num_cells:], weights, inv_rho)
 
 
 def sinr_from_terms(terms: NomaTerms, lam: torch.Tensor):
@@ -115,18 +107,17 @@ def sinr_from_terms(terms: NomaTerms, lam: torch.Tensor):
     terms. Returns ``gamma [..., U]``, ``gamma_sic [..., I]`` (0 for an unclustered BS) and
     ``sic_ok [..., F]`` bool, as :func:`noma_sinr`.
     """
-    lam = lam * terms.clustered
+    w = terms.weights
+    lam = lam * w.clustered
     rest = torch.rsub(lam, 1.0)  # 1 - lam
     gamma_c = rest * terms.own / terms.noise_int
     gamma_sic = lam * terms.own / (rest * terms.own + terms.noise_int)
-    weighted = terms.g_edge * terms.member
+    weighted = terms.g_edge * w.member
     signal = (lam.unsqueeze(-1) * weighted).sum(-2)
     own_cluster_rest = (rest.unsqueeze(-1) * weighted).sum(-2)
-    outside = 1.0 - terms.member if terms.outside is None else terms.outside
-    other_clusters = (terms.g_edge * outside).sum(-2)
+    other_clusters = (terms.g_edge * w.outside).sum(-2)
     gamma_f = signal / (own_cluster_rest + other_clusters + terms.inv_rho)
-    not_member = ~(terms.member > 0) if terms.not_member is None else terms.not_member
-    sic_ok = (not_member | (gamma_sic.unsqueeze(-1) >= gamma_f.unsqueeze(-2))).all(-2)
+    sic_ok = (w.not_member | (gamma_sic.unsqueeze(-1) >= gamma_f.unsqueeze(-2))).all(-2)
     return torch.cat([gamma_c, gamma_f], dim=-1), gamma_sic, sic_ok
 
 
@@ -184,8 +175,7 @@ def noma_rates(
     Arguments as :func:`noma_sinr`. Returns ``rates`` ``[..., U]`` and ``sic_ok`` ``[..., F]``.
     """
     gamma, gamma_sic, sic_ok = noma_sinr(gain, gain_int, lam, membership, inv_rho, weights)
-    member = membership.t() if weights is None else weights.member
-    return rates_from_sinr(gamma, gamma_sic, member, enforce_sic), sic_ok
+    return rates_from_sinr(gamma, gamma_sic, membership.t(), enforce_sic), sic_ok
 
 
 def oma_rates(

@@ -98,20 +98,11 @@ def _nearest(origin: torch.Tensor, points: torch.Tensor, k: int, exclude_self: b
         d2 = torch.cat([d2, d2.new_full((N, A, pad), float("inf"))], -1)
     d2_k, idx = torch.topk(d2, k, dim=-1, largest=False, sorted=True)
     present = torch.isfinite(d2_k)
-    if pad > 0:  # only padding can point past the last point
-        idx = idx.clamp_max(max(B - 1, 0))
+    idx = idx.clamp_max(max(B - 1, 0))
     if B == 0:
         return origin.new_zeros(N, A, k, 2), idx, present
     off = torch.gather(offset, 2, idx.unsqueeze(-1).expand(-1, -1, -1, 2))
-    if _all_present(B, k, exclude_self):
-        return off, idx, present
     return off * present.unsqueeze(-1), idx, present
-
-
-def _all_present(num_points: int, k: int, exclude_self: bool = False) -> bool:
-    """Whether :func:`_nearest` finds k real neighbours for every origin (no padding), so that
-    masking by ``present`` changes nothing."""
-    return k <= num_points - 1 if exclude_self else k <= num_points
 
 
 def uav_observations(sim, sizes: LocalSizes) -> torch.Tensor:
@@ -133,26 +124,18 @@ def uav_observations(sim, sizes: LocalSizes) -> torch.Tensor:
     t = (sim.t.to(pos.dtype) / sim.T).view(N, 1, 1).expand(N, M, 1)
     parts = [pos / (L / 2.0), t]
 
-    # masking by ``present`` is skipped where every neighbour is real (x * 1 == x)
     off, _, present = _nearest(pos, sim.obstacles_xy, sizes.obstacles)
-    clearance = (off.norm(dim=-1) - sim.cfg.scenario.forbidden_radius_m) / s
-    if not _all_present(sim.O, sizes.obstacles):
-        clearance = clearance * present
+    clearance = (off.norm(dim=-1) - sim.cfg.scenario.forbidden_radius_m) / s * present
     parts += [_flat(torch.cat([off / s, clearance.unsqueeze(-1), present.unsqueeze(-1)], -1))]
 
     off, idx, present = _nearest(pos, sim.user_xy, sizes.users)
-    rate = torch.gather(sim.rates.unsqueeze(1).expand(N, M, -1), 2, idx)
-    is_edge = idx >= sim.I
-    if not _all_present(sim.U, sizes.users):
-        rate = rate * present
-        is_edge = is_edge & present
+    rate = torch.gather(sim.rates.unsqueeze(1).expand(N, M, -1), 2, idx) * present
+    is_edge = (idx >= sim.I) & present
     parts += [_flat(torch.cat([off / s, rate.unsqueeze(-1), is_edge.unsqueeze(-1),
                                present.unsqueeze(-1)], -1))]
 
     off, idx, present = _nearest(pos, sim.bs_xy, sizes.bs)
-    lam = torch.gather(sim.lam.unsqueeze(1).expand(N, M, -1), 2, idx)
-    if not _all_present(sim.I, sizes.bs):
-        lam = lam * present
+    lam = torch.gather(sim.lam.unsqueeze(1).expand(N, M, -1), 2, idx) * present
     parts += [_flat(torch.cat([off / s, lam.unsqueeze(-1), present.unsqueeze(-1)], -1))]
 
     off, _, present = _nearest(pos, pos, sizes.uavs, exclude_self=True)
