@@ -197,3 +197,73 @@ def test_paper_yaml_lists_every_key():
     listed = set(leaves(yaml.safe_load(PAPER.read_text())))
     sections = {k for k in all_keys() if "." not in k}
     assert sorted(set(all_keys()) - sections - listed) == []
+
+
+@pytest.mark.parametrize("key, value", [
+    ("channel.tx_power_dbm", 5000.0), ("channel.tx_power_dbm", -1e308), ("channel.kappa_db", 1e308),
+    ("channel.rho0_db", 1e308), ("channel.noise_psd_dbm_hz", 1e308), ("channel.bandwidth_hz", 1e300),
+    ("channel.alpha_ris", 1e308), ("scenario.bs_height_m", 1e308), ("scenario.step_m", 1e308),
+    ("scenario.area_m", 1e308), ("baseline.grid_m", 1e6), ("system.k_viol", 1e308),
+    ("baseline.lam_grid_step", 1e-300), ("train.log_std_init", 1e10), ("train.seed", -1),
+    ("scenario.layout_seed", -1),
+])
+def test_finite_values_that_would_overflow_the_physics_name_key(key, value):
+    """Finite but extreme values are rejected up front (they used to overflow 10**(x/10), 1/rho
+    or a squared distance deep in the simulator, or NaN the Gaussian policy)."""
+    msg = config_error(PAPER, {key: value})
+    assert key in msg and repr(value) in msg
+
+
+def test_the_transmit_snr_must_stay_representable():
+    msg = config_error(PAPER, {"channel.bandwidth_hz": 1e-300})
+    assert "transmit SNR" in msg and "bandwidth_hz" in msg
+
+
+def test_huge_coordinates_are_rejected_before_any_arithmetic():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow warnings on the way to the error
+        msg = config_error(PAPER, {"scenario.uav_start": [[1e308, 0.0]]})
+    assert "scenario.uav_start[0]" in msg
+
+
+def test_the_extreme_allowed_values_still_give_finite_rates():
+    import torch
+
+    from marl_aris.sim.simulator import BatchedSimulator
+
+    for over in ({"channel.tx_power_dbm": 100.0, "channel.rho0_db": 50.0},
+                 {"channel.tx_power_dbm": -100.0, "channel.rho0_db": -200.0,
+                  "channel.alpha_ris": 10.0}):
+        sim = BatchedSimulator(load_config(PAPER, {**over, "scenario.ris_elements": 4}), 2, seed=0)
+        try:
+            out = sim.step(sim.hover(), torch.zeros(2, sim.M, sim.K), 0.6 * sim.clustered.expand(2, -1))
+            assert torch.isfinite(out.rates).all() and torch.isfinite(out.reward).all(), over
+        finally:
+            sim.close()
+
+
+def test_a_section_holding_a_value_is_named_even_under_an_override():
+    msg = config_error({"scenario": 5}, {"scenario.slots": 3})
+    assert msg.startswith("scenario: expected a mapping") and "did you mean" not in msg
+
+
+def test_a_key_given_twice_in_a_yaml_file_is_an_error(tmp_path):
+    f = tmp_path / "twice.yaml"
+    f.write_text("scenario:\n  slots: 3\nchannel:\n  kappa_db: 2.0\nscenario:\n  ris_elements: 4\n")
+    msg = config_error(f)
+    assert "twice.yaml" in msg and "'scenario' appears twice (line 5)" in msg
+    f.write_text("scenario:\n  ris_elements: 60\n  ris_elements: 70\n")
+    assert "'ris_elements' appears twice" in config_error(f)
+
+
+@pytest.mark.parametrize("over, says", [
+    ({"scenario.bs_height_m": 0.0}, "scenario.bs_height_m: must be >= 1 m"),
+    ({"scenario.uav_height_m": 0.5}, "scenario.uav_height_m: must be >= 1 m"),
+    ({"scenario.uav_height_m": 25.0}, "must differ from scenario.bs_height_m = 25 m"),
+])
+def test_heights_keep_every_link_beyond_the_reference_distance(over, says):
+    """A user under a BS at height 0, or an ARIS at BS height overhead it, would sit at distance
+    0, where the path gain rho_0 d^-alpha is infinite."""
+    assert says in config_error(PAPER, over)

@@ -96,11 +96,29 @@ def all_keys(cls: type = Config, prefix: str = "") -> list[str]:
 # ---------------------------------------------------------------------------------------------
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, except that a key given twice in one mapping is an error (PyYAML
+    keeps the last silently, so a duplicated section would drop the first one's keys)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if not isinstance(key, typing.Hashable):
+                continue  # PyYAML's own error ("found unhashable key") follows
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"key {key!r} appears twice (line {key_node.start_mark.line + 1})",
+                    key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep)
+
+
 def _read_yaml(path: Path) -> dict:
     if not path.is_file():
         raise ConfigError(f"config file {str(path)!r} does not exist")
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.load(path.read_text(), Loader=_UniqueKeyLoader)
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ConfigError(f"config file {str(path)!r} is not valid YAML: {first}") from None
@@ -138,9 +156,13 @@ def _unknown(key: str) -> ConfigError:
 def _set_dotted(data: dict, key: str, value: Any) -> None:
     parts = key.split(".")
     node = data
-    for part in parts[:-1]:
+    for depth, part in enumerate(parts[:-1]):
         child = node.setdefault(part, {})
         if not isinstance(child, dict):
+            section = ".".join(parts[:depth + 1])
+            if section in all_keys():  # a section holding a value instead of its keys
+                raise ConfigError(f"{section}: expected a mapping of keys, got "
+                                  f"{type(child).__name__} ({child!r})")
             raise _unknown(key)
         node = child
     node[parts[-1]] = value
@@ -288,4 +310,78 @@ def validate(cfg: Config) -> None:
         _require(value >= 0, key, ">= 0", value)
     _require(0.0 <= t.gae_lambda <= 1.0, "train.gae_lambda", "in [0, 1]", t.gae_lambda)
     for key in ("alpha_direct", "alpha_interference", "alpha_ris", "alpha_edge_direct"):
-        _require(getattr(c, key) > 0, f"channel.{key}", "> 0", getattr(c, key))
+        value = getattr(c, key)
+        _require(0 < value <= MAX_PATHLOSS_EXPONENT, f"channel.{key}",
+                 f"in (0, {MAX_PATHLOSS_EXPONENT:g}]", value)
+    _validate_magnitudes(cfg)
+
+
+MAX_LENGTH_M = 1e5
+"""largest distance, height or coordinate a config may hold, in metres (100 km: the path-loss
+model is referenced to 1 m and meant for cells of tens to hundreds of metres; the bound keeps
+every squared distance finite in float32)"""
+REFERENCE_DISTANCE_M = 1.0
+"""distance at which the path gain is rho_0 (paper Sec. II-B); the model holds beyond it"""
+MAX_PATHLOSS_EXPONENT = 10.0
+"""largest path-loss exponent (measured exponents lie between 1.6 and 6)"""
+DB_RANGES = {
+    "channel.tx_power_dbm": (-100.0, 100.0),  # 0.1 fW to 10 MW
+    "channel.noise_psd_dbm_hz": (-300.0, 0.0),  # thermal noise: -174 dBm/Hz at 290 K
+    "channel.rho0_db": (-200.0, 50.0),  # path gain at 1 m (paper: -30 dB)
+    "channel.kappa_db": (-100.0, 100.0),  # Rician factor (paper: 3 dB)
+}
+"""allowed range of each dB-valued key: wide physical bounds that keep the linear values finite"""
+MAX_BANDWIDTH_HZ = 1e12
+MAX_SNR_DB = 300.0
+"""largest |P_t / sigma^2| in dB: its linear value and its inverse 1/rho stay normal float32
+numbers (float32 holds 1.2e-38 .. 3.4e38)"""
+MAX_K_VIOL = 1e6
+"""largest K_viol (a penalty far above any sum rate; larger ones overflow float32 rewards)"""
+MIN_LAM_GRID_STEP = 1e-4
+"""finest lambda grid: at most 5,000 candidate splits per slot"""
+LOG_STD_RANGE = (-10.0, 5.0)
+"""allowed train.log_std_init: sigma from 4.5e-5 to 148 (beyond, sampling over- or underflows)"""
+
+
+def _validate_magnitudes(cfg: Config) -> None:
+    """Bounds that keep every derived quantity a finite float: lengths, dB values, SNR, seeds."""
+    s, c, y, t, b = cfg.scenario, cfg.channel, cfg.system, cfg.train, cfg.baseline
+    lengths = ["step_m", "area_m", "cell_radius_m", "isd_m", "bs_height_m", "uav_height_m",
+               "obstacle_height_m", "forbidden_radius_m", "uav_separation_m"]
+    for key in lengths:
+        value = getattr(s, key)
+        _require(value <= MAX_LENGTH_M, f"scenario.{key}", f"<= {MAX_LENGTH_M:g} m", value)
+    _require(b.grid_m <= MAX_LENGTH_M, "baseline.grid_m", f"<= {MAX_LENGTH_M:g} m", b.grid_m)
+    # users stand at 0 m: these keep every link at least the reference distance of rho_0 long
+    for key in ("bs_height_m", "uav_height_m"):
+        value = getattr(s, key)
+        _require(value >= REFERENCE_DISTANCE_M, f"scenario.{key}",
+                 f">= {REFERENCE_DISTANCE_M:g} m (the reference distance of rho_0)", value)
+    if abs(s.uav_height_m - s.bs_height_m) < REFERENCE_DISTANCE_M:
+        raise ConfigError(f"scenario.uav_height_m = {s.uav_height_m:g} m must differ from "
+                          f"scenario.bs_height_m = {s.bs_height_m:g} m by >= "
+                          f"{REFERENCE_DISTANCE_M:g} m: an ARIS overhead a BS would be closer "
+                          "than the reference distance of rho_0")
+    for key in ("bs_positions", "center_users", "edge_users", "obstacles", "uav_start"):
+        for i, xy in enumerate(getattr(s, key) or []):
+            if any(abs(v) > MAX_LENGTH_M for v in xy):
+                raise ConfigError(f"scenario.{key}[{i}]: coordinates must lie within "
+                                  f"+-{MAX_LENGTH_M:g} m, got {xy!r}")
+    for key, (low, high) in DB_RANGES.items():
+        value = getattr(c, key.split(".")[1])
+        _require(low <= value <= high, key, f"in [{low:g}, {high:g}]", value)
+    _require(c.bandwidth_hz <= MAX_BANDWIDTH_HZ, "channel.bandwidth_hz",
+             f"in (0, {MAX_BANDWIDTH_HZ:g}] Hz", c.bandwidth_hz)
+    snr_db = c.tx_power_dbm - c.noise_psd_dbm_hz - 10.0 * math.log10(c.bandwidth_hz)
+    if abs(snr_db) > MAX_SNR_DB:
+        raise ConfigError(f"channel: the transmit SNR P_t / sigma^2 = {snr_db:.4g} dB (from "
+                          "tx_power_dbm, noise_psd_dbm_hz and bandwidth_hz) must lie within "
+                          f"+-{MAX_SNR_DB:g} dB")
+    _require(y.k_viol <= MAX_K_VIOL, "system.k_viol", f"<= {MAX_K_VIOL:g}", y.k_viol)
+    _require(b.lam_grid_step >= MIN_LAM_GRID_STEP, "baseline.lam_grid_step",
+             f">= {MIN_LAM_GRID_STEP:g}", b.lam_grid_step)
+    low, high = LOG_STD_RANGE
+    _require(low <= t.log_std_init <= high, "train.log_std_init", f"in [{low:g}, {high:g}]",
+             t.log_std_init)
+    for key, value in [("train.seed", t.seed), ("scenario.layout_seed", s.layout_seed)]:
+        _require(value >= 0, key, "an integer >= 0", value)
