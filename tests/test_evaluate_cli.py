@@ -62,6 +62,11 @@ BAD = {
                             ["does_not_exist.yaml"]),
     "invalid_yaml": (["{tmp}/broken.yaml", "--policy", "hover_random_ps"], ["broken.yaml", "YAML"]),
     "unknown_policy": ([PAPER, "--policy", "best"], ["--policy", "best"]),
+    "tx_power_overflowing": ([PAPER, "--policy", "closed_form", "--set", "channel.tx_power_dbm=5000"],
+                             ["channel.tx_power_dbm", "[-100, 100]"]),
+    "grid_cluster_out_of_range": ([PAPER, "--policy", "closed_form", "--set", "scenario.layout=line",
+                                   "--set", "scenario.num_cells=4", "--set", "scenario.clusters=[[0,9]]"],
+                                  ["scenario.clusters[0]", "BS 9"]),
 }
 FRESH = {"missing_config_file"}  # bad inputs that also run in a fresh interpreter
 GOOD = [PAPER, "--policy", "hover_random_ps", "--json", "--seed", "1", *QUICK,
@@ -159,3 +164,17 @@ def test_bad_input_exits_2_with_one_line(runs, name):
     for needle in BAD[name.removeprefix("fresh:")][1]:
         assert needle in lines[0], lines[0]
     assert stdout == ""
+
+
+@pytest.mark.parametrize("layout", [["--set", "scenario.clusters=[]"],
+                                    ["--set", "scenario.layout=line", "--set", "scenario.num_cells=1"]])
+@pytest.mark.parametrize("policy", ["closed_form", "exhaustive", "no_ris"])
+def test_csi_baselines_run_on_a_layout_without_clusters(layout, policy, capsys):
+    """No CoMP cluster, no edge user: the lambda search has nothing to choose (it used to index
+    an empty cluster table)."""
+    from marl_aris.cli import main
+
+    argv = ["evaluate", PAPER, "--policy", policy, "--json", "--set", "baseline.grid_m=10", *QUICK,
+            *layout]
+    assert main(argv) == 0, capsys.readouterr().err
+    assert json.loads(capsys.readouterr().out)["mean_sum_rate"] > 0

@@ -185,3 +185,16 @@ def test_bad_clusters_name_scenario_clusters(clusters):
 def test_too_many_edge_users_for_default_pairing():
     over = {**layout_overrides(LAYOUT_A), "scenario.edge_users": [[40.0, -40.0], [-40.0, 40.0]]}
     assert "scenario.clusters" in layout_error(over)
+
+
+@pytest.mark.parametrize("layout", ["line", "hex"])
+@pytest.mark.parametrize("clusters, says", [([[0, 9]], "names BS 9"), ([[]], "is empty"),
+                                            ([[0, 1], [1, 2]], "BS 1 is in clusters 0 and 1")])
+def test_grid_layouts_check_given_clusters_before_placing_edge_users(layout, clusters, says):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the edge users used to be placed from a bad cluster
+        msg = layout_error({"scenario.layout": layout, "scenario.num_cells": 4,
+                            "scenario.clusters": clusters})
+    assert msg.startswith("scenario.clusters") and says in msg

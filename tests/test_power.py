@@ -190,3 +190,13 @@ def test_coarse_to_fine_search_is_near_optimal_and_never_beats_the_grid():
         assert got <= best + 1e-12
         ratios.append(got / best)
     assert np.mean(ratios) >= 0.99
+
+
+def test_no_cluster_means_no_lambda_to_choose():
+    """A layout without CoMP clusters (``scenario.clusters: []``, or one cell): every BS serves
+    only its centre user, and the search returns lambda = 0 everywhere (both search modes)."""
+    search = make_search([], 3, 0.05, 0.2)
+    gain, gain_int = random_gains(np.random.default_rng(0), 4, 3, 3)
+    for exact in (True, False):
+        lam = search(torch.tensor(gain), torch.tensor(gain_int), exact=exact)
+        assert lam.shape == (4, 3) and torch.all(lam == 0.0)

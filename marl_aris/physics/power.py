@@ -110,6 +110,8 @@ class LambdaSearch:
         Returns:
             ``[N, I]`` float lambdas on the grid (0 for BSs outside every cluster).
         """
+        if self.membership.shape[0] == 0:  # no cluster: no lambda to choose
+            return gain.new_zeros(gain.shape[:2])
         if not exact:
             return self._coarse_to_fine(gain, gain_int)
         rows = max(EXACT_BUDGET // len(self.full), 1)

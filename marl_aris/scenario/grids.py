@@ -16,7 +16,7 @@ import numpy as np
 
 from marl_aris.config.schema import ScenarioConfig
 from marl_aris.errors import ConfigError
-from marl_aris.scenario.layout import Layout
+from marl_aris.scenario.layout import Layout, check_clusters
 from marl_aris.scenario.layouts import draw_users_and_obstacles, given_positions, make_layout
 
 EDGE_MARGIN_M = 10.0
@@ -79,6 +79,7 @@ def _grid_layout(cfg: ScenarioConfig, rng: np.random.Generator, sites: np.ndarra
     bs_xy = given_positions(cfg, "bs_positions", cfg.num_cells)
     bs_xy = sites if bs_xy is None else bs_xy
     clusters = cfg.clusters if cfg.clusters is not None else pair_adjacent(bs_xy, cfg.isd_m)
+    check_clusters(clusters, len(bs_xy))  # before the edge users are placed from them
     extent = float(np.abs(bs_xy).max()) if len(bs_xy) else 0.0
     area = max(cfg.area_m, math.ceil(2.0 * (extent + cfg.cell_radius_m + EDGE_MARGIN_M) - 1e-9))
     uav_xy = given_positions(cfg, "uav_start", cfg.num_uavs)

@@ -151,26 +151,31 @@ class Layout:
                         f"scenario.uav_start[{m}] is {d:.1f} m from scenario.uav_start[{n}]: UAVs "
                         f"must start at least scenario.uav_separation_m = {uav_separation_m:g} m apart"
                     )
-        seen: dict[int, int] = {}
         if len(self.clusters) != self.num_edge_users:
             raise ConfigError(
                 f"scenario.clusters: {len(self.clusters)} clusters for {self.num_edge_users} edge "
                 "users; give exactly one cluster per edge user"
             )
-        for f, members in enumerate(self.clusters):
-            if not members:
-                raise ConfigError(f"scenario.clusters[{f}] is empty: a cluster needs >= 1 BS")
-            for i in members:
-                if not 0 <= i < self.num_cells:
-                    raise ConfigError(
-                        f"scenario.clusters[{f}] names BS {i}; BS indices are 0..{self.num_cells - 1}"
-                    )
-                if i in seen:
-                    raise ConfigError(
-                        f"scenario.clusters: BS {i} is in clusters {seen[i]} and {f}; a BS serves "
-                        "at most one cluster"
-                    )
-                seen[i] = f
+        check_clusters(self.clusters, self.num_cells)
+
+def check_clusters(clusters, num_cells: int) -> None:
+    """Raise a ConfigError unless every cluster is a non-empty list of distinct BS indices in
+    0..num_cells-1 and no BS is in two clusters (``scenario.clusters``)."""
+    seen: dict[int, int] = {}
+    for f, members in enumerate(clusters):
+        if not members:
+            raise ConfigError(f"scenario.clusters[{f}] is empty: a cluster needs >= 1 BS")
+        for i in members:
+            if not 0 <= i < num_cells:
+                raise ConfigError(
+                    f"scenario.clusters[{f}] names BS {i}; BS indices are 0..{num_cells - 1}"
+                )
+            if i in seen:
+                raise ConfigError(
+                    f"scenario.clusters: BS {i} is in clusters {seen[i]} and {f}; a BS serves "
+                    "at most one cluster"
+                )
+            seen[i] = f
 
 
 def _fmt(p: np.ndarray) -> str:
