@@ -354,3 +354,40 @@ def test_paper_training_learns_and_beats_random_and_hover_random_phases(tmp_path
                              ("hover_random_ps", HoverRandomPhasePolicy()))}
     assert score["trained"] > 1.05 * score["random"], score
     assert score["trained"] > score["hover_random_ps"], score
+
+
+@pytest.mark.parametrize("damage, says", [
+    (lambda d: d.pop("config"), "has no config"),
+    (lambda d: d.update(config=5), "config is of type int"),
+    (lambda d: d.update(config="hello"), "config is of type str"),
+    (lambda d: d.pop("model"), "has no model"),
+    (lambda d: d["model"].pop("actors"), "has no model.actors"),
+    (lambda d: d.pop("normalizers"), "has no normalizers"),
+])
+def test_a_damaged_checkpoint_is_named_in_one_line(tmp_path, capsys, damage, says):
+    """A checkpoint with the format tag but missing or mistyped parts (hand-made or damaged)."""
+    from marl_aris.train.checkpoint import load_checkpoint, save_checkpoint
+
+    train(tiny(), tmp_path, device="cpu", progress=False)
+    data = load_checkpoint(tmp_path / CHECKPOINT_NAME)
+    data.pop("format")
+    damage(data)
+    bad = tmp_path / "damaged.pt"
+    save_checkpoint(bad, data)
+    rc = main(["evaluate", str(bad), "--policy", "checkpoint", "--episodes", "1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "damaged.pt" in err and says in err, err
+
+
+def test_a_checkpoint_with_an_invalid_config_names_the_checkpoint(tmp_path, capsys):
+    from marl_aris.train.checkpoint import load_checkpoint, save_checkpoint
+
+    train(tiny(), tmp_path, device="cpu", progress=False)
+    data = load_checkpoint(tmp_path / CHECKPOINT_NAME)
+    data.pop("format")
+    data["config"]["scenario"]["bogus"] = 1
+    save_checkpoint(tmp_path / "edited.pt", data)
+    rc = main(["evaluate", str(tmp_path / "edited.pt"), "--policy", "checkpoint", "--episodes", "1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1
+    assert "edited.pt' holds an invalid config: unknown config key 'scenario.bogus'" in err

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import argparse
 import os
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 from marl_aris.config import Config, load_config
-from marl_aris.errors import UserError
+from marl_aris.errors import ConfigError, UserError
 
 CONFIG_SUFFIXES = (".yaml", ".yml")
 
@@ -18,6 +19,17 @@ def add_set_argument(parser: argparse.ArgumentParser) -> None:
         "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
         help="override a config key (YAML value), e.g. --set channel.tx_power_dbm=10; repeatable",
     )
+
+
+def seed(text: str) -> int:
+    """argparse ``type=`` of every ``--seed``: an integer >= 0 (numpy rejects negative seeds)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid integer {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
 
 
 def add_device_argument(parser: argparse.ArgumentParser) -> None:
@@ -51,7 +63,12 @@ def resolve_source(path: str, overrides: list[str]) -> Source:
         return Source(load_config(p, overrides), None, None)
     from marl_aris.train.checkpoint import checkpoint_config
 
-    return Source(load_config(checkpoint_config(p), overrides), p, None)
+    stored = checkpoint_config(p)
+    try:
+        load_config(stored)  # the checkpoint's own config, before the user's overrides
+    except ConfigError as exc:
+        raise UserError(f"checkpoint {path!r} holds an invalid config: {exc}") from None
+    return Source(load_config(stored, overrides), p, None)
 
 
 def resolve_device(requested: str | None, cfg: Config):
@@ -64,9 +81,81 @@ def resolve_device(requested: str | None, cfg: Config):
     if name == "cuda" and not torch.cuda.is_available():
         raise UserError("--device cuda: no CUDA device is available (use --device cpu)")
     device = torch.device(name)
-    if device.type == "cpu" and "MARL_ARIS_THREADS" not in os.environ:
+    threads = os.environ.get("MARL_ARIS_THREADS")
+    if threads is not None:
+        try:
+            count = int(threads)
+        except ValueError:
+            count = 0
+        if count < 1:
+            raise UserError(f"MARL_ARIS_THREADS must be an integer >= 1, got {threads!r}")
+        torch.set_num_threads(count)
+    elif device.type == "cpu":
         # one intra-op thread: the simulator draws the next slot's noise on the other core
         torch.set_num_threads(1)
-    elif "MARL_ARIS_THREADS" in os.environ:
-        torch.set_num_threads(int(os.environ["MARL_ARIS_THREADS"]))
     return device
+
+
+def check_backend(backend: str, workers: int | None, address: str | None = None) -> None:
+    """The backend checks of :func:`marl_aris.sweep.run_jobs`, done before any work.
+
+    Raises:
+        UserError: ``--workers`` < 1, ``--workers`` with ray, ``--address`` with local.
+    """
+    from marl_aris.sweep.jobs import make_backend
+
+    if workers is not None and workers < 1:
+        raise UserError(f"--workers must be >= 1, got {workers}")
+    make_backend(backend, address, workers)  # only builds the (idle) backend object
+
+
+def _check_writable(folder: Path, flag: str, path: str) -> None:
+    """Raise a UserError unless ``folder`` exists as a folder or can be made in a writable one.
+
+    The nearest existing folder is probed with a nameless temporary file: ``os.access`` says yes
+    to root even where nothing can be created (``/proc``)."""
+    existing = next(p for p in (folder, *folder.parents) if p.exists())
+    if not existing.is_dir():
+        raise UserError(f"{flag} {path!r} lies under {str(existing)!r}, which is a file")
+    try:
+        tempfile.TemporaryFile(dir=existing).close()
+    except OSError as exc:
+        raise UserError(f"{flag} {path!r}: cannot write in {str(existing)!r} "
+                        f"({exc.strerror or exc})") from None
+
+
+def check_out_dir(path: str, flag: str = "--out") -> Path:
+    """Check, before any work and without creating anything, that ``path`` can be an output
+    folder: not empty, not an existing file, not under a file, and writable.
+
+    Args:
+        path: the folder as given (a str: ``Path("")`` would already be ``"."``).
+        flag: the option named in the message.
+
+    Raises:
+        UserError: naming ``flag``, ``path`` and the problem.
+    """
+    if not path:
+        raise UserError(f"{flag} is empty: give a folder")
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"{flag} {path!r} is a file, not a folder")
+    _check_writable(out, flag, path)
+    return out
+
+
+def check_out_file(path: str | Path, flag: str = "--out") -> Path:
+    """Check, before any work and without creating anything, that ``path`` can be written as an
+    output file: not empty, not an existing folder, its folder existing or creatable and writable.
+
+    Raises:
+        UserError: naming ``flag``, ``path`` and the problem.
+    """
+    path = str(path)
+    if not path:
+        raise UserError(f"{flag} is empty: give a file")
+    out = Path(path)
+    if out.is_dir():
+        raise UserError(f"{flag} {path!r} is a folder, not a file")
+    _check_writable(out.parent, flag, path)
+    return out

@@ -40,7 +40,23 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
         raise CheckpointError(f"checkpoint {str(p)!r} is corrupt or unreadable ({reason[:120]})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise CheckpointError(f"{str(p)!r} is not a marl_aris checkpoint (format {FORMAT})")
+    entry(data, p, "config", kind=dict)
     return data
+
+
+def entry(data: dict, path: str | Path, *keys: str, kind: type | None = None):
+    """``data[keys[0]][keys[1]]...`` of a loaded checkpoint, or a CheckpointError naming the
+    first missing part (a damaged or hand-made file); ``kind``: the type the entry must have."""
+    node = data
+    for depth, key in enumerate(keys):
+        if not isinstance(node, dict) or key not in node:
+            raise CheckpointError(f"checkpoint {str(path)!r} is incomplete: it has no "
+                                  f"{'.'.join(keys[:depth + 1])}")
+        node = node[key]
+    if kind is not None and not isinstance(node, kind):
+        raise CheckpointError(f"checkpoint {str(path)!r} is damaged: {'.'.join(keys)} is of type "
+                              f"{type(node).__name__}, not {kind.__name__}")
+    return node
 
 
 def checkpoint_config(path: str | Path) -> dict:

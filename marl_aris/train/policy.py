@@ -33,7 +33,7 @@ from marl_aris.envs.vector import GroupAction, GroupSpec, group_specs, observati
 from marl_aris.errors import CheckpointError
 from marl_aris.policies import Action, Policy
 from marl_aris.sim.simulator import BatchedSimulator
-from marl_aris.train.checkpoint import load_checkpoint, load_state_matching
+from marl_aris.train.checkpoint import entry, load_checkpoint, load_state_matching
 
 
 def learning_groups(cfg: Config) -> dict[str, GroupSpec]:
@@ -99,7 +99,7 @@ class CheckpointPolicy(NetworkPolicy):
     def __init__(self, path: str | Path, cfg: Config):
         data = load_checkpoint(path)
         groups = learning_groups(cfg)
-        stored = sorted(data["model"]["actors"]) if "actors" in data.get("model", {}) else []
+        stored = sorted(entry(data, path, "model", "actors", kind=dict))
         if stored != sorted(groups):
             raise CheckpointError(f"checkpoint {str(path)!r} holds actors for groups {stored} but "
                                   f"the config (agents.mode={cfg.agents.mode}) needs {sorted(groups)}")
@@ -107,14 +107,16 @@ class CheckpointPolicy(NetworkPolicy):
         actors = nn.ModuleDict({n: HybridActor(g.obs_dim, g.num_moves, g.cont_dim, hidden, log_std)
                                 for n, g in groups.items()})
         for name, actor in actors.items():
-            load_state_matching(actor, data["model"]["actors"][name], path, f"actors.{name}.")
+            state = entry(data, path, "model", "actors", name, kind=dict)
+            load_state_matching(actor, state, path, f"actors.{name}.")
         obs_norm = None
-        if data["normalizers"]["obs"] is not None:
+        stats = entry(data, path, "normalizers", "obs")
+        if stats is not None:
             obs_norm = {n: RunningMeanStd((g.obs_dim,)) for n, g in groups.items()}
             for name, norm in obs_norm.items():
                 try:
-                    norm.load_state_dict(data["normalizers"]["obs"][name])
-                except (KeyError, ValueError) as exc:
+                    norm.load_state_dict(entry(data, path, "normalizers", "obs", name, kind=dict))
+                except (KeyError, ValueError, TypeError) as exc:
                     raise CheckpointError(f"checkpoint {str(path)!r} does not fit the config: "
                                           f"observation statistics of {name!r}: {exc}") from None
         super().__init__(actors, obs_norm)

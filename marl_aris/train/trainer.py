@@ -450,11 +450,11 @@ class Trainer:
             self.updates_done = int(progress["updates"])
             self.env_steps = int(progress["env_steps"])
             self.wall_before = float(progress["wall_s"])
-        except (KeyError, ValueError, RuntimeError) as exc:
+            # the environments were reset right after the checkpointed round: replay that
+            # reset, whose observations the statistics already hold
+            self.env.sim.set_rng_state({"noise": rng["noise"], "layout": rng["layout_before_reset"]})
+        except (KeyError, ValueError, RuntimeError, TypeError, AttributeError) as exc:
             raise CheckpointError(f"checkpoint {str(path)!r} cannot be resumed: {exc}") from None
-        # the environments were reset right after the checkpointed round: replay that reset,
-        # whose observations the statistics already hold
-        self.env.sim.set_rng_state({"noise": rng["noise"], "layout": rng["layout_before_reset"]})
         self._observe(*self.env.reset(), update=False)
         self._layout_rng_before_reset = rng["layout_before_reset"]
         self.slot = 0
