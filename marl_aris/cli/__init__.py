@@ -1,7 +1,8 @@
 """The ``marl-aris`` command line (SPEC.md section 7).
 
 Each sub-command lives in its own module with ``register(subparsers)``; a
-:class:`~marl_aris.errors.UserError` anywhere becomes one line on stderr and exit status 2.
+:class:`~marl_aris.errors.UserError` anywhere becomes one line on stderr and exit status 2, and
+so does an ``OSError`` that escapes a command (a file that cannot be read or written).
 """
 
 from __future__ import annotations
@@ -39,6 +40,10 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except UserError as exc:
         print(f"marl-aris {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        where = f"{exc.filename}: {exc.strerror}" if exc.filename is not None else str(exc)
+        print(f"marl-aris {args.command}: error: {where}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"marl-aris {args.command}: interrupted", file=sys.stderr)

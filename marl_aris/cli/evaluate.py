@@ -10,6 +10,7 @@ from marl_aris.cli.common import (
     add_set_argument,
     resolve_device,
     resolve_source,
+    seed,
 )
 from marl_aris.cli.policies import POLICIES, make_policy
 from marl_aris.errors import UserError
@@ -21,7 +22,7 @@ def register(sub) -> None:
     p.add_argument("source", metavar="CONFIG|RUN_DIR|CHECKPOINT")
     p.add_argument("--policy", required=True, help="one of: " + ", ".join(POLICIES))
     p.add_argument("--episodes", type=int, default=10, help="episodes to run (default 10)")
-    p.add_argument("--seed", type=int, default=0, help="evaluation seed (default 0)")
+    p.add_argument("--seed", type=seed, default=0, help="evaluation seed (default 0)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     add_set_argument(p)
     add_device_argument(p)

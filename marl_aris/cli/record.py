@@ -18,8 +18,10 @@ from marl_aris.cli.common import (
     Source,
     add_device_argument,
     add_set_argument,
+    check_out_file,
     resolve_device,
     resolve_source,
+    seed,
 )
 from marl_aris.cli.policies import POLICIES, make_policy
 from marl_aris.errors import UserError
@@ -43,7 +45,7 @@ def register(sub) -> None:
     p.add_argument("--out", required=True, metavar="FILE.rrd",
                    help="recording file; with --episodes N > 1, FILE_ep000.rrd ... FILE_ep<N-1>.rrd")
     p.add_argument("--episodes", type=int, default=1, help="episodes to record (default 1)")
-    p.add_argument("--seed", type=int, default=0, help="evaluation seed (default 0)")
+    p.add_argument("--seed", type=seed, default=0, help="evaluation seed (default 0)")
     add_set_argument(p)
     add_device_argument(p)
     p.set_defaults(func=run_record)
@@ -75,7 +77,8 @@ def run_record(args: argparse.Namespace) -> int:
     from marl_aris.evaluation import summarize
     from marl_aris.record.recorder import episode_paths, record_episodes
 
-    episode_paths(args.out, args.episodes)  # bad --out / --episodes fail before any work
+    for path in episode_paths(args.out, args.episodes):  # bad --out / --episodes fail before any work
+        check_out_file(path)
     source = resolve_source(args.source, args.overrides)
     device = resolve_device(args.device, source.config)
     policy = make_policy(args.policy, source)
@@ -107,9 +110,12 @@ def viewer_command(file: str | Path, web: bool, web_port: int = WEB_VIEWER_PORT,
     """The ``rerun`` command line that plays ``file``.
 
     Raises:
-        UserError: the file is missing, is not a ``.rrd`` file, or a port is out of range.
+        UserError: the file is a folder, is missing, is not a ``.rrd`` file, or a port is out
+            of range.
     """
     path = Path(file)
+    if path.is_dir():
+        raise UserError(f"{str(file)!r} is a folder: play opens one {RRD_SUFFIX} recording file")
     if not path.is_file():
         raise UserError(f"{str(file)!r} does not exist (expected a {RRD_SUFFIX} recording)")
     if path.suffix != RRD_SUFFIX:

@@ -19,7 +19,13 @@ import argparse
 import logging
 from pathlib import Path
 
-from marl_aris.cli.common import add_device_argument, add_set_argument, resolve_device
+from marl_aris.cli.common import (
+    add_device_argument,
+    add_set_argument,
+    check_backend,
+    check_out_dir,
+    resolve_device,
+)
 from marl_aris.config import load_config
 from marl_aris.errors import UserError
 
@@ -61,7 +67,9 @@ def run(args: argparse.Namespace) -> int:
                         "configs/paper.yaml of the repository)")
     base = load_config(config, args.overrides)
     budget = TARGET_BUDGETS[args.target]["quick" if args.quick else "full"]
-    out = Path(args.out) if args.out else DEFAULT_OUT / (args.target + ("_quick" if args.quick else ""))
+    default = DEFAULT_OUT / (args.target + ("_quick" if args.quick else ""))
+    out = check_out_dir(str(default) if args.out is None else args.out)
+    check_backend(args.backend, args.workers)
     device = resolve_device(args.device, base)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
     report = TARGETS[args.target](out, budget, base, device, args.backend, args.workers)

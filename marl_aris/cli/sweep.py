@@ -16,7 +16,7 @@ import signal
 import sys
 from pathlib import Path
 
-from marl_aris.cli.common import add_device_argument, add_set_argument
+from marl_aris.cli.common import add_device_argument, add_set_argument, check_backend, check_out_dir
 from marl_aris.config import load_config
 from marl_aris.sweep import JobResources, JobResult, make_jobs, parse_grid, run_jobs, write_results
 from marl_aris.sweep.aggregate import aggregate_table
@@ -43,14 +43,31 @@ def register(sub) -> None:
     p.add_argument("--out", default=None, help="sweep folder (default sweeps/<config name>)")
     p.add_argument("--workers", type=int, default=None,
                    help="local backend: jobs at a time (default: cores / --cpus-per-job)")
-    p.add_argument("--cpus-per-job", type=float, default=None,
+    p.add_argument("--cpus-per-job", type=_amount(positive=True), default=None,
                    help="cores a job occupies (default 2 on the CPU: training and noise threads; "
                         "1 with a GPU)")
-    p.add_argument("--gpus-per-job", type=float, default=None,
+    p.add_argument("--gpus-per-job", type=_amount(positive=False), default=None,
                    help="GPUs a job occupies (default 1 for cuda jobs, else 0; fractions share)")
     add_set_argument(p)
     add_device_argument(p)
     p.set_defaults(func=run)
+
+
+def _amount(positive: bool):
+    """argparse ``type=`` of ``--cpus-per-job`` / ``--gpus-per-job``: a finite number, > 0 when
+    ``positive``, else >= 0."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not math.isfinite(value) or value < 0 or (positive and value == 0):
+            raise argparse.ArgumentTypeError(f"must be a finite number {'>' if positive else '>='} 0, "
+                                             f"got {text!r}")
+        return value
+
+    return parse
 
 
 def _resources(args: argparse.Namespace, device: str) -> JobResources | None:
@@ -87,7 +104,9 @@ def _interrupt(signum, frame):
 def run(args: argparse.Namespace) -> int:
     base = load_config(args.config, args.overrides)
     device = args.device or base.train.device
-    out = Path(args.out) if args.out else Path("sweeps") / Path(args.config).stem
+    check_backend(args.backend, args.workers, args.address)
+    default = Path("sweeps") / Path(args.config).stem
+    out = check_out_dir(str(default) if args.out is None else args.out)
     jobs = make_jobs(base, parse_grid(args.grid), args.seeds, out, device=device)
     print(f"sweep of {len(jobs)} job(s) into {out} (backend {args.backend})")
 

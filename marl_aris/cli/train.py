@@ -11,7 +11,13 @@ import argparse
 import json
 from pathlib import Path
 
-from marl_aris.cli.common import add_device_argument, add_set_argument, resolve_device
+from marl_aris.cli.common import (
+    add_device_argument,
+    add_set_argument,
+    check_out_dir,
+    resolve_device,
+    seed,
+)
 from marl_aris.config import load_config
 from marl_aris.errors import UserError
 
@@ -23,11 +29,12 @@ def register(sub) -> None:
     p = sub.add_parser("train", help="train MO-PPO (single-agent or shared-critic multi-agent)",
                        description=__doc__)
     p.add_argument("config", metavar="CONFIG", help="config YAML, e.g. configs/paper.yaml")
-    p.add_argument("--out", type=Path, default=None,
+    p.add_argument("--out", default=None,
                    help="run folder (default: runs/<config name>-seed<N>)")
-    p.add_argument("--seed", type=int, default=None, help="train.seed (default: the config's)")
+    p.add_argument("--seed", type=seed, default=None, help="train.seed (default: the config's)")
     p.add_argument("--resume", action="store_true",
-                   help="continue the run in --out from its last complete checkpoint")
+                   help="continue the run in --out from its last complete checkpoint (a folder "
+                        "without one starts afresh)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--rerun", action="store_true",
                    help="log every metrics row to RUN/training.rrd on an 'episode' timeline")
@@ -61,7 +68,11 @@ def run(args: argparse.Namespace) -> int:
     if not Path(args.config).is_file() or Path(args.config).suffix not in (".yaml", ".yml"):
         raise UserError(f"CONFIG {args.config!r} must be an existing .yaml file")
     cfg = load_config(args.config, overrides)
-    out = args.out or RUNS_DIR / f"{Path(args.config).stem}-seed{cfg.train.seed}"
+    default = RUNS_DIR / f"{Path(args.config).stem}-seed{cfg.train.seed}"
+    out = str(default) if args.out is None else args.out
+    if args.resume and not Path(out).exists():
+        raise UserError(f"--resume: nothing to resume, {out!r} does not exist")
+    out = check_out_dir(out)
     device = resolve_device(args.device, cfg)
     from marl_aris.train.trainer import train
 
