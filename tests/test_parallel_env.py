@@ -322,7 +322,7 @@ def test_truncation_after_T_slots_without_termination():
     (_joint(power=(0.8, 1.2)), r"agent 'joint': 'power' must lie in \[0.5, 1\]"),
     (_joint(move=5), "agent 'joint': 'move' must be an integer in 0..4"),
     (_joint(move=float("nan")), "agent 'joint': NaN in 'move'"),
-    (_joint(phase=np.zeros(15)), r"agent 'joint': 'phase' needs shape \(1, 16\)"),
+    (_joint(phase=np.zeros(15)), r"agent 'joint': 'phase' needs shape \(16,\), got \(15,\)"),
     ({"joint": [0, 1]}, "agent 'joint': the action must be a dict"),
     ({"joint": {"move": 0, "phase": np.zeros(16)}}, "agent 'joint': the action misses power"),
     ({}, "missing agents"),
@@ -417,3 +417,63 @@ def test_supersuit_cannot_vectorise_per_entity_agents_with_different_spaces():
     env = make({"agents.mode": "per_entity"})
     with pytest.raises(AssertionError, match="observation spaces not consistent"):
         ss.pettingzoo_env_to_vec_env_v1(env)
+
+
+def test_step_before_reset_is_refused_like_after_truncation():
+    env = make()
+    with pytest.raises(RuntimeError, match="call reset"):
+        env.step(_joint())
+    assert env.sim.t.tolist() == [0]
+    raw = marl_aris.gym_env(None, SHORT)  # the env itself, without gymnasium.make's wrappers
+    with pytest.raises(RuntimeError, match="call reset"):
+        raw.step(_joint()["joint"])
+
+
+@pytest.mark.parametrize("seed", [-1, 2**64 + 5, "3", 3.0, True])
+def test_reset_seeds_must_be_non_negative_64_bit_integers(seed):
+    with pytest.raises(ValueError, match="seed must be None or an integer"):
+        make().reset(seed=seed)
+
+
+@pytest.mark.parametrize("action, message", [
+    (_joint(phase=np.zeros((4, 4))), r"'phase' needs shape \(16,\), got \(4, 4\)"),
+    (_joint(power=[[0.7], [0.7]]), r"'power' needs shape \(2,\), got \(2, 1\)"),
+    (_joint(phase=np.ones(16) * 1j), "'phase' must be real numbers of shape \\(16,\\), got complex"),
+    (_joint(phase=[[0, 1], [2]]), "agent 'joint': 'phase' must be real numbers of shape"),
+    (_joint(move=2.0), r"'move' must be an integer in 0..4 .*got 2.0"),
+])
+def test_actions_must_have_their_space_shape_and_real_numbers(action, message):
+    env = make()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="agent 'joint': " + message.replace("agent 'joint': ", "")):
+        env.step(action)
+
+
+def test_two_uav_phases_are_checked_by_shape_not_by_size():
+    """With M = 2 the joint phase is (M, K): a transposed (K, M) array or a flat (M K,) one has the
+    right size but would send phases to the wrong elements."""
+    env = make(SCALE_OUT)
+    env.reset(seed=0)
+    K = env.sim.K
+    good = {"move": np.array([4, 4]), "phase": np.zeros((2, K)), "power": np.full(4, 0.7)}
+    env.step({"joint": good})
+    for phase in (np.zeros((K, 2)), np.zeros(2 * K)):
+        with pytest.raises(ValueError, match=rf"'phase' needs shape \(2, {K}\)"):
+            env.step({"joint": {**good, "phase": phase}})
+
+
+def test_per_entity_actions_mix_scalars_and_arrays_and_name_the_agent_at_fault():
+    env = make({**SCALE_OUT, "agents.mode": "per_entity"})
+    env.reset(seed=0)
+    K = env.sim.K
+    good = {"power_0": 0.7, "power_1": np.array([0.7]), "power_2": [0.6], "power_3": np.float32(0.9),
+            "uav_0": {"move": 1, "phase": np.zeros(K)}, "uav_1": {"move": np.int64(2), "phase": np.zeros(K)}}
+    env.step(good)  # a plain number, a (1,) array and a list all stand for Box(1)
+    for agent, bad, message in [
+        ("power_2", np.array([0.3]), r"agent 'power_2': the power split must lie in \[0.5, 1\]"),
+        ("power_1", np.array([0.7, 0.7]), r"agent 'power_1': the power split needs shape \(1,\)"),
+        ("uav_1", {"move": 2.0, "phase": np.zeros(K)}, "agent 'uav_1': 'move' must be an integer"),
+        ("uav_1", {"move": 7, "phase": np.zeros(K)}, "agent 'uav_1': 'move' must be an integer"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            env.step({**good, agent: bad})

@@ -91,6 +91,7 @@ class SingleEnv:
         self._fast_numpy = sim.device.type == "cpu" and sim.dtype == torch.float32
         self.last: StepOutput | None = None
         self._last_values: tuple[StepOutput, list] | None = None
+        self._started = False  # reset() called: the Gymnasium / PettingZoo order
 
     # ---------------------------------------------------------------------------------------
     # observations
@@ -127,13 +128,20 @@ class SingleEnv:
 
     @torch.inference_mode()
     def reset(self, seed: int | None = None) -> None:
-        """Start a new episode (reseeding the noise stream when ``seed`` is given)."""
+        """Start a new episode (reseeding the noise stream when ``seed`` is given: an integer in
+        0..2**63-1)."""
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
+                                 or not 0 <= seed < 2**63):
+            raise ValueError(f"seed must be None or an integer in 0..2**63-1, got {seed!r}")
         self.sim.reset(seed=None if seed is None else int(seed))
         self.last = None
+        self._started = True
 
     @torch.inference_mode()
     def step(self, actions: Mapping) -> StepOutput:
         """Check and apply one slot of actions (``{agent: action}`` for every agent)."""
+        if not self._started:
+            raise RuntimeError("call reset() before the first step")
         if self.done:
             raise RuntimeError("the episode is over (truncated after scenario.slots slots); "
                                "call reset() first")

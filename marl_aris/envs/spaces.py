@@ -208,41 +208,59 @@ class ActionMapper:
     @staticmethod
     def _stack(agents: list[str], values: list, key: str, shape: tuple[int, ...],
                dtype=None) -> np.ndarray:
-        """``[A, *shape]`` array of the agents' ``values``; a wrong shape names its agent."""
+        """``[A, *shape]`` array of the agents' ``values``, each exactly of its space's ``shape``
+        (a plain number stands for a ``(1,)`` part, as gymnasium samples a Discrete move).
+
+        Raises:
+            ValueError: naming the first agent whose value is ragged, not real numbers, or of
+                another shape (a transposed ``(K, M)`` phase array is not silently reordered).
+        """
         try:
-            arr = np.asarray(values, dtype=dtype)
+            arr = np.asarray(values)
+        except (ValueError, TypeError):  # ragged across agents
+            arr = None
+        if arr is None or arr.shape != (len(agents), *shape) or arr.dtype.kind not in "biuf":
+            arr = np.stack([ActionMapper._check_one(a, v, key, shape) for a, v in zip(agents, values)])
+        return arr if dtype is None else arr.astype(dtype, copy=False)
+
+    @staticmethod
+    def _check_one(agent: str, value, key: str, shape: tuple[int, ...]) -> np.ndarray:
+        """One agent's value of ``shape`` as an array of real numbers, or a ValueError naming it."""
+        try:
+            arr = np.asarray(value)
         except (ValueError, TypeError):
             arr = None
-        size = math.prod(shape)
-        if arr is None or arr.size != len(agents) * size:
-            for agent, v in zip(agents, values):
-                got = np.shape(v)
-                if math.prod(got) != size:
-                    raise ValueError(f"agent {agent!r}: {key} needs shape {shape}, got {got}") \
-                        from None
-            raise ValueError(f"agents {agents}: {key} must be numbers") from None
-        return arr.reshape(len(agents), *shape)
+        if arr is None or arr.dtype.kind not in "biuf":
+            what = "complex numbers" if arr is not None and arr.dtype.kind == "c" else "ragged or not numbers"
+            raise ValueError(f"agent {agent!r}: {key} must be real numbers of shape {shape}, "
+                             f"got {what}") from None
+        if arr.shape == () and shape == (1,):
+            return arr.reshape(1)
+        if arr.shape != shape:
+            raise ValueError(f"agent {agent!r}: {key} needs shape {shape}, got {arr.shape}")
+        return arr
 
     @staticmethod
     def _first_bad(agents: list[str], bad: np.ndarray) -> str:
         """The agent of the first True row of ``bad`` ``[A, ...]``."""
         return agents[int(np.argmax(bad.reshape(len(agents), -1).any(-1)))]
 
-    def moves(self, agents: list[str], values: list, count: int) -> np.ndarray:
-        """``[A * count]`` int64 move indices in 0..4 (``count`` per agent)."""
-        arr = self._stack(agents, values, "'move'", (count,))
+    def moves(self, agents: list[str], values: list, shape: tuple[int, ...]) -> np.ndarray:
+        """``[A * prod(shape)]`` int64 move indices in 0..4 (``shape`` per agent: ``(1,)`` for a
+        Discrete move, ``(M,)`` for a MultiDiscrete one)."""
+        arr = self._stack(agents, values, "'move'", shape)
         if arr.dtype.kind in "iub":
             moves = arr.astype(np.int64).reshape(-1)
             if moves.min() >= 0 and moves.max() < NUM_MOVES:
                 return moves
-        else:
-            arr = arr.astype(np.float64)
-            if np.isnan(arr).any():
-                raise ValueError(f"agent {self._first_bad(agents, np.isnan(arr))!r}: NaN in 'move'")
-        bad = (arr < 0) | (arr >= NUM_MOVES) | (arr != np.round(arr))
-        agent = self._first_bad(agents, bad)
-        raise ValueError(f"agent {agent!r}: 'move' must be an integer in 0..4 (left, right, "
-                         f"down, up, hover), got {arr[agents.index(agent)].tolist()}")
+        for agent, v in zip(agents, values):  # name the agent at fault from its own value
+            own = np.asarray(v)
+            if own.dtype.kind == "f" and np.isnan(own).any():
+                raise ValueError(f"agent {agent!r}: NaN in 'move'")
+            if own.dtype.kind not in "iub" or own.min() < 0 or own.max() >= NUM_MOVES:
+                raise ValueError(f"agent {agent!r}: 'move' must be an integer in 0..4 (left, "
+                                 f"right, down, up, hover), got {own.tolist()}")
+        raise AssertionError("unreachable: some move was out of range")  # pragma: no cover
 
     def phases(self, agents: list[str], values: list, shape: tuple[int, ...]) -> np.ndarray:
         """``[A, *shape]`` phases wrapped into [-pi, pi) (computed in float64, stored in the
@@ -276,9 +294,9 @@ class ActionMapper:
         """The joint agent's Dict action -> ``(move [1, M], theta [1, M, K] | None, lam)``."""
         s = self.sim
         a = self._mapping("joint", action, ("move", "phase", "power"))
-        agent = ["joint"]
-        move = self.moves(agent, [a["move"]], s.M)
-        theta = self.phases(agent, [a["phase"]], (s.M, s.K))
+        agent = ["joint"]  # the shapes of joint_action_space
+        move = self.moves(agent, [a["move"]], (s.M,))
+        theta = self.phases(agent, [a["phase"]], (s.K,) if s.M == 1 else (s.M, s.K))
         lam = self.lambdas(agent, [a["power"]], len(self.clustered_bs), "'power'")
         return self._inputs(move, theta, lam)
 
@@ -286,7 +304,7 @@ class ActionMapper:
         """``{uav_<m>: Dict, power_<i>: Box}`` -> the simulator's inputs."""
         s = self.sim
         uav = [self._mapping(agent, actions[agent], ("move", "phase")) for agent in uav_agents]
-        move = self.moves(uav_agents, [a["move"] for a in uav], 1)
+        move = self.moves(uav_agents, [a["move"] for a in uav], (1,))
         theta = self.phases(uav_agents, [a["phase"] for a in uav], (s.K,))
         lam = self.lambdas(power_agents, [actions[agent] for agent in power_agents], 1,
                            "the power split")
