@@ -36,8 +36,8 @@ def to_agent_actions(venv: VectorEnv, actions: dict[str, GroupAction], j: int) -
     if "joint" in actions:  # parts the variant does not use are not in the group action
         act, n_phase = actions["joint"], venv.groups["joint"].num_phases
         move = act.move[j, 0].numpy()
-        phase = act.cont[j, 0, :n_phase].numpy().reshape(s.M, s.K) if n_phase else np.zeros(
-            (s.M, s.K))
+        shape = (s.K,) if s.M == 1 else (s.M, s.K)  # joint_action_space's phase shape
+        phase = act.cont[j, 0, :n_phase].numpy().reshape(shape) if n_phase else np.zeros(shape)
         return {"joint": {"move": int(move[0]) if s.M == 1 else move, "phase": phase,
                           "power": act.cont[j, 0, n_phase:].numpy()}}
     uav, power = actions["uav"], actions["power"]
@@ -183,3 +183,20 @@ def test_nan_actions_name_the_group():
     actions["joint"].cont[1, 0, 5] = float("nan")
     with pytest.raises(ValueError, match="agent group 'joint'"):
         venv.step(actions)
+
+
+@pytest.mark.parametrize("part, index, value", [
+    ("cont", 5, math.inf), ("cont", 16, 1.7), ("cont", 17, 0.2), ("cont", 3, -4.0), ("move", 0, 7),
+    ("move", 0, -1),
+])
+def test_actions_outside_their_bounds_name_the_group_before_the_slot(part, index, value):
+    """An infinite phase or a lambda of 1.7 used to give NaN rewards, a lambda of 0.2 to be
+    applied, a move of 7 to raise an IndexError inside the simulator."""
+    venv = VectorEnv(load_config(None, SHORT), 2)
+    venv.reset(seed=0)
+    actions = random_group_actions(venv, torch.Generator().manual_seed(0))
+    getattr(actions["joint"], part)[1, 0, index] = value
+    what = "move" if part == "move" else "continuous"
+    with pytest.raises(ValueError, match=f"agent group 'joint': a {what}"):
+        venv.step(actions)
+    assert venv.sim.t.tolist() == [0, 0]  # nothing was applied

@@ -279,21 +279,31 @@ def observations(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[st
 def to_sim_action(sim: BatchedSimulator, groups: dict[str, GroupSpec],
                   actions: dict[str, GroupAction]):
     """Group actions -> the simulator's ``(move [N, M], theta [N, M, K] | None, lam [N, I] | None)``
-    (None: the simulator's default for an inactive part)."""
+    (None: the simulator's default for an inactive part).
+
+    Raises:
+        ValueError: a move outside 0..4, or a continuous action outside the group's
+            ``[cont_low, cont_high]`` (NaN included), naming the group (one host sync per slot
+            for all the checks).
+    """
     s = sim
     N = s.num_envs
     move = s.hover()
     theta = None
     lam = None
+    checks: list[tuple[torch.Tensor, str]] = []
     for name, spec in groups.items():
         act = actions.get(name, GroupAction())
         if spec.num_moves:
             mv = _require(act.move, name, "move")
+            checks.append((((mv >= 0) & (mv < NUM_MOVES)).all(),
+                           f"agent group {name!r}: a move outside 0..{NUM_MOVES - 1}"))
             move = mv.reshape(N, s.M) if name == "joint" else mv[..., 0]
         if spec.cont_dim:
             c = _require(act.cont, name, "cont")
-            if torch.isnan(c).any():
-                raise ValueError(f"NaN in the continuous action of agent group {name!r}")
+            checks.append((((c >= spec.cont_low) & (c <= spec.cont_high)).all(),  # NaN fails
+                           f"agent group {name!r}: a continuous action outside its bounds "
+                           "(phases in [-pi, pi], lambdas in [0.5, 1]) or NaN"))
             if spec.num_phases:
                 linear = s.cfg.agents.phase_param == "linear"
                 theta = phases_from_action(c[..., : spec.num_phases].reshape(N, s.M, -1), s.K, linear)
@@ -301,6 +311,8 @@ def to_sim_action(sim: BatchedSimulator, groups: dict[str, GroupSpec],
                 lam_c = c[..., spec.num_phases:].reshape(N, -1)  # [N, P]
                 lam = s.lam.clone()
                 lam[:, torch.as_tensor(s.layout.clustered_bs, device=s.device)] = lam_c
+    if checks and not bool(torch.stack([ok for ok, _ in checks]).all()):
+        raise ValueError(next(message for ok, message in checks if not bool(ok)))
     return move, theta, lam
 
 
