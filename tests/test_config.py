@@ -267,3 +267,27 @@ def test_heights_keep_every_link_beyond_the_reference_distance(over, says):
     """A user under a BS at height 0, or an ARIS at BS height overhead it, would sit at distance
     0, where the path gain rho_0 d^-alpha is infinite."""
     assert says in config_error(PAPER, over)
+
+
+def test_python_api_sources_and_overrides_of_the_wrong_kind_are_config_errors():
+    assert "config must be a YAML path, a dict or a Config, got int" in config_error(42)
+    assert "overrides must be a dict" in config_error(None, 5)
+
+
+def test_numpy_scalars_count_as_numbers():
+    """A sweep over ``np.arange`` values hands numpy scalars to the config."""
+    import numpy as np
+
+    cfg = load_config(None, {"scenario.slots": np.int64(7), "channel.tx_power_dbm": np.float32(10),
+                             "system.ris": np.bool_(False)})
+    assert (cfg.scenario.slots, cfg.channel.tx_power_dbm, cfg.system.ris) == (7, 10.0, False)
+    assert type(cfg.scenario.slots) is int and type(cfg.system.ris) is bool
+    assert "scenario.num_cells" in config_error(None, {"scenario.num_cells": np.float64(2.5)})
+
+
+def test_the_python_api_takes_device_auto():
+    import marl_aris
+
+    env = marl_aris.parallel_env(None, {"scenario.slots": 3, "scenario.ris_elements": 4}, device="auto")
+    assert env.sim.device.type in ("cpu", "cuda")
+    env.close()

@@ -19,6 +19,7 @@ import typing
 from pathlib import Path
 from typing import Any, Literal, Union
 
+import numpy as np
 import yaml
 
 from marl_aris.config.schema import Config
@@ -44,10 +45,16 @@ def load_config(source: ConfigSource = None, overrides: dict | list[str] | None 
         data = copy.deepcopy(source)
     elif source is None:
         data = {}
-    else:
+    elif isinstance(source, (str, Path)):
         data = _read_yaml(Path(source))
+    else:
+        raise ConfigError(f"config must be a YAML path, a dict or a Config, got "
+                          f"{type(source).__name__}")
     if isinstance(overrides, (list, tuple)):
         overrides = parse_overrides(overrides)
+    elif overrides is not None and not isinstance(overrides, dict):
+        raise ConfigError("overrides must be a dict {'section.key': value} or a list of "
+                          f"'section.key=value' strings, got {type(overrides).__name__}")
     for key, value in (overrides or {}).items():
         _set_dotted(data, key, value)
     cfg = _build(Config, data, "")
@@ -230,21 +237,22 @@ def _coerce(value: Any, hint: Any, key: str):
             raise bad
         (item,) = typing.get_args(hint)
         return [_coerce(v, item, f"{key}[{i}]") for i, v in enumerate(value)]
-    if hint is bool:
-        if not isinstance(value, bool):
+    if hint is bool:  # numpy scalars (e.g. from a sweep grid) count as the Python ones
+        if not isinstance(value, (bool, np.bool_)):
             raise bad
-        return value
+        return bool(value)
     if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
             raise bad
-        return value
+        return int(value)
     if hint is float:
         if isinstance(value, str):  # YAML 1.1 reads "1e-3" as a string
             try:
                 value = float(value)
             except ValueError:
                 raise bad from None
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
+                                                                          np.floating)):
             raise bad
         if not math.isfinite(value):
             raise ConfigError(f"{key}: must be a finite number, got {value!r}")

@@ -85,6 +85,7 @@ from marl_aris.config import Config, config_to_dict, load_config, save_config
 from marl_aris.envs.vector import NUM_MOVES, GroupAction, VectorEnv
 from marl_aris.errors import CheckpointError, UserError
 from marl_aris.io import atomic_write, atomic_write_text
+from marl_aris.sim.simulator import torch_device
 from marl_aris.train.checkpoint import (
     CHECKPOINT_NAME,
     load_checkpoint,
@@ -106,10 +107,7 @@ UPDATE_COLUMNS = ("update", "episodes", "env_steps", *TERMS, "explained_variance
 
 def resolve_torch_device(device: str | torch.device | None, cfg: Config) -> torch.device:
     """``device`` or ``cfg.train.device``; ``auto`` is cuda when available."""
-    name = str(device) if device is not None else cfg.train.device
-    if name == "auto":
-        name = "cuda" if torch.cuda.is_available() else "cpu"
-    return torch.device(name)
+    return torch_device(device if device is not None else cfg.train.device)
 
 
 def _seeds(seed: int) -> tuple[int, int, int]:
