@@ -291,3 +291,10 @@ def test_the_python_api_takes_device_auto():
     env = marl_aris.parallel_env(None, {"scenario.slots": 3, "scenario.ris_elements": 4}, device="auto")
     assert env.sim.device.type in ("cpu", "cuda")
     env.close()
+
+
+@pytest.mark.parametrize("key", ["scenario.num_cells", "scenario.num_uavs", "scenario.ris_elements",
+                                 "scenario.num_obstacles", "train.num_envs", "baseline.mc_samples"])
+def test_sizes_that_cannot_be_allocated_are_rejected_up_front(key):
+    """K = 1e8 used to exhaust memory, O = 1e8 to hang drawing obstacles."""
+    assert key in config_error(PAPER, {key: 10**8}) and "<= " in config_error(PAPER, {key: 10**8})

@@ -26,9 +26,13 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+MAX_BENCH_ENVS = 2**18
+"""largest --num-envs (2.5 GB of complex64 channel draws a slot at K = 120)"""
+
+
 def run(args: argparse.Namespace) -> int:
-    if args.num_envs is not None and args.num_envs < 1:
-        raise UserError(f"--num-envs must be >= 1, got {args.num_envs}")
+    if args.num_envs is not None and not 1 <= args.num_envs <= MAX_BENCH_ENVS:
+        raise UserError(f"--num-envs must be in 1..{MAX_BENCH_ENVS:,}, got {args.num_envs}")
     cfg = load_config(args.config, args.overrides)
     device = resolve_device(args.device, cfg)
     from marl_aris.benchmark import run_benchmark

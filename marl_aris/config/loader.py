@@ -328,6 +328,12 @@ MAX_LENGTH_M = 1e5
 """largest distance, height or coordinate a config may hold, in metres (100 km: the path-loss
 model is referenced to 1 m and meant for cells of tens to hundreds of metres; the bound keeps
 every squared distance finite in float32)"""
+MAX_SIZES = {"scenario.num_cells": 1024, "scenario.num_uavs": 256,
+             "scenario.ris_elements": 16384, "scenario.num_obstacles": 1024,
+             "train.num_envs": 65536, "baseline.mc_samples": 65536}
+"""largest sizes a config may ask for: far beyond the scale-out experiments (I = 16, M = 4,
+K = 480) and the largest RIS prototypes (thousands of elements), small enough that a typo like
+K = 1e8 fails here instead of exhausting memory"""
 REFERENCE_DISTANCE_M = 1.0
 """distance at which the path gain is rho_0 (paper Sec. II-B); the model holds beyond it"""
 MAX_PATHLOSS_EXPONENT = 10.0
@@ -352,8 +358,15 @@ LOG_STD_RANGE = (-10.0, 5.0)
 
 
 def _validate_magnitudes(cfg: Config) -> None:
-    """Bounds that keep every derived quantity a finite float: lengths, dB values, SNR, seeds."""
+    """Bounds that keep every derived quantity a finite float (lengths, dB values, SNR, seeds)
+    and every tensor allocatable (sizes)."""
     s, c, y, t, b = cfg.scenario, cfg.channel, cfg.system, cfg.train, cfg.baseline
+    for key, value in [("scenario.num_cells", s.num_cells), ("scenario.num_uavs", s.num_uavs),
+                       ("scenario.ris_elements", s.ris_elements),
+                       ("scenario.num_obstacles", s.num_obstacles), ("train.num_envs", t.num_envs),
+                       ("baseline.mc_samples", b.mc_samples)]:
+        top = MAX_SIZES[key]
+        _require(value <= top, key, f"<= {top:,}", value)
     lengths = ["step_m", "area_m", "cell_radius_m", "isd_m", "bs_height_m", "uav_height_m",
                "obstacle_height_m", "forbidden_radius_m", "uav_separation_m"]
     for key in lengths:
