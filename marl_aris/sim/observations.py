@@ -97,7 +97,7 @@ def _nearest(origin: torch.Tensor, points: torch.Tensor, k: int, exclude_self: b
     if pad > 0:
         d2 = torch.cat([d2, d2.new_full((N, A, pad), float("inf"))], -1)
     d2_k, idx = torch.topk(d2, k, dim=-1, largest=False, sorted=True)
-    present = torch.isfinite(d2_k)
+    present = d2_k < float("inf")  # padding is +inf (one comparison; isfinite costs several)
     idx = idx.clamp_max(max(B - 1, 0))
     if B == 0:
         return origin.new_zeros(N, A, k, 2), idx, present
