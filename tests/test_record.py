@@ -103,7 +103,7 @@ def paper_cfg():
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory, paper_cfg):
     out = tmp_path_factory.mktemp("rec") / "paper.rrd"
-    files = episode_files(out, 1, "paper", "random", 0)
+    files = episode_files(out, 1, "paper", "random", 0, paper_cfg)
     cap = Captured()
     recorder = EpisodeRecorder(files)
     run_episodes(paper_cfg, RandomPolicy(), 1, seed=3, hook=cap.hook(recorder))
@@ -273,7 +273,7 @@ def test_scale_out_layout_several_episodes(tmp_path):
     cfg = load_config(PAPER, {"scenario.layout": "line", "scenario.num_cells": 4,
                               "scenario.num_uavs": 2, "scenario.ris_elements": 8,
                               "scenario.slots": 5})
-    files = episode_files(tmp_path / "line.rrd", 3, "line", "random", 0)
+    files = episode_files(tmp_path / "line.rrd", 3, "line", "random", 0, cfg)
     theta = []
 
     def hook(sim, out, first):
@@ -335,7 +335,7 @@ class FailingPolicy(Policy):
 
 
 def test_nothing_half_written(tmp_path, paper_cfg):
-    files = episode_files(tmp_path / "x.rrd", 1, "paper", "failing", 0)
+    files = episode_files(tmp_path / "x.rrd", 1, "paper", "failing", 0, paper_cfg)
     with pytest.raises(RuntimeError, match="policy failed"):
         run_episodes(paper_cfg, FailingPolicy(), 1, hook=EpisodeRecorder(files))
     assert list(tmp_path.iterdir()) == []
@@ -401,7 +401,7 @@ def test_collector_keeps_copies(paper_cfg):
 
 def test_resampled_layouts_each_file_its_own_geometry(tmp_path, paper_cfg):
     cfg = load_config(paper_cfg, {"scenario.resample_layout": True, "scenario.slots": 3})
-    files = episode_files(tmp_path / "r.rrd", 2, "paper", "random", 0)
+    files = episode_files(tmp_path / "r.rrd", 2, "paper", "random", 0, cfg)
     users = []
 
     def hook(sim, out, first):
@@ -416,3 +416,17 @@ def test_resampled_layouts_each_file_its_own_geometry(tmp_path, paper_cfg):
     for e, path in enumerate(recorder.written):
         center = np.array(static_value(path, "/world/users/center", "Points3D:positions"))
         np.testing.assert_allclose(center[:, :2], users[e, :2], atol=1e-4)
+
+
+def test_recording_ids_differ_between_scenarios_and_episode_counts(paper_cfg, tmp_path):
+    """The viewer merges recordings of one id: the same episode recorded twice merges, a
+    different scenario (a --set override) or episode count (episode 0 depends on it) does not."""
+    def ids(episodes, cfg, seed=0):
+        return [f.recording_id for f in episode_files(tmp_path / "x.rrd", episodes, "paper",
+                                                      "random", seed, cfg)]
+
+    other = load_config(paper_cfg, {"scenario.layout": "hex", "scenario.num_cells": 8})
+    assert ids(1, paper_cfg) == ids(1, load_config(paper_cfg))  # same episode: same id
+    assert ids(1, paper_cfg)[0] not in ids(2, paper_cfg)
+    assert ids(1, paper_cfg) != ids(1, other) and ids(1, paper_cfg) != ids(1, paper_cfg, seed=1)
+    assert len(set(ids(3, paper_cfg))) == 3

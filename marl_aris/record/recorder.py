@@ -12,12 +12,16 @@ Files and names:
 * every file is written to a temporary name beside the target and renamed when complete, so a
   reader never sees a half-written recording;
 * application id ``marl_aris``; recording name ``<run>/<policy>/episode_<e>`` (``<run>``: the
-  config's stem or the run folder's name); recording id the name plus the evaluation seed, so the
-  same episode recorded twice has the same id and the viewer merges it instead of listing it twice.
+  config's stem or the run folder's name); recording id the name plus the evaluation seed, the
+  number of episodes E (the E episodes are simulated side by side from one seed, so episode 0
+  depends on E) and a digest of the resolved config (:func:`config_digest`): the same episode
+  recorded twice has the same id and the viewer merges it instead of listing it twice, while
+  recordings of different scenarios never merge.
 """
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,8 +29,9 @@ from pathlib import Path
 import rerun as rr
 import rerun.blueprint as rrb
 import torch
+import yaml
 
-from marl_aris.config import Config
+from marl_aris.config import Config, config_to_dict
 from marl_aris.errors import UserError
 from marl_aris.evaluation import EpisodeStats, run_episodes
 from marl_aris.io import atomic_write
@@ -112,12 +117,21 @@ class EpisodeFile:
     recording_id: str
 
 
+def config_digest(cfg: Config) -> str:
+    """Eight hex digits of a hash of the resolved config: one per scenario, policy settings
+    and hyperparameters (part of the recording ids)."""
+    text = yaml.safe_dump(config_to_dict(cfg), sort_keys=True)
+    return hashlib.sha1(text.encode()).hexdigest()[:8]
+
+
 def episode_files(out: str | Path, episodes: int, run_name: str, policy_name: str,
-                  seed: int) -> list[EpisodeFile]:
-    """The :class:`EpisodeFile` of each of ``episodes`` episodes (see the module docstring)."""
+                  seed: int, cfg: Config) -> list[EpisodeFile]:
+    """The :class:`EpisodeFile` of each of ``episodes`` episodes of ``cfg`` (see the module
+    docstring)."""
     paths = episode_paths(out, episodes)
     names = [f"{run_name}/{policy_name}/episode_{_number(e, episodes)}" for e in range(episodes)]
-    return [EpisodeFile(p, n, f"{n}/seed_{seed}") for p, n in zip(paths, names)]
+    key = f"seed_{seed}/of_{episodes}/config_{config_digest(cfg)}"
+    return [EpisodeFile(p, n, f"{n}/{key}") for p, n in zip(paths, names)]
 
 
 class EpisodeRecorder:
@@ -171,7 +185,7 @@ def record_episodes(
     Returns:
         the files written, in episode order, and the episodes' statistics.
     """
-    files = episode_files(out, episodes, run_name, policy_name or policy.name, seed)
+    files = episode_files(out, episodes, run_name, policy_name or policy.name, seed, cfg)
     recorder = EpisodeRecorder(files)
     stats = run_episodes(cfg, policy, episodes, seed, device, hook=recorder)
     return recorder.written, stats

@@ -114,7 +114,7 @@ class TrainingLogger:
         if len(self.rows) == self._written:
             return
         rows = list(self.rows)
-        write_rrd(self.path, self.name, self.name, training_blueprint(),
+        write_rrd(self.path, self.name, f"{self.run_dir.resolve()}/training", training_blueprint(),
                   lambda rec: log_training(rec, rows))
         self._written = len(rows)
         self._last_write = time.monotonic()
@@ -162,7 +162,8 @@ class RolloutRecorder:
         self._last = k
         name = f"{self.run_name}/rollout/episode_{k:0{ROLLOUT_DIGITS}d}"
         path = self.dir / f"episode_{k:0{ROLLOUT_DIGITS}d}.rrd"
-        recorder = EpisodeRecorder([EpisodeFile(path, name, name)])
+        # the id holds the run folder's full path: runs in folders of one name never merge
+        recorder = EpisodeRecorder([EpisodeFile(path, name, f"{self.dir.resolve()}/{name}")])
         device = self.device if self.device is not None else trainer.device
         with torch.no_grad():
             run_episodes(self.cfg, trainer.policy(), 1, self.seed, device, hook=recorder)
