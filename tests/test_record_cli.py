@@ -91,9 +91,26 @@ def test_play_missing_file(tmp_path, capsys):
     assert err.count("\n") == 1
 
 
+def tiny_recording(path: Path) -> Path:
+    assert main(["record", str(PAPER), "--policy", "random", "--out", str(path), "--set",
+                 "scenario.slots=2", "--set", "scenario.ris_elements=4", "--device", "cpu"]) == 0
+    return path
+
+
+def test_play_refuses_a_corrupt_or_truncated_recording(tmp_path, capsys):
+    good = tiny_recording(tmp_path / "good.rrd")
+    capsys.readouterr()
+    (tmp_path / "garbage.rrd").write_text("garbage")
+    (tmp_path / "cut.rrd").write_bytes(good.read_bytes()[:1000])
+    for name in ("garbage.rrd", "cut.rrd"):
+        assert main(["play", str(tmp_path / name)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("marl-aris play: error:") and err.count("\n") == 1
+        assert f"{name}' is not a readable rerun recording" in err
+
+
 def test_play_commands(tmp_path, monkeypatch):
-    rrd = tmp_path / "a.rrd"
-    rrd.write_bytes(b"")
+    rrd = tiny_recording(tmp_path / "a.rrd")
     native = record_cli.viewer_command(rrd, web=False)
     assert Path(native[0]).name == "rerun" and native[1:] == [str(rrd)]
     web = record_cli.viewer_command(rrd, web=True, web_port=9191, grpc_port=9877)

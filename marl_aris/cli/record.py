@@ -12,6 +12,7 @@ import argparse
 import shutil
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 from marl_aris.cli.common import (
@@ -120,6 +121,7 @@ def viewer_command(file: str | Path, web: bool, web_port: int = WEB_VIEWER_PORT,
         raise UserError(f"{str(file)!r} does not exist (expected a {RRD_SUFFIX} recording)")
     if path.suffix != RRD_SUFFIX:
         raise UserError(f"{str(file)!r} is not a {RRD_SUFFIX} recording")
+    _check_readable(path)
     if not web:
         return [rerun_executable(), str(path)]
     for flag, port in (("--web-port", web_port), ("--grpc-port", grpc_port)):
@@ -127,6 +129,21 @@ def viewer_command(file: str | Path, web: bool, web_port: int = WEB_VIEWER_PORT,
             raise UserError(f"{flag} must be in 1..65535, got {port}")
     return [rerun_executable(), "--serve-web", "--bind", LOCALHOST, "--web-viewer-port",
             str(web_port), "--port", str(grpc_port), str(path)]
+
+
+def _check_readable(path: Path) -> None:
+    """Read every chunk of the recording once (milliseconds for an episode), so that a corrupt
+    or truncated file is a one-line error here rather than an empty or failing viewer."""
+    from rerun.chunk import RrdReader
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "no footer" on a truncated file: the error follows
+            for _ in RrdReader(path).stream():
+                pass
+    except (RuntimeError, OSError, ValueError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise UserError(f"{str(path)!r} is not a readable rerun recording ({reason[:160]})") from None
 
 
 def run_play(args: argparse.Namespace) -> int:
