@@ -430,3 +430,19 @@ def test_recording_ids_differ_between_scenarios_and_episode_counts(paper_cfg, tm
     assert ids(1, paper_cfg)[0] not in ids(2, paper_cfg)
     assert ids(1, paper_cfg) != ids(1, other) and ids(1, paper_cfg) != ids(1, paper_cfg, seed=1)
     assert len(set(ids(3, paper_cfg))) == 3
+
+
+@pytest.mark.parametrize("over, absent", [
+    ({"system.ris": False}, ["/world/uav/0/links", "/phases/uav_0"]),
+    ({"system.access": "oma"}, ["/metrics/lambda"]),
+])
+def test_no_ris_draws_no_reflected_links_and_oma_logs_no_lambda(tmp_path, paper_cfg, over, absent):
+    """What a variant does not use is not shown as if it were in effect."""
+    cfg = load_config(paper_cfg, {**over, "scenario.slots": 3})
+    files = episode_files(tmp_path / "v.rrd", 1, "paper", "random", 0, cfg)
+    record = EpisodeRecorder(files)
+    run_episodes(cfg, RandomPolicy(), 1, 0, hook=record)
+    temporal = {str(ch.entity_path) for ch in chunks(files[0].path) if not ch.is_static}
+    assert "/metrics/reward" in temporal or "metrics/reward" in {p.lstrip("/") for p in temporal}
+    for path in absent:
+        assert path.lstrip("/") not in {p.lstrip("/") for p in temporal}, path

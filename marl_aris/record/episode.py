@@ -18,12 +18,14 @@ path                           archetype    content
 ``world/uav/<m>``              Points3D     ARIS m at (x, y, H_R); red in a slot with xi_m = 1
 ``world/uav/<m>/trail``        LineStrips3D its trajectory from the start to this slot
 ``world/uav/<m>/links``        LineStrips3D BS -> ARIS m -> user for every served pair, coloured
-                                            by the user's rate (:func:`style.rate_colors`)
-``phases/uav_<m>``             BarChart     the K phases theta_mk applied (rad, [-pi, pi))
+                                            by the user's rate (:func:`style.rate_colors`);
+                                            not with ``system.ris: false``
+``phases/uav_<m>``             BarChart     the K phases theta_mk applied (rad, [-pi, pi));
+                                            not with ``system.ris: false``
 ``metrics/rates``              Scalars      R_u per user (bps/Hz), one series per user
 ``metrics/sum_rate``           Scalars      R_sum (bps/Hz)
 ``metrics/reward``             Scalars      r_t, eq. 12
-``metrics/lambda``             Scalars      lambda_i of every clustered BS
+``metrics/lambda``             Scalars      lambda_i of every clustered BS (NOMA only)
 ``metrics/qos_violation``      Scalars      zeta_u in {0, 1} per user
 ``metrics/safety_violation``   Scalars      xi_m in {0, 1} per ARIS
 ``metrics/sic_ok``             Scalars      1 where SIC holds for edge user f (F > 0)
@@ -250,7 +252,7 @@ def log_series_styles(rec: rr.RecordingStream, scene: Scene) -> None:
         "metrics/rates": users,
         "metrics/sum_rate": ["sum rate"],
         "metrics/reward": ["reward"],
-        "metrics/lambda": [f"BS{i}" for i in scene.clustered_bs],
+        "metrics/lambda": [f"BS{i}" for i in scene.clustered_bs] if scene.noma else [],
         "metrics/qos_violation": users,
         "metrics/safety_violation": uavs,
         "metrics/sic_ok": edge,
@@ -279,20 +281,21 @@ def log_episode(rec: rr.RecordingStream, scene: Scene, trace: EpisodeTrace) -> N
             line_strips(points, lengths, np.ones(T, dtype=np.int64)),
             *rr.LineStrips3D.columns(colors=np.tile(style.TRAIL_COLOR, (T, 1)).astype(np.uint8),
                                      radii=np.full(T, style.TRAIL_RADIUS_M))])
-        if P:
+        if P and scene.ris:  # no reflected path without a RIS
             rows = np.full(T, P)
             rec.send_columns(f"world/uav/{m}/links", slot, [
                 line_strips(link_strips(scene, xyz), np.full(T * P, 3), rows),
                 *rr.LineStrips3D.columns(
                     colors=style.rate_colors(trace.rates[:, user]).reshape(T * P, 3),
                     radii=np.full(T * P, style.LINK_RADIUS_M)).partition(rows)])
-        rec.send_columns(f"phases/uav_{m}", slot, [bar_chart_values(trace.theta[:, m])])
+        if scene.ris:
+            rec.send_columns(f"phases/uav_{m}", slot, [bar_chart_values(trace.theta[:, m])])
 
     scalars = {
         "metrics/rates": trace.rates,
         "metrics/sum_rate": trace.sum_rate[:, None],
         "metrics/reward": trace.reward[:, None],
-        "metrics/lambda": trace.lam[:, scene.clustered_bs],
+        "metrics/lambda": trace.lam[:, scene.clustered_bs if scene.noma else []],
         "metrics/qos_violation": trace.qos_violation,
         "metrics/safety_violation": trace.safety_violation,
         "metrics/sic_ok": trace.sic_ok,

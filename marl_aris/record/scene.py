@@ -50,6 +50,8 @@ class Scene:
         forbidden_radius_m: d_min.
         uav_height_m: H_R, the flight altitude of every ARIS.
         uav_start_xy: ``[M, 2]`` UAV starts.
+        ris: the ARIS reflect (``system.ris``); without, no links or phases are drawn.
+        noma: the BSs split their power (``system.access: noma``); with OMA no lambda is logged.
     """
 
     area_m: float
@@ -64,6 +66,8 @@ class Scene:
     forbidden_radius_m: float
     uav_height_m: float
     uav_start_xy: np.ndarray
+    ris: bool = True
+    noma: bool = True
 
     @property
     def num_uavs(self) -> int:
@@ -112,6 +116,8 @@ def scenes_from_sim(sim: BatchedSimulator) -> list[Scene]:
             forbidden_radius_m=lay.forbidden_radius_m,
             uav_height_m=lay.uav_height_m,
             uav_start_xy=starts[j],
+            ris=sim.use_ris,
+            noma=sim.cfg.system.access == "noma",
         )
         for j in range(sim.num_envs)
     ]
