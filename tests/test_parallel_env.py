@@ -477,3 +477,15 @@ def test_per_entity_actions_mix_scalars_and_arrays_and_name_the_agent_at_fault()
     ]:
         with pytest.raises(ValueError, match=message):
             env.step({**good, agent: bad})
+
+
+@pytest.mark.parametrize("over", [{"scenario.clusters": []},
+                                  {"scenario.layout": "line", "scenario.num_cells": 1}])
+@pytest.mark.parametrize("mode", ["joint", "per_entity"])
+def test_a_layout_without_clusters_has_no_power_agents_and_steps(over, mode):
+    env = make({**over, "agents.mode": mode})
+    env.reset(seed=0)
+    assert not any(a.startswith("power_") for a in env.agents)
+    for _ in range(3):
+        env.step({a: env.action_space(a).sample() for a in env.agents})
+    env.close()

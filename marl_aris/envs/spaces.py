@@ -215,11 +215,16 @@ class ActionMapper:
             ValueError: naming the first agent whose value is ragged, not real numbers, or of
                 another shape (a transposed ``(K, M)`` phase array is not silently reordered).
         """
+        full = (len(agents), *shape)
         try:
             arr = np.asarray(values)
         except (ValueError, TypeError):  # ragged across agents
             arr = None
-        if arr is None or arr.shape != (len(agents), *shape) or arr.dtype.kind not in "biuf":
+        if arr is not None and shape == (1,) and arr.shape == full[:1]:
+            arr = arr.reshape(full)  # one plain number per agent (a Discrete sample, a float)
+        if not agents:
+            arr = np.empty(full)
+        elif arr is None or arr.shape != full or arr.dtype.kind not in "biuf":
             arr = np.stack([ActionMapper._check_one(a, v, key, shape) for a, v in zip(agents, values)])
         return arr if dtype is None else arr.astype(dtype, copy=False)
 
