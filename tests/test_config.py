@@ -298,3 +298,28 @@ def test_the_python_api_takes_device_auto():
 def test_sizes_that_cannot_be_allocated_are_rejected_up_front(key):
     """K = 1e8 used to exhaust memory, O = 1e8 to hang drawing obstacles."""
     assert key in config_error(PAPER, {key: 10**8}) and "<= " in config_error(PAPER, {key: 10**8})
+
+
+def test_yaml_merge_keys_still_work_and_an_explicit_key_overrides_a_merged_one(tmp_path):
+    f = tmp_path / "merge.yaml"
+    f.write_text("scenario: &s\n  slots: 5\n  ris_elements: 4\nchannel:\n  kappa_db: 2.0\n")
+    assert load_config(f).scenario.slots == 5
+    f.write_text("scenario:\n  <<: {slots: 5, ris_elements: 4}\n  slots: 7\n")
+    cfg = load_config(f)
+    assert (cfg.scenario.slots, cfg.scenario.ris_elements) == (7, 4)
+
+
+def test_a_float_key_given_a_hundreds_of_digits_integer_is_not_finite():
+    assert "channel.tx_power_dbm: must be a finite number" in config_error(
+        PAPER, ["channel.tx_power_dbm=1" + "0" * 400])
+
+
+@pytest.mark.parametrize("key", ["scenario.slots", "train.rollout_slots", "train.hidden",
+                                 "train.minibatch_size"])
+def test_training_sizes_are_capped_too(key):
+    assert key in config_error(PAPER, {key: 10**12})
+
+
+def test_a_dotted_key_under_a_value_is_an_unknown_key_not_a_section():
+    msg = config_error(PAPER, {"scenario.slots.x": 3})
+    assert msg.startswith("unknown config key 'scenario.slots.x'")

@@ -363,6 +363,8 @@ def test_paper_training_learns_and_beats_random_and_hover_random_phases(tmp_path
     (lambda d: d.pop("model"), "has no model"),
     (lambda d: d["model"].pop("actors"), "has no model.actors"),
     (lambda d: d.pop("normalizers"), "has no normalizers"),
+    (lambda d: d["model"]["actors"]["joint"].update({"log_std": "x"}),
+     "actors.joint.log_std is of type str, not a tensor"),
 ])
 def test_a_damaged_checkpoint_is_named_in_one_line(tmp_path, capsys, damage, says):
     """A checkpoint with the format tag but missing or mistyped parts (hand-made or damaged)."""

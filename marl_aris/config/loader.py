@@ -86,6 +86,11 @@ def save_config(cfg: Config, path: str | Path) -> None:
     atomic_write_text(path, yaml.safe_dump(config_to_dict(cfg), sort_keys=False))
 
 
+def _sections() -> list[str]:
+    """The top-level sections of :class:`Config` (``scenario``, ``channel``, ...)."""
+    return [f.name for f in dataclasses.fields(Config)]
+
+
 def all_keys(cls: type = Config, prefix: str = "") -> list[str]:
     """Every dotted key of a config dataclass, sections included."""
     keys = []
@@ -110,6 +115,8 @@ class _UniqueKeyLoader(yaml.SafeLoader):
     def construct_mapping(self, node, deep=False):
         seen = set()
         for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue  # "<<: *anchor": merged keys may be overridden by explicit ones
             key = self.construct_object(key_node, deep=deep)
             if not isinstance(key, typing.Hashable):
                 continue  # PyYAML's own error ("found unhashable key") follows
@@ -167,7 +174,7 @@ def _set_dotted(data: dict, key: str, value: Any) -> None:
         child = node.setdefault(part, {})
         if not isinstance(child, dict):
             section = ".".join(parts[:depth + 1])
-            if section in all_keys():  # a section holding a value instead of its keys
+            if depth == 0 and section in _sections():  # a section holding a value
                 raise ConfigError(f"{section}: expected a mapping of keys, got "
                                   f"{type(child).__name__} ({child!r})")
             raise _unknown(key)
@@ -254,6 +261,10 @@ def _coerce(value: Any, hint: Any, key: str):
         if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
                                                                           np.floating)):
             raise bad
+        try:
+            value = float(value)
+        except OverflowError:  # a YAML integer of hundreds of digits
+            value = math.inf
         if not math.isfinite(value):
             raise ConfigError(f"{key}: must be a finite number, got {value!r}")
         return float(value)
@@ -330,7 +341,9 @@ model is referenced to 1 m and meant for cells of tens to hundreds of metres; th
 every squared distance finite in float32)"""
 MAX_SIZES = {"scenario.num_cells": 1024, "scenario.num_uavs": 256,
              "scenario.ris_elements": 16384, "scenario.num_obstacles": 1024,
-             "train.num_envs": 65536, "baseline.mc_samples": 65536}
+             "scenario.slots": 10**6, "train.num_envs": 65536, "train.rollout_slots": 10**6,
+             "train.minibatch_size": 2**20, "train.hidden": 65536, "train.episodes": 10**9,
+             "train.epochs": 10**4, "baseline.mc_samples": 65536}
 """largest sizes a config may ask for: far beyond the scale-out experiments (I = 16, M = 4,
 K = 480) and the largest RIS prototypes (thousands of elements), small enough that a typo like
 K = 1e8 fails here instead of exhausting memory"""
@@ -361,11 +374,9 @@ def _validate_magnitudes(cfg: Config) -> None:
     """Bounds that keep every derived quantity a finite float (lengths, dB values, SNR, seeds)
     and every tensor allocatable (sizes)."""
     s, c, y, t, b = cfg.scenario, cfg.channel, cfg.system, cfg.train, cfg.baseline
-    for key, value in [("scenario.num_cells", s.num_cells), ("scenario.num_uavs", s.num_uavs),
-                       ("scenario.ris_elements", s.ris_elements),
-                       ("scenario.num_obstacles", s.num_obstacles), ("train.num_envs", t.num_envs),
-                       ("baseline.mc_samples", b.mc_samples)]:
-        top = MAX_SIZES[key]
+    for key, top in MAX_SIZES.items():
+        section, name = key.split(".")
+        value = getattr(getattr(cfg, section), name)
         _require(value <= top, key, f"<= {top:,}", value)
     lengths = ["step_m", "area_m", "cell_radius_m", "isd_m", "bs_height_m", "uav_height_m",
                "obstacle_height_m", "forbidden_radius_m", "uav_separation_m"]

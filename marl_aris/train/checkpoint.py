@@ -81,7 +81,10 @@ def load_state_matching(module: torch.nn.Module, state: dict, path: str | Path, 
     for key, tensor in own.items():
         if key not in state:
             raise CheckpointError(f"{where}: it has no {prefix}{key}")
-        got = tuple(torch.as_tensor(state[key]).shape)
+        if not isinstance(state[key], torch.Tensor):
+            raise CheckpointError(f"checkpoint {str(path)!r} is damaged: {prefix}{key} is of type "
+                                  f"{type(state[key]).__name__}, not a tensor")
+        got = tuple(state[key].shape)
         if got != tuple(tensor.shape):
             raise CheckpointError(
                 f"{where}: {prefix}{key} is {list(got)} in the checkpoint but {list(tensor.shape)} "
