@@ -82,13 +82,15 @@ def _nearest(origin: torch.Tensor, points: torch.Tensor, k: int, exclude_self: b
 
     Returns:
         ``offset [N, A, k, 2]`` (0 for padding), ``index [N, A, k]`` long (clamped, valid where
-        present), ``present [N, A, k]`` bool.
+        present), ``present [N, A, k]`` in origin's float dtype, 1 where an entity is there and
+        0 for padding (a float: the observations concatenate it with the offsets, and a
+        mixed-dtype concatenation costs twice a float one).
     """
     N, A = origin.shape[:2]
     B = points.shape[1]
     if k == 0:
         empty = origin.new_zeros(N, A, 0, 2)
-        return empty, torch.zeros(N, A, 0, dtype=torch.long, device=origin.device), empty[..., 0] > 0
+        return empty, torch.zeros(N, A, 0, dtype=torch.long, device=origin.device), empty[..., 0]
     offset = points.unsqueeze(1) - origin.unsqueeze(2)  # [N, A, B, 2]
     d2 = offset.square().sum(-1)
     if exclude_self:
@@ -97,7 +99,8 @@ def _nearest(origin: torch.Tensor, points: torch.Tensor, k: int, exclude_self: b
     if pad > 0:
         d2 = torch.cat([d2, d2.new_full((N, A, pad), float("inf"))], -1)
     d2_k, idx = torch.topk(d2, k, dim=-1, largest=False, sorted=True)
-    present = d2_k < float("inf")  # padding is +inf (one comparison; isfinite costs several)
+    # padding is +inf (one comparison; isfinite costs several)
+    present = (d2_k < float("inf")).to(origin.dtype)
     idx = idx.clamp_max(max(B - 1, 0))
     if B == 0:
         return origin.new_zeros(N, A, k, 2), idx, present
@@ -130,7 +133,7 @@ def uav_observations(sim, sizes: LocalSizes) -> torch.Tensor:
 
     off, idx, present = _nearest(pos, sim.user_xy, sizes.users)
     rate = torch.gather(sim.rates.unsqueeze(1).expand(N, M, -1), 2, idx) * present
-    is_edge = (idx >= sim.I) & present
+    is_edge = (idx >= sim.I) * present
     parts += [_flat(torch.cat([off / s, rate.unsqueeze(-1), is_edge.unsqueeze(-1),
                                present.unsqueeze(-1)], -1))]
 
@@ -140,7 +143,7 @@ def uav_observations(sim, sizes: LocalSizes) -> torch.Tensor:
 
     off, _, present = _nearest(pos, pos, sizes.uavs, exclude_self=True)
     parts += [_flat(torch.cat([off / s, present.unsqueeze(-1)], -1))]
-    return torch.cat([p.to(pos.dtype) for p in parts], -1)
+    return torch.cat(parts, -1)
 
 
 def power_observations(sim, sizes: LocalSizes) -> torch.Tensor:
@@ -164,7 +167,7 @@ def power_observations(sim, sizes: LocalSizes) -> torch.Tensor:
     to_f = (sim.user_xy[:, c.edge_user] - bs_xy) / s
     t = (sim.t.to(lam.dtype) / sim.T).view(N, 1).expand(N, P)
     off, _, present = _nearest(bs_xy, sim.uav_xy, sizes.uavs)
-    uavs = _flat(torch.cat([off / s, present.unsqueeze(-1).to(lam.dtype)], -1))
+    uavs = _flat(torch.cat([off / s, present.unsqueeze(-1)], -1))
     scalars = torch.stack([lam, partner, r_c, r_f], -1)
     return torch.cat([scalars, to_c, to_f, t.unsqueeze(-1), uavs], -1)
 
