@@ -219,3 +219,37 @@ def test_cli_unreachable_ray_address_fails_fast(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "--address 127.0.0.1:1: no Ray cluster answers there" in err
     assert not out.exists()
+
+
+def test_ctrl_c_ends_a_running_sweep_with_one_line_and_resumable_runs(tmp_path):
+    """SIGINT reaches the whole process group (the terminal's Ctrl-C): the jobs ignore it, the
+    sweep ends them cleanly (no per-job tracebacks, no leaked-semaphore warnings, no temporary
+    files) and exits 130."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "marl_aris", "sweep", str(root / "configs" / "paper.yaml"),
+           "--out", str(out), "--workers", "2", "--grid", "channel.tx_power_dbm=10,20",
+           "--set", "train.episodes=2000", "--set", "train.num_envs=2", "--set", "scenario.slots=20", "--set",
+           "train.rollout_slots=10", "--set", "scenario.ris_elements=4"]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True, env=env)
+    try:
+        deadline = time.monotonic() + 120
+        while len(list(out.glob("runs/*/checkpoint.pt"))) < 2:  # both jobs are training
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.2)
+        os.killpg(proc.pid, signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, stderr
+    assert stderr == "marl-aris sweep: interrupted\n", stderr
+    assert not list(out.rglob("*.tmp"))

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import multiprocessing
 import os
+import signal
 import threading
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -43,8 +44,18 @@ def default_workers(resources: JobResources) -> int:
     return max(1, n)
 
 
+def _exit_on_term(signum, frame):
+    raise SystemExit(128 + signum)
+
+
 def _child(conn: Connection, fn: Callable, args: tuple) -> None:
-    """In the job's process: send back ``fn(*args)`` (nothing if it raises or the process dies)."""
+    """In the job's process: send back ``fn(*args)`` (nothing if it raises or the process dies).
+
+    Ctrl-C reaches every process of the terminal's group: the job ignores it and the sweep
+    (the parent) ends it with SIGTERM, which here unwinds the job like an exit (temporary files
+    and multiprocessing semaphores are cleaned up), so the interrupt prints one line."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _exit_on_term)
     try:
         conn.send(fn(*args))
     finally:
