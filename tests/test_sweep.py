@@ -238,8 +238,14 @@ def test_ctrl_c_ends_a_running_sweep_with_one_line_and_resumable_runs(tmp_path):
            "--set", "train.episodes=2000", "--set", "train.num_envs=2", "--set", "scenario.slots=20", "--set",
            "train.rollout_slots=10", "--set", "scenario.ris_elements=4"]
     env = {**os.environ, "PYTHONPATH": str(root)}
+    def own_group_with_ctrl_c():  # in the child, before exec
+        os.setsid()
+        # a shell without job control starts background commands with SIGINT ignored, and
+        # an ignored disposition survives exec: restore the terminal's default
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True, env=env)
+                            preexec_fn=own_group_with_ctrl_c, env=env)
     try:
         deadline = time.monotonic() + 120
         while len(list(out.glob("runs/*/checkpoint.pt"))) < 2:  # both jobs are training
