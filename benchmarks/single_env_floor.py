@@ -36,12 +36,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from marl_aris.benchmark import action_pool, step_loop
 from marl_aris.config import load_config
 from marl_aris.envs.parallel_env import ArisCompNomaParallelEnv
 
 ROOT = Path(__file__).resolve().parents[1]
-POOL = 64
-"""random actions drawn before timing and cycled through (as ``marl-aris bench``)"""
 
 
 def _us_per_call(fn, n: int) -> float:
@@ -69,10 +68,7 @@ def python_level_calls(env: ArisCompNomaParallelEnv, pool: list, steps: int) -> 
     from torch.profiler import ProfilerActivity, profile
 
     with profile(activities=[ProfilerActivity.CPU]) as prof:
-        for i in range(steps):
-            if not env.agents:
-                env.reset()
-            env.step(pool[i % POOL])
+        step_loop(env, pool, steps)
     top = [e for e in prof.events()
            if e.name.startswith("aten::") and (e.cpu_parent is None
                                                or not e.cpu_parent.name.startswith("aten::"))]
@@ -81,31 +77,21 @@ def python_level_calls(env: ArisCompNomaParallelEnv, pool: list, steps: int) -> 
 
 def measure(cfg, steps: int, seed: int = 0) -> dict:
     env = ArisCompNomaParallelEnv(cfg)
-    env.reset(seed=seed)
-    for i, agent in enumerate(env.possible_agents):
-        env.action_space(agent).seed(seed + i)
-    pool = [{a: env.action_space(a).sample() for a in env.possible_agents} for _ in range(POOL)]
+    pool = action_pool(env, seed)
     single = env._env  # the SingleEnv the adapter wraps: its parts are timed one by one
+    step_loop(env, pool, min(steps, 100))  # warm-up
+    whole = _us_per_call(lambda: step_loop(env, pool, steps), 1) / steps
 
-    def loop(n: int) -> None:
-        for i in range(n):
-            if not env.agents:
-                env.reset()
-            env.step(pool[i % POOL])
-
-    loop(min(steps, 100))  # warm-up
-    whole = _us_per_call(lambda: loop(steps), 1) / steps
-
-    map_action = (single.mapper.joint if single.mode == "joint" else
-                  lambda a: single.mapper.per_entity(a, single.uav_agents, single.power_agents))
     if single.mode == "joint":
-        inputs = [single.mapper.joint(a["joint"]) for a in pool]
+        map_action = single.mapper.joint
         actions = [a["joint"] for a in pool]
     else:
-        inputs = [map_action(a) for a in pool]
+        map_action = lambda a: single.mapper.per_entity(a, single.uav_agents,  # noqa: E731
+                                                        single.power_agents)
         actions = pool
+    inputs = [map_action(a) for a in actions]
     k = itertools.count()
-    actions_us = _us_per_call(lambda: map_action(actions[next(k) % POOL]), steps)
+    actions_us = _us_per_call(lambda: map_action(actions[next(k) % len(actions)]), steps)
 
     sim = single.sim
     outs = []
@@ -114,7 +100,7 @@ def measure(cfg, steps: int, seed: int = 0) -> dict:
         if sim.t[0] >= sim.T:
             sim.reset()
         with torch.inference_mode():
-            outs.append(sim.step(*inputs[len(outs) % POOL]))
+            outs.append(sim.step(*inputs[len(outs) % len(inputs)]))
 
     simulator_us = _us_per_call(sim_step, steps)
     observations_us = _us_per_call(single.observations, steps)

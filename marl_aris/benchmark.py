@@ -37,23 +37,30 @@ def _sync(device: torch.device) -> None:
         torch.cuda.synchronize(device)
 
 
-def pettingzoo_steps_per_s(cfg: Config, steps: int, device: torch.device, seed: int = 0) -> float:
-    """Steps per second of the ParallelEnv loop (``cfg``'s agent mode)."""
-    env = ArisCompNomaParallelEnv(cfg, device=device)
+def action_pool(env: ArisCompNomaParallelEnv, seed: int) -> list[dict]:
+    """Reset ``env`` with ``seed`` and draw :data:`ACTION_POOL` joint actions from its spaces
+    (seeded ``seed + i`` per agent)."""
     env.reset(seed=seed)
     for i, agent in enumerate(env.possible_agents):
         env.action_space(agent).seed(seed + i)
-    pool = [{a: env.action_space(a).sample() for a in env.possible_agents} for _ in range(ACTION_POOL)]
+    return [{a: env.action_space(a).sample() for a in env.possible_agents} for _ in range(ACTION_POOL)]
 
-    def loop(n: int) -> None:
-        for i in range(n):
-            if not env.agents:
-                env.reset()
-            env.step(pool[i % ACTION_POOL])
 
-    loop(min(steps, 50))  # warm-up
+def step_loop(env: ArisCompNomaParallelEnv, pool: list[dict], n: int) -> None:
+    """``n`` ParallelEnv steps cycling through ``pool``, resetting at truncation."""
+    for i in range(n):
+        if not env.agents:
+            env.reset()
+        env.step(pool[i % len(pool)])
+
+
+def pettingzoo_steps_per_s(cfg: Config, steps: int, device: torch.device, seed: int = 0) -> float:
+    """Steps per second of the ParallelEnv loop (``cfg``'s agent mode)."""
+    env = ArisCompNomaParallelEnv(cfg, device=device)
+    pool = action_pool(env, seed)
+    step_loop(env, pool, min(steps, 50))  # warm-up
     tic = time.perf_counter()
-    loop(steps)
+    step_loop(env, pool, steps)
     rate = steps / (time.perf_counter() - tic)
     env.close()
     return rate

@@ -1,7 +1,9 @@
-"""Atomic file writes: a reader never sees a half-written result, checkpoint or config."""
+"""Atomic file writes (a reader never sees a half-written result, checkpoint or config), and the
+short digests that keep file and recording names distinct."""
 
 from __future__ import annotations
 
+import hashlib
 import os
 import tempfile
 from collections.abc import Callable
@@ -39,3 +41,9 @@ def atomic_write_text(path: str | Path, text: str) -> None:
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically."""
     atomic_write(path, lambda tmp: tmp.write_bytes(data))
+
+
+def short_digest(text: str) -> str:
+    """Eight hex digits of the SHA-1 of ``text``: a name part that tells apart what ``text``
+    describes (sweep job names, recording ids)."""
+    return hashlib.sha1(text.encode()).hexdigest()[:8]

@@ -72,15 +72,14 @@ def resolve_source(path: str, overrides: list[str]) -> Source:
 
 
 def resolve_device(requested: str | None, cfg: Config):
-    """``auto`` -> cuda when available, else cpu; ``cuda`` without a GPU is a UserError."""
+    """``--device`` or ``train.device`` as :func:`~marl_aris.sim.simulator.torch_device` reads
+    it (``auto`` -> cuda when available, else cpu; ``cuda`` without a GPU is a UserError), and
+    the intra-op threads."""
     import torch  # here, not at import: argument and config errors come back without loading torch
 
-    name = requested or cfg.train.device
-    if name == "auto":
-        name = "cuda" if torch.cuda.is_available() else "cpu"
-    if name == "cuda" and not torch.cuda.is_available():
-        raise UserError("--device cuda: no CUDA device is available (use --device cpu)")
-    device = torch.device(name)
+    from marl_aris.sim.simulator import torch_device
+
+    device = torch_device(requested or cfg.train.device)
     threads = os.environ.get("MARL_ARIS_THREADS")
     if threads is not None:
         try:
@@ -94,19 +93,6 @@ def resolve_device(requested: str | None, cfg: Config):
         # one intra-op thread: the simulator draws the next slot's noise on the other core
         torch.set_num_threads(1)
     return device
-
-
-def check_backend(backend: str, workers: int | None, address: str | None = None) -> None:
-    """The backend checks of :func:`marl_aris.sweep.run_jobs`, done before any work.
-
-    Raises:
-        UserError: ``--workers`` < 1, ``--workers`` with ray, ``--address`` with local.
-    """
-    from marl_aris.sweep.jobs import make_backend
-
-    if workers is not None and workers < 1:
-        raise UserError(f"--workers must be >= 1, got {workers}")
-    make_backend(backend, address, workers)  # only builds the (idle) backend object
 
 
 def _check_writable(folder: Path, flag: str, path: str) -> None:

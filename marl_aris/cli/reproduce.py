@@ -22,7 +22,6 @@ from pathlib import Path
 from marl_aris.cli.common import (
     add_device_argument,
     add_set_argument,
-    check_backend,
     check_out_dir,
     resolve_device,
 )
@@ -69,7 +68,9 @@ def run(args: argparse.Namespace) -> int:
     budget = TARGET_BUDGETS[args.target]["quick" if args.quick else "full"]
     default = DEFAULT_OUT / (args.target + ("_quick" if args.quick else ""))
     out = check_out_dir(str(default) if args.out is None else args.out)
-    check_backend(args.backend, args.workers)
+    from marl_aris.sweep.jobs import make_backend
+
+    make_backend(args.backend, None, args.workers)  # bad options fail before any work
     device = resolve_device(args.device, base)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
     report = TARGETS[args.target](out, budget, base, device, args.backend, args.workers)

@@ -16,11 +16,11 @@ import signal
 import sys
 from pathlib import Path
 
-from marl_aris.cli.common import add_device_argument, add_set_argument, check_backend, check_out_dir
+from marl_aris.cli.common import add_device_argument, add_set_argument, check_out_dir
 from marl_aris.config import load_config
 from marl_aris.sweep import JobResources, JobResult, make_jobs, parse_grid, run_jobs, write_results
 from marl_aris.sweep.aggregate import aggregate_table
-from marl_aris.sweep.jobs import ERROR_NAME
+from marl_aris.sweep.jobs import ERROR_NAME, make_backend
 
 SHOWN_METRICS = ("reward_last_tenth", "sum_rate_last_tenth")
 """metrics printed in the closing table, where the runs have them (all are in the CSV files)"""
@@ -104,7 +104,7 @@ def _interrupt(signum, frame):
 def run(args: argparse.Namespace) -> int:
     base = load_config(args.config, args.overrides)
     device = args.device or base.train.device
-    check_backend(args.backend, args.workers, args.address)
+    make_backend(args.backend, args.address, args.workers)  # bad options fail before any work
     default = Path("sweeps") / Path(args.config).stem
     out = check_out_dir(str(default) if args.out is None else args.out)
     jobs = make_jobs(base, parse_grid(args.grid), args.seeds, out, device=device)

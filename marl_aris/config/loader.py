@@ -267,7 +267,7 @@ def _coerce(value: Any, hint: Any, key: str):
             value = math.inf
         if not math.isfinite(value):
             raise ConfigError(f"{key}: must be a finite number, got {value!r}")
-        return float(value)
+        return value
     if hint is str:
         if not isinstance(value, str):
             raise bad

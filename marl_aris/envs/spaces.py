@@ -216,15 +216,15 @@ class ActionMapper:
                 another shape (a transposed ``(K, M)`` phase array is not silently reordered).
         """
         full = (len(agents), *shape)
+        if not agents:  # e.g. no power agents in a layout without clusters
+            return np.empty(full, dtype=dtype)
         try:
             arr = np.asarray(values)
         except (ValueError, TypeError):  # ragged across agents
             arr = None
         if arr is not None and shape == (1,) and arr.shape == full[:1]:
             arr = arr.reshape(full)  # one plain number per agent (a Discrete sample, a float)
-        if not agents:
-            arr = np.empty(full)
-        elif arr is None or arr.shape != full or arr.dtype.kind not in "biuf":
+        if arr is None or arr.shape != full or arr.dtype.kind not in "biuf":
             arr = np.stack([ActionMapper._check_one(a, v, key, shape) for a, v in zip(agents, values)])
         return arr if dtype is None else arr.astype(dtype, copy=False)
 

@@ -21,7 +21,6 @@ Files and names:
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,7 +33,7 @@ import yaml
 from marl_aris.config import Config, config_to_dict
 from marl_aris.errors import UserError
 from marl_aris.evaluation import EpisodeStats, run_episodes
-from marl_aris.io import atomic_write
+from marl_aris.io import atomic_write, short_digest
 from marl_aris.policies import Policy
 from marl_aris.record.blueprint import episode_blueprint
 from marl_aris.record.episode import EpisodeTrace, TraceCollector, log_episode, log_series_styles
@@ -120,8 +119,7 @@ class EpisodeFile:
 def config_digest(cfg: Config) -> str:
     """Eight hex digits of a hash of the resolved config: one per scenario, policy settings
     and hyperparameters (part of the recording ids)."""
-    text = yaml.safe_dump(config_to_dict(cfg), sort_keys=True)
-    return hashlib.sha1(text.encode()).hexdigest()[:8]
+    return short_digest(yaml.safe_dump(config_to_dict(cfg), sort_keys=True))
 
 
 def episode_files(out: str | Path, episodes: int, run_name: str, policy_name: str,

@@ -8,7 +8,6 @@ gets the same run folder on every call and a finished one is found again.
 
 from __future__ import annotations
 
-import hashlib
 import itertools
 import re
 from collections.abc import Mapping, Sequence
@@ -20,6 +19,7 @@ import yaml
 from marl_aris.config import Config, config_to_dict, load_config
 from marl_aris.config.loader import ConfigSource
 from marl_aris.errors import ConfigError, UserError
+from marl_aris.io import short_digest
 from marl_aris.scenario.build import build_layout
 from marl_aris.sweep.jobs import RUNS_DIR, TrainJob
 
@@ -166,7 +166,7 @@ def job_name(params: Mapping[str, Any], seed: int) -> str:
     parts = [f"{short[k]}={_format_value(params[k])}" for k in keys] + [f"seed{seed}"]
     name = "__".join(parts)
     if len(name) > _MAX_NAME:
-        name = name[: _MAX_NAME - 9] + "-" + _digest(name)
+        name = name[: _MAX_NAME - 9] + "-" + short_digest(name)
     return name
 
 
@@ -180,8 +180,4 @@ def _format_value(value: Any) -> str:
     if _SAFE.fullmatch(text):
         return text
     safe = "_".join(_SAFE.findall(text))[:40]
-    return f"{safe}-{_digest(text)}" if safe else _digest(text)
-
-
-def _digest(text: str) -> str:
-    return hashlib.sha1(text.encode()).hexdigest()[:8]
+    return f"{safe}-{short_digest(text)}" if safe else short_digest(text)

@@ -281,10 +281,15 @@ class Backend(Protocol):
 def make_backend(backend: BackendName, address: str | None, max_workers: int | None) -> Backend:
     """The backend called ``backend``.
 
+    Building a backend starts nothing (no process, no cluster connection), so the CLI calls this
+    to check its backend options before any work.
+
     Raises:
-        UserError: an unknown backend; ``address`` with ``local``, ``max_workers`` with ``ray``;
-            Ray not installed.
+        UserError: an unknown backend; ``address`` with ``local``, ``max_workers`` < 1 or with
+            ``ray``; Ray not installed.
     """
+    if max_workers is not None and max_workers < 1:
+        raise UserError(f"--workers must be >= 1, got {max_workers}")
     if backend == "local":
         if address is not None:
             raise UserError("--address is for --backend ray (the local backend has no cluster)")
@@ -331,8 +336,6 @@ def run_jobs(
     names = [j.name for j in jobs]
     if len(set(names)) != len(names):
         raise UserError("run_jobs: job names must be distinct")
-    if max_workers is not None and max_workers < 1:
-        raise UserError(f"--workers must be >= 1, got {max_workers}")
     if resources is not None and (resources.num_cpus <= 0 or resources.num_gpus < 0):
         raise UserError(f"--cpus-per-job must be > 0 and --gpus-per-job >= 0, got {resources}")
     runner = make_backend(backend, address, max_workers)

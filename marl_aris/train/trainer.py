@@ -105,11 +105,6 @@ UPDATE_COLUMNS = ("update", "episodes", "env_steps", *TERMS, "explained_variance
 """columns of updates.csv (see the module docstring)"""
 
 
-def resolve_torch_device(device: str | torch.device | None, cfg: Config) -> torch.device:
-    """``device`` or ``cfg.train.device``; ``auto`` is cuda when available."""
-    return torch_device(device if device is not None else cfg.train.device)
-
-
 def _seeds(seed: int) -> tuple[int, int, int]:
     """Independent seeds of the environment noise, the policy's sampling and the network init."""
     env, policy, init = np.random.SeedSequence(seed).generate_state(3)
@@ -137,7 +132,7 @@ class Trainer:
                  callbacks: Sequence = (), progress: bool = True):
         t = cfg.train
         self.cfg, self.out_dir = cfg, Path(out_dir)
-        self.device = resolve_torch_device(device, cfg)
+        self.device = torch_device(device if device is not None else cfg.train.device)
         self.callbacks = list(callbacks)
         self.progress = progress
         self.env_seed, policy_seed, init_seed = _seeds(t.seed)
