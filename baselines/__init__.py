@@ -6,8 +6,9 @@ Each is a :class:`marl_aris.policies.Policy`, usable by ``marl-aris evaluate --p
 
 from baselines.closed_form import ClosedFormPolicy
 from baselines.exhaustive import ExhaustivePolicy
+from baselines.los import LosPolicy
 from baselines.no_ris import NoRisPolicy
 from baselines.simple import HoverRandomPhasePolicy, RandomPolicy
 
-__all__ = ["ClosedFormPolicy", "ExhaustivePolicy", "HoverRandomPhasePolicy", "NoRisPolicy",
-           "RandomPolicy"]
+__all__ = ["ClosedFormPolicy", "ExhaustivePolicy", "HoverRandomPhasePolicy", "LosPolicy",
+           "NoRisPolicy", "RandomPolicy"]

@@ -86,3 +86,5 @@ baseline:
   lam_grid_step: 0.005
   grid_m: 1.0
   mc_samples: 32
+  los_search_episodes: 16    # los: episodes its constant lambdas are chosen on
+  los_search_seed: 1         # los: their seed (a stream of its own, never evaluated on)

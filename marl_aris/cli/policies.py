@@ -40,6 +40,7 @@ POLICIES: dict[str, Callable[[Source], Policy]] = {
     "hover_random_ps": _baseline("HoverRandomPhasePolicy"),
     "closed_form": _baseline("ClosedFormPolicy"),
     "exhaustive": _baseline("ExhaustivePolicy"),
+    "los": _baseline("LosPolicy"),
     "no_ris": _baseline("NoRisPolicy"),
 }
 """policy name -> factory taking the resolved CONFIG | RUN_DIR | CHECKPOINT"""

@@ -298,6 +298,7 @@ def validate(cfg: Config) -> None:
         ("train.minibatch_size", t.minibatch_size), ("train.hidden", t.hidden),
         ("baseline.grid_m", b.grid_m), ("baseline.mc_samples", b.mc_samples),
         ("baseline.lam_grid_step", b.lam_grid_step),
+        ("baseline.los_search_episodes", b.los_search_episodes),
     ]
     for key, value in positive:
         _require(value > 0, key, "> 0", value)
@@ -310,6 +311,7 @@ def validate(cfg: Config) -> None:
         ("system.rate_min_edge_bps_hz", y.rate_min_edge_bps_hz),
         ("agents.obs_users", a.obs_users), ("agents.obs_obstacles", a.obs_obstacles),
         ("agents.obs_uavs", a.obs_uavs), ("agents.obs_bs", a.obs_bs),
+        ("baseline.los_search_seed", b.los_search_seed),
     ]
     for key, value in nonneg:
         _require(value >= 0, key, ">= 0", value)
@@ -343,7 +345,8 @@ MAX_SIZES = {"scenario.num_cells": 1024, "scenario.num_uavs": 256,
              "scenario.ris_elements": 16384, "scenario.num_obstacles": 1024,
              "scenario.slots": 10**6, "train.num_envs": 65536, "train.rollout_slots": 10**6,
              "train.minibatch_size": 2**20, "train.hidden": 65536, "train.episodes": 10**9,
-             "train.epochs": 10**4, "baseline.mc_samples": 65536}
+             "train.epochs": 10**4, "baseline.mc_samples": 65536,
+             "baseline.los_search_episodes": 65536}
 """largest sizes a config may ask for: far beyond the scale-out experiments (I = 16, M = 4,
 K = 480) and the largest RIS prototypes (thousands of elements), small enough that a typo like
 K = 1e8 fails here instead of exhausting memory"""

@@ -170,6 +170,10 @@ class BaselineConfig:
     mc_samples: int = 32
     """exhaustive search: fading draws per grid cell for the expected reward (shared by all
     cells: common random numbers)"""
+    los_search_episodes: int = 16
+    """``los``: episodes simulated to choose its constant lambdas (baselines/los.py)"""
+    los_search_seed: int = 1
+    """``los``: seed of those episodes (a stream of its own: never an evaluation's episodes)"""
 
 
 @dataclass

@@ -111,3 +111,22 @@ def sin_aoa(ris_xyz: torch.Tensor, other_xyz: torch.Tensor, distance_m: torch.Te
         distance_m: ``[...]`` their 3-D distance.
     """
     return (other_xyz[..., 0] - ris_xyz[..., 0]) / distance_m
+
+
+def ris_link_geometry(
+    uav_xy: torch.Tensor, far_xy: torch.Tensor, far_dz2: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Steering sines and 3-D lengths of the links of every ARIS to every far end (eq. 2).
+
+    Args:
+        uav_xy: ``[N, M, 2]`` ARIS positions, metres.
+        far_xy: ``[N, E, 2]`` far ends (BSs, users), metres.
+        far_dz2: ``[E]`` squared height difference ARIS - far end, m^2.
+
+    Returns:
+        ``sin_w [N, M, E]`` (:func:`sin_aoa`: the offset along the array axis x over the 3-D
+        distance) and ``d [N, M, E]`` metres.
+    """
+    rel = far_xy.unsqueeze(1) - uav_xy.unsqueeze(2)  # [N, M, E, 2]
+    d = (rel.square().sum(-1) + far_dz2).sqrt()
+    return rel.select(-1, 0) / d, d

@@ -31,6 +31,8 @@ COARSE_SPACING = 0.05
 """lambda spacing of the coarse stage"""
 EXACT_BUDGET = 2**22
 """candidate evaluations (rows x grid combinations) per chunk of the exact search"""
+CONSTANT_ROUNDS = 4
+"""rounds of coordinate ascent of :meth:`LambdaSearch.best_constant`"""
 
 
 class LambdaSearch:
@@ -117,6 +119,50 @@ class LambdaSearch:
         rows = max(EXACT_BUDGET // len(self.full), 1)
         return torch.cat([self._best_of(gain[a:a + rows], gain_int[a:a + rows], self.full)
                           for a in range(0, gain.shape[0], rows)])
+
+    def best_constant(self, gain: torch.Tensor, gain_int: torch.Tensor) -> torch.Tensor:
+        """The grid lambdas, one per BS and the same in every row, that maximise the mean of J_f
+        over the rows (e.g. the gains of many slots): the constant power split of a policy
+        without CSI (the ``los`` baseline).
+
+        Every cluster at once: the best of the coarse joint grid (spacing ``COARSE_SPACING``),
+        then coordinate ascent over the full 1-D grid of each of the cluster's lambdas in turn
+        until no lambda changes (at most ``CONSTANT_ROUNDS`` rounds).
+
+        Args:
+            gain, gain_int: ``[R, I, U]`` float, as :meth:`__call__`, one row per sampled slot.
+
+        Returns:
+            ``[I]`` float lambdas on the grid (0 for BSs outside every cluster).
+        """
+        F = self.membership.shape[0]
+        if F == 0:
+            return gain.new_zeros(gain.shape[1])
+        cols = torch.arange(F, device=gain.device)
+        coarse = self.coarse.unsqueeze(1).expand(-1, F, -1)  # [C1, F, S]
+        j = self.coarse[self._mean_objective(gain, gain_int, coarse).argmax(0)]  # [F, S]
+        grid = torch.arange(1, self.J, device=gain.device)
+        for _ in range(CONSTANT_ROUNDS):
+            before = j.clone()
+            for s in range(self.slots):
+                cand = j.unsqueeze(0).repeat(len(grid), 1, 1)  # [C, F, S]
+                cand[:, :, s] = grid.unsqueeze(1)
+                j = cand[self._mean_objective(gain, gain_int, cand).argmax(0), cols]
+            if torch.equal(j, before):
+                break
+        return self._lam(j)
+
+    def _mean_objective(self, gain: torch.Tensor, gain_int: torch.Tensor,
+                        candidates: torch.Tensor) -> torch.Tensor:
+        """Mean over the rows of J_f for grid-index candidates ``[C, F, S]`` -> ``[C, F]``."""
+        C = candidates.shape[0]
+        lam = self._lam(candidates).unsqueeze(0)  # [1, C, I]
+        rows = max(EXACT_BUDGET // C, 1)
+        total = 0.0
+        for a in range(0, gain.shape[0], rows):
+            terms = self._terms(gain[a:a + rows], gain_int[a:a + rows])
+            total = total + self._objective(terms, lam).sum(0)
+        return total / gain.shape[0]
 
     def _terms(self, gain: torch.Tensor, gain_int: torch.Tensor) -> NomaTerms:
         terms = noma_terms(gain, gain_int, self.membership, self.inv_rho)

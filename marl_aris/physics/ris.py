@@ -1,4 +1,4 @@
-"""RIS reflection, effective channels and CSI-aware co-phasing (paper eqs. 3, 4, 6).
+"""RIS reflection, effective channels, CSI-aware and line-of-sight co-phasing (paper eqs. 2-4, 6).
 
 Shapes use N environments, I BSs, M ARIS, U users, K elements. Channels are kept as a unit-free
 "normalised" part and a real scale per link (see :mod:`marl_aris.physics.fading`), so that the
@@ -12,7 +12,7 @@ import math
 
 import torch
 
-from marl_aris.physics.fading import unit_phasor
+from marl_aris.physics.fading import steering_vector, unit_phasor
 
 
 def wrap_phase(theta: torch.Tensor) -> torch.Tensor:
@@ -113,3 +113,45 @@ def cophase(
     w = vecs[..., -1]  # principal eigenvector, [N, F, S]
     v = (C.conj() * w.unsqueeze(-1)).sum(2).sum(1)  # disjoint ARIS supports: sum over f, [N, M*K]
     return torch.angle(v).view(N, M, K)
+
+
+def los_cophase(
+    sin_br: torch.Tensor,
+    d_br: torch.Tensor,
+    sin_ru: torch.Tensor,
+    d_ru: torch.Tensor,
+    K: int,
+    alpha: float,
+    members: torch.Tensor,
+    member_mask: torch.Tensor,
+    edge_user: torch.Tensor,
+    target: torch.Tensor,
+) -> torch.Tensor:
+    """Co-phasing of the line-of-sight cascaded paths, from positions only (no CSI).
+
+    The deterministic part of eq. 2 (the channel as kappa -> infinity) is known from the
+    geometry: ``h_im ~ sqrt(beta_im) a(w_im)`` and ``h_mu ~ sqrt(beta_mu) a(w_mu)`` with the ULA
+    steering vector a (:func:`~marl_aris.physics.fading.steering_vector`) and the mean gain
+    ``beta = rho_0 d^-alpha`` (rho_0 is a common factor and drops out). :func:`cophase` on these
+    LOS channels gives the phases: exact co-phasing ``theta_k = -k pi (sin w_im + sin w_mf)``
+    (up to a common phase) for a one-BS cluster, the principal-eigenvector projection for a CoMP
+    cluster. They co-phase a pure-LOS channel exactly and are what the ``los`` baseline and the
+    ``los_residual`` phase parametrisation use.
+
+    Args:
+        sin_br: ``[N, I, M]`` steering sines of the BS -> ARIS links; d_br: ``[N, I, M]`` their
+            3-D lengths, metres.
+        sin_ru: ``[N, M, U]`` steering sines of the ARIS -> user links; d_ru: ``[N, M, U]``
+            their lengths, metres.
+        K: elements per ARIS. alpha: path-loss exponent of the RIS links (``alpha_ris``).
+        members, member_mask, edge_user, target: the clusters and each ARIS's target cluster, as
+            in :func:`cophase`.
+
+    Returns:
+        ``[N, M, K]`` float, phases in [-pi, pi).
+    """
+    a_br = steering_vector(sin_br, K)  # [N, I, M, K]
+    a_ru = steering_vector(sin_ru, K)  # [N, M, U, K]
+    half = -0.5 * alpha
+    return cophase(a_br, d_br.pow(half), a_ru, d_ru.pow(half), members, member_mask, edge_user,
+                   target)

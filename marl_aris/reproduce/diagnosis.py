@@ -38,7 +38,7 @@ from marl_aris.policies import Action, Policy
 from marl_aris.reproduce.jobs import run_dir
 from marl_aris.reproduce.points import EVAL_SEED_BASE, PAPER_POINT, Budget
 from marl_aris.reproduce.results import POINTS_DIR, RESULT_FORMAT, LambdaMeter, load_result
-from marl_aris.sim.simulator import BatchedSimulator, SlotChannels
+from marl_aris.sim.simulator import BatchedSimulator
 from marl_aris.train.checkpoint import CHECKPOINT_NAME
 from marl_aris.train.policy import CheckpointPolicy
 
@@ -63,16 +63,6 @@ LABELS = {
 """row labels of the summary table"""
 
 
-def los_phases(sim: BatchedSimulator, channels: SlotChannels) -> torch.Tensor:
-    """Co-phasing on the deterministic line-of-sight part of the slot's RIS links.
-
-    With every fading draw zero, the Rician links reduce to ``sqrt(kappa) a(w)`` times their
-    scale (:mod:`marl_aris.physics.fading`), which depends only on where the ARIS is.
-    """
-    zero = torch.zeros(sim.num_envs, sim.noise.width, dtype=sim.cdtype, device=sim.device)
-    return sim.cophase(sim.draw_channels(channels.uav_xy, zero))
-
-
 class Ablated(Policy):
     """``inner``'s moves, with its phases and lambda taken from ``inner`` or a reference."""
 
@@ -87,7 +77,7 @@ class Ablated(Policy):
     def act(self, sim: BatchedSimulator) -> Action:
         a = self.inner.act(sim)
         theta = {"policy": a.theta, "csi": sim.cophase,
-                 "los": lambda ch: los_phases(sim, ch)}[self.phase_source]
+                 "los": lambda ch: sim.los_phases(ch.uav_xy)}[self.phase_source]
         lam = a.lam if self.power_source == "policy" else sim.lambda_search
         return Action(a.move, theta, lam)
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from baselines import ClosedFormPolicy, ExhaustivePolicy, NoRisPolicy
+from baselines import ClosedFormPolicy, ExhaustivePolicy, LosPolicy, NoRisPolicy
 from marl_aris.policies import Policy
 
 PAPER_TX_POWER_DBM = 20.0
@@ -98,16 +98,19 @@ METHODS: dict[str, Method] = {m.name: m for m in [
     # the exhaustive plan of seed s uses Monte Carlo seed s: its seeds vary like a training seed
     Method("exhaustive", "Exhaustive search", policy=lambda seed: ExhaustivePolicy(plan_seed=seed)),
     Method("closed_form", "Closed form (hover)", policy=lambda seed: ClosedFormPolicy()),
+    Method("los", "LOS co-phasing (hover, no CSI)", policy=lambda seed: LosPolicy()),
     Method("no_ris", "No RIS", policy=lambda seed: NoRisPolicy()),
 ]}
 """every method, by CSV name"""
 
 FIG2_METHODS = ("mo_ppo", "mo_ppo_random_ps", "comp_oma")
 """training curves of Fig. 2 (plus the exhaustive level)"""
-FIG3_METHODS = ("mo_ppo", "h_ppo", "comp_oma", "exhaustive", "closed_form", "no_ris")
+FIG3_METHODS = ("mo_ppo", "h_ppo", "comp_oma", "exhaustive", "closed_form", "los", "no_ris")
 """lines of Fig. 3"""
 FIG4_METHODS = ("mo_ppo", "exhaustive", "closed_form", "no_ris")
 """bars of Fig. 4 (the paper discusses the MO-PPO / exhaustive gap as K grows)"""
+PAPER_POINT_METHODS = (*FIG2_METHODS, "los", "exhaustive")
+"""rows of the Fig. 2 table: the trained curves, the no-CSI reference and the upper reference"""
 
 
 @dataclass(frozen=True)
@@ -160,7 +163,7 @@ class Budget:
 
     def cells(self) -> list[tuple[str, Point]]:
         """Every (method, point) to evaluate, each once, in a stable order."""
-        want: list[tuple[str, Point]] = [(m, PAPER_POINT) for m in (*FIG2_METHODS, "exhaustive")]
+        want: list[tuple[str, Point]] = [(m, PAPER_POINT) for m in PAPER_POINT_METHODS]
         want += [(m, p) for p in self.fig3_points() for m in FIG3_METHODS]
         want += [(m, p) for p in self.fig4_points() for m in FIG4_METHODS]
         seen: dict[tuple[str, Point], None] = {}

@@ -9,7 +9,8 @@ point (I, M) of the budget:
   resumable) and evaluated from its checkpoint (deterministic actions);
 * ``mo_ppo_zero_shot`` -- the checkpoint trained at *another* point evaluated here unchanged (the
   local observations have a fixed size, :mod:`marl_aris.sim.observations`);
-* ``closed_form`` (hover, CSI-aware co-phasing, best lambda) and ``no_ris`` (best lambda), the
+* ``closed_form`` (hover, CSI-aware co-phasing, best lambda), ``los`` (hover, line-of-sight
+  co-phasing and constant lambdas: no CSI, what MO-PPO sees) and ``no_ris`` (best lambda), the
   baselines of :mod:`baselines`.
 
 A point's config is the paper config (``configs/paper.yaml``) with ``agents.mode: per_entity``, the
@@ -66,12 +67,14 @@ log = logging.getLogger("marl_aris.reproduce")
 LAYOUT = "hex"
 """``scenario.layout`` of every size point"""
 SCALE_METHODS = {"mo_ppo": "MO-PPO (shared critic)", "mo_ppo_zero_shot": "MO-PPO zero-shot",
-                 "closed_form": METHODS["closed_form"].label, "no_ris": METHODS["no_ris"].label}
+                 "closed_form": METHODS["closed_form"].label, "los": METHODS["los"].label,
+                 "no_ris": METHODS["no_ris"].label}
 """method name of scale.csv -> label"""
-BASELINES = ("closed_form", "no_ris")
+BASELINES = ("closed_form", "los", "no_ris")
 """the baselines evaluated at every point (policies of :data:`~marl_aris.reproduce.points.METHODS`)"""
-COLORS = {"mo_ppo": "C0", "mo_ppo_zero_shot": "C1", "closed_form": "C4", "no_ris": "C7"}
-"""one colour per method (closed_form and no_ris as in the paper figures)"""
+COLORS = {"mo_ppo": "C0", "mo_ppo_zero_shot": "C1", "closed_form": "C4", "los": "C5",
+          "no_ris": "C7"}
+"""one colour per method (the baselines as in the paper figures)"""
 RESULT_FORMAT = 1
 """version of the scale result files; bump it when their fields change"""
 TRANSFER_GOAL = 0.95
@@ -369,8 +372,7 @@ def transfer_section(cells: ScaleCells, budget: ScaleBudget) -> list[str]:
                ("safety_violations", 1))
     for label, key in ((f"MO-PPO trained at {dst.label}", ("mo_ppo", dst, dst)),
                        (f"MO-PPO trained at {src.label}, zero-shot", ("mo_ppo_zero_shot", dst, src)),
-                       (SCALE_METHODS["closed_form"], ("closed_form", dst, None)),
-                       (SCALE_METHODS["no_ris"], ("no_ris", dst, None))):
+                       *((SCALE_METHODS[b], (b, dst, None)) for b in BASELINES)):
         lines.append(f"| {label} | " + " | ".join(_entry(cells, key, m, d) for m, d in metrics)
                      + " |")
     lines += ["", "Every trained checkpoint at every trained size (sum rate per user, bps/Hz; the "
@@ -391,7 +393,8 @@ def summary_markdown(cells: ScaleCells, budget: ScaleBudget, found: list[Finding
     head = "| method | " + " | ".join(p.label for p in cols) + " |"
     rule = "|---" * (len(cols) + 1) + "|"
     lines = [
-        f"# Scale-out: shared-critic MO-PPO vs closed form and no RIS (`{budget.name}` budget)", "",
+        f"# Scale-out: shared-critic MO-PPO vs closed form, LOS and no RIS (`{budget.name}` budget)",
+        "",
         f"Run: {info['finished']}, {info['wall_s'] / 60:.1f} min in this call ({info['trained']} "
         f"training runs trained now, {info['skipped']} found finished, {info['failed']} failed). "
         f"Layout `{LAYOUT}`, per-entity agents, the paper's config otherwise; MO-PPO: "

@@ -15,13 +15,13 @@ import numpy as np
 
 from marl_aris.reproduce.diagnosis import LABELS
 from marl_aris.reproduce.points import (
-    FIG2_METHODS,
     FIG3_METHODS,
     FIG4_METHODS,
     FIG4_TX_POWER_DBM,
     FIG5_EVERY_SLOTS,
     METHODS,
     PAPER_POINT,
+    PAPER_POINT_METHODS,
     PAPER_RIS_ELEMENTS,
     Budget,
     Point,
@@ -238,7 +238,7 @@ def diagnosis_table(cells: Cells, diagnoses: list[dict]) -> list[str]:
 
     for name, label in LABELS.items():
         lines.append(row(label, [d[name] for d in diagnoses]))
-    for m in ("closed_form", "exhaustive"):
+    for m in ("los", "closed_form", "exhaustive"):
         c = cells.get((m, PAPER_POINT))
         if c and c.results:
             lines.append(row(METHODS[m].label + " (reference)", c.results))
@@ -264,7 +264,7 @@ def summary_markdown(cells: Cells, budget: Budget, found: list[Finding], curves_
         "| method | evaluated episode reward | training reward, last "
         f"{FINAL_FRACTION:.0%} of episodes |", "|---|---|---|",
     ]
-    for m in (*FIG2_METHODS, "exhaustive"):
+    for m in PAPER_POINT_METHODS:
         c = cells.get((m, PAPER_POINT))
         ev = fmt(*c.stat("mean_reward"), 1) if c and c.results else "n/a"
         tr = curves_final.get(m)

@@ -25,12 +25,18 @@ import torch
 
 from marl_aris.config.schema import Config
 from marl_aris.errors import UserError
-from marl_aris.physics.fading import rician_scale, steering_vector
+from marl_aris.physics.fading import rician_scale, ris_link_geometry, steering_vector
 from marl_aris.physics.mobility import HOVER, apply_moves
 from marl_aris.physics.power import LambdaSearch
 from marl_aris.physics.rates import cluster_weights, noma_rates, oma_rates
 from marl_aris.physics.reward import reward as eq12_reward
-from marl_aris.physics.ris import cophase, quantize_phase, reflected_channel, reflection
+from marl_aris.physics.ris import (
+    cophase,
+    los_cophase,
+    quantize_phase,
+    reflected_channel,
+    reflection,
+)
 from marl_aris.physics.units import db_to_linear, noise_power_dbm, transmit_snr
 from marl_aris.scenario.build import build_layout
 from marl_aris.scenario.layout import Layout
@@ -340,10 +346,9 @@ class BatchedSimulator:
         if not self.use_ris:
             return SlotChannels(uav_xy, h_direct, None, None, None, None)
         # both hops of every ARIS at once: far ends = BSs then users, [N, M, I + U]
-        rel = self._far_xy.unsqueeze(1) - uav_xy.unsqueeze(2)  # [N, M, I + U, 2]
-        d = (rel.square().sum(-1) + self._far_dz2).sqrt()  # 3-D distances
+        sin_w, d = ris_link_geometry(uav_xy, self._far_xy, self._far_dz2)  # [N, M, I + U]
         # g <- sqrt(kappa) a(w) + g (eq. 2, as rician_normalized_), sin w = dx / d_3D
-        a = steering_vector(rel.select(-1, 0) / d, K)  # [N, M, I + U, K]
+        a = steering_vector(sin_w, K)  # [N, M, I + U, K]
         g_br = normal.narrow(1, I * U, I * M * K).view(N, I, M, K)
         g_ru = normal.narrow(1, I * U + I * M * K, M * U * K).view(N, M, U, K)
         g_br.add_(a.narrow(2, 0, I).transpose(1, 2), alpha=math.sqrt(self.kappa))
@@ -438,6 +443,19 @@ class BatchedSimulator:
         return cophase(channels.g_br, channels.scale_br, channels.g_ru, channels.scale_ru,
                        self.members, self.member_mask, self.edge_user,
                        self.target_cluster(channels.uav_xy))
+
+    def los_phases(self, uav_xy: torch.Tensor) -> torch.Tensor:
+        """Line-of-sight co-phasing of every ARIS at ``uav_xy [N, M, 2]`` toward its nearest edge
+        user's cluster, from the known positions only (:func:`~marl_aris.physics.ris.los_cophase`,
+        no CSI), ``[N, M, K]``."""
+        if not self.use_ris or self.F == 0:
+            return torch.zeros(self.num_envs, self.M, self.K, dtype=self.dtype, device=self.device)
+        sin_w, d = ris_link_geometry(uav_xy, self._far_xy, self._far_dz2)  # [N, M, I + U]
+        I = self.I
+        return los_cophase(
+            sin_w[..., :I].transpose(1, 2), d[..., :I].transpose(1, 2), sin_w[..., I:], d[..., I:],
+            self.K, self.cfg.channel.alpha_ris, self.members, self.member_mask, self.edge_user,
+            self.target_cluster(uav_xy))
 
     def rng_state(self) -> dict:
         """Everything random the simulator holds, for exact checkpoint / resume."""

@@ -1,0 +1,99 @@
+"""The ``los`` baseline: line-of-sight co-phasing and constant lambdas, no CSI (SPEC.md section 5).
+
+It sees what a learned policy sees (the known positions of BSs, users and UAVs), never a fading
+draw, so it is the reference a learned policy has to beat:
+
+* every UAV hovers at its start, or follows a given list of moves;
+* every ARIS co-phases the line-of-sight parts of its cascaded paths toward the edge user nearest
+  to it, computed from the positions after the slot's move
+  (:meth:`~marl_aris.sim.BatchedSimulator.los_phases`,
+  :func:`marl_aris.physics.ris.los_cophase`);
+* every clustered BS transmits with one constant lambda, chosen before evaluation by a search on
+  other episodes (:func:`search_lambdas`).
+
+Protocol of the lambda search: ``baseline.los_search_episodes`` whole episodes of the policy's own
+trajectory and LOS phases are simulated on a stream seeded from ``baseline.los_search_seed``
+through its own spawn key (:func:`search_seed`), so they are never the episodes of an evaluation
+(``run_episodes`` seeds its simulators from the evaluation seed without that key, whatever the
+two integers); the lambdas on the ``baseline.lam_grid_step`` grid that maximise the mean
+per-slot reward share of every cluster over those slots are kept
+(:meth:`~marl_aris.physics.power.LambdaSearch.best_constant`). The lambdas do not change the
+channels, so the search needs no second pass. It runs again at every ``reset`` (a fraction of a
+second at the paper size); nothing is cached.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from marl_aris.config import Config
+from marl_aris.policies import Action, Policy
+from marl_aris.sim.simulator import BatchedSimulator
+
+SEARCH_STREAM = 0x105
+"""spawn key of the lambda search's noise stream (keeps it apart from every evaluation stream)"""
+
+
+def search_seed(los_search_seed: int) -> int:
+    """The noise seed of the lambda search's simulator, from ``baseline.los_search_seed``."""
+    seq = np.random.SeedSequence(los_search_seed, spawn_key=(SEARCH_STREAM,))
+    return int(seq.generate_state(1)[0])
+
+
+def _moves(sim: BatchedSimulator, moves: torch.Tensor | None) -> torch.Tensor:
+    """``[N, M]`` long: the slot's moves, hover without a path."""
+    if moves is None:
+        return sim.hover()
+    return moves[int(sim.t[0])].to(sim.device).expand(sim.num_envs, sim.M).contiguous()
+
+
+def _los(sim: BatchedSimulator):
+    """The phase function of a slot: LOS co-phasing at the slot's (post-move) positions."""
+    return lambda channels: sim.los_phases(channels.uav_xy)
+
+
+def search_lambdas(cfg: Config, moves: torch.Tensor | None = None,
+                   device: torch.device | str = "cpu") -> torch.Tensor:
+    """The constant lambdas ``[I]`` of the ``los`` policy (see the module docstring).
+
+    Args:
+        cfg: the evaluation config (with the policy's overrides).
+        moves: ``[T, M]`` or ``[T]`` long moves of the path to follow; None: hover.
+        device: torch device of the search.
+    """
+    b = cfg.baseline
+    sim = BatchedSimulator(cfg, b.los_search_episodes, device, seed=search_seed(b.los_search_seed),
+                           prefetch=False)
+    gains: list[torch.Tensor] = []
+    gains_int: list[torch.Tensor] = []
+
+    def capture(gain: torch.Tensor, gain_int: torch.Tensor) -> torch.Tensor:
+        gains.append(gain)
+        gains_int.append(gain_int)
+        return sim.lam
+
+    for _ in range(sim.T):
+        sim.step(_moves(sim, moves), _los(sim), capture)
+    sim.close()
+    return sim.lambda_search.best_constant(torch.cat(gains), torch.cat(gains_int))
+
+
+class LosPolicy(Policy):
+    """Hover (or a given path) + line-of-sight co-phasing + constant searched lambdas."""
+
+    name = "los"
+    overrides = {"agents.phase_mode": "learned", "agents.trajectory": "learned"}
+
+    def __init__(self, moves: torch.Tensor | None = None):
+        """``moves``: ``[T, M]`` or ``[T]`` long moves of a path to follow; None: hover."""
+        self.moves = moves
+
+    def reset(self, sim: BatchedSimulator, seed: int) -> None:
+        self.lam = None
+        if sim.cfg.system.access == "noma":
+            lam = search_lambdas(sim.cfg, self.moves, sim.device)
+            self.lam = lam.expand(sim.num_envs, -1).contiguous()
+
+    def act(self, sim: BatchedSimulator) -> Action:
+        return Action(_moves(sim, self.moves), _los(sim), self.lam)

@@ -1,0 +1,136 @@
+"""The ``los`` baseline: line-of-sight co-phasing from positions, constant searched lambdas."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from baselines.los import LosPolicy, search_lambdas, search_seed
+from marl_aris.config import load_config
+from marl_aris.evaluation import run_episodes
+from marl_aris.physics.fading import steering_vector
+from marl_aris.physics.ris import los_cophase, reflected_channel, reflection
+from marl_aris.sim.simulator import BatchedSimulator
+
+PAPER = "configs/paper.yaml"
+F64 = torch.float64
+
+
+def test_los_cophase_aligns_every_element_of_a_one_bs_pure_los_path():
+    """One BS, pure LOS (kappa -> infinity): every cascaded term a_k(w_br) a_k(w_ru) e^{j theta_k}
+    has the same phase, so |sum_k| = K exactly (and the gain of a scaled channel is maximal)."""
+    gen = torch.Generator().manual_seed(3)
+    N, K = 5, 37
+    sin_br = torch.rand(N, 1, 1, generator=gen, dtype=F64) * 2 - 1
+    sin_ru = torch.rand(N, 1, 2, generator=gen, dtype=F64) * 2 - 1
+    d_br, d_ru = torch.full((N, 1, 1), 40.0, dtype=F64), torch.full((N, 1, 2), 60.0, dtype=F64)
+    members, mask = torch.zeros(1, 1, dtype=torch.long), torch.ones(1, 1, dtype=torch.bool)
+    edge_user = torch.tensor([1])
+    theta = los_cophase(sin_br, d_br, sin_ru, d_ru, K, 2.2, members, mask, edge_user,
+                        torch.zeros(N, 1, dtype=torch.long))
+    terms = steering_vector(sin_br[:, 0, 0], K) * steering_vector(sin_ru[:, 0, 1], K)
+    total = (terms * reflection(theta[:, 0])).sum(-1).abs()
+    torch.testing.assert_close(total, torch.full((N,), float(K), dtype=F64))
+    # the other user (not targeted) is not co-phased
+    other = steering_vector(sin_br[:, 0, 0], K) * steering_vector(sin_ru[:, 0, 0], K)
+    assert ((other * reflection(theta[:, 0])).sum(-1).abs() < 0.9 * K).all()
+
+
+def _pure_los_channels(sim: BatchedSimulator):
+    """The slot's channels with every fading draw zero: h = sqrt(beta kappa / (1 + kappa)) a."""
+    normal = torch.zeros(sim.num_envs, sim.noise.width, dtype=sim.cdtype)
+    return sim.draw_channels(sim.uav_xy, normal)
+
+
+@pytest.mark.parametrize("xy", [(0.0, 35.0), (-20.0, 10.0), (30.0, -40.0)])
+def test_los_phases_equal_csi_cophasing_of_a_pure_los_channel(xy):
+    """On the paper's CoMP cluster (two BSs, eigenvector co-phasing) with a pure-LOS channel, the
+    phases from positions alone are those of CSI-aware co-phasing, and reach its gain."""
+    cfg = load_config(PAPER, {"channel.dtype": "complex128"})
+    sim = BatchedSimulator(cfg, 2, prefetch=False)
+    sim.uav_xy = torch.tensor([[xy]], dtype=F64).expand(2, 1, 2).clone()
+    ch = _pure_los_channels(sim)
+    csi, los = sim.cophase(ch), sim.los_phases(sim.uav_xy)
+
+    def edge_signal(theta):  # sum_i |H_if|^2 of the edge user over the cluster's BSs
+        H = reflected_channel(ch.g_br, ch.scale_br, ch.g_ru, ch.scale_ru, reflection(theta))
+        return H[:, :, -1].abs().square().sum(-1)
+
+    torch.testing.assert_close(edge_signal(los), edge_signal(csi), rtol=1e-9, atol=0)
+    # equal up to one common phase per ARIS (eigenvectors have an arbitrary phase)
+    diff = torch.polar(torch.ones_like(los), los - csi)
+    assert (diff / diff[..., :1]).angle().abs().max() < 1e-6
+
+
+def _brute_force_constant(search, gain, gain_int):
+    """Mean J_f of every grid pair (the paper's one cluster of two BSs), the best one."""
+    j = torch.arange(1, search.J)
+    cand = torch.cartesian_prod(j, j).view(-1, 1, 2)  # [C, F=1, S=2]
+    score = search._mean_objective(gain, gain_int, cand)[:, 0]
+    return search._lam(cand[score.argmax()]), score.max()
+
+
+def test_best_constant_lambda_is_the_grid_optimum_of_the_mean_reward():
+    cfg = load_config(PAPER, {"baseline.lam_grid_step": 0.01})
+    sim = BatchedSimulator(cfg, 8, seed=4, prefetch=False)
+    gains, ints = [], []
+    for _ in range(30):
+        ch = sim.advance(sim.hover())
+        g, gi = sim.gains(ch, sim.los_phases(sim.uav_xy))
+        gains.append(g)
+        ints.append(gi)
+    gain, gain_int = torch.cat(gains), torch.cat(ints)
+    search = sim.lambda_search
+    got = search.best_constant(gain, gain_int)
+    want, best = _brute_force_constant(search, gain, gain_int)
+    cand = torch.round((got - 0.5) / search.step).long().view(1, 1, 2)
+    assert search._mean_objective(gain, gain_int, cand)[0, 0] == pytest.approx(float(best), rel=1e-6)
+    torch.testing.assert_close(got, want)
+
+
+def test_lambda_search_runs_on_episodes_of_its_own_stream():
+    """The search's noise seed is none of the seeds an evaluation with the same integer seed uses,
+    the lambdas do not depend on the evaluation seed, and the search seed changes them."""
+    for s in range(4):
+        eval_seeds = np.random.SeedSequence(s).generate_state(2)  # as run_episodes, one batch
+        assert search_seed(s) not in set(int(x) for x in eval_seeds)
+    cfg = load_config(PAPER, {"scenario.slots": 20, "baseline.los_search_episodes": 2,
+                              "baseline.lam_grid_step": 0.01})
+    policy = LosPolicy()
+    lams = []
+    for seed in (0, 123):
+        sim = BatchedSimulator(cfg, 2, seed=seed, prefetch=False)
+        policy.reset(sim, seed)
+        lams.append(policy.lam[0].clone())
+    torch.testing.assert_close(lams[0], lams[1])
+    others = {tuple(search_lambdas(load_config(cfg, {"baseline.los_search_seed": s})).tolist())
+              for s in range(2, 8)}
+    assert len(others) > 1  # different search episodes, different (noisy) optima
+
+
+def test_los_follows_a_given_path_with_phases_of_the_moved_positions():
+    cfg = load_config(PAPER, {"scenario.slots": 6, "baseline.los_search_episodes": 1})
+    moves = torch.tensor([0, 0, 2, 2, 4, 1])  # left, left, down, down, hover, right
+    policy = LosPolicy(moves)
+    sim = BatchedSimulator(cfg, 3, prefetch=False)
+    policy.reset(sim, 0)
+    for _ in range(6):
+        out = sim.step(*policy.act(sim))
+        torch.testing.assert_close(out.theta, sim.los_phases(out.uav_xy))
+    torch.testing.assert_close(sim.uav_xy[0, 0], torch.tensor([-1.0, 33.0]))
+
+
+def test_los_beats_hover_with_random_phases_and_the_same_lambdas():
+    """What LOS co-phasing is worth: uniform phases with a searched constant lambda (BS1's, at
+    both BSs) earn clearly less."""
+    cfg = load_config(PAPER, {"scenario.slots": 40, "baseline.los_search_episodes": 2})
+    los = run_episodes(cfg, LosPolicy(), 4, seed=5)
+    lam = float(search_lambdas(load_config(cfg, {"agents.phase_mode": "learned"}))[1])
+    from baselines import HoverRandomPhasePolicy
+
+    rnd = run_episodes(load_config(cfg, {"baseline.lam": lam}), HoverRandomPhasePolicy(), 4, seed=5)
+    assert los.reward.mean() > 1.03 * rnd.reward.mean()
+    assert math.isfinite(float(los.reward.mean()))
