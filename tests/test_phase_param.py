@@ -8,6 +8,7 @@ from marl_aris.config import load_config
 from marl_aris.envs import GroupAction, VectorEnv
 from marl_aris.envs.vector import phases_from_action
 from marl_aris.physics.fading import steering_vector
+from marl_aris.physics.ris import wrap_phase
 
 
 def test_linear_phase_front():
@@ -51,3 +52,27 @@ def test_linear_phase_actions_drive_the_simulator():
     torch.testing.assert_close(st.out.theta, expected.expand(3, 1, -1))
     assert g.cont_dim == 4
     env.close()
+
+
+def test_los_residual_zero_is_line_of_sight_co_phasing_after_the_move():
+    """agents.phase_param: los_residual -- residual 0 applies the LOS co-phasing of the position
+    the ARIS moved to in this slot (joint and per_entity), a residual adds to it."""
+    for mode, group in (("joint", "joint"), ("per_entity", "uav")):
+        cfg = load_config("configs/paper.yaml", {"agents.mode": mode, "scenario.slots": 10,
+                                                 "agents.phase_param": "los_residual"})
+        env = VectorEnv(cfg, 2)
+        env.reset(seed=0)
+        g = env.groups[group]
+        assert g.num_phases == env.sim.K
+        K = env.sim.K
+        for residual in (0.0, 0.4):
+            acts = {n: GroupAction(torch.zeros(2, s.num_agents, s.num_moves, dtype=torch.long),
+                                   torch.full((2, s.num_agents, s.cont_dim), 0.75))
+                    for n, s in env.groups.items() if s.learns}
+            acts[group].cont[..., :K] = residual
+            acts[group].move[...] = 0  # left: the phases must follow the new position
+            st = env.step(acts)
+            los = env.sim.los_phases(st.out.uav_xy)
+            torch.testing.assert_close(st.out.theta, wrap_phase(los + residual))
+        assert float(st.out.uav_xy[0, 0, 0]) == -2.0
+        env.close()

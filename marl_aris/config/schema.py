@@ -139,12 +139,15 @@ class AgentsConfig:
     """RIS phases from the agent, drawn uniformly each slot, or CSI-aware co-phasing"""
     trajectory: Literal["learned", "hover"] = "learned"
     """``hover`` keeps every UAV at its start (the H-PPO baseline)"""
-    phase_param: Literal["elementwise", "linear"] = "elementwise"
+    phase_param: Literal["elementwise", "linear", "los_residual"] = "elementwise"
     """how a trained policy parametrises learned phases: ``elementwise``, one action per element
-    (the paper's K phases per ARIS), or ``linear``, two actions per ARIS, an offset and a
+    (the paper's K phases per ARIS); ``linear``, two actions per ARIS, an offset and a
     per-element increment, ``theta_k = wrap(offset + k * increment)``: the linear phase front of
-    a ULA's line-of-sight co-phasing, whatever K is (training-side only; the PettingZoo and
-    Gymnasium envs always take K phases)"""
+    a ULA's line-of-sight co-phasing, whatever K is; or ``los_residual``, K actions per ARIS
+    added to the line-of-sight co-phasing of its position after the move,
+    ``theta = wrap(theta_LOS + residual)`` (:meth:`BatchedSimulator.los_phases`, no CSI: a
+    policy with residual 0 co-phases like the ``los`` baseline). Training-side only; the
+    PettingZoo and Gymnasium envs always take K phases"""
     obs_users: int = 3
     """per-entity observations: nearest users seen by each agent"""
     obs_obstacles: int = 2

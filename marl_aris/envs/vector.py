@@ -16,7 +16,9 @@ parts take their defaults (hover, the simulator's phase rule, the last lambda).
 Continuous actions are in physical units (phases in [-pi, pi), lambdas in (0.5, 1)); mapping a
 policy's unbounded samples into these bounds is the trainer's job. With ``agents.phase_param:
 linear`` an ARIS's phase action is an offset and a per-element increment (two numbers, whatever
-K is) that :func:`phases_from_action` turns into the K phases. Episodes end by truncation
+K is) that :func:`phases_from_action` turns into the K phases; with ``los_residual`` it is K
+residuals on the line-of-sight co-phasing of the ARIS's position after the slot's move (a
+function of the slot handed to the simulator, which knows that position). Episodes end by truncation
 after T slots only; the env then resets those environments itself and hands back the final
 observations and state for value bootstrapping.
 """
@@ -305,8 +307,11 @@ def to_sim_action(sim: BatchedSimulator, groups: dict[str, GroupSpec],
                            f"agent group {name!r}: a continuous action outside its bounds "
                            "(phases in [-pi, pi], lambdas in [0.5, 1]) or NaN"))
             if spec.num_phases:
-                linear = s.cfg.agents.phase_param == "linear"
-                theta = phases_from_action(c[..., : spec.num_phases].reshape(N, s.M, -1), s.K, linear)
+                param = s.cfg.agents.phase_param
+                theta = phases_from_action(c[..., : spec.num_phases].reshape(N, s.M, -1), s.K,
+                                           param == "linear")
+                if param == "los_residual":
+                    theta = _on_los(s, theta)
             if spec.cont_dim > spec.num_phases:
                 lam_c = c[..., spec.num_phases:].reshape(N, -1)  # [N, P]
                 lam = s.lam.clone()
@@ -326,6 +331,12 @@ def phases_from_action(p: torch.Tensor, K: int, linear: bool) -> torch.Tensor:
         return p
     k = torch.arange(K, dtype=p.dtype, device=p.device)
     return wrap_phase(p[..., :1] + p[..., 1:] * k)
+
+
+def _on_los(sim: BatchedSimulator, residual: torch.Tensor):
+    """``agents.phase_param: los_residual``: the phases of a slot as a function of its channels,
+    ``wrap(theta_LOS + residual)`` with theta_LOS from the post-move positions only."""
+    return lambda channels: wrap_phase(sim.los_phases(channels.uav_xy) + residual)
 
 
 def _require(x: torch.Tensor | None, group: str, part: str) -> torch.Tensor:
