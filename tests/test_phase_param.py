@@ -76,3 +76,26 @@ def test_los_residual_zero_is_line_of_sight_co_phasing_after_the_move():
             torch.testing.assert_close(st.out.theta, wrap_phase(los + residual))
         assert float(st.out.uav_xy[0, 0, 0]) == -2.0
         env.close()
+
+
+def test_actor_rates_off_hides_the_last_rates_from_the_actors_only():
+    for mode in ("joint", "per_entity"):
+        over = {"agents.mode": mode, "scenario.slots": 10}
+        envs = [VectorEnv(load_config("configs/paper.yaml", {**over, "agents.actor_rates": flag}), 2)
+                for flag in (True, False)]
+        for env in envs:
+            env.reset(seed=0)
+            acts = {n: GroupAction(torch.full((2, s.num_agents, s.num_moves), 4),
+                                   torch.full((2, s.num_agents, s.cont_dim), 0.75))
+                    for n, s in env.groups.items() if s.learns}
+            st = env.step(acts)
+        seen, hidden = (env.observations() for env in envs)
+        torch.testing.assert_close(envs[0].state(), envs[1].state())  # the critic keeps them
+        assert float(envs[0].state()[:, -3:].abs().min()) > 0
+        for name in seen:
+            differ = (seen[name] != hidden[name]).any((0, 1))
+            assert differ.any()  # the rate columns, and only they, read 0
+            assert (hidden[name][..., differ] == 0).all()
+        assert st.out.rates.min() > 0
+        for env in envs:
+            env.close()

@@ -156,6 +156,10 @@ class AgentsConfig:
     """per-entity observations: nearest UAVs seen by each agent (other UAVs for a UAV agent)"""
     obs_bs: int = 2
     """per-entity observations: nearest BSs seen by each UAV agent"""
+    actor_rates: bool = True
+    """the actors' observations hold the last slot's rates (the paper's state); false reads them
+    as 0 there (they are the last slot's fading, noise to a decision about the next slot), while
+    the centralised critic's state keeps them. Training-side only, as ``phase_param``"""
     agent_id_features: bool = False
     """append a one-hot agent index to per-entity observations (breaks size transfer if on)"""
 

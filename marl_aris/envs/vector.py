@@ -265,11 +265,14 @@ def group_specs(sim: BatchedSimulator) -> dict[str, GroupSpec]:
 
 def observations(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[str, torch.Tensor]:
     """group -> ``[N, A, obs_dim]`` observations of ``sim``'s current state (``groups`` from
-    :func:`group_specs`)."""
+    :func:`group_specs`); with ``agents.actor_rates: false`` the last slot's rates read as 0
+    (the critic's :func:`~marl_aris.sim.observations.joint_state` keeps them)."""
+    rates = None if sim.cfg.agents.actor_rates else torch.zeros_like(sim.rates)
     if "joint" in groups:
-        return {"joint": joint_state(sim).unsqueeze(1)}
+        return {"joint": joint_state(sim, rates).unsqueeze(1)}
     sizes = LocalSizes.from_config(sim.cfg.agents)
-    obs = {"uav": uav_observations(sim, sizes), "power": power_observations(sim, sizes)}
+    obs = {"uav": uav_observations(sim, sizes, rates),
+           "power": power_observations(sim, sizes, rates)}
     if sim.cfg.agents.agent_id_features:
         for name, x in obs.items():
             A = x.shape[1]
