@@ -1,5 +1,6 @@
 # Scale-out: 8 cells on a hexagonal lattice, 3 ARIS (SPEC.md section 4), shared-critic MO-PPO.
-# Every key is the paper's (configs/paper.yaml) except the lines commented as scale-out below.
+# Every key is the paper's (configs/paper.yaml) except the lines commented as scale-out or as the
+# marl_aris learner (marl_aris/config/learner.py) below.
 # Train: `marl-aris train configs/hex8_uav3.yaml --out runs/hex8_uav3`; the checkpoint acts at any other
 # (I, M) with the same K: `marl-aris evaluate runs/hex8_uav3 --policy checkpoint --set ...`.
 scenario:
@@ -52,7 +53,7 @@ agents:
   mode: per_entity           # power_<i> and uav_<m> agents, shared actors, one critic on state()
   phase_mode: learned
   trajectory: learned
-  phase_param: elementwise   # the paper's K phases per ARIS (linear: offset + increment)
+  phase_param: los_residual  # marl_aris learner
   obs_users: 3
   obs_obstacles: 2
   obs_uavs: 2
@@ -69,8 +70,8 @@ train:                       # MO-PPO, Table I (marl_aris/config/train.py docume
   epochs: 20                 # E
   minibatch_size: 128        # B
   hidden: 64
-  advantage: nstep           # eq. 14 (A3C n-step return to the segment end); or gae
-  gae_lambda: 0.95
+  advantage: gae             # marl_aris learner
+  gae_lambda: 0.0            # marl_aris learner
   vf_coef: 0.5
   ent_coef: 0.0
   max_grad_norm: 0.5

@@ -323,3 +323,15 @@ def test_training_sizes_are_capped_too(key):
 def test_a_dotted_key_under_a_value_is_an_unknown_key_not_a_section():
     msg = config_error(PAPER, {"scenario.slots.x": 3})
     assert msg.startswith("unknown config key 'scenario.slots.x'")
+
+
+def test_default_yaml_is_the_paper_with_the_marl_aris_learner():
+    """configs/default.yaml = configs/paper.yaml + LEARNER (the paper's MO-PPO stays as published
+    in paper.yaml, whose training rows keep the paper's values)."""
+    from marl_aris.config.learner import LEARNER
+
+    default = config_to_dict(load_config(PAPER.parent / "default.yaml"))
+    assert default == config_to_dict(load_config(PAPER, dict(LEARNER)))
+    paper = load_config(PAPER)
+    assert (paper.agents.phase_param, paper.train.advantage) == ("elementwise", "nstep")
+    assert (paper.train.lr, paper.train.clip_coef, paper.train.epochs) == (2.75e-4, 0.1, 20)

@@ -93,7 +93,7 @@ def test_training_jobs_cover_the_trained_cells_and_take_one_core(tmp_path):
     budget = tiny_budget(seeds=2, trained_tx_powers_dbm=(20.0,))
     jobs = training_jobs(base, budget, tmp_path, "cpu")
     trained = [(m, p) for m, p in budget.cells() if METHODS[m].trained]
-    assert len(jobs) == 2 * len(trained) == 8  # Fig. 2's three methods and H-PPO, 2 seeds
+    assert len(jobs) == 2 * len(trained) == 10  # Fig. 2's four methods and H-PPO, 2 seeds
     job = next(j for j in jobs if j.name == "h_ppo_pt20_k120_seed1")
     assert job.config.agents.trajectory == "hover" and job.config.train.seed == 1
     assert job.config.train.episodes == budget.train_episodes
@@ -286,7 +286,7 @@ def test_reproduce_paper_end_to_end_and_resume(tmp_path, monkeypatch):
     again = reproduce_paper(out, budget, base, torch.device("cpu"), workers=2)
     assert again.failed == []
     assert {p: p.stat().st_mtime_ns for p in (out / "points").rglob("*.json")} == stored
-    assert "0 training runs trained now, 3 found finished" in (out / "summary.md").read_text()
+    assert "0 training runs trained now, 4 found finished" in (out / "summary.md").read_text()
 
 
 def test_cli_rejects_a_missing_config(tmp_path, capsys):

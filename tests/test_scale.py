@@ -21,6 +21,7 @@ from test_simulator import recompute
 import marl_aris
 from marl_aris.cli import main
 from marl_aris.config import config_to_dict, load_config
+from marl_aris.config.learner import LEARNER
 from marl_aris.envs.vector import VectorEnv
 from marl_aris.errors import CheckpointError
 from marl_aris.physics.mobility import HOVER, MOVES
@@ -82,7 +83,7 @@ def test_scale_configs_are_the_paper_config_at_their_size(path, point):
 
 def test_line_config_is_the_paper_config_on_a_line():
     over = {"scenario.layout": "line", "scenario.num_cells": 4, "scenario.num_uavs": 2,
-            "scenario.num_obstacles": 7, "agents.mode": "per_entity"}
+            "scenario.num_obstacles": 7, "agents.mode": "per_entity", **LEARNER}
     assert config_to_dict(load_config(LINE4)) == config_to_dict(load_config(PAPER, over))
 
 
@@ -281,6 +282,9 @@ def test_a_hex8_checkpoint_acts_for_every_agent_at_hex16(hex8_run, capsys):
     policy.reset(sim, 0)
     for _ in range(5):
         a, again = policy.act(sim), policy.act(sim)
+        ch = sim.draw_channels(sim.uav_xy)  # los_residual phases are a function of the slot
+        a, again = (x._replace(theta=x.theta(ch) if callable(x.theta) else x.theta)
+                    for x in (a, again))
         assert all(torch.equal(x, y) for x, y in zip(a, again))  # deterministic
         assert a.move.shape == (3, 4) and torch.all((a.move >= 0) & (a.move < 5))
         assert a.theta.shape == (3, 4, 4) and torch.all(a.theta.abs() <= math.pi)

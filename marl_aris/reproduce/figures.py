@@ -53,7 +53,7 @@ FIG5_SIZE_IN = (8.6, 6.0)
 """width, height of Fig. 5 in inches (a square map and its legend beside it)"""
 LABEL_SPACING_M = 6.0
 """Fig. 5 labels a marker with its slot only this far (metres) from the last labelled one"""
-COLORS = {"mo_ppo": "C0", "mo_ppo_random_ps": "C1", "h_ppo": "C2", "comp_oma": "C3",
+COLORS = {"mo_ppo": "C0", "mo_ppo_marl_aris": "C8", "mo_ppo_random_ps": "C1", "h_ppo": "C2", "comp_oma": "C3",
           "exhaustive": "k", "closed_form": "C4", "los": "C5", "no_ris": "C7"}
 """one colour per method, the same in every figure"""
 

@@ -1,7 +1,9 @@
 """What ``reproduce paper`` runs: methods, the figures' sweep points, and the two budgets.
 
 Every method is the paper config (``configs/paper.yaml``) plus overrides: the RL variants are
-config switches of the same MO-PPO trainer (SPEC.md sections 2 and 5), the baselines are policies
+config switches of the same MO-PPO trainer (SPEC.md sections 2 and 5), ``mo_ppo`` the paper's
+algorithm as published and ``mo_ppo_marl_aris`` the package's learner
+(:data:`marl_aris.config.learner.LEARNER`, ``configs/default.yaml``); the baselines are policies
 of :mod:`baselines`. A *point* is one (P_t, K) pair; Figs. 3 and 4 share the point
 (10 dBm, 120) and Fig. 2 runs at the paper point (20 dBm, 120) of its caption.
 
@@ -26,6 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from baselines import ClosedFormPolicy, ExhaustivePolicy, LosPolicy, NoRisPolicy
+from marl_aris.config.learner import LEARNER
 from marl_aris.policies import Policy
 
 PAPER_TX_POWER_DBM = 20.0
@@ -91,7 +94,8 @@ class Method:
 
 
 METHODS: dict[str, Method] = {m.name: m for m in [
-    Method("mo_ppo", "MO-PPO", overrides={}),
+    Method("mo_ppo", "MO-PPO as published", overrides={}),
+    Method("mo_ppo_marl_aris", "MO-PPO (marl_aris)", overrides=dict(LEARNER)),
     Method("mo_ppo_random_ps", "MO-PPO, random PS", overrides={"agents.phase_mode": "random"}),
     Method("h_ppo", "H-PPO (hover)", overrides={"agents.trajectory": "hover"}),
     Method("comp_oma", "CoMP-OMA", overrides={"system.access": "oma"}),
@@ -103,7 +107,7 @@ METHODS: dict[str, Method] = {m.name: m for m in [
 ]}
 """every method, by CSV name"""
 
-FIG2_METHODS = ("mo_ppo", "mo_ppo_random_ps", "comp_oma")
+FIG2_METHODS = ("mo_ppo", "mo_ppo_marl_aris", "mo_ppo_random_ps", "comp_oma")
 """training curves of Fig. 2 (plus the exhaustive level)"""
 FIG3_METHODS = ("mo_ppo", "h_ppo", "comp_oma", "exhaustive", "closed_form", "los", "no_ris")
 """lines of Fig. 3"""

@@ -30,6 +30,8 @@ from marl_aris.sweep.aggregate import ci95_t
 
 QUALITY_GOAL = 0.95
 """MO-PPO's mean episode reward must reach this fraction of exhaustive search's (issue 5)"""
+LEARNER_GOAL = 0.97
+"""the marl_aris learner's goal: this fraction of exhaustive search's episode reward (issue 14)"""
 CONVERGED_WITHIN = 0.02
 """a training curve has converged at the first episode where its smoothed mean comes within this
 fraction of its final level (the mean over the last :data:`FINAL_FRACTION` of training)"""
@@ -176,6 +178,13 @@ def findings(cells: Cells, budget: Budget, curves: dict[str, list[np.ndarray]],
                        "episode reward (our number for the paper's claim)",
                        None if math.isnan(r) else r >= QUALITY_GOAL,
                        "n/a" if math.isnan(r) else f"{r:.1%}"))
+    r = ratio(cells, "mo_ppo_marl_aris", "exhaustive", PAPER_POINT, "mean_reward")
+    out.append(Finding(f"MO-PPO (marl_aris) reaches >= {LEARNER_GOAL:.0%} of exhaustive search's "
+                       "mean episode reward", None if math.isnan(r) else r >= LEARNER_GOAL,
+                       "n/a" if math.isnan(r) else f"{r:.1%}"))
+    out.append(_greater(cells, "mo_ppo_marl_aris", "los", PAPER_POINT, "mean_reward",
+                        "MO-PPO (marl_aris) beats the best heuristic without CSI (los) in episode "
+                        "reward"))
     conv = {m: convergence_episode(curves.get(m, []), window) for m in ("mo_ppo", "mo_ppo_random_ps")}
     out.append(Finding("Fig. 2: MO-PPO with random PS converges faster than with learned PS",
                        None if None in conv.values() else conv["mo_ppo_random_ps"] < conv["mo_ppo"],
@@ -270,10 +279,13 @@ def summary_markdown(cells: Cells, budget: Budget, found: list[Finding], curves_
         tr = curves_final.get(m)
         lines.append(f"| {METHODS[m].label} | {ev} | "
                      f"{fmt(*tr, 1) if tr else '— (not trained)'} |")
-    r = ratio(cells, "mo_ppo", "exhaustive", PAPER_POINT, "mean_reward")
     ex = cells.get(("exhaustive", PAPER_POINT))
-    lines += ["", f"**MO-PPO / exhaustive (mean episode reward): "
-                  f"{'n/a' if math.isnan(r) else f'{r:.1%}'}** (goal >= {QUALITY_GOAL:.0%})."]
+    lines.append("")
+    for m, goal in (("mo_ppo", QUALITY_GOAL), ("mo_ppo_marl_aris", LEARNER_GOAL), ("los", None)):
+        r = ratio(cells, m, "exhaustive", PAPER_POINT, "mean_reward")
+        lines.append(f"**{METHODS[m].label} / exhaustive (mean episode reward): "
+                     f"{'n/a' if math.isnan(r) else f'{r:.1%}'}**"
+                     + (f" (goal >= {goal:.0%})." if goal else "."))
     if ex and ex.results and "expected_reward" in ex.results[0]:
         lines.append(f"Exhaustive search's own Monte Carlo estimate of its path: "
                      f"{fmt(*ex.stat('expected_reward'), 1)}.")
