@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import torch
 
-from marl_aris.policies import Action, Policy, uniform_phases
+from marl_aris.contract import LAM_HIGH, LAM_LOW, NUM_MOVES, Action
+from marl_aris.policies import Policy, uniform_phases
 from marl_aris.sim.simulator import BatchedSimulator
 
 
@@ -19,9 +20,9 @@ class RandomPolicy(Policy):
 
     def act(self, sim: BatchedSimulator) -> Action:
         N = sim.num_envs
-        move = torch.randint(0, 5, (N, sim.M), generator=self.gen, device=sim.device)
+        move = torch.randint(0, NUM_MOVES, (N, sim.M), generator=self.gen, device=sim.device)
         u = torch.rand(N, sim.I, generator=self.gen, dtype=sim.dtype, device=sim.device)
-        return Action(move, uniform_phases(sim, self.gen), 0.5 + 0.5 * u)
+        return Action(move, uniform_phases(sim, self.gen), LAM_LOW + (LAM_HIGH - LAM_LOW) * u)
 
 
 class HoverRandomPhasePolicy(Policy):

@@ -73,6 +73,7 @@ train:                       # MO-PPO, Table I (marl_aris/config/train.py docume
   vf_coef: 0.5
   ent_coef: 0.0
   max_grad_norm: 0.5
+  gradient: fused            # closed-form gradient of the plain loss; or autograd
   adam_eps: 1.0e-5
   log_std_init: 0.0
   norm_adv: true

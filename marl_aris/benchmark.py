@@ -23,8 +23,9 @@ import time
 import torch
 
 from marl_aris.config import Config, load_config
+from marl_aris.contract import LAM_HIGH, LAM_LOW, NUM_MOVES, GroupAction
 from marl_aris.envs.parallel_env import ArisCompNomaParallelEnv
-from marl_aris.envs.vector import GroupAction, VectorEnv
+from marl_aris.envs.vector import VectorEnv
 from marl_aris.sim.noise import NoiseStream
 from marl_aris.sim.simulator import BatchedSimulator
 
@@ -72,9 +73,10 @@ def batched_steps_per_s(cfg: Config, num_envs: int, steps: int, device: torch.de
     sim = BatchedSimulator(cfg, num_envs, device, seed=seed)
     gen = torch.Generator(device=sim.device).manual_seed(seed)
     N, M, K, I = num_envs, sim.M, sim.K, sim.I
-    moves = torch.randint(0, 5, (ACTION_POOL, N, M), generator=gen, device=sim.device)
+    moves = torch.randint(0, NUM_MOVES, (ACTION_POOL, N, M), generator=gen, device=sim.device)
     theta = (torch.rand(N, M, K, generator=gen, dtype=sim.dtype, device=sim.device) * 2 - 1) * torch.pi
-    lam = 0.5 + 0.5 * torch.rand(N, I, generator=gen, dtype=sim.dtype, device=sim.device)
+    lam = LAM_LOW + (LAM_HIGH - LAM_LOW) * torch.rand(N, I, generator=gen, dtype=sim.dtype,
+                                                      device=sim.device)
 
     def loop(n: int) -> None:
         for i in range(n):
@@ -102,10 +104,11 @@ def vector_env_steps_per_s(cfg: Config, num_envs: int, steps: int, device: torch
     actions = {}
     for name, spec in venv.groups.items():
         shape = (num_envs, spec.num_agents)
-        move = (torch.randint(0, 5, (*shape, spec.num_moves), generator=gen, device=venv.device)
-                if spec.num_moves else None)
+        move = (torch.randint(0, spec.num_choices, (*shape, spec.num_heads), generator=gen,
+                              device=venv.device) if spec.num_heads else None)
         u = torch.rand(*shape, spec.cont_dim, generator=gen, dtype=venv.sim.dtype, device=venv.device)
-        actions[name] = GroupAction(move, spec.cont_low + (spec.cont_high - spec.cont_low) * u)
+        low, high = spec.bounds(venv.sim.dtype, venv.device)
+        actions[name] = GroupAction(move, low + (high - low) * u)
     for _ in range(3):
         venv.step(actions)
     _sync(venv.device)

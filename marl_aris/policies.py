@@ -1,7 +1,8 @@
 """The policy interface shared by baselines, trained checkpoints, evaluation and recording.
 
 A policy acts on a :class:`~marl_aris.sim.BatchedSimulator` for all N environments at once. Its
-:class:`Action` may hold tensors or CSI-aware functions of the slot's channels (see
+:class:`~marl_aris.contract.Action` (the simulator's one action type) may hold tensors or
+CSI-aware functions of the slot's channels (see
 :meth:`BatchedSimulator.step`), so baselines with perfect CSI (the paper's assumption) and learned
 policies that only see observations use the same loop::
 
@@ -13,25 +14,14 @@ policies that only see observations use the same loop::
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import ClassVar, NamedTuple
+from typing import ClassVar
 
 import torch
 
-from marl_aris.sim.simulator import BatchedSimulator, LamArg, PhaseArg
+from marl_aris.contract import Action
+from marl_aris.sim.simulator import BatchedSimulator
 
-
-class Action(NamedTuple):
-    """One slot's decisions for N environments.
-
-    Attributes:
-        move: ``[N, M]`` long, move index per UAV (0 left, 1 right, 2 down, 3 up, 4 hover).
-        theta: ``[N, M, K]`` phases in radians, or a function of the slot's channels.
-        lam: ``[N, I]`` lambdas, or a function ``(gain, gain_int) -> [N, I]``.
-    """
-
-    move: torch.Tensor
-    theta: PhaseArg
-    lam: LamArg | None
+__all__ = ["Action", "Policy", "uniform_phases"]
 
 
 class Policy(ABC):

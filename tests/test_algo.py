@@ -18,13 +18,18 @@ from marl_aris.algo.distributions import (
     gaussian_log_prob,
     sample_categorical,
     sample_gaussian,
-    to_bounds,
 )
-from marl_aris.algo.losses import clipped_surrogate, moppo_backward, moppo_terms
+from marl_aris.algo.losses import (
+    LossOptions,
+    clipped_surrogate,
+    fused_supports,
+    moppo_backward,
+    moppo_loss,
+)
 from marl_aris.algo.networks import MLP, ActorCritic, clip_grad_norm_, flatten_parameters
 from marl_aris.algo.normalizers import RunningMeanStd
-from marl_aris.algo.storage import PackedBatch
-from marl_aris.envs.vector import GroupSpec
+from marl_aris.algo.storage import Batch, GroupBatch, PackedBatch
+from marl_aris.contract import GroupSpec
 
 # ---------------------------------------------------------------------------------------------
 # action map and distributions
@@ -33,7 +38,7 @@ from marl_aris.envs.vector import GroupSpec
 
 def test_to_bounds_maps_phases_by_wrapping_and_lambdas_into_the_open_interval():
     u = torch.tensor([[-7.0, -math.pi, 0.5, math.pi, 9.0, -8.0, 0.0, 8.0]])
-    a = to_bounds(u, num_phases=5)
+    a = _spec("g", 1, 3, 0, 5, 3).to_bounds(u)
     theta, lam = a[0, :5], a[0, 5:]
     assert torch.all(theta >= -math.pi) and torch.all(theta < math.pi)
     # wrapping keeps the phase: exp(j theta) = exp(j u)
@@ -43,7 +48,7 @@ def test_to_bounds_maps_phases_by_wrapping_and_lambdas_into_the_open_interval():
     assert lam[1] == pytest.approx(0.75)  # u = 0 -> midpoint of (0.5, 1)
     assert torch.all(lam > 0.5) and torch.all(lam < 1.0)
     u2 = torch.linspace(-8, 8, 50).unsqueeze(-1)
-    lam2 = to_bounds(u2, 0)[:, 0]
+    lam2 = _spec("g", 1, 3, 0, 0, 1).to_bounds(u2)[:, 0]
     assert torch.all(lam2[1:] > lam2[:-1]) and torch.all(lam2 > 0.5) and torch.all(lam2 < 1.0)
 
 
@@ -99,29 +104,26 @@ def test_clipped_surrogate_on_a_hand_made_batch():
 def _tiny_batch(groups, B=9, seed=0):
     g = torch.Generator().manual_seed(seed)
     model = ActorCritic(groups, state_dim=5, hidden=8, log_std_init=-0.3)
-    mb = {"state": torch.randn(B, 5, generator=g), "adv": torch.randn(B, generator=g),
-          "ret": torch.randn(B, generator=g)}
+    per_group = {}
     for name, spec in groups.items():
         A = spec.num_agents
         obs = torch.randn(B, A, spec.obs_dim, generator=g)
         with torch.no_grad():
             logits, mean = model.actors[name](obs)
-        move = torch.randint(0, 5, (B, A, spec.num_moves), generator=g)
+        move = torch.randint(0, 5, (B, A, spec.num_heads), generator=g)
         u = mean + torch.randn(B, A, spec.cont_dim, generator=g)
         lp_d = categorical_log_prob(logits, move) + 0.2 * torch.randn(B, A, generator=g)
         lp_c = gaussian_log_prob(u, mean, model.actors[name].log_std.detach())
         lp_c = lp_c + 0.2 * torch.randn(B, A, generator=g)
-        mb.update({f"{name}/obs": obs, f"{name}/move": move, f"{name}/u": u,
-                   f"{name}/logp_old": torch.stack([lp_d, lp_c], -1),
-                   f"{name}/onehot": F.one_hot(move, 5).float()})
+        per_group[name] = GroupBatch(obs, move, u, lp_d, lp_c, F.one_hot(move, 5).float())
+    mb = Batch(torch.randn(B, 5, generator=g), torch.randn(B, generator=g),
+               torch.randn(B, generator=g), per_group)
     return model, mb
 
 
 def _spec(name, agents, obs_dim, moves, n_phase, n_lam):
-    low = torch.tensor([-math.pi] * n_phase + [0.5] * n_lam)
-    high = torch.tensor([math.pi] * n_phase + [1.0] * n_lam)
-    return GroupSpec(name, tuple(f"{name}_{i}" for i in range(agents)), obs_dim, moves, low, high,
-                     n_phase)
+    return GroupSpec(name, tuple(f"{name}_{i}" for i in range(agents)), obs_dim, moves, 5,
+                     n_phase, n_lam, 0.5, 1.0)
 
 
 JOINT = {"joint": _spec("joint", 1, 6, 2, 4, 2)}
@@ -133,19 +135,20 @@ def test_discrete_and_continuous_objectives_are_separate_not_one_joint_ratio():
     carries its gradient (a joint ratio r_d r_c would be clipped as a whole)."""
     model, mb = _tiny_batch(JOINT, B=4)
     actor = model.actors["joint"]
+    jb = mb.groups["joint"]
     with torch.no_grad():
-        logits, mean = actor(mb["joint/obs"])
-        lp_d = categorical_log_prob(logits, mb["joint/move"])
-        lp_c = gaussian_log_prob(mb["joint/u"], mean, actor.log_std)
-    mb["adv"] = torch.ones(4)
-    mb["joint/logp_old"] = torch.stack([lp_d - 2.0, lp_c], -1)  # r_d = e^2, r_c = 1
+        logits, mean = actor(jb.obs)
+        lp_d = categorical_log_prob(logits, jb.discrete)
+        lp_c = gaussian_log_prob(jb.u, mean, actor.log_std)
+    mb.adv = torch.ones(4)
+    jb.logp_discrete_old, jb.logp_cont_old = lp_d - 2.0, lp_c  # r_d = e^2, r_c = 1
     with torch.no_grad():
-        terms = moppo_terms(model, mb, 0.1)
+        terms = moppo_loss(model, mb, LossOptions(0.1))[1]
     assert float(terms["clipfrac_discrete"]) == 1.0 and float(terms["clipfrac_continuous"]) == 0.0
     assert float(terms["pg_loss_discrete"]) == pytest.approx(-1.1)  # -clip(e^2) A
     assert float(terms["pg_loss_continuous"]) == pytest.approx(-1.0)
     flat = flatten_parameters(model)
-    moppo_backward(model, mb, 0.1, vf_coef=0.0, ent_coef=0.0)
+    moppo_backward(model, mb, LossOptions(0.1, vf_coef=0.0, ent_coef=0.0))
     head = actor.net.layers[-1].weight.grad
     assert torch.all(head[:10] == 0)  # the clipped discrete policy gets no gradient
     assert head[10:].abs().sum() > 0  # the continuous one does
@@ -157,15 +160,14 @@ def test_discrete_and_continuous_objectives_are_separate_not_one_joint_ratio():
 def test_closed_form_gradient_equals_autograd_of_the_loss(groups, ent_coef):
     model, mb = _tiny_batch(groups)
     model.double()
-    mb = {k: v.double() if v.is_floating_point() else v for k, v in mb.items()}
+    mb = mb.map(lambda v: v.double() if v.is_floating_point() else v)
     flat = flatten_parameters(model)
-    moppo_backward(model, mb, 0.1, vf_coef=0.5, ent_coef=ent_coef)
+    opts = LossOptions(0.1, vf_coef=0.5, ent_coef=ent_coef)
+    assert fused_supports(opts)
+    moppo_backward(model, mb, opts)
     manual = flat.grad.clone()
     flat.grad.zero_()
-    t = moppo_terms(model, mb, 0.1)
-    loss = (t["pg_loss_discrete"] + t["pg_loss_continuous"] + 0.5 * t["value_loss"]
-            - ent_coef * (t["entropy_discrete"] + t["entropy_continuous"]))
-    loss.backward()
+    moppo_loss(model, mb, opts)[0].backward()
     assert torch.allclose(manual, flat.grad, atol=1e-12, rtol=1e-9)
     assert flat.grad.abs().max() > 1e-3
 
@@ -274,12 +276,20 @@ def test_running_mean_std_matches_numpy_over_batches():
 
 def test_packed_minibatch_equals_direct_indexing():
     g = torch.Generator().manual_seed(0)
-    batch = {"a": torch.randn(10, 2, 3, generator=g), "m": torch.randint(0, 5, (10, 2, 1), generator=g),
-             "s": torch.randn(10, generator=g), "e": torch.zeros(10, 2, 0)}
+    groups = {"a": GroupBatch(torch.randn(10, 2, 3, generator=g),
+                              torch.randint(0, 5, (10, 2, 1), generator=g),
+                              torch.zeros(10, 2, 0), torch.randn(10, 2, generator=g),
+                              torch.randn(10, 2, generator=g))}
+    batch = Batch(torch.randn(10, 4, generator=g), torch.randn(10, generator=g),
+                  torch.randn(10, generator=g), groups)
     packed = PackedBatch(batch)
     perm = torch.tensor([7, 0, 3, 9, 1, 2, 8, 4, 6, 5])
     minibatches = list(packed.minibatches(perm, 4))
-    assert [len(mb["s"]) for mb in minibatches] == [4, 4, 2]
+    assert [len(mb.adv) for mb in minibatches] == [4, 4, 2]
     for mb, idx in zip(minibatches, perm.split(4)):
-        for k, v in batch.items():
-            assert mb[k].dtype == v.dtype and torch.equal(mb[k], v[idx])
+        want = batch.map(lambda v: v[idx])  # noqa: B023
+        got_t, want_t = [], []
+        mb.map(got_t.append), want.map(want_t.append)
+        assert len(got_t) == len(want_t) == 8 and mb.groups["a"].onehot is None
+        for a, b in zip(got_t, want_t):
+            assert a.dtype == b.dtype and torch.equal(a, b)

@@ -5,9 +5,13 @@ import math
 import torch
 
 from marl_aris.config import load_config
-from marl_aris.envs import GroupAction, VectorEnv
-from marl_aris.envs.vector import phases_from_action
+from marl_aris.contract import PHASE_PARAMS, GroupAction
+from marl_aris.envs import VectorEnv
 from marl_aris.physics.fading import steering_vector
+
+
+def phases_from_action(p, K, linear):
+    return PHASE_PARAMS["linear" if linear else "elementwise"].to_phases(p, K)
 
 
 def test_linear_phase_front():
@@ -23,7 +27,7 @@ def test_group_specs_shrink_to_two_phase_actions_per_ris():
     for mode, group, expected in (("joint", "joint", 2 + 2), ("per_entity", "uav", 2)):
         cfg = load_config("configs/paper.yaml", {"agents.mode": mode, "agents.phase_param": "linear"})
         env = VectorEnv(cfg, 2)
-        assert env.groups[group].cont_dim == expected and env.groups[group].num_phases == 2
+        assert env.groups[group].cont_dim == expected and env.groups[group].num_angles == 2
         env.close()
 
 

@@ -241,7 +241,7 @@ def test_multi_agent_training_updates_every_actor_and_the_shared_critic(tmp_path
     cfg = tiny(**{"agents.mode": "per_entity", "train.episodes": 4, **layout})
     trainer = Trainer(cfg, tmp_path, device="cpu", progress=False)
     assert set(trainer.model.actors) == {"uav", "power"}
-    assert trainer.model.actors["power"].num_moves == 0  # power agents: continuous only
+    assert trainer.model.actors["power"].num_heads == 0  # power agents: continuous only
     before = {k: v.clone() for k, v in trainer.model.state_dict().items()}
     trainer.run()
     after = trainer.model.state_dict()

@@ -12,7 +12,8 @@ from env_scenarios import SCALE_OUT, SHORT
 
 import marl_aris
 from marl_aris.config import load_config
-from marl_aris.envs.vector import GroupAction, VectorEnv
+from marl_aris.contract import GroupAction
+from marl_aris.envs.vector import VectorEnv
 
 
 def random_group_actions(venv: VectorEnv, gen: torch.Generator) -> dict[str, GroupAction]:
@@ -22,10 +23,11 @@ def random_group_actions(venv: VectorEnv, gen: torch.Generator) -> dict[str, Gro
     out = {}
     for name, spec in venv.groups.items():
         A = spec.num_agents
-        move = (torch.randint(0, 5, (N, A, spec.num_moves), generator=gen)
-                if spec.num_moves else None)
+        move = (torch.randint(0, 5, (N, A, spec.num_heads), generator=gen)
+                if spec.num_heads else None)
         u = torch.rand(N, A, spec.cont_dim, generator=gen, dtype=venv.sim.dtype)
-        cont = spec.cont_low + (spec.cont_high - spec.cont_low) * u if spec.cont_dim else None
+        low, high = spec.bounds(venv.sim.dtype, venv.device)
+        cont = low + (high - low) * u if spec.cont_dim else None
         out[name] = GroupAction(move, cont)
     return out
 
@@ -34,14 +36,14 @@ def to_agent_actions(venv: VectorEnv, actions: dict[str, GroupAction], j: int) -
     """Environment j's part of the group actions, as the ParallelEnv's per-agent actions."""
     s = venv.sim
     if "joint" in actions:  # parts the variant does not use are not in the group action
-        act, n_phase = actions["joint"], venv.groups["joint"].num_phases
-        move = act.move[j, 0].numpy()
+        act, n_phase = actions["joint"], venv.groups["joint"].num_angles
+        move = act.discrete[j, 0].numpy()
         shape = (s.K,) if s.M == 1 else (s.M, s.K)  # joint_action_space's phase shape
         phase = act.cont[j, 0, :n_phase].numpy().reshape(shape) if n_phase else np.zeros(shape)
         return {"joint": {"move": int(move[0]) if s.M == 1 else move, "phase": phase,
                           "power": act.cont[j, 0, n_phase:].numpy()}}
     uav, power = actions["uav"], actions["power"]
-    out = {name: {"move": int(uav.move[j, m, 0]), "phase": uav.cont[j, m].numpy()}
+    out = {name: {"move": int(uav.discrete[j, m, 0]), "phase": uav.cont[j, m].numpy()}
            for m, name in enumerate(venv.groups["uav"].agents)}
     out.update({name: power.cont[j, p].numpy() for p, name in enumerate(venv.groups["power"].agents)})
     return out
@@ -129,19 +131,20 @@ def test_group_specs_of_the_paper_and_of_the_variants():
         return VectorEnv(load_config(None, over), 2).groups
 
     joint = groups({})["joint"]
-    assert (joint.agents, joint.obs_dim, joint.num_moves, joint.cont_dim, joint.num_phases) == (
+    assert (joint.agents, joint.obs_dim, joint.num_heads, joint.cont_dim, joint.num_angles) == (
         ("joint",), 9, 1, 122, 120)
-    torch.testing.assert_close(joint.cont_low[[0, 119, 120, 121]].double(),
+    low, _ = joint.bounds(torch.float64, torch.device("cpu"))
+    torch.testing.assert_close(low[[0, 119, 120, 121]],
                                torch.tensor([-math.pi, -math.pi, 0.5, 0.5], dtype=torch.float64))
     per = groups({"agents.mode": "per_entity"})
-    assert (per["uav"].agents, per["uav"].obs_dim, per["uav"].num_moves, per["uav"].cont_dim) == (
+    assert (per["uav"].agents, per["uav"].obs_dim, per["uav"].num_heads, per["uav"].cont_dim) == (
         ("uav_0",), 40, 1, 120)
     assert (per["power"].agents, per["power"].obs_dim, per["power"].cont_dim) == (
         ("power_0", "power_1"), 15, 1)
     # variants drop the parts they do not use
     hover = groups({"agents.mode": "per_entity", "agents.trajectory": "hover",
                     "agents.phase_mode": "closed_form", "system.access": "oma"})
-    assert hover["uav"].num_moves == 0 and hover["uav"].cont_dim == 0 and not hover["uav"].learns
+    assert hover["uav"].num_heads == 0 and hover["uav"].cont_dim == 0 and not hover["uav"].learns
     assert hover["power"].cont_dim == 0
     assert groups({"system.ris": False})["joint"].cont_dim == 2
 
@@ -186,8 +189,8 @@ def test_nan_actions_name_the_group():
 
 
 @pytest.mark.parametrize("part, index, value", [
-    ("cont", 5, math.inf), ("cont", 16, 1.7), ("cont", 17, 0.2), ("cont", 3, -4.0), ("move", 0, 7),
-    ("move", 0, -1),
+    ("cont", 5, math.inf), ("cont", 16, 1.7), ("cont", 17, 0.2), ("cont", 3, -4.0), ("discrete", 0, 7),
+    ("discrete", 0, -1),
 ])
 def test_actions_outside_their_bounds_name_the_group_before_the_slot(part, index, value):
     """An infinite phase or a lambda of 1.7 used to give NaN rewards, a lambda of 0.2 to be
@@ -196,7 +199,7 @@ def test_actions_outside_their_bounds_name_the_group_before_the_slot(part, index
     venv.reset(seed=0)
     actions = random_group_actions(venv, torch.Generator().manual_seed(0))
     getattr(actions["joint"], part)[1, 0, index] = value
-    what = "move" if part == "move" else "continuous"
+    what = "move" if part == "discrete" else "continuous"
     with pytest.raises(ValueError, match=f"agent group 'joint': a {what}"):
         venv.step(actions)
     assert venv.sim.t.tolist() == [0, 0]  # nothing was applied

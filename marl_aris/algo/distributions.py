@@ -1,22 +1,26 @@
 """The two policies of MO-PPO and the map from their samples to bounded physical actions.
 
-Discrete policy pi_theta_d (paper Sec. III-B): for each of H move decisions (M UAVs in joint
-mode, 1 per UAV agent) a softmax over :data:`~marl_aris.envs.vector.NUM_MOVES` logits; the moves of
-one agent are independent, so ``log pi_d(a|s) = sum_h log softmax(z_h)[a_h]``.
+Discrete policy pi_theta_d (paper Sec. III-B): for each of H decisions of an agent (its moves:
+M UAVs in joint mode, 1 per UAV agent) a softmax over that decision's n logits (n = 5 moves,
+:data:`marl_aris.contract.NUM_MOVES`); the decisions are independent, so
+``log pi_d(a|s) = sum_h log softmax(z_h)[a_h]``.
 
-Continuous policy pi_theta_c: a diagonal Gaussian over C unbounded pre-actions ``u``
-(the phases first, then the lambdas) with state-dependent means and state-independent log-stds,
+Continuous policy pi_theta_c: a diagonal Gaussian over C unbounded pre-actions ``u`` (the angles
+first -- the phases --, then the bounded values -- the lambdas) with state-dependent means and
+state-independent log-stds,
 ``log pi_c(u|s) = sum_c [-(u_c - mu_c)^2 / (2 sigma_c^2) - log sigma_c - log sqrt(2 pi)]``.
 
-Bounded actions (SPEC.md section 3: mapped, not silently clipped):
+Bounded actions (SPEC.md section 3: mapped, not silently clipped;
+:meth:`marl_aris.contract.GroupSpec.to_bounds`):
 
-* phase ``theta = wrap(u) = ((u + pi) mod 2 pi) - pi`` in [-pi, pi). The reflection
+* an angle (phase) ``theta = wrap(u) = ((u + pi) mod 2 pi) - pi`` in [-pi, pi). The reflection
   ``exp(j theta)`` is 2 pi-periodic, so wrapping changes nothing physically, never saturates
   (a tanh squashing would flatten the gradient near +-pi, where -pi and pi are the same phase)
   and leaves the Gaussian density of u unchanged;
-* power split ``lambda = 0.5 + 0.5 sigmoid(u)`` in (0.5, 1), a smooth bijection onto the open
-  interval of constraint (13g). In float32 it reaches the end points only for |u| > 17
-  (about 17 standard deviations at the initial log-std).
+* a bounded value (power split) ``lambda = low + (high - low) sigmoid(u)``, for lambda
+  0.5 + 0.5 sigmoid(u) in (0.5, 1), a smooth bijection onto the open interval of the paper's
+  constraint. In float32 it reaches the end points only for |u| > 17 (about 17 standard
+  deviations at the initial log-std).
 
 The PPO ratios use the log-density of the pre-action ``u`` actually sampled. Because the maps do
 not depend on the network parameters, the Jacobian of the map cancels in every importance ratio
@@ -35,7 +39,7 @@ LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
 def categorical_log_prob(logits: torch.Tensor, moves: torch.Tensor) -> torch.Tensor:
-    """``log pi_d(a|s)``: logits ``[..., H, 5]``, moves ``[..., H]`` long -> ``[...]``."""
+    """``log pi_d(a|s)``: logits ``[..., H, n]``, choices ``[..., H]`` long -> ``[...]``."""
     logp = logits.log_softmax(-1)
     return logp.gather(-1, moves.unsqueeze(-1)).squeeze(-1).sum(-1)
 
@@ -43,14 +47,14 @@ def categorical_log_prob(logits: torch.Tensor, moves: torch.Tensor) -> torch.Ten
 def categorical_log_prob_entropy(logits: torch.Tensor,
                                  moves: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """``log pi_d(a|s)`` and the entropy of pi_d summed over the H heads (nats), both ``[...]``,
-    from one log-softmax of logits ``[..., H, 5]``; moves ``[..., H]`` long."""
+    from one log-softmax of logits ``[..., H, n]``; choices ``[..., H]`` long."""
     logp = logits.log_softmax(-1)
     return (logp.gather(-1, moves.unsqueeze(-1)).squeeze(-1).sum(-1),
             -(logp.exp() * logp).sum((-1, -2)))
 
 
 def sample_categorical(logits: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
-    """One move per head drawn from softmax(logits ``[..., H, 5]``) -> ``[..., H]`` long."""
+    """One choice per head drawn from softmax(logits ``[..., H, n]``) -> ``[..., H]`` long."""
     probs = logits.softmax(-1)
     flat = probs.reshape(-1, probs.shape[-1])
     return torch.multinomial(flat, 1, generator=gen).view(probs.shape[:-1])
@@ -76,10 +80,3 @@ def sample_gaussian(mean: torch.Tensor, log_std: torch.Tensor,
     logp = eps.square().sum(-1).mul_(-0.5).sub_(log_std.sum() + LOG_SQRT_2PI * mean.shape[-1])
     return torch.addcmul(mean, log_std.exp(), eps), logp
 
-
-def to_bounds(u: torch.Tensor, num_phases: int) -> torch.Tensor:
-    """Pre-actions ``u [..., C]`` -> physical actions ``[..., C]``: the first ``num_phases``
-    wrapped into [-pi, pi), the rest mapped to lambda = 0.5 + 0.5 sigmoid(u) in (0.5, 1)."""
-    theta = torch.remainder(u[..., :num_phases] + math.pi, 2.0 * math.pi) - math.pi
-    lam = 0.5 + 0.5 * torch.sigmoid(u[..., num_phases:])
-    return torch.cat([theta, lam], -1)

@@ -1,4 +1,4 @@
-"""The MO-PPO objective (paper eq. 15 and Algorithm 1) and its gradient in closed form.
+"""The MO-PPO objective (paper eq. 15 and Algorithm 1): written once, in :func:`moppo_loss`.
 
 Each agent group's discrete and continuous policies have their own importance ratios
 ``r^d = pi_d(a|s) / pi_d_old(a|s)`` and ``r^c = pi_c(u|s) / pi_c_old(u|s)`` and their own clipped
@@ -14,14 +14,22 @@ surrogates and entropy bonuses, plus the value loss::
 
     loss = sum_g [ -L_d^CLIP - L_c^CLIP - c_H (H_d + H_c) ] + c_v 1/2 E[(V(s) - G)^2]
 
-:func:`moppo_terms` evaluates these terms as written (for the logged diagnostics, and as the
-reference the tests differentiate with autograd). :func:`moppo_backward` writes the gradient of
-``loss`` for a minibatch: the update takes about 30k minibatch steps (Table I), and in eager
-PyTorch the cost of a step is the number of tensor operations, so the gradient with respect to
-the networks' *outputs* is written out below and backpropagated through the MLPs by
-:meth:`~marl_aris.algo.networks.MLP.backward`, without autograd. With ``n = B A``, ``m = 1`` where
-the unclipped term is the minimum (``r A <= clip(r) A``, also inside the clip range) and
-``m = 0`` where the clipped, constant term is::
+**Changing the loss.** :func:`moppo_loss` is the loss: it returns the scalar that autograd
+differentiates (the reference gradient) and the logged terms. A new term or variant (per-head
+advantages, value clipping, another distribution) is a change there plus, where it needs a
+switch, a field of :class:`LossOptions` whose default keeps today's loss.
+
+**The fused gradient.** :func:`moppo_backward` writes the same gradient in closed form, for
+speed: the update takes about 30k minibatch steps (Table I), and in eager PyTorch the cost of a
+step is the number of tensor operations, so the gradient with respect to the networks' *outputs*
+is written out below and backpropagated through the MLPs by
+:meth:`~marl_aris.algo.networks.MLP.backward`, without autograd. It covers exactly the plain loss:
+:func:`fused_supports` is true only when every field of :class:`LossOptions` but
+:data:`FUSED_OPTIONS` has its default, so a new option falls back to autograd by itself, and
+``tests/test_algo.py`` checks the fused gradient against autograd of :func:`moppo_loss` (a change
+of the formula there that the fused path does not follow fails that test). With ``n = B A``,
+``m = 1`` where the unclipped term is the minimum (``r A <= clip(r) A``, also inside the clip
+range) and ``m = 0`` where the clipped, constant term is::
 
     d(-L^CLIP)/d log pi      = -m r A / n
     d log pi_d / d z_hk      = 1{k = a_h} - p_hk                 (z: logits, p = softmax(z))
@@ -30,8 +38,6 @@ the unclipped term is the minimum (``r A <= clip(r) A``, also inside the clip ra
     d log pi_c / d log sigma = ((u - mu) / sigma)^2 - 1,    d H_c / d log sigma = 1
     d (1/2 E[(V - G)^2]) / d V = (V - G) / B
 
-``tests/test_algo.py`` checks them against autograd on :func:`moppo_terms`.
-
 Diagnostics, as CleanRL names them (``docs/rl-algorithms/ppo.md``): ``approx_kl`` is the
 low-variance estimator ``E[(r - 1) - log r]`` of KL(pi_old || pi)
 (http://joschu.net/blog/kl-approx.html) and ``clipfrac`` the fraction of samples whose ratio
@@ -39,6 +45,8 @@ lies outside [1 - eps, 1 + eps].
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass, fields
 
 import torch
 
@@ -49,12 +57,35 @@ from marl_aris.algo.distributions import (
     gaussian_log_prob,
 )
 from marl_aris.algo.networks import ActorCritic
-from marl_aris.envs.vector import NUM_MOVES
+from marl_aris.algo.storage import Batch
 
 TERMS = ("pg_loss_discrete", "pg_loss_continuous", "approx_kl_discrete", "approx_kl_continuous",
          "clipfrac_discrete", "clipfrac_continuous", "entropy_discrete", "entropy_continuous",
          "value_loss")
-"""names of the entries of :func:`moppo_terms`"""
+"""names of the logged terms of :func:`moppo_loss`"""
+
+
+@dataclass(frozen=True)
+class LossOptions:
+    """Coefficients and switches of the MO-PPO loss (``train.*`` of the same names)."""
+
+    clip_coef: float = 0.2
+    """epsilon of the clipped surrogates (eq. 15)"""
+    vf_coef: float = 0.5
+    """c_v, weight of the value loss"""
+    ent_coef: float = 0.0
+    """c_H, weight of the entropy bonus"""
+
+
+FUSED_OPTIONS = frozenset({"clip_coef", "vf_coef", "ent_coef"})
+"""the :class:`LossOptions` fields :func:`moppo_backward` implements; any other field must keep
+its default for the fused gradient to apply"""
+
+
+def fused_supports(opts: LossOptions) -> bool:
+    """Whether :func:`moppo_backward` computes the gradient of :func:`moppo_loss` with ``opts``."""
+    return all(getattr(opts, f.name) == f.default for f in fields(opts)
+               if f.name not in FUSED_OPTIONS)
 
 
 def clipped_surrogate(logp: torch.Tensor, logp_old: torch.Tensor, adv: torch.Tensor,
@@ -75,46 +106,51 @@ def clipped_surrogate(logp: torch.Tensor, logp_old: torch.Tensor, adv: torch.Ten
     return -surrogate.mean(), approx_kl, clipfrac
 
 
-def moppo_terms(model: ActorCritic, mb: dict[str, torch.Tensor],
-                clip_coef: float) -> dict[str, torch.Tensor]:
-    """The terms of the MO-PPO loss on a batch, evaluated as written in the module docstring.
+def moppo_loss(model: ActorCritic, mb: Batch,
+               opts: LossOptions) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """The MO-PPO loss of a batch (module docstring) and its logged terms.
 
     Args:
         model: the actors and critic.
-        mb: B transitions: ``state [B, S]`` (normalised), ``adv [B]``, ``ret [B]`` (critic
-            targets, normalised like the critic's output) and, per group g, ``g/obs [B, A, D]``,
-            ``g/move [B, A, H]`` long, ``g/u [B, A, C]``, ``g/logp_old [B, A, 2]`` (discrete,
-            continuous).
-        clip_coef: epsilon.
+        mb: B transitions (:class:`~marl_aris.algo.storage.Batch`; ``ret`` normalised like the
+            critic's output).
+        opts: coefficients.
 
     Returns:
-        name in :data:`TERMS` -> scalar: the negated surrogates and the entropies (nats per
-        agent) summed over groups, approx_kl and clipfrac averaged over the groups that have
-        that policy (0 where none has), and the value loss. The loss is
-        ``pg_loss_discrete + pg_loss_continuous - c_H (entropy_discrete + entropy_continuous)
-        + c_v value_loss``.
+        the scalar loss, and name in :data:`TERMS` -> scalar: the negated surrogates and the
+        entropies (nats per agent) summed over groups, approx_kl and clipfrac averaged over the
+        groups that have that policy (0 where none has), and the value loss.
     """
-    adv = mb["adv"].unsqueeze(-1)
+    adv = mb.adv.unsqueeze(-1)
     parts: dict[str, list[torch.Tensor]] = {k: [] for k in TERMS}
     for name, actor in model.actors.items():
-        logits, mean = actor(mb[f"{name}/obs"])
-        old = mb[f"{name}/logp_old"]
+        g = mb.groups[name]
+        logits, mean = actor(g.obs)
         policies = []
-        if actor.num_moves:
-            logp, ent = categorical_log_prob_entropy(logits, mb[f"{name}/move"])
-            policies.append(("discrete", logp, old[..., 0], ent.mean()))
+        if actor.num_heads:
+            logp, ent = categorical_log_prob_entropy(logits, g.discrete)
+            policies.append(("discrete", logp, g.logp_discrete_old, ent.mean()))
         if actor.cont_dim:
-            logp = gaussian_log_prob(mb[f"{name}/u"], mean, actor.log_std)
-            policies.append(("continuous", logp, old[..., 1], gaussian_entropy(actor.log_std)))
+            logp = gaussian_log_prob(g.u, mean, actor.log_std)
+            policies.append(("continuous", logp, g.logp_cont_old, gaussian_entropy(actor.log_std)))
         for kind, logp, logp_old, ent in policies:
-            pg, kl, cf = clipped_surrogate(logp, logp_old, adv, clip_coef)
+            pg, kl, cf = clipped_surrogate(logp, logp_old, adv, opts.clip_coef)
             for key, value in (("pg_loss", pg), ("approx_kl", kl), ("clipfrac", cf),
                                ("entropy", ent)):
                 parts[f"{key}_{kind}"].append(value)
-    parts["value_loss"].append(0.5 * (model.critic(mb["state"]) - mb["ret"]).square().mean())
+    parts["value_loss"].append(0.5 * (model.critic(mb.state) - mb.ret).square().mean())
     zero = adv.new_zeros(())
-    return {k: (torch.stack(v).mean() if k.startswith(("approx_kl", "clipfrac"))
-                else torch.stack(v).sum()) if v else zero for k, v in parts.items()}
+    t = {k: (torch.stack(v).mean() if k.startswith(("approx_kl", "clipfrac"))
+             else torch.stack(v).sum()) if v else zero for k, v in parts.items()}
+    loss = (t["pg_loss_discrete"] + t["pg_loss_continuous"]
+            - opts.ent_coef * (t["entropy_discrete"] + t["entropy_continuous"])
+            + opts.vf_coef * t["value_loss"])
+    return loss, t
+
+
+# ---------------------------------------------------------------------------------------------
+# the fused gradient of the plain loss
+# ---------------------------------------------------------------------------------------------
 
 
 def _surrogate_grad(logp: torch.Tensor, logp_old: torch.Tensor, adv: torch.Tensor,
@@ -127,44 +163,45 @@ def _surrogate_grad(logp: torch.Tensor, logp_old: torch.Tensor, adv: torch.Tenso
 
 
 @torch.no_grad()
-def moppo_backward(model: ActorCritic, mb: dict[str, torch.Tensor], clip_coef: float,
-                   vf_coef: float, ent_coef: float) -> None:
-    """Write the gradient of the MO-PPO loss of minibatch ``mb`` (keys as :func:`moppo_terms`,
-    plus ``g/onehot [B, A, H, 5]``, the one-hot moves) into the parameters' ``.grad``: the
-    closed-form gradient with respect to the network outputs (module docstring),
-    backpropagated by :meth:`~marl_aris.algo.networks.MLP.backward`."""
-    adv = mb["adv"].unsqueeze(-1)  # [B, 1], the team advantage of every agent
+def moppo_backward(model: ActorCritic, mb: Batch, opts: LossOptions) -> None:
+    """Write the gradient of :func:`moppo_loss` on minibatch ``mb`` into the parameters'
+    ``.grad``, in closed form (module docstring), backpropagated by
+    :meth:`~marl_aris.algo.networks.MLP.backward`. Needs ``onehot`` in every group with
+    discrete decisions (:meth:`~marl_aris.algo.storage.Batch.with_onehot`) and
+    :func:`fused_supports` of ``opts``."""
+    clip_coef, vf_coef, ent_coef = opts.clip_coef, opts.vf_coef, opts.ent_coef
+    adv = mb.adv.unsqueeze(-1)  # [B, 1], the team advantage of every agent
     B = adv.shape[0]
     for name, actor in model.actors.items():
-        net, log_std, H, C = actor.net, actor.log_std, actor.num_moves, actor.cont_dim
-        obs = mb[name + "/obs"]
-        A = obs.shape[1]
-        acts = net.activations(obs)
-        out = acts[-1].view(B, A, -1)  # [B, A, 5 H + C]
-        old = mb[name + "/logp_old"]
-        k = H * NUM_MOVES
+        g = mb.groups[name]
+        net, log_std, H, C = actor.net, actor.log_std, actor.num_heads, actor.cont_dim
+        n = actor.num_choices
+        A = g.obs.shape[1]
+        acts = net.activations(g.obs)
+        out = acts[-1].view(B, A, -1)  # [B, A, n H + C]
+        k = H * n
         grad_out = torch.empty_like(out)
-        if H:  # pi_d: softmax over 5 moves per head
-            logp_all = out[..., :k].unflatten(-1, (H, NUM_MOVES)).log_softmax(-1)
-            p = logp_all.exp()  # [B, A, H, 5]
-            onehot = mb[name + "/onehot"]
+        if H:  # pi_d: softmax over n choices per head
+            logp_all = out[..., :k].unflatten(-1, (H, n)).log_softmax(-1)
+            p = logp_all.exp()  # [B, A, H, n]
+            onehot = g.onehot
             logp = (onehot * logp_all).sum((-1, -2))  # [B, A]
-            g = _surrogate_grad(logp, old[..., 0], adv, clip_coef)
-            g_logits = (onehot - p).mul_(g[..., None, None])
+            gd = _surrogate_grad(logp, g.logp_discrete_old, adv, clip_coef)
+            g_logits = (onehot - p).mul_(gd[..., None, None])
             if ent_coef:
                 ent_h = (p * logp_all).sum(-1, keepdim=True).neg_()
                 g_logits += (ent_coef / (B * A)) * p * (logp_all + ent_h)
             grad_out[..., :k] = g_logits.flatten(-2)
         if C:  # pi_c: diagonal Gaussian of the pre-actions u
             inv_std = torch.exp(-log_std)
-            z = (mb[name + "/u"] - out[..., k:]).mul_(inv_std)  # [B, A, C]
+            z = (g.u - out[..., k:]).mul_(inv_std)  # [B, A, C]
             z2 = z.square()
             logp = z2.sum(-1).mul_(-0.5).sub_(log_std.sum() + LOG_SQRT_2PI * C)
-            g = _surrogate_grad(logp, old[..., 1], adv, clip_coef).unsqueeze_(-1)
-            torch.mul(z.mul_(inv_std), g, out=grad_out[..., k:])
-            torch.sub(z2.sub_(1.0).mul_(g).sum((0, 1)), ent_coef, out=log_std.grad)
+            gc = _surrogate_grad(logp, g.logp_cont_old, adv, clip_coef).unsqueeze_(-1)
+            torch.mul(z.mul_(inv_std), gc, out=grad_out[..., k:])
+            torch.sub(z2.sub_(1.0).mul_(gc).sum((0, 1)), ent_coef, out=log_std.grad)
         net.backward(acts, grad_out.view(B * A, -1))
     net = model.critic.net
-    acts = net.activations(mb["state"])
-    grad_v = (acts[-1].squeeze(-1) - mb["ret"]).mul_(vf_coef / B)
+    acts = net.activations(mb.state)
+    grad_v = (acts[-1].squeeze(-1) - mb.ret).mul_(vf_coef / B)
     net.backward(acts, grad_v.unsqueeze(-1))

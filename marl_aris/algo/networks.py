@@ -1,9 +1,10 @@
 """MO-PPO networks (paper Sec. III-B): per agent type a hybrid actor, and one critic.
 
 * :class:`HybridActor` -- a shared trunk (two hidden layers of ``hidden`` tanh units) feeding the
-  discrete actor (5 logits per move decision) and the continuous actor (Gaussian means of the
-  phases and lambdas, with state-independent log-stds). The two output layers are stored as one
-  ``Linear(hidden, 5 H + C)`` whose rows split into the two heads: the same two independent
+  discrete actor (n logits per decision: the 5 moves) and the continuous actor (Gaussian means of
+  the angles and bounded values -- phases and lambdas --, with state-independent log-stds). The
+  two output layers are stored as one ``Linear(hidden, n H + C)`` whose rows split into the two
+  heads: the same two independent
   linear maps, one matrix multiply. The complexity of Sec. III-C is then
   ``O(n^2 (Q_s + Q_d + Q_c))`` with Q_s = 2 shared and Q_d = Q_c = 1 head layers.
 * :class:`Critic` -- V(s) on the global state (in joint mode the paper's state; in multi-agent
@@ -27,7 +28,7 @@ import math
 import torch
 from torch import nn
 
-from marl_aris.envs.vector import NUM_MOVES, GroupSpec
+from marl_aris.contract import GroupSpec
 
 HIDDEN_GAIN = math.sqrt(2.0)
 """orthogonal-init gain of hidden layers (CleanRL)"""
@@ -96,27 +97,27 @@ class HybridActor(nn.Module):
     """pi_theta_d and pi_theta_c of one agent type.
 
     Args:
-        obs_dim: D, length of one agent's observation.
-        num_moves: H, discrete move decisions per agent (0: no discrete actor).
-        cont_dim: C, continuous pre-actions per agent (0: no continuous actor).
+        spec: the group (D = ``obs_dim``, H = ``num_heads`` decisions of n = ``num_choices``
+            choices, C = ``cont_dim`` continuous pre-actions; H = 0 or C = 0: no such actor).
         hidden: neurons per hidden layer.
         log_std_init: initial log sigma of every Gaussian dimension.
     """
 
-    def __init__(self, obs_dim: int, num_moves: int, cont_dim: int, hidden: int,
-                 log_std_init: float):
+    def __init__(self, spec: GroupSpec, hidden: int, log_std_init: float):
         super().__init__()
-        self.num_moves, self.cont_dim = num_moves, cont_dim
-        self.net = MLP(obs_dim, hidden, num_moves * NUM_MOVES + cont_dim, POLICY_GAIN)
-        self.log_std = nn.Parameter(torch.full((cont_dim,), float(log_std_init)))
+        self.spec = spec
+        self.num_heads, self.num_choices, self.cont_dim = spec.num_heads, spec.num_choices, spec.cont_dim
+        self.net = MLP(spec.obs_dim, hidden, self.num_heads * self.num_choices + self.cont_dim,
+                       POLICY_GAIN)
+        self.log_std = nn.Parameter(torch.full((self.cont_dim,), float(log_std_init)))
 
     def split(self, out: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The head's output ``[..., 5 H + C]`` -> logits ``[..., H, 5]`` and means ``[..., C]``."""
-        k = self.num_moves * NUM_MOVES
-        return out[..., :k].unflatten(-1, (self.num_moves, NUM_MOVES)), out[..., k:]
+        """The head's output ``[..., n H + C]`` -> logits ``[..., H, n]`` and means ``[..., C]``."""
+        k = self.num_heads * self.num_choices
+        return out[..., :k].unflatten(-1, (self.num_heads, self.num_choices)), out[..., k:]
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """obs ``[..., D]`` -> logits ``[..., H, 5]`` and means ``[..., C]``."""
+        """obs ``[..., D]`` -> logits ``[..., H, n]`` and means ``[..., C]``."""
         return self.split(self.net(obs))
 
 
@@ -135,7 +136,8 @@ class ActorCritic(nn.Module):
     """The actors of the learning groups and the centralised critic.
 
     Args:
-        groups: name -> :class:`GroupSpec` of the groups that learn (``spec.learns``).
+        groups: name -> :class:`~marl_aris.contract.GroupSpec` of the groups that learn
+            (``spec.learns``).
         state_dim: S, length of the critic's input.
         hidden: neurons per hidden layer.
         log_std_init: initial log sigma of the Gaussians.
@@ -145,8 +147,7 @@ class ActorCritic(nn.Module):
                  log_std_init: float):
         super().__init__()
         self.actors = nn.ModuleDict({
-            name: HybridActor(g.obs_dim, g.num_moves, g.cont_dim, hidden, log_std_init)
-            for name, g in groups.items()
+            name: HybridActor(g, hidden, log_std_init) for name, g in groups.items()
         })
         self.critic = Critic(state_dim, hidden)
 

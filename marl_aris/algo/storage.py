@@ -1,32 +1,79 @@
-"""Rollout storage: a segment of up to T = ``train.rollout_slots`` slots of N environments,
-preallocated on the training device.
+"""Rollout storage and the typed batches the loss reads.
 
-Per learning group g with A agents, D observation values, H moves and C continuous pre-actions:
+A rollout is a segment of up to T^ = ``train.rollout_slots`` slots of N environments, preallocated
+on the training device. Per learning group g with A agents, D observation values, H discrete
+decisions of n choices and C continuous pre-actions, a :class:`GroupBatch` holds (leading
+dimensions ``[T^, N]`` in the storage, ``[B]`` in a batch):
 
-==================  =====================  =============================================
-key                 shape                  meaning
-==================  =====================  =============================================
-``g/obs``           ``[T, N, A, D]``       normalised observation the action was taken on
-``g/move``          ``[T, N, A, H]`` long  sampled moves
-``g/u``             ``[T, N, A, C]``       sampled Gaussian pre-actions (before mapping)
-``g/logp_old``      ``[T, N, A, 2]``       log pi_d_old of the moves, log pi_c_old of u
-``state``           ``[T, N, S]``          normalised critic input
-``value``           ``[T, N]``             V(s_t), denormalised
-``reward``          ``[T, N]``             team reward r_t (eq. 12)
-``truncated``       ``[T, N]`` bool        the episode ended (by truncation) after slot t
-``final_value``     ``[T, N]``             V of the episode's final state where truncated
-==================  =====================  =============================================
+=======================  =================  ==================================================
+field                    shape per sample   meaning
+=======================  =================  ==================================================
+``obs``                  ``[A, D]``         normalised observation the action was taken on
+``discrete``             ``[A, H]`` long    sampled choices (the moves)
+``u``                    ``[A, C]``         sampled Gaussian pre-actions (before the map to bounds)
+``logp_discrete_old``    ``[A]``            log pi_d_old of the sampled choices
+``logp_cont_old``        ``[A]``            log pi_c_old of u
+=======================  =================  ==================================================
 
-plus ``last_value [N]``, V of the state after the segment, for bootstrapping.
+and a :class:`Batch` adds, per sample, ``state [S]`` (normalised critic input), ``adv`` (the
+advantage) and ``ret`` (the critic target). The storage also holds, per slot and environment,
+``value`` (V(s_t), denormalised), ``reward`` (team reward r_t), ``truncated`` (the episode ended
+after slot t) and ``final_value`` (V of the episode's final state where truncated), and
+``last_value [N]``, V of the state after the segment, for bootstrapping.
+
+A new per-sample quantity (say an old value for value clipping) is one field of
+:class:`GroupBatch` or :class:`Batch`; :class:`PackedBatch` packs every field it finds.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
+from dataclasses import dataclass, fields, replace
 
 import torch
+import torch.nn.functional as F
 
-from marl_aris.envs.vector import GroupSpec
+from marl_aris.contract import GroupSpec
+
+
+@dataclass
+class GroupBatch:
+    """Samples of one agent group (see the module docstring for the fields).
+
+    ``onehot`` ``[..., A, H, n]`` float is the one-hot of ``discrete`` where a consumer asked for
+    it (:meth:`Batch.with_onehot`: the closed-form gradient reads it), else None.
+    """
+
+    obs: torch.Tensor
+    discrete: torch.Tensor
+    u: torch.Tensor
+    logp_discrete_old: torch.Tensor
+    logp_cont_old: torch.Tensor
+    onehot: torch.Tensor | None = None
+
+
+@dataclass
+class Batch:
+    """B transitions: the critic's ``state [B, S]``, ``adv [B]``, ``ret [B]`` and the groups'
+    :class:`GroupBatch` es (group name -> ``[B, A, ...]``)."""
+
+    state: torch.Tensor
+    adv: torch.Tensor
+    ret: torch.Tensor
+    groups: dict[str, GroupBatch]
+
+    def map(self, fn) -> Batch:
+        """A batch of ``fn(tensor)`` for every tensor (None stays None)."""
+        def one(obj):
+            return replace(obj, **{f.name: None if getattr(obj, f.name) is None else fn(getattr(obj, f.name))
+                                   for f in fields(obj) if f.name != "groups"})
+        return replace(one(self), groups={n: one(g) for n, g in self.groups.items()})
+
+    def with_onehot(self, specs: dict[str, GroupSpec]) -> Batch:
+        """The batch with ``onehot`` filled for every group with discrete decisions."""
+        return replace(self, groups={
+            n: replace(g, onehot=F.one_hot(g.discrete, specs[n].num_choices).float())
+            if specs[n].num_heads else g for n, g in self.groups.items()})
 
 
 class RolloutStorage:
@@ -34,7 +81,7 @@ class RolloutStorage:
 
     Args:
         groups: the learning groups.
-        slots: T, the segment length.
+        slots: T^, the segment length.
         num_envs: N.
         state_dim: S.
         device: torch device.
@@ -44,69 +91,87 @@ class RolloutStorage:
                  device: torch.device):
         T, N = slots, num_envs
         f = dict(dtype=torch.float32, device=device)
-        self.data: dict[str, torch.Tensor] = {
-            "state": torch.zeros(T, N, state_dim, **f),
-            "value": torch.zeros(T, N, **f),
-            "reward": torch.zeros(T, N, **f),
-            "truncated": torch.zeros(T, N, dtype=torch.bool, device=device),
-            "final_value": torch.zeros(T, N, **f),
-        }
-        for name, g in groups.items():
-            A = g.num_agents
-            self.data[f"{name}/obs"] = torch.zeros(T, N, A, g.obs_dim, **f)
-            self.data[f"{name}/move"] = torch.zeros(T, N, A, g.num_moves, dtype=torch.long,
-                                                    device=device)
-            self.data[f"{name}/u"] = torch.zeros(T, N, A, g.cont_dim, **f)
-            self.data[f"{name}/logp_old"] = torch.zeros(T, N, A, 2, **f)
+        self.state = torch.zeros(T, N, state_dim, **f)
+        self.value = torch.zeros(T, N, **f)
+        self.reward = torch.zeros(T, N, **f)
+        self.truncated = torch.zeros(T, N, dtype=torch.bool, device=device)
+        self.final_value = torch.zeros(T, N, **f)
         self.last_value = torch.zeros(N, **f)
+        self.groups = {
+            name: GroupBatch(
+                obs=torch.zeros(T, N, g.num_agents, g.obs_dim, **f),
+                discrete=torch.zeros(T, N, g.num_agents, g.num_heads, dtype=torch.long, device=device),
+                u=torch.zeros(T, N, g.num_agents, g.cont_dim, **f),
+                logp_discrete_old=torch.zeros(T, N, g.num_agents, **f),
+                logp_cont_old=torch.zeros(T, N, g.num_agents, **f),
+            ) for name, g in groups.items()
+        }
 
-    def __getitem__(self, key: str) -> torch.Tensor:
-        return self.data[key]
-
-    def batch(self, slots: int, num_envs: int, **extra: torch.Tensor) -> dict[str, torch.Tensor]:
-        """What the loss reads of the first ``slots`` slots of the first ``num_envs``
-        environments (observations, actions, old log-probabilities, state), flattened to
-        ``[slots * num_envs, ...]``; ``extra``: more ``[slots, num_envs]`` tensors (advantages,
-        returns) flattened the same way."""
-        items = {**self.data, **extra}
-        return {k: v[:slots, :num_envs].flatten(0, 1) for k, v in items.items()
-                if k not in ("value", "reward", "truncated", "final_value")}
+    def batch(self, slots: int, num_envs: int, adv: torch.Tensor, ret: torch.Tensor) -> Batch:
+        """The first ``slots`` slots of the first ``num_envs`` environments as a :class:`Batch`
+        of ``slots * num_envs`` samples, with advantages and returns ``[slots, num_envs]``."""
+        full = Batch(self.state, adv, ret, self.groups)
+        return full.map(lambda v: v[:slots, :num_envs].flatten(0, 1))
 
 
 class PackedBatch:
-    """A flattened batch packed into one float matrix, so that a minibatch is one gather.
+    """A :class:`Batch` packed into one float matrix, so that a minibatch is one gather.
 
-    The update draws about 30k minibatches (paper Table I); gathering each of the ~8 tensors of a
-    transition separately costs more than the arithmetic. Every ``[M, ...]`` tensor of ``batch``
-    becomes a column block of one ``[M, F]`` float matrix (long moves are stored as floats, exact
-    for the 5 move indices), shuffled with one gather per epoch, and :meth:`minibatches` returns
-    views of consecutive rows with the original shapes and dtypes.
+    The update draws about 30k minibatches (paper Table I); gathering each of the ~10 tensors of a
+    transition separately costs more than the arithmetic. Every ``[M, ...]`` tensor of the batch
+    becomes a column block of one ``[M, F]`` float matrix (long choices are stored as floats,
+    exact for small integers), shuffled with one gather per epoch, and :meth:`minibatches`
+    returns :class:`Batch` es of views of consecutive rows with the original shapes and dtypes.
 
     Args:
-        batch: key -> ``[M, ...]`` tensor (from :meth:`RolloutStorage.batch`).
+        batch: ``[M, ...]`` tensors (from :meth:`RolloutStorage.batch`).
     """
 
-    def __init__(self, batch: dict[str, torch.Tensor]):
-        self.size = next(iter(batch.values())).shape[0]
-        self.layout: list[tuple[str, int, int, tuple[int, ...], torch.dtype]] = []
-        columns, start = [], 0
-        for key, value in batch.items():
-            width = value[0].numel()
-            self.layout.append((key, start, start + width, tuple(value.shape[1:]), value.dtype))
-            columns.append(value.reshape(self.size, width).float())
-            start += width
+    def __init__(self, batch: Batch):
+        self.size = batch.state.shape[0]
+        columns: list[torch.Tensor] = []
+        start = 0
+
+        def plan(obj) -> dict[str, tuple[int, int, tuple[int, ...], torch.dtype] | None]:
+            """field -> its column block (None for a None field)."""
+            nonlocal start
+            out = {}
+            for f in fields(obj):
+                v = getattr(obj, f.name)
+                if f.name == "groups" or v is None:
+                    out[f.name] = None
+                    continue
+                width = v[0].numel()
+                out[f.name] = (start, start + width, tuple(v.shape[1:]), v.dtype)
+                columns.append(v.reshape(self.size, width).float())
+                start += width
+            return out
+
+        self._top = plan(batch)
+        del self._top["groups"]
+        self._groups = {name: plan(g) for name, g in batch.groups.items()}
         self.data = torch.cat(columns, 1)  # [M, F]
 
-    def minibatches(self, perm: torch.Tensor, size: int) -> Iterator[dict[str, torch.Tensor]]:
+    def minibatches(self, perm: torch.Tensor, size: int) -> Iterator[Batch]:
         """The rows in the order ``perm [M]`` (one gather per epoch), in minibatches of ``size``
-        rows, each as key -> ``[B, ...]`` tensors (views)."""
+        rows, each a :class:`Batch` of ``[B, ...]`` views."""
         rows = self.data[perm]
         for start in range(0, self.size, size):
             yield self._unpack(rows[start:start + size])
 
-    def _unpack(self, rows: torch.Tensor) -> dict[str, torch.Tensor]:
-        out = {}
-        for key, start, stop, shape, dtype in self.layout:
-            view = rows[:, start:stop].view(rows.shape[0], *shape)
-            out[key] = view if dtype == rows.dtype else view.to(dtype)
-        return out
+    def _unpack(self, rows: torch.Tensor) -> Batch:
+        B = rows.shape[0]
+
+        def views(plan: dict) -> dict[str, torch.Tensor | None]:
+            out = {}
+            for name, slot in plan.items():
+                if slot is None:
+                    out[name] = None
+                    continue
+                start, stop, shape, dtype = slot
+                v = rows[:, start:stop].view(B, *shape)
+                out[name] = v if dtype == rows.dtype else v.to(dtype)
+            return out
+
+        return Batch(**views(self._top),
+                     groups={n: GroupBatch(**views(p)) for n, p in self._groups.items()})

@@ -54,6 +54,10 @@ class TrainConfig:
     """c_H, weight of the entropy bonus of both policies (CleanRL's continuous-action default)"""
     max_grad_norm: float = 0.5
     """global gradient-norm clipping threshold (CleanRL)"""
+    gradient: Literal["fused", "autograd"] = "fused"
+    """how each minibatch's gradient is computed: ``fused``, the closed form of the plain loss
+    (faster; autograd wherever the loss is not the plain one), or ``autograd`` of
+    :func:`marl_aris.algo.losses.moppo_loss` (equal up to float rounding)"""
     adam_eps: float = 1e-5
     """Adam epsilon (CleanRL)"""
     log_std_init: float = 0.0

@@ -23,7 +23,6 @@ from marl_aris.envs.spaces import (
     uav_action_space,
     uav_observation_space,
 )
-from marl_aris.envs.vector import group_specs
 from marl_aris.envs.vector import observations as group_observations
 from marl_aris.sim.observations import LocalSizes, joint_state
 from marl_aris.sim.simulator import BatchedSimulator, StepOutput
@@ -60,9 +59,9 @@ class SingleEnv:
         self.mode = cfg.agents.mode
         self.sizes = LocalSizes.from_config(cfg.agents)
         self.mapper = ActionMapper(sim)
-        self._groups = group_specs(sim)
-        self.power_agents = [f"power_{i}" for i in sim.layout.clustered_bs]
-        self.uav_agents = [f"uav_{m}" for m in range(sim.M)]
+        self._groups = sim.contract.groups
+        self.power_agents = sim.contract.power_agents
+        self.uav_agents = sim.contract.uav_agents
         self.state_space = joint_state_space(sim)
         if self.mode == "joint":
             self.agents = [JOINT_AGENT]

@@ -15,20 +15,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 from gymnasium import spaces
 
-from marl_aris.physics.mobility import HOVER, MOVES
+from marl_aris.contract import LAM_HIGH, LAM_LOW, NUM_MOVES, Action
 from marl_aris.sim.observations import LOCAL_SCALE_M, LocalSizes, joint_state_dim
 from marl_aris.sim.simulator import BatchedSimulator
-
-NUM_MOVES = len(MOVES)
-"""choices of one UAV's move: left, right, down, up, hover (paper Sec. III-A)"""
-LAM_LOW, LAM_HIGH = 0.5, 1.0
-"""bounds of a power-split action lambda_i (paper constraint 10f, closed at the ends)"""
 
 INF = np.float32(np.inf)
 
@@ -159,25 +153,6 @@ def joint_action_space(M: int, K: int, P: int) -> spaces.Dict:
 # ---------------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class ActiveParts:
-    """Which parts of an action the config uses (the others are checked, then ignored)."""
-
-    move: bool
-    """``trajectory: learned``"""
-    phase: bool
-    """``phase_mode: learned`` with a RIS"""
-    power: bool
-    """``access: noma``"""
-
-    @classmethod
-    def of(cls, sim: BatchedSimulator) -> ActiveParts:
-        cfg = sim.cfg
-        return cls(cfg.agents.trajectory == "learned",
-                   cfg.agents.phase_mode == "learned" and cfg.system.ris,
-                   cfg.system.access == "noma")
-
-
 class ActionMapper:
     """Checks agents' actions and turns them into one slot's simulator inputs.
 
@@ -188,8 +163,8 @@ class ActionMapper:
 
     def __init__(self, sim: BatchedSimulator):
         self.sim = sim
-        self.active = ActiveParts.of(sim)
-        self.clustered_bs = sim.layout.clustered_bs  # [P] BS index of each power agent
+        self.contract = sim.contract
+        self.clustered_bs = self.contract.clustered_bs  # BS index of each power agent
         self.np_dtype = np.float32 if sim.dtype == torch.float32 else np.float64
 
     # -- parts: each checks one part for a list of agents (stacked along the first axis) ----
@@ -290,7 +265,8 @@ class ActionMapper:
         if np.isnan(arr).any():
             raise ValueError(f"agent {self._first_bad(agents, np.isnan(per))!r}: NaN in {key}")
         agent = self._first_bad(agents, (per < LAM_LOW) | (per > LAM_HIGH))
-        raise ValueError(f"agent {agent!r}: {key} must lie in [0.5, 1] (paper constraint 10f), "
+        raise ValueError(f"agent {agent!r}: {key} must lie in [{LAM_LOW:g}, {LAM_HIGH:g}] (paper "
+                         "constraint 9g), "
                          f"got {per[agents.index(agent)].tolist()}")
 
     # -- whole actions -----------------------------------------------------------------------
@@ -315,19 +291,15 @@ class ActionMapper:
                            "the power split")
         return self._inputs(move, theta, lam)
 
-    def _inputs(self, move: np.ndarray, theta: np.ndarray, lam_clustered: np.ndarray) -> tuple:
-        """Simulator inputs for one environment; inactive parts become None / hover."""
+    def _inputs(self, move: np.ndarray, theta: np.ndarray, lam_clustered: np.ndarray) -> Action:
+        """The checked parts of one environment -> the simulator's :class:`Action` (the
+        contract's :meth:`~marl_aris.contract.AgentContract.sim_action`: inactive parts dropped,
+        lambdas scattered into BS order)."""
         s = self.sim
-        if not self.active.move:
-            move = np.full(s.M, HOVER, dtype=np.int64)
-        move_t = self._tensor(move, (1, s.M))
-        theta_t = self._tensor(theta, (1, s.M, s.K)) if self.active.phase else None
-        lam_t = None
-        if self.active.power:
-            lam = np.zeros(s.I, dtype=self.np_dtype)
-            lam[self.clustered_bs] = lam_clustered
-            lam_t = self._tensor(lam, (1, s.I))
-        return move_t, theta_t, lam_t
+        lam = lam_clustered.astype(self.np_dtype, copy=False)
+        return self.contract.sim_action(self._tensor(move, (1, s.M)),
+                                        self._tensor(theta, (1, s.M, s.K)),
+                                        self._tensor(lam, (1, lam.size)), 1, s.device)
 
     def _tensor(self, arr: np.ndarray, shape: tuple[int, ...]) -> torch.Tensor:
         t = torch.from_numpy(arr.reshape(shape))

@@ -1,35 +1,26 @@
 """The training vector env: N environments over the batched simulator, tensors in and out.
 
-Agents are grouped by type; the agents of a group share one policy (parameter sharing):
+Agents are grouped by type, the agents of a group sharing one policy; the groups, their action
+parts and bounds are the simulator's :class:`~marl_aris.contract.AgentContract` (``joint``, or
+``uav`` and ``power``), and group actions become the simulator's action through its codec
+(:meth:`~marl_aris.contract.AgentContract.decode`). Observations are the joint state or the
+fixed-size local observations of :mod:`marl_aris.sim.observations`.
 
-* ``agents.mode: joint`` -- one group ``joint`` with one agent, the paper's single agent:
-  observation = :func:`~marl_aris.sim.observations.joint_state`, actions = M moves, M*K phases
-  and one lambda per clustered BS.
-* ``agents.mode: per_entity`` -- group ``uav`` (agents ``uav_<m>``: one move, K phases each) and
-  group ``power`` (agents ``power_<i>`` of the clustered BSs: one lambda each), with the fixed-size
-  local observations of :mod:`marl_aris.sim.observations`.
-
-Only the *active* parts of the action are exchanged: no move with ``trajectory: hover``, no phases
-with ``phase_mode`` random / closed_form or without RIS, no lambda with ``access: oma``. Inactive
-parts take their defaults (hover, the simulator's phase rule, the last lambda).
-
-Continuous actions are in physical units (phases in [-pi, pi), lambdas in (0.5, 1)); mapping a
-policy's unbounded samples into these bounds is the trainer's job. With ``agents.phase_param:
-linear`` an ARIS's phase action is an offset and a per-element increment (two numbers, whatever
-K is) that :func:`phases_from_action` turns into the K phases. Episodes end by truncation
-after T slots only; the env then resets those environments itself and hands back the final
-observations and state for value bootstrapping.
+Continuous actions are in the groups' bounds (phase parameters in [-pi, pi], lambdas in
+[0.5, 1]); mapping a policy's unbounded samples into them is
+:meth:`~marl_aris.contract.GroupSpec.to_bounds`. Episodes end by truncation after T slots only;
+the env then resets those environments itself and hands back the final observations and state
+for value bootstrapping.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import torch
 
 from marl_aris.config import Config
-from marl_aris.physics.ris import wrap_phase
+from marl_aris.contract import GroupAction, GroupSpec
 from marl_aris.sim.observations import (
     LocalSizes,
     joint_state,
@@ -38,55 +29,6 @@ from marl_aris.sim.observations import (
     uav_observations,
 )
 from marl_aris.sim.simulator import BatchedSimulator, StepOutput
-
-NUM_MOVES = 5
-"""size of each discrete move action (left, right, down, up, hover)"""
-LINEAR_PHASE_PARAMS = 2
-"""phase actions per ARIS with ``agents.phase_param: linear`` (offset and increment)"""
-
-
-@dataclass(frozen=True)
-class GroupSpec:
-    """One agent type.
-
-    Attributes:
-        name: ``joint``, ``uav`` or ``power``.
-        agents: agent names in index order.
-        obs_dim: length of one agent's observation.
-        num_moves: discrete sub-actions per agent, each over :data:`NUM_MOVES` choices (0: none).
-        cont_low, cont_high: ``[C]`` bounds of the active continuous sub-actions per agent
-            (phases first, then lambdas; C may be 0).
-        num_phases: how many of the C continuous sub-actions are phases.
-    """
-
-    name: str
-    agents: tuple[str, ...]
-    obs_dim: int
-    num_moves: int
-    cont_low: torch.Tensor
-    cont_high: torch.Tensor
-    num_phases: int
-
-    @property
-    def num_agents(self) -> int:
-        return len(self.agents)
-
-    @property
-    def cont_dim(self) -> int:
-        return int(self.cont_low.numel())
-
-    @property
-    def learns(self) -> bool:
-        """Whether the group has anything to decide."""
-        return self.num_moves > 0 or self.cont_dim > 0
-
-
-@dataclass
-class GroupAction:
-    """Actions of one group: ``move [N, A, num_moves]`` long, ``cont [N, A, C]`` float."""
-
-    move: torch.Tensor | None = None
-    cont: torch.Tensor | None = None
 
 
 @dataclass
@@ -134,8 +76,8 @@ class VectorEnv:
         self.sim = BatchedSimulator(cfg, num_envs, device, seed=seed, per_env_rng=per_env_rng)
         self.num_envs = num_envs
         self.device = self.sim.device
-        self.sizes = LocalSizes.from_config(cfg.agents)
-        self.groups = group_specs(self.sim)
+        self.contract = self.sim.contract
+        self.groups = self.contract.groups
         s = self.sim
         self.state_dim = joint_state_dim(s.M, s.O, s.I, s.U)
         self._acc = self._zero_accumulators()
@@ -163,13 +105,14 @@ class VectorEnv:
         self._acc = self._zero_accumulators()
         return self.observations(), self.state()
 
-    def to_sim_action(self, actions: dict[str, GroupAction]):
-        """Group actions -> the simulator's ``(move [N, M], theta [N, M, K], lam [N, I])``."""
-        return to_sim_action(self.sim, self.groups, actions)
-
     def step(self, actions: dict[str, GroupAction]) -> VecStep:
-        """Apply the actions of every group for one slot; truncated environments are reset."""
-        out = self.sim.step(*self.to_sim_action(actions))
+        """Apply the actions of every group for one slot; truncated environments are reset.
+
+        Raises:
+            ValueError: an action outside its group's bounds
+                (:meth:`~marl_aris.contract.AgentContract.decode`).
+        """
+        out = self.sim.step(*self.contract.decode(actions, self.num_envs, self.device))
         self._accumulate(out)
         truncated = out.truncated
         final_obs = final_state = None
@@ -225,45 +168,9 @@ class VectorEnv:
 # ---------------------------------------------------------------------------------------------
 
 
-def group_specs(sim: BatchedSimulator) -> dict[str, GroupSpec]:
-    """The agent groups of ``sim.cfg.agents.mode`` with their active action parts."""
-    s, cfg = sim, sim.cfg
-    a = cfg.agents
-    moves = a.trajectory == "learned"
-    phases = a.phase_mode == "learned" and cfg.system.ris
-    lams = cfg.system.access == "noma"
-    P = len(s.layout.clustered_bs)
-    dt, dev = s.dtype, s.device
-    sizes = LocalSizes.from_config(a)
-
-    def bounds(n_phase: int, n_lam: int):
-        low = [-math.pi] * n_phase + [0.5] * n_lam
-        high = [math.pi] * n_phase + [1.0] * n_lam
-        return (torch.tensor(low, dtype=dt, device=dev), torch.tensor(high, dtype=dt, device=dev))
-
-    per_ris = (LINEAR_PHASE_PARAMS if a.phase_param == "linear" else s.K) if phases else 0
-    if a.mode == "joint":
-        n_phase = s.M * per_ris
-        low, high = bounds(n_phase, P if lams else 0)
-        dim = joint_state_dim(s.M, s.O, s.I, s.U)
-        return {"joint": GroupSpec("joint", ("joint",), dim, s.M if moves else 0, low, high,
-                                   n_phase)}
-    ids = a.agent_id_features
-    uav_agents = tuple(f"uav_{m}" for m in range(s.M))
-    power_agents = tuple(f"power_{i}" for i in s.layout.clustered_bs)
-    low_u, high_u = bounds(per_ris, 0)
-    low_p, high_p = bounds(0, 1 if lams else 0)
-    return {
-        "uav": GroupSpec("uav", uav_agents, sizes.uav_dim + (s.M if ids else 0),
-                         1 if moves else 0, low_u, high_u, per_ris),
-        "power": GroupSpec("power", power_agents, sizes.power_dim + (P if ids else 0),
-                           0, low_p, high_p, 0),
-    }
-
-
 def observations(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[str, torch.Tensor]:
-    """group -> ``[N, A, obs_dim]`` observations of ``sim``'s current state (``groups`` from
-    :func:`group_specs`)."""
+    """group -> ``[N, A, obs_dim]`` observations of ``sim``'s current state (``groups`` of its
+    contract)."""
     if "joint" in groups:
         return {"joint": joint_state(sim).unsqueeze(1)}
     sizes = LocalSizes.from_config(sim.cfg.agents)
@@ -274,61 +181,3 @@ def observations(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[st
             eye = torch.eye(A, dtype=x.dtype, device=x.device).expand(x.shape[0], A, A)
             obs[name] = torch.cat([x, eye], -1)
     return obs
-
-
-def to_sim_action(sim: BatchedSimulator, groups: dict[str, GroupSpec],
-                  actions: dict[str, GroupAction]):
-    """Group actions -> the simulator's ``(move [N, M], theta [N, M, K] | None, lam [N, I] | None)``
-    (None: the simulator's default for an inactive part).
-
-    Raises:
-        ValueError: a move outside 0..4, or a continuous action outside the group's
-            ``[cont_low, cont_high]`` (NaN included), naming the group (one host sync per slot
-            for all the checks).
-    """
-    s = sim
-    N = s.num_envs
-    move = s.hover()
-    theta = None
-    lam = None
-    checks: list[tuple[torch.Tensor, str]] = []
-    for name, spec in groups.items():
-        act = actions.get(name, GroupAction())
-        if spec.num_moves:
-            mv = _require(act.move, name, "move")
-            checks.append((((mv >= 0) & (mv < NUM_MOVES)).all(),
-                           f"agent group {name!r}: a move outside 0..{NUM_MOVES - 1}"))
-            move = mv.reshape(N, s.M) if name == "joint" else mv[..., 0]
-        if spec.cont_dim:
-            c = _require(act.cont, name, "cont")
-            checks.append((((c >= spec.cont_low) & (c <= spec.cont_high)).all(),  # NaN fails
-                           f"agent group {name!r}: a continuous action outside its bounds "
-                           "(phases in [-pi, pi], lambdas in [0.5, 1]) or NaN"))
-            if spec.num_phases:
-                linear = s.cfg.agents.phase_param == "linear"
-                theta = phases_from_action(c[..., : spec.num_phases].reshape(N, s.M, -1), s.K, linear)
-            if spec.cont_dim > spec.num_phases:
-                lam_c = c[..., spec.num_phases:].reshape(N, -1)  # [N, P]
-                lam = s.lam.clone()
-                lam[:, torch.as_tensor(s.layout.clustered_bs, device=s.device)] = lam_c
-    if checks and not bool(torch.stack([ok for ok, _ in checks]).all()):
-        raise ValueError(next(message for ok, message in checks if not bool(ok)))
-    return move, theta, lam
-
-
-def phases_from_action(p: torch.Tensor, K: int, linear: bool) -> torch.Tensor:
-    """The K phases of every ARIS from its phase action ``p [N, M, P]``, radians ``[N, M, K]``.
-
-    ``agents.phase_param: elementwise`` (P = K): the phases themselves. ``linear`` (P = 2):
-    offset and increment, ``theta_k = wrap(offset + k * increment)``, k = 0..K-1.
-    """
-    if not linear:
-        return p
-    k = torch.arange(K, dtype=p.dtype, device=p.device)
-    return wrap_phase(p[..., :1] + p[..., 1:] * k)
-
-
-def _require(x: torch.Tensor | None, group: str, part: str) -> torch.Tensor:
-    if x is None:
-        raise ValueError(f"agent group {group!r} must provide its {part!r} action")
-    return x

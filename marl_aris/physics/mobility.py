@@ -11,11 +11,13 @@ import functools
 
 import torch
 
+from marl_aris.contract import HOVER, NUM_MOVES
+
 MOVES = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0), (0.0, 0.0))
-"""unit moves by action index: left, right, down, up, hover (paper Sec. III-A)"""
-HOVER = 4
-"""action index of hover"""
+"""unit moves by action index: left, right, down, up, hover (paper Sec. III-A; the indices are
+the agent contract's, :data:`marl_aris.contract.NUM_MOVES` and :data:`~marl_aris.contract.HOVER`)"""
 MOVE_NAMES = ("left", "right", "down", "up", "hover")
+assert len(MOVES) == NUM_MOVES and MOVE_NAMES[HOVER] == "hover"
 
 
 @functools.cache

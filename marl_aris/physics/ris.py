@@ -12,12 +12,8 @@ import math
 
 import torch
 
+from marl_aris.contract import wrap_phase
 from marl_aris.physics.fading import unit_phasor
-
-
-def wrap_phase(theta: torch.Tensor) -> torch.Tensor:
-    """Map any phase to [-pi, pi)."""
-    return torch.remainder(theta + math.pi, 2.0 * math.pi) - math.pi
 
 
 def quantize_phase(theta: torch.Tensor, bits: int) -> torch.Tensor:

@@ -17,13 +17,14 @@ A slot, in order (paper Algorithm 1, lines 5-10):
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from marl_aris.config.schema import Config
+from marl_aris.contract import AgentContract, LamArg, PhaseArg
 from marl_aris.errors import UserError
 from marl_aris.physics.fading import rician_scale, steering_vector
 from marl_aris.physics.mobility import HOVER, apply_moves
@@ -115,10 +116,6 @@ class StepOutput:
     channels: SlotChannels
 
 
-PhaseArg = torch.Tensor | Callable[[SlotChannels], torch.Tensor] | None
-LamArg = torch.Tensor | Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
-
-
 def _abs2(z: torch.Tensor) -> torch.Tensor:
     """``|z|^2 = re^2 + im^2`` of a complex tensor (as ``z.real.square() + z.imag.square()``,
     in fewer ops)."""
@@ -161,6 +158,8 @@ class BatchedSimulator:
         self.F, self.O, self.K = lay.num_edge_users, lay.num_obstacles, cfg.scenario.ris_elements
         self.T = cfg.scenario.slots
         self.per_env_rng = per_env_rng
+        self.contract = AgentContract.from_config(cfg, lay)
+        """the agents, their action parts and the codec to :meth:`step`'s arguments"""
 
         ch, sy = cfg.channel, cfg.system
         self.kappa = db_to_linear(ch.kappa_db)
@@ -314,7 +313,7 @@ class BatchedSimulator:
     def advance(self, move: torch.Tensor) -> SlotChannels:
         """Steps 1-2 of a slot: move the UAVs and draw the slot's channels (the CSI)."""
         sc = self.cfg.scenario
-        if self.cfg.agents.trajectory == "hover":
+        if not self.contract.moves:  # trajectory: hover
             move = torch.full_like(move, HOVER)
         self.uav_xy, self._violated = apply_moves(
             self.uav_xy, move, sc.step_m, self.layout.area_m / 2.0, self.obstacles_xy,

@@ -4,7 +4,8 @@
 the same agent groups as training: it computes the observations exactly as the training
 :class:`~marl_aris.envs.vector.VectorEnv` does (:func:`~marl_aris.envs.vector.observations`),
 standardises them with the frozen training statistics, and maps actions the same way
-(:func:`~marl_aris.algo.distributions.to_bounds`, :func:`~marl_aris.envs.vector.to_sim_action`).
+(:meth:`~marl_aris.contract.GroupSpec.to_bounds`, the contract's
+:meth:`~marl_aris.contract.AgentContract.decode`).
 
 Evaluation acts deterministically: the most likely move of every discrete head (the mode of
 pi_d) and the Gaussian mean mapped to the bounds (wrap for phases, 0.5 + 0.5 sigmoid for lambdas)
@@ -25,24 +26,21 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from marl_aris.algo.distributions import to_bounds
 from marl_aris.algo.networks import HybridActor
 from marl_aris.algo.normalizers import RunningMeanStd
 from marl_aris.config import Config
-from marl_aris.envs.vector import GroupAction, GroupSpec, group_specs, observations, to_sim_action
+from marl_aris.contract import Action, AgentContract, GroupAction, GroupSpec
+from marl_aris.envs.vector import observations
 from marl_aris.errors import CheckpointError
-from marl_aris.policies import Action, Policy
+from marl_aris.policies import Policy
+from marl_aris.scenario.build import build_layout
 from marl_aris.sim.simulator import BatchedSimulator
 from marl_aris.train.checkpoint import entry, load_checkpoint, load_state_matching
 
 
 def learning_groups(cfg: Config) -> dict[str, GroupSpec]:
-    """The agent groups of ``cfg`` that have something to learn (built on a one-env probe)."""
-    probe = BatchedSimulator(cfg, 1, prefetch=False)
-    try:
-        return {name: g for name, g in group_specs(probe).items() if g.learns}
-    finally:
-        probe.close()
+    """The agent groups of ``cfg`` that have something to learn."""
+    return AgentContract.from_config(cfg, build_layout(cfg.scenario)).learning_groups
 
 
 class NetworkPolicy(Policy):
@@ -58,16 +56,16 @@ class NetworkPolicy(Policy):
     def __init__(self, actors: nn.ModuleDict, obs_norm: dict[str, RunningMeanStd] | None):
         self.actors = copy.deepcopy(actors).eval()
         self.obs_norm = copy.deepcopy(obs_norm)
-        self.groups: dict[str, GroupSpec] = {}
+        self.contract: AgentContract | None = None
 
     def reset(self, sim: BatchedSimulator, seed: int) -> None:
-        groups = group_specs(sim)
+        groups = sim.contract.groups
         for name, actor in self.actors.items():
             g = groups.get(name)
-            if g is None or (g.num_moves, g.cont_dim) != (actor.num_moves, actor.cont_dim):
+            if g is None or (g.num_heads, g.cont_dim) != (actor.num_heads, actor.cont_dim):
                 raise ValueError(f"the simulator's agent group {name!r} does not match the policy's "
-                                 f"(moves {actor.num_moves}, continuous {actor.cont_dim})")
-        self.groups = groups
+                                 f"(moves {actor.num_heads}, continuous {actor.cont_dim})")
+        self.contract = sim.contract
         self.actors.to(sim.device)
         if self.obs_norm is not None:
             for norm in self.obs_norm.values():
@@ -75,17 +73,18 @@ class NetworkPolicy(Policy):
 
     @torch.no_grad()
     def act(self, sim: BatchedSimulator) -> Action:
-        obs = observations(sim, self.groups)
+        groups = self.contract.groups
+        obs = observations(sim, groups)
         actions = {}
         for name, actor in self.actors.items():
             x = obs[name].float()
             if self.obs_norm is not None:
                 x = self.obs_norm[name].normalize(x)
             logits, mean = actor(x)
-            move = logits.argmax(-1) if actor.num_moves else None
-            cont = to_bounds(mean, self.groups[name].num_phases).to(sim.dtype) if actor.cont_dim else None
+            move = logits.argmax(-1) if actor.num_heads else None
+            cont = groups[name].to_bounds(mean).to(sim.dtype) if actor.cont_dim else None
             actions[name] = GroupAction(move, cont)
-        return Action(*to_sim_action(sim, self.groups, actions))
+        return self.contract.decode(actions, sim.num_envs, sim.device)
 
 
 class CheckpointPolicy(NetworkPolicy):
@@ -104,8 +103,7 @@ class CheckpointPolicy(NetworkPolicy):
             raise CheckpointError(f"checkpoint {str(path)!r} holds actors for groups {stored} but "
                                   f"the config (agents.mode={cfg.agents.mode}) needs {sorted(groups)}")
         hidden, log_std = cfg.train.hidden, cfg.train.log_std_init
-        actors = nn.ModuleDict({n: HybridActor(g.obs_dim, g.num_moves, g.cont_dim, hidden, log_std)
-                                for n, g in groups.items()})
+        actors = nn.ModuleDict({n: HybridActor(g, hidden, log_std) for n, g in groups.items()})
         for name, actor in actors.items():
             state = entry(data, path, "model", "actors", name, kind=dict)
             load_state_matching(actor, state, path, f"actors.{name}.")

@@ -67,22 +67,18 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from tqdm import tqdm
 
 from marl_aris.algo.advantages import advantages
-from marl_aris.algo.distributions import (
-    categorical_log_prob,
-    sample_categorical,
-    sample_gaussian,
-    to_bounds,
-)
-from marl_aris.algo.losses import TERMS, moppo_backward, moppo_terms
-from marl_aris.algo.networks import ActorCritic, clip_grad_norm_, flatten_parameters
+from marl_aris.algo.distributions import categorical_log_prob, sample_categorical, sample_gaussian
+from marl_aris.algo.losses import TERMS, LossOptions
+from marl_aris.algo.networks import ActorCritic, flatten_parameters
 from marl_aris.algo.normalizers import RunningMeanStd
-from marl_aris.algo.storage import PackedBatch, RolloutStorage
+from marl_aris.algo.storage import RolloutStorage
+from marl_aris.algo.update import UpdateOptions, ppo_update
 from marl_aris.config import Config, config_to_dict, load_config, save_config
-from marl_aris.envs.vector import NUM_MOVES, GroupAction, VectorEnv
+from marl_aris.contract import GroupAction
+from marl_aris.envs.vector import VectorEnv
 from marl_aris.errors import CheckpointError, UserError
 from marl_aris.io import atomic_write, atomic_write_text
 from marl_aris.sim.simulator import torch_device
@@ -139,7 +135,7 @@ class Trainer:
 
         # -- environments, networks, optimiser, normalisers -------------------------------------
         self.env = VectorEnv(cfg, t.num_envs, self.device, seed=self.env_seed)
-        self.groups = {name: g for name, g in self.env.groups.items() if g.learns}
+        self.groups = self.env.contract.learning_groups
         if not self.groups:
             self.env.close()
             raise UserError("nothing to learn: agents.trajectory is hover, phases are not learned "
@@ -160,6 +156,8 @@ class Trainer:
         self.gen = torch.Generator(device=self.device).manual_seed(policy_seed)
         self.storage = RolloutStorage(self.groups, t.rollout_slots, t.num_envs,
                                       self.env.state_dim, self.device)
+        self.loss_options = LossOptions(t.clip_coef, t.vf_coef, t.ent_coef)
+        self.update_options = UpdateOptions(t.epochs, t.minibatch_size, t.max_grad_norm, t.gradient)
 
         # -- counters and the current observations -------------------------------------------------
         self.episodes_done = 0
@@ -219,29 +217,30 @@ class Trainer:
             for name, actor in self.model.actors.items():
                 obs = self.obs[name]  # [N, A, D], normalised
                 logits, mean = actor(obs)
-                st[f"{name}/obs"][t] = obs
+                g = st.groups[name]
+                g.obs[t] = obs
                 move = cont = None
-                if actor.num_moves:
+                if actor.num_heads:
                     move = sample_categorical(logits, self.gen)  # [N, A, H]
-                    st[f"{name}/move"][t] = move
-                    st[f"{name}/logp_old"][t, ..., 0] = categorical_log_prob(logits, move)
+                    g.discrete[t] = move
+                    g.logp_discrete_old[t] = categorical_log_prob(logits, move)
                 if actor.cont_dim:
                     u, logp = sample_gaussian(mean, actor.log_std, self.gen)  # [N, A, C]
-                    st[f"{name}/u"][t] = u
-                    st[f"{name}/logp_old"][t, ..., 1] = logp
-                    cont = to_bounds(u, self.groups[name].num_phases)
+                    g.u[t] = u
+                    g.logp_cont_old[t] = logp
+                    cont = actor.spec.to_bounds(u)
                 actions[name] = GroupAction(move, cont)
-            st["state"][t] = self.state
-            st["value"][t] = self._value(self.state)
+            st.state[t] = self.state
+            st.value[t] = self._value(self.state)
             if self.slot == T - 1:  # the environments reset inside this step (layout resampling)
                 self._layout_rng_before_reset = self.env.sim.rng_state()["layout"]
             step = self.env.step(actions)
             self.slot = (self.slot + 1) % T
-            st["reward"][t] = step.reward
-            st["truncated"][t] = step.truncated
+            st.reward[t] = step.reward
+            st.truncated[t] = step.truncated
             if step.final_state is not None:  # truncation: bootstrap from the final state
                 final = self._normalize(self.state_norm, step.final_state, update=False)
-                st["final_value"][t] = self._value(final)
+                st.final_value[t] = self._value(final)
                 finished += step.episodes
             self._observe(step.obs, step.state)
         st.last_value.copy_(self._value(self.state))
@@ -256,9 +255,9 @@ class Trainer:
         rollout; returns the diagnostics of updates.csv."""
         t, st = self.cfg.train, self.storage
         L, n = slots, num_envs
-        values = st["value"][:L, :n]
-        adv, ret = advantages(st["reward"][:L, :n], values, st["truncated"][:L, :n],
-                              st["final_value"][:L, :n], st.last_value[:n], t.gamma,
+        values = st.value[:L, :n]
+        adv, ret = advantages(st.reward[:L, :n], values, st.truncated[:L, :n],
+                              st.final_value[:L, :n], st.last_value[:n], t.gamma,
                               1.0 if t.advantage == "nstep" else t.gae_lambda)
         explained_var = 1.0 - float((ret - values).var() / ret.var().clamp(min=ADV_EPS))
         if t.norm_value:
@@ -266,32 +265,12 @@ class Trainer:
             ret = self.value_norm.normalize(ret, clip=None)
         if t.norm_adv:
             adv = (adv - adv.mean()) / (adv.std() + ADV_EPS)
-        batch = st.batch(L, n, adv=adv, ret=ret)
-        onehots = {f"{name}/onehot": F.one_hot(batch[f"{name}/move"], NUM_MOVES).float()
-                   for name, actor in self.model.actors.items() if actor.num_moves}
-        packed = PackedBatch({**{k: v for k, v in batch.items() if not k.endswith("/move")},
-                              **onehots})  # what moppo_backward reads
-        grad = self.flat_params.grad
-        grad_norm = torch.zeros((), device=self.device)
-        steps = 0
-        for _epoch in range(t.epochs):
-            perm = torch.randperm(packed.size, generator=self.gen, device=self.device)
-            for mb in packed.minibatches(perm, t.minibatch_size):
-                grad.zero_()
-                moppo_backward(self.model, mb, t.clip_coef, t.vf_coef, t.ent_coef)
-                grad_norm += clip_grad_norm_(grad, t.max_grad_norm)
-                self.optimizer.step()
-                steps += 1
+        batch = st.batch(L, n, adv, ret)
+        row = ppo_update(self.model, self.optimizer, self.flat_params, batch, self.loss_options,
+                         self.update_options, self.gen)
         self.updates_done += 1
-        self.env_steps += packed.size
-
-        # diagnostics of the updated policy on the whole batch (one pass, no gradient)
-        with torch.no_grad():
-            row = {k: float(v) for k, v in moppo_terms(self.model, batch, t.clip_coef).items()}
-        log_std = [a.log_std.detach() for a in self.model.actors.values() if a.cont_dim]
+        self.env_steps += L * n
         row["explained_variance"] = explained_var
-        row["grad_norm"] = float(grad_norm) / steps
-        row["log_std_mean"] = float(torch.cat(log_std).mean()) if log_std else 0.0
         return row
 
     # ===========================================================================================
