@@ -5,10 +5,13 @@ import math
 import torch
 
 from marl_aris.config import load_config
-from marl_aris.envs import GroupAction, VectorEnv
-from marl_aris.envs.vector import phases_from_action
+from marl_aris.contract import PHASE_PARAMS, GroupAction, wrap_phase
+from marl_aris.envs import VectorEnv
 from marl_aris.physics.fading import steering_vector
-from marl_aris.physics.ris import wrap_phase
+
+
+def phases_from_action(p, K, linear):
+    return PHASE_PARAMS["linear" if linear else "elementwise"].to_phases(p, K)
 
 
 def test_linear_phase_front():
@@ -24,7 +27,7 @@ def test_group_specs_shrink_to_two_phase_actions_per_ris():
     for mode, group, expected in (("joint", "joint", 2 + 2), ("per_entity", "uav", 2)):
         cfg = load_config("configs/paper.yaml", {"agents.mode": mode, "agents.phase_param": "linear"})
         env = VectorEnv(cfg, 2)
-        assert env.groups[group].cont_dim == expected and env.groups[group].num_phases == 2
+        assert env.groups[group].cont_dim == expected and env.groups[group].num_angles == 2
         env.close()
 
 
@@ -63,14 +66,14 @@ def test_los_residual_zero_is_line_of_sight_co_phasing_after_the_move():
         env = VectorEnv(cfg, 2)
         env.reset(seed=0)
         g = env.groups[group]
-        assert g.num_phases == env.sim.K
+        assert g.num_angles == env.sim.K
         K = env.sim.K
         for residual in (0.0, 0.4):
-            acts = {n: GroupAction(torch.zeros(2, s.num_agents, s.num_moves, dtype=torch.long),
+            acts = {n: GroupAction(torch.zeros(2, s.num_agents, s.num_heads, dtype=torch.long),
                                    torch.full((2, s.num_agents, s.cont_dim), 0.75))
                     for n, s in env.groups.items() if s.learns}
             acts[group].cont[..., :K] = residual
-            acts[group].move[...] = 0  # left: the phases must follow the new position
+            acts[group].discrete[...] = 0  # left: the phases must follow the new position
             st = env.step(acts)
             los = env.sim.los_phases(st.out.uav_xy)
             torch.testing.assert_close(st.out.theta, wrap_phase(los + residual))
@@ -85,7 +88,7 @@ def test_actor_rates_off_hides_the_last_rates_from_the_actors_only():
                 for flag in (True, False)]
         for env in envs:
             env.reset(seed=0)
-            acts = {n: GroupAction(torch.full((2, s.num_agents, s.num_moves), 4),
+            acts = {n: GroupAction(torch.full((2, s.num_agents, s.num_heads), 4),
                                    torch.full((2, s.num_agents, s.cont_dim), 0.75))
                     for n, s in env.groups.items() if s.learns}
             st = env.step(acts)

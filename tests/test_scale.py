@@ -282,9 +282,8 @@ def test_a_hex8_checkpoint_acts_for_every_agent_at_hex16(hex8_run, capsys):
     policy.reset(sim, 0)
     for _ in range(5):
         a, again = policy.act(sim), policy.act(sim)
-        ch = sim.draw_channels(sim.uav_xy)  # los_residual phases are a function of the slot
-        a, again = (x._replace(theta=x.theta(ch) if callable(x.theta) else x.theta)
-                    for x in (a, again))
+        ch = sim.draw_channels(sim.uav_xy)  # los_residual phases depend on the slot's positions
+        a, again = (x._replace(theta=sim.phases(ch, x.theta)) for x in (a, again))
         assert all(torch.equal(x, y) for x, y in zip(a, again))  # deterministic
         assert a.move.shape == (3, 4) and torch.all((a.move >= 0) & (a.move < 5))
         assert a.theta.shape == (3, 4, 4) and torch.all(a.theta.abs() <= math.pi)
