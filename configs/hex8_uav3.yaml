@@ -72,6 +72,7 @@ train:                       # MO-PPO, Table I (marl_aris/config/train.py docume
   hidden: 64
   advantage: gae             # marl_aris learner
   gae_lambda: 0.0            # marl_aris learner
+  continuous_ratios: joint    # eq. 15: one ratio over phases and lambdas; split: one each
   vf_coef: 0.5
   ent_coef: 0.0
   max_grad_norm: 0.5

@@ -71,6 +71,7 @@ train:                       # MO-PPO, Table I (marl_aris/config/train.py docume
   hidden: 64
   advantage: nstep           # eq. 14 (A3C n-step return to the segment end); or gae
   gae_lambda: 0.95
+  continuous_ratios: joint    # eq. 15: one ratio over phases and lambdas; split: one each
   vf_coef: 0.5
   ent_coef: 0.0
   max_grad_norm: 0.5

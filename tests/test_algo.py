@@ -293,3 +293,34 @@ def test_packed_minibatch_equals_direct_indexing():
         assert len(got_t) == len(want_t) == 8 and mb.groups["a"].onehot is None
         for a, b in zip(got_t, want_t):
             assert a.dtype == b.dtype and torch.equal(a, b)
+
+
+def test_split_continuous_ratios_clip_angles_and_bounded_values_apart():
+    """continuous_ratios: split -- the angles and the bounded values of a group each get their
+    own ratio, clipped on its own: ratios e^-0.5 and e^0.5 are both clipped, while their
+    product, the joint ratio 1, is not."""
+    from marl_aris.algo.losses import clipped_surrogate
+
+    spec = GroupSpec("g", ("a0",), 3, 0, 5, 4, 1, 0.5, 1.0)
+    model = ActorCritic({"g": spec}, 3, 8, 0.0)
+    gen = torch.Generator().manual_seed(0)
+    B = 16
+    obs = torch.randn(B, 1, 3, generator=gen)
+    _, mean = model.actors["g"](obs)
+    mean = mean.detach()
+    u = mean + torch.randn(B, 1, 5, generator=gen)
+    log_std = model.actors["g"].log_std.detach()
+    lp_a = gaussian_log_prob(u[..., :4], mean[..., :4], log_std[:4])
+    lp_b = gaussian_log_prob(u[..., 4:], mean[..., 4:], log_std[4:])
+    # the old policy: the angles' log-prob higher by 0.5, the bounded value's lower by 0.5
+    group = GroupBatch(obs, torch.zeros(B, 1, 0, dtype=torch.long), u, torch.zeros(B, 1),
+                       lp_a + 0.5 + lp_b - 0.5, logp_angles_old=lp_a + 0.5)
+    batch = Batch(torch.randn(B, 3, generator=gen), torch.ones(B), torch.zeros(B), {"g": group})
+    joint = moppo_loss(model, batch, LossOptions(0.1))[1]
+    split = moppo_loss(model, batch, LossOptions(0.1, continuous_ratios="split"))[1]
+    assert float(joint["clipfrac_continuous"]) == 0.0
+    assert float(split["clipfrac_continuous"]) == 1.0
+    adv = torch.ones(B, 1)
+    want = (clipped_surrogate(lp_a, lp_a + 0.5, adv, 0.1)[0]
+            + clipped_surrogate(lp_b, lp_b - 0.5, adv, 0.1)[0])
+    torch.testing.assert_close(split["pg_loss_continuous"], want)

@@ -75,6 +75,10 @@ class LossOptions:
     """c_v, weight of the value loss"""
     ent_coef: float = 0.0
     """c_H, weight of the entropy bonus"""
+    continuous_ratios: str = "joint"
+    """``joint``: one ratio over all C continuous values of a group (eq. 15); ``split``: the
+    angles and the bounded values of a group each have their own ratio and clipped surrogate
+    (summed), so that a few bounded values are not drowned by many angles in one ratio"""
 
 
 FUSED_OPTIONS = frozenset({"clip_coef", "vf_coef", "ent_coef"})
@@ -131,8 +135,16 @@ def moppo_loss(model: ActorCritic, mb: Batch,
             logp, ent = categorical_log_prob_entropy(logits, g.discrete)
             policies.append(("discrete", logp, g.logp_discrete_old, ent.mean()))
         if actor.cont_dim:
-            logp = gaussian_log_prob(g.u, mean, actor.log_std)
-            policies.append(("continuous", logp, g.logp_cont_old, gaussian_entropy(actor.log_std)))
+            ent = gaussian_entropy(actor.log_std)
+            a, C = actor.spec.num_angles, actor.cont_dim
+            if opts.continuous_ratios == "split" and 0 < a < C:
+                old_bounded = g.logp_cont_old - g.logp_angles_old
+                for sl, logp_old in ((slice(0, a), g.logp_angles_old), (slice(a, C), old_bounded)):
+                    logp = gaussian_log_prob(g.u[..., sl], mean[..., sl], actor.log_std[sl])
+                    policies.append(("continuous", logp, logp_old, ent / 2))
+            else:
+                logp = gaussian_log_prob(g.u, mean, actor.log_std)
+                policies.append(("continuous", logp, g.logp_cont_old, ent))
         for kind, logp, logp_old, ent in policies:
             pg, kl, cf = clipped_surrogate(logp, logp_old, adv, opts.clip_coef)
             for key, value in (("pg_loss", pg), ("approx_kl", kl), ("clipfrac", cf),

@@ -13,6 +13,8 @@ field                    shape per sample   meaning
 ``u``                    ``[A, C]``         sampled Gaussian pre-actions (before the map to bounds)
 ``logp_discrete_old``    ``[A]``            log pi_d_old of the sampled choices
 ``logp_cont_old``        ``[A]``            log pi_c_old of u
+``logp_angles_old``      ``[A]``            the part of it of the angles (the first ``num_angles``
+                                            values of u; the bounded values have the rest)
 =======================  =================  ==================================================
 
 and a :class:`Batch` adds, per sample, ``state [S]`` (normalised critic input), ``adv`` (the
@@ -50,6 +52,7 @@ class GroupBatch:
     logp_discrete_old: torch.Tensor
     logp_cont_old: torch.Tensor
     onehot: torch.Tensor | None = None
+    logp_angles_old: torch.Tensor | None = None
 
 
 @dataclass
@@ -104,6 +107,7 @@ class RolloutStorage:
                 u=torch.zeros(T, N, g.num_agents, g.cont_dim, **f),
                 logp_discrete_old=torch.zeros(T, N, g.num_agents, **f),
                 logp_cont_old=torch.zeros(T, N, g.num_agents, **f),
+                logp_angles_old=torch.zeros(T, N, g.num_agents, **f),
             ) for name, g in groups.items()
         }
 

@@ -48,6 +48,12 @@ class TrainConfig:
     T^-slot segment (A3C); ``gae`` is generalised advantage estimation with ``gae_lambda``"""
     gae_lambda: float = 0.95
     """lambda of GAE (``advantage: gae``; CleanRL's default)"""
+    continuous_ratios: Literal["joint", "split"] = "joint"
+    """importance ratios of the continuous policy: ``joint``, one over all its values (the
+    paper's eq. 15), or ``split``, one for the phase values and one for the lambdas of a group,
+    each with its own clipped surrogate (joint mode: 2 lambdas no longer share one ratio with
+    M K phases; per-entity groups hold only one kind, so nothing changes there). Not in the
+    fused gradient: ``split`` uses autograd"""
     vf_coef: float = 0.5
     """c_v, weight of the value loss in the single Adam objective (CleanRL)"""
     ent_coef: float = 0.0

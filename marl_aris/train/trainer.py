@@ -70,7 +70,12 @@ import torch
 from tqdm import tqdm
 
 from marl_aris.algo.advantages import advantages
-from marl_aris.algo.distributions import categorical_log_prob, sample_categorical, sample_gaussian
+from marl_aris.algo.distributions import (
+    categorical_log_prob,
+    gaussian_log_prob,
+    sample_categorical,
+    sample_gaussian,
+)
 from marl_aris.algo.losses import TERMS, LossOptions
 from marl_aris.algo.networks import ActorCritic, flatten_parameters
 from marl_aris.algo.normalizers import RunningMeanStd
@@ -148,15 +153,16 @@ class Trainer:
         fused = {"fused": True} if self.device.type in ("cpu", "cuda") else {}
         self.optimizer = torch.optim.Adam([self.flat_params], lr=t.lr, eps=t.adam_eps, **fused)
         self.obs_norm = {n: RunningMeanStd((g.obs_dim,), self.device) for n, g in self.groups.items()}
-        # in joint mode the critic's input is the agent's observation (the paper's state)
-        self.joint = "joint" in self.groups
+        # in joint mode the critic's input is the agent's observation (the paper's state), unless
+        # the actor does not see the rates (agents.actor_rates: false)
+        self.joint = "joint" in self.groups and cfg.agents.actor_rates
         self.state_norm = (self.obs_norm["joint"] if self.joint
                            else RunningMeanStd((self.env.state_dim,), self.device))
         self.value_norm = RunningMeanStd((), self.device)
         self.gen = torch.Generator(device=self.device).manual_seed(policy_seed)
         self.storage = RolloutStorage(self.groups, t.rollout_slots, t.num_envs,
                                       self.env.state_dim, self.device)
-        self.loss_options = LossOptions(t.clip_coef, t.vf_coef, t.ent_coef)
+        self.loss_options = LossOptions(t.clip_coef, t.vf_coef, t.ent_coef, t.continuous_ratios)
         self.update_options = UpdateOptions(t.epochs, t.minibatch_size, t.max_grad_norm, t.gradient)
 
         # -- counters and the current observations -------------------------------------------------
@@ -228,6 +234,9 @@ class Trainer:
                     u, logp = sample_gaussian(mean, actor.log_std, self.gen)  # [N, A, C]
                     g.u[t] = u
                     g.logp_cont_old[t] = logp
+                    a = actor.spec.num_angles
+                    g.logp_angles_old[t] = gaussian_log_prob(u[..., :a], mean[..., :a],
+                                                             actor.log_std[:a])
                     cont = actor.spec.to_bounds(u)
                 actions[name] = GroupAction(move, cont)
             st.state[t] = self.state
