@@ -124,6 +124,8 @@ class GroupSpec:
         num_angles: continuous values per agent that are angles, wrapped into [-pi, pi) (first).
         num_bounded: continuous values per agent bounded to ``[low, high]`` (after the angles).
         low, high: bounds of the bounded values.
+        bounded_map: how an unbounded pre-action becomes a bounded value
+            (:data:`BOUNDED_MAPS`).
     """
 
     name: str
@@ -135,6 +137,7 @@ class GroupSpec:
     num_bounded: int
     low: float = 0.0
     high: float = 1.0
+    bounded_map: str = "sigmoid"
 
     @property
     def num_agents(self) -> int:
@@ -152,11 +155,12 @@ class GroupSpec:
 
     def to_bounds(self, u: torch.Tensor) -> torch.Tensor:
         """Unbounded pre-actions ``u [..., C]`` -> values in the bounds ``[..., C]``: the angles
-        wrapped into [-pi, pi), the bounded values ``low + (high - low) sigmoid(u)`` in the open
-        interval (low, high), a smooth bijection (SPEC.md section 3: mapped, not clipped)."""
+        wrapped into [-pi, pi), the bounded values ``low + (high - low) m(u)`` in the open
+        interval (low, high) with the map m of ``bounded_map`` (SPEC.md section 3: mapped, not
+        clipped)."""
         a = self.num_angles
         theta = wrap_phase(u[..., :a])
-        x = self.low + (self.high - self.low) * torch.sigmoid(u[..., a:])
+        x = self.low + (self.high - self.low) * BOUNDED_MAPS[self.bounded_map](u[..., a:])
         return torch.cat([theta, x], -1)
 
     def bounds(self, dtype: torch.dtype, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
@@ -164,6 +168,28 @@ class GroupSpec:
         ``[low, high]`` for the rest (cached per dtype and device; read-only)."""
         return _bounds(self.num_angles, self.num_bounded, self.low, self.high, dtype, device)
 
+
+FOLD_MARGIN = 1e-3
+"""the ``fold`` map stays this share of the interval inside each bound (open interval)"""
+
+
+def _fold(u: torch.Tensor) -> torch.Tensor:
+    """Triangle wave of period 8 onto [m, 1 - m] (m = :data:`FOLD_MARGIN`): ``1/2 + u/4`` for
+    u in [-2, 2], reflected at the bounds beyond. Its slope is +-1/4 everywhere (the sigmoid's at
+    0), so a value on a bound is reached at a finite pre-action with full sensitivity, where the
+    sigmoid's slope vanishes (``lambda = 0.505`` needs u = -4.6 and has slope 0.005 there).
+    Like the phase wrap it does not depend on the network, so the PPO ratios of u are
+    unchanged; exploration around a bound reflects off it."""
+    t = 1.0 - ((u + 2.0).remainder(8.0) - 4.0).abs() / 4.0
+    return FOLD_MARGIN + (1.0 - 2.0 * FOLD_MARGIN) * t
+
+
+BOUNDED_MAPS: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
+    "sigmoid": torch.sigmoid,
+    "fold": _fold,
+}
+"""``agents.lam_param`` -> the map of an unbounded pre-action onto (0, 1): ``sigmoid``, a smooth
+bijection (the paper's lambda = 0.5 + 0.5 sigmoid(u)), or ``fold`` (:func:`_fold`)"""
 
 _BOUNDS: dict[tuple, tuple[torch.Tensor, torch.Tensor]] = {}
 
@@ -266,7 +292,7 @@ class AgentContract:
         clustered = tuple(int(i) for i in layout.clustered_bs)
         P = len(clustered)
         per_ris = PHASE_PARAMS[a.phase_param].size(K) if phases else 0
-        lam = dict(low=LAM_LOW, high=LAM_HIGH)
+        lam = dict(low=LAM_LOW, high=LAM_HIGH, bounded_map=a.lam_param)
         if a.mode == "joint":
             dim = joint_state_dim(M, layout.num_obstacles, layout.num_cells, layout.num_users)
             groups = {"joint": GroupSpec("joint", ("joint",), dim, M if moves else 0, NUM_MOVES,

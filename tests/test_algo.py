@@ -324,3 +324,23 @@ def test_split_continuous_ratios_clip_angles_and_bounded_values_apart():
     want = (clipped_surrogate(lp_a, lp_a + 0.5, adv, 0.1)[0]
             + clipped_surrogate(lp_b, lp_b - 0.5, adv, 0.1)[0])
     torch.testing.assert_close(split["pg_loss_continuous"], want)
+
+
+def test_fold_map_reaches_the_bounds_with_full_slope_and_stays_inside():
+    from marl_aris.contract import BOUNDED_MAPS, FOLD_MARGIN
+
+    fold = BOUNDED_MAPS["fold"]
+    u = torch.tensor([-2.0, -1.0, 0.0, 1.0, 2.0, 3.0, 6.0, -6.0, 100.0], dtype=torch.float64)
+    m = FOLD_MARGIN
+    want = torch.tensor([0.0, 0.25, 0.5, 0.75, 1.0, 0.75, 0.0, 1.0, 0.5], dtype=torch.float64)
+    torch.testing.assert_close(fold(u), m + (1 - 2 * m) * want)
+    x = torch.linspace(-50, 50, 10001, dtype=torch.float64)
+    y = fold(x)
+    assert y.min() >= m - 1e-12 and y.max() <= 1 - m + 1e-12
+    slope = (y[1:] - y[:-1]).abs() / (x[1] - x[0])
+    full = (slope - (1 - 2 * m) / 4).abs() < 1e-6
+    assert full.float().mean() > 0.99  # |slope| 1/4 everywhere but at the folds
+    spec = _spec("g", 1, 3, 0, 0, 1)
+    folded = GroupSpec(**{**spec.__dict__, "bounded_map": "fold"})
+    lam = folded.to_bounds(torch.tensor([[-2.0]]))
+    assert 0.5 < float(lam) < 0.501  # lambda's lower bound, reached at u = -2

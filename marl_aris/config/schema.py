@@ -156,6 +156,11 @@ class AgentsConfig:
     """per-entity observations: nearest UAVs seen by each agent (other UAVs for a UAV agent)"""
     obs_bs: int = 2
     """per-entity observations: nearest BSs seen by each UAV agent"""
+    lam_param: Literal["sigmoid", "fold"] = "sigmoid"
+    """how a trained policy's unbounded pre-action u becomes lambda in (0.5, 1): ``sigmoid``,
+    ``0.5 + 0.5 sigmoid(u)``, or ``fold``, a triangle wave with slope 1/8 everywhere that reaches
+    the bounds (to within 0.0005) at finite u, where the sigmoid's slope vanishes
+    (:data:`marl_aris.contract.BOUNDED_MAPS`). Training-side only, as ``phase_param``"""
     actor_rates: bool = True
     """the actors' observations hold the last slot's rates (the paper's state); false reads them
     as 0 there (they are the last slot's fading, noise to a decision about the next slot), while
