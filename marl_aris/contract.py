@@ -221,7 +221,11 @@ class AgentContract:
         mode: ``agents.mode``.
         num_uavs, num_cells, ris_elements: M, I, K.
         clustered_bs: BS index of every power agent (the clustered BSs, ascending).
-        moves, phases, lams: whether the config uses the moves, the phases, the lambdas.
+        moves, phases, lams: whether the config uses the moves (``trajectory: learned``), the
+            phases (``phase_mode: learned`` with a RIS), the lambdas (``access: noma``).
+        phase_mode: who sets the phases (``agents.phase_mode``): ``learned`` (the action),
+            ``random`` (uniform each slot) or ``closed_form`` (CSI co-phasing), the simulator's
+            rule for the last two.
         phase_param: ``agents.phase_param`` (a key of :data:`PHASE_PARAMS`).
         groups: group name -> :class:`GroupSpec`, every group of the mode (``learns`` may be
             false).
@@ -235,6 +239,7 @@ class AgentContract:
     moves: bool
     phases: bool
     lams: bool
+    phase_mode: str
     phase_param: str
     groups: dict[str, GroupSpec] = field(hash=False)
 
@@ -265,8 +270,8 @@ class AgentContract:
                                    sizes.power_dim + (P if ids else 0), 0, NUM_MOVES, 0,
                                    1 if lams else 0, **lam),
             }
-        return cls(a.mode, M, layout.num_cells, K, clustered, moves, phases, lams, a.phase_param,
-                   groups)
+        return cls(a.mode, M, layout.num_cells, K, clustered, moves, phases, lams, a.phase_mode,
+                   a.phase_param, groups)
 
     @property
     def learning_groups(self) -> dict[str, GroupSpec]:

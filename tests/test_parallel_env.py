@@ -489,3 +489,62 @@ def test_a_layout_without_clusters_has_no_power_agents_and_steps(over, mode):
     for _ in range(3):
         env.step({a: env.action_space(a).sample() for a in env.agents})
     env.close()
+
+
+# ---------------------------------------------------------------------------------------------
+# API edge cases refused, the same in the ParallelEnv and the Gymnasium env (one codec)
+# ---------------------------------------------------------------------------------------------
+
+BAD_JOINT = [
+    (_joint(move=True), r"'move' must be real numbers of shape \(1,\), got booleans"),
+    (_joint(move=np.bool_(False)), "'move' must be real numbers .*got booleans"),
+    (_joint(power=(True, 0.7)), None),  # a bool inside a tuple: read as 1.0, a valid lambda
+    (_joint(power=np.array([True, True])), "'power' must be real numbers .*got booleans"),
+    (_joint(phase=np.zeros(16, dtype=bool)), "'phase' must be real numbers .*got booleans"),
+    (_joint(phase=np.ma.masked_array(np.zeros(16), mask=[True] + [False] * 15)),
+     "'phase' is a numpy masked array"),
+    ({"joint": {**_joint()["joint"], "power": np.ma.masked_array([0.7, 0.7])}},
+     "'power' is a numpy masked array"),
+    ({"joint": {**_joint()["joint"], "speed": 3}}, "unknown action keys 'speed'"),
+]
+
+
+@pytest.mark.parametrize("action, message", [b for b in BAD_JOINT if b[1] is not None])
+@pytest.mark.parametrize("api", ["pettingzoo", "gymnasium"])
+def test_booleans_masked_arrays_and_extra_keys_are_refused_naming_the_agent(api, action, message):
+    env = make() if api == "pettingzoo" else marl_aris.gym_env(None, SHORT)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="agent 'joint': " + message):
+        env.step(action if api == "pettingzoo" else action["joint"])
+    assert env.sim.t.tolist() == [0]  # nothing was applied
+
+
+def test_per_entity_booleans_and_extra_keys_name_the_agent():
+    env = make({"agents.mode": "per_entity"})
+    env.reset(seed=0)
+    good = {"power_0": np.array([0.7]), "power_1": 0.7, "uav_0": {"move": 4, "phase": np.zeros(16)}}
+    for agent, bad, message in [
+        ("power_1", True, "agent 'power_1': the power split must be real numbers .*got booleans"),
+        ("uav_0", {"move": True, "phase": np.zeros(16)}, "agent 'uav_0': 'move' .*got booleans"),
+        ("uav_0", {"move": 4, "phase": np.zeros(16), "power": 0.7},
+         "agent 'uav_0': unknown action keys 'power'"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            env.step({**good, agent: bad})
+    env.step(good)
+
+
+@pytest.mark.parametrize("api", ["pettingzoo", "gymnasium"])
+def test_reset_options_and_numpy_integer_seeds_in_both_envs(api):
+    env = make() if api == "pettingzoo" else marl_aris.gym_env(None, SHORT)
+    first = env.reset(seed=np.int64(3))[0]
+    again = env.reset(seed=3, options={})[0]
+    if api == "pettingzoo":
+        first, again = first["joint"], again["joint"]
+    np.testing.assert_array_equal(first, again)
+    with pytest.warns(UserWarning, match="reset options 'layout' ignored"):
+        env.reset(seed=0, options={"layout": "hex"})
+    with pytest.raises(ValueError, match="reset options must be None or a dict"):
+        env.reset(seed=0, options=["x"])
+    with pytest.raises(ValueError, match="seed must be None or an integer"):
+        env.reset(seed=np.bool_(True))

@@ -27,22 +27,15 @@ class ArisCompNomaEnv(gymnasium.Env):
     3 up, 4 hover; ``scenario.step_m`` metres) and ``phase = Box(-pi, pi, (K,))`` radians, with
     M > 1 ``MultiDiscrete([5] * M)`` and ``Box(-pi, pi, (M, K))``; ``power = Box(0.5, 1, (P,))``,
     lambda_i of each clustered BS (P = 2 in the paper). Finite phases are wrapped into
-    [-pi, pi); NaN, a lambda outside [0.5, 1] or a move outside 0..4 raise ``ValueError``.
+    [-pi, pi); NaN, a lambda outside [0.5, 1], a move outside 0..4, a boolean or numpy masked
+    array in any part or an unknown key raise ``ValueError`` (the ParallelEnv's codec).
     ``trajectory: hover`` ignores the moves, ``phase_mode: random | closed_form`` and
     ``ris: false`` the phases, ``access: oma`` the lambdas.
 
     ## Observation Space
-
-    The paper's state (eq. 11), float32, 9 values for the paper's setup:
-
-    ====================  ======  ==============================================  =====  ======
-    index                 count   observation                                     min    max
-    ====================  ======  ==============================================  =====  ======
-    0 .. 2M-1             2M      UAV position x_m/(L/2), y_m/(L/2)               -1     1
-    next                  M*O     horizontal UAV-obstacle distance / L            0      sqrt 2
-    next                  I       lambda_i applied (0 for an unclustered BS)      0      1
-    next                  U       R_u of the last slot (c0.., f0..), bps/Hz       0      inf
-    ====================  ======  ==============================================  =====  ======
+    The paper's state, float32, 9 values for the paper's setup: the ``joint`` observation of
+    :class:`~marl_aris.envs.parallel_env.ArisCompNomaParallelEnv`, whose docstring has the
+    table of indices and bounds.
 
     ## Rewards
 
@@ -95,6 +88,11 @@ class ArisCompNomaEnv(gymnasium.Env):
         return self._env.sim
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start an episode; returns ``(observation, {})``. ``seed``: None or an integer in
+        0..2**63-1 (numpy integers too, as the ParallelEnv); ``options``: None
+        or a dict (the env takes no options: any keys are ignored with a UserWarning naming them)."""
+        seed = self._env.check_seed(seed)
+        self._env.check_options(options)
         super().reset(seed=seed)
         self._env.reset(seed)
         return self._env.state(), {}

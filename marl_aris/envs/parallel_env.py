@@ -50,7 +50,8 @@ class ArisCompNomaParallelEnv(ParallelEnv):
     Moves: 0 left (-1, 0), 1 right (1, 0), 2 down (0, -1), 3 up (0, 1), 4 hover, times
     ``scenario.step_m`` metres. Phases in radians; any finite value is wrapped into [-pi, pi)
     (quantised to 2^b levels with ``channel.phase_bits``). A lambda outside [0.5, 1], a move
-    outside 0..4, a NaN anywhere or a wrong shape raises ``ValueError`` naming the agent.
+    outside 0..4, a NaN anywhere, a wrong shape, a boolean (``move=True``) or numpy masked
+    array in any part, or an unknown key in a dict action raises ``ValueError`` naming the agent.
     Variants ignore parts of the (always complete, always checked) action: ``trajectory: hover``
     the moves, ``phase_mode: random | closed_form`` and ``ris: false`` the phases,
     ``access: oma`` the lambdas.
@@ -159,8 +160,11 @@ class ArisCompNomaParallelEnv(ParallelEnv):
         return self._env.action_spaces[agent]
 
     def reset(self, seed: int | None = None, options: dict | None = None):
-        """Start an episode; returns ``(observations, infos)`` (infos are empty dicts)."""
-        self._env.reset(seed)
+        """Start an episode; returns ``(observations, infos)`` (infos are empty dicts).
+
+        ``seed``: None or an integer in 0..2**63-1 (numpy integers too); ``options``: None or
+        a dict (the env takes no options: any keys are ignored with a UserWarning naming them)."""
+        self._env.reset(seed, options)
         self.agents = list(self.possible_agents)
         return self._env.observations(), {a: {} for a in self.agents}
 

@@ -8,6 +8,7 @@ conventions (dicts of agents, auto-reset): that is the adapters' job.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping
 
 import numpy as np
@@ -125,14 +126,43 @@ class SingleEnv:
     # reset / step
     # ---------------------------------------------------------------------------------------
 
-    @torch.inference_mode()
-    def reset(self, seed: int | None = None) -> None:
-        """Start a new episode (reseeding the noise stream when ``seed`` is given: an integer in
-        0..2**63-1)."""
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
-                                 or not 0 <= seed < 2**63):
+    @staticmethod
+    def check_seed(seed) -> int | None:
+        """``seed`` as a Python int (numpy integers accepted) or None.
+
+        Raises:
+            ValueError: not None and not an integer in 0..2**63-1 (a bool included).
+        """
+        if seed is not None and (isinstance(seed, (bool, np.bool_))
+                                 or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**63):
             raise ValueError(f"seed must be None or an integer in 0..2**63-1, got {seed!r}")
-        self.sim.reset(seed=None if seed is None else int(seed))
+        return None if seed is None else int(seed)
+
+    @staticmethod
+    def check_options(options) -> None:
+        """``reset(options=...)``: None or a dict; the env takes no options, so the keys of a
+        non-empty dict are ignored with a ``UserWarning`` naming them (not an error:
+        PettingZoo's own API test passes ``options={"options": 1}``).
+
+        Raises:
+            ValueError: ``options`` is neither None nor a dict.
+        """
+        if options is None:
+            return
+        if not isinstance(options, Mapping):
+            raise ValueError(f"reset options must be None or a dict, got {type(options).__name__}")
+        if options:
+            warnings.warn(f"reset options {', '.join(map(repr, options))} ignored: this env takes "
+                          "no options (configure it with config / overrides)", UserWarning,
+                          stacklevel=4)
+
+    @torch.inference_mode()
+    def reset(self, seed: int | None = None, options: Mapping | None = None) -> None:
+        """Start a new episode (reseeding the noise stream when ``seed`` is given: an integer in
+        0..2**63-1); ``options``: None or a dict, whose keys are ignored (:meth:`check_options`)."""
+        seed = self.check_seed(seed)
+        self.check_options(options)
+        self.sim.reset(seed=seed)
         self.last = None
         self._started = True
 

@@ -43,18 +43,9 @@ def _box(low: list[float], high: list[float]) -> spaces.Box:
 
 
 def joint_state_space(sim: BatchedSimulator) -> spaces.Box:
-    """Box of :func:`~marl_aris.sim.observations.joint_state` (the paper's state, eq. 11).
-
-    ========================  ======  ==========================================  ====  ======
-    index                     count   meaning                                     min   max
-    ========================  ======  ==========================================  ====  ======
-    0 .. 2M-1                 2M      x_m / (L/2), y_m / (L/2) per UAV            -1    1
-    2M .. 2M+MO-1             M*O     horizontal UAV-obstacle distance / L        0     sqrt 2
-    2M+MO .. 2M+MO+I-1        I       lambda_i (0 for a BS outside every          0     1
-                                      cluster)
-    2M+MO+I .. end            U       R_u of the last slot, bps/Hz                0     inf
-    ========================  ======  ==========================================  ====  ======
-    """
+    """Box of :func:`~marl_aris.sim.observations.joint_state` (the paper's state); its index
+    table with the bounds is the ``joint`` Observation Space of
+    :class:`~marl_aris.envs.parallel_env.ArisCompNomaParallelEnv`."""
     M, O, I, U = sim.M, sim.O, sim.I, sim.U
     low = [-1.0] * (2 * M) + [0.0] * (M * O) + [0.0] * I + [0.0] * U
     high = [1.0] * (2 * M) + [_up(math.sqrt(2.0))] * (M * O) + [1.0] * I + [INF] * U
@@ -153,12 +144,21 @@ def joint_action_space(M: int, K: int, P: int) -> spaces.Dict:
 # ---------------------------------------------------------------------------------------------
 
 
-class ActionMapper:
-    """Checks agents' actions and turns them into one slot's simulator inputs.
+_NOT_NUMBERS = (bool, np.bool_, np.ma.MaskedArray)
+"""values no action part takes: a boolean is not a move, phase or lambda (``True`` would read as
+1), and a masked array's mask would be dropped silently"""
 
-    Every part of every action is checked (a NaN anywhere, a move outside 0..4, a lambda outside
-    [0.5, 1], a wrong shape: ``ValueError`` naming the agent); phases may be any finite value and
-    are wrapped into [-pi, pi).
+
+class ActionMapper:
+    """Checks agents' actions and turns them into one slot's simulator action, through the
+    agent contract's codec (:meth:`~marl_aris.contract.AgentContract.sim_action`, which the
+    training vector env's :meth:`~marl_aris.contract.AgentContract.decode` ends in too).
+
+    Every part of every action is checked, with a ``ValueError`` naming the agent: a NaN
+    anywhere, a move outside 0..4 or not an integer, a lambda outside [0.5, 1], a wrong shape, a
+    boolean (``move=True``, ``power=True``, boolean phases) or a numpy masked array in any part,
+    a dict action with keys other than its space's. Phases may be any finite value and are
+    wrapped into [-pi, pi).
     """
 
     def __init__(self, sim: BatchedSimulator):
@@ -178,6 +178,10 @@ class ActionMapper:
         missing = [k for k in keys if k not in action]
         if missing:
             raise ValueError(f"agent {agent!r}: the action misses {', '.join(missing)}")
+        if len(action) != len(keys):
+            extra = [repr(k) for k in action if k not in keys]
+            raise ValueError(f"agent {agent!r}: unknown action keys {', '.join(extra)} (the "
+                             f"action has keys {', '.join(keys)})")
         return action
 
     @staticmethod
@@ -193,24 +197,32 @@ class ActionMapper:
         full = (len(agents), *shape)
         if not agents:  # e.g. no power agents in a layout without clusters
             return np.empty(full, dtype=dtype)
-        try:
-            arr = np.asarray(values)
-        except (ValueError, TypeError):  # ragged across agents
-            arr = None
+        arr = None
+        if not any(isinstance(v, _NOT_NUMBERS) for v in values):
+            try:
+                arr = np.asarray(values)
+            except (ValueError, TypeError):  # ragged across agents
+                pass
         if arr is not None and shape == (1,) and arr.shape == full[:1]:
             arr = arr.reshape(full)  # one plain number per agent (a Discrete sample, a float)
-        if arr is None or arr.shape != full or arr.dtype.kind not in "biuf":
+        if arr is None or arr.shape != full or arr.dtype.kind not in "iuf":
             arr = np.stack([ActionMapper._check_one(a, v, key, shape) for a, v in zip(agents, values)])
         return arr if dtype is None else arr.astype(dtype, copy=False)
 
     @staticmethod
     def _check_one(agent: str, value, key: str, shape: tuple[int, ...]) -> np.ndarray:
         """One agent's value of ``shape`` as an array of real numbers, or a ValueError naming it."""
+        if isinstance(value, np.ma.MaskedArray):
+            raise ValueError(f"agent {agent!r}: {key} is a numpy masked array; pass a plain array "
+                             "(np.ma.filled chooses what masked entries become)")
         try:
             arr = np.asarray(value)
         except (ValueError, TypeError):
             arr = None
-        if arr is None or arr.dtype.kind not in "biuf":
+        if arr is not None and arr.dtype.kind == "b":
+            raise ValueError(f"agent {agent!r}: {key} must be real numbers of shape {shape}, "
+                             f"got booleans ({value!r})")
+        if arr is None or arr.dtype.kind not in "iuf":
             what = "complex numbers" if arr is not None and arr.dtype.kind == "c" else "ragged or not numbers"
             raise ValueError(f"agent {agent!r}: {key} must be real numbers of shape {shape}, "
                              f"got {what}") from None
@@ -229,7 +241,7 @@ class ActionMapper:
         """``[A * prod(shape)]`` int64 move indices in 0..4 (``shape`` per agent: ``(1,)`` for a
         Discrete move, ``(M,)`` for a MultiDiscrete one)."""
         arr = self._stack(agents, values, "'move'", shape)
-        if arr.dtype.kind in "iub":
+        if arr.dtype.kind in "iu":
             moves = arr.astype(np.int64).reshape(-1)
             if moves.min() >= 0 and moves.max() < NUM_MOVES:
                 return moves
@@ -237,7 +249,7 @@ class ActionMapper:
             own = np.asarray(v)
             if own.dtype.kind == "f" and np.isnan(own).any():
                 raise ValueError(f"agent {agent!r}: NaN in 'move'")
-            if own.dtype.kind not in "iub" or own.min() < 0 or own.max() >= NUM_MOVES:
+            if own.dtype.kind not in "iu" or own.min() < 0 or own.max() >= NUM_MOVES:
                 raise ValueError(f"agent {agent!r}: 'move' must be an integer in 0..4 (left, "
                                  f"right, down, up, hover), got {own.tolist()}")
         raise AssertionError("unreachable: some move was out of range")  # pragma: no cover

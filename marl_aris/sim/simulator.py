@@ -218,7 +218,7 @@ class BatchedSimulator:
         self.rates = torch.zeros(N, self.U, dtype=self.dtype, device=dev)
 
         width = self.I * self.U + (self.I * self.M * self.K + self.M * self.U * self.K) * self.use_ris
-        uniform = self.M * self.K if cfg.agents.phase_mode == "random" else 0
+        uniform = self.M * self.K if self.contract.phase_mode == "random" else 0
         self.noise = NoiseStream(N, width, uniform, self.cdtype, self.device, per_env_rng, prefetch)
         self._layout_rngs: list[np.random.Generator | None] = [None] * (N if per_env_rng else 1)
         self._violated = torch.zeros(N, self.M, dtype=torch.bool, device=dev)
@@ -374,7 +374,7 @@ class BatchedSimulator:
 
     def phases(self, channels: SlotChannels, theta: PhaseArg) -> torch.Tensor:
         """Step 3: the phases of the slot, ``[N, M, K]``, after ``phase_mode`` and quantisation."""
-        mode = self.cfg.agents.phase_mode
+        mode = self.contract.phase_mode
         if mode == "random":
             theta = channels.uniform_phase
         elif mode == "closed_form":
