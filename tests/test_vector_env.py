@@ -203,3 +203,31 @@ def test_actions_outside_their_bounds_name_the_group_before_the_slot(part, index
     with pytest.raises(ValueError, match=f"agent group 'joint': a {what}"):
         venv.step(actions)
     assert venv.sim.t.tolist() == [0, 0]  # nothing was applied
+
+
+@pytest.mark.parametrize("resample", [False, True])
+def test_state_dict_at_an_episode_boundary_resumes_the_same_episodes(resample):
+    """The trainer's resume goes through VectorEnv.state_dict / load_state_dict only: a fresh env
+    loaded with the state taken after an automatic reset replays that reset and the episode
+    after it exactly (layouts resampled from the same generator state included)."""
+    cfg = load_config(None, {**SHORT, "scenario.resample_layout": resample})
+    gen = torch.Generator().manual_seed(0)
+    venv = VectorEnv(cfg, 3, seed=5)
+    venv.reset(seed=5)
+    for _ in range(cfg.scenario.slots):
+        actions = random_group_actions(venv, gen)
+        step = venv.step(actions)
+    assert bool(step.truncated.all()) and venv.slot == 0
+    state = venv.state_dict()
+    later = [venv.step(actions) for _ in range(3)]
+    other = VectorEnv(cfg, 3, seed=99)
+    obs, st = other.load_state_dict(state)
+    torch.testing.assert_close(obs["joint"], step.obs["joint"], rtol=0, atol=0)
+    torch.testing.assert_close(st, step.state, rtol=0, atol=0)
+    for want in later:
+        got = other.step(actions)
+        torch.testing.assert_close(got.out.rates, want.out.rates, rtol=0, atol=0)
+        torch.testing.assert_close(got.obs["joint"], want.obs["joint"], rtol=0, atol=0)
+    assert other.slot == venv.slot == 3
+    venv.close()
+    other.close()

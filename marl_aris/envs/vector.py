@@ -82,6 +82,10 @@ class VectorEnv:
         self.state_dim = joint_state_dim(s.M, s.O, s.I, s.U)
         self._acc = self._zero_accumulators()
         self._episodes_done = 0
+        self.slot = 0
+        """slots elapsed in the current episodes (the environments reset together: they start
+        together and are truncated after T slots)"""
+        self._layout_before_reset = self.sim.layout_rng_state()
 
     # ---------------------------------------------------------------------------------------
     # observations
@@ -101,9 +105,29 @@ class VectorEnv:
 
     def reset(self, seed: int | None = None) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
         """Reset every environment; returns observations and state."""
+        self._layout_before_reset = self.sim.layout_rng_state()
         self.sim.reset(seed=seed)
         self._acc = self._zero_accumulators()
+        self.slot = 0
         return self.observations(), self.state()
+
+    def state_dict(self) -> dict:
+        """What resuming needs, taken at an episode boundary (every environment just reset):
+        ``noise`` (the simulator's noise stream, as of the next block) and
+        ``layout_before_reset`` (the layout generators as they were before that reset, so that
+        :meth:`load_state_dict` replays it: with ``resample_layout`` the new episodes' layouts
+        come back)."""
+        return {"noise": self.sim.rng_state()["noise"], "layout_before_reset": self._layout_before_reset}
+
+    def load_state_dict(self, state: dict) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+        """Restore :meth:`state_dict` and replay the reset it was taken after; returns that
+        reset's observations and state.
+
+        Raises:
+            KeyError, ValueError, TypeError: ``state`` is not a :meth:`state_dict` of this env.
+        """
+        self.sim.set_rng_state({"noise": state["noise"], "layout": state["layout_before_reset"]})
+        return self.reset()
 
     def step(self, actions: dict[str, GroupAction]) -> VecStep:
         """Apply the actions of every group for one slot; truncated environments are reset.
@@ -113,6 +137,7 @@ class VectorEnv:
                 (:meth:`~marl_aris.contract.AgentContract.decode`).
         """
         out = self.sim.step(*self.contract.decode(actions, self.num_envs, self.device))
+        self.slot = (self.slot + 1) % self.sim.T
         self._accumulate(out)
         truncated = out.truncated
         final_obs = final_state = None
@@ -121,6 +146,7 @@ class VectorEnv:
             final_obs, final_state = self.observations(), self.state()
             done = torch.nonzero(truncated).flatten().tolist()
             episodes = self._finish_episodes(done)
+            self._layout_before_reset = self.sim.layout_rng_state()
             self.sim.reset(env_ids=done)
         return VecStep(self.observations(), self.state(), out.reward, truncated, final_obs,
                        final_state, out, episodes)
@@ -158,6 +184,11 @@ class VectorEnv:
         for v in self._acc.values():
             v[done] = 0.0
         return rows
+
+    @property
+    def user_names(self) -> list[str]:
+        """``c0..c<I-1>, f0..f<F-1>``, the users of the per-episode rate metrics."""
+        return self.sim.user_names
 
     def close(self) -> None:
         self.sim.close()

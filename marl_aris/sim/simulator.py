@@ -440,8 +440,12 @@ class BatchedSimulator:
 
     def rng_state(self) -> dict:
         """Everything random the simulator holds, for exact checkpoint / resume."""
-        return {"noise": self.noise.get_state(),
-                "layout": [None if g is None else g.bit_generator.state for g in self._layout_rngs]}
+        return {"noise": self.noise.get_state(), "layout": self.layout_rng_state()}
+
+    def layout_rng_state(self) -> list:
+        """The states of the layout-resampling generators (the ``layout`` part of
+        :meth:`rng_state`, without waiting for the noise worker)."""
+        return [None if g is None else g.bit_generator.state for g in self._layout_rngs]
 
     def set_rng_state(self, state: dict) -> None:
         """Restore :meth:`rng_state`."""

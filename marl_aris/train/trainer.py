@@ -163,10 +163,8 @@ class Trainer:
         self.episodes_done = 0
         self.updates_done = 0
         self.env_steps = 0
-        self.slot = 0  # slots elapsed in the current episodes (every environment in step)
         self.wall_before = 0.0  # training wall time of earlier sessions (resume)
-        self.user_names = self.env.sim.user_names
-        self._layout_rng_before_reset = self.env.sim.rng_state()["layout"]
+        self.user_names = self.env.user_names
         self._observe(*self.env.reset(seed=self.env_seed))
 
     # ===========================================================================================
@@ -210,7 +208,7 @@ class Trainer:
         stochastic policies; fills the storage and returns the number of slots and the metric
         dicts of the episodes that ended (environment order)."""
         st, T = self.storage, self.cfg.scenario.slots
-        slots = min(self.cfg.train.rollout_slots, T - self.slot)
+        slots = min(self.cfg.train.rollout_slots, T - self.env.slot)
         finished: list[dict] = []
         for t in range(slots):
             actions = {}
@@ -232,10 +230,7 @@ class Trainer:
                 actions[name] = GroupAction(move, cont)
             st.state[t] = self.state
             st.value[t] = self._value(self.state)
-            if self.slot == T - 1:  # the environments reset inside this step (layout resampling)
-                self._layout_rng_before_reset = self.env.sim.rng_state()["layout"]
             step = self.env.step(actions)
-            self.slot = (self.slot + 1) % T
             st.reward[t] = step.reward
             st.truncated[t] = step.truncated
             if step.final_state is not None:  # truncation: bootstrap from the final state
@@ -389,8 +384,7 @@ class Trainer:
                 "state": self.state_norm.state_dict(),
                 "value": self.value_norm.state_dict(),
             },
-            "rng": {"policy": self.gen.get_state(), "noise": self.env.sim.rng_state()["noise"],
-                    "layout_before_reset": self._layout_rng_before_reset},
+            "rng": {"policy": self.gen.get_state(), **self.env.state_dict()},
             "progress": {"episodes": self.episodes_done, "updates": self.updates_done,
                          "env_steps": self.env_steps},
         }
@@ -424,12 +418,10 @@ class Trainer:
             self.wall_before = float(progress["wall_s"])
             # the environments were reset right after the checkpointed round: replay that
             # reset, whose observations the statistics already hold
-            self.env.sim.set_rng_state({"noise": rng["noise"], "layout": rng["layout_before_reset"]})
+            obs, state = self.env.load_state_dict(rng)
         except (KeyError, ValueError, RuntimeError, TypeError, AttributeError) as exc:
             raise CheckpointError(f"checkpoint {str(path)!r} cannot be resumed: {exc}") from None
-        self._observe(*self.env.reset(), update=False)
-        self._layout_rng_before_reset = rng["layout_before_reset"]
-        self.slot = 0
+        self._observe(obs, state, update=False)
 
     def _prepare_run_dir(self, resume: bool) -> None:
         """Write config.yaml and the CSV headers, or cut the CSVs back to the checkpoint."""
