@@ -217,6 +217,12 @@ class ExhaustivePolicy(Policy):
     def __init__(self, plan_seed: int = 0):
         self.plan_seed = plan_seed
 
+    @classmethod
+    def from_seed(cls, seed: int) -> ExhaustivePolicy:
+        """The plan of Monte Carlo seed ``seed``: exhaustive search's plan varies with the
+        seed like a training seed (the reproduction's figures)."""
+        return cls(plan_seed=seed)
+
     def reset(self, sim: BatchedSimulator, seed: int) -> None:
         self.plan = plan(sim.cfg, self.plan_seed, sim.device)
         self.moves = self.plan.moves.to(sim.device)

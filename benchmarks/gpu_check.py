@@ -271,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
         print("gpu_check: CUDA is not available to torch "
               f"{torch.__version__} (use --device cpu for a dry run)", file=sys.stderr)
         return 2
-    torch.set_num_threads(1)  # the CPU side as a sweep job runs it (cli.common.resolve_device)
+    torch.set_num_threads(1)  # the CPU side as a sweep job runs it (marl_aris.device.resolve_device)
     q = args.quick
     envs, slots = (8, 10) if q else (64, 60)
     name = torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"

@@ -28,9 +28,15 @@ class Policy(ABC):
     """A decision rule for every environment of a simulator."""
 
     name: ClassVar[str] = "policy"
-    """the ``--policy`` name"""
+    """the ``--policy`` name (its entry in :data:`marl_aris.registry.POLICIES`)"""
     overrides: ClassVar[dict] = {}
     """config overrides the policy needs (e.g. ``{"system.ris": False}`` for no-RIS)"""
+
+    @classmethod
+    def from_seed(cls, seed: int) -> Policy:
+        """The policy for a run seeded ``seed`` (:func:`marl_aris.registry.make_baseline`): a
+        policy with no seed-dependent construction ignores it."""
+        return cls()
 
     def reset(self, sim: BatchedSimulator, seed: int) -> None:  # noqa: B027 - optional hook
         """Called at the start of every batch of episodes, with a seed for the policy's own RNG."""

@@ -35,9 +35,9 @@ from marl_aris.reproduce.scale import (
     ScalePoint,
     reproduce_scale,
 )
+from marl_aris.run_dir import CHECKPOINT_NAME
 from marl_aris.scenario import build_layout
 from marl_aris.sim.simulator import BatchedSimulator
-from marl_aris.train.checkpoint import CHECKPOINT_NAME
 from marl_aris.train.policy import CheckpointPolicy
 from marl_aris.train.trainer import train
 

@@ -17,9 +17,10 @@ import pytest
 from marl_aris.cli import main
 from marl_aris.config import load_config, save_config
 from marl_aris.errors import UserError
+from marl_aris.run_dir import JOB_INFO_NAME, SUMMARY_NAME
 from marl_aris.sweep import job_name, make_jobs, parse_grid, run_jobs, write_results
 from marl_aris.sweep.aggregate import ci95_t, t975
-from marl_aris.sweep.jobs import JOB_INFO_NAME, SUMMARY_NAME, check_run_dir
+from marl_aris.sweep.jobs import check_run_dir
 
 PT = "channel.tx_power_dbm"
 

@@ -22,8 +22,9 @@ from marl_aris.cli import main
 from marl_aris.config import config_to_dict, load_config
 from marl_aris.errors import CheckpointError, UserError
 from marl_aris.evaluation import run_episodes
+from marl_aris.run_dir import CHECKPOINT_NAME
 from marl_aris.sim.simulator import BatchedSimulator
-from marl_aris.train.checkpoint import CHECKPOINT_NAME, load_checkpoint
+from marl_aris.train.checkpoint import load_checkpoint
 from marl_aris.train.policy import CheckpointPolicy
 from marl_aris.train.trainer import Trainer, train, training_throughput
 

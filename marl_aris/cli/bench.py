@@ -6,8 +6,9 @@ from __future__ import annotations
 import argparse
 import json
 
-from marl_aris.cli.common import add_device_argument, add_set_argument, resolve_device
+from marl_aris.cli.common import add_device_argument, add_set_argument
 from marl_aris.config import load_config
+from marl_aris.device import resolve_device
 from marl_aris.errors import UserError
 
 

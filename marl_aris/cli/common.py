@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 from marl_aris.config import Config, load_config
 from marl_aris.errors import ConfigError, UserError
+from marl_aris.run_dir import CONFIG_NAME, checkpoint_path
 
 CONFIG_SUFFIXES = (".yaml", ".yml")
 
@@ -53,12 +53,10 @@ def resolve_source(path: str, overrides: list[str]) -> Source:
         raise UserError(f"{path!r} does not exist (expected a config .yaml, a run folder or a "
                         "checkpoint)")
     if p.is_dir():
-        cfg_file = p / "config.yaml"
+        cfg_file = p / CONFIG_NAME
         if not cfg_file.is_file():
-            raise UserError(f"run folder {path!r} has no config.yaml")
-        from marl_aris.train.checkpoint import latest_checkpoint
-
-        return Source(load_config(cfg_file, overrides), latest_checkpoint(p), p)
+            raise UserError(f"run folder {path!r} has no {CONFIG_NAME}")
+        return Source(load_config(cfg_file, overrides), checkpoint_path(p), p)
     if p.suffix in CONFIG_SUFFIXES:
         return Source(load_config(p, overrides), None, None)
     from marl_aris.train.checkpoint import checkpoint_config
@@ -69,30 +67,6 @@ def resolve_source(path: str, overrides: list[str]) -> Source:
     except ConfigError as exc:
         raise UserError(f"checkpoint {path!r} holds an invalid config: {exc}") from None
     return Source(load_config(stored, overrides), p, None)
-
-
-def resolve_device(requested: str | None, cfg: Config):
-    """``--device`` or ``train.device`` as :func:`~marl_aris.sim.simulator.torch_device` reads
-    it (``auto`` -> cuda when available, else cpu; ``cuda`` without a GPU is a UserError), and
-    the intra-op threads."""
-    import torch  # here, not at import: argument and config errors come back without loading torch
-
-    from marl_aris.sim.simulator import torch_device
-
-    device = torch_device(requested or cfg.train.device)
-    threads = os.environ.get("MARL_ARIS_THREADS")
-    if threads is not None:
-        try:
-            count = int(threads)
-        except ValueError:
-            count = 0
-        if count < 1:
-            raise UserError(f"MARL_ARIS_THREADS must be an integer >= 1, got {threads!r}")
-        torch.set_num_threads(count)
-    elif device.type == "cpu":
-        # one intra-op thread: the simulator draws the next slot's noise on the other core
-        torch.set_num_threads(1)
-    return device
 
 
 def _check_writable(folder: Path, flag: str, path: str) -> None:

@@ -8,11 +8,11 @@ import json
 from marl_aris.cli.common import (
     add_device_argument,
     add_set_argument,
-    resolve_device,
     resolve_source,
     seed,
 )
 from marl_aris.cli.policies import POLICIES, make_policy
+from marl_aris.device import resolve_device
 from marl_aris.errors import UserError
 
 

@@ -18,9 +18,10 @@ from pathlib import Path
 
 from marl_aris.cli.common import add_device_argument, add_set_argument, check_out_dir
 from marl_aris.config import load_config
+from marl_aris.run_dir import ERROR_NAME
 from marl_aris.sweep import JobResources, JobResult, make_jobs, parse_grid, run_jobs, write_results
 from marl_aris.sweep.aggregate import aggregate_table
-from marl_aris.sweep.jobs import ERROR_NAME, make_backend
+from marl_aris.sweep.jobs import make_backend
 
 SHOWN_METRICS = ("reward_last_tenth", "sum_rate_last_tenth")
 """metrics printed in the closing table, where the runs have them (all are in the CSV files)"""

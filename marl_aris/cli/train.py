@@ -15,10 +15,10 @@ from marl_aris.cli.common import (
     add_device_argument,
     add_set_argument,
     check_out_dir,
-    resolve_device,
     seed,
 )
 from marl_aris.config import load_config
+from marl_aris.device import resolve_device
 from marl_aris.errors import UserError
 
 RUNS_DIR = Path("runs")

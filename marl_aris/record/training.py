@@ -32,13 +32,8 @@ from marl_aris.errors import UserError
 from marl_aris.evaluation import run_episodes
 from marl_aris.record.blueprint import EPISODE_TIMELINE, training_blueprint
 from marl_aris.record.recorder import EpisodeFile, EpisodeRecorder, write_rrd
+from marl_aris.run_dir import METRICS_NAME, ROLLOUTS_DIR, TRAINING_RRD_NAME
 
-TRAINING_FILE = "training.rrd"
-"""the training recording, in the run folder"""
-ROLLOUT_DIR = "rollouts"
-"""folder of the rollout recordings, in the run folder"""
-METRICS_FILE = "metrics.csv"
-"""the trainer's per-episode metrics, in the run folder"""
 ROLLOUT_DIGITS = 5
 """digits of k in ``episode_<k>.rrd``"""
 RATE_PREFIX = "rate_"
@@ -84,7 +79,7 @@ class TrainingLogger:
 
     def __init__(self, run_dir: str | Path, run_name: str | None = None, min_interval_s: float = 10.0):
         self.run_dir = Path(run_dir)
-        self.path = self.run_dir / TRAINING_FILE
+        self.path = self.run_dir / TRAINING_RRD_NAME
         self.name = f"{run_name or self.run_dir.resolve().name}/training"
         self.min_interval_s = min_interval_s
         self.rows: list[dict[str, float]] = []
@@ -121,7 +116,7 @@ class TrainingLogger:
 
     def _earlier_rows(self, episode: float) -> list[dict[str, float]]:
         """Rows of ``metrics.csv`` before ``episode`` (a resumed run's history)."""
-        metrics = self.run_dir / METRICS_FILE
+        metrics = self.run_dir / METRICS_NAME
         if not metrics.is_file():
             return []
         with open(metrics, newline="") as fh:
@@ -146,7 +141,7 @@ class RolloutRecorder:
         if every < 1:
             raise UserError(f"--record-every must be >= 1, got {every}")
         self.cfg, self.every, self.seed, self.device = cfg, int(every), seed, device
-        self.dir = Path(run_dir) / ROLLOUT_DIR
+        self.dir = Path(run_dir) / ROLLOUTS_DIR
         self.run_name = run_name or Path(run_dir).resolve().name
         self.written: list[Path] = []
         # a resumed run continues after its last recording

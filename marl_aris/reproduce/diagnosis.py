@@ -38,8 +38,8 @@ from marl_aris.policies import Action, Policy
 from marl_aris.reproduce.jobs import run_dir
 from marl_aris.reproduce.points import EVAL_SEED_BASE, PAPER_POINT, Budget
 from marl_aris.reproduce.results import POINTS_DIR, RESULT_FORMAT, LambdaMeter, load_result
+from marl_aris.run_dir import CHECKPOINT_NAME, CONFIG_NAME, is_finished
 from marl_aris.sim.simulator import BatchedSimulator, SlotChannels
-from marl_aris.train.checkpoint import CHECKPOINT_NAME
 from marl_aris.train.policy import CheckpointPolicy
 
 PhaseSource = Literal["policy", "los", "csi"]
@@ -108,9 +108,9 @@ def diagnose(out: Path, seed: int, budget: Budget, device: str | torch.device = 
     if stored is not None:
         return stored
     rdir = run_dir(out, "mo_ppo", PAPER_POINT, seed)
-    if not (rdir / "summary.json").is_file():
+    if not is_finished(rdir):
         return None
-    cfg = load_config(rdir / "config.yaml")
+    cfg = load_config(rdir / CONFIG_NAME)
     inner = CheckpointPolicy(rdir / CHECKPOINT_NAME, cfg)
     result: dict = {"settings": settings}
     for name, (phases, power) in VARIANTS.items():

@@ -14,7 +14,6 @@ Order of work, each step resumable:
 
 from __future__ import annotations
 
-import csv
 import json
 import logging
 import math
@@ -40,6 +39,7 @@ from marl_aris.reproduce.tables import (
     findings,
     summary_markdown,
 )
+from marl_aris.run_dir import is_finished, read_metrics
 from marl_aris.scenario.build import build_layout
 from marl_aris.sweep.aggregate import ci95_t
 
@@ -72,10 +72,9 @@ def _finite(x: float) -> float | None:
 
 def training_curve(rdir: Path) -> np.ndarray | None:
     """The per-episode training reward of a finished run (``metrics.csv``), None if unfinished."""
-    if not (rdir / "summary.json").is_file():
+    if not is_finished(rdir):
         return None
-    with open(rdir / "metrics.csv", newline="") as fh:
-        return np.array([float(row["reward"]) for row in csv.DictReader(fh)])
+    return np.array([float(row["reward"]) for row in read_metrics(rdir)])
 
 
 def _evaluate(base: Config, budget: Budget, out: Path, device: torch.device, cells: Cells,

@@ -24,9 +24,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
-from baselines import ClosedFormPolicy, ExhaustivePolicy, NoRisPolicy
 from marl_aris.policies import Policy
+from marl_aris.registry import make_baseline
 
 PAPER_TX_POWER_DBM = 20.0
 """P_t of Fig. 2 (its caption) and of Fig. 5 (the paper config)"""
@@ -95,10 +96,10 @@ METHODS: dict[str, Method] = {m.name: m for m in [
     Method("mo_ppo_random_ps", "MO-PPO, random PS", overrides={"agents.phase_mode": "random"}),
     Method("h_ppo", "H-PPO (hover)", overrides={"agents.trajectory": "hover"}),
     Method("comp_oma", "CoMP-OMA", overrides={"system.access": "oma"}),
-    # the exhaustive plan of seed s uses Monte Carlo seed s: its seeds vary like a training seed
-    Method("exhaustive", "Exhaustive search", policy=lambda seed: ExhaustivePolicy(plan_seed=seed)),
-    Method("closed_form", "Closed form (hover)", policy=lambda seed: ClosedFormPolicy()),
-    Method("no_ris", "No RIS", policy=lambda seed: NoRisPolicy()),
+    # baselines from the policy registry (the exhaustive plan of seed s uses Monte Carlo seed s)
+    Method("exhaustive", "Exhaustive search", policy=partial(make_baseline, "exhaustive")),
+    Method("closed_form", "Closed form (hover)", policy=partial(make_baseline, "closed_form")),
+    Method("no_ris", "No RIS", policy=partial(make_baseline, "no_ris")),
 ]}
 """every method, by CSV name"""
 

@@ -33,8 +33,8 @@ from marl_aris.reproduce.points import (
     Budget,
     Point,
 )
+from marl_aris.run_dir import CHECKPOINT_NAME, CONFIG_NAME, is_finished
 from marl_aris.sim.simulator import BatchedSimulator, StepOutput
-from marl_aris.train.checkpoint import CHECKPOINT_NAME
 from marl_aris.train.policy import CheckpointPolicy
 
 POINTS_DIR = "points"
@@ -133,9 +133,9 @@ def evaluate_cell(base: Config, method: str, point: Point, seed: int, budget: Bu
     m = METHODS[method]
     if m.trained:
         rdir = run_dir(out, method, point, seed)
-        if not (rdir / "summary.json").is_file():
+        if not is_finished(rdir):
             return None
-        cfg = load_config(rdir / "config.yaml")
+        cfg = load_config(rdir / CONFIG_NAME)
         policy = CheckpointPolicy(rdir / CHECKPOINT_NAME, cfg)
     else:
         cfg = baseline_config(base, point, budget)

@@ -55,10 +55,10 @@ from marl_aris.reproduce.paper import Report  # noqa: E402
 from marl_aris.reproduce.points import EVAL_SEED_BASE, METHODS  # noqa: E402
 from marl_aris.reproduce.results import POINTS_DIR, load_result  # noqa: E402
 from marl_aris.reproduce.tables import Cell, Finding, fmt  # noqa: E402
+from marl_aris.run_dir import CHECKPOINT_NAME, is_finished, read_summary  # noqa: E402
 from marl_aris.scenario.build import build_layout  # noqa: E402
 from marl_aris.sweep import TrainJob  # noqa: E402
 from marl_aris.sweep.aggregate import ci95_t  # noqa: E402
-from marl_aris.train.checkpoint import CHECKPOINT_NAME  # noqa: E402
 from marl_aris.train.policy import CheckpointPolicy  # noqa: E402
 
 log = logging.getLogger("marl_aris.reproduce")
@@ -222,7 +222,7 @@ def evaluate(base: Config, method: str, point: ScalePoint, seed: int, budget: Sc
     cfg = scale_config(base, point, budget)
     if source is not None:
         rdir = run_dir(out, "mo_ppo", source, seed)
-        if not (rdir / "summary.json").is_file():
+        if not is_finished(rdir):
             return None
         policy = CheckpointPolicy(rdir / CHECKPOINT_NAME, cfg)  # the actors, acting at `point`
     else:
@@ -448,9 +448,9 @@ def training_summaries(out: Path, budget: ScaleBudget) -> dict[ScalePoint, list[
     found: dict[ScalePoint, list[dict]] = {}
     for p in budget.trained:
         for s in range(budget.seeds):
-            f = run_dir(out, "mo_ppo", p, s) / "summary.json"
-            if f.is_file():
-                found.setdefault(p, []).append(json.loads(f.read_text()))
+            summary = read_summary(run_dir(out, "mo_ppo", p, s))
+            if summary is not None:
+                found.setdefault(p, []).append(summary)
     return found
 
 

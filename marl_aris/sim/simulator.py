@@ -25,7 +25,7 @@ import torch
 
 from marl_aris.config.schema import Config
 from marl_aris.contract import AgentContract, LamArg, PhaseArg
-from marl_aris.errors import UserError
+from marl_aris.device import torch_device
 from marl_aris.physics.fading import rician_scale, steering_vector
 from marl_aris.physics.mobility import HOVER, apply_moves
 from marl_aris.physics.power import LambdaSearch
@@ -36,26 +36,6 @@ from marl_aris.physics.units import db_to_linear, noise_power_dbm, transmit_snr
 from marl_aris.scenario.build import build_layout
 from marl_aris.scenario.layout import Layout
 from marl_aris.sim.noise import NoiseStream
-
-
-def torch_device(device: torch.device | str) -> torch.device:
-    """The torch device of ``device``: ``auto`` is cuda when a CUDA device is available, else
-    cpu (as ``train.device``).
-
-    Raises:
-        UserError: cuda is asked for and no CUDA device is available, or the name is unknown.
-    """
-    name = str(device)
-    if name == "auto":
-        name = "cuda" if torch.cuda.is_available() else "cpu"
-    try:
-        dev = torch.device(name)
-    except RuntimeError:
-        raise UserError(f"device {name!r}: expected cpu, cuda, cuda:<n> or auto") from None
-    if dev.type == "cuda" and not torch.cuda.is_available():
-        raise UserError(f"device {name!r} (--device or train.device): no CUDA device is "
-                        "available (use cpu)")
-    return dev
 
 
 @dataclass

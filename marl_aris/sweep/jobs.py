@@ -18,7 +18,6 @@ Backends (:mod:`marl_aris.sweep.local`, :mod:`marl_aris.sweep.ray_backend`):
 
 from __future__ import annotations
 
-import csv
 import json
 import logging
 import socket
@@ -33,23 +32,14 @@ from typing import Any, Literal, Protocol
 from marl_aris.config import Config, config_to_dict, load_config
 from marl_aris.errors import UserError
 from marl_aris.io import atomic_write_text
+from marl_aris.run_dir import CONFIG_NAME, ERROR_NAME, JOB_INFO_NAME, read_metrics, read_summary, write_json
 
 log = logging.getLogger("marl_aris.sweep")
 
 RUNS_DIR = "runs"
 """sub-folder of a sweep folder that holds one run folder per job"""
-SUMMARY_NAME = "summary.json"
-"""written by the trainer at the end of a run: its presence marks a finished job"""
-METRICS_NAME = "metrics.csv"
-"""the trainer's per-episode metrics (SPEC.md section 7)"""
-CONFIG_NAME = "config.yaml"
-"""the resolved config the trainer writes into a run folder"""
-JOB_INFO_NAME = "job.json"
-"""written beside the summary when a job succeeds: where and how long it ran"""
 CURVE_COUNTERS = ("episode", "env_steps", "wall_s")
 """columns of metrics.csv that count progress rather than measure the policy"""
-ERROR_NAME = "error.txt"
-"""the traceback of a job's last failure (removed when it succeeds)"""
 NOISE_THREAD_CPUS = 1.0
 """extra cores a CPU job occupies: the simulator draws the next slot's noise on a worker thread
 (:mod:`marl_aris.sim.noise`) beside the one intra-op torch thread of the training loop"""
@@ -127,7 +117,7 @@ def train_job(job: TrainJob) -> dict:
     """The default job: :func:`marl_aris.train.trainer.train` into the run folder, resuming from
     its checkpoint when an earlier call was interrupted (from scratch without one); no progress
     bar."""
-    from marl_aris.cli.common import resolve_device
+    from marl_aris.device import resolve_device
     from marl_aris.train.trainer import train
 
     device = resolve_device(job.device, job.config)  # also 1 intra-op thread on the CPU
@@ -151,7 +141,7 @@ def execute(job_fn: JobFn, job: TrainJob, backend: str) -> JobResult:
     wall_s = time.perf_counter() - start
     info = {"name": job.name, "backend": backend, "host": host, "wall_s": wall_s,
             "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
-    atomic_write_text(job.run_dir / JOB_INFO_NAME, json.dumps(info, indent=2))
+    write_json(job.run_dir / JOB_INFO_NAME, info)
     (job.run_dir / ERROR_NAME).unlink(missing_ok=True)
     return JobResult(job, "done", summary, "", wall_s, backend, host, run_metrics(summary, job.run_dir))
 
@@ -163,10 +153,8 @@ def _one_line(exc: BaseException) -> str:
 
 def finished_result(job: TrainJob) -> JobResult | None:
     """A ``skipped`` result when the job's run folder holds a readable ``summary.json``."""
-    path = job.run_dir / SUMMARY_NAME
-    try:
-        summary = json.loads(path.read_text())
-    except (OSError, ValueError):
+    summary = read_summary(job.run_dir)
+    if summary is None:
         return None
     try:
         info = json.loads((job.run_dir / JOB_INFO_NAME).read_text())
@@ -186,11 +174,7 @@ def run_metrics(summary: dict | None, run_dir: Path) -> dict[str, float]:
     the training episodes, the trained policy's level (the trainer's ``reward_last_tenth`` rule).
     """
     out = _flatten(summary or {})
-    try:
-        with open(run_dir / METRICS_NAME, newline="") as fh:
-            rows = list(csv.DictReader(fh))
-    except OSError:
-        return out
+    rows = read_metrics(run_dir)
     tail = rows[-max(1, len(rows) // 10):] if rows else []
     for column in (tail[0] if tail else {}):
         if column in CURVE_COUNTERS:

@@ -17,8 +17,6 @@ from marl_aris.io import atomic_write_bytes
 
 FORMAT = "marl_aris.checkpoint.v1"
 """value of the ``format`` key of every checkpoint"""
-CHECKPOINT_NAME = "checkpoint.pt"
-"""file name of the latest checkpoint in a run folder"""
 
 
 def save_checkpoint(path: str | Path, payload: dict) -> None:
@@ -62,12 +60,6 @@ def entry(data: dict, path: str | Path, *keys: str, kind: type | None = None):
 def checkpoint_config(path: str | Path) -> dict:
     """The resolved config stored in a checkpoint."""
     return load_checkpoint(path)["config"]
-
-
-def latest_checkpoint(run_dir: str | Path) -> Path | None:
-    """The run folder's latest checkpoint, None when it has none yet."""
-    p = Path(run_dir) / CHECKPOINT_NAME
-    return p if p.is_file() else None
 
 
 def load_state_matching(module: torch.nn.Module, state: dict, path: str | Path, prefix: str = "") -> None:

@@ -29,6 +29,8 @@ statistics updated from every observation the policy acts on (:mod:`marl_aris.al
 
 Files of a run folder (SPEC.md section 7):
 
+(names and readers: :mod:`marl_aris.run_dir`)
+
 * ``config.yaml`` -- the resolved config;
 * ``metrics.csv`` -- one row per training episode: ``episode``, ``env_steps`` (episode x T),
   ``reward`` (cumulative eq.-12 reward), ``sum_rate`` (mean R_sum per slot, bps/Hz),
@@ -57,7 +59,6 @@ interrupted.
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
 import tempfile
@@ -78,22 +79,23 @@ from marl_aris.algo.storage import RolloutStorage
 from marl_aris.algo.update import UpdateOptions, ppo_update
 from marl_aris.config import Config, config_to_dict, load_config, save_config
 from marl_aris.contract import GroupAction
+from marl_aris.device import torch_device
 from marl_aris.envs.vector import VectorEnv
 from marl_aris.errors import CheckpointError, UserError
-from marl_aris.io import atomic_write, atomic_write_text
-from marl_aris.sim.simulator import torch_device
-from marl_aris.train.checkpoint import (
+from marl_aris.run_dir import (
     CHECKPOINT_NAME,
-    load_checkpoint,
-    load_state_matching,
-    save_checkpoint,
+    CONFIG_NAME,
+    METRICS_NAME,
+    SUMMARY_NAME,
+    UPDATES_NAME,
+    read_metrics,
+    read_rows,
+    write_json,
+    write_rows,
 )
+from marl_aris.train.checkpoint import load_checkpoint, load_state_matching, save_checkpoint
 from marl_aris.train.policy import NetworkPolicy
 
-METRICS_NAME = "metrics.csv"
-UPDATES_NAME = "updates.csv"
-SUMMARY_NAME = "summary.json"
-CONFIG_NAME = "config.yaml"
 ADV_EPS = 1e-8
 """added to the advantage standard deviation (CleanRL)"""
 UPDATE_COLUMNS = ("update", "episodes", "env_steps", *TERMS, "explained_variance", "grad_norm",
@@ -330,7 +332,7 @@ class Trainer:
                     cb.close()
         session_s = time.perf_counter() - start
         summary = self.summary(session_s)
-        atomic_write_text(self.out_dir / SUMMARY_NAME, json.dumps(summary, indent=2) + "\n")
+        write_json(self.out_dir / SUMMARY_NAME, summary)
         return summary
 
     def close(self) -> None:
@@ -346,7 +348,7 @@ class Trainer:
     def summary(self, session_s: float) -> dict:
         """summary.json: counters, wall time (all sessions of a resumed run), end-to-end
         throughput and the learning curve's ends."""
-        rows = _read_rows(self.out_dir / METRICS_NAME)
+        rows = read_metrics(self.out_dir)
         rewards = np.array([float(r["reward"]) for r in rows])
         tenth = max(1, len(rewards) // 10)
         t = self.cfg.train
@@ -464,29 +466,13 @@ def _check_same_config(stored: dict, cfg: Config, path: Path) -> None:
                     f"{str(path.parent)!r} used {a[section][key]!r}; resume with the run's config")
 
 
-def _read_rows(path: Path) -> list[dict]:
-    """Complete rows of a CSV file (a line cut by a crash is dropped)."""
-    if not path.is_file():
-        return []
-    with open(path, newline="") as fh:
-        reader = csv.DictReader(fh)
-        return [r for r in reader if None not in r.values() and None not in r]
-
-
 def _truncate_csv(path: Path, columns: list[str], rows: int, ckpt: Path | None) -> None:
     """Rewrite ``path`` atomically with the header and its first ``rows`` complete rows."""
-    kept = _read_rows(path)[:rows]
+    kept = read_rows(path)[:rows]
     if len(kept) < rows:
         raise CheckpointError(f"{str(path)!r} holds {len(kept)} rows but checkpoint "
                               f"{str(ckpt)!r} covers {rows}; the run folder is damaged")
-
-    def write(tmp: Path) -> None:
-        with open(tmp, "w", newline="") as fh:
-            writer = csv.DictWriter(fh, columns)
-            writer.writeheader()
-            writer.writerows(kept)
-
-    atomic_write(path, write)
+    write_rows(path, columns, kept)
 
 
 # ===============================================================================================
