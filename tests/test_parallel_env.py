@@ -74,12 +74,14 @@ def rollout(env, seed: int, steps: int, action_seed: int = 0):
 
 
 @pytest.mark.parametrize("mode", ["joint", "per_entity"])
+@pytest.mark.filterwarnings("ignore:reset options:UserWarning")  # the API test passes options
 def test_parallel_api_at_the_paper_size(mode):
     env = make({"agents.mode": mode})
     parallel_api_test(env, num_cycles=30)  # more than T = 10: runs through truncation
 
 
 @pytest.mark.parametrize("mode", ["joint", "per_entity"])
+@pytest.mark.filterwarnings("ignore:reset options:UserWarning")  # the API test passes options
 def test_parallel_api_at_a_scale_out_size(mode):
     env = make({**SCALE_OUT, "agents.mode": mode})
     parallel_api_test(env, num_cycles=30)

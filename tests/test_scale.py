@@ -226,6 +226,7 @@ def test_interference_via_ris_at_scale_matches_the_equations():
 # ---------------------------------------------------------------------------------------------
 
 
+@pytest.mark.filterwarnings("ignore:reset options:UserWarning")  # the API test passes options
 def test_parallel_env_api_at_hex16_uav4():
     env = marl_aris.parallel_env(HEX16, {"scenario.ris_elements": 4, "scenario.slots": 6})
     parallel_api_test(env, num_cycles=8)  # through a truncation

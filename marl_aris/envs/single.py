@@ -40,9 +40,9 @@ class SingleEnv:
         device: torch device of the simulator.
         seed: seed of the noise stream until the first ``reset(seed=...)``.
 
-    The simulator runs under ``torch.inference_mode`` (no autograd bookkeeping: about a quarter
-    less overhead per slot at one environment), so its tensors are inference tensors: read them
-    freely, but step or reset the simulator only through this class.
+    The simulator runs under ``torch.inference_mode`` (no autograd bookkeeping, which matters at
+    one environment per step: ``marl-aris bench`` measures the env loop), so its tensors are
+    inference tensors: read them freely, but step or reset the simulator only through this class.
 
     Attributes:
         sim: the simulator (``num_envs = 1``).

@@ -3,9 +3,8 @@
 :class:`TraceCollector` copies each slot's :class:`~marl_aris.sim.simulator.StepOutput` into
 buffers on the simulator's device (a handful of tensor copies per slot, no host sync), and hands
 back one :class:`EpisodeTrace` per environment when the episode is over. :func:`log_episode` then
-sends a whole trace with ``send_columns`` (one call per entity, vectorised over the T slots):
-about 0.15 ms per slot in all on the paper config, against about 0.75 ms per slot for the
-bar chart alone when logged slot by slot (``benchmarks/record_overhead.py``).
+sends a whole trace with ``send_columns`` (one call per entity, vectorised over the T slots),
+several times cheaper than logging slot by slot (``benchmarks/record_overhead.py`` measures it).
 
 Slot ``s = 0..T-1`` on the ``slot`` timeline is the (s+1)-th step of the episode: the ARIS
 positions after that step's move, the phases and lambdas applied in it, and its rates and reward.
@@ -170,7 +169,7 @@ def bar_chart_values(values: np.ndarray) -> rr.ComponentColumn:
     """A ``BarChart:values`` column of T rows, the s-th row the 1-D tensor ``values[s]``.
 
     ``BarChart.columns`` rejects a ``[T, K]`` array in rerun-sdk 0.41 (it wants one 1-D tensor)
-    and converting row by row costs about 0.75 ms per slot, so the Arrow array of T ``TensorData``
+    and converting row by row dominates the recording's cost, so the Arrow array of T ``TensorData``
     structs (shape ``[K]``, no names, an F32 buffer) is assembled in one go, with the exact type
     rerun's own converter produces.
 

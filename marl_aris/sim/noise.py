@@ -21,9 +21,8 @@ import torch
 
 PREFETCH_MIN_ENVS = 512
 """smallest batch whose noise is prefetched by default: below it the hand-off to the worker thread
-(and its contention for the GIL) costs more than drawing the block in line saves (measured on a
-2-core CPU: in line is faster at N <= 256 -- 1.3x at N = 1 --, the worker 1.15-1.6x faster at
-N = 1024)"""
+(and its contention for the GIL) costs more than drawing the block in line saves (the crossover
+measured with ``marl-aris bench --num-envs N`` on the 2-core development machine)"""
 
 
 class NoiseStream:

@@ -251,10 +251,10 @@ class Trainer:
         """PPO update on the first ``slots`` slots of the first ``num_envs`` environments of the
         rollout; returns the diagnostics of updates.csv."""
         t, st = self.cfg.train, self.storage
-        L, n = slots, num_envs
-        values = st.value[:L, :n]
-        adv, ret = advantages(st.reward[:L, :n], values, st.truncated[:L, :n],
-                              st.final_value[:L, :n], st.last_value[:n], t.gamma,
+        T_hat, n = slots, num_envs  # T^ slots of the segment (L is the area's side elsewhere)
+        values = st.value[:T_hat, :n]
+        adv, ret = advantages(st.reward[:T_hat, :n], values, st.truncated[:T_hat, :n],
+                              st.final_value[:T_hat, :n], st.last_value[:n], t.gamma,
                               1.0 if t.advantage == "nstep" else t.gae_lambda)
         explained_var = 1.0 - float((ret - values).var() / ret.var().clamp(min=ADV_EPS))
         if t.norm_value:
@@ -262,11 +262,11 @@ class Trainer:
             ret = self.value_norm.normalize(ret, clip=None)
         if t.norm_adv:
             adv = (adv - adv.mean()) / (adv.std() + ADV_EPS)
-        batch = st.batch(L, n, adv, ret)
+        batch = st.batch(T_hat, n, adv, ret)
         row = ppo_update(self.model, self.optimizer, self.flat_params, batch, self.loss_options,
                          self.update_options, self.gen)
         self.updates_done += 1
-        self.env_steps += L * n
+        self.env_steps += T_hat * n
         row["explained_variance"] = explained_var
         return row
 
@@ -494,9 +494,9 @@ def train(cfg: Config, out_dir: str | Path, resume: bool = False,
         callbacks: objects with optional ``on_episode(row)`` (after each metrics.csv row),
             ``on_update(trainer)`` (after each update; see :class:`Trainer`) and ``close()``.
 
-    On the CPU, run it with one torch intra-op thread (``torch.set_num_threads(1)``, as every
-    ``marl-aris`` command does): the networks are small and a second thread only adds
-    synchronisation (about 10x slower on 2 cores).
+    On the CPU, run it with one torch intra-op thread (:func:`marl_aris.device.resolve_device`,
+    as every ``marl-aris`` command does): the networks are small and a second thread only adds
+    synchronisation (``marl-aris bench`` measures training throughput).
 
     Raises:
         UserError: ``out_dir`` holds a run and ``resume`` is false.
