@@ -64,6 +64,12 @@ def wrap_phase(theta: torch.Tensor) -> torch.Tensor:
     return torch.remainder(theta + math.pi, 2.0 * math.pi) - math.pi
 
 
+PhaseArg = torch.Tensor | Callable[["SlotChannels"], torch.Tensor] | None
+"""phases as :meth:`~marl_aris.sim.BatchedSimulator.step` takes them (:class:`Action`)"""
+LamArg = torch.Tensor | Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+"""lambdas as :meth:`~marl_aris.sim.BatchedSimulator.step` takes them (:class:`Action`)"""
+
+
 # ---------------------------------------------------------------------------------------------
 # phase parametrisations (agents.phase_param)
 # ---------------------------------------------------------------------------------------------
@@ -75,11 +81,15 @@ class PhaseParam:
 
     Attributes:
         size: K -> P, the number of phase parameters per ARIS.
-        to_phases: ``(p [N, M, P], K) -> theta [N, M, K]`` radians.
+        to_phases: ``(p [N, M, P], K) -> theta [N, M, K]`` radians, or a function of the
+            slot's :class:`~marl_aris.sim.SlotChannels` returning them (the simulator calls it
+            after the move, as for the CSI-aware baselines: a parametrisation that needs the
+            slot's geometry, e.g. line-of-sight co-phasing from ``channels.uav_xy`` plus a
+            learned residual ``p``, is one such function).
     """
 
     size: Callable[[int], int]
-    to_phases: Callable[[torch.Tensor, int], torch.Tensor]
+    to_phases: Callable[[torch.Tensor, int], PhaseArg]
 
 
 def _elementwise(p: torch.Tensor, K: int) -> torch.Tensor:
@@ -187,8 +197,6 @@ class GroupAction:
 # what the simulator takes
 # ---------------------------------------------------------------------------------------------
 
-PhaseArg = torch.Tensor | Callable[["SlotChannels"], torch.Tensor] | None
-LamArg = torch.Tensor | Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
 
 class Action(NamedTuple):
@@ -288,17 +296,18 @@ class AgentContract:
 
     # -- codec ---------------------------------------------------------------------------------
 
-    def theta(self, p: torch.Tensor) -> torch.Tensor:
+    def theta(self, p: torch.Tensor) -> PhaseArg:
         """Phase parameters ``[N, M, P_phase]`` -> the K phases ``[N, M, K]`` (``phase_param``)."""
         return PHASE_PARAMS[self.phase_param].to_phases(p, self.ris_elements)
 
-    def sim_action(self, move: torch.Tensor | None, theta: torch.Tensor | None,
+    def sim_action(self, move: torch.Tensor | None, theta: PhaseArg,
                    lam: torch.Tensor | None, num_envs: int, device: torch.device) -> Action:
         """Checked parts -> the simulator's :class:`Action`, the inactive parts at their defaults.
 
         Args:
             move: ``[N, M]`` long, or None (hover).
-            theta: ``[N, M, K]`` phases, or None (the simulator's phase rule).
+            theta: ``[N, M, K]`` phases (or a function of the slot's channels), or None (the
+                simulator's phase rule).
             lam: ``[N, P]`` lambdas of the clustered BSs (power agents' order), or None (the
                 last lambdas); scattered into BS order ``[N, I]`` here.
             num_envs, device: N and the device of the hover moves made here.

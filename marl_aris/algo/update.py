@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import torch
 
 from marl_aris.algo.losses import LossOptions, fused_supports, moppo_backward, moppo_loss
-from marl_aris.algo.networks import ActorCritic, clip_grad_norm_
+from marl_aris.algo.networks import ActorCritic, Critic, HybridActor, clip_grad_norm_
 from marl_aris.algo.storage import Batch, PackedBatch
 
 LossFn = Callable[[ActorCritic, Batch, LossOptions], tuple[torch.Tensor, dict[str, torch.Tensor]]]
@@ -37,10 +37,15 @@ class UpdateOptions:
     """``fused``: the closed-form gradient where it applies (else autograd); ``autograd``"""
 
 
-def uses_fused(loss_fn: LossFn, loss: LossOptions, opts: UpdateOptions) -> bool:
+def uses_fused(loss_fn: LossFn, loss: LossOptions, opts: UpdateOptions,
+               model: ActorCritic | None = None) -> bool:
     """Whether :func:`ppo_update` takes the closed-form gradient: asked for, the plain
-    :func:`~marl_aris.algo.losses.moppo_loss`, and options it implements."""
-    return opts.gradient == "fused" and loss_fn is moppo_loss and fused_supports(loss)
+    :func:`~marl_aris.algo.losses.moppo_loss`, options it implements and (given ``model``) the
+    plain actors and critic it differentiates (a subclass, e.g. another distribution, falls back
+    to autograd)."""
+    plain = model is None or (all(type(a) is HybridActor for a in model.actors.values())
+                              and type(model.critic) is Critic)
+    return opts.gradient == "fused" and loss_fn is moppo_loss and fused_supports(loss) and plain
 
 
 def ppo_update(model: ActorCritic, optimizer: torch.optim.Optimizer, flat_params: torch.nn.Parameter,
@@ -64,7 +69,7 @@ def ppo_update(model: ActorCritic, optimizer: torch.optim.Optimizer, flat_params
         ``grad_norm`` (mean global norm before clipping) and ``log_std_mean`` (mean log sigma of
         the Gaussians, 0 without any).
     """
-    fused = uses_fused(loss_fn, loss, opts)
+    fused = uses_fused(loss_fn, loss, opts, model)
     if fused:
         batch = batch.with_onehot({n: a.spec for n, a in model.actors.items()})
     packed = PackedBatch(batch)

@@ -7,15 +7,16 @@ One iteration (read :meth:`Trainer.run` top to bottom):
    together, or what remains of their episodes when that is less (Algorithm 1's "partial
    trajectories with T^ transitions"; every rollout lies inside one episode). Every slot each learning
    group's actor samples its moves from pi_d and its Gaussian pre-actions u from pi_c; u is mapped
-   to phases in [-pi, pi) and lambdas in (0.5, 1) (:mod:`marl_aris.algo.distributions`) and the
-   log-probabilities of what was sampled are stored. The centralised critic evaluates V on the
+   to phases in [-pi, pi) and lambdas in (0.5, 1) (:meth:`marl_aris.contract.GroupSpec.to_bounds`)
+   and the log-probabilities of what was sampled are stored. The centralised critic evaluates V on the
    global state (in joint mode the paper's state). Episodes end by truncation after T slots; the
    environments reset themselves and V of the final state is kept for bootstrapping.
 2. **Advantages** -- eq. 14, the n-step return to the end of the segment (or GAE), bootstrapped at
    the segment's end and at truncation (:mod:`marl_aris.algo.advantages`), then standardised.
 3. **Update** -- E = ``train.epochs`` passes over the N T^ transitions in minibatches of B; per
-   minibatch one Adam step on both clipped surrogate objectives, the value loss and the entropy
-   bonus (:func:`marl_aris.algo.losses.moppo_backward`), after global gradient-norm clipping.
+   minibatch one Adam step on the MO-PPO loss (:func:`marl_aris.algo.losses.moppo_loss`: both
+   clipped surrogate objectives, the value loss and the entropy bonus), after global
+   gradient-norm clipping (:func:`marl_aris.algo.update.ppo_update`; ``train.gradient``).
 4. **Log and checkpoint** -- a row per PPO update in ``updates.csv``; when a round of N episodes
    ends (every ceil(T / T^) updates), a row per episode in ``metrics.csv`` and the checkpoint.
 
