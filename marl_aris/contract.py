@@ -64,6 +64,23 @@ def wrap_phase(theta: torch.Tensor) -> torch.Tensor:
     return torch.remainder(theta + math.pi, 2.0 * math.pi) - math.pi
 
 
+class LosResidual(NamedTuple):
+    """Phases as residuals on line-of-sight co-phasing (``agents.phase_param: los_residual``): the
+    simulator applies ``wrap(theta_LOS + residual)``, theta_LOS co-phasing the LOS paths of the
+    ARIS positions after the slot's move, from the positions only (no CSI;
+    :meth:`~marl_aris.sim.BatchedSimulator.los_phases`). Residual 0 is the ``los`` baseline's
+    phases."""
+
+    residual: torch.Tensor
+    """``[N, M, K]`` radians"""
+
+
+PhaseArg = torch.Tensor | LosResidual | Callable[["SlotChannels"], torch.Tensor] | None
+"""phases as :meth:`~marl_aris.sim.BatchedSimulator.step` takes them (:class:`Action`)"""
+LamArg = torch.Tensor | Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+"""lambdas as :meth:`~marl_aris.sim.BatchedSimulator.step` takes them (:class:`Action`)"""
+
+
 # ---------------------------------------------------------------------------------------------
 # phase parametrisations (agents.phase_param)
 # ---------------------------------------------------------------------------------------------
@@ -75,14 +92,15 @@ class PhaseParam:
 
     Attributes:
         size: K -> P, the number of phase parameters per ARIS.
-        to_phases: ``(p [N, M, P], K) -> theta [N, M, K]`` radians.
+        to_phases: ``(p [N, M, P], K) -> theta [N, M, K]`` radians, or a function of the
+            slot's :class:`~marl_aris.sim.SlotChannels` returning them (the simulator calls it
+            after the move, as for the CSI-aware baselines: a parametrisation that needs the
+            slot's geometry, e.g. line-of-sight co-phasing from ``channels.uav_xy`` plus a
+            learned residual ``p``, is one such function).
     """
 
     size: Callable[[int], int]
-    to_phases: Callable[[torch.Tensor, int], torch.Tensor]
-    on_los: bool = False
-    """the K phases are residuals on the line-of-sight co-phasing of the slot's ARIS positions
-    (:class:`LosResidual`)"""
+    to_phases: Callable[[torch.Tensor, int], PhaseArg]
 
 
 def _elementwise(p: torch.Tensor, K: int) -> torch.Tensor:
@@ -100,7 +118,7 @@ def _linear(p: torch.Tensor, K: int) -> torch.Tensor:
 PHASE_PARAMS: dict[str, PhaseParam] = {
     "elementwise": PhaseParam(lambda K: K, _elementwise),
     "linear": PhaseParam(lambda K: 2, _linear),
-    "los_residual": PhaseParam(lambda K: K, _elementwise, on_los=True),
+    "los_residual": PhaseParam(lambda K: K, lambda p, K: LosResidual(p)),
 }
 """``agents.phase_param`` -> its :class:`PhaseParam` (a new parametrisation is one entry here
 and one value of the config's ``Literal``)"""
@@ -217,19 +235,6 @@ class GroupAction:
 # what the simulator takes
 # ---------------------------------------------------------------------------------------------
 
-class LosResidual(NamedTuple):
-    """Phases as residuals on line-of-sight co-phasing (``agents.phase_param: los_residual``): the
-    simulator applies ``wrap(theta_LOS + residual)``, theta_LOS co-phasing the LOS paths of the
-    ARIS positions after the slot's move, from the positions only (no CSI;
-    :meth:`~marl_aris.sim.BatchedSimulator.los_phases`). Residual 0 is the ``los`` baseline's
-    phases."""
-
-    residual: torch.Tensor
-    """``[N, M, K]`` radians"""
-
-
-PhaseArg = torch.Tensor | LosResidual | Callable[["SlotChannels"], torch.Tensor] | None
-LamArg = torch.Tensor | Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
 
 class Action(NamedTuple):
@@ -263,7 +268,11 @@ class AgentContract:
         mode: ``agents.mode``.
         num_uavs, num_cells, ris_elements: M, I, K.
         clustered_bs: BS index of every power agent (the clustered BSs, ascending).
-        moves, phases, lams: whether the config uses the moves, the phases, the lambdas.
+        moves, phases, lams: whether the config uses the moves (``trajectory: learned``), the
+            phases (``phase_mode: learned`` with a RIS), the lambdas (``access: noma``).
+        phase_mode: who sets the phases (``agents.phase_mode``): ``learned`` (the action),
+            ``random`` (uniform each slot) or ``closed_form`` (CSI co-phasing), the simulator's
+            rule for the last two.
         phase_param: ``agents.phase_param`` (a key of :data:`PHASE_PARAMS`).
         groups: group name -> :class:`GroupSpec`, every group of the mode (``learns`` may be
             false).
@@ -277,6 +286,7 @@ class AgentContract:
     moves: bool
     phases: bool
     lams: bool
+    phase_mode: str
     phase_param: str
     groups: dict[str, GroupSpec] = field(hash=False)
 
@@ -307,8 +317,8 @@ class AgentContract:
                                    sizes.power_dim + (P if ids else 0), 0, NUM_MOVES, 0,
                                    1 if lams else 0, **lam),
             }
-        return cls(a.mode, M, layout.num_cells, K, clustered, moves, phases, lams, a.phase_param,
-                   groups)
+        return cls(a.mode, M, layout.num_cells, K, clustered, moves, phases, lams, a.phase_mode,
+                   a.phase_param, groups)
 
     @property
     def learning_groups(self) -> dict[str, GroupSpec]:
@@ -325,20 +335,18 @@ class AgentContract:
 
     # -- codec ---------------------------------------------------------------------------------
 
-    def theta(self, p: torch.Tensor) -> torch.Tensor | LosResidual:
-        """Phase parameters ``[N, M, P_phase]`` -> the K phases ``[N, M, K]`` (``phase_param``),
-        or their :class:`LosResidual`."""
-        param = PHASE_PARAMS[self.phase_param]
-        theta = param.to_phases(p, self.ris_elements)
-        return LosResidual(theta) if param.on_los else theta
+    def theta(self, p: torch.Tensor) -> PhaseArg:
+        """Phase parameters ``[N, M, P_phase]`` -> the K phases ``[N, M, K]`` (``phase_param``)."""
+        return PHASE_PARAMS[self.phase_param].to_phases(p, self.ris_elements)
 
-    def sim_action(self, move: torch.Tensor | None, theta: torch.Tensor | None,
+    def sim_action(self, move: torch.Tensor | None, theta: PhaseArg,
                    lam: torch.Tensor | None, num_envs: int, device: torch.device) -> Action:
         """Checked parts -> the simulator's :class:`Action`, the inactive parts at their defaults.
 
         Args:
             move: ``[N, M]`` long, or None (hover).
-            theta: ``[N, M, K]`` phases, or None (the simulator's phase rule).
+            theta: ``[N, M, K]`` phases (or a function of the slot's channels), or None (the
+                simulator's phase rule).
             lam: ``[N, P]`` lambdas of the clustered BSs (power agents' order), or None (the
                 last lambdas); scattered into BS order ``[N, I]`` here.
             num_envs, device: N and the device of the hover moves made here.

@@ -25,7 +25,7 @@ import torch
 
 from marl_aris.config.schema import Config
 from marl_aris.contract import AgentContract, LamArg, LosResidual, PhaseArg, wrap_phase
-from marl_aris.errors import UserError
+from marl_aris.device import torch_device
 from marl_aris.physics.fading import rician_scale, ris_link_geometry, steering_vector
 from marl_aris.physics.mobility import HOVER, apply_moves
 from marl_aris.physics.power import LambdaSearch
@@ -42,26 +42,6 @@ from marl_aris.physics.units import db_to_linear, noise_power_dbm, transmit_snr
 from marl_aris.scenario.build import build_layout
 from marl_aris.scenario.layout import Layout
 from marl_aris.sim.noise import NoiseStream
-
-
-def torch_device(device: torch.device | str) -> torch.device:
-    """The torch device of ``device``: ``auto`` is cuda when a CUDA device is available, else
-    cpu (as ``train.device``).
-
-    Raises:
-        UserError: cuda is asked for and no CUDA device is available, or the name is unknown.
-    """
-    name = str(device)
-    if name == "auto":
-        name = "cuda" if torch.cuda.is_available() else "cpu"
-    try:
-        dev = torch.device(name)
-    except RuntimeError:
-        raise UserError(f"device {name!r}: expected cpu, cuda, cuda:<n> or auto") from None
-    if dev.type == "cuda" and not torch.cuda.is_available():
-        raise UserError(f"device {name!r} (--device or train.device): no CUDA device is "
-                        "available (use cpu)")
-    return dev
 
 
 @dataclass
@@ -224,7 +204,7 @@ class BatchedSimulator:
         self.rates = torch.zeros(N, self.U, dtype=self.dtype, device=dev)
 
         width = self.I * self.U + (self.I * self.M * self.K + self.M * self.U * self.K) * self.use_ris
-        uniform = self.M * self.K if cfg.agents.phase_mode == "random" else 0
+        uniform = self.M * self.K if self.contract.phase_mode == "random" else 0
         self.noise = NoiseStream(N, width, uniform, self.cdtype, self.device, per_env_rng, prefetch)
         self._layout_rngs: list[np.random.Generator | None] = [None] * (N if per_env_rng else 1)
         self._violated = torch.zeros(N, self.M, dtype=torch.bool, device=dev)
@@ -379,7 +359,7 @@ class BatchedSimulator:
 
     def phases(self, channels: SlotChannels, theta: PhaseArg) -> torch.Tensor:
         """Step 3: the phases of the slot, ``[N, M, K]``, after ``phase_mode`` and quantisation."""
-        mode = self.cfg.agents.phase_mode
+        mode = self.contract.phase_mode
         if mode == "random":
             theta = channels.uniform_phase
         elif mode == "closed_form":
@@ -460,8 +440,12 @@ class BatchedSimulator:
 
     def rng_state(self) -> dict:
         """Everything random the simulator holds, for exact checkpoint / resume."""
-        return {"noise": self.noise.get_state(),
-                "layout": [None if g is None else g.bit_generator.state for g in self._layout_rngs]}
+        return {"noise": self.noise.get_state(), "layout": self.layout_rng_state()}
+
+    def layout_rng_state(self) -> list:
+        """The states of the layout-resampling generators (the ``layout`` part of
+        :meth:`rng_state`, without waiting for the noise worker)."""
+        return [None if g is None else g.bit_generator.state for g in self._layout_rngs]
 
     def set_rng_state(self, state: dict) -> None:
         """Restore :meth:`rng_state`."""

@@ -7,15 +7,16 @@ One iteration (read :meth:`Trainer.run` top to bottom):
    together, or what remains of their episodes when that is less (Algorithm 1's "partial
    trajectories with T^ transitions"; every rollout lies inside one episode). Every slot each learning
    group's actor samples its moves from pi_d and its Gaussian pre-actions u from pi_c; u is mapped
-   to phases in [-pi, pi) and lambdas in (0.5, 1) (:mod:`marl_aris.algo.distributions`) and the
-   log-probabilities of what was sampled are stored. The centralised critic evaluates V on the
+   to phases in [-pi, pi) and lambdas in (0.5, 1) (:meth:`marl_aris.contract.GroupSpec.to_bounds`)
+   and the log-probabilities of what was sampled are stored. The centralised critic evaluates V on the
    global state (in joint mode the paper's state). Episodes end by truncation after T slots; the
    environments reset themselves and V of the final state is kept for bootstrapping.
 2. **Advantages** -- eq. 14, the n-step return to the end of the segment (or GAE), bootstrapped at
    the segment's end and at truncation (:mod:`marl_aris.algo.advantages`), then standardised.
 3. **Update** -- E = ``train.epochs`` passes over the N T^ transitions in minibatches of B; per
-   minibatch one Adam step on both clipped surrogate objectives, the value loss and the entropy
-   bonus (:func:`marl_aris.algo.losses.moppo_backward`), after global gradient-norm clipping.
+   minibatch one Adam step on the MO-PPO loss (:func:`marl_aris.algo.losses.moppo_loss`: both
+   clipped surrogate objectives, the value loss and the entropy bonus), after global
+   gradient-norm clipping (:func:`marl_aris.algo.update.ppo_update`; ``train.gradient``).
 4. **Log and checkpoint** -- a row per PPO update in ``updates.csv``; when a round of N episodes
    ends (every ceil(T / T^) updates), a row per episode in ``metrics.csv`` and the checkpoint.
 
@@ -28,6 +29,8 @@ Observations and the critic's state are standardised once, when they arrive, wit
 statistics updated from every observation the policy acts on (:mod:`marl_aris.algo.normalizers`).
 
 Files of a run folder (SPEC.md section 7):
+
+(names and readers: :mod:`marl_aris.run_dir`)
 
 * ``config.yaml`` -- the resolved config;
 * ``metrics.csv`` -- one row per training episode: ``episode``, ``env_steps`` (episode x T),
@@ -57,7 +60,6 @@ interrupted.
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
 import tempfile
@@ -83,22 +85,23 @@ from marl_aris.algo.storage import RolloutStorage
 from marl_aris.algo.update import UpdateOptions, ppo_update
 from marl_aris.config import Config, config_to_dict, load_config, save_config
 from marl_aris.contract import GroupAction
+from marl_aris.device import torch_device
 from marl_aris.envs.vector import VectorEnv
 from marl_aris.errors import CheckpointError, UserError
-from marl_aris.io import atomic_write, atomic_write_text
-from marl_aris.sim.simulator import torch_device
-from marl_aris.train.checkpoint import (
+from marl_aris.run_dir import (
     CHECKPOINT_NAME,
-    load_checkpoint,
-    load_state_matching,
-    save_checkpoint,
+    CONFIG_NAME,
+    METRICS_NAME,
+    SUMMARY_NAME,
+    UPDATES_NAME,
+    read_metrics,
+    read_rows,
+    write_json,
+    write_rows,
 )
+from marl_aris.train.checkpoint import load_checkpoint, load_state_matching, save_checkpoint
 from marl_aris.train.policy import NetworkPolicy
 
-METRICS_NAME = "metrics.csv"
-UPDATES_NAME = "updates.csv"
-SUMMARY_NAME = "summary.json"
-CONFIG_NAME = "config.yaml"
 ADV_EPS = 1e-8
 """added to the advantage standard deviation (CleanRL)"""
 UPDATE_COLUMNS = ("update", "episodes", "env_steps", *TERMS, "explained_variance", "grad_norm",
@@ -169,10 +172,8 @@ class Trainer:
         self.episodes_done = 0
         self.updates_done = 0
         self.env_steps = 0
-        self.slot = 0  # slots elapsed in the current episodes (every environment in step)
         self.wall_before = 0.0  # training wall time of earlier sessions (resume)
-        self.user_names = self.env.sim.user_names
-        self._layout_rng_before_reset = self.env.sim.rng_state()["layout"]
+        self.user_names = self.env.user_names
         self._observe(*self.env.reset(seed=self.env_seed))
 
     # ===========================================================================================
@@ -216,7 +217,7 @@ class Trainer:
         stochastic policies; fills the storage and returns the number of slots and the metric
         dicts of the episodes that ended (environment order)."""
         st, T = self.storage, self.cfg.scenario.slots
-        slots = min(self.cfg.train.rollout_slots, T - self.slot)
+        slots = min(self.cfg.train.rollout_slots, T - self.env.slot)
         finished: list[dict] = []
         for t in range(slots):
             actions = {}
@@ -241,10 +242,7 @@ class Trainer:
                 actions[name] = GroupAction(move, cont)
             st.state[t] = self.state
             st.value[t] = self._value(self.state)
-            if self.slot == T - 1:  # the environments reset inside this step (layout resampling)
-                self._layout_rng_before_reset = self.env.sim.rng_state()["layout"]
             step = self.env.step(actions)
-            self.slot = (self.slot + 1) % T
             st.reward[t] = step.reward
             st.truncated[t] = step.truncated
             if step.final_state is not None:  # truncation: bootstrap from the final state
@@ -263,10 +261,10 @@ class Trainer:
         """PPO update on the first ``slots`` slots of the first ``num_envs`` environments of the
         rollout; returns the diagnostics of updates.csv."""
         t, st = self.cfg.train, self.storage
-        L, n = slots, num_envs
-        values = st.value[:L, :n]
-        adv, ret = advantages(st.reward[:L, :n], values, st.truncated[:L, :n],
-                              st.final_value[:L, :n], st.last_value[:n], t.gamma,
+        T_hat, n = slots, num_envs  # T^ slots of the segment (L is the area's side elsewhere)
+        values = st.value[:T_hat, :n]
+        adv, ret = advantages(st.reward[:T_hat, :n], values, st.truncated[:T_hat, :n],
+                              st.final_value[:T_hat, :n], st.last_value[:n], t.gamma,
                               1.0 if t.advantage == "nstep" else t.gae_lambda)
         explained_var = 1.0 - float((ret - values).var() / ret.var().clamp(min=ADV_EPS))
         if t.norm_value:
@@ -274,11 +272,11 @@ class Trainer:
             ret = self.value_norm.normalize(ret, clip=None)
         if t.norm_adv:
             adv = (adv - adv.mean()) / (adv.std() + ADV_EPS)
-        batch = st.batch(L, n, adv, ret)
+        batch = st.batch(T_hat, n, adv, ret)
         row = ppo_update(self.model, self.optimizer, self.flat_params, batch, self.loss_options,
                          self.update_options, self.gen)
         self.updates_done += 1
-        self.env_steps += L * n
+        self.env_steps += T_hat * n
         row["explained_variance"] = explained_var
         return row
 
@@ -344,7 +342,7 @@ class Trainer:
                     cb.close()
         session_s = time.perf_counter() - start
         summary = self.summary(session_s)
-        atomic_write_text(self.out_dir / SUMMARY_NAME, json.dumps(summary, indent=2) + "\n")
+        write_json(self.out_dir / SUMMARY_NAME, summary)
         return summary
 
     def close(self) -> None:
@@ -360,7 +358,7 @@ class Trainer:
     def summary(self, session_s: float) -> dict:
         """summary.json: counters, wall time (all sessions of a resumed run), end-to-end
         throughput and the learning curve's ends."""
-        rows = _read_rows(self.out_dir / METRICS_NAME)
+        rows = read_metrics(self.out_dir)
         rewards = np.array([float(r["reward"]) for r in rows])
         tenth = max(1, len(rewards) // 10)
         t = self.cfg.train
@@ -398,8 +396,7 @@ class Trainer:
                 "state": self.state_norm.state_dict(),
                 "value": self.value_norm.state_dict(),
             },
-            "rng": {"policy": self.gen.get_state(), "noise": self.env.sim.rng_state()["noise"],
-                    "layout_before_reset": self._layout_rng_before_reset},
+            "rng": {"policy": self.gen.get_state(), **self.env.state_dict()},
             "progress": {"episodes": self.episodes_done, "updates": self.updates_done,
                          "env_steps": self.env_steps},
         }
@@ -433,12 +430,10 @@ class Trainer:
             self.wall_before = float(progress["wall_s"])
             # the environments were reset right after the checkpointed round: replay that
             # reset, whose observations the statistics already hold
-            self.env.sim.set_rng_state({"noise": rng["noise"], "layout": rng["layout_before_reset"]})
+            obs, state = self.env.load_state_dict(rng)
         except (KeyError, ValueError, RuntimeError, TypeError, AttributeError) as exc:
             raise CheckpointError(f"checkpoint {str(path)!r} cannot be resumed: {exc}") from None
-        self._observe(*self.env.reset(), update=False)
-        self._layout_rng_before_reset = rng["layout_before_reset"]
-        self.slot = 0
+        self._observe(obs, state, update=False)
 
     def _prepare_run_dir(self, resume: bool) -> None:
         """Write config.yaml and the CSV headers, or cut the CSVs back to the checkpoint."""
@@ -481,29 +476,13 @@ def _check_same_config(stored: dict, cfg: Config, path: Path) -> None:
                     f"{str(path.parent)!r} used {a[section][key]!r}; resume with the run's config")
 
 
-def _read_rows(path: Path) -> list[dict]:
-    """Complete rows of a CSV file (a line cut by a crash is dropped)."""
-    if not path.is_file():
-        return []
-    with open(path, newline="") as fh:
-        reader = csv.DictReader(fh)
-        return [r for r in reader if None not in r.values() and None not in r]
-
-
 def _truncate_csv(path: Path, columns: list[str], rows: int, ckpt: Path | None) -> None:
     """Rewrite ``path`` atomically with the header and its first ``rows`` complete rows."""
-    kept = _read_rows(path)[:rows]
+    kept = read_rows(path)[:rows]
     if len(kept) < rows:
         raise CheckpointError(f"{str(path)!r} holds {len(kept)} rows but checkpoint "
                               f"{str(ckpt)!r} covers {rows}; the run folder is damaged")
-
-    def write(tmp: Path) -> None:
-        with open(tmp, "w", newline="") as fh:
-            writer = csv.DictWriter(fh, columns)
-            writer.writeheader()
-            writer.writerows(kept)
-
-    atomic_write(path, write)
+    write_rows(path, columns, kept)
 
 
 # ===============================================================================================
@@ -525,9 +504,9 @@ def train(cfg: Config, out_dir: str | Path, resume: bool = False,
         callbacks: objects with optional ``on_episode(row)`` (after each metrics.csv row),
             ``on_update(trainer)`` (after each update; see :class:`Trainer`) and ``close()``.
 
-    On the CPU, run it with one torch intra-op thread (``torch.set_num_threads(1)``, as every
-    ``marl-aris`` command does): the networks are small and a second thread only adds
-    synchronisation (about 10x slower on 2 cores).
+    On the CPU, run it with one torch intra-op thread (:func:`marl_aris.device.resolve_device`,
+    as every ``marl-aris`` command does): the networks are small and a second thread only adds
+    synchronisation (``marl-aris bench`` measures training throughput).
 
     Raises:
         UserError: ``out_dir`` holds a run and ``resume`` is false.
