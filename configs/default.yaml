@@ -59,7 +59,7 @@ agents:
   obs_uavs: 2
   obs_bs: 2
   lam_param: sigmoid         # lambda = 0.5 + 0.5 sigmoid(u) (fold: a triangle wave reaching the bounds)
-  actor_rates: true          # actors see the last rates (paper); false: only the critic does
+  actor_rates: false         # marl_aris learner
   agent_id_features: false
 train:                       # MO-PPO, Table I (marl_aris/config/train.py documents each key)
   episodes: 750              # N
@@ -77,6 +77,7 @@ train:                       # MO-PPO, Table I (marl_aris/config/train.py docume
   vf_coef: 0.5
   ent_coef: 0.0
   max_grad_norm: 0.5
+  gradient: fused            # closed-form gradient of the plain loss; or autograd
   adam_eps: 1.0e-5
   log_std_init: 0.0
   norm_adv: true

@@ -59,7 +59,7 @@ agents:
   obs_uavs: 2
   obs_bs: 2
   lam_param: sigmoid         # lambda = 0.5 + 0.5 sigmoid(u) (fold: a triangle wave reaching the bounds)
-  actor_rates: true          # actors see the last rates (paper); false: only the critic does
+  actor_rates: false         # marl_aris learner
   agent_id_features: false   # off: one-hot ids would tie the observation size to I and M
 train:                       # MO-PPO, Table I (marl_aris/config/train.py documents each key)
   episodes: 750              # N

@@ -18,5 +18,8 @@ LEARNER: dict[str, object] = {
     # (fading is redrawn every slot), so returns to the segment's end add only noise
     "train.advantage": "gae",
     "train.gae_lambda": 0.0,
+    # the actors do not see the last slot's rates (that slot's fading: noise to the next
+    # decision); the centralised critic still does
+    "agents.actor_rates": False,
 }
 """config key -> value of the marl_aris learner, on top of the paper's MO-PPO"""
