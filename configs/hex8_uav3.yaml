@@ -80,6 +80,7 @@ train:                       # MO-PPO, Table I (marl_aris/config/train.py docume
   gradient: fused            # closed-form gradient of the plain loss; or autograd
   adam_eps: 1.0e-5
   log_std_init: 0.0
+  log_std_init_phase: null   # of the phases, if not log_std_init
   norm_adv: true
   norm_obs: true
   norm_value: true

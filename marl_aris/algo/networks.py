@@ -101,15 +101,21 @@ class HybridActor(nn.Module):
             choices, C = ``cont_dim`` continuous pre-actions; H = 0 or C = 0: no such actor).
         hidden: neurons per hidden layer.
         log_std_init: initial log sigma of every Gaussian dimension.
+        log_std_init_angles: initial log sigma of the angle dimensions (the first
+            ``spec.num_angles``) when given, else ``log_std_init``.
     """
 
-    def __init__(self, spec: GroupSpec, hidden: int, log_std_init: float):
+    def __init__(self, spec: GroupSpec, hidden: int, log_std_init: float,
+                 log_std_init_angles: float | None = None):
         super().__init__()
         self.spec = spec
         self.num_heads, self.num_choices, self.cont_dim = spec.num_heads, spec.num_choices, spec.cont_dim
         self.net = MLP(spec.obs_dim, hidden, self.num_heads * self.num_choices + self.cont_dim,
                        POLICY_GAIN)
-        self.log_std = nn.Parameter(torch.full((self.cont_dim,), float(log_std_init)))
+        init = torch.full((self.cont_dim,), float(log_std_init))
+        if log_std_init_angles is not None:
+            init[:spec.num_angles] = float(log_std_init_angles)
+        self.log_std = nn.Parameter(init)
 
     def split(self, out: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The head's output ``[..., n H + C]`` -> logits ``[..., H, n]`` and means ``[..., C]``."""
@@ -141,13 +147,15 @@ class ActorCritic(nn.Module):
         state_dim: S, length of the critic's input.
         hidden: neurons per hidden layer.
         log_std_init: initial log sigma of the Gaussians.
+        log_std_init_angles: that of the angle dimensions, if different (None: the same).
     """
 
     def __init__(self, groups: dict[str, GroupSpec], state_dim: int, hidden: int,
-                 log_std_init: float):
+                 log_std_init: float, log_std_init_angles: float | None = None):
         super().__init__()
         self.actors = nn.ModuleDict({
-            name: HybridActor(g, hidden, log_std_init) for name, g in groups.items()
+            name: HybridActor(g, hidden, log_std_init, log_std_init_angles)
+            for name, g in groups.items()
         })
         self.critic = Critic(state_dim, hidden)
 

@@ -68,6 +68,9 @@ class TrainConfig:
     """Adam epsilon (CleanRL)"""
     log_std_init: float = 0.0
     """initial log sigma of the Gaussian pre-actions (CleanRL: sigma = 1)"""
+    log_std_init_phase: float | None = None
+    """initial log sigma of the phase pre-actions, if not ``log_std_init`` (null): e.g. -2.3
+    (0.1 rad) keeps ``los_residual`` phases near coherent while exploring, lambdas keep theirs"""
     norm_adv: bool = True
     """standardise the advantages of each rollout to zero mean and unit variance"""
     norm_obs: bool = True

@@ -194,13 +194,13 @@ QUICK = Budget(
     exhaustive_grid_m=5.0, exhaustive_mc_samples=16,
 )
 """budgeted for about 15 minutes on 2 CPU cores (measured: 6.3 min from a clean clone with another
-job on the machine, before the marl_aris learner's two runs were added): 2 seeds, 300 training episodes (MO-PPO reaches 90-93% of
-exhaustive search there), the 10 evaluation episodes Fig. 5 needs (the exact lambda search of the
-CSI baselines costs about 1 s per episode), baselines at 3 points per figure (K quadrupling, so
-that its small gains stay above the noise of 10 episodes), the trained methods only at the paper
-point (20 dBm, the highest P_t of this budget, where the paper's orderings are checked; 10
-training runs of 40-70 s each, two at a time), exhaustive search on a 5 m grid interpolated
-onto the 1 m move grid"""
+job on the machine, before the marl_aris learner's two runs were added): 2 seeds, 300 training
+episodes (MO-PPO reaches 90-93% of exhaustive search there), the 10 evaluation episodes Fig. 5
+needs (the exact lambda search of the CSI baselines costs about 1 s per episode), baselines at 3
+points per figure (K quadrupling, so that its small gains stay above the noise of 10 episodes),
+the trained methods only at the paper point (20 dBm, the highest P_t of this budget, where the
+paper's orderings are checked; 10 training runs of 40-70 s each, two at a time), exhaustive
+search on a 5 m grid interpolated onto the 1 m move grid"""
 
 BUDGETS = {b.name: b for b in (FULL, QUICK)}
 """budgets by name"""

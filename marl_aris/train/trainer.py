@@ -150,7 +150,8 @@ class Trainer:
                             "(agents.phase_mode / system.ris) and there is no lambda (system.access)")
         with torch.random.fork_rng(devices=[]):  # network init from the run's seed only
             torch.manual_seed(init_seed)
-            self.model = ActorCritic(self.groups, self.env.state_dim, t.hidden, t.log_std_init)
+            self.model = ActorCritic(self.groups, self.env.state_dim, t.hidden, t.log_std_init,
+                                     t.log_std_init_phase)
         self.model.to(self.device)
         self.flat_params = flatten_parameters(self.model)  # one tensor for Adam and clipping
         fused = {"fused": True} if self.device.type in ("cpu", "cuda") else {}
