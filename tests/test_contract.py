@@ -38,7 +38,7 @@ def test_constants_are_the_papers_and_the_physics_use_them():
     assert (LAM_LOW, LAM_HIGH) == (0.5, 1.0)
     x = torch.tensor([-3 * math.pi, -math.pi, math.pi, 7.0])
     torch.testing.assert_close(wrap_phase(x), torch.tensor([-math.pi, -math.pi, -math.pi, 7.0 - 2 * math.pi]))
-    assert sorted(PHASE_PARAMS) == ["elementwise", "linear"]
+    assert sorted(PHASE_PARAMS) == ["elementwise", "linear", "los_residual"]
 
 
 def test_one_contract_per_simulator_shared_by_the_vector_env_and_the_single_env():
