@@ -309,7 +309,8 @@ class AgentContract:
             theta: ``[N, M, K]`` phases (or a function of the slot's channels), or None (the
                 simulator's phase rule).
             lam: ``[N, P]`` lambdas of the clustered BSs (power agents' order), or None (the
-                last lambdas); scattered into BS order ``[N, I]`` here.
+                last lambdas); scattered into BS order ``[N, I]`` here (passed on as it is when
+                every BS is clustered: the simulator never writes into it).
             num_envs, device: N and the device of the hover moves made here.
 
         Parts the config does not use are dropped: a move becomes hover without
@@ -321,8 +322,11 @@ class AgentContract:
         theta = theta if self.phases else None
         lam_bs = None
         if lam is not None and self.lams:
-            lam_bs = lam.new_zeros(lam.shape[0], self.num_cells)
-            lam_bs[:, list(self.clustered_bs)] = lam
+            if self.clustered_bs == tuple(range(self.num_cells)):  # every BS clustered (paper)
+                lam_bs = lam
+            else:
+                lam_bs = lam.new_zeros(lam.shape[0], self.num_cells)
+                lam_bs[:, list(self.clustered_bs)] = lam
         return Action(move, theta, lam_bs)
 
     def decode(self, actions: dict[str, GroupAction], num_envs: int,
