@@ -27,6 +27,7 @@ from marl_aris.cli.common import (
 )
 from marl_aris.config import load_config
 from marl_aris.errors import UserError
+from marl_aris.runlock import hold_run_folder
 
 REPO_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "paper.yaml"
 """the paper config of a source checkout, the default ``--config``"""
@@ -73,7 +74,8 @@ def run(args: argparse.Namespace) -> int:
     make_backend(args.backend, None, args.workers)  # bad options fail before any work
     device = resolve_device(args.device, base)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
-    report = TARGETS[args.target](out, budget, base, device, args.backend, args.workers)
+    with hold_run_folder(out):  # one reproduction per folder (each training run locks its own)
+        report = TARGETS[args.target](out, budget, base, device, args.backend, args.workers)
     print(f"reproduce {args.target} ({budget.name}): {report.wall_s / 60:.1f} min, "
           f"files in {report.out}/ ({TARGET_SUMMARIES[args.target]})")
     mark = {True: "holds", False: "DOES NOT HOLD", None: "not measured"}

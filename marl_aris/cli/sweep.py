@@ -18,6 +18,7 @@ from pathlib import Path
 
 from marl_aris.cli.common import add_device_argument, add_set_argument, check_out_dir
 from marl_aris.config import load_config
+from marl_aris.runlock import hold_run_folder
 from marl_aris.sweep import JobResources, JobResult, make_jobs, parse_grid, run_jobs, write_results
 from marl_aris.sweep.aggregate import aggregate_table
 from marl_aris.sweep.jobs import ERROR_NAME, make_backend
@@ -108,6 +109,11 @@ def run(args: argparse.Namespace) -> int:
     default = Path("sweeps") / Path(args.config).stem
     out = check_out_dir(str(default) if args.out is None else args.out)
     jobs = make_jobs(base, parse_grid(args.grid), args.seeds, out, device=device)
+    with hold_run_folder(out):  # one sweep per sweep folder (each job locks its run folder)
+        return _sweep(args, jobs, out, device)
+
+
+def _sweep(args: argparse.Namespace, jobs: list, out: Path, device: str) -> int:
     print(f"sweep of {len(jobs)} job(s) into {out} (backend {args.backend})")
 
     results: dict[str, JobResult] = {}

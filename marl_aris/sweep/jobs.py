@@ -33,6 +33,7 @@ from typing import Any, Literal, Protocol
 from marl_aris.config import Config, config_to_dict, load_config
 from marl_aris.errors import UserError
 from marl_aris.io import atomic_write_text
+from marl_aris.runlock import RunFolderBusy, hold_run_folder
 
 log = logging.getLogger("marl_aris.sweep")
 
@@ -135,7 +136,17 @@ def train_job(job: TrainJob) -> dict:
 
 
 def execute(job_fn: JobFn, job: TrainJob, backend: str) -> JobResult:
-    """Run one job where the backend placed it; an exception becomes a ``failed`` result."""
+    """Run one job where the backend placed it, holding its run folder's lock
+    (:mod:`marl_aris.runlock`) throughout; an exception becomes a ``failed`` result, and so does
+    a run folder in use by another process (left untouched: not even ``error.txt`` is written)."""
+    try:
+        with hold_run_folder(job.run_dir):
+            return _execute(job_fn, job, backend)
+    except RunFolderBusy as exc:
+        return JobResult(job, "failed", None, _one_line(exc), 0.0, backend, socket.gethostname())
+
+
+def _execute(job_fn: JobFn, job: TrainJob, backend: str) -> JobResult:
     host = socket.gethostname()
     start = time.perf_counter()
     try:

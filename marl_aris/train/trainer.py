@@ -85,6 +85,7 @@ from marl_aris.config import Config, config_to_dict, load_config, save_config
 from marl_aris.envs.vector import NUM_MOVES, GroupAction, VectorEnv
 from marl_aris.errors import CheckpointError, UserError
 from marl_aris.io import atomic_write, atomic_write_text
+from marl_aris.runlock import hold_run_folder
 from marl_aris.sim.simulator import torch_device
 from marl_aris.train.checkpoint import (
     CHECKPOINT_NAME,
@@ -541,11 +542,20 @@ def train(cfg: Config, out_dir: str | Path, resume: bool = False,
     ``marl-aris`` command does): the networks are small and a second thread only adds
     synchronisation (about 10x slower on 2 cores).
 
+    The run holds ``out_dir``'s lock (:mod:`marl_aris.runlock`) from before its first file is
+    written to after its last: one writer per run folder.
+
     Raises:
         UserError: ``out_dir`` holds a run and ``resume`` is false.
+        RunFolderBusy: another process is running in ``out_dir``.
         CheckpointError: the checkpoint is corrupt or belongs to another config.
     """
-    return Trainer(cfg, out_dir, device, callbacks, progress).run(resume)
+    trainer = Trainer(cfg, out_dir, device, callbacks, progress)
+    try:
+        with hold_run_folder(out_dir):
+            return trainer.run(resume)
+    finally:
+        trainer.close()  # also when the folder is busy (run() closes it itself otherwise)
 
 
 def training_throughput(cfg: Config, env_steps: int = 25 * 250,
