@@ -5,8 +5,9 @@ starts one process per job and waits for its result. A fresh process per job kee
 (torch thread settings, CUDA context, memory) at the cost of one interpreter start and
 ``import torch`` per job, small next to a training run, and a job whose process dies (killed, out
 of memory, a crash in native code) fails alone: a ``ProcessPoolExecutor`` would mark every
-other running job failed with it. The processes are daemonic (ended with the sweep), so a job
-cannot start processes of its own.
+other running job failed with it. The processes are daemonic, so a job cannot start processes of
+its own, and they end with the sweep even when it is killed with SIGKILL (a parent-death
+signal, :func:`_die_with_parent`).
 
 The pool runs ``cores // num_cpus`` jobs at a time, where the cores are those this process may run
 on. CUDA jobs all use the default GPU, so they run at most ``1 // num_gpus`` at a time (four with
@@ -15,11 +16,13 @@ on. CUDA jobs all use the default GPU, so they run at most ``1 // num_gpus`` at 
 
 from __future__ import annotations
 
+import ctypes
 import math
 import multiprocessing
 import os
 import signal
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from multiprocessing.connection import Connection
@@ -48,14 +51,49 @@ def _exit_on_term(signum, frame):
     raise SystemExit(128 + signum)
 
 
-def _child(conn: Connection, fn: Callable, args: tuple) -> None:
+PR_SET_PDEATHSIG = 1
+"""``prctl(2)`` option (``<linux/prctl.h>``): the signal the kernel sends a process when the
+thread that started it ends, its parent's death included"""
+PARENT_POLL_S = 1.0
+"""where ``prctl`` is missing (not Linux), how often a job checks that its sweep is alive"""
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """End this job (SIGTERM) when the sweep that started it ends, however it ends: ``kill -9``,
+    the OOM killer, a scheduler's hard timeout.
+
+    On Linux the kernel sends the signal (``PR_SET_PDEATHSIG``; the parent is the pool thread
+    that started the process, which waits for it until it ends); elsewhere a daemon thread
+    polls the parent pid. A parent already gone before this ran ends the job at once."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        armed = libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) == 0
+    except (OSError, AttributeError):  # no libc prctl: not Linux
+        armed = False
+    if not armed:
+        threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True,
+                         name="marl-aris-parent-watch").start()
+    if os.getppid() != parent_pid:  # the sweep died before the signal was armed
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
+def _watch_parent(parent_pid: int) -> None:
+    while os.getppid() == parent_pid:
+        time.sleep(PARENT_POLL_S)
+    os.kill(os.getpid(), signal.SIGTERM)
+
+
+def _child(conn: Connection, fn: Callable, args: tuple, parent_pid: int) -> None:
     """In the job's process: send back ``fn(*args)`` (nothing if it raises or the process dies).
 
     Ctrl-C reaches every process of the terminal's group: the job ignores it and the sweep
     (the parent) ends it with SIGTERM, which here unwinds the job like an exit (temporary files
-    and multiprocessing semaphores are cleaned up), so the interrupt prints one line."""
+    and multiprocessing semaphores are cleaned up), so the interrupt prints one line. The job
+    also gets SIGTERM when the sweep dies (:func:`_die_with_parent`): no job outlives its
+    sweep, and none goes on writing into a run folder that a rerun sweep would use."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _exit_on_term)
+    _die_with_parent(parent_pid)
     try:
         conn.send(fn(*args))
     finally:
@@ -100,7 +138,7 @@ class LocalBackend:
 
     def _run(self, fn: Callable, args: tuple):
         recv, send = _SPAWN.Pipe(duplex=False)
-        proc = _SPAWN.Process(target=_child, args=(send, fn, args), daemon=True)
+        proc = _SPAWN.Process(target=_child, args=(send, fn, args, os.getpid()), daemon=True)
         with self._lock:
             if self._closing:
                 raise ChildProcessError("the sweep was cancelled before the job started")

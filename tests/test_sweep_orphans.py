@@ -1,0 +1,70 @@
+"""A sweep killed with SIGKILL (the OOM killer, a scheduler's hard timeout) leaves no job alive:
+the local backend's job processes get a parent-death signal, end, and release their run
+folders, so a rerun of the sweep can resume them at once.
+
+The sweep runs in its own session and is bounded by timeouts; whatever is left is killed in a
+``finally``.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from marl_aris.runlock import LOCK_NAME, hold_run_folder
+
+ROOT = Path(__file__).resolve().parents[1]
+TIMEOUT_S = 120
+
+
+def _alive(pid: int) -> bool:
+    """A live process (a zombie that nobody reaped yet has ended: it runs no code)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state not in ("Z", "X")
+
+
+def _job_pids(out: Path) -> list[int]:
+    return [int(p.read_text().split()[0]) for p in sorted(out.glob(f"runs/*/{LOCK_NAME}"))
+            if p.read_text().strip()]
+
+
+def test_sigkill_of_a_local_sweep_ends_every_job(tmp_path):
+    out = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "marl_aris", "sweep", str(ROOT / "configs" / "paper.yaml"),
+           "--out", str(out), "--workers", "2", "--grid", "channel.tx_power_dbm=10,20",
+           "--set", "train.episodes=100000", "--set", "train.num_envs=2", "--set",
+           "scenario.slots=20", "--set", "train.rollout_slots=10", "--set",
+           "scenario.ris_elements=4"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env={**os.environ, "PYTHONPATH": str(ROOT)}, start_new_session=True)
+    jobs: list[int] = []
+    try:
+        deadline = time.monotonic() + TIMEOUT_S
+        while len(list(out.glob("runs/*/checkpoint.pt"))) < 2:  # both jobs are training
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.2)
+        jobs = _job_pids(out)
+        assert len(jobs) == 2 and proc.pid not in jobs and all(_alive(p) for p in jobs)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=TIMEOUT_S)
+        deadline = time.monotonic() + 60
+        while any(_alive(p) for p in jobs) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [p for p in jobs if _alive(p)], "a job outlived its sweep"
+    finally:
+        for pid in [proc.pid, *jobs]:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+        if proc.poll() is None:
+            proc.wait(timeout=TIMEOUT_S)
+    for run in out.glob("runs/*"):  # the run folders are free for the next sweep
+        with hold_run_folder(run):
+            pass
+    assert not list(out.rglob("*.tmp"))  # SIGTERM unwound the jobs: no temporary file left
