@@ -15,6 +15,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from marl_aris.runlock import LOCK_NAME, hold_run_folder
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,23 +37,29 @@ def _job_pids(out: Path) -> list[int]:
             if p.read_text().strip()]
 
 
-def test_sigkill_of_a_local_sweep_ends_every_job(tmp_path):
-    out = tmp_path / "sweep"
+SWEEP = ["--grid", "channel.tx_power_dbm=10,20", "--set", "train.episodes=100000", "--set",
+         "train.num_envs=2", "--set", "scenario.slots=20", "--set", "train.rollout_slots=10",
+         "--set", "scenario.ris_elements=4"]
+"""two jobs that would train for hours"""
+
+
+def _kill_sweep_then_check_jobs(out: Path, backend: list[str], jobs_expected: int) -> None:
+    """Start a sweep in its own session, SIGKILL it once every job is training, and check that
+    every job process ends within a minute; kills whatever is left (the session included)."""
     cmd = [sys.executable, "-m", "marl_aris", "sweep", str(ROOT / "configs" / "paper.yaml"),
-           "--out", str(out), "--workers", "2", "--grid", "channel.tx_power_dbm=10,20",
-           "--set", "train.episodes=100000", "--set", "train.num_envs=2", "--set",
-           "scenario.slots=20", "--set", "train.rollout_slots=10", "--set",
-           "scenario.ris_elements=4"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            env={**os.environ, "PYTHONPATH": str(ROOT)}, start_new_session=True)
+           "--out", str(out), *backend, *SWEEP]
+    log = out.parent / "sweep.log"
+    with open(log, "w") as fh:
+        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True,
+                                env={**os.environ, "PYTHONPATH": str(ROOT)})
     jobs: list[int] = []
     try:
         deadline = time.monotonic() + TIMEOUT_S
-        while len(list(out.glob("runs/*/checkpoint.pt"))) < 2:  # both jobs are training
-            assert proc.poll() is None and time.monotonic() < deadline
+        while len(list(out.glob("runs/*/checkpoint.pt"))) < jobs_expected:  # jobs are training
+            assert proc.poll() is None and time.monotonic() < deadline, log.read_text()[-2000:]
             time.sleep(0.2)
         jobs = _job_pids(out)
-        assert len(jobs) == 2 and proc.pid not in jobs and all(_alive(p) for p in jobs)
+        assert len(jobs) == jobs_expected and proc.pid not in jobs and all(map(_alive, jobs))
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=TIMEOUT_S)
         deadline = time.monotonic() + 60
@@ -62,9 +70,25 @@ def test_sigkill_of_a_local_sweep_ends_every_job(tmp_path):
         for pid in [proc.pid, *jobs]:
             if _alive(pid):
                 os.kill(pid, signal.SIGKILL)
+        try:  # what else the sweep started in its session (Ray's own processes)
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
         if proc.poll() is None:
             proc.wait(timeout=TIMEOUT_S)
     for run in out.glob("runs/*"):  # the run folders are free for the next sweep
         with hold_run_folder(run):
             pass
+
+
+def test_sigkill_of_a_local_sweep_ends_every_job(tmp_path):
+    out = tmp_path / "sweep"
+    _kill_sweep_then_check_jobs(out, ["--workers", "2"], 2)
     assert not list(out.rglob("*.tmp"))  # SIGTERM unwound the jobs: no temporary file left
+
+
+def test_sigkill_of_a_ray_sweep_ends_its_tasks(tmp_path):
+    """The local Ray instance the sweep starts shares its fate: the raylet ends with the
+    driver and takes the task's worker process with it (measured: about 4 s)."""
+    pytest.importorskip("ray", reason="Ray is not installed (pip install '.[ray]')")
+    _kill_sweep_then_check_jobs(tmp_path / "sweep", ["--backend", "ray", "--cpus-per-job", "1"], 2)
