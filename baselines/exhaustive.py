@@ -15,15 +15,21 @@
 3. **Policy.** Follows the path; every slot co-phases with CSI and searches the best lambda.
 
 The plan depends only on the layout and the radio/system settings, so it is cached on disk
-(``$MARL_ARIS_CACHE``, default ``~/.cache/marl_aris``) keyed by a hash of those settings.
+(``$MARL_ARIS_CACHE``, default ``~/.cache/marl_aris``) under a digest of what it was computed
+from (layout, config, seed, code version; :func:`plan_digest`). A cached plan is checked before
+it is used (:func:`load_cached_plan`): a stale, altered or damaged file is recomputed, and a cache
+that cannot be written means no cache, not a failure.
 Only one UAV is supported (a joint search over M paths grows as 5^(M T)).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import io
 import json
+import logging
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,12 +42,17 @@ from marl_aris.errors import UserError
 from marl_aris.io import atomic_write_bytes
 from marl_aris.physics.mobility import MOVES
 from marl_aris.policies import Action, Policy
+from marl_aris.scenario.build import build_layout
+from marl_aris.scenario.layout import Layout
 from marl_aris.sim.simulator import BatchedSimulator
+
+log = logging.getLogger("marl_aris.exhaustive")
 
 ROWS_PER_CHUNK = 4096
 """simulator rows (cells x fading draws) evaluated at once"""
-CACHE_VERSION = 2
-"""bump when the plan computation changes, to invalidate old cache files"""
+CACHE_VERSION = 3
+"""bump when the plan computation or the cache format changes (the code version, a digest of the
+source, changes with every edit anyway)"""
 
 
 @dataclass
@@ -159,52 +170,180 @@ def best_path(r: torch.Tensor, start_ij: tuple[int, int], T: int) -> tuple[torch
     return moves, float(V[start_ij])
 
 
-def _cache_path(cfg: Config, seed: int) -> Path:
+# ---------------------------------------------------------------------------------------------
+# the plan cache
+# ---------------------------------------------------------------------------------------------
+
+
+def _code_version() -> str:
+    """SHA-256 of the package version and of the source of everything a plan is computed from
+    (physics, scenario, simulator and this module): a change to any of them is a new plan."""
+    global _CODE_VERSION
+    if _CODE_VERSION is None:
+        import marl_aris
+
+        package = Path(marl_aris.__file__).parent
+        files = sorted(f for sub in PLAN_SOURCES for f in (package / sub).glob("*.py"))
+        h = hashlib.sha256(marl_aris.__version__.encode())
+        for f in [*files, Path(__file__)]:
+            h.update(f.name.encode() + b"\0" + f.read_bytes())
+        _CODE_VERSION = h.hexdigest()
+    return _CODE_VERSION
+
+
+_CODE_VERSION: str | None = None
+PLAN_SOURCES = ("physics", "scenario", "sim")
+"""sub-packages of marl_aris whose code a plan depends on (with this module)"""
+
+
+def plan_digest(cfg: Config, layout: Layout, seed: int) -> str:
+    """SHA-256 of what a plan is computed from: the layout's positions, the config sections that
+    decide the reward (``scenario``, ``channel``, ``system``; ``baseline`` grid, samples and
+    lambda grid), the Monte Carlo seed, :data:`CACHE_VERSION` and the code version."""
     d = config_to_dict(cfg)
-    relevant = {k: d[k] for k in ("scenario", "channel", "system")}
-    relevant["baseline"] = {k: d["baseline"][k] for k in ("lam_grid_step", "grid_m", "mc_samples")}
-    relevant["seed"], relevant["version"] = seed, CACHE_VERSION
-    key = hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()[:20]
+    inputs = {k: d[k] for k in ("scenario", "channel", "system")}
+    inputs["baseline"] = {k: d["baseline"][k] for k in ("lam_grid_step", "grid_m", "mc_samples")}
+    inputs["layout"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v)
+                        for k, v in dataclasses.asdict(layout).items()}
+    inputs.update(seed=seed, version=CACHE_VERSION, code=_code_version())
+    return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
+
+
+def cache_path(digest: str) -> Path:
+    """``$MARL_ARIS_CACHE/exhaustive/<digest>.pt`` (default ``~/.cache/marl_aris``)."""
     root = Path(os.environ.get("MARL_ARIS_CACHE", Path.home() / ".cache" / "marl_aris"))
-    return root / "exhaustive" / f"{key}.pt"
+    return root / "exhaustive" / f"{digest[:CACHE_KEY_CHARS]}.pt"
+
+
+CACHE_KEY_CHARS = 20
+"""hex digits of the digest in a cache file's name (the whole digest is stored inside)"""
+
+
+class DamagedPlan(Exception):
+    """A cache file that cannot be used; the message says why."""
+
+
+def _checksum(reward: torch.Tensor) -> str:
+    return hashlib.sha256(reward.contiguous().numpy().tobytes()).hexdigest()
+
+
+def _expect(ok: bool, what: str) -> None:
+    if not ok:
+        raise DamagedPlan(what)
+
+
+def _tensor(data: dict, key: str, dtype: torch.dtype, shape: tuple[int, ...]) -> torch.Tensor:
+    value = data.get(key)
+    _expect(isinstance(value, torch.Tensor), f"{key} is not a tensor")
+    _expect(value.dtype == dtype, f"{key} is {value.dtype}, not {dtype}")
+    _expect(tuple(value.shape) == shape, f"{key} has shape {list(value.shape)}, not {list(shape)}")
+    return value
+
+
+def load_cached_plan(path: Path, digest: str, xs: torch.Tensor, ys: torch.Tensor,
+                     legal: torch.Tensor, start_ij: tuple[int, int], T: int,
+                     step_m: float) -> ExhaustivePlan:
+    """Read a cached plan and check it against what this layout and config make of it.
+
+    Checked: the file is a plan of this format computed from ``digest`` (layout, config, seed,
+    code version); every entry has its dtype and shape; the grid axes are the layout's; the
+    reward map is finite exactly on the legal cells (-inf elsewhere) and matches its checksum;
+    the moves lie in 0..4 and are the best path on the map (the dynamic programme is rerun,
+    milliseconds next to the map's Monte Carlo); path and expected return follow from them.
+
+    Raises:
+        DamagedPlan: the first check that fails.
+    """
+    try:
+        data = torch.load(path, weights_only=True)
+    except Exception as exc:  # torch raises many types for a damaged file
+        reason = str(exc).splitlines()[0][:80] if str(exc) else type(exc).__name__
+        raise DamagedPlan(f"unreadable: {reason}") from None
+    _expect(isinstance(data, dict) and data.get("format") == CACHE_FORMAT, "not a plan of this release")
+    _expect(data.get("digest") == digest, "computed from another layout, config or code version")
+    body = data.get("plan")
+    _expect(isinstance(body, dict) and set(body) == PLAN_KEYS, "incomplete")
+    Gy, Gx = len(ys), len(xs)
+    _expect(torch.equal(_tensor(body, "xs", torch.float64, (Gx,)), xs), "xs is not the layout's grid")
+    _expect(torch.equal(_tensor(body, "ys", torch.float64, (Gy,)), ys), "ys is not the layout's grid")
+    r = _tensor(body, "reward_map", torch.float64, (Gy, Gx))
+    _expect(bool(torch.isfinite(r[legal]).all()) and bool((r[~legal] == -math.inf).all()),
+            "reward_map is not finite exactly on the legal cells")
+    _expect(data.get("checksum") == _checksum(r), "reward_map does not match its checksum")
+    moves = _tensor(body, "moves", torch.int64, (T,))
+    _expect(bool(((moves >= 0) & (moves < len(MOVES))).all()), f"moves outside 0..{len(MOVES) - 1}")
+    best, ret = best_path(r, start_ij, T)
+    _expect(torch.equal(moves, best), "moves are not the best path on the reward map")
+    _expect(torch.equal(_tensor(body, "path", torch.float64, (T, 2)), _path(xs, ys, start_ij, moves, step_m)),
+            "path does not follow the moves")
+    value = body["expected_return"]
+    _expect(isinstance(value, float) and math.isfinite(value) and value == ret,
+            "expected_return is not the map's sum along the path")
+    return ExhaustivePlan(**body)
+
+
+CACHE_FORMAT = "marl_aris.exhaustive_plan.v3"
+"""``format`` entry of a cache file: ``{"format", "digest", "checksum", "plan"}``"""
+PLAN_KEYS = {f.name for f in dataclasses.fields(ExhaustivePlan)}
+
+
+def _path(xs: torch.Tensor, ys: torch.Tensor, start_ij: tuple[int, int], moves: torch.Tensor,
+          step_m: float) -> torch.Tensor:
+    """``[T, 2]`` metres, the position after each move from the start cell."""
+    start = torch.stack([xs[start_ij[1]], ys[start_ij[0]]])
+    return start + (torch.tensor(MOVES, dtype=torch.float64)[moves] * step_m).cumsum(0)
+
+
+def _store(path: Path, digest: str, result: ExhaustivePlan) -> None:
+    """Write the plan to the cache; a cache that cannot be written is no cache, not a failure."""
+    buf = io.BytesIO()
+    torch.save({"format": CACHE_FORMAT, "digest": digest,
+                "checksum": _checksum(result.reward_map), "plan": dict(result.__dict__)}, buf)
+    try:
+        atomic_write_bytes(path, buf.getvalue())
+    except OSError as exc:
+        log.warning("exhaustive search: cannot write the plan cache %s (%s); running without it",
+                    exc.filename or path, exc.strerror or exc)
 
 
 def plan(cfg: Config, seed: int = 0, device: torch.device | str = "cpu",
          cache: bool = True) -> ExhaustivePlan:
-    """Compute (or load from the cache) the exhaustive-search plan for ``cfg``'s layout."""
+    """Compute (or load from the cache) the exhaustive-search plan for ``cfg``'s layout.
+
+    A cache file is used only when :func:`load_cached_plan` accepts it; a stale or damaged one
+    is recomputed and replaced (one warning line on stderr says why), and a cache folder that
+    cannot be written leaves the plan uncached."""
     if cfg.scenario.num_uavs != 1:
         raise UserError("exhaustive search supports scenario.num_uavs = 1 "
                         f"(got {cfg.scenario.num_uavs})")
     if cfg.scenario.resample_layout:
         raise UserError("exhaustive search needs a fixed layout (scenario.resample_layout: false)")
     cfg = load_config(cfg, {"agents.phase_mode": "learned", "agents.trajectory": "learned"})
-    path = _cache_path(cfg, seed)
-    if cache and path.is_file():
-        try:
-            return ExhaustivePlan(**torch.load(path, weights_only=True))
-        except Exception:  # a stale or damaged cache entry is recomputed
-            pass
-    probe = BatchedSimulator(cfg, 1, prefetch=False)
-    layout = probe.layout
-    probe.close()
+    layout = build_layout(cfg.scenario)
     start = layout.uav_start_xy[0]
     half, step, g = layout.area_m / 2.0, cfg.scenario.step_m, cfg.baseline.grid_m
     xs, ys = _axis(start[0], half, step), _axis(start[1], half, step)
+    legal = legal_mask(cfg, layout, xs, ys)
+    start_ij = (int(torch.argmin((ys - start[1]).abs())), int(torch.argmin((xs - start[0]).abs())))
+    T = cfg.scenario.slots
+    digest = plan_digest(cfg, layout, seed)
+    path = cache_path(digest)
+    if cache and path.exists():
+        try:
+            return load_cached_plan(path, digest, xs, ys, legal, start_ij, T, step)
+        except DamagedPlan as exc:
+            log.warning("exhaustive search: ignoring the cached plan %s (%s); recomputing it",
+                        path, exc)
     if abs(g - step) < 1e-9:
         r = reward_map(cfg, xs, ys, seed, device)
     else:  # Monte Carlo on the coarse grid, bilinear onto the move grid
         cx, cy = _axis(start[0], half, g), _axis(start[1], half, g)
         r = bilinear(reward_map(cfg, cx, cy, seed, device), cx, cy, xs, ys)
-    r = torch.where(legal_mask(cfg, layout, xs, ys), r, torch.tensor(float("-inf"), dtype=r.dtype))
-    start_ij = (int(torch.argmin((ys - start[1]).abs())), int(torch.argmin((xs - start[0]).abs())))
-    moves, ret = best_path(r, start_ij, cfg.scenario.slots)
-    steps = torch.tensor(MOVES, dtype=torch.float64)[moves] * step
-    path_xy = torch.as_tensor(start, dtype=torch.float64) + steps.cumsum(0)
-    result = ExhaustivePlan(xs, ys, r, moves, path_xy, ret)
+    r = torch.where(legal, r, torch.tensor(float("-inf"), dtype=r.dtype))
+    moves, ret = best_path(r, start_ij, T)
+    result = ExhaustivePlan(xs, ys, r, moves, _path(xs, ys, start_ij, moves, step), ret)
     if cache:
-        buf = io.BytesIO()
-        torch.save(result.__dict__, buf)
-        atomic_write_bytes(path, buf.getvalue())
+        _store(path, digest, result)
     return result
 
 
