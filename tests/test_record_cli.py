@@ -112,10 +112,11 @@ def test_play_refuses_a_corrupt_or_truncated_recording(tmp_path, capsys):
 def test_play_commands(tmp_path, monkeypatch):
     rrd = tiny_recording(tmp_path / "a.rrd")
     native = record_cli.viewer_command(rrd, web=False)
-    assert Path(native[0]).name == "rerun" and native[1:] == [str(rrd)]
+    assert Path(native[0]).name == "rerun"
+    assert native[1:] == ["--bind", "127.0.0.1", "--port", "9876", "--", str(rrd.resolve())]
     web = record_cli.viewer_command(rrd, web=True, web_port=9191, grpc_port=9877)
-    assert web[1:] == ["--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", "9191",
-                       "--port", "9877", str(rrd)]
+    assert web[1:] == ["--serve-web", "--web-viewer-port", "9191", "--bind", "127.0.0.1",
+                       "--port", "9877", "--", str(rrd.resolve())]
     txt = tmp_path / "a.txt"
     txt.write_text("")
     with pytest.raises(UserError, match="not a .rrd"):
@@ -128,3 +129,62 @@ def test_play_commands(tmp_path, monkeypatch):
                         subprocess.CompletedProcess(cmd, 3))
     assert main(["play", str(rrd), "--web"]) == 3  # the viewer's exit status is passed on
     assert ran == [record_cli.viewer_command(rrd, web=True)]
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@pytest.mark.parametrize("name", ["-h.rrd", "--save=victim.rrd"])
+def test_play_binds_localhost_and_reads_no_file_name_as_an_option(tmp_path, name):
+    """The real viewers, started with hostile file names (no display here: the native viewer
+    starts its gRPC server, then fails to open a window; the web viewer is stopped after it has
+    started serving)."""
+    import signal
+    import time
+
+    victim = tiny_recording(tmp_path / "victim.rrd")
+    before = victim.read_bytes()
+    (tmp_path / name).write_bytes(before)
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env.update(PYTHONPATH=str(ROOT), XDG_CONFIG_HOME=str(tmp_path / "xdg"),
+               XDG_DATA_HOME=str(tmp_path / "xdg"))
+    base = [sys.executable, "-m", "marl_aris", "play", f"./{name}"]
+    proc = subprocess.Popen([*base, "--grpc-port", str(_free_port())], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    try:
+        native_out, _ = proc.communicate(timeout=60)
+    finally:  # a viewer that did not fail (a display after all) is stopped with its session
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            native_out, _ = proc.communicate(timeout=60)
+    web_port = _free_port()
+    proc = subprocess.Popen([*base, "--web", "--grpc-port", str(_free_port()), "--web-port",
+                             str(web_port)], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        import socket
+
+        while proc.poll() is None and time.monotonic() < deadline:
+            try:
+                socket.create_connection(("127.0.0.1", web_port), timeout=1).close()
+                break
+            except OSError:
+                time.sleep(0.2)
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # marl-aris and the rerun it started
+        except ProcessLookupError:
+            pass
+        web_out, _ = proc.communicate(timeout=60)
+    for out in (native_out, web_out):
+        assert "Listening for gRPC connections on 127.0.0.1:" in out, out
+        assert "0.0.0.0" not in out and "Usage:" not in out, out
+    assert victim.read_bytes() == before  # nothing was saved over it
+

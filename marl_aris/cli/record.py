@@ -3,7 +3,8 @@
 ``record CONFIG|RUN_DIR|CHECKPOINT --policy NAME --out FILE.rrd [--episodes N]`` writes one .rrd
 per episode: FILE.rrd for one, FILE_ep000.rrd, FILE_ep001.rrd, ... for several
 (:mod:`marl_aris.record.recorder`). ``play FILE.rrd`` opens the native viewer; ``play FILE.rrd
---web`` serves the web viewer on localhost only (``rerun --serve-web --bind 127.0.0.1``).
+--web`` serves the web viewer; both bind their servers to localhost only (``--bind 127.0.0.1``)
+and pass the file as an absolute path after ``--`` (:func:`viewer_command`).
 """
 
 from __future__ import annotations
@@ -31,11 +32,11 @@ RRD_SUFFIX = ".rrd"
 """suffix of rerun recordings (as :data:`marl_aris.record.recorder.RRD_SUFFIX`)"""
 
 LOCALHOST = "127.0.0.1"
-"""the only address ``play --web`` binds"""
+"""the only address ``play`` binds (native and web viewer)"""
 WEB_VIEWER_PORT = 9090
 """default HTTP port of the web viewer (rerun's default)"""
 GRPC_PORT = 9876
-"""default port of the gRPC server that feeds the web viewer (rerun's default)"""
+"""default port of the viewer's gRPC server (rerun's default)"""
 
 
 def register(sub) -> None:
@@ -59,7 +60,7 @@ def register(sub) -> None:
     q.add_argument("--web-port", type=int, default=WEB_VIEWER_PORT,
                    help=f"web viewer HTTP port (default {WEB_VIEWER_PORT})")
     q.add_argument("--grpc-port", type=int, default=GRPC_PORT,
-                   help=f"port of the gRPC server behind the web viewer (default {GRPC_PORT})")
+                   help=f"port of the viewer's gRPC server, native or web (default {GRPC_PORT})")
     q.set_defaults(func=run_play)
 
 
@@ -110,6 +111,10 @@ def viewer_command(file: str | Path, web: bool, web_port: int = WEB_VIEWER_PORT,
                    grpc_port: int = GRPC_PORT) -> list[str]:
     """The ``rerun`` command line that plays ``file``.
 
+    Both viewers bind their servers to :data:`LOCALHOST` only (``--bind``; rerun's default is
+    every interface), and the file comes last, resolved to an absolute path after ``--``, so no
+    file name (``-h.rrd``, ``--save=x.rrd``) can be read as an option.
+
     Raises:
         UserError: the file is a folder, is missing, is not a ``.rrd`` file, or a port is out
             of range.
@@ -122,13 +127,13 @@ def viewer_command(file: str | Path, web: bool, web_port: int = WEB_VIEWER_PORT,
     if path.suffix != RRD_SUFFIX:
         raise UserError(f"{str(file)!r} is not a {RRD_SUFFIX} recording")
     _check_readable(path)
-    if not web:
-        return [rerun_executable(), str(path)]
-    for flag, port in (("--web-port", web_port), ("--grpc-port", grpc_port)):
+    ports = (("--grpc-port", grpc_port), ("--web-port", web_port))
+    for flag, port in ports if web else ports[:1]:
         if not 1 <= port <= 65535:
             raise UserError(f"{flag} must be in 1..65535, got {port}")
-    return [rerun_executable(), "--serve-web", "--bind", LOCALHOST, "--web-viewer-port",
-            str(web_port), "--port", str(grpc_port), str(path)]
+    server = ["--bind", LOCALHOST, "--port", str(grpc_port)]
+    web_args = ["--serve-web", "--web-viewer-port", str(web_port)] if web else []
+    return [rerun_executable(), *web_args, *server, "--", str(path.resolve())]
 
 
 def _check_readable(path: Path) -> None:
