@@ -14,6 +14,7 @@ import copy
 import dataclasses
 import difflib
 import math
+import reprlib
 import types
 import typing
 from pathlib import Path
@@ -37,8 +38,23 @@ def load_config(source: ConfigSource = None, overrides: dict | list[str] | None 
         overrides: ``{"section.key": value}`` or ``["section.key=value", ...]`` applied on top.
 
     Raises:
-        ConfigError: unknown key, wrong type, value out of range, unreadable file.
+        ConfigError: unknown key, wrong type, value out of range, unreadable file, YAML beyond
+            the limits of :func:`load_yaml`, a structure nested too deeply or too large for
+            memory (one line, never the expanded value).
     """
+    try:
+        return _load_config(source, overrides)
+    except RecursionError:
+        raise ConfigError(f"{_source_name(source)}: nested too deeply to be a config") from None
+    except MemoryError:
+        raise ConfigError(f"{_source_name(source)}: too large to load (out of memory)") from None
+
+
+def _source_name(source: ConfigSource) -> str:
+    return f"config file {str(source)!r}" if isinstance(source, (str, Path)) else "config"
+
+
+def _load_config(source: ConfigSource, overrides: dict | list[str] | None) -> Config:
     if isinstance(source, Config):
         data = config_to_dict(source)
     elif isinstance(source, dict):
@@ -68,11 +84,9 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
     for item in items:
         key, sep, raw = item.partition("=")
         if not sep or not key.strip():
-            raise ConfigError(f"--set {item!r}: expected key=value, e.g. channel.tx_power_dbm=10")
-        try:
-            out[key.strip()] = yaml.safe_load(raw) if raw.strip() else None
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"--set {key}: value {raw!r} is not valid YAML ({exc.problem})") from None
+            raise ConfigError(f"--set {excerpt(item)}: expected key=value, e.g. "
+                              "channel.tx_power_dbm=10")
+        out[key.strip()] = load_yaml(raw, f"--set {shorten(key.strip())}") if raw.strip() else None
     return out
 
 
@@ -128,22 +142,148 @@ class _UniqueKeyLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep)
 
 
-def _read_yaml(path: Path) -> dict:
-    if not path.is_file():
-        raise ConfigError(f"config file {str(path)!r} does not exist")
+MAX_YAML_BYTES = 1 << 20
+"""largest config file or ``--set`` value read, in bytes (1 MiB; configs/paper.yaml, which
+lists every key, is 3.4 KiB)"""
+MAX_YAML_DEPTH = 32
+"""deepest nesting of YAML collections (a config nests 4: section, key, list of [x, y] pairs)"""
+MAX_YAML_ALIASES = 100
+"""most ``*alias`` references in one document"""
+MAX_YAML_NODES = 100_000
+"""most YAML values once every alias is expanded (a "billion laughs" document of a few hundred
+bytes expands to 10^9; the largest config the size limits allow holds about 10^4)"""
+
+
+class YamlTooLarge(yaml.YAMLError):
+    """A YAML document beyond the limits of :func:`load_yaml`."""
+
+
+class _BoundedLoader(_UniqueKeyLoader):
+    """:class:`_UniqueKeyLoader` that refuses, while composing and before constructing anything,
+    documents nested deeper than :data:`MAX_YAML_DEPTH`, with more than
+    :data:`MAX_YAML_ALIASES` aliases, recursive aliases, or more than :data:`MAX_YAML_NODES`
+    values once the aliases are expanded."""
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._depth = 0
+        self._aliases = 0
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            self._aliases += 1
+            if self._aliases > MAX_YAML_ALIASES:
+                raise YamlTooLarge(f"more than {MAX_YAML_ALIASES} aliases")
+        self._depth += 1
+        try:
+            if self._depth > MAX_YAML_DEPTH:
+                raise YamlTooLarge(f"nested deeper than {MAX_YAML_DEPTH} levels")
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def get_single_data(self):
+        node = self.get_single_node()
+        if node is None:
+            return None
+        _check_expanded_size(node)
+        return self.construct_document(node)
+
+
+def _check_expanded_size(root: yaml.Node) -> None:
+    """Count the values of ``root`` with every alias expanded, without expanding any (each
+    node's count is computed once), and refuse recursive aliases."""
+    count: dict[int, int] = {}
+    on_path: set[int] = set()
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+
+    def children(node: yaml.Node) -> list:
+        if isinstance(node, yaml.SequenceNode):
+            return node.value
+        if isinstance(node, yaml.MappingNode):
+            return [n for pair in node.value for n in pair]
+        return []
+
+    while stack:
+        node, finished = stack.pop()
+        if finished:
+            on_path.discard(id(node))
+            count[id(node)] = 1 + sum(count[id(c)] for c in children(node))
+            if count[id(node)] > MAX_YAML_NODES:
+                raise YamlTooLarge(f"more than {MAX_YAML_NODES:,} values once its aliases are "
+                                   "expanded")
+            continue
+        if id(node) in count:
+            continue
+        if id(node) in on_path:
+            raise YamlTooLarge("an alias refers to a collection that contains it")
+        on_path.add(id(node))
+        stack.append((node, True))
+        stack.extend((c, False) for c in children(node) if id(c) not in count)
+
+
+def load_yaml(text: str, where: str):
+    """Parse one YAML document within the limits above (duplicate keys refused).
+
+    Args:
+        text: the document.
+        where: what it is, for messages (``config file 'x.yaml'``, ``--set key``).
+
+    Raises:
+        ConfigError: one line naming ``where``: invalid YAML or beyond a limit.
+    """
+    if len(text) > MAX_YAML_BYTES:
+        raise ConfigError(f"{where} is larger than {MAX_YAML_BYTES:,} bytes; a config is a few KiB")
     try:
-        data = yaml.load(path.read_text(), Loader=_UniqueKeyLoader)
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        return yaml.load(text, Loader=_BoundedLoader)
+    except YamlTooLarge as exc:
+        raise ConfigError(f"{where} is refused: {exc} (limits of marl_aris.config.loader)") from None
+    except yaml.YAMLError as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ConfigError(f"config file {str(path)!r} is not valid YAML: {first}") from None
+        raise ConfigError(f"{where} is not valid YAML: {shorten(first, MAX_MESSAGE_CHARS)}") from None
+
+
+def _read_yaml(path: Path) -> dict:
+    where = f"config file {str(path)!r}"
+    if not path.is_file():
+        raise ConfigError(f"{where} does not exist")
+    if path.stat().st_size > MAX_YAML_BYTES:
+        raise ConfigError(f"{where} is larger than {MAX_YAML_BYTES:,} bytes; a config is a few KiB")
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{where} is not valid YAML: not UTF-8 text ({exc.reason})") from None
+    data = load_yaml(text, where)
     if data is None:
         return {}
     if not isinstance(data, dict):
-        raise ConfigError(f"config file {str(path)!r} must hold a mapping of sections")
+        raise ConfigError(f"{where} must hold a mapping of sections")
     return data
 
 
+MAX_EXCERPT_CHARS = 80
+"""longest excerpt of a value quoted in an error message"""
+MAX_MESSAGE_CHARS = 200
+"""longest quoted parser message"""
+_REPR = reprlib.Repr()  # keyword arguments need Python 3.12
+_REPR.maxlevel, _REPR.maxstring, _REPR.maxlong, _REPR.maxother = 3, 40, 40, 40
+_REPR.maxtuple = _REPR.maxlist = _REPR.maxdict = _REPR.maxset = 4
+
+
+def excerpt(value: Any, limit: int = MAX_EXCERPT_CHARS) -> str:
+    """A short ``repr`` of ``value`` for an error message: nested and long collections are cut
+    while they are written (never expanded whole), then the text to ``limit`` characters."""
+    return shorten(_REPR.repr(value), limit)
+
+
+def shorten(text: str, limit: int = MAX_EXCERPT_CHARS) -> str:
+    """``text`` cut to ``limit`` characters (``...`` at the end when cut)."""
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def _unknown(key: str) -> ConfigError:
+    if len(key) > MAX_EXCERPT_CHARS:
+        return ConfigError(f"unknown config key {excerpt(key)}")
     keys = all_keys()
     section, _, name = key.rpartition(".")
     if section in keys:  # a known section: the closest key in it, else the list of its keys
@@ -176,7 +316,7 @@ def _set_dotted(data: dict, key: str, value: Any) -> None:
             section = ".".join(parts[:depth + 1])
             if depth == 0 and section in _sections():  # a section holding a value
                 raise ConfigError(f"{section}: expected a mapping of keys, got "
-                                  f"{type(child).__name__} ({child!r})")
+                                  f"{type(child).__name__} ({excerpt(child)})")
             raise _unknown(key)
         node = child
     node[parts[-1]] = value
@@ -219,10 +359,22 @@ def _describe(hint: Any) -> str:
     )
 
 
+class _Mismatch(ConfigError):
+    """``key: expected <type>, got <excerpt>``; the text is made only when shown (a union tries
+    each type in turn, and a large value must not be written out for every try)."""
+
+    def __init__(self, key: str, hint: Any, value: Any):
+        super().__init__(key)
+        self.key, self.hint, self.value = key, hint, value
+
+    def __str__(self) -> str:
+        return f"{self.key}: expected {_describe(self.hint)}, got {excerpt(self.value)}"
+
+
 def _coerce(value: Any, hint: Any, key: str):
     """Check ``value`` against the annotation ``hint``; return it converted (int -> float)."""
     origin = typing.get_origin(hint)
-    bad = ConfigError(f"{key}: expected {_describe(hint)}, got {value!r}")
+    bad = _Mismatch(key, hint, value)
     if origin in (Union, types.UnionType):
         args = typing.get_args(hint)
         if value is None and type(None) in args:
@@ -282,7 +434,7 @@ def _coerce(value: Any, hint: Any, key: str):
 
 def _require(ok: bool, key: str, allowed: str, value: Any) -> None:
     if not ok:
-        raise ConfigError(f"{key}: must be {allowed}, got {value!r}")
+        raise ConfigError(f"{key}: must be {allowed}, got {excerpt(value)}")
 
 
 def validate(cfg: Config) -> None:
@@ -398,7 +550,7 @@ def _validate_magnitudes(cfg: Config) -> None:
         for i, xy in enumerate(getattr(s, key) or []):
             if any(abs(v) > MAX_LENGTH_M for v in xy):
                 raise ConfigError(f"scenario.{key}[{i}]: coordinates must lie within "
-                                  f"+-{MAX_LENGTH_M:g} m, got {xy!r}")
+                                  f"+-{MAX_LENGTH_M:g} m, got {excerpt(xy)}")
     for key, (low, high) in DB_RANGES.items():
         value = getattr(c, key.split(".")[1])
         _require(low <= value <= high, key, f"in [{low:g}, {high:g}]", value)

@@ -17,7 +17,7 @@ from typing import Any
 import yaml
 
 from marl_aris.config import Config, config_to_dict, load_config
-from marl_aris.config.loader import ConfigSource
+from marl_aris.config.loader import ConfigSource, excerpt, load_yaml, shorten
 from marl_aris.errors import ConfigError, UserError
 from marl_aris.io import short_digest
 from marl_aris.scenario.build import build_layout
@@ -51,10 +51,7 @@ def parse_grid(items: Sequence[str]) -> dict[str, list[Any]]:
         for token in _split_top_level(raw, item):
             if not token.strip():
                 raise UserError(f"--grid {item!r}: empty value in the list")
-            try:
-                values.append(yaml.safe_load(token))
-            except yaml.YAMLError as exc:
-                raise UserError(f"--grid {key}: value {token!r} is not valid YAML ({exc.problem})") from None
+            values.append(load_yaml(token, f"--grid {shorten(key)} value {excerpt(token)}"))
         grid[key] = values
     return grid
 
