@@ -99,7 +99,12 @@ def _check_writable(folder: Path, flag: str, path: str) -> None:
     """Raise a UserError unless ``folder`` exists as a folder or can be made in a writable one.
 
     The nearest existing folder is probed with a nameless temporary file: ``os.access`` says yes
-    to root even where nothing can be created (``/proc``)."""
+    to root even where nothing can be created (``/proc``). A dangling symbolic link on the way
+    is named (creating through it would fail with a bare "File exists")."""
+    for p in (folder, *folder.parents):
+        if p.is_symlink() and not p.exists():
+            raise UserError(f"{flag} {path!r}: {str(p)!r} is a symbolic link to "
+                            f"{os.readlink(p)!r}, which does not exist")
     existing = next(p for p in (folder, *folder.parents) if p.exists())
     if not existing.is_dir():
         raise UserError(f"{flag} {path!r} lies under {str(existing)!r}, which is a file")
@@ -143,5 +148,8 @@ def check_out_file(path: str | Path, flag: str = "--out") -> Path:
     out = Path(path)
     if out.is_dir():
         raise UserError(f"{flag} {path!r} is a folder, not a file")
+    if out.is_symlink() and not out.exists():
+        raise UserError(f"{flag} {path!r} is a symbolic link to {os.readlink(out)!r}, which "
+                        "does not exist")
     _check_writable(out.parent, flag, path)
     return out

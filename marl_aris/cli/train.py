@@ -76,7 +76,13 @@ def run(args: argparse.Namespace) -> int:
     device = resolve_device(args.device, cfg)
     from marl_aris.train.trainer import train
 
-    summary = train(cfg, out, resume=args.resume, device=device, progress=not args.no_progress,
-                    callbacks=build_callbacks(args, cfg, out))
+    try:
+        summary = train(cfg, out, resume=args.resume, device=device,
+                        progress=not args.no_progress, callbacks=build_callbacks(args, cfg, out))
+    except OSError as exc:
+        if exc.filename is not None:
+            raise
+        # a write into an open CSV file (a full disk) names no file: name the run folder
+        raise OSError(exc.errno, exc.strerror or str(exc), str(out)) from None
     print(json.dumps({"run_dir": str(out), **summary}, indent=2))
     return 0

@@ -2,12 +2,14 @@
 
 Format ``marl_aris.checkpoint.v1``: ``{"format", "config" (resolved config dict), ...}``; the
 trainer adds model and optimiser state. Loading never trusts a file blindly: a missing, truncated
-or foreign file is a :class:`~marl_aris.errors.CheckpointError` naming it.
+or foreign file, and one holding values no run writes (complex or non-finite tensors, impossible
+counters; :func:`check_values`), is a :class:`~marl_aris.errors.CheckpointError` naming it.
 """
 
 from __future__ import annotations
 
 import io
+import math
 from pathlib import Path
 
 import torch
@@ -41,7 +43,64 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise CheckpointError(f"{str(p)!r} is not a marl_aris checkpoint (format {FORMAT})")
     entry(data, p, "config", kind=dict)
+    check_values(data, p)
     return data
+
+
+def check_values(data: dict, path: str | Path) -> None:
+    """Refuse what no training run writes, naming the entry: a complex tensor (torch would load
+    it into real weights with a warning, dropping the imaginary part), a NaN or infinite
+    tensor element or number, and impossible ``progress`` counters (negative, not integers, more
+    episodes than ``train.episodes``, a negative wall time).
+
+    Raises:
+        CheckpointError: ``checkpoint 'PATH' is damaged: <entry> ...``.
+    """
+    where = f"checkpoint {str(path)!r} is damaged"
+    for name, value in _leaves(data, ""):
+        if isinstance(value, torch.Tensor):
+            if value.is_complex():
+                raise CheckpointError(f"{where}: {name} is complex ({value.dtype}); every saved "
+                                      "tensor is real")
+            if value.is_floating_point() and not bool(torch.isfinite(value).all()):
+                raise CheckpointError(f"{where}: {name} holds NaN or infinite values")
+        elif isinstance(value, complex):
+            raise CheckpointError(f"{where}: {name} is complex ({value!r})")
+        elif isinstance(value, float) and not math.isfinite(value):
+            raise CheckpointError(f"{where}: {name} is {value!r}")
+    progress = data.get("progress")
+    if not isinstance(progress, dict):
+        return  # a checkpoint without counters (not one of the trainer's)
+    try:
+        most = int(data["config"]["train"]["episodes"])
+    except (KeyError, TypeError, ValueError):
+        most = None
+    for key in ("episodes", "updates", "env_steps"):
+        value = progress.get(key)
+        top = most if key == "episodes" else None
+        if value is None:
+            continue
+        if (isinstance(value, bool) or not isinstance(value, int) or value < 0
+                or (top is not None and value > top)):
+            allowed = f"0..{top} (train.episodes)" if top is not None else ">= 0"
+            raise CheckpointError(f"{where}: progress.{key} is {value!r}; it must be an integer "
+                                  f"in {allowed}")
+    wall = progress.get("wall_s")
+    if wall is not None and (isinstance(wall, bool) or not isinstance(wall, (int, float))
+                             or wall < 0):
+        raise CheckpointError(f"{where}: progress.wall_s is {wall!r}; it must be a number >= 0")
+
+
+def _leaves(node, name: str):
+    """``(dotted name, value)`` of every non-container entry of a loaded checkpoint."""
+    if isinstance(node, dict):
+        for key, value in node.items():
+            yield from _leaves(value, f"{name}.{key}" if name else str(key))
+    elif isinstance(node, (list, tuple)):
+        for i, value in enumerate(node):
+            yield from _leaves(value, f"{name}[{i}]")
+    else:
+        yield name, node
 
 
 def entry(data: dict, path: str | Path, *keys: str, kind: type | None = None):
