@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from marl_aris.runlock import LOCK_NAME, hold_run_folder
+from marl_aris.runlock import LOCK_NAME, RunFolderBusy, hold_run_folder
 
 ROOT = Path(__file__).resolve().parents[1]
 TIMEOUT_S = 120
@@ -30,6 +30,18 @@ def _alive(pid: int) -> bool:
     except (OSError, IndexError):
         return False
     return state not in ("Z", "X")
+
+
+def _busy(out: Path) -> list[Path]:
+    """The run folders whose lock some process holds."""
+    busy = []
+    for run in sorted(out.glob("runs/*")):
+        try:
+            with hold_run_folder(run):
+                pass
+        except RunFolderBusy:
+            busy.append(run)
+    return busy
 
 
 def _job_pids(out: Path) -> list[int]:
@@ -63,11 +75,13 @@ def _kill_sweep_then_check_jobs(out: Path, backend: list[str], jobs_expected: in
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=TIMEOUT_S)
         deadline = time.monotonic() + 60
-        while any(_alive(p) for p in jobs) and time.monotonic() < deadline:
-            time.sleep(0.1)
+        # every job process ends, and nothing (a retry of a task, say) holds a run folder then
+        while (any(map(_alive, jobs)) or _busy(out)) and time.monotonic() < deadline:
+            time.sleep(0.2)
         assert not [p for p in jobs if _alive(p)], "a job outlived its sweep"
+        assert not _busy(out), "a run folder is still held after the sweep died"
     finally:
-        for pid in [proc.pid, *jobs]:
+        for pid in {proc.pid, *jobs, *_job_pids(out)} - {os.getpid()}:  # _busy locked some
             if _alive(pid):
                 os.kill(pid, signal.SIGKILL)
         try:  # what else the sweep started in its session (Ray's own processes)
@@ -76,9 +90,6 @@ def _kill_sweep_then_check_jobs(out: Path, backend: list[str], jobs_expected: in
             pass
         if proc.poll() is None:
             proc.wait(timeout=TIMEOUT_S)
-    for run in out.glob("runs/*"):  # the run folders are free for the next sweep
-        with hold_run_folder(run):
-            pass
 
 
 def test_sigkill_of_a_local_sweep_ends_every_job(tmp_path):
@@ -89,6 +100,7 @@ def test_sigkill_of_a_local_sweep_ends_every_job(tmp_path):
 
 def test_sigkill_of_a_ray_sweep_ends_its_tasks(tmp_path):
     """The local Ray instance the sweep starts shares its fate: the raylet ends with the
-    driver and takes the task's worker process with it (measured: about 4 s)."""
+    driver and takes the tasks' worker processes with it (measured: about 4 s; on a loaded
+    machine Ray may first retry a task in a new worker, which ends with the raylet too)."""
     pytest.importorskip("ray", reason="Ray is not installed (pip install '.[ray]')")
     _kill_sweep_then_check_jobs(tmp_path / "sweep", ["--backend", "ray", "--cpus-per-job", "1"], 2)
