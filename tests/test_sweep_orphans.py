@@ -104,3 +104,56 @@ def test_sigkill_of_a_ray_sweep_ends_its_tasks(tmp_path):
     machine Ray may first retry a task in a new worker, which ends with the raylet too)."""
     pytest.importorskip("ray", reason="Ray is not installed (pip install '.[ray]')")
     _kill_sweep_then_check_jobs(tmp_path / "sweep", ["--backend", "ray", "--cpus-per-job", "1"], 2)
+
+
+CHILD = """
+import ctypes, os, signal, sys, time
+from marl_aris.sweep import local
+if sys.argv[1] == "watch":  # as where prctl is missing: the parent-watching thread
+    def no_libc(*args, **kwargs):
+        raise OSError("no libc here")
+    ctypes.CDLL = no_libc
+signal.signal(signal.SIGTERM, local._exit_on_term)
+local._die_with_parent(os.getppid())
+print(os.getpid(), flush=True)
+time.sleep(120)
+"""
+MIDDLE = """
+import subprocess, sys, time
+child = subprocess.Popen([sys.executable, "-c", sys.argv[1], sys.argv[2]], stdout=sys.stdout)
+time.sleep(120)
+"""
+
+
+@pytest.mark.parametrize("mode", ["prctl", "watch"])
+def test_a_job_ends_when_its_parent_is_killed(mode):
+    """The job side alone: a parent (standing in for the sweep) killed with SIGKILL ends its
+    child, by the kernel's parent-death signal or by the thread that watches the parent."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    middle = subprocess.Popen([sys.executable, "-c", MIDDLE, CHILD, mode], env=env,
+                              stdout=subprocess.PIPE, text=True, start_new_session=True)
+    child = None
+    try:
+        child = int(middle.stdout.readline())  # the child armed its signal, then printed
+        assert _alive(child)
+        os.kill(middle.pid, signal.SIGKILL)
+        middle.wait(timeout=TIMEOUT_S)
+        deadline = time.monotonic() + 30
+        while _alive(child) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not _alive(child)
+    finally:
+        for pid in (middle.pid, child):
+            if pid is not None and _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+        middle.communicate(timeout=TIMEOUT_S)
+
+
+def test_a_job_whose_parent_is_already_gone_ends_at_once():
+    code = ("import signal\nfrom marl_aris.sweep import local\n"
+            "signal.signal(signal.SIGTERM, local._exit_on_term)\n"
+            "local._die_with_parent(-1)\n"  # not its parent: as if the sweep died before
+            "import time; time.sleep(60)\n")
+    done = subprocess.run([sys.executable, "-c", code], env={**os.environ, "PYTHONPATH": str(ROOT)},
+                          capture_output=True, timeout=TIMEOUT_S)
+    assert done.returncode == 128 + signal.SIGTERM
