@@ -25,9 +25,24 @@ def cfg():
     return load_config("configs/paper.yaml", SMALL)
 
 
+@pytest.fixture(scope="module")
+def computed(tmp_path_factory):
+    """The plan of the small config and its cache file's bytes, computed once."""
+    root = tmp_path_factory.mktemp("cache")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("MARL_ARIS_CACHE", str(root))
+        cfg = load_config("configs/paper.yaml", SMALL)
+        result = plan(cfg)
+        return result, _file(cfg).read_bytes()
+
+
 @pytest.fixture
-def cache(tmp_path, monkeypatch):
+def cache(tmp_path, monkeypatch, computed, cfg):
+    """A cache folder holding the small config's plan file."""
     monkeypatch.setenv("MARL_ARIS_CACHE", str(tmp_path / "cache"))
+    path = _file(cfg)
+    path.parent.mkdir(parents=True)
+    path.write_bytes(computed[1])
     return tmp_path / "cache"
 
 
@@ -83,11 +98,15 @@ def _missing_entry(data):
 @pytest.mark.parametrize("tamper", [_tamper_all_left, _moves_out_of_range, _moves_as_floats,
                                     _nan_map, _map_changed_without_checksum, _stale_digest,
                                     _wrong_format, _missing_entry])
-def test_a_planted_cache_file_is_recomputed_never_used(cfg, cache, caplog, tamper):
-    reference = plan(cfg)
+def test_a_planted_cache_file_is_recomputed_never_used(cfg, cache, computed, caplog, tamper):
+    reference = computed[0]
     path = _file(cfg)
     data = torch.load(path, weights_only=True)
     assert data["format"] == CACHE_FORMAT
+    with pytest.MonkeyPatch.context() as mp, caplog.at_level(logging.WARNING):
+        mp.setattr(exhaustive, "reward_map", lambda *a: pytest.fail("recomputed a good file"))
+        assert _equal(plan(cfg), reference)  # the planted copy of a good file is used as is
+    assert not caplog.records
     tamper(data)
     torch.save(data, path)
     with caplog.at_level(logging.WARNING, logger="marl_aris.exhaustive"):
@@ -101,8 +120,8 @@ def test_a_planted_cache_file_is_recomputed_never_used(cfg, cache, caplog, tampe
     assert not caplog.records
 
 
-def test_a_truncated_cache_file_is_recomputed(cfg, cache, caplog):
-    reference = plan(cfg)
+def test_a_truncated_cache_file_is_recomputed(cfg, cache, computed, caplog):
+    reference = computed[0]
     path = _file(cfg)
     path.write_bytes(path.read_bytes()[:200])
     with caplog.at_level(logging.WARNING, logger="marl_aris.exhaustive"):
@@ -110,7 +129,7 @@ def test_a_truncated_cache_file_is_recomputed(cfg, cache, caplog):
     assert "unreadable" in caplog.text
 
 
-def test_the_cache_key_follows_the_layout_the_config_and_the_code(cfg, cache, monkeypatch):
+def test_the_cache_key_follows_the_layout_the_config_and_the_code(cfg, monkeypatch):
     planned = load_config(cfg, {"agents.phase_mode": "learned", "agents.trajectory": "learned"})
     layout = build_layout(planned.scenario)
     digest = plan_digest(planned, layout, 0)
@@ -132,8 +151,9 @@ def test_a_cache_that_cannot_be_written_means_no_cache(cfg, tmp_path, monkeypatc
     assert str(blocker) in caplog.text
 
 
-def test_a_damaged_file_in_a_read_only_cache_is_not_used(cfg, cache, monkeypatch, caplog):
-    reference = plan(cfg)
+def test_a_damaged_file_in_a_read_only_cache_is_not_used(cfg, cache, computed, monkeypatch,
+                                                        caplog):
+    reference = computed[0]
     path = _file(cfg)
     data = torch.load(path, weights_only=True)
     _moves_out_of_range(data)

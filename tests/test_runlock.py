@@ -245,3 +245,20 @@ def test_a_folder_the_lock_created_is_removed_when_the_run_wrote_nothing(tmp_pat
     with hold_run_folder(tmp_path / "existing"):
         pass
     assert (tmp_path / "existing").is_dir()  # the user's folder stays
+
+
+@pytest.mark.parametrize("argv", [
+    ["sweep", str(PAPER), "--grid", "channel.tx_power_dbm=10,20"],
+    ["reproduce", "paper", "--quick"],
+])
+def test_sweep_and_reproduce_refuse_a_busy_output_folder_before_any_work(tmp_path, capsys, argv):
+    folder, ready = tmp_path / "out", tmp_path / "ready"
+    holder = _python(HOLD, str(folder), str(ready))
+    try:
+        _wait_for(ready, holder)
+        assert main([*argv, "--out", str(folder)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"pid {holder.pid} " in err and str(folder) in err, err
+        assert sorted(p.name for p in folder.iterdir()) == [LOCK_NAME]
+    finally:
+        _stop(holder)
