@@ -256,9 +256,8 @@ def load_cached_plan(path: Path, digest: str, xs: torch.Tensor, ys: torch.Tensor
     """
     try:
         data = torch.load(path, weights_only=True)
-    except Exception as exc:  # torch raises many types for a damaged file
-        reason = str(exc).splitlines()[0][:80] if str(exc) else type(exc).__name__
-        raise DamagedPlan(f"unreadable: {reason}") from None
+    except Exception as exc:  # torch raises many types (and long messages) for a damaged file
+        raise DamagedPlan(f"unreadable as a torch file: {type(exc).__name__}") from None
     _expect(isinstance(data, dict) and data.get("format") == CACHE_FORMAT, "not a plan of this release")
     _expect(data.get("digest") == digest, "computed from another layout, config or code version")
     body = data.get("plan")
