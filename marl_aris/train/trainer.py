@@ -94,6 +94,7 @@ from marl_aris.run_dir import (
     write_json,
     write_rows,
 )
+from marl_aris.runlock import hold_run_folder
 from marl_aris.train.checkpoint import load_checkpoint, load_state_matching, save_checkpoint
 from marl_aris.train.policy import NetworkPolicy
 
@@ -499,11 +500,20 @@ def train(cfg: Config, out_dir: str | Path, resume: bool = False,
     as every ``marl-aris`` command does): the networks are small and a second thread only adds
     synchronisation (``marl-aris bench`` measures training throughput).
 
+    The run holds ``out_dir``'s lock (:mod:`marl_aris.runlock`) from before its first file is
+    written to after its last: one writer per run folder.
+
     Raises:
         UserError: ``out_dir`` holds a run and ``resume`` is false.
+        RunFolderBusy: another process is running in ``out_dir``.
         CheckpointError: the checkpoint is corrupt or belongs to another config.
     """
-    return Trainer(cfg, out_dir, device, callbacks, progress).run(resume)
+    trainer = Trainer(cfg, out_dir, device, callbacks, progress)
+    try:
+        with hold_run_folder(out_dir):
+            return trainer.run(resume)
+    finally:
+        trainer.close()  # also when the folder is busy (run() closes it itself otherwise)
 
 
 def training_throughput(cfg: Config, env_steps: int = 25 * 250,
