@@ -13,6 +13,8 @@ file                   content
 ``error.txt``          a failed sweep job's traceback (:data:`ERROR_NAME`)
 ``training.rrd``       ``train --rerun``'s recording of the curves (:data:`TRAINING_RRD_NAME`)
 ``rollouts/``          ``train --record-every``'s episode recordings (:data:`ROLLOUTS_DIR`)
+``.marl-aris.lock``    the one-writer lock of a run, sweep or reproduction folder
+                       (:mod:`marl_aris.runlock`, :data:`LOCK_NAME`)
 =====================  ======================================================================
 
 The columns of the CSV files are the trainer's (:mod:`marl_aris.train.trainer`).
@@ -35,6 +37,9 @@ JOB_INFO_NAME = "job.json"
 ERROR_NAME = "error.txt"
 TRAINING_RRD_NAME = "training.rrd"
 ROLLOUTS_DIR = "rollouts"
+LOCK_NAME = ".marl-aris.lock"
+"""the lock file of a run, sweep or reproduction folder (it stays; its content is the last
+holder's ``<pid> <host>``)"""
 
 
 def read_rows(path: str | Path) -> list[dict]:

@@ -33,10 +33,7 @@ from pathlib import Path
 
 from marl_aris.errors import UserError
 from marl_aris.io import remove_dead_temporaries
-
-LOCK_NAME = ".marl-aris.lock"
-"""the lock file of a run, sweep or reproduction folder (it stays; its content is the last
-holder's ``<pid> <host>``)"""
+from marl_aris.run_dir import LOCK_NAME
 
 
 class RunFolderBusy(UserError):
