@@ -28,11 +28,10 @@ from pathlib import Path
 
 import torch
 
-from marl_aris.cli.common import Source
-from marl_aris.cli.policies import make_policy
 from marl_aris.config import load_config
 from marl_aris.evaluation import run_episodes
 from marl_aris.record.recorder import EpisodeRecorder, episode_files
+from marl_aris.registry import make_baseline
 
 
 class TimedHook:
@@ -65,7 +64,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     cfg = load_config(args.config)
-    policy = make_policy(args.policy, Source(cfg, None, None))
+    policy = make_baseline(args.policy)
     T = cfg.scenario.slots
     best: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -76,7 +75,7 @@ def main(argv: list[str] | None = None) -> dict:
                 t0 = time.perf_counter()
                 run_episodes(cfg, policy, 1, seed=e, device="cpu")
                 plain += time.perf_counter() - t0
-                files = episode_files(Path(tmp) / f"r{r}_e{e}.rrd", 1, "bench", args.policy, e)
+                files = episode_files(Path(tmp) / f"r{r}_e{e}.rrd", 1, "bench", args.policy, e, cfg)
                 hook = TimedHook(EpisodeRecorder(files), T)
                 t0 = time.perf_counter()
                 run_episodes(cfg, policy, 1, seed=e, device="cpu", hook=hook)
