@@ -8,7 +8,7 @@ cells I and ARIS M, and zero-shot transfer across sizes; files ``scale.csv``, ``
 a PNG per figure, ``summary.md`` (every method at every point, mean +- 95% CI over seeds, and the
 paper's findings checked on the data) and ``results.json``; training runs under ``DIR/runs``,
 evaluation results under ``DIR/points``. A second call with the same DIR recomputes nothing that
-finished. ``--quick`` (about 6 minutes on 2 cores, measured) runs fewer points, seeds and
+finished. ``--quick`` (about 8 minutes on 2 cores, measured) runs fewer points, seeds and
 episodes; see ``marl_aris/reproduce/points.py`` for both budgets. Exit status 1 when a training run failed
 (the others still run and the figures show what finished).
 """
@@ -46,7 +46,7 @@ def register(sub) -> None:
     p.add_argument("--out", default=None,
                    help="output folder (default results/<target>, results/<target>_quick)")
     p.add_argument("--quick", action="store_true",
-                   help="the quick budget: fewer points, 2 seeds, shorter training (about 6 min on 2 cores)")
+                   help="the quick budget: fewer points, 2 seeds, shorter training (about 8 min on 2 cores)")
     p.add_argument("--config", default=None,
                    help=f"paper config every method starts from (default {REPO_CONFIG})")
     p.add_argument("--backend", choices=["local", "ray"], default="local",
