@@ -26,6 +26,9 @@ scenario:
   forbidden_radius_m: 10.0   # d_min
   uav_separation_m: 5.0
   isd_m: 70.0
+  user_mobility: none        # users stand still (paper); random_walk moves them (beyond the paper)
+  user_speed_mps: 1.0        # with user_mobility only
+  slot_duration_s: 1.0       # not in the paper: our assumption (UAV unit moves = 1 m/s)
 channel:
   tx_power_dbm: 20.0         # P_t (Fig. 2; Fig. 3 sweeps it, Fig. 4 uses 10 dBm)
   bandwidth_hz: 10.0e+6      # BW
@@ -39,6 +42,7 @@ channel:
   edge_direct_blocked: true  # h_if = 0 (paper Sec. II-B)
   phase_bits: null           # continuous phases
   dtype: complex64
+  csi_nmse_db: null          # perfect CSI (paper); e.g. -10: CSI-aware methods see estimates
 system:
   access: noma
   ris: true

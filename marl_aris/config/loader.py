@@ -473,6 +473,13 @@ def validate(cfg: Config) -> None:
     if c.phase_bits is not None:
         _require(1 <= c.phase_bits <= 16, "channel.phase_bits", "an integer in 1..16 or null",
                  c.phase_bits)
+    if c.csi_nmse_db is not None:
+        _require(MIN_CSI_NMSE_DB <= c.csi_nmse_db <= 0.0, "channel.csi_nmse_db",
+                 f"in [{MIN_CSI_NMSE_DB:g}, 0] dB or null (perfect CSI)", c.csi_nmse_db)
+    _require(0.0 <= s.user_speed_mps <= MAX_USER_SPEED_MPS, "scenario.user_speed_mps",
+             f"in [0, {MAX_USER_SPEED_MPS:g}] m/s", s.user_speed_mps)
+    _require(0.0 < s.slot_duration_s <= MAX_SLOT_DURATION_S, "scenario.slot_duration_s",
+             f"in (0, {MAX_SLOT_DURATION_S:g}] s", s.slot_duration_s)
     _require(0.0 < t.gamma <= 1.0, "train.gamma", "in (0, 1]", t.gamma)
     _require(0.0 < t.clip_coef < 1.0, "train.clip_coef", "in (0, 1)", t.clip_coef)
     for key, value in [("train.rollout_slots", t.rollout_slots), ("train.max_grad_norm",
@@ -489,6 +496,13 @@ def validate(cfg: Config) -> None:
     _validate_magnitudes(cfg)
 
 
+MIN_CSI_NMSE_DB = -100.0
+"""smallest channel.csi_nmse_db (an estimation error 1e-10 of the channel power: perfect CSI for
+every purpose here; 0 dB is an estimate that is pure noise)"""
+MAX_USER_SPEED_MPS = 100.0
+"""largest scenario.user_speed_mps (360 km/h, a high-speed train; users here walk or drive)"""
+MAX_SLOT_DURATION_S = 3600.0
+"""largest scenario.slot_duration_s (one hour)"""
 MAX_LENGTH_M = 1e5
 """largest distance, height or coordinate a config may hold, in metres (100 km: the path-loss
 model is referenced to 1 m and meant for cells of tens to hundreds of metres; the bound keeps

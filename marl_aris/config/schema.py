@@ -72,6 +72,17 @@ class ScenarioConfig:
     """minimum horizontal distance between two UAVs in metres (M > 1)"""
     isd_m: float = 70.0
     """inter-site distance of the ``line`` and ``hex`` layouts in metres"""
+    user_mobility: Literal["none", "random_walk"] = "none"
+    """how users move every slot (beyond the paper, whose users stand still): ``none``, or
+    ``random_walk``, a fresh uniform heading each slot at ``user_speed_mps``, a step that would
+    leave the user's region (centre user: its cell's disk; edge user: the area outside every
+    disk) cancelled (:func:`marl_aris.physics.mobility.move_users`)"""
+    user_speed_mps: float = 1.0
+    """speed of a moving user in m/s (pedestrian: 1-2 m/s); used only with ``user_mobility``"""
+    slot_duration_s: float = 1.0
+    """duration of one slot in seconds (not in the paper: our assumption, so that a UAV's unit
+    move of ``step_m`` = 1 m is 1 m/s); a user moves ``user_speed_mps * slot_duration_s`` m
+    per slot"""
 
 
 @dataclass
@@ -103,6 +114,12 @@ class ChannelConfig:
     """b: quantise every RIS phase to 2^b uniform levels in [-pi, pi) (null: continuous phases)"""
     dtype: Literal["complex64", "complex128"] = "complex64"
     """precision of the simulated channels"""
+    csi_nmse_db: float | None = None
+    """imperfect CSI (beyond the paper): normalised MSE e of the channel estimates the CSI-aware
+    methods (closed form, exhaustive search, no RIS's lambda search, ``phase_mode:
+    closed_form``) see, in dB, one value for the direct and the cascaded BS -> ARIS -> user
+    links (``h_hat = sqrt(1 - e) h + sqrt(e) w``, :mod:`marl_aris.physics.csi`); rates are
+    always computed on the true channel. null: perfect CSI (the paper)"""
 
 
 @dataclass

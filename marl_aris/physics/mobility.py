@@ -1,4 +1,4 @@
-"""UAV moves and the safety constraints (paper Sec. III-A, constraints 10b-10c).
+"""UAV moves and the safety constraints (paper Sec. III-A, constraints 10b-10c); user mobility.
 
 Every slot each UAV moves by ``step_m`` times one of the paper's five unit moves. A move that would
 leave the area A, enter an obstacle's forbidden disk, or (M > 1) come closer than the separation
@@ -80,3 +80,60 @@ def apply_moves(
     violated = moving & ~ok
     new_pos = torch.where(violated.unsqueeze(-1), pos, proposed)
     return new_pos, violated
+
+
+def random_headings(z: torch.Tensor) -> torch.Tensor:
+    """Unit vectors of uniform heading from complex standard normals: ``z / |z|`` as ``(x, y)``
+    (the phase of a CN(0, 1) draw is uniform on [-pi, pi)).
+
+    Args:
+        z: ``[...]`` complex. Returns: ``[..., 2]`` float.
+    """
+    xy = torch.view_as_real(z)
+    return xy / xy.square().sum(-1, keepdim=True).sqrt().clamp_min(torch.finfo(xy.dtype).tiny)
+
+
+def in_user_region(xy: torch.Tensor, bs_xy: torch.Tensor, home_xy: torch.Tensor,
+                   radius_m: float, half_area_m: float) -> torch.Tensor:
+    """``[N, U]`` bool: each user lies in its region.
+
+    Centre user i (the first I users): inside its own cell's disk (``|p - BS_i| <= r``). Edge
+    user f (the rest): outside every cell's disk (``> r`` from every BS, as the layout builder
+    draws them) and within r of its start ``home_xy`` (so it stays at its cluster's boundary).
+    Every user: inside the area A.
+
+    Args:
+        xy: ``[N, U, 2]`` positions, metres; bs_xy: ``[N, I, 2]``; home_xy: ``[N, U, 2]``
+            (the episode's start positions); radius_m: r; half_area_m: L/2.
+    """
+    I = bs_xy.shape[1]
+    r2 = radius_m ** 2
+    ok = (xy.abs() <= half_area_m).all(-1)
+    own = (xy[:, :I] - bs_xy).square().sum(-1) <= r2  # [N, I]
+    edge = xy[:, I:]
+    outside = (_sq_dist(edge, bs_xy) > r2).all(-1)  # [N, F]
+    near_home = (edge - home_xy[:, I:]).square().sum(-1) <= r2
+    return ok & torch.cat([own, outside & near_home], -1)
+
+
+def move_users(xy: torch.Tensor, heading: torch.Tensor, step_m: float, bs_xy: torch.Tensor,
+               home_xy: torch.Tensor, radius_m: float, half_area_m: float) -> torch.Tensor:
+    """One slot of the ``random_walk`` user mobility (``scenario.user_mobility``).
+
+    Every user steps ``step_m = user_speed_mps * slot_duration_s`` metres along its heading; a
+    step that would leave the user's region (:func:`in_user_region`) is cancelled and the user
+    waits that slot, so centre users stay in their cell and edge users outside every cell.
+
+    Args:
+        xy: ``[N, U, 2]`` float, user positions in metres (centre users c0.., then edge users).
+        heading: ``[N, U, 2]`` float, unit vectors (:func:`random_headings`).
+        step_m: metres per slot.
+        bs_xy: ``[N, I, 2]`` BS positions; home_xy: ``[N, U, 2]`` the users' start positions.
+        radius_m: r, cell radius; half_area_m: L/2.
+
+    Returns:
+        ``[N, U, 2]`` the new positions.
+    """
+    proposed = xy + step_m * heading
+    ok = in_user_region(proposed, bs_xy, home_xy, radius_m, half_area_m)
+    return torch.where(ok.unsqueeze(-1), proposed, xy)

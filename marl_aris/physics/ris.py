@@ -94,16 +94,45 @@ def cophase(
     Returns:
         ``[N, M, K]`` float, phases theta in [-pi, pi).
     """
-    N, I, M, K = g_br.shape
-    F = members.shape[0]
     h_br = g_br * scale_br.unsqueeze(-1)  # [N, I, M, K]
     h_rf = g_ru[:, :, edge_user] * scale_ru[:, :, edge_user].unsqueeze(-1)  # [N, M, F, K]
+    cascaded = h_br[:, members] * h_rf.permute(0, 2, 1, 3).unsqueeze(2)  # [N, F, S, M, K]
+    return cophase_cascaded(cascaded, member_mask, target)
+
+
+def edge_cascaded(cascaded: torch.Tensor, members: torch.Tensor,
+                  edge_user: torch.Tensor) -> torch.Tensor:
+    """The cascaded channels of every cluster's members to its edge user, ``[N, F, S, M, K]``.
+
+    Args:
+        cascaded: ``[N, M, I, U, K]`` complex (:func:`marl_aris.physics.csi.cascaded_channel`).
+        members, edge_user: the clusters, as in :func:`cophase`.
+    """
+    picked = cascaded[:, :, members, edge_user.unsqueeze(-1).expand_as(members)]  # [N, M, F, S, K]
+    return picked.permute(0, 2, 3, 1, 4)
+
+
+def cophase_cascaded(cascaded: torch.Tensor, member_mask: torch.Tensor,
+                     target: torch.Tensor) -> torch.Tensor:
+    """:func:`cophase` from the cascaded channels ``c_i = h_if^R (.) h_iR`` of every cluster
+    (what a passive RIS's channel estimation delivers, :mod:`marl_aris.physics.csi`).
+
+    Args:
+        cascaded: ``[N, F, S, M, K]`` complex, member i of cluster f via ARIS m to edge user f
+            (:func:`edge_cascaded`).
+        member_mask: ``[F, S]`` bool, True for real members.
+        target: ``[N, M]`` long, the cluster (edge user) each ARIS serves.
+
+    Returns:
+        ``[N, M, K]`` float, phases theta in [-pi, pi).
+    """
+    N, F, _, M, K = cascaded.shape
     assigned = (target.unsqueeze(-1) == torch.arange(F, device=target.device))  # [N, M, F]
     weight = assigned.permute(0, 2, 1).unsqueeze(2).unsqueeze(-1) * member_mask.view(1, F, -1, 1, 1)
-    cascaded = h_br[:, members] * h_rf.permute(0, 2, 1, 3).unsqueeze(2)  # [N, F, S, M, K]
     C = (cascaded * weight).flatten(-2)  # [N, F, S, M*K]
     # only directions matter: rescale so the Gram matrix is O(1) whatever the path gains
-    C = C / C.abs().amax(dim=(-2, -1), keepdim=True).clamp_min(torch.finfo(scale_br.dtype).tiny)
+    tiny = torch.finfo(cascaded.real.dtype).tiny
+    C = C / C.abs().amax(dim=(-2, -1), keepdim=True).clamp_min(tiny)
     gram = C @ C.conj().transpose(-1, -2)  # [N, F, S, S]
     _, vecs = torch.linalg.eigh(gram)
     w = vecs[..., -1]  # principal eigenvector, [N, F, S]

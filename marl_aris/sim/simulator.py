@@ -8,10 +8,18 @@ run on it, so there is one implementation of the system model.
 
 A slot, in order (paper Algorithm 1, lines 5-10):
 
-1. each UAV moves (an illegal move is cancelled and flagged, xi_m = 1);
-2. the slot's channels are drawn at the new positions (i.i.d. fading, eqs. 1-2);
+1. each UAV moves (an illegal move is cancelled and flagged, xi_m = 1); with
+   ``scenario.user_mobility`` every user moves too (:func:`~marl_aris.physics.mobility.move_users`);
+2. the slot's channels are drawn at the new positions (i.i.d. fading, eqs. 1-2), and, with
+   ``channel.csi_nmse_db``, their estimate (:mod:`marl_aris.physics.csi`);
 3. the RIS phases are set (agent, random or CSI-aware co-phasing; optional quantisation);
 4. rates (eqs. 5-9), reward (eq. 12), flags; the slot counter advances, truncation at T.
+
+CSI-aware callables (co-phasing, the lambda search) see the slot's CSI, :meth:`SlotChannels.csi`:
+the true channels with perfect CSI, their estimate otherwise; rates are always computed on the true
+channels. The estimate and the user headings come from noise streams of their own (seeded from the
+simulator's seed through their own spawn keys), so perfect CSI and standing users draw exactly
+what they drew before these features existed.
 """
 
 from __future__ import annotations
@@ -26,13 +34,22 @@ import torch
 from marl_aris.config.schema import Config
 from marl_aris.contract import AgentContract, LamArg, LosResidual, PhaseArg, wrap_phase
 from marl_aris.device import torch_device
+from marl_aris.physics.csi import (
+    cascaded_channel,
+    cascaded_power,
+    estimate,
+    nmse_linear,
+    reflected_from_cascaded,
+)
 from marl_aris.physics.fading import rician_scale, ris_link_geometry, steering_vector
-from marl_aris.physics.mobility import HOVER, apply_moves
+from marl_aris.physics.mobility import HOVER, apply_moves, move_users, random_headings
 from marl_aris.physics.power import LambdaSearch
 from marl_aris.physics.rates import cluster_weights, noma_rates, oma_rates
 from marl_aris.physics.reward import reward as eq12_reward
 from marl_aris.physics.ris import (
     cophase,
+    cophase_cascaded,
+    edge_cascaded,
     los_cophase,
     quantize_phase,
     reflected_channel,
@@ -49,6 +66,8 @@ class SlotChannels:
     """The channels of one slot (CSI), for N environments.
 
     ``h = scale * g`` for the RIS links; the tensors of a slot are fresh, never overwritten later.
+    A channel estimate (imperfect CSI) holds the cascaded channels instead of the two hops:
+    ``g_br``, ``scale_br``, ``g_ru``, ``scale_ru`` are None and ``cascaded`` is set.
 
     Attributes:
         uav_xy: ``[N, M, 2]`` float, ARIS positions of the slot (metres).
@@ -58,6 +77,8 @@ class SlotChannels:
         g_ru: ``[N, M, U, K]`` complex, normalised ARIS -> user channels (None without RIS).
         scale_ru: ``[N, M, U]`` float, their scales.
         uniform_phase: ``[N, M, K]`` float, this slot's uniform phases (``phase_mode: random``).
+        cascaded: ``[N, M, I, U, K]`` complex, cascaded channels (estimates only, see above).
+        estimate: the slot's channel estimate (``channel.csi_nmse_db``), None with perfect CSI.
     """
 
     uav_xy: torch.Tensor
@@ -67,6 +88,12 @@ class SlotChannels:
     g_ru: torch.Tensor | None
     scale_ru: torch.Tensor | None
     uniform_phase: torch.Tensor | None = None
+    cascaded: torch.Tensor | None = None
+    estimate: SlotChannels | None = None
+
+    def csi(self) -> SlotChannels:
+        """What CSI-aware methods see: the estimate with imperfect CSI, else these channels."""
+        return self if self.estimate is None else self.estimate
 
 
 @dataclass
@@ -100,6 +127,18 @@ class StepOutput:
     t: torch.Tensor
     truncated: torch.Tensor
     channels: SlotChannels
+
+
+CSI_STREAM = 0xC51
+"""spawn key of the CSI-error noise stream (:func:`aux_seed`)"""
+USER_STREAM = 0x05E
+"""spawn key of the user-heading noise stream (:func:`aux_seed`)"""
+
+
+def aux_seed(seed: int, key: int) -> int:
+    """The seed of an auxiliary noise stream (CSI errors, user headings) from the simulator's
+    seed: a stream of its own, independent of the channel draws."""
+    return int(np.random.SeedSequence(int(seed), spawn_key=(key,)).generate_state(1)[0])
 
 
 def _abs2(z: torch.Tensor) -> torch.Tensor:
@@ -186,6 +225,8 @@ class BatchedSimulator:
         # per-environment geometry [N, ...]
         self.bs_xy = torch.empty(N, self.I, 2, dtype=self.dtype, device=dev)
         self.user_xy = torch.empty(N, self.U, 2, dtype=self.dtype, device=dev)
+        self.user_home_xy = torch.empty(N, self.U, 2, dtype=self.dtype, device=dev)
+        """``[N, U, 2]`` the layout's user positions (every episode starts there)"""
         self.obstacles_xy = torch.empty(N, self.O, 2, dtype=self.dtype, device=dev)
         self.uav_start_xy = torch.empty(N, self.M, 2, dtype=self.dtype, device=dev)
         self._direct_scale = torch.empty(N, self.I, self.U, dtype=self.dtype, device=dev)
@@ -206,6 +247,21 @@ class BatchedSimulator:
         width = self.I * self.U + (self.I * self.M * self.K + self.M * self.U * self.K) * self.use_ris
         uniform = self.M * self.K if self.contract.phase_mode == "random" else 0
         self.noise = NoiseStream(N, width, uniform, self.cdtype, self.device, per_env_rng, prefetch)
+        # imperfect CSI: the estimation errors of the direct and cascaded links, a stream of
+        # their own (so the channel draws are those of perfect CSI)
+        self.csi_e = None if ch.csi_nmse_db is None else nmse_linear(ch.csi_nmse_db)
+        self.csi_noise = None
+        if self.csi_e is not None:
+            csi_width = self.I * self.U + self.M * self.I * self.U * self.K * self.use_ris
+            self.csi_noise = NoiseStream(N, csi_width, 0, self.cdtype, self.device, per_env_rng,
+                                         prefetch)
+        # moving users: one heading per user per slot, a stream of its own
+        self.mobile = sc.user_mobility != "none"
+        self.user_step_m = sc.user_speed_mps * sc.slot_duration_s
+        self.user_noise = None
+        if self.mobile:
+            self.user_noise = NoiseStream(N, self.U, 0, self.cdtype, self.device, per_env_rng,
+                                          prefetch=False)
         self._layout_rngs: list[np.random.Generator | None] = [None] * (N if per_env_rng else 1)
         self._violated = torch.zeros(N, self.M, dtype=torch.bool, device=dev)
         self.reset(seed=seed)
@@ -226,10 +282,16 @@ class BatchedSimulator:
         """Copy a layout's positions into environment rows ``rows`` and refresh direct gains."""
         as_t = lambda a: torch.as_tensor(a, dtype=self.dtype, device=self.device)  # noqa: E731
         self.bs_xy[rows] = as_t(lay.bs_xy)
-        self.user_xy[rows] = as_t(lay.user_xy)
+        self.user_home_xy[rows] = as_t(lay.user_xy)
+        self.user_xy[rows] = self.user_home_xy[rows]
         self.obstacles_xy[rows] = as_t(lay.obstacles_xy).reshape(self.O, 2)
         self.uav_start_xy[rows] = as_t(lay.uav_start_xy)
-        dz = lay.bs_height_m  # users at height 0
+        self._user_geometry(rows)
+
+    def _user_geometry(self, rows) -> None:
+        """Refresh the direct-link scales and the ARIS far ends of rows ``rows`` from the user
+        positions (once per layout; every slot with moving users)."""
+        dz = self.layout.bs_height_m  # users at height 0
         d = ((self.bs_xy[rows].unsqueeze(2) - self.user_xy[rows].unsqueeze(1)).square().sum(-1)
              + dz**2).sqrt()
         scale = (self.rho0 * d.pow(-self._alpha_direct)).sqrt() * self._direct_open
@@ -252,6 +314,9 @@ class BatchedSimulator:
         resample = self.cfg.scenario.resample_layout
         if seed is not None:
             self.noise.seed(seed, None if env_ids is None else ids)
+            for stream, key in ((self.csi_noise, CSI_STREAM), (self.user_noise, USER_STREAM)):
+                if stream is not None:
+                    self._seed_aux(stream, key, seed, ids, env_ids is None)
             if resample:
                 base = self.cfg.scenario.layout_seed
                 if self.per_env_rng:
@@ -274,6 +339,18 @@ class BatchedSimulator:
         self.rates = self.rates.index_put(rows, zero)
         self._violated = self._violated.index_put(rows, torch.zeros((), dtype=torch.bool,
                                                                    device=self.device))
+        if self.mobile:  # every episode starts from the layout's user positions
+            self.user_xy = self.user_xy.index_put(rows, self.user_home_xy[rows])
+            self._user_geometry(rows)
+
+    def _seed_aux(self, stream: NoiseStream, key: int, seed, ids: list[int], everyone: bool) -> None:
+        """Seed an auxiliary stream (CSI errors, user headings) from the reset's seed through its
+        own spawn key: env j of a per-env batch draws what a single env seeded ``seed + j`` does."""
+        if self.per_env_rng:
+            seeds = [seed + j for j in ids] if isinstance(seed, int) else list(seed)
+            stream.seed([aux_seed(s, key) for s in seeds], None if everyone else ids)
+        else:
+            stream.seed(aux_seed(seed, key))
 
     # ---------------------------------------------------------------------------------------
     # step
@@ -301,6 +378,11 @@ class BatchedSimulator:
         sc = self.cfg.scenario
         if not self.contract.moves:  # trajectory: hover
             move = torch.full_like(move, HOVER)
+        if self.mobile:
+            heading = random_headings(self.user_noise.next()[0])
+            self.user_xy = move_users(self.user_xy, heading, self.user_step_m, self.bs_xy,
+                                      self.user_home_xy, sc.cell_radius_m, self.half_area_m)
+            self._user_geometry(slice(None))
         self.uav_xy, self._violated = apply_moves(
             self.uav_xy, move, sc.step_m, self.layout.area_m / 2.0, self.obstacles_xy,
             sc.forbidden_radius_m, sc.uav_separation_m,
@@ -323,7 +405,10 @@ class BatchedSimulator:
             uniform = None
         h_direct = normal.narrow(1, 0, I * U).view(N, I, U) * self._direct_scale
         if not self.use_ris:
-            return SlotChannels(uav_xy, h_direct, None, None, None, None)
+            channels = SlotChannels(uav_xy, h_direct, None, None, None, None)
+            if self.csi_noise is not None:
+                channels.estimate = self.estimate(channels)
+            return channels
         # both hops of every ARIS at once: far ends = BSs then users, [N, M, I + U]
         sin_w, d = ris_link_geometry(uav_xy, self._far_xy, self._far_dz2)  # [N, M, I + U]
         # g <- sqrt(kappa) a(w) + g (eq. 2, as rician_normalized_), sin w = dx / d_3D
@@ -338,7 +423,28 @@ class BatchedSimulator:
         scale_br = rician_scale(self.rho0 * d_br.pow(-alpha), self.kappa)
         scale_ru = rician_scale(self.rho0 * d_ru.pow(-alpha), self.kappa)
         phase = None if uniform is None else uniform.view(N, M, K)
-        return SlotChannels(uav_xy, h_direct, g_br, scale_br, g_ru, scale_ru, phase)
+        channels = SlotChannels(uav_xy, h_direct, g_br, scale_br, g_ru, scale_ru, phase)
+        if self.csi_noise is not None:
+            channels.estimate = self.estimate(channels)
+        return channels
+
+    def estimate(self, channels: SlotChannels) -> SlotChannels:
+        """The slot's channel estimate with NMSE ``channel.csi_nmse_db``
+        (:func:`~marl_aris.physics.csi.estimate` of the direct links and of the cascaded
+        channels, :func:`~marl_aris.physics.csi.cascaded_channel`), from the CSI noise stream."""
+        N, I, M, U, K = self.num_envs, self.I, self.M, self.U, self.K
+        w = self.csi_noise.next()[0]
+        e = self.csi_e
+        h_direct = estimate(channels.h_direct, self._direct_scale.square(), e,
+                            w.narrow(1, 0, I * U).view(N, I, U))
+        if not self.use_ris:
+            return SlotChannels(channels.uav_xy, h_direct, None, None, None, None,
+                                channels.uniform_phase)
+        c = cascaded_channel(channels.g_br, channels.scale_br, channels.g_ru, channels.scale_ru)
+        power = cascaded_power(channels.scale_br, channels.scale_ru, self.kappa)
+        c_hat = estimate(c, power, e, w.narrow(1, I * U, M * I * U * K).view(N, M, I, U, K))
+        return SlotChannels(channels.uav_xy, h_direct, None, None, None, None,
+                            channels.uniform_phase, cascaded=c_hat)
 
     def gains(self, channels: SlotChannels, theta: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Effective gains ``|H|^2`` and interference gains ``|G|^2``, both ``[N, I, U]``.
@@ -347,7 +453,9 @@ class BatchedSimulator:
         paper) or G = H with ``interference_via_ris``.
         """
         h = channels.h_direct
-        if self.use_ris:
+        if self.use_ris and channels.cascaded is not None:  # an estimate
+            H = h + reflected_from_cascaded(channels.cascaded, reflection(theta))
+        elif self.use_ris:
             H = h + reflected_channel(channels.g_br, channels.scale_br, channels.g_ru,
                                       channels.scale_ru, reflection(theta))
         else:
@@ -363,11 +471,11 @@ class BatchedSimulator:
         if mode == "random":
             theta = channels.uniform_phase
         elif mode == "closed_form":
-            theta = self.cophase(channels)
+            theta = self.cophase(channels.csi())
         elif isinstance(theta, LosResidual):
             theta = wrap_phase(self.los_phases(channels.uav_xy) + theta.residual)
         elif callable(theta):
-            theta = theta(channels)
+            theta = theta(channels.csi())
         elif theta is None:
             if self.use_ris:
                 raise ValueError("phase_mode 'learned' needs phases: pass theta [N, M, K]")
@@ -378,11 +486,16 @@ class BatchedSimulator:
         return theta if bits is None else quantize_phase(theta, bits)
 
     def finish(self, channels: SlotChannels, theta: PhaseArg, lam: LamArg | None) -> StepOutput:
-        """Steps 3-4 of a slot: phases, rates, reward and flags; advances the slot counter."""
+        """Steps 3-4 of a slot: phases, rates, reward and flags; advances the slot counter.
+
+        A callable ``theta`` or ``lam`` sees the slot's CSI (:meth:`SlotChannels.csi`): with
+        imperfect CSI the lambda search runs on the estimated gains, the rates on the true ones.
+        """
         theta = self.phases(channels, theta)
         gain, gain_int = self.gains(channels, theta)
         if callable(lam):
-            lam = lam(gain, gain_int)
+            lam = lam(*self.gains(channels.estimate, theta)) if channels.estimate is not None \
+                else lam(gain, gain_int)
         elif lam is None:
             lam = self.lam
         if lam.dtype != self.dtype:
@@ -418,9 +531,13 @@ class BatchedSimulator:
 
     def cophase(self, channels: SlotChannels) -> torch.Tensor:
         """CSI-aware co-phasing of every ARIS toward its nearest edge user's cluster
-        (:func:`~marl_aris.physics.ris.cophase`), ``[N, M, K]``."""
+        (:func:`~marl_aris.physics.ris.cophase`; on the cascaded channels of an estimate,
+        :func:`~marl_aris.physics.ris.cophase_cascaded`), ``[N, M, K]``."""
         if not self.use_ris or self.F == 0:
             return torch.zeros(self.num_envs, self.M, self.K, dtype=self.dtype, device=self.device)
+        if channels.cascaded is not None:
+            return cophase_cascaded(edge_cascaded(channels.cascaded, self.members, self.edge_user),
+                                    self.member_mask, self.target_cluster(channels.uav_xy))
         return cophase(channels.g_br, channels.scale_br, channels.g_ru, channels.scale_ru,
                        self.members, self.member_mask, self.edge_user,
                        self.target_cluster(channels.uav_xy))
@@ -440,7 +557,11 @@ class BatchedSimulator:
 
     def rng_state(self) -> dict:
         """Everything random the simulator holds, for exact checkpoint / resume."""
-        return {"noise": self.noise.get_state(), "layout": self.layout_rng_state()}
+        state = {"noise": self.noise.get_state(), "layout": self.layout_rng_state()}
+        for name, stream in (("csi", self.csi_noise), ("users", self.user_noise)):
+            if stream is not None:
+                state[name] = stream.get_state()
+        return state
 
     def layout_rng_state(self) -> list:
         """The states of the layout-resampling generators (the ``layout`` part of
@@ -450,14 +571,19 @@ class BatchedSimulator:
     def set_rng_state(self, state: dict) -> None:
         """Restore :meth:`rng_state`."""
         self.noise.set_state(state["noise"])
+        for name, stream in (("csi", self.csi_noise), ("users", self.user_noise)):
+            if stream is not None and name in state:
+                stream.set_state(state[name])
         for j, st in enumerate(state["layout"]):
             if st is not None:
                 self._layout_rngs[j] = np.random.default_rng()
                 self._layout_rngs[j].bit_generator.state = st
 
     def close(self) -> None:
-        """Stop the noise worker thread."""
-        self.noise.close()
+        """Stop the noise worker threads."""
+        for stream in (self.noise, self.csi_noise, self.user_noise):
+            if stream is not None:
+                stream.close()
 
     # ---------------------------------------------------------------------------------------
     # convenience
