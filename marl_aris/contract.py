@@ -304,7 +304,8 @@ class AgentContract:
         per_ris = PHASE_PARAMS[a.phase_param].size(K) if phases else 0
         lam = dict(low=LAM_LOW, high=LAM_HIGH, bounded_map=a.lam_param)
         if a.mode == "joint":
-            dim = joint_state_dim(M, layout.num_obstacles, layout.num_cells, layout.num_users)
+            dim = joint_state_dim(M, layout.num_obstacles, layout.num_cells, layout.num_users,
+                                  cfg.scenario.user_mobility != "none")
             groups = {"joint": GroupSpec("joint", ("joint",), dim, M if moves else 0, NUM_MOVES,
                                          M * per_ris, P if lams else 0, **lam)}
         else:

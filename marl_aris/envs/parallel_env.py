@@ -70,7 +70,9 @@ class ArisCompNomaParallelEnv(ParallelEnv):
     next                  U       R_u of the last slot (c0.., f0..), bps/Hz       0      inf
     ====================  ======  ==============================================  =====  ======
 
-    Before the first slot the rates are 0 and the lambdas ``system.initial_lam``.
+    Before the first slot the rates are 0 and the lambdas ``system.initial_lam``. With moving
+    users (``scenario.user_mobility``) 2U values follow: every user's x_u/(L/2), y_u/(L/2) in
+    [-1, 1]; the local views below always hold the users' current offsets.
 
     ``uav_<m>`` (``3 + 4 n_o + 5 n_u + 4 n_b + 3 n_v`` values with ``n_o, n_u, n_b, n_v`` =
     ``agents.obs_obstacles, obs_users, obs_bs, obs_uavs``; 40 by default), offsets divided by

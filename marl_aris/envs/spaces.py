@@ -49,7 +49,10 @@ def joint_state_space(sim: BatchedSimulator) -> spaces.Box:
     M, O, I, U = sim.M, sim.O, sim.I, sim.U
     low = [-1.0] * (2 * M) + [0.0] * (M * O) + [0.0] * I + [0.0] * U
     high = [1.0] * (2 * M) + [_up(math.sqrt(2.0))] * (M * O) + [1.0] * I + [INF] * U
-    assert len(low) == joint_state_dim(M, O, I, U)
+    if sim.mobile:  # user positions / (L/2)
+        low += [-1.0] * (2 * U)
+        high += [1.0] * (2 * U)
+    assert len(low) == joint_state_dim(M, O, I, U, sim.mobile)
     return _box(low, high)
 
 

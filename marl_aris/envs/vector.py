@@ -79,7 +79,7 @@ class VectorEnv:
         self.contract = self.sim.contract
         self.groups = self.contract.groups
         s = self.sim
-        self.state_dim = joint_state_dim(s.M, s.O, s.I, s.U)
+        self.state_dim = joint_state_dim(s.M, s.O, s.I, s.U, s.mobile)
         self._acc = self._zero_accumulators()
         self._episodes_done = 0
         self.slot = 0

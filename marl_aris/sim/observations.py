@@ -6,8 +6,9 @@ Three views of the same state:
   ``[x_m, y_m (2M), d(m, o) (M*O), lambda_i (I), R_u (U)]``, 9 values for the paper's setup.
   Positions are divided by L/2 (so they lie in [-1, 1]), distances by L; lambdas as applied
   (0 for a BS outside every cluster) and rates in bps/Hz as computed in the last slot (zeros
-  before the first slot). It is the joint agent's observation and ``state()`` for the shared
-  critic.
+  before the first slot); with moving users (``scenario.user_mobility``) the user positions
+  ``x_u/(L/2), y_u/(L/2)`` (2U) follow. It is the joint agent's observation and ``state()`` for
+  the shared critic.
 * :func:`uav_observations` -- ``[N, M, D_uav]``, one fixed-size local view per UAV agent.
 * :func:`power_observations` -- ``[N, P, D_pow]``, one fixed-size local view per power agent
   (P = clustered BSs).
@@ -30,9 +31,11 @@ LOCAL_SCALE_M = 75.0
 """metres per unit of the local (per-entity) offsets: half the paper's 150 m area"""
 
 
-def joint_state_dim(num_uavs: int, num_obstacles: int, num_cells: int, num_users: int) -> int:
-    """2M + M*O + I + U (paper: 2 + O + I + sum C_i + F = 9)."""
-    return 2 * num_uavs + num_uavs * num_obstacles + num_cells + num_users
+def joint_state_dim(num_uavs: int, num_obstacles: int, num_cells: int, num_users: int,
+                    moving_users: bool = False) -> int:
+    """2M + M*O + I + U (paper: 2 + O + I + sum C_i + F = 9), + 2U with moving users."""
+    users = num_users * (3 if moving_users else 1)
+    return 2 * num_uavs + num_uavs * num_obstacles + num_cells + users
 
 
 def joint_state(sim, rates: torch.Tensor | None = None) -> torch.Tensor:
@@ -41,13 +44,17 @@ def joint_state(sim, rates: torch.Tensor | None = None) -> torch.Tensor:
     Layout of one row: ``x_0/(L/2), y_0/(L/2), ..., x_{M-1}/(L/2), y_{M-1}/(L/2)``, then
     ``||p_m - p_o|| / L`` for m = 0..M-1 (outer) and o = 0..O-1 (inner, horizontal distance),
     then ``lambda_0..lambda_{I-1}``, then ``R_c0..R_c{I-1}, R_f0..R_f{F-1}`` in bps/Hz
-    (``rates [N, U]`` instead of the last slot's when given, as in every view below).
+    (``rates [N, U]`` instead of the last slot's when given, as in every view below), then, with
+    moving users only, ``x_u/(L/2), y_u/(L/2)`` of every user u (the layout's order).
     """
     rates = sim.rates if rates is None else rates
     N, L = sim.num_envs, sim.layout.area_m
     pos = sim.uav_xy / (L / 2.0)
     dist = (sim.uav_xy.unsqueeze(2) - sim.obstacles_xy.unsqueeze(1)).square().sum(-1).sqrt() / L
-    return torch.cat([pos.reshape(N, -1), dist.reshape(N, -1), sim.lam, rates], dim=-1)
+    parts = [pos.reshape(N, -1), dist.reshape(N, -1), sim.lam, rates]
+    if sim.mobile:
+        parts.append((sim.user_xy / (L / 2.0)).reshape(N, -1))
+    return torch.cat(parts, dim=-1)
 
 
 @dataclass(frozen=True)
