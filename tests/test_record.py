@@ -14,7 +14,7 @@ import rerun as rr
 import torch
 from rerun.chunk import RrdReader
 
-from baselines import RandomPolicy
+from baselines import ClosedFormPolicy, RandomPolicy
 from marl_aris.config import load_config
 from marl_aris.errors import UserError
 from marl_aris.evaluation import run_episodes
@@ -446,3 +446,36 @@ def test_no_ris_draws_no_reflected_links_and_oma_logs_no_lambda(tmp_path, paper_
     assert "/metrics/reward" in temporal or "metrics/reward" in {p.lstrip("/") for p in temporal}
     for path in absent:
         assert path.lstrip("/") not in {p.lstrip("/") for p in temporal}, path
+
+
+def test_moving_users_are_recorded_with_trails(tmp_path):
+    """With ``scenario.user_mobility`` the users are points on the slot timeline with trails from
+    their start, and the links end at the users' positions of the slot."""
+    cfg = load_config(PAPER, {"scenario.slots": T, "scenario.user_mobility": "random_walk",
+                              "scenario.user_speed_mps": 3.0})
+    out = tmp_path / "walk.rrd"
+    recorder = EpisodeRecorder(episode_files(out, 1, "walk", "closed_form", 0, cfg))
+    users = []
+
+    def hook(sim, step, first):
+        users.append(step.user_xy[0].numpy().copy())
+        recorder(sim, step, first)
+
+    run_episodes(cfg, ClosedFormPolicy(), 1, seed=2, hook=hook)
+    users = np.concatenate([np.array(users), np.zeros((T, 3, 1))], axis=-1)  # [T, U, 3]
+    assert not np.allclose(users[0], users[-1]), "the users should move"
+    _, center = column(out, "/world/users/center", "Points3D:positions")
+    _, edge = column(out, "/world/users/edge", "Points3D:positions")
+    np.testing.assert_allclose(np.array(center), users[:, :2], atol=1e-4)
+    np.testing.assert_allclose(np.array(edge), users[:, 2:], atol=1e-4)
+    for u, name in enumerate(["c0", "c1", "f0"]):
+        _, trail = column(out, f"/world/users/{name}/trail", "LineStrips3D:strips")
+        assert len(trail) == T
+        for s, (strip,) in enumerate(trail):
+            assert len(strip) == s + 2
+            np.testing.assert_allclose(strip[-1], users[s, u], atol=1e-4)
+    _, links = column(out, "/world/uav/0/links", "LineStrips3D:strips")
+    np.testing.assert_allclose(np.array(links[-1])[:, 2], users[-1, [0, 2, 1, 2]], atol=1e-4)
+    kinds = archetypes(out)
+    assert "/world/users/center" in kinds and not any(
+        ch.is_static for ch in chunks(out) if ch.entity_path == "/world/users/center")

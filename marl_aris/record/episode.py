@@ -19,6 +19,10 @@ path                           archetype    content
 ``world/uav/<m>/links``        LineStrips3D BS -> ARIS m -> user for every served pair, coloured
                                             by the user's rate (:func:`style.rate_colors`);
                                             not with ``system.ris: false``
+``world/users/<kind>``         Points3D     moving users only (``scenario.user_mobility``),
+                                            kind ``center`` or ``edge`` (standing users are
+                                            static geometry)
+``world/users/<name>/trail``   LineStrips3D a moving user's path from its start to this slot
 ``phases/uav_<m>``             BarChart     the K phases theta_mk applied (rad, [-pi, pi));
                                             not with ``system.ris: false``
 ``metrics/rates``              Scalars      R_u per user (bps/Hz), one series per user
@@ -56,6 +60,7 @@ class EpisodeTrace:
 
     Attributes:
         uav_xy: ``[T, M, 2]`` metres, ARIS positions after each slot's move.
+        user_xy: ``[T, U, 2]`` metres, user positions of each slot.
         theta: ``[T, M, K]`` rad, phases applied (after quantisation).
         rates: ``[T, U]`` bps/Hz, R_u.
         sum_rate: ``[T]`` bps/Hz, R_sum.
@@ -67,6 +72,7 @@ class EpisodeTrace:
     """
 
     uav_xy: np.ndarray
+    user_xy: np.ndarray
     theta: np.ndarray
     rates: np.ndarray
     sum_rate: np.ndarray
@@ -146,12 +152,14 @@ def trails(uav_xyz: np.ndarray, start_xyz: np.ndarray) -> tuple[np.ndarray, np.n
     return path[index], lengths
 
 
-def link_strips(scene: Scene, uav_xyz: np.ndarray) -> np.ndarray:
+def link_strips(scene: Scene, uav_xyz: np.ndarray, user_xyz: np.ndarray | None = None) -> np.ndarray:
     """BS -> ARIS -> user polylines of one ARIS at every slot.
 
     Args:
         scene: the geometry (its :meth:`Scene.links` pairs).
         uav_xyz: ``[T, 3]`` the ARIS positions (metres).
+        user_xyz: ``[T, U, 3]`` the users' positions of every slot (moving users); default the
+            scene's.
 
     Returns:
         ``[T, P, 3, 3]`` metres: for each slot and served pair, (BS, ARIS, user).
@@ -161,7 +169,7 @@ def link_strips(scene: Scene, uav_xyz: np.ndarray) -> np.ndarray:
     return np.stack([
         np.broadcast_to(scene.bs_xyz[bs], (T, P, 3)),
         np.broadcast_to(uav_xyz[:, None, :], (T, P, 3)),
-        np.broadcast_to(scene.user_xyz[user], (T, P, 3)),
+        np.broadcast_to(scene.user_xyz[user], (T, P, 3)) if user_xyz is None else user_xyz[:, user],
     ], axis=2)
 
 
@@ -261,12 +269,45 @@ def log_series_styles(rec: rr.RecordingStream, scene: Scene) -> None:
             rec.log(path, rr.SeriesLines(names=names), static=True)
 
 
+def log_users(rec: rr.RecordingStream, scene: Scene, slot: list, users_xyz: np.ndarray) -> None:
+    """Moving users on the ``slot`` timeline: centre and edge users as points, each user's trail
+    from its start (``scene.user_xyz``) to the slot.
+
+    Args:
+        users_xyz: ``[T, U, 3]`` metres, the users' positions of every slot.
+    """
+    T, U = users_xyz.shape[:2]
+    I = scene.num_cells
+    groups = [("center", slice(0, I), style.CENTER_USER_COLOR),
+              ("edge", slice(I, U), style.EDGE_USER_COLOR)]
+    for kind, rows, color in groups:
+        names = scene.user_names[rows]
+        n = len(names)
+        if not n:
+            continue
+        rows_n = np.full(T, n)
+        rec.send_columns(f"world/users/{kind}", slot, rr.Points3D.columns(
+            positions=users_xyz[:, rows].reshape(T * n, 3),
+            colors=np.tile(np.asarray(color, dtype=np.uint8), (T * n, 1)),
+            radii=np.full(T * n, style.USER_RADIUS_M), labels=names * T).partition(rows_n))
+    for u, name in enumerate(scene.user_names):
+        points, lengths = trails(users_xyz[:, u], scene.user_xyz[u])
+        rec.send_columns(f"world/users/{name}/trail", slot, [
+            line_strips(points, lengths, np.ones(T, dtype=np.int64)),
+            *rr.LineStrips3D.columns(colors=np.tile(style.TRAIL_COLOR, (T, 1)).astype(np.uint8),
+                                     radii=np.full(T, style.TRAIL_RADIUS_M))])
+
+
 def log_episode(rec: rr.RecordingStream, scene: Scene, trace: EpisodeTrace) -> None:
     """Log one episode on the ``slot`` timeline (static geometry is :func:`log_scene`'s job)."""
     T = trace.slots
     slot = [rr.TimeColumn(SLOT_TIMELINE, sequence=np.arange(T))]
     _, user = scene.links()
     P = len(user)
+    users_xyz = None
+    if scene.users_move:
+        users_xyz = np.concatenate([trace.user_xy, np.zeros((T, trace.user_xy.shape[1], 1))], -1)
+        log_users(rec, scene, slot, users_xyz)
     for m in range(scene.num_uavs):
         xyz = np.concatenate([trace.uav_xy[:, m], np.full((T, 1), scene.uav_height_m)], axis=1)
         color = np.where(trace.safety_violation[:, m, None], style.UAV_VIOLATION_COLOR,
@@ -283,7 +324,7 @@ def log_episode(rec: rr.RecordingStream, scene: Scene, trace: EpisodeTrace) -> N
         if P and scene.ris:  # no reflected path without a RIS
             rows = np.full(T, P)
             rec.send_columns(f"world/uav/{m}/links", slot, [
-                line_strips(link_strips(scene, xyz), np.full(T * P, 3), rows),
+                line_strips(link_strips(scene, xyz, users_xyz), np.full(T * P, 3), rows),
                 *rr.LineStrips3D.columns(
                     colors=style.rate_colors(trace.rates[:, user]).reshape(T * P, 3),
                     radii=np.full(T * P, style.LINK_RADIUS_M)).partition(rows)])

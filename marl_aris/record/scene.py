@@ -52,6 +52,8 @@ class Scene:
         uav_start_xy: ``[M, 2]`` UAV starts.
         ris: the ARIS reflect (``system.ris``); without, no links or phases are drawn.
         noma: the BSs split their power (``system.access: noma``); with OMA no lambda is logged.
+        users_move: users move (``scenario.user_mobility``): they are logged per slot with
+            trails (:func:`~marl_aris.record.episode.log_episode`), ``user_xyz`` is their start.
     """
 
     area_m: float
@@ -68,6 +70,7 @@ class Scene:
     uav_start_xy: np.ndarray
     ris: bool = True
     noma: bool = True
+    users_move: bool = False
 
     @property
     def num_uavs(self) -> int:
@@ -118,6 +121,7 @@ def scenes_from_sim(sim: BatchedSimulator) -> list[Scene]:
             uav_start_xy=starts[j],
             ris=sim.use_ris,
             noma=sim.cfg.system.access == "noma",
+            users_move=sim.mobile,
         )
         for j in range(sim.num_envs)
     ]
@@ -177,10 +181,11 @@ def log_scene(rec: rr.RecordingStream, scene: Scene) -> None:
                                            labels=[f"cell {i}" for i in range(I)],
                                            colors=style.CELL_COLOR, radii=style.OUTLINE_RADIUS_M),
             static=True)
-    rec.log("world/users/center", rr.Points3D(scene.user_xyz[:I], labels=scene.user_names[:I],
-                                              colors=style.CENTER_USER_COLOR,
-                                              radii=style.USER_RADIUS_M), static=True)
-    if len(scene.user_xyz) > I:
+    if not scene.users_move:  # moving users are logged per slot by log_episode
+        rec.log("world/users/center", rr.Points3D(scene.user_xyz[:I], labels=scene.user_names[:I],
+                                                  colors=style.CENTER_USER_COLOR,
+                                                  radii=style.USER_RADIUS_M), static=True)
+    if len(scene.user_xyz) > I and not scene.users_move:
         rec.log("world/users/edge", rr.Points3D(scene.user_xyz[I:], labels=scene.user_names[I:],
                                                 colors=style.EDGE_USER_COLOR,
                                                 radii=style.USER_RADIUS_M), static=True)

@@ -108,6 +108,8 @@ class StepOutput:
         safety_violation: ``[N, M]`` bool, xi_m (move cancelled).
         sic_ok: ``[N, F]`` bool, gamma_ci->f >= gamma_f at every centre user of the cluster.
         uav_xy: ``[N, M, 2]`` metres, positions after the move.
+        user_xy: ``[N, U, 2]`` metres, user positions of the slot (they move with
+            ``scenario.user_mobility``).
         theta: ``[N, M, K]`` rad, phases applied (after quantisation).
         lam: ``[N, I]``, lambdas applied (0 for BSs outside every cluster).
         t: ``[N]`` long, slots elapsed in the episode after this one.
@@ -122,6 +124,7 @@ class StepOutput:
     safety_violation: torch.Tensor
     sic_ok: torch.Tensor
     uav_xy: torch.Tensor
+    user_xy: torch.Tensor
     theta: torch.Tensor
     lam: torch.Tensor
     t: torch.Tensor
@@ -514,7 +517,8 @@ class BatchedSimulator:
         self.rates = rates
         return StepOutput(
             rates=rates, sum_rate=rates.sum(-1), reward=r, qos_violation=zeta,
-            safety_violation=self._violated, sic_ok=sic_ok, uav_xy=self.uav_xy, theta=theta,
+            safety_violation=self._violated, sic_ok=sic_ok, uav_xy=self.uav_xy, user_xy=self.user_xy,
+            theta=theta,
             lam=lam, t=self.t, truncated=self.t >= self.T, channels=channels,
         )
 
