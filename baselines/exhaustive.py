@@ -20,6 +20,14 @@ from (layout, config, seed, code version; :func:`plan_digest`). A cached plan is
 it is used (:func:`load_cached_plan`): a stale, altered or damaged file is recomputed, and a cache
 that cannot be written means no cache, not a failure.
 Only one UAV is supported (a joint search over M paths grows as 5^(M T)).
+
+**Moving users** (``scenario.user_mobility``): no path can be planned for users whose walk is
+random, so exhaustive search becomes a *per-slot best move* (labelled so in every report): each
+slot, the move of the five whose position has the highest expected reward, estimated as in the
+reward map (``baseline.mc_samples`` common fading draws, fresh each slot, CSI-aware co-phasing and
+the coarse-to-fine lambda search) at the users' positions at the start of the slot
+(:class:`GreedyPlanner`); illegal moves are never chosen. Then co-phasing and the exact lambda
+search on the slot's CSI, as with a plan. It is a myopic reference, not an upper bound.
 """
 
 from __future__ import annotations
@@ -40,7 +48,7 @@ import torch
 from marl_aris.config import Config, config_to_dict, load_config
 from marl_aris.errors import UserError
 from marl_aris.io import atomic_write_bytes
-from marl_aris.physics.mobility import MOVES
+from marl_aris.physics.mobility import MOVES, apply_moves
 from marl_aris.policies import Action, Policy
 from marl_aris.scenario.build import build_layout
 from marl_aris.scenario.layout import Layout
@@ -346,8 +354,54 @@ def plan(cfg: Config, seed: int = 0, device: torch.device | str = "cpu",
     return result
 
 
+MOBILE_LABEL = "per-slot best move"
+"""what exhaustive search is with moving users (see the module docstring)"""
+
+
+class GreedyPlanner:
+    """The per-slot best move of every environment of ``sim`` (moving users; module docstring).
+
+    Args:
+        sim: the simulator of the episodes (one UAV).
+        seed: seed of the Monte Carlo fading draws.
+    """
+
+    def __init__(self, sim: BatchedSimulator, seed: int):
+        self.sim = sim
+        self.mc = sim.cfg.baseline.mc_samples
+        self.candidates = len(MOVES)
+        cfg = load_config(sim.cfg, {"scenario.user_mobility": "none"})  # users placed by hand
+        self.eval = BatchedSimulator(cfg, sim.num_envs * self.candidates * self.mc, sim.device,
+                                     seed=seed, prefetch=False, layout=sim.layout)
+        self.gen = torch.Generator(device=sim.device).manual_seed(seed)
+
+    def moves(self) -> torch.Tensor:
+        """``[N, 1]`` long: the best legal move of every environment this slot."""
+        sim, ev, C, mc = self.sim, self.eval, self.candidates, self.mc
+        N = sim.num_envs
+        move = torch.arange(C, device=sim.device).expand(N, C)
+        pos = sim.uav_xy.expand(N, C, 2).reshape(N * C, 1, 2)
+        sc = sim.cfg.scenario
+        new, bad = apply_moves(pos, move.reshape(N * C, 1), sc.step_m, sim.half_area_m,
+                               sim.obstacles_xy.repeat_interleave(C, 0), sc.forbidden_radius_m,
+                               sc.uav_separation_m)
+        ev.place_users(sim.user_xy.repeat_interleave(C * mc, 0))
+        draws = torch.randn(mc, ev.noise.width, dtype=ev.cdtype, device=ev.device,
+                            generator=self.gen)
+        channels = ev.draw_channels(new.repeat_interleave(mc, 0), draws.repeat(N * C, 1))
+
+        def fast_search(gain, gain_int):
+            return ev.lambda_search(gain, gain_int, exact=False)
+
+        lam = fast_search if sim.cfg.system.access == "noma" else None
+        reward = ev.finish(channels, ev.cophase, lam).reward.view(N, C, mc).double().mean(-1)
+        reward = reward.masked_fill(bad.view(N, C), float("-inf"))
+        return reward.argmax(-1, keepdim=True)
+
+
 class ExhaustivePolicy(Policy):
-    """Follow the exhaustive-search path; CSI-aware co-phasing and best lambda every slot."""
+    """Follow the exhaustive-search path; CSI-aware co-phasing and best lambda every slot (with
+    moving users the per-slot best move, :class:`GreedyPlanner`)."""
 
     name = "exhaustive"
     overrides = {"agents.phase_mode": "learned", "agents.trajectory": "learned"}
@@ -362,11 +416,21 @@ class ExhaustivePolicy(Policy):
         return cls(plan_seed=seed)
 
     def reset(self, sim: BatchedSimulator, seed: int) -> None:
+        self.greedy = None
+        if sim.mobile:
+            if sim.M != 1 or sim.cfg.scenario.resample_layout:
+                raise UserError("exhaustive search supports scenario.num_uavs = 1 and a fixed "
+                                f"layout (got {sim.M} UAVs, resample_layout "
+                                f"{sim.cfg.scenario.resample_layout})")
+            self.greedy = GreedyPlanner(sim, self.plan_seed)
+            return
         self.plan = plan(sim.cfg, self.plan_seed, sim.device)
         self.moves = self.plan.moves.to(sim.device)
 
     def act(self, sim: BatchedSimulator) -> Action:
+        lam = sim.lambda_search if sim.cfg.system.access == "noma" else None
+        if self.greedy is not None:
+            return Action(self.greedy.moves(), sim.cophase, lam)
         t = int(sim.t[0])  # every environment of a batch runs in lockstep
         move = self.moves[t].expand(sim.num_envs, 1)
-        lam = sim.lambda_search if sim.cfg.system.access == "noma" else None
         return Action(move.contiguous(), sim.cophase, lam)

@@ -108,3 +108,26 @@ def test_coarse_map_is_interpolated_at_the_true_coordinates():
     assert torch.allclose(fine[inside_y][:, inside_x], expect[inside_y][:, inside_x])
     assert torch.allclose(fine[:, xs > 70.0], 70.0 + 2.0 * ys.clamp(cy[0], cy[-1]).view(-1, 1)
                           .expand(-1, int((xs > 70.0).sum())))
+
+
+def test_with_moving_users_it_is_the_per_slot_best_move(small_cfg, tmp_path, monkeypatch):
+    """Moving users: no plan (nothing cached); every slot the legal move whose expected reward
+    at the users' current positions is highest; it moves toward better positions and so earns
+    at least what hovering earns."""
+    from baselines import ClosedFormPolicy
+    from baselines.exhaustive import GreedyPlanner
+    from marl_aris.sim.simulator import BatchedSimulator
+
+    monkeypatch.setenv("MARL_ARIS_CACHE", str(tmp_path))
+    cfg = load_config(small_cfg, {"scenario.user_mobility": "random_walk",
+                                  "scenario.user_speed_mps": 1.0})
+    ex = run_episodes(cfg, ExhaustivePolicy(), 16, seed=5)
+    cf = run_episodes(cfg, ClosedFormPolicy(), 16, seed=5)
+    assert not list(tmp_path.glob("exhaustive/*.pt"))
+    assert ex.safety_violations.sum() == 0  # illegal moves are never chosen
+    assert ex.reward.mean() >= cf.reward.mean() - 1.0
+    # the choice is the argmax of the planner's expected rewards: from a corner next to the
+    # area's edge it never picks the move out of the area
+    sim = BatchedSimulator(load_config(cfg, {"scenario.uav_start": [[75.0, 75.0]]}), 2)
+    moves = GreedyPlanner(sim, 0).moves()
+    assert moves.shape == (2, 1) and not set(moves.flatten().tolist()) & {1, 3}  # right, up

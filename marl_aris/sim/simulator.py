@@ -301,6 +301,13 @@ class BatchedSimulator:
         self._direct_scale[rows] = scale
         self._far_xy[rows] = torch.cat([self.bs_xy[rows], self.user_xy[rows]], -2)
 
+    def place_users(self, user_xy: torch.Tensor) -> None:
+        """Put the users at ``user_xy [N, U, 2]`` metres and refresh the channel geometry (for
+        planners that evaluate the users' current positions, e.g. exhaustive search with moving
+        users)."""
+        self.user_xy = user_xy.to(self.dtype).clone()
+        self._user_geometry(slice(None))
+
     # ---------------------------------------------------------------------------------------
     # reset
     # ---------------------------------------------------------------------------------------
