@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from marl_aris.config import Config
+from marl_aris.config import Config, load_config
 from marl_aris.policies import Action, Policy
 from marl_aris.sim.simulator import BatchedSimulator
 
@@ -63,6 +63,9 @@ def search_lambdas(cfg: Config, moves: torch.Tensor | None = None,
         device: torch device of the search.
     """
     b = cfg.baseline
+    # the search scores lambdas on the reward, which is computed on the true channels: the CSI
+    # quality of CSI-aware methods (channel.csi_nmse_db) plays no part
+    cfg = load_config(cfg, {"channel.csi_nmse_db": None})
     sim = BatchedSimulator(cfg, b.los_search_episodes, device, seed=search_seed(b.los_search_seed),
                            prefetch=False)
     gains: list[torch.Tensor] = []

@@ -1,7 +1,11 @@
-"""``marl-aris reproduce paper|scale [--out DIR] [--quick]``: the paper's Figs. 2-5 in one command,
-or the scale-out study (``scale``: shared-critic MO-PPO, closed form and no RIS vs the number of
-cells I and ARIS M, and zero-shot transfer across sizes; files ``scale.csv``, ``scale.png``,
-``scale.md``, see :mod:`marl_aris.reproduce.scale`).
+"""``marl-aris reproduce paper|scale|robustness [--out DIR] [--quick]``: the paper's Figs. 2-5 in
+one command, or the scale-out study (``scale``: shared-critic MO-PPO, closed form and no RIS vs
+the number of cells I and ARIS M, and zero-shot transfer across sizes; files ``scale.csv``,
+``scale.png``, ``scale.md``, see :mod:`marl_aris.reproduce.scale`), or the robustness study
+(``robustness``: the learned policy, LOS, closed form and no RIS as the CSI NMSE goes from perfect
+to -5 dB and users walk at up to a few m/s, at the paper size and at hex 8/3; files
+``robustness.csv``, ``robustness.png``, ``robustness.md``, see
+:mod:`marl_aris.reproduce.robustness`; ``--quick`` under 15 minutes on 2 cores).
 
 ``paper`` writes into DIR (default ``results/paper``, or ``results/paper_quick`` with ``--quick``):
 ``fig2_reward.csv``, ``fig3_rate_vs_pt.csv``, ``fig4_rate_vs_k.csv``, ``fig5_trajectory.csv``,
@@ -31,7 +35,7 @@ from marl_aris.runlock import hold_run_folder
 
 REPO_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "paper.yaml"
 """the paper config of a source checkout, the default ``--config``"""
-TARGET_NAMES = ("paper", "scale")
+TARGET_NAMES = ("paper", "scale", "robustness")
 """the targets of :data:`marl_aris.reproduce.TARGETS` (imported when a target runs, so that
 ``marl-aris --help`` does not load the training stack)"""
 DEFAULT_OUT = Path("results")
@@ -42,7 +46,8 @@ def register(sub) -> None:
     p = sub.add_parser("reproduce", help="reproduce the paper's figures (CSVs, PNGs, summary.md)",
                        description=__doc__)
     p.add_argument("target", choices=TARGET_NAMES,
-                   help="what to reproduce: paper = Figs. 2-5, scale = the scale-out study")
+                   help="what to reproduce: paper = Figs. 2-5, scale = the scale-out study, "
+                        "robustness = imperfect CSI and moving users")
     p.add_argument("--out", default=None,
                    help="output folder (default results/<target>, results/<target>_quick)")
     p.add_argument("--quick", action="store_true",

@@ -2,7 +2,8 @@
 
 Targets (:data:`TARGETS`): ``paper``, the paper's Figs. 2-5 (:mod:`marl_aris.reproduce.paper`);
 ``scale``, shared-critic MO-PPO vs the baselines over sizes and zero-shot transfer
-(:mod:`marl_aris.reproduce.scale`, its own budgets).
+(:mod:`marl_aris.reproduce.scale`, its own budgets); ``robustness``, the learned policy vs
+CSI-based optimisation as CSI degrades and users move (:mod:`marl_aris.reproduce.robustness`).
 What runs is in :mod:`marl_aris.reproduce.points` (methods, sweep points, the ``full`` and
 ``quick`` budgets); training goes through :mod:`marl_aris.sweep`, evaluation results are stored
 one file per method, point and seed (:mod:`marl_aris.reproduce.results`), so a second call
@@ -11,16 +12,21 @@ recomputes nothing that finished.
 
 from marl_aris.reproduce.paper import SUMMARY_NAME, Report, reproduce_paper
 from marl_aris.reproduce.points import BUDGETS, FULL, QUICK, Budget
+from marl_aris.reproduce.robustness import BUDGETS as ROBUSTNESS_BUDGETS
+from marl_aris.reproduce.robustness import SUMMARY_NAME as ROBUSTNESS_SUMMARY_NAME
+from marl_aris.reproduce.robustness import reproduce_robustness
 from marl_aris.reproduce.scale import BUDGETS as SCALE_BUDGETS
 from marl_aris.reproduce.scale import SUMMARY_NAME as SCALE_SUMMARY_NAME
 from marl_aris.reproduce.scale import reproduce_scale
 
-TARGETS = {"paper": reproduce_paper, "scale": reproduce_scale}
+TARGETS = {"paper": reproduce_paper, "scale": reproduce_scale, "robustness": reproduce_robustness}
 """reproduction target name -> ``fn(out, budget, base, device, backend, workers) -> Report``"""
-TARGET_BUDGETS = {"paper": BUDGETS, "scale": SCALE_BUDGETS}
+TARGET_BUDGETS = {"paper": BUDGETS, "scale": SCALE_BUDGETS, "robustness": ROBUSTNESS_BUDGETS}
 """reproduction target name -> its budgets by name (``full``, ``quick``)"""
-TARGET_SUMMARIES = {"paper": SUMMARY_NAME, "scale": SCALE_SUMMARY_NAME}
+TARGET_SUMMARIES = {"paper": SUMMARY_NAME, "scale": SCALE_SUMMARY_NAME,
+                    "robustness": ROBUSTNESS_SUMMARY_NAME}
 """reproduction target name -> the markdown file it writes"""
 
-__all__ = ["BUDGETS", "FULL", "QUICK", "SCALE_BUDGETS", "TARGETS", "TARGET_BUDGETS",
-           "TARGET_SUMMARIES", "Budget", "Report", "reproduce_paper", "reproduce_scale"]
+__all__ = ["BUDGETS", "FULL", "QUICK", "ROBUSTNESS_BUDGETS", "SCALE_BUDGETS", "TARGETS", "TARGET_BUDGETS",
+           "TARGET_SUMMARIES", "Budget", "Report", "reproduce_paper", "reproduce_robustness",
+           "reproduce_scale"]
