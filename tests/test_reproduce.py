@@ -312,3 +312,45 @@ def test_cli_names_every_target_without_loading_the_training_stack():
     from marl_aris.reproduce import TARGETS
 
     assert set(TARGET_NAMES) == set(TARGETS)
+
+
+def test_reproduce_paper_over_layouts(tmp_path, monkeypatch, capsys):
+    """``--layouts 2``: one whole reproduction per layout seed, every method over layouts x
+    seeds, each finding as 'holds on X of 2 layouts'; bad values exit 2."""
+    from marl_aris.reproduce import TARGET_BUDGETS
+    from marl_aris.reproduce import layouts as lay_mod
+
+    monkeypatch.setenv("MARL_ARIS_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setitem(TARGET_BUDGETS["paper"], "quick", tiny_budget())
+    out = tmp_path / "out"
+    rc = main(["reproduce", "paper", "--quick", "--layouts", "2", "--out", str(out), "--device",
+               "cpu", "--set", "scenario.slots=20", "--set", "scenario.layout_seed=3"])
+    assert rc == 0 and "layouts.md" in capsys.readouterr().out
+    assert (out / "layout3" / "summary.md").is_file() and (out / "layout4" / "summary.md").is_file()
+    with open(out / "layouts.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert tuple(rows[0]) == lay_mod.CSV_COLUMNS
+    assert {r["layout_seed"] for r in rows} == {"3", "4"}
+    # each layout's own reproduction holds the same numbers
+    one = json.loads((out / "layout4" / "points" / "closed_form" / "pt20_k120" / "seed0.json").read_text())
+    assert any(r["method"] == "closed_form" and r["layout_seed"] == "4" and r["tx_power_dbm"] == "20.0"
+               and float(r["reward"]) == one["mean_reward"] for r in rows)
+    md = (out / "layouts.md").read_text()
+    assert "of 2 layouts" in md and "| Closed form (hover) | 20 | 120 | 2 |" in md
+    for target, n in (("paper", "0"), ("scale", "2")):
+        assert main(["reproduce", target, "--layouts", n, "--out", str(tmp_path / "bad")]) == 2
+        assert "--layouts" in capsys.readouterr().err and not (tmp_path / "bad").exists()
+
+
+def test_layout_findings_are_counted():
+    from pathlib import Path
+
+    from marl_aris.reproduce.layouts import count_findings
+    from marl_aris.reproduce.paper import Report
+    from marl_aris.reproduce.tables import Finding
+
+    reports = {s: Report(Path("."), [Finding("a", h, ""), Finding("b", None, "")], [], 0.0)
+               for s, h in ((0, True), (1, False), (2, True))}
+    a, b = count_findings(reports, [0, 1, 2])
+    assert (a.holds, a.detail) == (False, "holds on 2 of 3 layouts; not on layout seed 1")
+    assert b.holds is None and "not measured" in b.detail

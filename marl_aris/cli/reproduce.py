@@ -12,7 +12,8 @@ to -5 dB and users walk at up to a few m/s, at the paper size and at hex 8/3; fi
 a PNG per figure, ``summary.md`` (every method at every point, mean +- 95% CI over seeds, and the
 paper's findings checked on the data) and ``results.json``; training runs under ``DIR/runs``,
 evaluation results under ``DIR/points``. A second call with the same DIR recomputes nothing that
-finished. ``--quick`` (about 8 minutes on 2 cores, measured) runs fewer points, seeds and
+finished. ``--layouts N`` repeats it over N layout seeds (:mod:`marl_aris.reproduce.layouts`).
+``--quick`` (about 8 minutes on 2 cores, measured) runs fewer points, seeds and
 episodes; see ``marl_aris/reproduce/points.py`` for both budgets. Exit status 1 when a training run failed
 (the others still run and the figures show what finished).
 """
@@ -54,6 +55,11 @@ def register(sub) -> None:
                    help="the quick budget: fewer points, 2 seeds, shorter training (about 8 min on 2 cores)")
     p.add_argument("--config", default=None,
                    help=f"paper config every method starts from (default {REPO_CONFIG})")
+    p.add_argument("--layouts", type=int, default=1, metavar="N",
+                   help="paper: repeat the reproduction over N layout seeds (scenario.layout_seed "
+                        "+ 0..N-1, each in DIR/layout<seed>/) and report every method over "
+                        "layouts x seeds and each finding as 'holds on X of N layouts' "
+                        "(layouts.md, layouts.csv); default 1, one layout")
     p.add_argument("--backend", choices=["local", "ray"], default="local",
                    help="sweep backend of the training runs (default local)")
     p.add_argument("--workers", type=int, default=None,
@@ -70,6 +76,10 @@ def run(args: argparse.Namespace) -> int:
     if not config.is_file():
         raise UserError(f"--config {str(config)!r} does not exist (give the paper config, "
                         "configs/paper.yaml of the repository)")
+    if args.layouts < 1:
+        raise UserError(f"--layouts must be >= 1, got {args.layouts}")
+    if args.layouts > 1 and args.target != "paper":
+        raise UserError(f"--layouts applies to reproduce paper, not {args.target}")
     base = load_config(config, args.overrides)
     budget = TARGET_BUDGETS[args.target]["quick" if args.quick else "full"]
     default = DEFAULT_OUT / (args.target + ("_quick" if args.quick else ""))
@@ -80,9 +90,17 @@ def run(args: argparse.Namespace) -> int:
     device = resolve_device(args.device, base)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
     with hold_run_folder(out):  # one reproduction per folder (each training run locks its own)
-        report = TARGETS[args.target](out, budget, base, device, args.backend, args.workers)
+        if args.layouts > 1:
+            from marl_aris.reproduce.layouts import SUMMARY_NAME, reproduce_paper_layouts
+
+            report = reproduce_paper_layouts(out, budget, base, device, args.backend, args.workers,
+                                             args.layouts)
+            summary = SUMMARY_NAME
+        else:
+            report = TARGETS[args.target](out, budget, base, device, args.backend, args.workers)
+            summary = TARGET_SUMMARIES[args.target]
     print(f"reproduce {args.target} ({budget.name}): {report.wall_s / 60:.1f} min, "
-          f"files in {report.out}/ ({TARGET_SUMMARIES[args.target]})")
+          f"files in {report.out}/ ({summary})")
     mark = {True: "holds", False: "DOES NOT HOLD", None: "not measured"}
     for f in report.findings:
         print(f"  [{mark[f.holds]}] {f.claim}: {f.detail}")
