@@ -15,7 +15,7 @@ Choice of the sweep points (measured with ``closed_form`` and ``exhaustive`` on 
   CoMP-OMA has neither limit on its edge user (full-power JT without intra-cluster
   interference), so it closes on NOMA at high power: with CSI-aware phases OMA reaches 17.1 bps/Hz
   at 40 dBm against NOMA's 17.3. 30 dBm is therefore the top of the figure, where NOMA's advantage
-  is still clear; see the README for what happens beyond.
+  is still clear; see ``docs/reproduce.md`` for what happens beyond.
 * K (Fig. 4, P_t = 10 dBm): doubling from 15 to 240 elements. The sum-rate gain per element is
   small (the best lambda shifts rate from centre user c1 to the edge user as K grows), about
   0.1-0.2 bps/Hz per doubling, so equal steps of K (30, 60, 90, ...) give differences that are

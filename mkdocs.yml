@@ -1,0 +1,64 @@
+site_name: marl_aris
+site_description: Multi-agent RL for aerial-RIS-assisted CoMP-NOMA networks
+docs_dir: docs
+site_dir: site
+strict: true
+theme:
+  name: readthedocs
+markdown_extensions:
+  - tables
+  - toc:
+      permalink: true
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: null
+            show_source: false
+            show_root_heading: true
+            members_order: source
+            show_if_no_docstring: false
+validation:
+  nav:
+    omitted_files: warn
+    not_found: warn
+  links:
+    not_found: warn
+    anchors: warn
+    unrecognized_links: warn
+exclude_docs: |
+  training_curve.py
+nav:
+  - Home: index.md
+  - Quick start: quickstart.md
+  - Layout of the code: layout.md
+  - Environments: environments.md
+  - Training: training.md
+  - The marl_aris learner: learner.md
+  - Baselines: baselines.md
+  - Reproducing the paper:
+      - Reproducing the paper: reproduce.md
+      - Full run summary: reproduce/summary_full.md
+  - Scale-out: scale.md
+  - Sweeps: sweeps.md
+  - Playback in rerun: playback.md
+  - Performance: performance.md
+  - GPU: gpu.md
+  - What is guaranteed: guarantees.md
+  - API reference:
+      - Environments: api/envs.md
+      - Simulator: api/sim.md
+      - Physics: api/physics.md
+      - Scenario: api/scenario.md
+      - Agent contract: api/contract.md
+      - Algorithm: api/algo.md
+      - Training: api/train.md
+      - Configuration: api/config.md
+      - Baselines: api/baselines.md
+      - Recording: api/record.md
+      - Reproduction and sweeps: api/reproduce.md
+      - Run folders: api/rundir.md
