@@ -260,3 +260,30 @@ def test_ctrl_c_ends_a_running_sweep_with_one_line_and_resumable_runs(tmp_path):
     assert proc.returncode == 130, stderr
     assert stderr == "marl-aris sweep: interrupted\n", stderr
     assert not list(out.rglob("*.tmp"))
+
+
+def test_layouts_repeat_every_point_and_seed_and_aggregate_over_them(tmp_path):
+    """``--layouts N``: every grid point and seed on N layout seeds; the layout is not a grid
+    value, so aggregate.csv is over layouts x seeds and results.csv names each run's layout."""
+    from marl_aris.sweep.aggregate import aggregate_table, results_table
+    from marl_aris.sweep.jobs import JobResult
+
+    jobs = make_jobs("configs/paper.yaml", {PT: [10, 20]}, 2, tmp_path,
+                     overrides={"scenario.layout_seed": 4}, layouts=3)
+    assert len(jobs) == 2 * 2 * 3
+    assert jobs[0].name == "tx_power_dbm=10__seed0__layout4" and jobs[2].name.endswith("__layout6")
+    assert [j.config.scenario.layout_seed for j in jobs[:3]] == [4, 5, 6]
+    assert all(j.params == {PT: 10.0} for j in jobs[:6])
+    results = [JobResult(j, "done", {}, metrics={"reward": float(i)}) for i, j in enumerate(jobs)]
+    columns, rows = aggregate_table(results)
+    assert [r["seeds"] for r in rows] == [6, 6]
+    assert rows[0]["reward_mean"] == pytest.approx(2.5)  # runs 0..5: 2 seeds x 3 layouts
+    columns, rows = results_table(results)
+    assert columns.index("layout_seed") == columns.index("seed") + 1
+    assert [r["layout_seed"] for r in rows[:3]] == [4, 5, 6]
+    # without --layouts nothing changes
+    assert "layout_seed" not in results_table(results[:1])[0]
+    with pytest.raises(UserError, match="scenario.layout_seed"):
+        make_jobs("configs/paper.yaml", {"scenario.layout_seed": [0, 1]}, 1, tmp_path, layouts=2)
+    with pytest.raises(UserError, match="--layouts"):
+        make_jobs("configs/paper.yaml", {}, 1, tmp_path, layouts=0)

@@ -37,6 +37,9 @@ def register(sub) -> None:
                         "grid is the product of all keys")
     p.add_argument("--seeds", type=int, default=1,
                    help="seeds per grid point: train.seed + 0..N-1 (default 1)")
+    p.add_argument("--layouts", type=int, default=1,
+                   help="layout seeds per grid point and seed: scenario.layout_seed + 0..N-1; "
+                        "aggregate.csv is then over layouts x seeds (default 1)")
     p.add_argument("--backend", choices=["local", "ray"], default="local",
                    help="local: process pool on this machine (default); ray: a Ray task per job")
     p.add_argument("--address", default=None,
@@ -109,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
     make_backend(args.backend, args.address, args.workers)  # bad options fail before any work
     default = Path("sweeps") / Path(args.config).stem
     out = check_out_dir(str(default) if args.out is None else args.out)
-    jobs = make_jobs(base, parse_grid(args.grid), args.seeds, out, device=device)
+    jobs = make_jobs(base, parse_grid(args.grid), args.seeds, out, device=device,
+                     layouts=args.layouts)
     with hold_run_folder(out):  # one sweep per sweep folder (each job locks its run folder)
         return _sweep(args, jobs, out, device)
 

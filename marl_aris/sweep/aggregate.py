@@ -90,12 +90,18 @@ def results_table(results: Sequence[JobResult]) -> tuple[list[str], list[dict]]:
     """Columns and rows of results.csv: name, grid values, seed, status, error, wall_s, backend,
     host, run_dir, then every metric of the summaries (empty where a job has none)."""
     params = _param_keys(results)
-    metrics = _metric_keys(results, set(params) | set(JOB_COLUMNS))
-    columns = ["name", *params, *JOB_COLUMNS[1:], *metrics]
+    metrics = _metric_keys(results, set(params) | set(JOB_COLUMNS) | {"layout_seed"})
+    # several layouts per grid point (``sweep --layouts``): say which layout each run had
+    layouts = len({r.job.config.scenario.layout_seed for r in results}) > 1 and \
+        "scenario.layout_seed" not in params
+    fixed = [JOB_COLUMNS[1], *(["layout_seed"] if layouts else []), *JOB_COLUMNS[2:]]
+    columns = ["name", *params, *fixed, *metrics]
     rows = []
     for r in results:
         row: dict[str, Any] = {"name": r.job.name}
         row.update({k: _cell(r.job.params[k]) if k in r.job.params else "" for k in params})
+        if layouts:
+            row["layout_seed"] = r.job.config.scenario.layout_seed
         row.update(seed=r.job.seed, status=r.status, error=r.error, wall_s=round(r.wall_s, 3),
                    backend=r.backend, host=r.host, run_dir=str(r.job.run_dir))
         row.update({k: r.metrics.get(k, "") for k in metrics})
@@ -104,8 +110,9 @@ def results_table(results: Sequence[JobResult]) -> tuple[list[str], list[dict]]:
 
 
 def aggregate_table(results: Sequence[JobResult]) -> tuple[list[str], list[dict]]:
-    """Columns and rows of aggregate.csv: the grid values, ``seeds`` (finished runs), ``failed``,
-    then ``<metric>_mean`` and ``<metric>_ci95`` for every metric, over the finished seeds."""
+    """Columns and rows of aggregate.csv: the grid values, ``seeds`` (finished runs: seeds x
+    layouts with ``sweep --layouts``), ``failed``, then ``<metric>_mean`` and ``<metric>_ci95``
+    for every metric, over the finished runs."""
     params = _param_keys(results)
     metrics = _metric_keys(results, set(params) | set(JOB_COLUMNS))
     groups: dict[tuple, list[JobResult]] = {}

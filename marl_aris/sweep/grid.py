@@ -25,6 +25,8 @@ from marl_aris.sweep.jobs import RUNS_DIR, TrainJob
 
 SEED_KEY = "train.seed"
 """the config key a job's seed is written to (set by ``seeds``, never by the grid)"""
+LAYOUT_KEY = "scenario.layout_seed"
+"""the config key a job's layout seed is written to with ``layouts > 1``"""
 _SAFE = re.compile(r"[A-Za-z0-9._+-]+")
 _MAX_NAME = 200
 """longest job name (a folder name; file systems allow 255 bytes)"""
@@ -84,8 +86,10 @@ def make_jobs(
     out_dir: str | Path,
     overrides: Mapping[str, Any] | Sequence[str] | None = None,
     device: str = "cpu",
+    layouts: int = 1,
 ) -> list[TrainJob]:
-    """One :class:`TrainJob` per grid point and seed, in grid order then seed order.
+    """One :class:`TrainJob` per grid point and seed (and layout), in grid order then seed order
+    (then layout order).
 
     Every job's config is loaded and its layout built here, so a bad value stops the sweep before
     anything runs rather than failing one job.
@@ -97,14 +101,24 @@ def make_jobs(
         out_dir: the sweep folder; job ``name`` runs in ``out_dir/runs/name``.
         overrides: applied to the base config before the grid (as ``--set``).
         device: ``cpu``, ``cuda`` or ``auto`` (resolved where the job runs).
+        layouts: N > 1 repeats every grid point and seed over the layout seeds
+            ``scenario.layout_seed + 0 .. N-1`` of the base config (job names end in
+            ``__layout<seed>``); the layouts are not grid values, so the aggregate of a point is
+            over layouts x seeds (layouts as a sample of the scenario, not a parameter).
 
     Raises:
-        ConfigError: an unknown key or a bad value, naming the grid key; ``train.seed`` in the
-            grid; two points with the same job name.
+        ConfigError: an unknown key or a bad value, naming the grid key; ``train.seed`` (or, with
+            layouts, ``scenario.layout_seed``) in the grid; two points with the same job name.
     """
     base = load_config(source, overrides)
     if SEED_KEY in grid:
         raise ConfigError(f"grid key {SEED_KEY!r}: give seeds with --seeds, not as a grid key")
+    if layouts < 1:
+        raise UserError(f"--layouts must be >= 1, got {layouts}")
+    if layouts > 1 and LAYOUT_KEY in grid:
+        raise ConfigError(f"grid key {LAYOUT_KEY!r}: give layouts with --layouts or as a grid key, "
+                          "not both")
+    layout_seeds = [base.scenario.layout_seed + k for k in range(layouts)] if layouts > 1 else [None]
     for key, values in grid.items():
         if not values:
             raise ConfigError(f"grid key {key!r}: no values")
@@ -124,12 +138,16 @@ def make_jobs(
         cfg = _point_config(base, point, where)
         params = {k: _get_dotted(cfg, k) for k in keys}  # canonical types (10 -> 10.0 for floats)
         for seed in seeds:
-            job_cfg = load_config(cfg, {SEED_KEY: int(seed)})
-            name = job_name(params, int(seed))
-            if name in seen:
-                raise ConfigError(f"grid points {seen[name]} and {params} give the same job {name!r}")
-            seen[name] = params
-            jobs.append(TrainJob(name, job_cfg, runs / name, params, device))
+            for ls in layout_seeds:
+                job_cfg = load_config(cfg, {SEED_KEY: int(seed)})
+                name = job_name(params, int(seed))
+                if ls is not None:
+                    job_cfg = _point_config(job_cfg, {LAYOUT_KEY: ls}, f"{where}, layout seed {ls}")
+                    name += f"__layout{ls}"
+                if name in seen:
+                    raise ConfigError(f"grid points {seen[name]} and {params} give the same job {name!r}")
+                seen[name] = params
+                jobs.append(TrainJob(name, job_cfg, runs / name, params, device))
     return jobs
 
 
