@@ -44,6 +44,9 @@ nav:
       - Reproducing the paper: reproduce.md
       - Full run summary: reproduce/summary_full.md
   - Scale-out: scale.md
+  - "Beyond the paper: CSI, moving users, layouts":
+      - Imperfect CSI, moving users, layouts, robustness: beyond-paper.md
+      - Robustness summary (quick): beyond/robustness_quick.md
   - Sweeps: sweeps.md
   - Playback in rerun: playback.md
   - Performance: performance.md
