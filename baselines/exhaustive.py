@@ -423,7 +423,9 @@ class ExhaustivePolicy(Policy):
                                 f"layout (got {sim.M} UAVs, resample_layout "
                                 f"{sim.cfg.scenario.resample_layout})")
             self.greedy = GreedyPlanner(sim, self.plan_seed)
+            self.variant = MOBILE_LABEL
             return
+        self.variant = None
         self.plan = plan(sim.cfg, self.plan_seed, sim.device)
         self.moves = self.plan.moves.to(sim.device)
 

@@ -31,6 +31,10 @@ class Policy(ABC):
     """the ``--policy`` name (its entry in :data:`marl_aris.registry.POLICIES`)"""
     overrides: ClassVar[dict] = {}
     """config overrides the policy needs (e.g. ``{"system.ris": False}`` for no-RIS)"""
+    variant: str | None = None
+    """what the policy became on the last :meth:`reset`'s scenario when that differs from what
+    its name says (exhaustive search with moving users: ``per-slot best move``); reports label
+    the policy with it"""
 
     @classmethod
     def from_seed(cls, seed: int) -> Policy:

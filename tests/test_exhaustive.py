@@ -121,7 +121,9 @@ def test_with_moving_users_it_is_the_per_slot_best_move(small_cfg, tmp_path, mon
     monkeypatch.setenv("MARL_ARIS_CACHE", str(tmp_path))
     cfg = load_config(small_cfg, {"scenario.user_mobility": "random_walk",
                                   "scenario.user_speed_mps": 1.0})
-    ex = run_episodes(cfg, ExhaustivePolicy(), 16, seed=5)
+    policy = ExhaustivePolicy()
+    ex = run_episodes(cfg, policy, 16, seed=5)
+    assert policy.variant == "per-slot best move"
     cf = run_episodes(cfg, ClosedFormPolicy(), 16, seed=5)
     assert not list(tmp_path.glob("exhaustive/*.pt"))
     assert ex.safety_violations.sum() == 0  # illegal moves are never chosen

@@ -205,12 +205,16 @@ def test_actions_outside_their_bounds_name_the_group_before_the_slot(part, index
     assert venv.sim.t.tolist() == [0, 0]  # nothing was applied
 
 
+@pytest.mark.parametrize("extra", [
+    {}, {"scenario.user_mobility": "random_walk", "scenario.user_speed_mps": 2.0,
+         "channel.csi_nmse_db": -10.0, "agents.phase_mode": "closed_form"}])
 @pytest.mark.parametrize("resample", [False, True])
-def test_state_dict_at_an_episode_boundary_resumes_the_same_episodes(resample):
+def test_state_dict_at_an_episode_boundary_resumes_the_same_episodes(resample, extra):
     """The trainer's resume goes through VectorEnv.state_dict / load_state_dict only: a fresh env
     loaded with the state taken after an automatic reset replays that reset and the episode
-    after it exactly (layouts resampled from the same generator state included)."""
-    cfg = load_config(None, {**SHORT, "scenario.resample_layout": resample})
+    after it exactly (layouts resampled from the same generator state included; with moving
+    users and imperfect CSI their streams too)."""
+    cfg = load_config(None, {**SHORT, "scenario.resample_layout": resample, **extra})
     gen = torch.Generator().manual_seed(0)
     venv = VectorEnv(cfg, 3, seed=5)
     venv.reset(seed=5)

@@ -39,10 +39,13 @@ def run(args: argparse.Namespace) -> int:
 
     stats = run_episodes(source.config, policy, args.episodes, args.seed, device)
     summary = summarize(stats, args.policy, args.seed)
+    if policy.variant:
+        summary["variant"] = policy.variant
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(f"policy {summary['policy']}: {summary['episodes']} episodes, seed {args.seed}")
+        label = summary["policy"] + (f" ({policy.variant})" if policy.variant else "")
+        print(f"policy {label}: {summary['episodes']} episodes, seed {args.seed}")
         print(f"  mean episode reward  {summary['mean_reward']:.2f} "
               f"+- {summary['reward_ci95']:.2f} (95% CI)")
         print(f"  mean sum rate        {summary['mean_sum_rate']:.3f} bps/Hz")

@@ -28,7 +28,7 @@ from marl_aris.sim.observations import (
     power_observations,
     uav_observations,
 )
-from marl_aris.sim.simulator import BatchedSimulator, StepOutput
+from marl_aris.sim.simulator import AUX_STREAMS, BatchedSimulator, StepOutput
 
 
 @dataclass
@@ -116,8 +116,10 @@ class VectorEnv:
         ``noise`` (the simulator's noise stream, as of the next block) and
         ``layout_before_reset`` (the layout generators as they were before that reset, so that
         :meth:`load_state_dict` replays it: with ``resample_layout`` the new episodes' layouts
-        come back)."""
-        return {"noise": self.sim.rng_state()["noise"], "layout_before_reset": self._layout_before_reset}
+        come back); with imperfect CSI or moving users also ``csi`` / ``users``, their streams."""
+        rng = self.sim.rng_state()
+        aux = {k: rng[k] for k in AUX_STREAMS if k in rng}
+        return {"noise": rng["noise"], "layout_before_reset": self._layout_before_reset, **aux}
 
     def load_state_dict(self, state: dict) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
         """Restore :meth:`state_dict` and replay the reset it was taken after; returns that
@@ -126,7 +128,9 @@ class VectorEnv:
         Raises:
             KeyError, ValueError, TypeError: ``state`` is not a :meth:`state_dict` of this env.
         """
-        self.sim.set_rng_state({"noise": state["noise"], "layout": state["layout_before_reset"]})
+        aux = {k: state[k] for k in AUX_STREAMS if k in state}
+        self.sim.set_rng_state({"noise": state["noise"], "layout": state["layout_before_reset"],
+                                **aux})
         return self.reset()
 
     def step(self, actions: dict[str, GroupAction]) -> VecStep:

@@ -138,6 +138,11 @@ USER_STREAM = 0x05E
 """spawn key of the user-heading noise stream (:func:`aux_seed`)"""
 
 
+AUX_STREAMS = ("csi", "users")
+"""names of the auxiliary streams in :meth:`BatchedSimulator.rng_state` (present only when the
+config uses them: imperfect CSI, moving users)"""
+
+
 def aux_seed(seed: int, key: int) -> int:
     """The seed of an auxiliary noise stream (CSI errors, user headings) from the simulator's
     seed: a stream of its own, independent of the channel draws."""
@@ -415,10 +420,7 @@ class BatchedSimulator:
             uniform = None
         h_direct = normal.narrow(1, 0, I * U).view(N, I, U) * self._direct_scale
         if not self.use_ris:
-            channels = SlotChannels(uav_xy, h_direct, None, None, None, None)
-            if self.csi_noise is not None:
-                channels.estimate = self.estimate(channels)
-            return channels
+            return self._with_estimate(SlotChannels(uav_xy, h_direct, None, None, None, None))
         # both hops of every ARIS at once: far ends = BSs then users, [N, M, I + U]
         sin_w, d = ris_link_geometry(uav_xy, self._far_xy, self._far_dz2)  # [N, M, I + U]
         # g <- sqrt(kappa) a(w) + g (eq. 2, as rician_normalized_), sin w = dx / d_3D
@@ -433,7 +435,11 @@ class BatchedSimulator:
         scale_br = rician_scale(self.rho0 * d_br.pow(-alpha), self.kappa)
         scale_ru = rician_scale(self.rho0 * d_ru.pow(-alpha), self.kappa)
         phase = None if uniform is None else uniform.view(N, M, K)
-        channels = SlotChannels(uav_xy, h_direct, g_br, scale_br, g_ru, scale_ru, phase)
+        return self._with_estimate(SlotChannels(uav_xy, h_direct, g_br, scale_br, g_ru, scale_ru,
+                                                phase))
+
+    def _with_estimate(self, channels: SlotChannels) -> SlotChannels:
+        """``channels`` with their estimate attached (imperfect CSI only)."""
         if self.csi_noise is not None:
             channels.estimate = self.estimate(channels)
         return channels
@@ -569,7 +575,7 @@ class BatchedSimulator:
     def rng_state(self) -> dict:
         """Everything random the simulator holds, for exact checkpoint / resume."""
         state = {"noise": self.noise.get_state(), "layout": self.layout_rng_state()}
-        for name, stream in (("csi", self.csi_noise), ("users", self.user_noise)):
+        for name, stream in zip(AUX_STREAMS, (self.csi_noise, self.user_noise)):
             if stream is not None:
                 state[name] = stream.get_state()
         return state
@@ -582,7 +588,7 @@ class BatchedSimulator:
     def set_rng_state(self, state: dict) -> None:
         """Restore :meth:`rng_state`."""
         self.noise.set_state(state["noise"])
-        for name, stream in (("csi", self.csi_noise), ("users", self.user_noise)):
+        for name, stream in zip(AUX_STREAMS, (self.csi_noise, self.user_noise)):
             if stream is not None and name in state:
                 stream.set_state(state[name])
         for j, st in enumerate(state["layout"]):
