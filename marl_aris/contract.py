@@ -181,6 +181,14 @@ class GroupSpec:
         x = self.low + (self.high - self.low) * BOUNDED_MAPS[self.bounded_map](u[..., a:])
         return torch.cat([theta, x], -1)
 
+    def pre_action(self, x: torch.Tensor) -> torch.Tensor:
+        """Bounded values ``x [..., num_bounded]`` in the open interval (low, high) -> the
+        pre-actions u that :meth:`to_bounds` maps onto them (the inverse of ``bounded_map``;
+        for ``fold`` the branch through u in [-2, 2]), e.g. the starting Gaussian mean of a
+        policy that should begin at given values."""
+        y = (x - self.low) / (self.high - self.low)
+        return BOUNDED_INVERSES[self.bounded_map](y)
+
     def bounds(self, dtype: torch.dtype, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
         """``[C]`` closed bounds of the continuous values: ``[-pi, pi]`` for the angles,
         ``[low, high]`` for the rest (cached per dtype and device; read-only)."""
@@ -208,6 +216,19 @@ BOUNDED_MAPS: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
 }
 """``agents.lam_param`` -> the map of an unbounded pre-action onto (0, 1): ``sigmoid``, a smooth
 bijection (the paper's lambda = 0.5 + 0.5 sigmoid(u)), or ``fold`` (:func:`_fold`)"""
+
+
+def _unfold(y: torch.Tensor) -> torch.Tensor:
+    """The pre-action u in [-2, 2] that :func:`_fold` maps onto y (clamped into its range)."""
+    t = ((y - FOLD_MARGIN) / (1.0 - 2.0 * FOLD_MARGIN)).clamp(0.0, 1.0)
+    return 4.0 * t - 2.0
+
+
+BOUNDED_INVERSES: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
+    "sigmoid": torch.logit,
+    "fold": _unfold,
+}
+"""the inverse of each map of :data:`BOUNDED_MAPS` (:meth:`GroupSpec.pre_action`)"""
 
 _BOUNDS: dict[tuple, tuple[torch.Tensor, torch.Tensor]] = {}
 

@@ -4,6 +4,7 @@ objectives, the closed-form gradients against autograd, advantages, normalisers,
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -344,3 +345,68 @@ def test_fold_map_reaches_the_bounds_with_full_slope_and_stays_inside():
     folded = GroupSpec(**{**spec.__dict__, "bounded_map": "fold"})
     lam = folded.to_bounds(torch.tensor([[-2.0]]))
     assert 0.5 < float(lam) < 0.501  # lambda's lower bound, reached at u = -2
+
+
+@pytest.mark.parametrize("bounded_map", ["sigmoid", "fold"])
+def test_pre_action_inverts_the_bounded_map(bounded_map):
+    spec = GroupSpec(**{**_spec("g", 1, 3, 0, 2, 2).__dict__, "bounded_map": bounded_map})
+    lam = torch.tensor([0.501, 0.505, 0.75, 0.93, 0.999], dtype=torch.float64)
+    u = spec.pre_action(lam)
+    back = spec.to_bounds(torch.cat([torch.zeros(5, 2, dtype=torch.float64),
+                                     torch.stack([u, u], -1)], -1))[:, 2]
+    torch.testing.assert_close(back, lam)
+
+
+def test_init_mean_starts_the_gaussian_means_where_asked():
+    model = ActorCritic(JOINT, state_dim=5, hidden=8, log_std_init=0.0)
+    actor = model.actors["joint"]
+    start = torch.tensor([0.0, 0.0, 0.0, 0.0, -4.6, 2.1])
+    actor.init_mean(start)
+    logits, mean = actor(torch.zeros(3, 1, 6))
+    torch.testing.assert_close(mean, start.expand(3, 1, 6))
+    assert torch.count_nonzero(logits) == 0  # the move logits keep their zero bias
+
+
+@pytest.mark.parametrize("groups", [JOINT, PER_ENTITY], ids=["joint", "per_entity"])
+def test_discrete_policy_reads_its_own_advantage_in_both_gradient_paths(groups):
+    """``adv_discrete`` (train.gae_lambda_moves): the discrete surrogate uses it, the continuous
+    one keeps ``adv``; the closed-form gradient follows autograd; equal to ``adv``, nothing
+    changes."""
+    model, mb = _tiny_batch(groups)
+    model.double()
+    mb = mb.map(lambda v: v.double() if v.is_floating_point() else v)
+    opts = LossOptions(0.1)
+    same = moppo_loss(model, replace(mb, adv_discrete=mb.adv.clone()), opts)[1]
+    plain = moppo_loss(model, mb, opts)[1]
+    for k in plain:
+        torch.testing.assert_close(same[k], plain[k])
+    own = replace(mb, adv_discrete=-2.0 * mb.adv)
+    terms = moppo_loss(model, own, opts)[1]
+    torch.testing.assert_close(terms["pg_loss_continuous"], plain["pg_loss_continuous"])
+    if any(s.num_heads for s in groups.values()):
+        assert not torch.isclose(terms["pg_loss_discrete"], plain["pg_loss_discrete"])
+    flat = flatten_parameters(model)
+    moppo_backward(model, own, opts)
+    manual = flat.grad.clone()
+    flat.grad.zero_()
+    moppo_loss(model, own, opts)[0].backward()
+    assert torch.allclose(manual, flat.grad, atol=1e-12, rtol=1e-9)
+
+
+def test_target_kl_stops_the_epochs_once_the_policy_has_moved_that_far():
+    """A tiny target_kl ends the update after its first epoch: the same networks as E = 1."""
+    from marl_aris.algo.update import UpdateOptions, ppo_update
+
+    def run(opts):
+        torch.manual_seed(0)  # the same networks each time
+        model, mb = _tiny_batch(JOINT, B=16)
+        flat = flatten_parameters(model)
+        optimizer = torch.optim.Adam([flat], lr=1e-2)
+        ppo_update(model, optimizer, flat, mb, LossOptions(0.1), opts, torch.Generator().manual_seed(1))
+        return flat.detach().clone()
+
+    one = run(UpdateOptions(epochs=1, minibatch_size=8))
+    early = run(UpdateOptions(epochs=5, minibatch_size=8, target_kl=1e-12))
+    full = run(UpdateOptions(epochs=5, minibatch_size=8))
+    assert torch.equal(early, one)
+    assert not torch.equal(full, one)

@@ -20,6 +20,7 @@ import yaml
 from baselines import RandomPolicy
 from marl_aris.cli import main
 from marl_aris.config import config_to_dict, load_config
+from marl_aris.config.train import TrainConfig
 from marl_aris.errors import CheckpointError, UserError
 from marl_aris.evaluation import run_episodes
 from marl_aris.run_dir import CHECKPOINT_NAME
@@ -394,3 +395,44 @@ def test_a_checkpoint_with_an_invalid_config_names_the_checkpoint(tmp_path, caps
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1
     assert "edited.pt' holds an invalid config: unknown config key 'scenario.bogus'" in err
+
+
+@pytest.mark.parametrize("mode", ["joint", "per_entity"])
+@pytest.mark.parametrize("lam_param", ["sigmoid", "fold"])
+def test_lam_init_los_starts_the_lambdas_at_the_los_search(tmp_path, mode, lam_param):
+    """train.lam_init: los -- the untrained policy's lambdas are the ``los`` baseline's searched
+    constants (per_entity: one shared power policy, at the mean pre-action of its BSs'); the
+    phase means stay at 0."""
+    from baselines.los import search_lambdas
+
+    cfg = tiny(**{"train.lam_init": "los", "agents.mode": mode, "agents.lam_param": lam_param,
+                  "baseline.los_search_episodes": 2})
+    lam = search_lambdas(cfg)[[0, 1]].float()  # the paper's two clustered BSs
+    assert not torch.allclose(lam, torch.full_like(lam, 0.75))
+    trainer = Trainer(cfg, tmp_path, device="cpu", progress=False)
+    try:
+        group = "joint" if mode == "joint" else "power"
+        actor = trainer.model.actors[group]
+        bias = actor.net.layers[-1].bias.detach()[actor.num_heads * actor.num_choices:]
+        start = actor.spec.to_bounds(bias)
+        a = actor.spec.num_angles
+        want = lam if mode == "joint" else actor.spec.to_bounds(actor.spec.pre_action(lam).mean()[None])
+        torch.testing.assert_close(start[a:], want, rtol=0, atol=1e-5)
+        assert torch.count_nonzero(bias[:a]) == 0
+    finally:
+        trainer.close()
+
+
+def test_per_head_advantages_and_kl_early_stopping_train_and_are_off_by_default(tmp_path):
+    """train.gae_lambda_moves and train.target_kl change the updates; their defaults (null)
+    are the plain loss and schedule."""
+    runs = {}
+    for name, extra in (("plain", {}), ("moves", {"train.gae_lambda_moves": 0.95}),
+                        ("kl", {"train.target_kl": 1e-9})):
+        cfg = tiny(**{"train.advantage": "gae", "train.gae_lambda": 0.0, "train.episodes": 4, **extra})
+        train(cfg, tmp_path / name, device="cpu", progress=False)
+        runs[name] = without(read_csv(tmp_path / name / "updates.csv"), "wall_s", "steps_per_s")
+    assert runs["moves"][0]["pg_loss_discrete"] != runs["plain"][0]["pg_loss_discrete"]
+    assert runs["kl"][0]["approx_kl_continuous"] != runs["plain"][0]["approx_kl_continuous"]
+    defaults = TrainConfig()
+    assert defaults.gae_lambda_moves is None and defaults.target_kl is None and defaults.lam_init == "none"

@@ -14,6 +14,10 @@ surrogates and entropy bonuses, plus the value loss::
 
     loss = sum_g [ -L_d^CLIP - L_c^CLIP - c_H (H_d + H_c) ] + c_v 1/2 E[(V(s) - G)^2]
 
+The discrete surrogate uses the batch's ``adv_discrete`` where it has one (per-head advantages:
+a longer GAE for the moves, whose effect lasts, than for the phases and lambdas, whose effect is
+one slot's), else the same A_t as the continuous one.
+
 **Changing the loss.** :func:`moppo_loss` is the loss: it returns the scalar that autograd
 differentiates (the reference gradient) and the logged terms. A new term or variant (per-head
 advantages, value clipping, another distribution) is a change there plus, where it needs a
@@ -126,6 +130,7 @@ def moppo_loss(model: ActorCritic, mb: Batch,
         groups that have that policy (0 where none has), and the value loss.
     """
     adv = mb.adv.unsqueeze(-1)
+    adv_d = adv if mb.adv_discrete is None else mb.adv_discrete.unsqueeze(-1)
     parts: dict[str, list[torch.Tensor]] = {k: [] for k in TERMS}
     for name, actor in model.actors.items():
         g = mb.groups[name]
@@ -133,7 +138,7 @@ def moppo_loss(model: ActorCritic, mb: Batch,
         policies = []
         if actor.num_heads:
             logp, ent = categorical_log_prob_entropy(logits, g.discrete)
-            policies.append(("discrete", logp, g.logp_discrete_old, ent.mean()))
+            policies.append(("discrete", logp, g.logp_discrete_old, ent.mean(), adv_d))
         if actor.cont_dim:
             ent = gaussian_entropy(actor.log_std)
             a, C = actor.spec.num_angles, actor.cont_dim
@@ -141,12 +146,12 @@ def moppo_loss(model: ActorCritic, mb: Batch,
                 old_bounded = g.logp_cont_old - g.logp_angles_old
                 for sl, logp_old in ((slice(0, a), g.logp_angles_old), (slice(a, C), old_bounded)):
                     logp = gaussian_log_prob(g.u[..., sl], mean[..., sl], actor.log_std[sl])
-                    policies.append(("continuous", logp, logp_old, ent / 2))
+                    policies.append(("continuous", logp, logp_old, ent / 2, adv))
             else:
                 logp = gaussian_log_prob(g.u, mean, actor.log_std)
-                policies.append(("continuous", logp, g.logp_cont_old, ent))
-        for kind, logp, logp_old, ent in policies:
-            pg, kl, cf = clipped_surrogate(logp, logp_old, adv, opts.clip_coef)
+                policies.append(("continuous", logp, g.logp_cont_old, ent, adv))
+        for kind, logp, logp_old, ent, a_t in policies:
+            pg, kl, cf = clipped_surrogate(logp, logp_old, a_t, opts.clip_coef)
             for key, value in (("pg_loss", pg), ("approx_kl", kl), ("clipfrac", cf),
                                ("entropy", ent)):
                 parts[f"{key}_{kind}"].append(value)
@@ -183,6 +188,7 @@ def moppo_backward(model: ActorCritic, mb: Batch, opts: LossOptions) -> None:
     :func:`fused_supports` of ``opts``."""
     clip_coef, vf_coef, ent_coef = opts.clip_coef, opts.vf_coef, opts.ent_coef
     adv = mb.adv.unsqueeze(-1)  # [B, 1], the team advantage of every agent
+    adv_d = adv if mb.adv_discrete is None else mb.adv_discrete.unsqueeze(-1)
     B = adv.shape[0]
     for name, actor in model.actors.items():
         g = mb.groups[name]
@@ -198,7 +204,7 @@ def moppo_backward(model: ActorCritic, mb: Batch, opts: LossOptions) -> None:
             p = logp_all.exp()  # [B, A, H, n]
             onehot = g.onehot
             logp = (onehot * logp_all).sum((-1, -2))  # [B, A]
-            gd = _surrogate_grad(logp, g.logp_discrete_old, adv, clip_coef)
+            gd = _surrogate_grad(logp, g.logp_discrete_old, adv_d, clip_coef)
             g_logits = (onehot - p).mul_(gd[..., None, None])
             if ent_coef:
                 ent_h = (p * logp_all).sum(-1, keepdim=True).neg_()

@@ -117,6 +117,13 @@ class HybridActor(nn.Module):
             init[:spec.num_angles] = float(log_std_init_angles)
         self.log_std = nn.Parameter(init)
 
+    @torch.no_grad()
+    def init_mean(self, mean: torch.Tensor) -> None:
+        """Start the Gaussian means at ``mean`` ``[C]`` (pre-actions): the bias of the mean
+        rows of the output layer, whose weights (gain 0.01) add only a small state-dependent
+        part at the start. All agents of the group share it (parameter sharing)."""
+        self.net.layers[-1].bias[self.num_heads * self.num_choices:] = mean
+
     def split(self, out: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The head's output ``[..., n H + C]`` -> logits ``[..., H, n]`` and means ``[..., C]``."""
         k = self.num_heads * self.num_choices

@@ -18,10 +18,11 @@ field                    shape per sample   meaning
 =======================  =================  ==================================================
 
 and a :class:`Batch` adds, per sample, ``state [S]`` (normalised critic input), ``adv`` (the
-advantage) and ``ret`` (the critic target). The storage also holds, per slot and environment,
-``value`` (V(s_t), denormalised), ``reward`` (team reward r_t), ``truncated`` (the episode ended
-after slot t) and ``final_value`` (V of the episode's final state where truncated), and
-``last_value [N]``, V of the state after the segment, for bootstrapping.
+advantage), ``ret`` (the critic target) and, where the discrete policy has an advantage of its
+own, ``adv_discrete`` (else None: both policies use ``adv``). The storage also holds, per slot
+and environment, ``value`` (V(s_t), denormalised), ``reward`` (team reward r_t), ``truncated``
+(the episode ended after slot t) and ``final_value`` (V of the episode's final state where
+truncated), and ``last_value [N]``, V of the state after the segment, for bootstrapping.
 
 A new per-sample quantity (say an old value for value clipping) is one field of
 :class:`GroupBatch` or :class:`Batch`; :class:`PackedBatch` packs every field it finds.
@@ -57,13 +58,15 @@ class GroupBatch:
 
 @dataclass
 class Batch:
-    """B transitions: the critic's ``state [B, S]``, ``adv [B]``, ``ret [B]`` and the groups'
-    :class:`GroupBatch` es (group name -> ``[B, A, ...]``)."""
+    """B transitions: the critic's ``state [B, S]``, ``adv [B]``, ``ret [B]``, the groups'
+    :class:`GroupBatch` es (group name -> ``[B, A, ...]``) and ``adv_discrete [B]``, the
+    discrete policy's own advantage (None: ``adv``)."""
 
     state: torch.Tensor
     adv: torch.Tensor
     ret: torch.Tensor
     groups: dict[str, GroupBatch]
+    adv_discrete: torch.Tensor | None = None
 
     def map(self, fn) -> Batch:
         """A batch of ``fn(tensor)`` for every tensor (None stays None)."""
@@ -111,10 +114,12 @@ class RolloutStorage:
             ) for name, g in groups.items()
         }
 
-    def batch(self, slots: int, num_envs: int, adv: torch.Tensor, ret: torch.Tensor) -> Batch:
+    def batch(self, slots: int, num_envs: int, adv: torch.Tensor, ret: torch.Tensor,
+              adv_discrete: torch.Tensor | None = None) -> Batch:
         """The first ``slots`` slots of the first ``num_envs`` environments as a :class:`Batch`
-        of ``slots * num_envs`` samples, with advantages and returns ``[slots, num_envs]``."""
-        full = Batch(self.state, adv, ret, self.groups)
+        of ``slots * num_envs`` samples, with advantages and returns ``[slots, num_envs]`` (and
+        the discrete policy's own advantages, if any)."""
+        full = Batch(self.state, adv, ret, self.groups, adv_discrete)
         return full.map(lambda v: v[:slots, :num_envs].flatten(0, 1))
 
 

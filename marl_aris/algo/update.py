@@ -1,5 +1,6 @@
 """One PPO update (paper Algorithm 1, lines 12-15): E epochs over a batch in shuffled minibatches
-of B, one Adam step per minibatch after global gradient-norm clipping.
+of B, one Adam step per minibatch after global gradient-norm clipping; with a ``target_kl``, the
+epochs stop early once a policy has moved that far (KL early stopping, CleanRL).
 
 The gradient of each step is that of :func:`~marl_aris.algo.losses.moppo_loss`, by autograd or,
 for the plain loss, by the equal and faster closed form
@@ -35,6 +36,9 @@ class UpdateOptions:
     """global L2 norm the gradient is clipped to"""
     gradient: str = "fused"
     """``fused``: the closed-form gradient where it applies (else autograd); ``autograd``"""
+    target_kl: float | None = None
+    """stop after the epoch at which approx_kl of a policy on the whole batch exceeds this
+    (KL early stopping, CleanRL); None: all epochs"""
 
 
 def uses_fused(loss_fn: LossFn, loss: LossOptions, opts: UpdateOptions,
@@ -87,6 +91,11 @@ def ppo_update(model: ActorCritic, optimizer: torch.optim.Optimizer, flat_params
             grad_norm += clip_grad_norm_(grad, opts.max_grad_norm)
             optimizer.step()
             steps += 1
+        if opts.target_kl is not None:
+            with torch.no_grad():
+                terms = loss_fn(model, batch, loss)[1]
+            if max(float(terms["approx_kl_discrete"]), float(terms["approx_kl_continuous"])) > opts.target_kl:
+                break
     with torch.no_grad():
         row = {k: float(v) for k, v in loss_fn(model, batch, loss)[1].items()}
     log_std = [a.log_std.detach() for a in model.actors.values() if a.cont_dim]

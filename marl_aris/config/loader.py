@@ -482,6 +482,11 @@ def validate(cfg: Config) -> None:
     for key, value in [("train.vf_coef", t.vf_coef), ("train.ent_coef", t.ent_coef)]:
         _require(value >= 0, key, ">= 0", value)
     _require(0.0 <= t.gae_lambda <= 1.0, "train.gae_lambda", "in [0, 1]", t.gae_lambda)
+    if t.gae_lambda_moves is not None:
+        _require(0.0 <= t.gae_lambda_moves <= 1.0, "train.gae_lambda_moves", "in [0, 1] or null",
+                 t.gae_lambda_moves)
+    if t.target_kl is not None:
+        _require(t.target_kl > 0.0, "train.target_kl", "positive or null", t.target_kl)
     for key in ("alpha_direct", "alpha_interference", "alpha_ris", "alpha_edge_direct"):
         value = getattr(c, key)
         _require(0 < value <= MAX_PATHLOSS_EXPONENT, f"channel.{key}",

@@ -41,6 +41,9 @@ class TrainConfig:
     """E, passes over each rollout per update"""
     minibatch_size: int = 128
     """B, transitions per minibatch"""
+    target_kl: float | None = None
+    """KL early stopping (CleanRL's ``target_kl``): after each epoch the update stops when the
+    approx_kl of either policy on the whole batch exceeds this (nats); null: all E epochs"""
     hidden: int = 64
     """neurons per hidden layer"""
     advantage: Literal["nstep", "gae"] = "nstep"
@@ -48,6 +51,11 @@ class TrainConfig:
     T^-slot segment (A3C); ``gae`` is generalised advantage estimation with ``gae_lambda``"""
     gae_lambda: float = 0.95
     """lambda of GAE (``advantage: gae``; CleanRL's default)"""
+    gae_lambda_moves: float | None = None
+    """lambda of the discrete (move) policy's own GAE advantages, if not the same advantage as
+    the continuous policy's (null): e.g. 0.95 for the moves, whose effect lasts, beside
+    ``advantage: gae, gae_lambda: 0`` for the phases and lambdas, whose effect is one slot's.
+    The critic's target stays that of ``advantage`` / ``gae_lambda``"""
     continuous_ratios: Literal["joint", "split"] = "joint"
     """importance ratios of the continuous policy: ``joint``, one over all its values (the
     paper's eq. 15), or ``split``, one for the phase values and one for the lambdas of a group,
@@ -71,6 +79,13 @@ class TrainConfig:
     log_std_init_phase: float | None = None
     """initial log sigma of the phase pre-actions, if not ``log_std_init`` (null): e.g. -2.3
     (0.1 rad) keeps ``los_residual`` phases near coherent while exploring, lambdas keep theirs"""
+    lam_init: Literal["none", "los"] = "none"
+    """starting Gaussian mean of the lambda pre-actions: ``none``, 0 (lambda 0.75 with the
+    sigmoid map; the paper's, CleanRL's zero bias), or ``los``, the constant lambdas that the
+    ``los`` baseline searches on its own noise stream (``baseline.los_search_seed``, never an
+    evaluation episode; :func:`baselines.los.search_lambdas`), mapped back through
+    ``agents.lam_param``. In ``per_entity`` mode the power agents share one policy, so they all
+    start at the mean pre-action of their BSs' constants"""
     norm_adv: bool = True
     """standardise the advantages of each rollout to zero mean and unit variance"""
     norm_obs: bool = True

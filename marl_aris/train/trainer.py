@@ -153,6 +153,8 @@ class Trainer:
             torch.manual_seed(init_seed)
             self.model = ActorCritic(self.groups, self.env.state_dim, t.hidden, t.log_std_init,
                                      t.log_std_init_phase)
+        if t.lam_init == "los":
+            self._start_at_los_lambdas()
         self.model.to(self.device)
         self.flat_params = flatten_parameters(self.model)  # one tensor for Adam and clipping
         fused = {"fused": True} if self.device.type in ("cpu", "cuda") else {}
@@ -168,7 +170,8 @@ class Trainer:
         self.storage = RolloutStorage(self.groups, t.rollout_slots, t.num_envs,
                                       self.env.state_dim, self.device)
         self.loss_options = LossOptions(t.clip_coef, t.vf_coef, t.ent_coef, t.continuous_ratios)
-        self.update_options = UpdateOptions(t.epochs, t.minibatch_size, t.max_grad_norm, t.gradient)
+        self.update_options = UpdateOptions(t.epochs, t.minibatch_size, t.max_grad_norm, t.gradient,
+                                            t.target_kl)
 
         # -- counters and the current observations -------------------------------------------------
         self.episodes_done = 0
@@ -177,6 +180,24 @@ class Trainer:
         self.wall_before = 0.0  # training wall time of earlier sessions (resume)
         self.user_names = self.env.user_names
         self._observe(*self.env.reset(seed=self.env_seed))
+
+    def _start_at_los_lambdas(self) -> None:
+        """``train.lam_init: los``: start every group's lambda means at the ``los`` baseline's
+        searched constants (angles at 0), through the actor's generic
+        :meth:`~marl_aris.algo.networks.HybridActor.init_mean`."""
+        from baselines.los import search_lambdas  # the edge: the algorithm stays wireless-free
+
+        clustered = list(self.env.contract.clustered_bs)
+        lam = search_lambdas(self.cfg, device=self.device)[clustered].float()  # [P], BS order
+        for actor in self.model.actors.values():
+            g = actor.spec
+            if not g.num_bounded:
+                continue
+            u = g.pre_action(lam.cpu())  # [P]
+            mean = torch.zeros(g.cont_dim)
+            # joint: the P lambdas of the one agent; power: one lambda per agent, shared policy
+            mean[g.num_angles:] = u if g.num_bounded == len(u) else u.mean()
+            actor.init_mean(mean)
 
     # ===========================================================================================
     # the policy and the normalised inputs
@@ -268,13 +289,20 @@ class Trainer:
         adv, ret = advantages(st.reward[:T_hat, :n], values, st.truncated[:T_hat, :n],
                               st.final_value[:T_hat, :n], st.last_value[:n], t.gamma,
                               1.0 if t.advantage == "nstep" else t.gae_lambda)
+        adv_moves = None
+        if t.gae_lambda_moves is not None:  # the moves' own advantages (train.gae_lambda_moves)
+            adv_moves = advantages(st.reward[:T_hat, :n], values, st.truncated[:T_hat, :n],
+                                   st.final_value[:T_hat, :n], st.last_value[:n], t.gamma,
+                                   t.gae_lambda_moves)[0]
         explained_var = 1.0 - float((ret - values).var() / ret.var().clamp(min=ADV_EPS))
         if t.norm_value:
             self.value_norm.update(ret)
             ret = self.value_norm.normalize(ret, clip=None)
         if t.norm_adv:
             adv = (adv - adv.mean()) / (adv.std() + ADV_EPS)
-        batch = st.batch(T_hat, n, adv, ret)
+            if adv_moves is not None:
+                adv_moves = (adv_moves - adv_moves.mean()) / (adv_moves.std() + ADV_EPS)
+        batch = st.batch(T_hat, n, adv, ret, adv_moves)
         row = ppo_update(self.model, self.optimizer, self.flat_params, batch, self.loss_options,
                          self.update_options, self.gen)
         self.updates_done += 1
