@@ -59,6 +59,7 @@ agents:
   obs_bs: 2
   lam_param: sigmoid         # lambda = 0.5 + 0.5 sigmoid(u) (fold: a triangle wave reaching the bounds)
   actor_rates: true          # actors see the last rates (paper); false: only the critic does
+  actor_lambdas: true        # actors see the last lambdas (paper); false: only the critic does
   agent_id_features: false
 train:                       # MO-PPO, Table I (marl_aris/config/train.py documents each key)
   episodes: 750              # N
@@ -68,10 +69,12 @@ train:                       # MO-PPO, Table I (marl_aris/config/train.py docume
   clip_coef: 0.1
   gamma: 0.98
   epochs: 20                 # E
+  target_kl: null            # KL early stopping after an epoch (nats); null: all E epochs
   minibatch_size: 128        # B
   hidden: 64
   advantage: nstep           # eq. 14 (A3C n-step return to the segment end); or gae
   gae_lambda: 0.95
+  gae_lambda_moves: null     # the moves' own GAE lambda, if not the same advantage
   continuous_ratios: joint    # eq. 15: one ratio over phases and lambdas; split: one each
   vf_coef: 0.5
   ent_coef: 0.0
@@ -80,6 +83,7 @@ train:                       # MO-PPO, Table I (marl_aris/config/train.py docume
   adam_eps: 1.0e-5
   log_std_init: 0.0
   log_std_init_phase: null   # of the phases, if not log_std_init
+  lam_init: none             # none: lambda means start at u = 0; los: at the los search's lambdas
   norm_adv: true
   norm_obs: true
   norm_value: true

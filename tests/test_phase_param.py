@@ -102,3 +102,29 @@ def test_actor_rates_off_hides_the_last_rates_from_the_actors_only():
         assert st.out.rates.min() > 0
         for env in envs:
             env.close()
+
+
+def test_actor_lambdas_off_hides_the_applied_lambdas_from_the_actors_only():
+    from marl_aris.envs.vector import ACTOR_LAMBDA
+
+    for mode in ("joint", "per_entity"):
+        over = {"agents.mode": mode, "scenario.slots": 10}
+        envs = [VectorEnv(load_config("configs/paper.yaml", {**over, "agents.actor_lambdas": flag}), 2)
+                for flag in (True, False)]
+        for env in envs:
+            env.reset(seed=0)
+            acts = {}
+            for n, s in env.groups.items():
+                cont = torch.zeros(2, s.num_agents, s.cont_dim)
+                cont[..., s.num_angles:] = 0.9  # every lambda 0.9
+                acts[n] = GroupAction(torch.full((2, s.num_agents, s.num_heads), 4), cont)
+            env.step(acts)
+        seen, hidden = (env.observations() for env in envs)
+        torch.testing.assert_close(envs[0].state(), envs[1].state())  # the critic keeps them
+        for name in seen:
+            differ = (seen[name] != hidden[name]).any((0, 1))
+            assert differ.any()  # the lambda columns, and only they, read ACTOR_LAMBDA
+            assert torch.allclose(seen[name][..., differ], torch.tensor(0.9))
+            assert (hidden[name][..., differ] == ACTOR_LAMBDA).all()
+        for env in envs:
+            env.close()

@@ -165,6 +165,11 @@ class AgentsConfig:
     """the actors' observations hold the last slot's rates (the paper's state); false reads them
     as 0 there (they are the last slot's fading, noise to a decision about the next slot), while
     the centralised critic's state keeps them. Training-side only, as ``phase_param``"""
+    actor_lambdas: bool = True
+    """the actors' observations hold the lambdas applied in the last slot (the paper's state);
+    false reads them as 0.75 there: during training they are the policy's own exploration
+    noise, and a deterministic policy that reads them feeds its lambda back into the next one.
+    The centralised critic's state keeps them. Training-side only, as ``phase_param``"""
     agent_id_features: bool = False
     """append a one-hot agent index to per-entity observations (breaks size transfer if on)"""
 

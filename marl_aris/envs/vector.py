@@ -199,16 +199,23 @@ class VectorEnv:
 # ---------------------------------------------------------------------------------------------
 
 
+ACTOR_LAMBDA = 0.75
+"""the lambda the actors read with ``agents.actor_lambdas: false`` (the middle of (0.5, 1))"""
+
+
 def observations(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[str, torch.Tensor]:
     """group -> ``[N, A, obs_dim]`` observations of ``sim``'s current state (``groups`` of its
-    contract); with ``agents.actor_rates: false`` the last slot's rates read as 0 (the critic's
-    :func:`~marl_aris.sim.observations.joint_state` keeps them)."""
-    rates = None if sim.cfg.agents.actor_rates else torch.zeros_like(sim.rates)
+    contract); with ``agents.actor_rates: false`` the last slot's rates read as 0, with
+    ``agents.actor_lambdas: false`` the last slot's lambdas as 0.75 (the critic's
+    :func:`~marl_aris.sim.observations.joint_state` keeps both)."""
+    a = sim.cfg.agents
+    rates = None if a.actor_rates else torch.zeros_like(sim.rates)
+    lam = None if a.actor_lambdas else torch.full_like(sim.lam, ACTOR_LAMBDA)
     if "joint" in groups:
-        return {"joint": joint_state(sim, rates).unsqueeze(1)}
+        return {"joint": joint_state(sim, rates, lam).unsqueeze(1)}
     sizes = LocalSizes.from_config(sim.cfg.agents)
-    obs = {"uav": uav_observations(sim, sizes, rates),
-           "power": power_observations(sim, sizes, rates)}
+    obs = {"uav": uav_observations(sim, sizes, rates, lam),
+           "power": power_observations(sim, sizes, rates, lam)}
     if sim.cfg.agents.agent_id_features:
         for name, x in obs.items():
             A = x.shape[1]

@@ -35,19 +35,22 @@ def joint_state_dim(num_uavs: int, num_obstacles: int, num_cells: int, num_users
     return 2 * num_uavs + num_uavs * num_obstacles + num_cells + num_users
 
 
-def joint_state(sim, rates: torch.Tensor | None = None) -> torch.Tensor:
+def joint_state(sim, rates: torch.Tensor | None = None,
+                lam: torch.Tensor | None = None) -> torch.Tensor:
     """The paper's state for every environment, ``[N, 2M + M*O + I + U]`` float.
 
     Layout of one row: ``x_0/(L/2), y_0/(L/2), ..., x_{M-1}/(L/2), y_{M-1}/(L/2)``, then
     ``||p_m - p_o|| / L`` for m = 0..M-1 (outer) and o = 0..O-1 (inner, horizontal distance),
     then ``lambda_0..lambda_{I-1}``, then ``R_c0..R_c{I-1}, R_f0..R_f{F-1}`` in bps/Hz
-    (``rates [N, U]`` instead of the last slot's when given, as in every view below).
+    (``rates [N, U]`` instead of the last slot's when given, and ``lam [N, I]`` instead of the
+    lambdas applied, as in every view below).
     """
     rates = sim.rates if rates is None else rates
+    lam = sim.lam if lam is None else lam
     N, L = sim.num_envs, sim.layout.area_m
     pos = sim.uav_xy / (L / 2.0)
     dist = (sim.uav_xy.unsqueeze(2) - sim.obstacles_xy.unsqueeze(1)).square().sum(-1).sqrt() / L
-    return torch.cat([pos.reshape(N, -1), dist.reshape(N, -1), sim.lam, rates], dim=-1)
+    return torch.cat([pos.reshape(N, -1), dist.reshape(N, -1), lam, rates], dim=-1)
 
 
 @dataclass(frozen=True)
@@ -110,7 +113,8 @@ def _nearest(origin: torch.Tensor, points: torch.Tensor, k: int, exclude_self: b
     return off * present.unsqueeze(-1), idx, present
 
 
-def uav_observations(sim, sizes: LocalSizes, rates: torch.Tensor | None = None) -> torch.Tensor:
+def uav_observations(sim, sizes: LocalSizes, rates: torch.Tensor | None = None,
+                     lam: torch.Tensor | None = None) -> torch.Tensor:
     """Local observation of every UAV agent, ``[N, M, sizes.uav_dim]`` float.
 
     Per UAV m, in order:
@@ -141,7 +145,8 @@ def uav_observations(sim, sizes: LocalSizes, rates: torch.Tensor | None = None) 
                                present.unsqueeze(-1)], -1))]
 
     off, idx, present = _nearest(pos, sim.bs_xy, sizes.bs)
-    lam = torch.gather(sim.lam.unsqueeze(1).expand(N, M, -1), 2, idx) * present
+    lam = sim.lam if lam is None else lam
+    lam = torch.gather(lam.unsqueeze(1).expand(N, M, -1), 2, idx) * present
     parts += [_flat(torch.cat([off / s, lam.unsqueeze(-1), present.unsqueeze(-1)], -1))]
 
     off, _, present = _nearest(pos, pos, sizes.uavs, exclude_self=True)
@@ -149,7 +154,8 @@ def uav_observations(sim, sizes: LocalSizes, rates: torch.Tensor | None = None) 
     return torch.cat(parts, -1)
 
 
-def power_observations(sim, sizes: LocalSizes, rates: torch.Tensor | None = None) -> torch.Tensor:
+def power_observations(sim, sizes: LocalSizes, rates: torch.Tensor | None = None,
+                       lam: torch.Tensor | None = None) -> torch.Tensor:
     """Local observation of every power agent (one per clustered BS), ``[N, P, power_dim]``.
 
     Per clustered BS i (cluster f), in order: own lambda_i, the mean lambda of the other BSs of
@@ -161,8 +167,9 @@ def power_observations(sim, sizes: LocalSizes, rates: torch.Tensor | None = None
     s = LOCAL_SCALE_M
     c = _power_constants(sim)
     bs_t, P = c.bs, c.num_agents
-    lam = sim.lam[:, bs_t]  # [N, P]
-    partner = torch.where(c.has_others, (sim.lam @ c.others_t) / c.count, lam)
+    applied = sim.lam if lam is None else lam
+    lam = applied[:, bs_t]  # [N, P]
+    partner = torch.where(c.has_others, (applied @ c.others_t) / c.count, lam)
     rates = sim.rates if rates is None else rates
     r_c = rates[:, bs_t]
     r_f = rates[:, c.edge_user]

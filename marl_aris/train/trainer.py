@@ -161,8 +161,8 @@ class Trainer:
         self.optimizer = torch.optim.Adam([self.flat_params], lr=t.lr, eps=t.adam_eps, **fused)
         self.obs_norm = {n: RunningMeanStd((g.obs_dim,), self.device) for n, g in self.groups.items()}
         # in joint mode the critic's input is the agent's observation (the paper's state), unless
-        # the actor does not see the rates (agents.actor_rates: false)
-        self.joint = "joint" in self.groups and cfg.agents.actor_rates
+        # the actor does not see the rates or lambdas (agents.actor_rates / actor_lambdas: false)
+        self.joint = "joint" in self.groups and cfg.agents.actor_rates and cfg.agents.actor_lambdas
         self.state_norm = (self.obs_norm["joint"] if self.joint
                            else RunningMeanStd((self.env.state_dim,), self.device))
         self.value_norm = RunningMeanStd((), self.device)
