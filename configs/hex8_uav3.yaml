@@ -83,8 +83,8 @@ train:                       # MO-PPO, Table I (marl_aris/config/train.py docume
   gradient: fused            # closed-form gradient of the plain loss; or autograd
   adam_eps: 1.0e-5
   log_std_init: 0.0
-  log_std_init_phase: null   # of the phases, if not log_std_init
-  lam_init: none             # none: lambda means start at u = 0; los: at the los search's lambdas
+  log_std_init_phase: -2.3   # marl_aris learner
+  lam_init: los              # marl_aris learner
   norm_adv: true
   norm_obs: true
   norm_value: true

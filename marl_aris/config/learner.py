@@ -21,5 +21,13 @@ LEARNER: dict[str, object] = {
     # the actors do not see the last slot's rates (that slot's fading: noise to the next
     # decision); the centralised critic still does
     "agents.actor_rates": False,
+    # the lambdas start at the constants the los baseline searches (on its own noise stream):
+    # the optimum lies on the boundary (0.505 at the paper's BS0), where the sigmoid is flat
+    "train.lam_init": "los",
+    # the phases explore 0.1 rad around line-of-sight co-phasing instead of 1 rad: the best
+    # lambda depends on the phases being coherent (0.945 at BS1 with coherent phases, about
+    # 0.65 under 1 rad of phase noise), so lambdas learned under incoherent phases are wrong
+    # for the deterministic policy
+    "train.log_std_init_phase": -2.3,
 }
 """config key -> value of the marl_aris learner, on top of the paper's MO-PPO"""
