@@ -1,7 +1,8 @@
 """marl_aris: multi-agent RL for aerial-RIS-assisted CoMP-NOMA networks.
 
 ``marl_aris.parallel_env(config, overrides)`` is the PettingZoo ParallelEnv, ``marl_aris.gym_env``
-the Gymnasium single-agent env; importing the package registers the latter with gymnasium as
+the Gymnasium single-agent env, ``marl_aris.torchrl_env`` the batched TorchRL env (extra
+``torchrl``); importing the package registers the latter with gymnasium as
 ``marl_aris/ArisCompNoma-v0``. Both are imported on first use, so ``import marl_aris`` (and the
 CLI's argument and config checks) stay light.
 """
@@ -26,7 +27,11 @@ def __getattr__(name: str):
         from marl_aris.envs.gym_env import gym_env
 
         return gym_env
+    if name == "torchrl_env":  # needs the torchrl extra
+        from marl_aris.envs.torchrl_env import torchrl_env
+
+        return torchrl_env
     raise AttributeError(f"module 'marl_aris' has no attribute {name!r}")
 
 
-__all__ = ["GYM_ID", "__version__", "gym_env", "parallel_env"]
+__all__ = ["GYM_ID", "__version__", "gym_env", "parallel_env", "torchrl_env"]

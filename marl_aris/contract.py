@@ -231,6 +231,34 @@ class GroupAction:
     cont: torch.Tensor | None = None
 
 
+def choice_from_continuous(x: torch.Tensor, num_choices: int) -> torch.Tensor:
+    """The continuous encoding of a discrete decision: ``x`` in ``[0, num_choices]`` -> choice
+    ``min(floor(x), num_choices - 1)`` (long, same shape), so each choice owns an interval of width
+    1 (a Gaussian policy explores the neighbouring choices); NaN or a value outside the interval
+    gives -1, which :meth:`AgentContract.decode` rejects."""
+    bad = torch.isnan(x) | (x < 0) | (x > num_choices)
+    return torch.where(bad, -1, x.floor().clamp(max=num_choices - 1).long())
+
+
+def flat_bounds(spec: GroupSpec, dtype: torch.dtype,
+                device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    """``[H + C]`` closed bounds of one agent's *flat action*, the group's action as one bounded
+    float vector (for libraries that take one continuous action per agent): its H discrete
+    decisions in ``[0, num_choices]`` (:func:`choice_from_continuous`), then its C continuous
+    values in :meth:`GroupSpec.bounds`."""
+    low, high = spec.bounds(dtype, device)
+    H = spec.num_heads
+    return (torch.cat([low.new_zeros(H), low]),
+            torch.cat([low.new_full((H,), float(spec.num_choices)), high]))
+
+
+def split_flat(spec: GroupSpec, x: torch.Tensor) -> GroupAction:
+    """Flat actions ``[N, A, H + C]`` (:func:`flat_bounds`) -> the group's :class:`GroupAction`."""
+    H = spec.num_heads
+    discrete = choice_from_continuous(x[..., :H], spec.num_choices) if H else None
+    return GroupAction(discrete, x[..., H:] if spec.cont_dim else None)
+
+
 # ---------------------------------------------------------------------------------------------
 # what the simulator takes
 # ---------------------------------------------------------------------------------------------

@@ -1,0 +1,197 @@
+"""A native batched TorchRL environment over the batched simulator (as VMAS offers one).
+
+:class:`ArisTorchRLEnv` is a TorchRL ``EnvBase`` with ``batch_size = [N]``: N environments of
+one config stepped together by :class:`~marl_aris.sim.BatchedSimulator`, observations from the
+same functions as the training :class:`~marl_aris.envs.VectorEnv`
+(:func:`~marl_aris.envs.vector.observations`, :func:`~marl_aris.sim.observations.joint_state`),
+actions through the agent contract's codec (:meth:`~marl_aris.contract.AgentContract.decode`).
+TorchRL (``pip install 'marl-aris[torchrl]'``) is imported by this module only; ``import
+marl_aris`` does not need it.
+
+Keys (A agents of a group, ``G`` a learning group of the contract: ``power`` and ``uav`` with
+``agents.mode: per_entity``, ``joint`` with ``agents.mode: joint``; a group with nothing to decide
+or no agents is left out):
+
+=============================  ==================  =========================================
+key                            shape / dtype       content
+=============================  ==================  =========================================
+``(G, "observation")``         ``[N, A, D]`` f32   the group's observations (the VectorEnv's)
+``(G, "action")``              ``[N, A, H + C]``   the group's flat action (below)
+``(G, "reward")``              ``[N, A, 1]`` f32   team reward of eq. 12 (every agent)
+``state``                      ``[N, S]`` f32      global state, the joint observation (eq. 11)
+``done``, ``terminated``,      ``[N, 1]`` bool     the episode reached T = ``scenario.slots``
+``truncated``                                      slots (``terminated`` is always False)
+``("info", "sum_rate")``       ``[N]`` f32         R_sum of the slot, bps/Hz
+``("info", "rates")``          ``[N, U]`` f32      R_u (c0.., f0..), bps/Hz
+``("info", "qos_violation")``  ``[N, U]`` bool     zeta_u
+``("info", "safety_violation")`` ``[N, M]`` bool   xi_m (move cancelled)
+``("info", "sic_ok")``         ``[N, F]`` bool     SIC holds for edge user f
+``("info", "lam")``            ``[N, I]`` f32      lambdas applied (0 at unclustered BSs)
+``("info", "t")``              ``[N]`` int64       slots elapsed in the episode
+=============================  ==================  =========================================
+
+**One action entry per group** (BenchMARL's MAPPO, IPPO and MASAC need it): the group's H
+discrete decisions (UAV moves) and C continuous values (phase parameters, lambdas) are one
+bounded float vector ``[H + C]``, the contract's flat action (:func:`~marl_aris.contract.flat_bounds`,
+:func:`~marl_aris.contract.split_flat`): entry h < H is the *continuous encoding of the move*, a
+value x in ``[0, 5]`` selecting move ``min(floor(x), 4)`` (0 left, 1 right, 2 down, 3 up, 4 hover),
+then the C values in the group's own bounds (phases in [-pi, pi], lambdas in [0.5, 1]). A value
+outside the spec (NaN included) raises ``ValueError`` naming the group, as in every other env of
+the package.
+
+Episodes end by truncation only. The env does not reset itself: TorchRL's collectors and
+``rollout`` call ``reset`` with a ``"_reset"`` mask [N, 1] for the finished environments (all of
+them together, since every episode lasts T slots), which starts new episodes there only.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from marl_aris.config import load_config
+from marl_aris.config.loader import ConfigSource
+from marl_aris.contract import flat_bounds, split_flat
+from marl_aris.envs.vector import observations
+from marl_aris.sim.observations import joint_state, joint_state_dim
+from marl_aris.sim.simulator import BatchedSimulator
+
+
+class ArisTorchRLEnv(EnvBase):
+    """N environments of a config as one batched TorchRL env (module docstring).
+
+    Args:
+        config: a YAML path, a nested dict or a :class:`~marl_aris.config.Config` (None: the
+            paper's defaults).
+        overrides: ``{"dotted.key": value}`` (or ``["key=value", ...]``), as ``--set``.
+        num_envs: N, the batch size.
+        device: torch device of the simulator and of every tensor handed out.
+        seed: seed of the noise stream until :meth:`set_seed` (default ``train.seed``).
+
+    Attributes:
+        sim: the :class:`~marl_aris.sim.BatchedSimulator`.
+        groups: the learning groups of the contract in the env (group -> GroupSpec).
+        group_map: group -> agent names (BenchMARL's and TorchRL's MARL convention).
+    """
+
+    batch_locked = True
+
+    def __init__(self, config: ConfigSource = None, overrides: dict | list[str] | None = None,
+                 num_envs: int = 1, device: torch.device | str = "cpu", seed: int | None = None):
+        cfg = load_config(config, overrides)
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        sim = BatchedSimulator(cfg, num_envs, device, seed=cfg.train.seed if seed is None else seed)
+        super().__init__(device=sim.device, batch_size=torch.Size([num_envs]))
+        self.cfg, self.sim, self.num_envs = cfg, sim, num_envs
+        self.contract = sim.contract
+        self.groups = {name: g for name, g in self.contract.learning_groups.items() if g.num_agents}
+        self.group_map = {name: list(g.agents) for name, g in self.groups.items()}
+        self._make_specs()
+
+    # -- specs ----------------------------------------------------------------------------------
+
+    def _make_specs(self) -> None:
+        N, dev, s = self.num_envs, self.device, self.sim
+        f32 = torch.float32
+        obs, act, rew = {}, {}, {}
+        for name, g in self.groups.items():
+            A = g.num_agents
+            obs[name] = Composite(
+                observation=Unbounded((N, A, g.obs_dim), dtype=f32, device=dev), shape=(N, A))
+            low, high = flat_bounds(g, f32, dev)
+            act[name] = Composite(
+                action=Bounded(low.expand(N, A, -1), high.expand(N, A, -1), (N, A, low.numel()),
+                               dtype=f32, device=dev), shape=(N, A))
+            rew[name] = Composite(reward=Unbounded((N, A, 1), dtype=f32, device=dev), shape=(N, A))
+        U, M, F, I = s.U, s.M, s.F, s.I
+        info = Composite(
+            sum_rate=Unbounded((N,), dtype=f32, device=dev),
+            rates=Unbounded((N, U), dtype=f32, device=dev),
+            qos_violation=Categorical(2, (N, U), dtype=torch.bool, device=dev),
+            safety_violation=Categorical(2, (N, M), dtype=torch.bool, device=dev),
+            sic_ok=Categorical(2, (N, F), dtype=torch.bool, device=dev),
+            lam=Unbounded((N, I), dtype=f32, device=dev),
+            t=Unbounded((N,), dtype=torch.int64, device=dev),
+            shape=(N,))
+        S = joint_state_dim(s.M, s.O, s.I, s.U)
+        self.observation_spec = Composite(
+            **obs, state=Unbounded((N, S), dtype=f32, device=dev), info=info, shape=(N,))
+        self.action_spec = Composite(**act, shape=(N,))
+        self.reward_spec = Composite(**rew, shape=(N,))
+        flag = lambda: Categorical(2, (N, 1), dtype=torch.bool, device=dev)  # noqa: E731
+        self.done_spec = Composite(done=flag(), terminated=flag(), truncated=flag(), shape=(N,))
+
+    # -- observations -----------------------------------------------------------------------------
+
+    def _observe(self) -> TensorDict:
+        """A new tensordict with every group's observations (batch ``[N, A]``) and the state."""
+        obs = observations(self.sim, self.groups)
+        N, dev = self.num_envs, self.device
+        out = TensorDict({name: TensorDict({"observation": obs[name].to(torch.float32)},
+                                           batch_size=[N, g.num_agents], device=dev)
+                          for name, g in self.groups.items()}, batch_size=[N], device=dev)
+        out["state"] = joint_state(self.sim).to(torch.float32)
+        return out
+
+    def _info(self, step=None) -> TensorDict:
+        s, N, dev, f32 = self.sim, self.num_envs, self.device, torch.float32
+        if step is None:  # before the first slot of an episode: nothing computed yet
+            z = lambda *shape, dtype=f32: torch.zeros(N, *shape, dtype=dtype, device=dev)  # noqa: E731
+            vals = dict(sum_rate=z(), rates=z(s.U), qos_violation=z(s.U, dtype=torch.bool),
+                        safety_violation=z(s.M, dtype=torch.bool), sic_ok=z(s.F, dtype=torch.bool),
+                        lam=s.lam.to(f32), t=s.t.clone())
+        else:
+            vals = dict(sum_rate=step.sum_rate.to(f32), rates=step.rates.to(f32),
+                        qos_violation=step.qos_violation, safety_violation=step.safety_violation,
+                        sic_ok=step.sic_ok, lam=step.lam.to(f32), t=step.t)
+        return TensorDict(vals, batch_size=[N], device=dev)
+
+    # -- EnvBase ---------------------------------------------------------------------------------
+
+    @torch.no_grad()
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        mask = None if tensordict is None else tensordict.get("_reset", None)
+        if mask is None or bool(mask.all()):
+            self.sim.reset()
+        else:
+            ids = torch.nonzero(mask.reshape(self.num_envs)).flatten().tolist()
+            if ids:
+                self.sim.reset(env_ids=ids)
+        out = self._observe()
+        out["info"] = self._info()
+        false = torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device)
+        out.update({"done": false, "terminated": false.clone(), "truncated": false.clone()})
+        return out
+
+    @torch.no_grad()
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        actions = {name: split_flat(g, tensordict[name, "action"]) for name, g in self.groups.items()}
+        step = self.sim.step(*self.contract.decode(actions, self.num_envs, self.device))
+        out = self._observe()
+        reward = step.reward.to(torch.float32)
+        for name, g in self.groups.items():
+            out[name, "reward"] = reward.view(-1, 1, 1).expand(-1, g.num_agents, 1).clone()
+        out["info"] = self._info(step)
+        truncated = step.truncated.view(-1, 1)
+        out.update({"done": truncated.clone(), "terminated": torch.zeros_like(truncated),
+                    "truncated": truncated})
+        return out
+
+    def _set_seed(self, seed: int | None) -> None:
+        """Reseed the noise stream (and the layout stream with ``resample_layout``) from the
+        next reset on; the episodes then start from ``seed`` as ``sim.reset(seed=seed)``."""
+        if seed is not None:
+            self.sim.reset(seed=int(seed))
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        self.sim.close()
+        super().close(raise_if_closed=raise_if_closed)
+
+
+def torchrl_env(config: ConfigSource = None, overrides: dict | list[str] | None = None,
+                num_envs: int = 1, device: torch.device | str = "cpu", **kwargs) -> ArisTorchRLEnv:
+    """The batched TorchRL env of ``config`` (see :class:`ArisTorchRLEnv`)."""
+    return ArisTorchRLEnv(config, overrides, num_envs=num_envs, device=device, **kwargs)

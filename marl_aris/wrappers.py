@@ -1,0 +1,273 @@
+"""Flat actions for libraries that take one bounded Box, and a Gymnasium vector env.
+
+* :class:`FlatActions` -- wraps the Gymnasium env (:func:`marl_aris.gym_env`): its
+  ``Dict(move, phase, power)`` action becomes one ``Box(-1, 1, (n,))`` (and back, with
+  :meth:`FlatActions.reverse_action`), so Stable-Baselines3's PPO and SAC and CleanRL-style
+  scripts train on it unchanged.
+* :class:`FlatParallelActions` -- the same per agent for the PettingZoo ParallelEnv
+  (:func:`marl_aris.parallel_env`): every agent's action is a ``Box(-1, 1, (n_agent,))``.
+* :class:`FlatVectorEnv` -- a ``gymnasium.vector.VectorEnv`` of the joint mode over the batched
+  simulator (through the training :class:`~marl_aris.envs.VectorEnv`), for
+  ``gymnasium.vector``-based code at the batched speed.
+
+**Flat layout** (:class:`FlatCodec`). The parts of a Dict space in its key order, each flattened:
+a Box part of shape s is ``prod(s)`` entries, mapped affinely from [-1, 1] onto its bounds
+(``phase`` onto [-pi, pi] rad, ``power`` onto [0.5, 1]); a ``Discrete(n)`` or ``MultiDiscrete``
+part is one entry per decision with the contract's continuous encoding of a choice
+(:func:`~marl_aris.contract.choice_from_continuous`: [-1, 1] is cut into n equal intervals,
+0 left, 1 right, 2 down, 3 up, 4 hover for a move). So the joint agent of the paper (M = 1,
+K = 120, P = 2) has n = 1 + 120 + 2 = 123 entries, a UAV agent 1 + K, a power agent 1.
+
+**Padding-friendly bounds**: every flat Box is exactly [-1, 1], whatever the part. Padding the
+agents' spaces to one shape (``supersuit.pad_action_space_v0``) therefore cannot widen any bound
+into invalid values (a raw power Box [0.5, 1] padded beside a phase Box [-pi, pi] would become
+[-pi, pi], and lambdas outside [0.5, 1] are refused by the env); the padded entries are dropped
+by supersuit before the wrapper sees the action.
+
+Values outside [-1, 1] (and NaN) are not clipped: they decode to a lambda or move out of range,
+which the env refuses with its one-line ``ValueError`` (SPEC.md section 3: mapped, not clipped).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium
+import numpy as np
+import torch
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from pettingzoo.utils import BaseParallelWrapper
+
+from marl_aris.config import load_config
+from marl_aris.config.loader import ConfigSource
+from marl_aris.contract import choice_from_continuous, flat_bounds, split_flat
+from marl_aris.envs.vector import VectorEnv as TrainingVectorEnv
+from marl_aris.errors import ConfigError
+
+FLAT_LOW, FLAT_HIGH = -1.0, 1.0
+"""bounds of every flat action entry"""
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    """[-1, 1] -> [0, 1]."""
+    return (np.asarray(x, dtype=np.float64) - FLAT_LOW) / (FLAT_HIGH - FLAT_LOW)
+
+
+class FlatCodec:
+    """One gymnasium action space <-> a flat ``Box(-1, 1, (n,))`` (module docstring).
+
+    Args:
+        space: a ``Dict`` of ``Box``, ``Discrete`` and ``MultiDiscrete`` parts, or one such part.
+
+    Attributes:
+        space: the flat Box.
+        size: n.
+    """
+
+    def __init__(self, space: spaces.Space):
+        self.original = space
+        items = space.spaces.items() if isinstance(space, spaces.Dict) else [(None, space)]
+        self._parts: list[tuple[Any, spaces.Space, slice]] = []
+        o = 0
+        for key, part in items:
+            if isinstance(part, spaces.Box):
+                n = int(np.prod(part.shape))
+                if not (np.isfinite(part.low).all() and np.isfinite(part.high).all()):
+                    raise ValueError(f"FlatCodec: part {key!r} has infinite bounds")
+            elif isinstance(part, spaces.Discrete):
+                n = 1
+            elif isinstance(part, spaces.MultiDiscrete):
+                n = int(np.prod(part.nvec.shape))
+            else:
+                raise ValueError(f"FlatCodec: part {key!r} is a {type(part).__name__}; only Box, "
+                                 "Discrete and MultiDiscrete parts can be flattened")
+            self._parts.append((key, part, slice(o, o + n)))
+            o += n
+        self.size = o
+        self.space = spaces.Box(FLAT_LOW, FLAT_HIGH, (o,), dtype=np.float32)
+
+    def decode(self, x) -> Any:
+        """A flat action ``[n]`` -> an action of the original space (moves as int / int64)."""
+        x = np.asarray(x)
+        if x.shape != (self.size,):
+            raise ValueError(f"flat action needs shape ({self.size},), got {x.shape}")
+        out = {}
+        for key, part, sl in self._parts:
+            u = _unit(x[sl])
+            if isinstance(part, spaces.Box):
+                low, high = part.low.reshape(-1), part.high.reshape(-1)
+                value: Any = (low + u * (high - low)).astype(part.dtype).reshape(part.shape)
+            else:
+                n = int(part.n) if isinstance(part, spaces.Discrete) else part.nvec.reshape(-1)
+                choice = _choices(u, n)
+                value = int(choice[0]) if isinstance(part, spaces.Discrete) else \
+                    choice.reshape(part.nvec.shape)
+            out[key] = value
+        return out[None] if None in out else out
+
+    def encode(self, action) -> np.ndarray:
+        """An action of the original space -> its flat ``[n]`` float32 (a choice at the centre of
+        its interval)."""
+        flat = np.empty(self.size, dtype=np.float64)
+        for key, part, sl in self._parts:
+            v = np.asarray(action if key is None else action[key], dtype=np.float64).reshape(-1)
+            if isinstance(part, spaces.Box):
+                low, high = part.low.reshape(-1), part.high.reshape(-1)
+                u = (v - low) / (high - low)
+            else:
+                n = int(part.n) if isinstance(part, spaces.Discrete) else part.nvec.reshape(-1)
+                u = (v + 0.5) / n
+            flat[sl] = FLAT_LOW + u * (FLAT_HIGH - FLAT_LOW)
+        return flat.astype(np.float32)
+
+
+def _choices(u: np.ndarray, n) -> np.ndarray:
+    """``u`` in [0, 1] -> choices of ``n`` (int or per entry) by the contract's encoding."""
+    n_arr = np.broadcast_to(np.asarray(n, dtype=np.float64), u.shape)
+    x = torch.from_numpy(np.ascontiguousarray(u * n_arr))
+    out = np.empty(u.shape, dtype=np.int64)
+    for count in np.unique(n_arr):  # one call per distinct choice count (one for the moves)
+        sel = n_arr == count
+        out[sel] = choice_from_continuous(x[torch.from_numpy(sel)], int(count)).numpy()
+    return out
+
+
+class FlatActions(gymnasium.ActionWrapper):
+    """The Gymnasium env with one flat ``Box(-1, 1, (n,))`` action (module docstring).
+
+    ``FlatActions(marl_aris.gym_env(...))``; :meth:`action` maps a flat action to the env's
+    Dict action, :meth:`reverse_action` back (a move at the centre of its interval).
+    """
+
+    def __init__(self, env: gymnasium.Env):
+        super().__init__(env)
+        self.codec = FlatCodec(env.action_space)
+        self.action_space = self.codec.space
+
+    def action(self, action):
+        return self.codec.decode(action)
+
+    def reverse_action(self, action):
+        return self.codec.encode(action)
+
+
+class FlatParallelActions(BaseParallelWrapper):
+    """The PettingZoo ParallelEnv with a flat ``Box(-1, 1, (n_agent,))`` action per agent
+    (module docstring); :meth:`decode` / :meth:`encode` convert one agent's action."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self._codecs = {a: FlatCodec(env.action_space(a)) for a in env.possible_agents}
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self._codecs[agent].space
+
+    def decode(self, agent: str, action) -> Any:
+        return self._codecs[agent].decode(action)
+
+    def encode(self, agent: str, action) -> np.ndarray:
+        return self._codecs[agent].encode(action)
+
+    def step(self, actions: Mapping):
+        return self.env.step({a: self._codecs[a].decode(x) if a in self._codecs else x
+                              for a, x in actions.items()})
+
+
+class FlatVectorEnv(VectorEnv):
+    """N joint-mode environments as a ``gymnasium.vector.VectorEnv`` over the batched simulator.
+
+    Args:
+        config: a YAML path, dict or Config with ``agents.mode: joint`` (None: the paper's).
+        overrides: ``{"dotted.key": value}`` as ``--set``.
+        num_envs: N.
+        device: torch device of the simulator (observations and rewards come back as numpy).
+        seed: seed of the noise stream until ``reset(seed=...)`` (default ``train.seed``).
+
+    Spaces: ``single_observation_space`` is the Gymnasium env's (the paper's state, float32);
+    ``single_action_space`` is ``Box(-1, 1, (H + C,))``, the joint group's flat action of the
+    agent contract (:func:`~marl_aris.contract.flat_bounds`) rescaled to [-1, 1]: the M moves
+    (continuous encoding), then the active phase parameters (``agents.phase_param``), then the
+    P lambdas; parts a config does not use are not in it (unlike :class:`FlatActions`, which
+    flattens the Gymnasium env's always-complete Dict).
+
+    Autoreset: ``AutoresetMode.SAME_STEP`` (``metadata["autoreset_mode"]``). Every episode lasts
+    T = ``scenario.slots`` slots and all N are truncated in the same step; that step returns the
+    first observation of the new episodes, with the last ones in ``infos["final_obs"]`` (mask
+    ``infos["_final_obs"]``). ``terminated`` is always False. ``infos`` after a step: numpy arrays
+    ``sum_rate`` [N], ``rates`` [N, U], ``qos_violation`` [N, U], ``safety_violation`` [N, M],
+    ``sic_ok`` [N, F], ``lam`` [N, I], ``t`` [N]; ``reset`` returns the same keys (zeros and the
+    initial lambdas before the first slot).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, config: ConfigSource = None, overrides: dict | list[str] | None = None,
+                 num_envs: int = 1, device: torch.device | str = "cpu", seed: int | None = None):
+        cfg = load_config(config, overrides)
+        if cfg.agents.mode != "joint":
+            raise ConfigError(f"agents.mode: FlatVectorEnv is the joint agent; got {cfg.agents.mode!r}")
+        self.cfg = cfg
+        self._venv = TrainingVectorEnv(cfg, num_envs, device, seed=cfg.train.seed if seed is None else seed)
+        self._spec = self._venv.groups["joint"]
+        self.num_envs = num_envs
+        from marl_aris.envs.spaces import joint_state_space
+
+        self.single_observation_space = joint_state_space(self._venv.sim)
+        low, high = flat_bounds(self._spec, self._venv.sim.dtype, self._venv.device)
+        self._low, self._span = low, high - low
+        self.single_action_space = spaces.Box(FLAT_LOW, FLAT_HIGH, (low.numel(),), dtype=np.float32)
+        self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, num_envs)
+        self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, num_envs)
+
+    @property
+    def sim(self):
+        """The underlying :class:`~marl_aris.sim.BatchedSimulator`."""
+        return self._venv.sim
+
+    def _numpy(self, x: torch.Tensor) -> np.ndarray:
+        return x.detach().to(torch.float32).cpu().numpy()
+
+    def _infos(self, out=None) -> dict:
+        s, N = self._venv.sim, self.num_envs
+        if out is None:
+            z = lambda *shape, dtype=np.float32: np.zeros((N, *shape), dtype=dtype)  # noqa: E731
+            return {"sum_rate": z(), "rates": z(s.U), "qos_violation": z(s.U, dtype=bool),
+                    "safety_violation": z(s.M, dtype=bool), "sic_ok": z(s.F, dtype=bool),
+                    "lam": self._numpy(s.lam), "t": s.t.cpu().numpy()}
+        return {"sum_rate": self._numpy(out.sum_rate), "rates": self._numpy(out.rates),
+                "qos_violation": out.qos_violation.cpu().numpy(),
+                "safety_violation": out.safety_violation.cpu().numpy(),
+                "sic_ok": out.sic_ok.cpu().numpy(), "lam": self._numpy(out.lam),
+                "t": out.t.cpu().numpy()}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Reset all N environments; ``seed`` reseeds the noise stream."""
+        super().reset(seed=seed)
+        _, state = self._venv.reset(seed=seed)
+        return self._numpy(state), self._infos()
+
+    def step(self, actions):
+        """One slot of the N environments: ``actions`` ``[N, H + C]`` in [-1, 1]."""
+        x = torch.as_tensor(np.asarray(actions), dtype=self._low.dtype, device=self._venv.device)
+        if x.shape != (self.num_envs, self._low.numel()):
+            raise ValueError(f"actions need shape {(self.num_envs, self._low.numel())}, got "
+                             f"{tuple(x.shape)}")
+        x = self._low + self._span * (x - FLAT_LOW) / (FLAT_HIGH - FLAT_LOW)
+        with torch.no_grad():
+            vs = self._venv.step({"joint": split_flat(self._spec, x.unsqueeze(1))})
+        truncated = vs.truncated.cpu().numpy()
+        infos = self._infos(vs.out)
+        if vs.final_state is not None:
+            infos["final_obs"] = self._numpy(vs.final_state)
+            infos["_final_obs"] = truncated.copy()
+        return (self._numpy(vs.state), self._numpy(vs.reward), np.zeros(self.num_envs, dtype=bool),
+                truncated, infos)
+
+    def close_extras(self, **kwargs) -> None:
+        self._venv.close()
+
+
+__all__ = ["FLAT_HIGH", "FLAT_LOW", "FlatActions", "FlatCodec", "FlatParallelActions",
+           "FlatVectorEnv"]
