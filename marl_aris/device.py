@@ -5,6 +5,7 @@
 * :func:`resolve_device` -- that device for a run, plus the intra-op thread count: the
   ``MARL_ARIS_THREADS`` environment variable, else one thread on the CPU (the networks are small,
   and the simulator draws the next slot's noise on a second core).
+* :func:`apply_thread_env` -- only the ``MARL_ARIS_THREADS`` part, what the envs do.
 
 torch is imported inside the functions, so that importing this module (the CLI does, before any
 argument or config check) stays light.
@@ -58,15 +59,33 @@ def resolve_device(requested: str | None, cfg: Config) -> torch.device:
     import torch
 
     device = torch_device(requested or cfg.train.device)
-    threads = os.environ.get(THREADS_ENV)
-    if threads is not None:
-        try:
-            count = int(threads)
-        except ValueError:
-            count = 0
-        if count < 1:
-            raise UserError(f"{THREADS_ENV} must be an integer >= 1, got {threads!r}")
-        torch.set_num_threads(count)
-    elif device.type == "cpu":
+    if not apply_thread_env() and device.type == "cpu":
         torch.set_num_threads(1)
     return device
+
+
+def apply_thread_env() -> bool:
+    """Set torch's intra-op threads from ``MARL_ARIS_THREADS`` if it is set; whether it was.
+
+    The envs (:func:`marl_aris.parallel_env`, :func:`marl_aris.gym_env`,
+    :func:`marl_aris.torchrl_env`, :class:`marl_aris.wrappers.FlatVectorEnv`) call this and set
+    nothing else: a library does not change a process-wide setting behind its caller's back. An
+    environment variable reaches the worker processes of RLlib, SB3's ``SubprocVecEnv`` or a
+    sweep too, where the caller cannot call ``torch.set_num_threads`` itself.
+
+    Raises:
+        UserError: ``MARL_ARIS_THREADS`` is not an integer >= 1.
+    """
+    import torch
+
+    threads = os.environ.get(THREADS_ENV)
+    if threads is None:
+        return False
+    try:
+        count = int(threads)
+    except ValueError:
+        count = 0
+    if count < 1:
+        raise UserError(f"{THREADS_ENV} must be an integer >= 1, got {threads!r}")
+    torch.set_num_threads(count)
+    return True

@@ -6,6 +6,8 @@
   scripts train on it unchanged.
 * :class:`FlatParallelActions` -- the same per agent for the PettingZoo ParallelEnv
   (:func:`marl_aris.parallel_env`): every agent's action is a ``Box(-1, 1, (n_agent,))``.
+* :class:`ArrayInfos` -- the ParallelEnv's infos as numpy arrays (TorchRL's ``PettingZooWrapper``
+  builds tensor specs from them).
 * :class:`FlatVectorEnv` -- a ``gymnasium.vector.VectorEnv`` of the joint mode over the batched
   simulator (through the training :class:`~marl_aris.envs.VectorEnv`), for
   ``gymnasium.vector``-based code at the batched speed.
@@ -40,9 +42,9 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from pettingzoo.utils import BaseParallelWrapper
 
-from marl_aris.config import load_config
 from marl_aris.config.loader import ConfigSource
 from marl_aris.contract import choice_from_continuous, flat_bounds, split_flat
+from marl_aris.envs.single import env_config
 from marl_aris.envs.vector import VectorEnv as TrainingVectorEnv
 from marl_aris.errors import ConfigError
 
@@ -175,6 +177,27 @@ class FlatParallelActions(BaseParallelWrapper):
                               for a, x in actions.items()})
 
 
+def array_info(info: Mapping) -> dict:
+    """One agent's info with every ``{name: value}`` mapping as a numpy array in its key order
+    (``rates`` [U] in user order c0.., f0..; ``qos_violation`` [U]; ``safety_violation`` [M];
+    ``sic_ok`` [F]; ``lambdas`` [P]) and every scalar as a 0-d array."""
+    return {k: np.asarray(list(v.values()) if isinstance(v, Mapping) else v) for k, v in info.items()}
+
+
+class ArrayInfos(BaseParallelWrapper):
+    """The ParallelEnv with array infos (:func:`array_info`), for libraries that build tensor
+    specs from them: TorchRL's ``PettingZooWrapper`` (and BenchMARL through it) need every info
+    value to be a tensor-like, and read the keys from ``reset()``'s infos."""
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        obs, infos = self.env.reset(seed=seed, options=options)
+        return obs, {a: array_info(i) for a, i in infos.items()}
+
+    def step(self, actions: Mapping):
+        obs, rewards, terminations, truncations, infos = self.env.step(actions)
+        return obs, rewards, terminations, truncations, {a: array_info(i) for a, i in infos.items()}
+
+
 class FlatVectorEnv(VectorEnv):
     """N joint-mode environments as a ``gymnasium.vector.VectorEnv`` over the batched simulator.
 
@@ -197,15 +220,16 @@ class FlatVectorEnv(VectorEnv):
     first observation of the new episodes, with the last ones in ``infos["final_obs"]`` (mask
     ``infos["_final_obs"]``). ``terminated`` is always False. ``infos`` after a step: numpy arrays
     ``sum_rate`` [N], ``rates`` [N, U], ``qos_violation`` [N, U], ``safety_violation`` [N, M],
-    ``sic_ok`` [N, F], ``lam`` [N, I], ``t`` [N]; ``reset`` returns the same keys (zeros and the
-    initial lambdas before the first slot).
+    ``sic_ok`` [N, F], ``lam`` [N, I], ``t`` [N]; ``reset`` returns the same keys (as
+    :meth:`~marl_aris.envs.single.SingleEnv.reset_info`: zeros, no violation, SIC holding, the
+    initial lambdas).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, config: ConfigSource = None, overrides: dict | list[str] | None = None,
                  num_envs: int = 1, device: torch.device | str = "cpu", seed: int | None = None):
-        cfg = load_config(config, overrides)
+        cfg = env_config(config, overrides)  # applies MARL_ARIS_THREADS
         if cfg.agents.mode != "joint":
             raise ConfigError(f"agents.mode: FlatVectorEnv is the joint agent; got {cfg.agents.mode!r}")
         self.cfg = cfg
@@ -234,7 +258,7 @@ class FlatVectorEnv(VectorEnv):
         if out is None:
             z = lambda *shape, dtype=np.float32: np.zeros((N, *shape), dtype=dtype)  # noqa: E731
             return {"sum_rate": z(), "rates": z(s.U), "qos_violation": z(s.U, dtype=bool),
-                    "safety_violation": z(s.M, dtype=bool), "sic_ok": z(s.F, dtype=bool),
+                    "safety_violation": z(s.M, dtype=bool), "sic_ok": np.ones((N, s.F), dtype=bool),
                     "lam": self._numpy(s.lam), "t": s.t.cpu().numpy()}
         return {"sum_rate": self._numpy(out.sum_rate), "rates": self._numpy(out.rates),
                 "qos_violation": out.qos_violation.cpu().numpy(),
@@ -269,5 +293,5 @@ class FlatVectorEnv(VectorEnv):
         self._venv.close()
 
 
-__all__ = ["FLAT_HIGH", "FLAT_LOW", "FlatActions", "FlatCodec", "FlatParallelActions",
+__all__ = ["FLAT_HIGH", "FLAT_LOW", "ArrayInfos", "FlatActions", "FlatCodec", "FlatParallelActions",
            "FlatVectorEnv"]

@@ -21,12 +21,13 @@ def test_registered_under_the_marl_aris_namespace():
     env = gymnasium.make(marl_aris.GYM_ID, overrides=SHORT)
     assert isinstance(env.unwrapped, ArisCompNomaEnv)
     obs, info = env.reset(seed=0)
-    assert obs.shape == (9,) and info == {}
+    assert obs.shape == (9,) and info["rates"] == {"c0": 0.0, "c1": 0.0, "f0": 0.0}
     steps = 0
     truncated = False
     while not truncated:
-        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
-        assert not terminated and isinstance(reward, float)
+        obs, reward, terminated, truncated, step_info = env.step(env.action_space.sample())
+        assert not terminated and isinstance(reward, float) and step_info.keys() == info.keys()
+        info = step_info
         steps += 1
     assert steps == 10 and info["t"] == 10 and set(info["rates"]) == {"c0", "c1", "f0"}
 

@@ -101,7 +101,7 @@ def test_metadata_and_render_modes():
     text = env.render()
     assert text.startswith("slot 1/10") and "reward" in text and "f0" in text
     with pytest.raises(ValueError, match="render_mode"):
-        make(render_mode="human")
+        make(render_mode="rgb_array")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -252,7 +252,8 @@ def test_joint_observation_is_the_papers_state_element_by_element():
     d = lambda p, q: math.dist(p, q) / L  # noqa: E731
     expected0 = [0 / 75, 35 / 75, d((0, 35), (10, 10)), d((0, 35), (-50, 50)), 0.75, 0.75, 0, 0, 0]
     np.testing.assert_allclose(obs["joint"], expected0, rtol=1e-6)
-    assert infos == {"joint": {}}
+    assert infos["joint"]["t"] == 0 and infos["joint"]["sum_rate"] == 0.0  # reset infos: step's keys
+    assert infos["joint"]["lambdas"] == {"power_0": 0.75, "power_1": 0.75}
     action = {"joint": {"move": 1, "phase": np.zeros(16), "power": np.array([0.6, 0.9])}}
     obs, rew, term, trunc, infos = env.step(action)  # move right by step_m = 1 m
     info = infos["joint"]

@@ -5,9 +5,8 @@ from __future__ import annotations
 import gymnasium
 import torch
 
-from marl_aris.config import load_config
 from marl_aris.config.loader import ConfigSource
-from marl_aris.envs.single import JOINT_AGENT, SingleEnv
+from marl_aris.envs.single import JOINT_AGENT, SingleEnv, env_config
 from marl_aris.errors import ConfigError
 
 
@@ -56,7 +55,9 @@ class ArisCompNomaEnv(gymnasium.Env):
     ``marl_aris.gym_env(config=None, overrides=None, render_mode=None, device="cpu")`` or
     ``gymnasium.make("marl_aris/ArisCompNoma-v0", config=..., overrides=...)`` after
     ``import marl_aris``. ``config`` is a YAML path, dict or Config with ``agents.mode: joint``;
-    ``render_mode`` None or ``"ansi"``. ``info`` after a step: ``rates``, ``sum_rate``,
+    ``render_mode`` None, ``"ansi"`` or ``"human"`` (live rerun view, ``viewer`` as the
+    ParallelEnv's), ``max_cycles`` an alias of ``scenario.slots``. ``info`` after a step (and,
+    with the values before the first slot, after ``reset``): ``rates``, ``sum_rate``,
     ``qos_violation``, ``safety_violation``, ``sic_ok``, ``lambdas``, ``t`` (see the
     ParallelEnv).
 
@@ -65,19 +66,21 @@ class ArisCompNomaEnv(gymnasium.Env):
     * v0: initial version.
     """
 
-    metadata = {"render_modes": ["ansi"]}
+    metadata = {"render_modes": ["ansi", "human"]}
 
     def __init__(self, config: ConfigSource = None, overrides: dict | list[str] | None = None,
-                 render_mode: str | None = None, device: torch.device | str = "cpu"):
+                 render_mode: str | None = None, device: torch.device | str = "cpu",
+                 max_cycles: int | None = None, viewer: str | None = None):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
-        cfg = load_config(config, overrides)
+            raise ValueError(f"render_mode must be None, 'ansi' or 'human', got {render_mode!r}")
+        cfg = env_config(config, overrides, max_cycles)
         if cfg.agents.mode != "joint":
             raise ConfigError(f"agents.mode: the Gymnasium env is the single (joint) agent; got "
                               f"{cfg.agents.mode!r} (use marl_aris.parallel_env for per_entity)")
         self.cfg = cfg
         self.render_mode = render_mode
-        self._env = SingleEnv(cfg, device, seed=cfg.train.seed)
+        self._env = SingleEnv(cfg, device, seed=cfg.train.seed, render_mode=render_mode,
+                              viewer=viewer, name="ArisCompNoma-v0")
         self.observation_space = self._env.observation_spaces[JOINT_AGENT]
         self.action_space = self._env.action_spaces[JOINT_AGENT]
 
@@ -88,14 +91,15 @@ class ArisCompNomaEnv(gymnasium.Env):
         return self._env.sim
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """Start an episode; returns ``(observation, {})``. ``seed``: None or an integer in
+        """Start an episode; returns ``(observation, info)``, info with the keys of
+        :meth:`step`'s (:meth:`~marl_aris.envs.single.SingleEnv.reset_info`). ``seed``: None or an integer in
         0..2**63-1 (numpy integers too, as the ParallelEnv); ``options``: None
         or a dict (the env takes no options: any keys are ignored with a UserWarning naming them)."""
         seed = self._env.check_seed(seed)
         self._env.check_options(options)
         super().reset(seed=seed)
         self._env.reset(seed)
-        return self._env.state(), {}
+        return self._env.state(), self._env.reset_info()
 
     def step(self, action):
         out = self._env.step({JOINT_AGENT: action})
@@ -107,7 +111,7 @@ class ArisCompNomaEnv(gymnasium.Env):
             gymnasium.logger.warn("render() called without a render_mode; "
                                   "use gym_env(..., render_mode='ansi')")
             return None
-        return self._env.render_text()
+        return self._env.render_text() if self.render_mode == "ansi" else None
 
     def close(self) -> None:
         self._env.close()
@@ -120,6 +124,7 @@ def gym_env(config: ConfigSource = None, overrides: dict | list[str] | None = No
     Args:
         config: a YAML path, a nested dict or a Config; None for the paper's defaults.
         overrides: ``{"dotted.key": value}`` (or ``["key=value", ...]``), as ``--set``.
-        **kwargs: ``render_mode`` (None or ``"ansi"``), ``device``.
+        **kwargs: ``render_mode`` (None, ``"ansi"`` or ``"human"``), ``device``, ``max_cycles``,
+            ``viewer`` (see :class:`ArisCompNomaEnv`).
     """
     return ArisCompNomaEnv(config, overrides, **kwargs)

@@ -9,9 +9,8 @@ import numpy as np
 import torch
 from pettingzoo import ParallelEnv
 
-from marl_aris.config import load_config
 from marl_aris.config.loader import ConfigSource
-from marl_aris.envs.single import SingleEnv
+from marl_aris.envs.single import SingleEnv, env_config
 
 ENV_NAME = "aris_comp_noma_v0"
 """PettingZoo's versioned environment name"""
@@ -117,10 +116,17 @@ class ArisCompNomaParallelEnv(ParallelEnv):
 
     ## Arguments
 
-    ``marl_aris.parallel_env(config=None, overrides=None, render_mode=None, device="cpu")``:
-    ``config`` a YAML path, a dict or a :class:`~marl_aris.config.Config` (None: the paper's
-    defaults); ``overrides`` ``{"dotted.key": value}`` as ``--set``; ``render_mode`` None or
-    ``"ansi"`` (``render()`` returns a text summary of the slot); ``device`` the torch device.
+    ``marl_aris.parallel_env(config=None, overrides=None, render_mode=None, device="cpu",
+    max_cycles=None, viewer=None)``: ``config`` a YAML path, a dict or a
+    :class:`~marl_aris.config.Config` (None: the paper's defaults); ``overrides``
+    ``{"dotted.key": value}`` as ``--set``; ``render_mode`` None, ``"ansi"`` (``render()``
+    returns a text summary of the slot) or ``"human"`` (every slot streamed live to a rerun
+    viewer: spawned, or ``viewer`` a ``rerun+http://`` URL of a running one or a ``.rrd`` path;
+    :class:`~marl_aris.record.live.LiveView`); ``device`` the torch device; ``max_cycles``
+    PettingZoo's alias of ``scenario.slots`` (giving both with different values is a
+    ``ConfigError``). ``reset()`` infos have the keys of ``step()`` infos. Threads: the env sets
+    none, except from ``MARL_ARIS_THREADS`` (:func:`~marl_aris.device.apply_thread_env`); on a
+    busy CPU call ``torch.set_num_threads(1)`` or set ``MARL_ARIS_THREADS=1``.
     ``reset(seed=s)`` reseeds every random draw (fading, random phases, layout resampling);
     without a seed the stream continues (it starts from ``train.seed``). ``infos[agent]`` after a
     step: ``rates`` {user: bps/Hz}, ``sum_rate``, ``qos_violation`` {user: bool},
@@ -132,15 +138,19 @@ class ArisCompNomaParallelEnv(ParallelEnv):
     * v0: initial version.
     """
 
-    metadata = {"name": ENV_NAME, "render_modes": ["ansi"], "is_parallelizable": True}
+    metadata = {"name": ENV_NAME, "render_modes": ["ansi", "human"], "is_parallelizable": True}
 
     def __init__(self, config: ConfigSource = None, overrides: dict | list[str] | None = None,
-                 render_mode: str | None = None, device: torch.device | str = "cpu"):
+                 render_mode: str | None = None, device: torch.device | str = "cpu",
+                 max_cycles: int | None = None, viewer: str | None = None):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
-        self.cfg = cfg = load_config(config, overrides)
+            raise ValueError(f"render_mode must be None, 'ansi' or 'human', got {render_mode!r}")
+        self.cfg = cfg = env_config(config, overrides, max_cycles)
+        self.max_cycles = cfg.scenario.slots
+        """T, slots per episode (PettingZoo's name for ``scenario.slots``)"""
         self.render_mode = render_mode
-        self._env = SingleEnv(cfg, device, seed=cfg.train.seed)
+        self._env = SingleEnv(cfg, device, seed=cfg.train.seed, render_mode=render_mode,
+                              viewer=viewer, name=ENV_NAME)
         self.possible_agents = list(self._env.agents)
         self.agents: list[str] = []
         self.state_space = self._env.state_space
@@ -160,13 +170,15 @@ class ArisCompNomaParallelEnv(ParallelEnv):
         return self._env.action_spaces[agent]
 
     def reset(self, seed: int | None = None, options: dict | None = None):
-        """Start an episode; returns ``(observations, infos)`` (infos are empty dicts).
+        """Start an episode; returns ``(observations, infos)``, the infos with the keys of
+        :meth:`step`'s (values before the first slot: :meth:`~marl_aris.envs.single.SingleEnv.reset_info`).
 
         ``seed``: None or an integer in 0..2**63-1 (numpy integers too); ``options``: None or
         a dict (the env takes no options: any keys are ignored with a UserWarning naming them)."""
         self._env.reset(seed, options)
         self.agents = list(self.possible_agents)
-        return self._env.observations(), {a: {} for a in self.agents}
+        info = self._env.reset_info()
+        return self._env.observations(), {a: dict(info) for a in self.agents}
 
     def step(self, actions: Mapping):
         """One slot for every agent: ``(obs, rewards, terminations, truncations, infos)``."""
@@ -189,12 +201,13 @@ class ArisCompNomaParallelEnv(ParallelEnv):
         return self._env.state()
 
     def render(self) -> str | None:
-        """``render_mode="ansi"``: a text summary of the current slot; None otherwise."""
+        """``render_mode="ansi"``: a text summary of the current slot; None otherwise
+        (``"human"`` streams every slot to the viewer by itself, in :meth:`reset` and :meth:`step`)."""
         if self.render_mode is None:
             gymnasium.logger.warn("render() called without a render_mode; "
                                   "use parallel_env(..., render_mode='ansi')")
             return None
-        return self._env.render_text()
+        return self._env.render_text() if self.render_mode == "ansi" else None
 
     def close(self) -> None:
         self._env.close()
@@ -208,6 +221,7 @@ def parallel_env(config: ConfigSource = None, overrides: dict | list[str] | None
         config: a YAML path, a nested dict or a :class:`~marl_aris.config.Config`; None for the
             paper's defaults (``configs/paper.yaml``).
         overrides: ``{"dotted.key": value}`` (or ``["key=value", ...]``), as ``--set``.
-        **kwargs: ``render_mode`` (None or ``"ansi"``), ``device``.
+        **kwargs: ``render_mode`` (None, ``"ansi"`` or ``"human"``), ``device``, ``max_cycles``,
+            ``viewer`` (see :class:`ArisCompNomaParallelEnv`).
     """
     return ArisCompNomaParallelEnv(config, overrides, **kwargs)

@@ -14,7 +14,9 @@ from collections.abc import Mapping
 import numpy as np
 import torch
 
-from marl_aris.config import Config
+from marl_aris.config import Config, load_config
+from marl_aris.config.loader import ConfigSource, parse_overrides
+from marl_aris.device import apply_thread_env
 from marl_aris.envs.spaces import (
     ActionMapper,
     joint_action_space,
@@ -25,11 +27,43 @@ from marl_aris.envs.spaces import (
     uav_observation_space,
 )
 from marl_aris.envs.vector import observations as group_observations
+from marl_aris.errors import ConfigError
 from marl_aris.sim.observations import LocalSizes, joint_state
 from marl_aris.sim.simulator import BatchedSimulator, StepOutput
 
 JOINT_AGENT = "joint"
 """name of the single agent of ``agents.mode: joint``"""
+
+
+def env_config(config: ConfigSource, overrides: dict | list[str] | None,
+               max_cycles: int | None = None) -> Config:
+    """The checked config of an env: ``config`` with ``overrides`` and PettingZoo's
+    ``max_cycles``, an alias of ``scenario.slots`` (T) applied like one more override; also
+    applies ``MARL_ARIS_THREADS`` (:func:`~marl_aris.device.apply_thread_env`).
+
+    Raises:
+        ConfigError: as :func:`~marl_aris.config.load_config`; ``max_cycles`` not an integer
+            >= 1; or ``max_cycles`` and ``scenario.slots`` given different values in the same call
+            (in ``overrides`` or in a dict ``config``; a YAML file or Config is the base they
+            override).
+    """
+    apply_thread_env()
+    if max_cycles is None:
+        return load_config(config, overrides)
+    if isinstance(max_cycles, (bool, np.bool_)) or not isinstance(max_cycles, (int, np.integer)) \
+            or max_cycles < 1:
+        raise ConfigError(f"max_cycles must be an integer >= 1 (slots per episode), got {max_cycles!r}")
+    overrides = parse_overrides(list(overrides)) if isinstance(overrides, (list, tuple)) else overrides
+    given = [(overrides or {}).get("scenario.slots")] if isinstance(overrides, dict) else []
+    if isinstance(config, dict) and isinstance(config.get("scenario"), dict):
+        given.append(config["scenario"].get("slots"))
+    for slots in given:
+        if slots is not None and slots != max_cycles:
+            raise ConfigError(f"max_cycles={max_cycles} conflicts with scenario.slots={slots!r} "
+                              "(max_cycles is an alias of scenario.slots: give one of them)")
+    if overrides is not None and not isinstance(overrides, dict):
+        return load_config(config, overrides)  # load_config names the wrong type
+    return load_config(config, {**(overrides or {}), "scenario.slots": int(max_cycles)})
 
 
 class SingleEnv:
@@ -39,6 +73,9 @@ class SingleEnv:
         cfg: a checked config; ``cfg.agents.mode`` picks the agents.
         device: torch device of the simulator.
         seed: seed of the noise stream until the first ``reset(seed=...)``.
+        render_mode: ``"human"`` streams every slot to a rerun viewer
+            (:class:`~marl_aris.record.live.LiveView`); anything else renders nothing here.
+        viewer, name: where the live view goes and the first part of its recording names.
 
     The simulator runs under ``torch.inference_mode`` (no autograd bookkeeping, which matters at
     one environment per step: ``marl-aris bench`` measures the env loop), so its tensors are
@@ -54,9 +91,17 @@ class SingleEnv:
     """
 
     @torch.inference_mode()
-    def __init__(self, cfg: Config, device: torch.device | str = "cpu", seed: int = 0):
+    def __init__(self, cfg: Config, device: torch.device | str = "cpu", seed: int = 0,
+                 render_mode: str | None = None, viewer: str | None = None, name: str = "env"):
         self.cfg = cfg
+        self.live = None
+        if render_mode == "human":  # rerun is only loaded for a live view
+            from marl_aris.record.live import LiveView
+
+            self.live = LiveView(None, name, viewer)  # type: ignore[arg-type]
         self.sim = sim = BatchedSimulator(cfg, num_envs=1, device=device, seed=seed)
+        if self.live is not None:
+            self.live.sim = sim
         self.mode = cfg.agents.mode
         self.sizes = LocalSizes.from_config(cfg.agents)
         self.mapper = ActionMapper(sim)
@@ -165,6 +210,8 @@ class SingleEnv:
         self.sim.reset(seed=seed)
         self.last = None
         self._started = True
+        if self.live is not None:
+            self.live.reset()
 
     @torch.inference_mode()
     def step(self, actions: Mapping) -> StepOutput:
@@ -186,6 +233,8 @@ class SingleEnv:
         else:
             inputs = self.mapper.per_entity(actions, self.uav_agents, self.power_agents)
         self.last = self.sim.step(*inputs)
+        if self.live is not None:
+            self.live.step(self.last)
         return self.last
 
     @property
@@ -217,6 +266,23 @@ class SingleEnv:
     # ---------------------------------------------------------------------------------------
     # infos and text rendering
     # ---------------------------------------------------------------------------------------
+
+    @torch.inference_mode()
+    def reset_info(self) -> dict:
+        """:meth:`info`'s keys before the first slot of an episode: rates and sum rate 0, no
+        QoS or safety violation, SIC holding, the initial lambdas, ``t = 0`` (TorchRL's
+        ``PettingZooWrapper`` builds its info spec from ``reset()``'s infos)."""
+        sim = self.sim
+        lam = sim.lam[0].tolist()
+        return {
+            "rates": dict.fromkeys(self._user_names, 0.0),
+            "sum_rate": 0.0,
+            "qos_violation": dict.fromkeys(self._user_names, False),
+            "safety_violation": dict.fromkeys(self.uav_agents, False),
+            "sic_ok": dict.fromkeys(self._edge_names, True),
+            "lambdas": {a: lam[i] for a, i in zip(self.power_agents, self._lam_index)},
+            "t": int(sim.t[0]),
+        }
 
     def info(self, out: StepOutput) -> dict:
         """What one slot produced, as plain Python values.
@@ -266,5 +332,7 @@ class SingleEnv:
         return "\n".join(lines) + "\n"
 
     def close(self) -> None:
+        if self.live is not None:
+            self.live.close()
         self.sim.close()
 

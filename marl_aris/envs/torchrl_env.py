@@ -51,9 +51,9 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from marl_aris.config import load_config
 from marl_aris.config.loader import ConfigSource
 from marl_aris.contract import flat_bounds, split_flat
+from marl_aris.envs.single import env_config
 from marl_aris.envs.vector import observations
 from marl_aris.sim.observations import joint_state, joint_state_dim
 from marl_aris.sim.simulator import BatchedSimulator
@@ -80,7 +80,7 @@ class ArisTorchRLEnv(EnvBase):
 
     def __init__(self, config: ConfigSource = None, overrides: dict | list[str] | None = None,
                  num_envs: int = 1, device: torch.device | str = "cpu", seed: int | None = None):
-        cfg = load_config(config, overrides)
+        cfg = env_config(config, overrides)  # applies MARL_ARIS_THREADS
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         sim = BatchedSimulator(cfg, num_envs, device, seed=cfg.train.seed if seed is None else seed)
@@ -138,10 +138,11 @@ class ArisTorchRLEnv(EnvBase):
 
     def _info(self, step=None) -> TensorDict:
         s, N, dev, f32 = self.sim, self.num_envs, self.device, torch.float32
-        if step is None:  # before the first slot of an episode: nothing computed yet
+        if step is None:  # before the first slot: as SingleEnv.reset_info
             z = lambda *shape, dtype=f32: torch.zeros(N, *shape, dtype=dtype, device=dev)  # noqa: E731
             vals = dict(sum_rate=z(), rates=z(s.U), qos_violation=z(s.U, dtype=torch.bool),
-                        safety_violation=z(s.M, dtype=torch.bool), sic_ok=z(s.F, dtype=torch.bool),
+                        safety_violation=z(s.M, dtype=torch.bool),
+                        sic_ok=torch.ones(N, s.F, dtype=torch.bool, device=dev),
                         lam=s.lam.to(f32), t=s.t.clone())
         else:
             vals = dict(sum_rate=step.sum_rate.to(f32), rates=step.rates.to(f32),

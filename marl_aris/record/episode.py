@@ -134,14 +134,15 @@ def trails(uav_xyz: np.ndarray, start_xyz: np.ndarray) -> tuple[np.ndarray, np.n
 
     Args:
         uav_xyz: ``[T, 3]`` positions (metres) of slots 0..T-1.
-        start_xyz: ``[3]`` the start.
+        start_xyz: ``[3]`` the start, or ``[k, 3]`` the trail before slot 0 (k >= 1 points).
 
     Returns:
-        ``(points, lengths)``: ``[sum_s (s + 2), 3]`` the T trails one after another, and ``[T]``
-        their lengths ``s + 2``.
+        ``(points, lengths)``: ``[sum_s (s + k + 1), 3]`` the T trails one after another, and
+        ``[T]`` their lengths ``s + k + 1`` (k = 1 for a start).
     """
-    path = np.concatenate([start_xyz[None], uav_xyz], axis=0)
-    lengths = np.arange(2, len(uav_xyz) + 2)
+    prefix = np.reshape(start_xyz, (-1, 3))
+    path = np.concatenate([prefix, uav_xyz], axis=0)
+    lengths = np.arange(len(prefix) + 1, len(path) + 1)
     index = np.concatenate([np.arange(n) for n in lengths])
     return path[index], lengths
 
@@ -261,10 +262,21 @@ def log_series_styles(rec: rr.RecordingStream, scene: Scene) -> None:
             rec.log(path, rr.SeriesLines(names=names), static=True)
 
 
-def log_episode(rec: rr.RecordingStream, scene: Scene, trace: EpisodeTrace) -> None:
-    """Log one episode on the ``slot`` timeline (static geometry is :func:`log_scene`'s job)."""
+def log_episode(rec: rr.RecordingStream, scene: Scene, trace: EpisodeTrace, first_slot: int = 0,
+                trail_before: list[np.ndarray] | None = None) -> None:
+    """Log one episode on the ``slot`` timeline (static geometry is :func:`log_scene`'s job).
+
+    Args:
+        rec: the recording.
+        scene: its geometry.
+        trace: the slots to log (a whole episode, or the latest slots of a live one).
+        first_slot: the ``slot`` of ``trace``'s first row (> 0 for a live view, which logs
+            slot by slot).
+        trail_before: per ARIS ``[k, 3]`` metres, its trail before ``first_slot`` (default: the
+            start).
+    """
     T = trace.slots
-    slot = [rr.TimeColumn(SLOT_TIMELINE, sequence=np.arange(T))]
+    slot = [rr.TimeColumn(SLOT_TIMELINE, sequence=first_slot + np.arange(T))]
     _, user = scene.links()
     P = len(user)
     for m in range(scene.num_uavs):
@@ -275,7 +287,7 @@ def log_episode(rec: rr.RecordingStream, scene: Scene, trace: EpisodeTrace) -> N
             positions=xyz, colors=color, radii=np.full(T, style.UAV_RADIUS_M),
             labels=[f"ARIS {m}"] * T))
         start = np.append(scene.uav_start_xy[m], scene.uav_height_m)
-        points, lengths = trails(xyz, start)
+        points, lengths = trails(xyz, start if trail_before is None else trail_before[m])
         rec.send_columns(f"world/uav/{m}/trail", slot, [
             line_strips(points, lengths, np.ones(T, dtype=np.int64)),
             *rr.LineStrips3D.columns(colors=np.tile(style.TRAIL_COLOR, (T, 1)).astype(np.uint8),
