@@ -46,11 +46,13 @@ nav:
   - Scale-out: scale.md
   - Sweeps: sweeps.md
   - Playback in rerun: playback.md
+  - Use with other libraries: libraries.md
   - Performance: performance.md
   - GPU: gpu.md
   - What is guaranteed: guarantees.md
   - API reference:
       - Environments: api/envs.md
+      - Library adapters: api/libraries.md
       - Simulator: api/sim.md
       - Physics: api/physics.md
       - Scenario: api/scenario.md

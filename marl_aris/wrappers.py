@@ -290,7 +290,8 @@ class FlatVectorEnv(VectorEnv):
                 truncated, infos)
 
     def close_extras(self, **kwargs) -> None:
-        self._venv.close()
+        if hasattr(self, "_venv"):  # not when __init__ raised
+            self._venv.close()
 
 
 __all__ = ["FLAT_HIGH", "FLAT_LOW", "ArrayInfos", "FlatActions", "FlatCodec", "FlatParallelActions",
