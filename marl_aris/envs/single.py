@@ -94,14 +94,12 @@ class SingleEnv:
     def __init__(self, cfg: Config, device: torch.device | str = "cpu", seed: int = 0,
                  render_mode: str | None = None, viewer: str | None = None, name: str = "env"):
         self.cfg = cfg
+        self.sim = sim = BatchedSimulator(cfg, num_envs=1, device=device, seed=seed)
         self.live = None
-        if render_mode == "human":  # rerun is only loaded for a live view
+        if render_mode == "human":  # rerun's live view is only loaded for it
             from marl_aris.record.live import LiveView
 
-            self.live = LiveView(None, name, viewer)  # type: ignore[arg-type]
-        self.sim = sim = BatchedSimulator(cfg, num_envs=1, device=device, seed=seed)
-        if self.live is not None:
-            self.live.sim = sim
+            self.live = LiveView(sim, name, viewer)
         self.mode = cfg.agents.mode
         self.sizes = LocalSizes.from_config(cfg.agents)
         self.mapper = ActionMapper(sim)
