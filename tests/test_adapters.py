@@ -47,7 +47,9 @@ needs_torchrl = pytest.mark.skipif(
 @needs_torchrl
 @pytest.mark.parametrize("device", DEVICES)
 @pytest.mark.parametrize("overrides,groups", [(PER_ENTITY, {"power": 2, "uav": 1}), (SHORT, {"joint": 1}),
-                                              ({**PER_ENTITY, "system.access": "oma"}, {"uav": 1})])
+                                              ({**PER_ENTITY, "system.access": "oma"}, {"uav": 1}),
+                                              ({**PER_ENTITY, "scenario.user_mobility": "random_walk"},
+                                               {"power": 2, "uav": 1})])
 def test_torchrl_env_passes_check_env_specs(overrides, groups, device):
     from torchrl.envs.utils import check_env_specs
 

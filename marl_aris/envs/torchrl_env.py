@@ -55,7 +55,7 @@ from marl_aris.config.loader import ConfigSource
 from marl_aris.contract import flat_bounds, split_flat
 from marl_aris.envs.single import env_config
 from marl_aris.envs.vector import observations
-from marl_aris.sim.observations import joint_state, joint_state_dim
+from marl_aris.sim.observations import joint_state
 from marl_aris.sim.simulator import BatchedSimulator
 
 
@@ -116,7 +116,7 @@ class ArisTorchRLEnv(EnvBase):
             lam=Unbounded((N, I), dtype=f32, device=dev),
             t=Unbounded((N,), dtype=torch.int64, device=dev),
             shape=(N,))
-        S = joint_state_dim(s.M, s.O, s.I, s.U)
+        S = joint_state(s).shape[-1]  # the env's own state (moving users add their positions)
         self.observation_spec = Composite(
             **obs, state=Unbounded((N, S), dtype=f32, device=dev), info=info, shape=(N,))
         self.action_spec = Composite(**act, shape=(N,))
