@@ -46,7 +46,8 @@ def test_snippet_runs(section, need, code, monkeypatch, tmp_path):
         found = False
     if not found:
         pytest.skip(f"{need} is not installed (pip install -e '.[...]', docs/libraries.md)")
-    monkeypatch.chdir(ROOT)  # the snippets name configs/ relative to the repository
+    (tmp_path / "configs").symlink_to(ROOT / "configs")  # the snippets name configs/ as in the repo
+    monkeypatch.chdir(tmp_path)  # what they write (BenchMARL's run folder) stays out of the repository
     monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
     monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path))
     exec(compile(code, f"docs/libraries.md: {section}", "exec"), {"__name__": "__snippet__"})
