@@ -479,3 +479,28 @@ def test_moving_users_are_recorded_with_trails(tmp_path):
     kinds = archetypes(out)
     assert "/world/users/center" in kinds and not any(
         ch.is_static for ch in chunks(out) if ch.entity_path == "/world/users/center")
+
+
+def test_live_view_trails_moving_users(tmp_path):
+    """``render_mode="human"`` streamed to a file: each moving user's trail at slot s holds its
+    start and its positions of slots 0..s, as in a recorded file."""
+    import marl_aris
+
+    out = tmp_path / "live.rrd"
+    env = marl_aris.parallel_env(PAPER, {"scenario.slots": T, "scenario.user_mobility": "random_walk",
+                                         "scenario.user_speed_mps": 3.0},
+                                 render_mode="human", viewer=str(out))
+    env.reset(seed=2)
+    users = []
+    while env.agents:
+        env.step({a: env.action_space(a).sample() for a in env.agents})
+        users.append(env._env.sim.user_xy[0].numpy().copy())
+    env.close()
+    users = np.concatenate([np.array(users), np.zeros((T, 3, 1))], axis=-1)  # [T, U, 3]
+    assert not np.allclose(users[0], users[-1]), "the users should move"
+    for u, name in enumerate(["c0", "c1", "f0"]):
+        _, trail = column(out, f"/world/users/{name}/trail", "LineStrips3D:strips")
+        assert len(trail) == T
+        for s, (strip,) in enumerate(trail):
+            assert len(strip) == s + 2
+            np.testing.assert_allclose(np.array(strip[1:]), users[:s + 1, u], atol=1e-4)

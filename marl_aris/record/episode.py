@@ -270,12 +270,15 @@ def log_series_styles(rec: rr.RecordingStream, scene: Scene) -> None:
             rec.log(path, rr.SeriesLines(names=names), static=True)
 
 
-def log_users(rec: rr.RecordingStream, scene: Scene, slot: list, users_xyz: np.ndarray) -> None:
+def log_users(rec: rr.RecordingStream, scene: Scene, slot: list, users_xyz: np.ndarray,
+              trail_before: list[np.ndarray] | None = None) -> None:
     """Moving users on the ``slot`` timeline: centre and edge users as points, each user's trail
     from its start (``scene.user_xyz``) to the slot.
 
     Args:
         users_xyz: ``[T, U, 3]`` metres, the users' positions of every slot.
+        trail_before: per user ``[k, 3]`` metres, its trail before the first slot logged
+            (default: its start).
     """
     T, U = users_xyz.shape[:2]
     I = scene.num_cells
@@ -292,7 +295,8 @@ def log_users(rec: rr.RecordingStream, scene: Scene, slot: list, users_xyz: np.n
             colors=np.tile(np.asarray(color, dtype=np.uint8), (T * n, 1)),
             radii=np.full(T * n, style.USER_RADIUS_M), labels=names * T).partition(rows_n))
     for u, name in enumerate(scene.user_names):
-        points, lengths = trails(users_xyz[:, u], scene.user_xyz[u])
+        before = scene.user_xyz[u] if trail_before is None else trail_before[u]
+        points, lengths = trails(users_xyz[:, u], before)
         rec.send_columns(f"world/users/{name}/trail", slot, [
             line_strips(points, lengths, np.ones(T, dtype=np.int64)),
             *rr.LineStrips3D.columns(colors=np.tile(style.TRAIL_COLOR, (T, 1)).astype(np.uint8),
@@ -300,7 +304,8 @@ def log_users(rec: rr.RecordingStream, scene: Scene, slot: list, users_xyz: np.n
 
 
 def log_episode(rec: rr.RecordingStream, scene: Scene, trace: EpisodeTrace, first_slot: int = 0,
-                trail_before: list[np.ndarray] | None = None) -> None:
+                trail_before: list[np.ndarray] | None = None,
+                user_trail_before: list[np.ndarray] | None = None) -> None:
     """Log one episode on the ``slot`` timeline (static geometry is :func:`log_scene`'s job).
 
     Args:
@@ -311,6 +316,7 @@ def log_episode(rec: rr.RecordingStream, scene: Scene, trace: EpisodeTrace, firs
             slot by slot).
         trail_before: per ARIS ``[k, 3]`` metres, its trail before ``first_slot`` (default: the
             start).
+        user_trail_before: the same per user, with moving users (default: their starts).
     """
     T = trace.slots
     slot = [rr.TimeColumn(SLOT_TIMELINE, sequence=first_slot + np.arange(T))]
@@ -319,7 +325,7 @@ def log_episode(rec: rr.RecordingStream, scene: Scene, trace: EpisodeTrace, firs
     users_xyz = None
     if scene.users_move:
         users_xyz = np.concatenate([trace.user_xy, np.zeros((T, trace.user_xy.shape[1], 1))], -1)
-        log_users(rec, scene, slot, users_xyz)
+        log_users(rec, scene, slot, users_xyz, user_trail_before)
     for m in range(scene.num_uavs):
         xyz = np.concatenate([trace.uav_xy[:, m], np.full((T, 1), scene.uav_height_m)], axis=1)
         color = np.where(trace.safety_violation[:, m, None], style.UAV_VIOLATION_COLOR,

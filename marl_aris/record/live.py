@@ -74,6 +74,7 @@ class LiveView:
         log_series_styles(self.rec, self.scene)
         start = np.append(self.scene.uav_start_xy, np.full((self.sim.M, 1), self.scene.uav_height_m), 1)
         self._trail = [start[m][None] for m in range(self.sim.M)]  # [k, 3] per ARIS
+        self._user_trail = [xyz[None] for xyz in np.asarray(self.scene.user_xyz)]  # [k, 3] per user
 
     def step(self, out: StepOutput) -> None:
         """Log the slot ``out`` of environment 0."""
@@ -82,9 +83,14 @@ class LiveView:
         row = {k: getattr(out, k)[:1].detach().cpu().numpy() for k in EpisodeTrace.__dataclass_fields__}
         trace = EpisodeTrace(**row)  # one slot: [1, ...]
         slot = int(out.t[0]) - 1
-        log_episode(self.rec, self.scene, trace, first_slot=slot, trail_before=self._trail)
+        log_episode(self.rec, self.scene, trace, first_slot=slot, trail_before=self._trail,
+                    user_trail_before=self._user_trail)
         xyz = np.append(trace.uav_xy[0], np.full((self.sim.M, 1), self.scene.uav_height_m), 1)
         self._trail = [np.concatenate([tr, xyz[m][None]]) for m, tr in enumerate(self._trail)]
+        if self.scene.users_move:
+            users = np.append(trace.user_xy[0], np.zeros((len(self._user_trail), 1)), 1)
+            self._user_trail = [np.concatenate([tr, users[u][None]])
+                                for u, tr in enumerate(self._user_trail)]
 
     def close(self) -> None:
         if self.rec is not None:
