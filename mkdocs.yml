@@ -47,6 +47,7 @@ nav:
   - "Beyond the paper: CSI, moving users, layouts":
       - Imperfect CSI, moving users, layouts, robustness: beyond-paper.md
       - Robustness summary (quick): beyond/robustness_quick.md
+      - Layouts summary (quick): beyond/layouts_quick.md
   - Sweeps: sweeps.md
   - Playback in rerun: playback.md
   - Use with other libraries: libraries.md
