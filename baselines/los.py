@@ -50,7 +50,7 @@ def _moves(sim: BatchedSimulator, moves: torch.Tensor | None) -> torch.Tensor:
 
 def _los(sim: BatchedSimulator):
     """The phase function of a slot: LOS co-phasing at the slot's (post-move) positions."""
-    return lambda channels: sim.los_phases(channels.uav_xy)
+    return lambda channels: sim.los_phases(channels.uav_xy, channels.link_geometry)
 
 
 def search_lambdas(cfg: Config, moves: torch.Tensor | None = None,

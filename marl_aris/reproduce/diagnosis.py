@@ -77,7 +77,7 @@ class Ablated(Policy):
     def act(self, sim: BatchedSimulator) -> Action:
         a = self.inner.act(sim)
         theta = {"policy": a.theta, "csi": sim.cophase,
-                 "los": lambda ch: sim.los_phases(ch.uav_xy)}[self.phase_source]
+                 "los": lambda ch: sim.los_phases(ch.uav_xy, ch.link_geometry)}[self.phase_source]
         lam = a.lam if self.power_source == "policy" else sim.lambda_search
         return Action(a.move, theta, lam)
 

@@ -78,6 +78,10 @@ class SlotChannels:
         scale_ru: ``[N, M, U]`` float, their scales.
         uniform_phase: ``[N, M, K]`` float, this slot's uniform phases (``phase_mode: random``).
         cascaded: ``[N, M, I, U, K]`` complex, cascaded channels (estimates only, see above).
+        link_geometry: ``(sin_w, d)``, each ``[N, M, I + U]``: the sine of the angle and the 3-D
+            distance (metres) from every ARIS to every BS, then every user, at ``uav_xy``
+            (:func:`~marl_aris.physics.fading.ris_link_geometry`; None without RIS). Positions
+            only, no CSI: :meth:`BatchedSimulator.los_phases` reuses it.
         estimate: the slot's channel estimate (``channel.csi_nmse_db``), None with perfect CSI.
     """
 
@@ -89,6 +93,7 @@ class SlotChannels:
     scale_ru: torch.Tensor | None
     uniform_phase: torch.Tensor | None = None
     cascaded: torch.Tensor | None = None
+    link_geometry: tuple[torch.Tensor, torch.Tensor] | None = None
     estimate: SlotChannels | None = None
 
     def csi(self) -> SlotChannels:
@@ -436,7 +441,7 @@ class BatchedSimulator:
         scale_ru = rician_scale(self.rho0 * d_ru.pow(-alpha), self.kappa)
         phase = None if uniform is None else uniform.view(N, M, K)
         return self._with_estimate(SlotChannels(uav_xy, h_direct, g_br, scale_br, g_ru, scale_ru,
-                                                phase))
+                                                phase, link_geometry=(sin_w, d)))
 
     def _with_estimate(self, channels: SlotChannels) -> SlotChannels:
         """``channels`` with their estimate attached (imperfect CSI only)."""
@@ -460,7 +465,8 @@ class BatchedSimulator:
         power = cascaded_power(channels.scale_br, channels.scale_ru, self.kappa)
         c_hat = estimate(c, power, e, w.narrow(1, I * U, M * I * U * K).view(N, M, I, U, K))
         return SlotChannels(channels.uav_xy, h_direct, None, None, None, None,
-                            channels.uniform_phase, cascaded=c_hat)
+                            channels.uniform_phase, cascaded=c_hat,
+                            link_geometry=channels.link_geometry)
 
     def gains(self, channels: SlotChannels, theta: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Effective gains ``|H|^2`` and interference gains ``|G|^2``, both ``[N, I, U]``.
@@ -489,7 +495,8 @@ class BatchedSimulator:
         elif mode == "closed_form":
             theta = self.cophase(channels.csi())
         elif isinstance(theta, LosResidual):
-            theta = wrap_phase(self.los_phases(channels.uav_xy) + theta.residual)
+            theta = wrap_phase(self.los_phases(channels.uav_xy, channels.link_geometry)
+                               + theta.residual)
         elif callable(theta):
             theta = theta(channels.csi())
         elif theta is None:
@@ -559,13 +566,15 @@ class BatchedSimulator:
                        self.members, self.member_mask, self.edge_user,
                        self.target_cluster(channels.uav_xy))
 
-    def los_phases(self, uav_xy: torch.Tensor) -> torch.Tensor:
+    def los_phases(self, uav_xy: torch.Tensor,
+                   link_geometry: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
         """Line-of-sight co-phasing of every ARIS at ``uav_xy [N, M, 2]`` toward its nearest edge
         user's cluster, from the known positions only (:func:`~marl_aris.physics.ris.los_cophase`,
-        no CSI), ``[N, M, K]``."""
+        no CSI), ``[N, M, K]``. ``link_geometry`` is :attr:`SlotChannels.link_geometry` of a slot
+        at ``uav_xy`` (computed here when not given)."""
         if not self.use_ris or self.F == 0:
             return torch.zeros(self.num_envs, self.M, self.K, dtype=self.dtype, device=self.device)
-        sin_w, d = ris_link_geometry(uav_xy, self._far_xy, self._far_dz2)  # [N, M, I + U]
+        sin_w, d = link_geometry or ris_link_geometry(uav_xy, self._far_xy, self._far_dz2)
         I = self.I
         return los_cophase(
             sin_w[..., :I].transpose(1, 2), d[..., :I].transpose(1, 2), sin_w[..., I:], d[..., I:],
