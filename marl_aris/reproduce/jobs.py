@@ -10,6 +10,7 @@ and reports a failing run without stopping the others.
 from __future__ import annotations
 
 import logging
+import time
 from pathlib import Path
 
 from marl_aris.config import Config, load_config
@@ -70,3 +71,21 @@ def train_all(jobs: list[TrainJob], backend: str = "local", workers: int | None 
 
     return run_jobs(jobs, backend=backend, max_workers=workers, resources=job_resources(jobs),
                     on_result=report)
+
+
+def run_info(results: list[JobResult], tic: float) -> tuple[dict, list[str]]:
+    """The run facts a study's summary reports, and the names of the failed training jobs.
+
+    Args:
+        results: the training results of this call (:func:`train_all`).
+        tic: ``time.perf_counter()`` at the call's start.
+
+    Returns:
+        ``(info, failed)``: info holds ``finished`` (local time), ``wall_s`` and the counts of
+        ``trained``, ``skipped`` (finished in an earlier call) and ``failed`` jobs.
+    """
+    failed = [r.job.name for r in results if r.status == "failed"]
+    info = {"finished": time.strftime("%Y-%m-%d %H:%M"), "wall_s": time.perf_counter() - tic,
+            "trained": sum(r.status == "done" for r in results),
+            "skipped": sum(r.status == "skipped" for r in results), "failed": len(failed)}
+    return info, failed

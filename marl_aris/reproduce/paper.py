@@ -28,7 +28,7 @@ from marl_aris.config import Config
 from marl_aris.io import atomic_write_text
 from marl_aris.reproduce import figures
 from marl_aris.reproduce.diagnosis import diagnose
-from marl_aris.reproduce.jobs import run_dir, train_all, training_jobs
+from marl_aris.reproduce.jobs import run_dir, run_info, train_all, training_jobs
 from marl_aris.reproduce.points import FIG2_METHODS, METHODS, PAPER_POINT, Budget
 from marl_aris.reproduce.results import baseline_config, evaluate_cell
 from marl_aris.reproduce.tables import (
@@ -136,11 +136,7 @@ def reproduce_paper(out: str | Path, budget: Budget, base: Config, device: torch
 
     diagnoses = [d for s in range(budget.seeds) if (d := diagnose(out, s, budget, device)) is not None]
     found = findings(cells, budget, curves, SMOOTH_EPISODES)
-    failed = [r.job.name for r in results if r.status == "failed"]
-    wall = time.perf_counter() - tic
-    info = {"finished": time.strftime("%Y-%m-%d %H:%M"), "wall_s": wall,
-            "trained": sum(r.status == "done" for r in results),
-            "skipped": sum(r.status == "skipped" for r in results), "failed": len(failed)}
+    info, failed = run_info(results, tic)
     atomic_write_text(out / SUMMARY_NAME,
                       summary_markdown(cells, budget, found, finals, trajectory, diagnoses, info))
     atomic_write_text(out / RESULTS_NAME, json.dumps({
@@ -153,4 +149,4 @@ def reproduce_paper(out: str | Path, budget: Budget, base: Config, device: torch
                       for k in ("mean_reward", "mean_sum_rate")}}
                   for c in cells.values()],
     }, indent=2))
-    return Report(out, found, failed, wall)
+    return Report(out, found, failed, info["wall_s"])

@@ -55,7 +55,7 @@ from marl_aris.config.learner import LEARNER  # noqa: E402
 from marl_aris.evaluation import run_episodes, summarize  # noqa: E402
 from marl_aris.io import atomic_write, atomic_write_text  # noqa: E402
 from marl_aris.reproduce.figures import DPI, write_csv  # noqa: E402
-from marl_aris.reproduce.jobs import train_all  # noqa: E402
+from marl_aris.reproduce.jobs import run_info, train_all  # noqa: E402
 from marl_aris.reproduce.paper import Report  # noqa: E402
 from marl_aris.reproduce.points import EVAL_SEED_BASE, METHODS  # noqa: E402
 from marl_aris.reproduce.results import POINTS_DIR, load_result  # noqa: E402
@@ -414,10 +414,6 @@ def reproduce_robustness(out: str | Path, budget: RobustnessBudget, base: Config
     write_robustness_csv(out, cells)
     plot(out, cells, budget)
     found = overtakes(cells, budget)
-    failed = [r.job.name for r in results if r.status == "failed"]
-    wall = time.perf_counter() - tic
-    info = {"finished": time.strftime("%Y-%m-%d %H:%M"), "wall_s": wall,
-            "trained": sum(r.status == "done" for r in results),
-            "skipped": sum(r.status == "skipped" for r in results), "failed": len(failed)}
+    info, failed = run_info(results, tic)
     atomic_write_text(out / SUMMARY_NAME, summary_markdown(cells, budget, found, info))
-    return Report(out, found, failed, wall)
+    return Report(out, found, failed, info["wall_s"])
