@@ -258,9 +258,10 @@ class Trainer:
                     u, logp = sample_gaussian(mean, actor.log_std, self.gen)  # [N, A, C]
                     g.u[t] = u
                     g.logp_cont_old[t] = logp
-                    a = actor.spec.num_angles
-                    g.logp_angles_old[t] = gaussian_log_prob(u[..., :a], mean[..., :a],
-                                                             actor.log_std[:a])
+                    if self.loss_options.continuous_ratios == "split":  # the angles' own ratio
+                        a = actor.spec.num_angles
+                        g.logp_angles_old[t] = gaussian_log_prob(u[..., :a], mean[..., :a],
+                                                                 actor.log_std[:a])
                     cont = actor.spec.to_bounds(u)
                 actions[name] = GroupAction(move, cont)
             st.state[t] = self.state
