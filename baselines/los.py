@@ -3,7 +3,10 @@
 It sees what a learned policy sees (the known positions of BSs, users and UAVs), never a fading
 draw, so it is the reference a learned policy has to beat:
 
-* every UAV hovers at its start, or follows a given list of moves;
+* every UAV hovers at its start (``baseline.los_path: hover``), flies to the edge user assigned
+  to it and hovers above it (``edge_users``: greedy legal unit moves, one user per UAV, nearest
+  first; :meth:`~marl_aris.sim.BatchedSimulator.edge_targets`,
+  :func:`marl_aris.physics.mobility.moves_toward`), or follows a given list of moves;
 * every ARIS co-phases the line-of-sight parts of its cascaded paths toward the edge user nearest
   to it, computed from the positions after the slot's move
   (:meth:`~marl_aris.sim.BatchedSimulator.los_phases`,
@@ -42,8 +45,10 @@ def search_seed(los_search_seed: int) -> int:
 
 
 def _moves(sim: BatchedSimulator, moves: torch.Tensor | None) -> torch.Tensor:
-    """``[N, M]`` long: the slot's moves, hover without a path."""
+    """``[N, M]`` long: the slot's moves, those of ``baseline.los_path`` without a given path."""
     if moves is None:
+        if sim.cfg.baseline.los_path == "edge_users":
+            return sim.moves_toward(sim.edge_targets())
         return sim.hover()
     return moves[int(sim.t[0])].to(sim.device).expand(sim.num_envs, sim.M).contiguous()
 
@@ -59,7 +64,8 @@ def search_lambdas(cfg: Config, moves: torch.Tensor | None = None,
 
     Args:
         cfg: the evaluation config (with the policy's overrides).
-        moves: ``[T, M]`` or ``[T]`` long moves of the path to follow; None: hover.
+        moves: ``[T, M]`` or ``[T]`` long moves of the path to follow; None: the path of
+            ``baseline.los_path``.
         device: torch device of the search.
     """
     b = cfg.baseline
@@ -83,14 +89,18 @@ def search_lambdas(cfg: Config, moves: torch.Tensor | None = None,
 
 
 class LosPolicy(Policy):
-    """Hover (or a given path) + line-of-sight co-phasing + constant searched lambdas."""
+    """Hover, the edge-user path or a given path + line-of-sight co-phasing + constant searched
+    lambdas."""
 
     name = "los"
     overrides = {"agents.phase_mode": "learned", "agents.trajectory": "learned"}
 
-    def __init__(self, moves: torch.Tensor | None = None):
-        """``moves``: ``[T, M]`` or ``[T]`` long moves of a path to follow; None: hover."""
+    def __init__(self, moves: torch.Tensor | None = None, path: str | None = None):
+        """``moves``: ``[T, M]`` or ``[T]`` long moves of a path to follow; None: the path of
+        ``baseline.los_path``, which ``path`` (``hover`` or ``edge_users``) sets when given."""
         self.moves = moves
+        if path is not None:
+            self.overrides = {**LosPolicy.overrides, "baseline.los_path": path}
 
     def reset(self, sim: BatchedSimulator, seed: int) -> None:
         self.lam = None

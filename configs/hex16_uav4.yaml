@@ -98,3 +98,4 @@ baseline:
   mc_samples: 32
   los_search_episodes: 16    # los: episodes its constant lambdas are chosen on
   los_search_seed: 1         # los: their seed (a stream of its own, never evaluated on)
+  los_path: hover            # los: hover at the start, or edge_users (fly to the assigned edge user)

@@ -134,3 +134,61 @@ def test_los_beats_hover_with_random_phases_and_the_same_lambdas():
     rnd = run_episodes(load_config(cfg, {"baseline.lam": lam}), HoverRandomPhasePolicy(), 4, seed=5)
     assert los.reward.mean() > 1.03 * rnd.reward.mean()
     assert math.isfinite(float(los.reward.mean()))
+
+
+def test_moves_toward_takes_the_nearest_legal_move_and_hovers_when_none_is_nearer():
+    from marl_aris.contract import HOVER
+    from marl_aris.physics.mobility import moves_toward
+
+    pos = torch.tensor([[[0.0, 0.0]], [[0.0, 0.0]], [[0.0, 0.0]], [[5.0, 5.0]]])  # [N=4, M=1, 2]
+    target = torch.tensor([[[3.0, 0.0]], [[0.0, -2.0]], [[0.0, 0.0]], [[5.0, 5.4]]])
+    none = torch.zeros(4, 0, 2)
+    mv = moves_toward(pos, target, 1.0, 10.0, none, 1.0, 5.0)
+    assert mv.tolist() == [[1], [2], [HOVER], [HOVER]]  # right, down, there, 0.4 m: no move nearer
+    # an obstacle whose forbidden disk the move to the right would enter: hover, never flagged
+    obstacle = torch.tensor([[[1.5, 0.0]]])
+    assert moves_toward(pos[:1], target[:1], 1.0, 10.0, obstacle, 1.0, 5.0).tolist() == [[HOVER]]
+    # the area's edge and another UAV's position block as in apply_moves
+    edge = moves_toward(torch.tensor([[[10.0, 0.0]]]), torch.tensor([[[12.0, 0.0]]]), 1.0, 10.0,
+                        torch.zeros(1, 0, 2), 1.0, 5.0)
+    assert edge.tolist() == [[HOVER]]
+    two = torch.tensor([[[0.0, 0.0], [4.0, 0.0]]])
+    toward_other = moves_toward(two, torch.tensor([[[9.0, 0.0], [4.0, 0.0]]]), 1.0, 10.0,
+                                torch.zeros(1, 0, 2), 1.0, 3.5)
+    assert toward_other.tolist() == [[HOVER, HOVER]]  # (1, 0) would be 3 m from the other UAV
+
+
+def test_assign_targets_is_one_to_one_nearest_first():
+    from marl_aris.physics.mobility import assign_targets
+
+    src = torch.tensor([[[0.0, 0.0], [1.0, 0.0], [50.0, 0.0]]])
+    dst = torch.tensor([[[0.9, 0.0], [10.0, 0.0]]])
+    # (1, 0) -> user 0 first (0.1 m), then (0, 0) -> user 1 (10 m); the third UAV gets none
+    assert assign_targets(src, dst).tolist() == [[1, 0, -1]]
+
+
+@pytest.mark.parametrize("config", ["configs/hex8_uav3.yaml", "configs/hex16_uav4.yaml"])
+def test_edge_users_path_reaches_distinct_edge_users_without_violations(config):
+    cfg = load_config(config, {"baseline.los_path": "edge_users", "scenario.slots": 120})
+    sim = BatchedSimulator(cfg, 1, prefetch=False)
+    targets = sim.edge_targets()
+    edge_xy = sim.user_xy[0, sim.I:]
+    hits = [int((edge_xy - targets[0, m]).norm(dim=-1).argmin()) for m in range(sim.M)]
+    assert len(set(hits)) == sim.M  # one edge user per UAV
+    flagged = 0
+    for _ in range(cfg.scenario.slots):
+        out = sim.step(sim.moves_toward(targets), sim.los_phases(sim.uav_xy), None)
+        flagged += int(out.safety_violation.sum())
+    assert flagged == 0
+    # unit moves on the 1 m grid: each UAV ends within half a step per axis of its target
+    assert ((sim.uav_xy - targets).abs() <= 0.5 + 1e-4).all()
+
+
+def test_los_edge_users_path_beats_hover_at_hex8():
+    """Flying to the edge users is worth reward at scale (the UAVs start 50-63 m from them)."""
+    over = {"baseline.los_search_episodes": 4}
+    hover = run_episodes(load_config("configs/hex8_uav3.yaml", over), LosPolicy(), 4, seed=5)
+    fly = run_episodes(load_config("configs/hex8_uav3.yaml",
+                                   {**over, "baseline.los_path": "edge_users"}), LosPolicy(), 4,
+                       seed=5)
+    assert fly.reward.mean() > 1.015 * hover.reward.mean()

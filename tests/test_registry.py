@@ -28,8 +28,13 @@ def test_baselines_come_from_the_registry_with_their_seed():
     with pytest.raises(ValueError, match="checkpoint"):
         make_baseline(TRAINED)
     for m in METHODS.values():
-        if not m.trained:
-            assert m.policy(2).name == m.name  # the figures' baselines are the registry's
+        if m.trained:
+            continue
+        policy = m.policy(2)
+        if m.name == "los_edge_users":  # the registry's los along baseline.los_path: edge_users
+            assert policy.name == "los" and policy.overrides["baseline.los_path"] == "edge_users"
+        else:
+            assert policy.name == m.name  # the figures' baselines are the registry's
 
 
 def _imports(path: Path) -> set[str]:

@@ -208,6 +208,10 @@ class BaselineConfig:
     """``los``: episodes simulated to choose its constant lambdas (baselines/los.py)"""
     los_search_seed: int = 1
     """``los``: seed of those episodes (a stream of its own: never an evaluation's episodes)"""
+    los_path: Literal["hover", "edge_users"] = "hover"
+    """``los``: ``hover`` at the start (the issue's reference), or ``edge_users``: each UAV flies
+    greedy legal unit moves toward the edge user assigned to it (one-to-one, nearest first) and
+    hovers above it (:meth:`~marl_aris.sim.BatchedSimulator.edge_targets`)"""
 
 
 @dataclass

@@ -38,6 +38,16 @@ def _sq_dist(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return (a.unsqueeze(2) - b.unsqueeze(1)).square().sum(-1)
 
 
+def _clear(xy: torch.Tensor, half_area_m: float, obstacles: torch.Tensor,
+           forbidden_radius_m: float) -> torch.Tensor:
+    """``[N, P]`` bool: points ``xy [N, P, 2]`` lie in A and outside every forbidden disk
+    (constraints 10b-10c; obstacles ``[N, O, 2]``)."""
+    ok = (xy.abs() <= half_area_m).all(-1)
+    if obstacles.shape[1]:
+        ok &= (_sq_dist(xy, obstacles) >= forbidden_radius_m**2).all(-1)
+    return ok
+
+
 def apply_moves(
     pos: torch.Tensor,
     move: torch.Tensor,
@@ -68,9 +78,7 @@ def apply_moves(
     """
     proposed = pos + _step_table(pos.dtype, pos.device, float(step_m))[move]
     moving = move != HOVER
-    ok = (proposed.abs() <= half_area_m).all(-1)
-    if obstacles.shape[1]:
-        ok &= (_sq_dist(proposed, obstacles) >= forbidden_radius_m**2).all(-1)
+    ok = _clear(proposed, half_area_m, obstacles, forbidden_radius_m)
     M = pos.shape[1]
     if M > 1:
         other = ~torch.eye(M, dtype=torch.bool, device=pos.device)
@@ -80,6 +88,71 @@ def apply_moves(
     violated = moving & ~ok
     new_pos = torch.where(violated.unsqueeze(-1), pos, proposed)
     return new_pos, violated
+
+
+def moves_toward(
+    pos: torch.Tensor,
+    target: torch.Tensor,
+    step_m: float,
+    half_area_m: float,
+    obstacles: torch.Tensor,
+    forbidden_radius_m: float,
+    separation_m: float,
+) -> torch.Tensor:
+    """The greedy unit move of every UAV toward its target: of the five moves, the one whose
+    position is nearest ``target`` (horizontal distance) among those :func:`apply_moves` would
+    not cancel, judged against the other UAVs' current positions; hover when no move comes
+    nearer. Positions only, no CSI. An obstacle straight ahead stops the UAV at its forbidden
+    disk (a local minimum: the rule does not plan around it).
+
+    Args:
+        pos: ``[N, M, 2]`` float, current positions in metres.
+        target: ``[N, M, 2]`` float, each UAV's target in metres.
+        step_m, half_area_m, obstacles, forbidden_radius_m, separation_m: as :func:`apply_moves`.
+
+    Returns:
+        ``[N, M]`` long, indices into :data:`MOVES`.
+    """
+    N, M, _ = pos.shape
+    cand = pos.unsqueeze(2) + _step_table(pos.dtype, pos.device, float(step_m))  # [N, M, 5, 2]
+    ok = _clear(cand.reshape(N, M * NUM_MOVES, 2), half_area_m, obstacles,
+                forbidden_radius_m).reshape(N, M, NUM_MOVES)
+    if M > 1:
+        other = ~torch.eye(M, dtype=torch.bool, device=pos.device)  # [M, M']
+        d2 = (cand.unsqueeze(3) - pos.unsqueeze(1).unsqueeze(1)).square().sum(-1)  # [N, M, 5, M']
+        ok &= ~((d2 < separation_m**2) & other.unsqueeze(1)).any(-1)
+    ok[..., HOVER] = True  # hovering is always legal
+    dist = (cand - target.unsqueeze(2)).square().sum(-1).masked_fill(~ok, torch.inf)
+    # hover unless a move comes strictly nearer (no dithering around the target)
+    best = dist.argmin(-1)
+    return torch.where(dist.gather(-1, best.unsqueeze(-1)).squeeze(-1) < dist[..., HOVER],
+                       best, torch.full_like(best, HOVER))
+
+
+def assign_targets(src: torch.Tensor, dst: torch.Tensor) -> torch.Tensor:
+    """Greedy one-to-one assignment of sources to targets by distance: repeatedly the nearest
+    remaining (source, target) pair of each environment, min(M, F) rounds.
+
+    Args:
+        src: ``[N, M, 2]`` float, e.g. the UAV starts; dst: ``[N, F, 2]`` float, e.g. the edge
+            users.
+
+    Returns:
+        ``[N, M]`` long, the target index of each source; -1 for the M - F sources left without
+        one when M > F.
+    """
+    N, M, _ = src.shape
+    F = dst.shape[1]
+    d2 = _sq_dist(src, dst)  # [N, M, F]
+    out = torch.full((N, M), -1, dtype=torch.long, device=src.device)
+    rows = torch.arange(N, device=src.device)
+    for _ in range(min(M, F)):  # rounds of the matching, each batched over the environments
+        flat = d2.reshape(N, M * F).argmin(-1)
+        m, f = flat // F, flat % F
+        out[rows, m] = f
+        d2[rows, m, :] = torch.inf
+        d2[rows, :, f] = torch.inf
+    return out
 
 
 def random_headings(z: torch.Tensor) -> torch.Tensor:

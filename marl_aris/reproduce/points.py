@@ -30,7 +30,7 @@ from functools import partial
 
 from marl_aris.config.learner import LEARNER
 from marl_aris.policies import Policy
-from marl_aris.registry import make_baseline
+from marl_aris.registry import make_baseline, policy_class
 
 PAPER_TX_POWER_DBM = 20.0
 """P_t of Fig. 2 (its caption) and of Fig. 5 (the paper config)"""
@@ -104,6 +104,8 @@ METHODS: dict[str, Method] = {m.name: m for m in [
     Method("exhaustive", "Exhaustive search", policy=partial(make_baseline, "exhaustive")),
     Method("closed_form", "Closed form (hover)", policy=partial(make_baseline, "closed_form")),
     Method("los", "LOS co-phasing (hover, no CSI)", policy=partial(make_baseline, "los")),
+    Method("los_edge_users", "LOS co-phasing (edge-user path, no CSI)",
+           policy=lambda seed: policy_class("los")(path="edge_users")),
     Method("no_ris", "No RIS", policy=partial(make_baseline, "no_ris")),
 ]}
 """every method, by CSV name"""

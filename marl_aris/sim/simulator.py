@@ -42,7 +42,14 @@ from marl_aris.physics.csi import (
     reflected_from_cascaded,
 )
 from marl_aris.physics.fading import rician_scale, ris_link_geometry, steering_vector
-from marl_aris.physics.mobility import HOVER, apply_moves, move_users, random_headings
+from marl_aris.physics.mobility import (
+    HOVER,
+    apply_moves,
+    assign_targets,
+    move_users,
+    moves_toward,
+    random_headings,
+)
 from marl_aris.physics.power import LambdaSearch
 from marl_aris.physics.rates import cluster_weights, noma_rates, oma_rates
 from marl_aris.physics.reward import reward as eq12_reward
@@ -552,6 +559,24 @@ class BatchedSimulator:
         edge_xy = self.user_xy[:, self.I:]  # [N, F, 2]
         d = (uav_xy.unsqueeze(2) - edge_xy.unsqueeze(1)).square().sum(-1)
         return d.argmin(-1)
+
+    def edge_targets(self) -> torch.Tensor:
+        """``[N, M, 2]`` metres: the current position of the edge user each UAV is assigned to
+        (one-to-one, greedily by distance from the UAV starts to the users' start positions,
+        :func:`~marl_aris.physics.mobility.assign_targets`); a UAV left without one (M > F)
+        gets its own position (it hovers)."""
+        f = assign_targets(self.uav_start_xy, self.user_home_xy[:, self.I:])  # [N, M]
+        edge_xy = self.user_xy[:, self.I:]
+        picked = edge_xy.gather(1, f.clamp_min(0).unsqueeze(-1).expand(-1, -1, 2))
+        return torch.where((f >= 0).unsqueeze(-1), picked, self.uav_xy)
+
+    def moves_toward(self, target_xy: torch.Tensor) -> torch.Tensor:
+        """``[N, M]`` long: every UAV's greedy legal unit move toward ``target_xy [N, M, 2]``
+        metres (:func:`~marl_aris.physics.mobility.moves_toward`; hover when none comes
+        nearer)."""
+        sc = self.cfg.scenario
+        return moves_toward(self.uav_xy, target_xy, sc.step_m, self.half_area_m,
+                            self.obstacles_xy, sc.forbidden_radius_m, sc.uav_separation_m)
 
     def cophase(self, channels: SlotChannels) -> torch.Tensor:
         """CSI-aware co-phasing of every ARIS toward its nearest edge user's cluster
