@@ -2,16 +2,18 @@
 
 For each task and training seed s: BenchMARL's ``Experiment`` with its own default MAPPO, MLP
 and experiment configs (``get_from_yaml()``), changed only in the budget (``--frames`` env-steps,
-default 187,500 = the 750 episodes of 250 slots that ``marl-aris train`` runs), no loggers, no
-BenchMARL evaluation and one torch thread. Then the trained policy acts deterministically on
-``--episodes`` episodes of a fresh :class:`~marl_aris.envs.torchrl_env.ArisTorchRLEnv` seeded
-``1000 + s`` (the evaluation seeds of the README's tables) and the mean episode reward (sum of
-eq. 12 over T slots) is reported.
+default 187,500 = the 750 episodes of 250 slots that ``marl-aris train`` runs; BenchMARL rounds
+it up to whole batches), no loggers, no BenchMARL evaluation, one torch thread, and the
+experiment settings given by the flags of :data:`SETTINGS` (envs per worker, frames per batch,
+minibatch size, passes over each batch, learning rate; each left at BenchMARL's default unless
+given). Then the trained policy acts deterministically on ``--episodes`` episodes of a fresh
+:class:`~marl_aris.envs.torchrl_env.ArisTorchRLEnv` seeded ``1000 + s`` (the evaluation seeds of
+the README's tables) and the mean episode reward (sum of eq. 12 over T slots) is reported.
 
 Usage::
 
     nice -n 10 python benchmarks/benchmarl_compare.py --tasks PAPER HEX8_UAV3 --seeds 0 1 2 \\
-        [--frames 187500] [--episodes 50] [--json FILE]
+        [--frames 187500] [--episodes 50] [--envs 200 --minibatch 2000 --epochs 10] [--json FILE]
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ EVAL_SEED_BASE = 1000
 """evaluation seed of training seed s: EVAL_SEED_BASE + s (as the README's tables)"""
 
 
-def run_one(task_name: str, seed: int, frames: int, episodes: int) -> dict:
+def run_one(task_name: str, seed: int, frames: int, episodes: int, settings: dict | None = None) -> dict:
     from benchmarl.algorithms import MappoConfig
     from benchmarl.experiment import Experiment, ExperimentConfig
     from benchmarl.models.mlp import MlpConfig
@@ -46,6 +48,8 @@ def run_one(task_name: str, seed: int, frames: int, episodes: int) -> dict:
     cfg.render = False
     cfg.create_json = False
     cfg.checkpoint_at_end = False
+    for key, value in (settings or {}).items():
+        setattr(cfg, key, value)
     with tempfile.TemporaryDirectory() as folder:
         cfg.save_folder = folder
         experiment = Experiment(task=task, algorithm_config=MappoConfig.get_from_yaml(),
@@ -63,6 +67,14 @@ def run_one(task_name: str, seed: int, frames: int, episodes: int) -> dict:
             "env_steps_per_s": experiment.total_frames / train_s,
             "eval_seed": EVAL_SEED_BASE + seed, "episodes": episodes,
             "episode_reward": float(returns.mean())}
+
+
+SETTINGS = {"--envs": "on_policy_n_envs_per_worker",
+            "--frames-per-batch": "on_policy_collected_frames_per_batch",
+            "--minibatch": "on_policy_minibatch_size",
+            "--epochs": "on_policy_n_minibatch_iters",  # passes over each collected batch
+            "--lr": "lr"}
+"""command-line flag -> the BenchMARL ``ExperimentConfig`` field it sets (unset: BenchMARL's default)"""
 
 
 def summary(rows: list[dict]) -> dict:
@@ -83,12 +95,17 @@ def main() -> None:
     p.add_argument("--frames", type=int, default=187_500)
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--json", default=None, help="write the rows and the summary here")
+    for flag, key in SETTINGS.items():
+        p.add_argument(flag, type=float if key == "lr" else int, default=None,
+                       help=f"ExperimentConfig.{key} (default BenchMARL's)")
     a = p.parse_args()
+    settings = {key: getattr(a, flag[2:].replace("-", "_")) for flag, key in SETTINGS.items()}
+    settings = {key: value for key, value in settings.items() if value is not None}
     torch.set_num_threads(1)
     rows = []
     for task in a.tasks:
         for seed in a.seeds:
-            rows.append(run_one(task, seed, a.frames, a.episodes))
+            rows.append({**run_one(task, seed, a.frames, a.episodes, settings), "settings": settings})
             print(json.dumps(rows[-1]), flush=True)
             if a.json:
                 with open(a.json, "w") as f:

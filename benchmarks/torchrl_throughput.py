@@ -10,9 +10,10 @@ Figures (env-steps = slots of one environment, per second of wall time):
 * ``pettingzoo_wrapper_env_steps_per_s`` -- ``torchrl.envs.PettingZooWrapper`` over
   ``ArrayInfos(FlatParallelActions(parallel_env(...)))``, one env, ``rollout`` likewise;
 * ``benchmarl_mappo_batched_env_steps_per_s`` and ``benchmarl_mappo_pettingzoo_env_steps_per_s``
-  -- BenchMARL's MAPPO (its default configs) on :class:`~marl_aris.benchmarl.MarlArisTask` and on
-  the same task through the wrapper (BenchMARL puts ``--mappo-envs`` wrappers in a
-  ``SerialEnv``), ``--mappo-frames`` env-steps each, collection and training included.
+  -- BenchMARL's MAPPO (its default configs but for the ``--mappo-*`` settings, the same for both)
+  on :class:`~marl_aris.benchmarl.MarlArisTask` and on the same task through the wrapper
+  (BenchMARL puts ``--mappo-envs`` wrappers in a ``SerialEnv``), one batch of ``--mappo-frames``
+  env-steps each, collection and training included.
 
 Usage::
 
@@ -76,7 +77,7 @@ def through_wrapper(name: str):
     return ThroughWrapper(name, {})
 
 
-def mappo_rate(task, frames: int, envs: int, iters: int | None) -> float:
+def mappo_rate(task, frames: int, envs: int, iters: int | None, minibatch: int | None = None) -> float:
     from benchmarl.algorithms import MappoConfig
     from benchmarl.experiment import Experiment, ExperimentConfig
     from benchmarl.models.mlp import MlpConfig
@@ -87,6 +88,8 @@ def mappo_rate(task, frames: int, envs: int, iters: int | None) -> float:
     cfg.on_policy_n_envs_per_worker = envs
     if iters is not None:
         cfg.on_policy_n_minibatch_iters = iters
+    if minibatch is not None:
+        cfg.on_policy_minibatch_size = minibatch
     cfg.loggers, cfg.evaluation, cfg.render, cfg.create_json = [], False, False, False
     with tempfile.TemporaryDirectory() as folder:
         cfg.save_folder = folder
@@ -106,7 +109,10 @@ def main() -> None:
     p.add_argument("--mappo-frames", type=int, default=3000)
     p.add_argument("--mappo-envs", type=int, default=30)
     p.add_argument("--mappo-iters", type=int, default=None,
-                   help="on_policy_n_minibatch_iters (default BenchMARL's, 45: training-bound)")
+                   help="on_policy_n_minibatch_iters, passes over each batch (default BenchMARL's, 45: "
+                        "training-bound)")
+    p.add_argument("--mappo-minibatch", type=int, default=None,
+                   help="on_policy_minibatch_size (default BenchMARL's, 400)")
     p.add_argument("--skip-mappo", action="store_true")
     p.add_argument("--device", default="cpu")
     p.add_argument("--json", default=None)
@@ -130,11 +136,11 @@ def main() -> None:
         from marl_aris.benchmarl import MarlArisTask
 
         task = MarlArisTask.PAPER.get_from_yaml()
-        res.update(mappo_frames=a.mappo_frames, mappo_envs=a.mappo_envs, mappo_iters=a.mappo_iters)
-        res["benchmarl_mappo_batched_env_steps_per_s"] = mappo_rate(task, a.mappo_frames, a.mappo_envs,
-                                                                     a.mappo_iters)
-        res["benchmarl_mappo_pettingzoo_env_steps_per_s"] = mappo_rate(
-            through_wrapper("PAPER"), a.mappo_frames, a.mappo_envs, a.mappo_iters)
+        res.update(mappo_frames=a.mappo_frames, mappo_envs=a.mappo_envs, mappo_iters=a.mappo_iters,
+                   mappo_minibatch=a.mappo_minibatch)
+        settings = (a.mappo_frames, a.mappo_envs, a.mappo_iters, a.mappo_minibatch)
+        res["benchmarl_mappo_batched_env_steps_per_s"] = mappo_rate(task, *settings)
+        res["benchmarl_mappo_pettingzoo_env_steps_per_s"] = mappo_rate(through_wrapper("PAPER"), *settings)
         res["mappo_batched_over_pettingzoo"] = (res["benchmarl_mappo_batched_env_steps_per_s"]
                                                 / res["benchmarl_mappo_pettingzoo_env_steps_per_s"])
     print(json.dumps(res, indent=2))
