@@ -8,7 +8,8 @@ experiment settings given by the flags of :data:`SETTINGS` (envs per worker, fra
 minibatch size, passes over each batch, learning rate; each left at BenchMARL's default unless
 given). Then the trained policy acts deterministically on ``--episodes`` episodes of a fresh
 :class:`~marl_aris.envs.torchrl_env.ArisTorchRLEnv` seeded ``1000 + s`` (the evaluation seeds of
-the README's tables) and the mean episode reward (sum of eq. 12 over T slots) is reported.
+the README's tables) and the mean episode reward (sum of eq. 12 over T slots), sum rate and QoS
+violation rate (share of user-slots with zeta_u) are reported.
 
 Usage::
 
@@ -66,7 +67,9 @@ def run_one(task_name: str, seed: int, frames: int, episodes: int, settings: dic
     return {"task": task_name, "seed": seed, "frames": experiment.total_frames, "train_s": train_s,
             "env_steps_per_s": experiment.total_frames / train_s,
             "eval_seed": EVAL_SEED_BASE + seed, "episodes": episodes,
-            "episode_reward": float(returns.mean())}
+            "episode_reward": float(returns.mean()),
+            "mean_sum_rate": float(td["next", "info", "sum_rate"].mean()),  # bps/Hz per slot
+            "qos_violation_rate": float(td["next", "info", "qos_violation"].float().mean())}
 
 
 SETTINGS = {"--envs": "on_policy_n_envs_per_worker",
