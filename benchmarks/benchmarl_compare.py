@@ -8,8 +8,9 @@ experiment settings given by the flags of :data:`SETTINGS` (envs per worker, fra
 minibatch size, passes over each batch, learning rate; each left at BenchMARL's default unless
 given). Then the trained policy acts deterministically on ``--episodes`` episodes of a fresh
 :class:`~marl_aris.envs.torchrl_env.ArisTorchRLEnv` seeded ``1000 + s`` (the evaluation seeds of
-the README's tables) and the mean episode reward (sum of eq. 12 over T slots), sum rate and QoS
-violation rate (share of user-slots with zeta_u) are reported.
+the README's tables) and the mean episode reward (sum of eq. 12 over T slots) is reported, with
+sum rate, violation rates and lambdas (:func:`evaluate`); the same again with sampled actions
+(keys ``*_sampled``).
 
 Usage::
 
@@ -36,10 +37,9 @@ def run_one(task_name: str, seed: int, frames: int, episodes: int, settings: dic
     from benchmarl.algorithms import MappoConfig
     from benchmarl.experiment import Experiment, ExperimentConfig
     from benchmarl.models.mlp import MlpConfig
-    from torchrl.envs.utils import ExplorationType, set_exploration_type
+    from torchrl.envs.utils import ExplorationType
 
     from marl_aris.benchmarl import MarlArisTask
-    from marl_aris.envs.torchrl_env import ArisTorchRLEnv
 
     task = MarlArisTask[task_name].get_from_yaml()
     cfg = ExperimentConfig.get_from_yaml()
@@ -59,18 +59,44 @@ def run_one(task_name: str, seed: int, frames: int, episodes: int, settings: dic
         tic = time.perf_counter()
         experiment.run()
         train_s = time.perf_counter() - tic
-    env = ArisTorchRLEnv(task.cfg, num_envs=episodes, seed=EVAL_SEED_BASE + seed)
-    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-        td = env.rollout(task.cfg.scenario.slots, policy=experiment.policy, break_when_any_done=False)
-    group = next(iter(env.group_map))
-    returns = td["next", group, "reward"][..., 0, 0].sum(-1)  # [E]: every agent has the team reward
-    return {"task": task_name, "seed": seed, "frames": experiment.total_frames, "train_s": train_s,
-            "env_steps_per_s": experiment.total_frames / train_s,
-            "eval_seed": EVAL_SEED_BASE + seed, "episodes": episodes,
-            "episode_reward": float(returns.mean()),
-            "mean_sum_rate": float(td["next", "info", "sum_rate"].mean()),  # bps/Hz per slot
-            "qos_violation_rate": float(td["next", "info", "qos_violation"].float().mean())}
+    row = {"task": task_name, "seed": seed, "frames": experiment.total_frames, "train_s": train_s,
+           "env_steps_per_s": experiment.total_frames / train_s,
+           "eval_seed": EVAL_SEED_BASE + seed, "episodes": episodes}
+    row.update(evaluate(task.cfg, experiment.policy, EVAL_SEED_BASE + seed, episodes,
+                        ExplorationType.DETERMINISTIC))
+    row.update({f"{key}_sampled": value for key, value in evaluate(
+        task.cfg, experiment.policy, EVAL_SEED_BASE + seed, episodes, ExplorationType.RANDOM).items()})
+    return row
 
+
+def evaluate(cfg, policy, seed: int, episodes: int, exploration) -> dict:
+    """The policy on ``episodes`` episodes of evaluation seed ``seed``, its actions deterministic
+    (``ExplorationType.DETERMINISTIC``: the TanhNormal's tanh of the mean) or sampled (``RANDOM``):
+    mean episode reward (eq. 12 summed over T slots), sum rate [bps/Hz], QoS and safety violation
+    rates (shares of user-slots with zeta_u and UAV-slots with xi_m), the mean lambda per BS and
+    the shares of the UAV moves."""
+    from torchrl.envs.utils import set_exploration_type
+
+    from marl_aris.envs.torchrl_env import ArisTorchRLEnv
+
+    env = ArisTorchRLEnv(cfg, num_envs=episodes, seed=seed)
+    with torch.no_grad(), set_exploration_type(exploration):
+        td = env.rollout(cfg.scenario.slots, policy=policy, break_when_any_done=False)
+    group = next(iter(env.group_map))
+    info = td["next", "info"]
+    return {"episode_reward": float(td["next", group, "reward"][..., 0, 0].sum(-1).mean()),
+            "mean_sum_rate": float(info["sum_rate"].mean()),
+            "qos_violation_rate": float(info["qos_violation"].float().mean()),
+            "safety_violation_rate": float(info["safety_violation"].float().mean()),
+            "mean_lam": [round(float(x), 4) for x in info["lam"].mean((0, 1))],
+            "uav_moves": move_shares(td["uav", "action"][..., 0]) if "uav" in env.group_map else None}
+
+
+def move_shares(x: torch.Tensor) -> list[float]:
+    """Share of each UAV move (0 left, 1 right, 2 down, 3 up, 4 hover) among the UAV-slots, from
+    the moves' continuous encoding ``x`` in [0, 5] (move ``min(floor(x), 4)``)."""
+    moves = x.floor().clamp(0, 4).long().flatten()
+    return [round(float(s), 4) for s in torch.bincount(moves, minlength=5) / moves.numel()]
 
 SETTINGS = {"--envs": "on_policy_n_envs_per_worker",
             "--frames-per-batch": "on_policy_collected_frames_per_batch",
@@ -81,13 +107,17 @@ SETTINGS = {"--envs": "on_policy_n_envs_per_worker",
 
 
 def summary(rows: list[dict]) -> dict:
-    """Per task: mean and Student-t 95% half-width of the per-seed episode rewards."""
+    """Per task and action mode (``episode_reward``: deterministic, ``episode_reward_sampled``):
+    mean and Student-t 95% half-width of the per-seed episode rewards."""
     out = {}
     t975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776}  # Student-t 0.975 quantiles by dof
     for task in sorted({r["task"] for r in rows}):
-        x = [r["episode_reward"] for r in rows if r["task"] == task]
-        half = t975.get(len(x) - 1, 1.96) * statistics.stdev(x) / math.sqrt(len(x)) if len(x) > 1 else None
-        out[task] = {"mean": statistics.fmean(x), "ci95": half, "seeds": len(x)}
+        out[task] = {}
+        for key in ("episode_reward", "episode_reward_sampled"):
+            x = [r[key] for r in rows if r["task"] == task]
+            half = (t975.get(len(x) - 1, 1.96) * statistics.stdev(x) / math.sqrt(len(x))
+                    if len(x) > 1 else None)
+            out[task][key] = {"mean": statistics.fmean(x), "ci95": half, "seeds": len(x)}
     return out
 
 
