@@ -77,10 +77,20 @@ def through_wrapper(name: str):
     return ThroughWrapper(name, {})
 
 
-def mappo_rate(task, frames: int, envs: int, iters: int | None, minibatch: int | None = None) -> float:
+def mlp_config(hidden: int | None):
+    """BenchMARL's default MLP config, or with two hidden layers of ``hidden`` units."""
+    from benchmarl.models.mlp import MlpConfig
+
+    cfg = MlpConfig.get_from_yaml()
+    if hidden is not None:
+        cfg.num_cells = [hidden, hidden]
+    return cfg
+
+
+def mappo_rate(task, frames: int, envs: int, iters: int | None, minibatch: int | None = None,
+               hidden: int | None = None) -> float:
     from benchmarl.algorithms import MappoConfig
     from benchmarl.experiment import Experiment, ExperimentConfig
-    from benchmarl.models.mlp import MlpConfig
 
     cfg = ExperimentConfig.get_from_yaml()
     cfg.max_n_frames = frames
@@ -94,8 +104,8 @@ def mappo_rate(task, frames: int, envs: int, iters: int | None, minibatch: int |
     with tempfile.TemporaryDirectory() as folder:
         cfg.save_folder = folder
         exp = Experiment(task=task, algorithm_config=MappoConfig.get_from_yaml(),
-                         model_config=MlpConfig.get_from_yaml(),
-                         critic_model_config=MlpConfig.get_from_yaml(), seed=0, config=cfg)
+                         model_config=mlp_config(hidden), critic_model_config=mlp_config(hidden),
+                         seed=0, config=cfg)
         tic = time.perf_counter()
         exp.run()
         return exp.total_frames / (time.perf_counter() - tic)
@@ -113,6 +123,9 @@ def main() -> None:
                         "training-bound)")
     p.add_argument("--mappo-minibatch", type=int, default=None,
                    help="on_policy_minibatch_size (default BenchMARL's, 400)")
+    p.add_argument("--mappo-hidden", type=int, default=None,
+                   help="units of the actors' and critics' two hidden layers (default BenchMARL's, "
+                        "256; MO-PPO's train.hidden is 64)")
     p.add_argument("--skip-mappo", action="store_true")
     p.add_argument("--device", default="cpu")
     p.add_argument("--json", default=None)
@@ -137,8 +150,8 @@ def main() -> None:
 
         task = MarlArisTask.PAPER.get_from_yaml()
         res.update(mappo_frames=a.mappo_frames, mappo_envs=a.mappo_envs, mappo_iters=a.mappo_iters,
-                   mappo_minibatch=a.mappo_minibatch)
-        settings = (a.mappo_frames, a.mappo_envs, a.mappo_iters, a.mappo_minibatch)
+                   mappo_minibatch=a.mappo_minibatch, mappo_hidden=a.mappo_hidden)
+        settings = (a.mappo_frames, a.mappo_envs, a.mappo_iters, a.mappo_minibatch, a.mappo_hidden)
         res["benchmarl_mappo_batched_env_steps_per_s"] = mappo_rate(task, *settings)
         res["benchmarl_mappo_pettingzoo_env_steps_per_s"] = mappo_rate(through_wrapper("PAPER"), *settings)
         res["mappo_batched_over_pettingzoo"] = (res["benchmarl_mappo_batched_env_steps_per_s"]
