@@ -144,6 +144,9 @@ class GroupSpec:
         low, high: bounds of the bounded values.
         bounded_map: how an unbounded pre-action becomes a bounded value
             (:data:`BOUNDED_MAPS`).
+        prior_logits: the environment hands the group, with every observation, prior logits
+            ``[A, H, num_choices]`` that the policy adds to its own logits of the discrete
+            decisions (as an action mask would be added; the network learns a residual on them).
     """
 
     name: str
@@ -156,6 +159,7 @@ class GroupSpec:
     low: float = 0.0
     high: float = 1.0
     bounded_map: str = "sigmoid"
+    prior_logits: bool = False
 
     @property
     def num_agents(self) -> int:
@@ -352,17 +356,18 @@ class AgentContract:
         P = len(clustered)
         per_ris = PHASE_PARAMS[a.phase_param].size(K) if phases else 0
         lam = dict(low=LAM_LOW, high=LAM_HIGH, bounded_map=a.lam_param)
+        prior = dict(prior_logits=moves and a.move_prior != "none")  # the moves' (agents.move_prior)
         if a.mode == "joint":
             dim = joint_state_dim(M, layout.num_obstacles, layout.num_cells, layout.num_users,
                                   cfg.scenario.user_mobility != "none")
             groups = {"joint": GroupSpec("joint", ("joint",), dim, M if moves else 0, NUM_MOVES,
-                                         M * per_ris, P if lams else 0, **lam)}
+                                         M * per_ris, P if lams else 0, **lam, **prior)}
         else:
             sizes, ids = LocalSizes.from_config(a), a.agent_id_features
             groups = {
                 "uav": GroupSpec("uav", tuple(f"uav_{m}" for m in range(M)),
                                  sizes.uav_dim + (M if ids else 0), 1 if moves else 0, NUM_MOVES,
-                                 per_ris, 0, **lam),
+                                 per_ris, 0, **lam, **prior),
                 "power": GroupSpec("power", tuple(f"power_{i}" for i in clustered),
                                    sizes.power_dim + (P if ids else 0), 0, NUM_MOVES, 0,
                                    1 if lams else 0, **lam),

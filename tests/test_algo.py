@@ -109,26 +109,31 @@ def _tiny_batch(groups, B=9, seed=0):
     for name, spec in groups.items():
         A = spec.num_agents
         obs = torch.randn(B, A, spec.obs_dim, generator=g)
+        prior = (2.0 * torch.randn(B, A, spec.num_heads, 5, generator=g)
+                 if spec.prior_logits else None)
         with torch.no_grad():
-            logits, mean = model.actors[name](obs)
+            logits, mean = model.actors[name](obs, prior)
         move = torch.randint(0, 5, (B, A, spec.num_heads), generator=g)
         u = mean + torch.randn(B, A, spec.cont_dim, generator=g)
         lp_d = categorical_log_prob(logits, move) + 0.2 * torch.randn(B, A, generator=g)
         lp_c = gaussian_log_prob(u, mean, model.actors[name].log_std.detach())
         lp_c = lp_c + 0.2 * torch.randn(B, A, generator=g)
-        per_group[name] = GroupBatch(obs, move, u, lp_d, lp_c, F.one_hot(move, 5).float())
+        per_group[name] = GroupBatch(obs, move, u, lp_d, lp_c, F.one_hot(move, 5).float(),
+                                     prior=prior)
     mb = Batch(torch.randn(B, 5, generator=g), torch.randn(B, generator=g),
                torch.randn(B, generator=g), per_group)
     return model, mb
 
 
-def _spec(name, agents, obs_dim, moves, n_phase, n_lam):
+def _spec(name, agents, obs_dim, moves, n_phase, n_lam, prior=False):
     return GroupSpec(name, tuple(f"{name}_{i}" for i in range(agents)), obs_dim, moves, 5,
-                     n_phase, n_lam, 0.5, 1.0)
+                     n_phase, n_lam, 0.5, 1.0, prior_logits=prior)
 
 
 JOINT = {"joint": _spec("joint", 1, 6, 2, 4, 2)}
 PER_ENTITY = {"uav": _spec("uav", 3, 7, 1, 4, 0), "power": _spec("power", 2, 4, 0, 0, 1)}
+PRIOR = {"uav": _spec("uav", 3, 7, 1, 4, 0, prior=True), "power": _spec("power", 2, 4, 0, 0, 1)}
+"""per entity with prior logits on the moves (agents.move_prior)"""
 
 
 def test_discrete_and_continuous_objectives_are_separate_not_one_joint_ratio():
@@ -156,7 +161,7 @@ def test_discrete_and_continuous_objectives_are_separate_not_one_joint_ratio():
     assert flat.grad.abs().sum() > 0
 
 
-@pytest.mark.parametrize("groups", [JOINT, PER_ENTITY], ids=["joint", "per_entity"])
+@pytest.mark.parametrize("groups", [JOINT, PER_ENTITY, PRIOR], ids=["joint", "per_entity", "prior"])
 @pytest.mark.parametrize("ent_coef", [0.0, 0.05])
 def test_closed_form_gradient_equals_autograd_of_the_loss(groups, ent_coef):
     model, mb = _tiny_batch(groups)

@@ -134,7 +134,7 @@ def moppo_loss(model: ActorCritic, mb: Batch,
     parts: dict[str, list[torch.Tensor]] = {k: [] for k in TERMS}
     for name, actor in model.actors.items():
         g = mb.groups[name]
-        logits, mean = actor(g.obs)
+        logits, mean = actor(g.obs, g.prior)
         policies = []
         if actor.num_heads:
             logp, ent = categorical_log_prob_entropy(logits, g.discrete)
@@ -200,7 +200,10 @@ def moppo_backward(model: ActorCritic, mb: Batch, opts: LossOptions) -> None:
         k = H * n
         grad_out = torch.empty_like(out)
         if H:  # pi_d: softmax over n choices per head
-            logp_all = out[..., :k].unflatten(-1, (H, n)).log_softmax(-1)
+            logits = out[..., :k].unflatten(-1, (H, n))
+            if g.prior is not None:  # the environment's prior logits (constant: d/dz unchanged)
+                logits = logits + g.prior
+            logp_all = logits.log_softmax(-1)
             p = logp_all.exp()  # [B, A, H, n]
             onehot = g.onehot
             logp = (onehot * logp_all).sum((-1, -2))  # [B, A]

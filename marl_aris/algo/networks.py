@@ -129,9 +129,13 @@ class HybridActor(nn.Module):
         k = self.num_heads * self.num_choices
         return out[..., :k].unflatten(-1, (self.num_heads, self.num_choices)), out[..., k:]
 
-    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """obs ``[..., D]`` -> logits ``[..., H, n]`` and means ``[..., C]``."""
-        return self.split(self.net(obs))
+    def forward(self, obs: torch.Tensor,
+                prior: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """obs ``[..., D]`` -> logits ``[..., H, n]`` and means ``[..., C]``; the environment's
+        prior logits ``[..., H, n]`` (``spec.prior_logits``), if given, are added to the
+        network's (it learns a residual on them)."""
+        logits, mean = self.split(self.net(obs))
+        return (logits if prior is None else logits + prior), mean
 
 
 class Critic(nn.Module):

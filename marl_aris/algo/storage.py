@@ -15,6 +15,8 @@ field                    shape per sample   meaning
 ``logp_cont_old``        ``[A]``            log pi_c_old of u
 ``logp_angles_old``      ``[A]``            the part of it of the angles (the first ``num_angles``
                                             values of u; the bounded values have the rest)
+``prior``                ``[A, H, n]``      the environment's prior logits of the discrete
+                                            decisions (groups with ``prior_logits``; else None)
 =======================  =================  ==================================================
 
 and a :class:`Batch` adds, per sample, ``state [S]`` (normalised critic input), ``adv`` (the
@@ -54,6 +56,7 @@ class GroupBatch:
     logp_cont_old: torch.Tensor
     onehot: torch.Tensor | None = None
     logp_angles_old: torch.Tensor | None = None
+    prior: torch.Tensor | None = None
 
 
 @dataclass
@@ -111,6 +114,8 @@ class RolloutStorage:
                 logp_discrete_old=torch.zeros(T, N, g.num_agents, **f),
                 logp_cont_old=torch.zeros(T, N, g.num_agents, **f),
                 logp_angles_old=torch.zeros(T, N, g.num_agents, **f),
+                prior=(torch.zeros(T, N, g.num_agents, g.num_heads, g.num_choices, **f)
+                       if g.prior_logits and g.num_heads else None),
             ) for name, g in groups.items()
         }
 

@@ -18,9 +18,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import torch
+import torch.nn.functional as F
 
 from marl_aris.config import Config
-from marl_aris.contract import GroupAction, GroupSpec
+from marl_aris.contract import NUM_MOVES, GroupAction, GroupSpec
 from marl_aris.sim.observations import (
     LocalSizes,
     joint_state,
@@ -98,6 +99,10 @@ class VectorEnv:
     def state(self) -> torch.Tensor:
         """``[N, S]`` global state (the joint observation generalised)."""
         return joint_state(self.sim)
+
+    def prior_logits(self) -> dict[str, torch.Tensor]:
+        """group -> ``[N, A, H, n]`` prior logits of the next decision (:func:`prior_logits`)."""
+        return prior_logits(self.sim, self.groups)
 
     # ---------------------------------------------------------------------------------------
     # reset / step
@@ -226,3 +231,19 @@ def observations(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[st
             eye = torch.eye(A, dtype=x.dtype, device=x.device).expand(x.shape[0], A, A)
             obs[name] = torch.cat([x, eye], -1)
     return obs
+
+
+def prior_logits(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[str, torch.Tensor]:
+    """group -> ``[N, A, H, n]`` float32 prior logits of the moves, for the groups whose spec has
+    ``prior_logits`` (``agents.move_prior``; none else): ``edge_users`` puts
+    ``agents.move_prior_logit`` on each UAV's greedy legal unit move toward the edge user
+    assigned to it (:meth:`~marl_aris.sim.BatchedSimulator.edge_targets`,
+    :meth:`~marl_aris.sim.BatchedSimulator.moves_toward`: the ``los`` baseline's ``edge_users``
+    path, from the positions only) and 0 on the other moves; in joint mode the M heads of the one
+    agent, per entity the one head of each UAV agent."""
+    names = [name for name, g in groups.items() if g.prior_logits]
+    if not names:
+        return {}
+    move = sim.moves_toward(sim.edge_targets())  # [N, M]
+    prior = F.one_hot(move, NUM_MOVES).float().mul_(sim.cfg.agents.move_prior_logit)  # [N, M, n]
+    return {name: prior.unsqueeze(1) if name == "joint" else prior.unsqueeze(2) for name in names}

@@ -244,11 +244,15 @@ class Trainer:
         finished: list[dict] = []
         for t in range(slots):
             actions = {}
+            priors = self.env.prior_logits()  # the groups with prior logits (agents.move_prior)
             for name, actor in self.model.actors.items():
                 obs = self.obs[name]  # [N, A, D], normalised
-                logits, mean = actor(obs)
+                prior = priors.get(name)
+                logits, mean = actor(obs, prior)
                 g = st.groups[name]
                 g.obs[t] = obs
+                if prior is not None:
+                    g.prior[t] = prior
                 move = cont = None
                 if actor.num_heads:
                     move = sample_categorical(logits, self.gen)  # [N, A, H]

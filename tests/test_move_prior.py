@@ -1,0 +1,78 @@
+"""agents.move_prior: prior logits on the moves, handed to the actors by the environment."""
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from marl_aris.algo.networks import ActorCritic
+from marl_aris.config import load_config
+from marl_aris.contract import NUM_MOVES
+from marl_aris.envs.vector import prior_logits
+from marl_aris.errors import ConfigError
+from marl_aris.sim.simulator import BatchedSimulator
+from marl_aris.train.policy import NetworkPolicy
+from marl_aris.train.trainer import Trainer
+
+HEX8 = Path(__file__).resolve().parents[1] / "configs" / "hex8_uav3.yaml"
+PRIOR = {"agents.move_prior": "edge_users", "agents.move_prior_logit": 3.0,
+         "scenario.ris_elements": 4, "scenario.slots": 20}
+
+
+def test_only_the_moves_of_a_config_with_a_prior_get_prior_logits():
+    for over, expected in (({}, False), (PRIOR, True),
+                           ({**PRIOR, "agents.trajectory": "hover"}, False)):
+        sim = BatchedSimulator(load_config(HEX8, over), 1)
+        groups = sim.contract.groups
+        assert groups["uav"].prior_logits is expected and not groups["power"].prior_logits
+        assert sorted(prior_logits(sim, groups)) == (["uav"] if expected else [])
+    with pytest.raises(ConfigError, match="agents.move_prior_logit"):
+        load_config(HEX8, {"agents.move_prior_logit": -1.0})
+
+
+def test_edge_users_prior_is_the_logit_on_the_move_toward_the_assigned_edge_user():
+    sim = BatchedSimulator(load_config(HEX8, PRIOR), 3, seed=0)
+    sim.reset(seed=0)
+    prior = prior_logits(sim, sim.contract.groups)["uav"]  # [N, M, 1, 5]
+    assert prior.shape == (3, 3, 1, NUM_MOVES)
+    toward = sim.moves_toward(sim.edge_targets())  # [N, M]
+    assert torch.equal(prior[..., 0, :].argmax(-1), toward)
+    assert torch.equal(prior.sum(-1), torch.full((3, 3, 1), 3.0))
+    # the UAVs start tens of metres from their edge users: the prior moves them, not hover
+    assert (toward != 4).all()
+
+
+def test_an_untrained_policy_with_the_prior_flies_the_edge_users_path():
+    """The network's own logits start near 0 (output gain 0.01): its deterministic moves are the
+    prior's, the los baseline's edge_users path, slot after slot."""
+    cfg = load_config(HEX8, PRIOR)
+    sim = BatchedSimulator(cfg, 2, seed=0)
+    sim.reset(seed=0)
+    groups = sim.contract.learning_groups
+    model = ActorCritic(groups, 10, 8, 0.0)
+    policy = NetworkPolicy(model.actors, None)
+    policy.reset(sim, 0)
+    start = sim.uav_xy.clone()
+    for _ in range(10):
+        expected = sim.moves_toward(sim.edge_targets())
+        action = policy.act(sim)
+        assert torch.equal(action.move, expected)
+        sim.step(*action)
+    target = sim.edge_targets()
+    assert ((sim.uav_xy - target).norm(dim=-1) < (start - target).norm(dim=-1)).all()
+
+
+def test_the_rollout_stores_the_prior_the_moves_were_sampled_with(tmp_path):
+    over = {**PRIOR, "train.rollout_slots": 5, "train.num_envs": 2, "train.episodes": 2,
+            "train.lam_init": "none"}
+    trainer = Trainer(load_config(HEX8, over), tmp_path / "run", progress=False)
+    try:
+        slots, _ = trainer.collect()
+        st = trainer.storage.groups["uav"]
+        prior = st.prior[:slots]  # [T, N, M, 1, 5]
+        assert torch.equal(prior.sum(-1), torch.full(prior.shape[:-1], 3.0))
+        # the moves follow the prior far more often than a uniform choice would (1 in 5)
+        followed = (st.discrete[:slots] == prior.argmax(-1)).float().mean()
+        assert followed > 0.6
+    finally:
+        trainer.close()
