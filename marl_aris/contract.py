@@ -147,6 +147,8 @@ class GroupSpec:
         prior_logits: the environment hands the group, with every observation, prior logits
             ``[A, H, num_choices]`` that the policy adds to its own logits of the discrete
             decisions (as an action mask would be added; the network learns a residual on them).
+        prior_means: likewise prior means ``[A, C]`` added to the policy's Gaussian means of
+            the continuous values (pre-actions).
     """
 
     name: str
@@ -160,6 +162,7 @@ class GroupSpec:
     high: float = 1.0
     bounded_map: str = "sigmoid"
     prior_logits: bool = False
+    prior_means: bool = False
 
     @property
     def num_agents(self) -> int:
@@ -356,7 +359,8 @@ class AgentContract:
         P = len(clustered)
         per_ris = PHASE_PARAMS[a.phase_param].size(K) if phases else 0
         lam = dict(low=LAM_LOW, high=LAM_HIGH, bounded_map=a.lam_param)
-        prior = dict(prior_logits=moves and a.move_prior != "none")  # the moves' (agents.move_prior)
+        prior = dict(prior_logits=moves and a.move_prior != "none",  # agents.move_prior
+                     prior_means=lams and a.lam_prior != "none")  # agents.lam_prior
         if a.mode == "joint":
             dim = joint_state_dim(M, layout.num_obstacles, layout.num_cells, layout.num_users,
                                   cfg.scenario.user_mobility != "none")
@@ -367,10 +371,11 @@ class AgentContract:
             groups = {
                 "uav": GroupSpec("uav", tuple(f"uav_{m}" for m in range(M)),
                                  sizes.uav_dim + (M if ids else 0), 1 if moves else 0, NUM_MOVES,
-                                 per_ris, 0, **lam, **prior),
+                                 per_ris, 0, **lam, prior_logits=prior["prior_logits"]),
                 "power": GroupSpec("power", tuple(f"power_{i}" for i in clustered),
                                    sizes.power_dim + (P if ids else 0), 0, NUM_MOVES, 0,
-                                   1 if lams else 0, **lam),
+                                   1 if lams else 0, **lam,
+                                   prior_means=prior["prior_means"]),
             }
         return cls(a.mode, M, layout.num_cells, K, clustered, moves, phases, lams, a.phase_mode,
                    a.phase_param, groups)

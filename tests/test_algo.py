@@ -111,29 +111,32 @@ def _tiny_batch(groups, B=9, seed=0):
         obs = torch.randn(B, A, spec.obs_dim, generator=g)
         prior = (2.0 * torch.randn(B, A, spec.num_heads, 5, generator=g)
                  if spec.prior_logits else None)
+        prior_mean = (torch.randn(B, A, spec.cont_dim, generator=g) if spec.prior_means else None)
         with torch.no_grad():
-            logits, mean = model.actors[name](obs, prior)
+            logits, mean = model.actors[name](obs, prior, prior_mean)
         move = torch.randint(0, 5, (B, A, spec.num_heads), generator=g)
         u = mean + torch.randn(B, A, spec.cont_dim, generator=g)
         lp_d = categorical_log_prob(logits, move) + 0.2 * torch.randn(B, A, generator=g)
         lp_c = gaussian_log_prob(u, mean, model.actors[name].log_std.detach())
         lp_c = lp_c + 0.2 * torch.randn(B, A, generator=g)
         per_group[name] = GroupBatch(obs, move, u, lp_d, lp_c, F.one_hot(move, 5).float(),
-                                     prior=prior)
+                                     prior=prior, prior_mean=prior_mean)
     mb = Batch(torch.randn(B, 5, generator=g), torch.randn(B, generator=g),
                torch.randn(B, generator=g), per_group)
     return model, mb
 
 
-def _spec(name, agents, obs_dim, moves, n_phase, n_lam, prior=False):
+def _spec(name, agents, obs_dim, moves, n_phase, n_lam, prior=False, prior_mean=False):
     return GroupSpec(name, tuple(f"{name}_{i}" for i in range(agents)), obs_dim, moves, 5,
-                     n_phase, n_lam, 0.5, 1.0, prior_logits=prior)
+                     n_phase, n_lam, 0.5, 1.0, prior_logits=prior, prior_means=prior_mean)
 
 
 JOINT = {"joint": _spec("joint", 1, 6, 2, 4, 2)}
 PER_ENTITY = {"uav": _spec("uav", 3, 7, 1, 4, 0), "power": _spec("power", 2, 4, 0, 0, 1)}
-PRIOR = {"uav": _spec("uav", 3, 7, 1, 4, 0, prior=True), "power": _spec("power", 2, 4, 0, 0, 1)}
-"""per entity with prior logits on the moves (agents.move_prior)"""
+PRIOR = {"uav": _spec("uav", 3, 7, 1, 4, 0, prior=True),
+         "power": _spec("power", 2, 4, 0, 0, 1, prior_mean=True)}
+"""per entity with prior logits on the moves and prior means of the lambdas (agents.move_prior,
+agents.lam_prior)"""
 
 
 def test_discrete_and_continuous_objectives_are_separate_not_one_joint_ratio():

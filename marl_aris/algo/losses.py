@@ -134,7 +134,7 @@ def moppo_loss(model: ActorCritic, mb: Batch,
     parts: dict[str, list[torch.Tensor]] = {k: [] for k in TERMS}
     for name, actor in model.actors.items():
         g = mb.groups[name]
-        logits, mean = actor(g.obs, g.prior)
+        logits, mean = actor(g.obs, g.prior, g.prior_mean)
         policies = []
         if actor.num_heads:
             logp, ent = categorical_log_prob_entropy(logits, g.discrete)
@@ -215,7 +215,8 @@ def moppo_backward(model: ActorCritic, mb: Batch, opts: LossOptions) -> None:
             grad_out[..., :k] = g_logits.flatten(-2)
         if C:  # pi_c: diagonal Gaussian of the pre-actions u
             inv_std = torch.exp(-log_std)
-            z = (g.u - out[..., k:]).mul_(inv_std)  # [B, A, C]
+            mean = out[..., k:] if g.prior_mean is None else out[..., k:] + g.prior_mean
+            z = (g.u - mean).mul_(inv_std)  # [B, A, C]
             z2 = z.square()
             logp = z2.sum(-1).mul_(-0.5).sub_(log_std.sum() + LOG_SQRT_2PI * C)
             gc = _surrogate_grad(logp, g.logp_cont_old, adv, clip_coef).unsqueeze_(-1)

@@ -129,13 +129,15 @@ class HybridActor(nn.Module):
         k = self.num_heads * self.num_choices
         return out[..., :k].unflatten(-1, (self.num_heads, self.num_choices)), out[..., k:]
 
-    def forward(self, obs: torch.Tensor,
-                prior: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, obs: torch.Tensor, prior: torch.Tensor | None = None,
+                prior_mean: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """obs ``[..., D]`` -> logits ``[..., H, n]`` and means ``[..., C]``; the environment's
-        prior logits ``[..., H, n]`` (``spec.prior_logits``), if given, are added to the
-        network's (it learns a residual on them)."""
+        prior logits ``[..., H, n]`` (``spec.prior_logits``) and prior means ``[..., C]``
+        (``spec.prior_means``), where given, are added to the network's (it learns residuals
+        on them)."""
         logits, mean = self.split(self.net(obs))
-        return (logits if prior is None else logits + prior), mean
+        return (logits if prior is None else logits + prior,
+                mean if prior_mean is None else mean + prior_mean)
 
 
 class Critic(nn.Module):

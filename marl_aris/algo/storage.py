@@ -17,6 +17,8 @@ field                    shape per sample   meaning
                                             values of u; the bounded values have the rest)
 ``prior``                ``[A, H, n]``      the environment's prior logits of the discrete
                                             decisions (groups with ``prior_logits``; else None)
+``prior_mean``           ``[A, C]``         its prior means of the pre-actions (groups with
+                                            ``prior_means``; else None)
 =======================  =================  ==================================================
 
 and a :class:`Batch` adds, per sample, ``state [S]`` (normalised critic input), ``adv`` (the
@@ -57,6 +59,7 @@ class GroupBatch:
     onehot: torch.Tensor | None = None
     logp_angles_old: torch.Tensor | None = None
     prior: torch.Tensor | None = None
+    prior_mean: torch.Tensor | None = None
 
 
 @dataclass
@@ -116,6 +119,8 @@ class RolloutStorage:
                 logp_angles_old=torch.zeros(T, N, g.num_agents, **f),
                 prior=(torch.zeros(T, N, g.num_agents, g.num_heads, g.num_choices, **f)
                        if g.prior_logits and g.num_heads else None),
+                prior_mean=(torch.zeros(T, N, g.num_agents, g.cont_dim, **f)
+                            if g.prior_means and g.cont_dim else None),
             ) for name, g in groups.items()
         }
 

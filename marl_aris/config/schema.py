@@ -199,6 +199,13 @@ class AgentsConfig:
     move_prior_logit: float = 2.0
     """``move_prior``: the logit (nats) added to the prior move, >= 0; 2 gives it probability
     e^2 / (e^2 + 4) = 0.65 under a uniform learned part (the other four moves 0.09 each)"""
+    lam_prior: Literal["none", "los"] = "none"
+    """prior means of the lambdas: ``none``, or ``los``, each lambda's Gaussian mean is a learned
+    residual on the pre-action of the constant that the ``los`` baseline searches for that
+    agent's own BS (on its own noise stream ``baseline.los_search_seed``, never an evaluation
+    episode; no CSI), so that per-BS optima survive a power policy shared by every BS (with
+    ``train.lam_init: los`` the shared policy starts at their mean instead). Training-side only,
+    as ``phase_param``"""
 
 
 @dataclass

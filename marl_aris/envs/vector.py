@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import torch
 import torch.nn.functional as F
 
-from marl_aris.config import Config
+from marl_aris.config import Config, config_to_dict
 from marl_aris.contract import NUM_MOVES, GroupAction, GroupSpec
 from marl_aris.sim.observations import (
     LocalSizes,
@@ -103,6 +103,10 @@ class VectorEnv:
     def prior_logits(self) -> dict[str, torch.Tensor]:
         """group -> ``[N, A, H, n]`` prior logits of the next decision (:func:`prior_logits`)."""
         return prior_logits(self.sim, self.groups)
+
+    def prior_means(self) -> dict[str, torch.Tensor]:
+        """group -> ``[N, A, C]`` prior means of the next decision (:func:`prior_means`)."""
+        return prior_means(self.sim, self.groups)
 
     # ---------------------------------------------------------------------------------------
     # reset / step
@@ -247,3 +251,40 @@ def prior_logits(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[st
     move = sim.moves_toward(sim.edge_targets())  # [N, M]
     prior = F.one_hot(move, NUM_MOVES).float().mul_(sim.cfg.agents.move_prior_logit)  # [N, M, n]
     return {name: prior.unsqueeze(1) if name == "joint" else prior.unsqueeze(2) for name in names}
+
+
+_LOS_LAMBDAS: dict[str, torch.Tensor] = {}
+"""the ``los`` baseline's searched lambdas ``[I]`` (CPU) by config (the search simulates
+``baseline.los_search_episodes`` episodes: once per config and process)"""
+
+
+def los_lambdas(cfg: Config) -> torch.Tensor:
+    """``[I]`` the constant lambdas the ``los`` baseline searches for ``cfg`` (cached; its own
+    noise stream ``baseline.los_search_seed``, never an evaluation episode)."""
+    from baselines.los import search_lambdas  # the baseline's search, at the edge of the env
+
+    key = repr({k: v for k, v in config_to_dict(cfg).items() if k != "train"})
+    if key not in _LOS_LAMBDAS:
+        _LOS_LAMBDAS[key] = search_lambdas(cfg).float().cpu()
+    return _LOS_LAMBDAS[key]
+
+
+def prior_means(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[str, torch.Tensor]:
+    """group -> ``[N, A, C]`` float32 prior means of the pre-actions, for the groups whose spec
+    has ``prior_means`` (``agents.lam_prior``; none else): ``los`` puts on each lambda the
+    pre-action (:meth:`~marl_aris.contract.GroupSpec.pre_action`) of the ``los`` baseline's
+    constant for that lambda's BS (:func:`los_lambdas`), 0 on the angles; per entity one lambda
+    per power agent, in joint mode the P lambdas of the one agent."""
+    names = [name for name, g in groups.items() if g.prior_means]
+    if not names:
+        return {}
+    lam = los_lambdas(sim.cfg)[list(sim.contract.clustered_bs)]  # [P], the power agents' order
+    out = {}
+    for name in names:
+        g = groups[name]
+        u = g.pre_action(lam).to(sim.device)  # [P]
+        A = g.num_agents
+        mean = torch.zeros(A, g.cont_dim, device=sim.device)
+        mean[:, g.num_angles:] = u.view(A, g.num_bounded)
+        out[name] = mean.expand(sim.num_envs, A, g.cont_dim)
+    return out

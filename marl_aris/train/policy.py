@@ -3,7 +3,8 @@
 :class:`NetworkPolicy` acts on any :class:`~marl_aris.sim.BatchedSimulator` whose config gives
 the same agent groups as training: it computes the observations exactly as the training
 :class:`~marl_aris.envs.vector.VectorEnv` does (:func:`~marl_aris.envs.vector.observations`,
-and the prior logits of the moves, :func:`~marl_aris.envs.vector.prior_logits`),
+and the prior logits and means, :func:`~marl_aris.envs.vector.prior_logits`,
+:func:`~marl_aris.envs.vector.prior_means`),
 standardises them with the frozen training statistics, and maps actions the same way
 (:meth:`~marl_aris.contract.GroupSpec.to_bounds`, the contract's
 :meth:`~marl_aris.contract.AgentContract.decode`).
@@ -31,7 +32,7 @@ from marl_aris.algo.networks import HybridActor
 from marl_aris.algo.normalizers import RunningMeanStd
 from marl_aris.config import Config
 from marl_aris.contract import Action, AgentContract, GroupAction, GroupSpec
-from marl_aris.envs.vector import observations, prior_logits
+from marl_aris.envs.vector import observations, prior_logits, prior_means
 from marl_aris.errors import CheckpointError
 from marl_aris.policies import Policy
 from marl_aris.scenario.build import build_layout
@@ -75,13 +76,13 @@ class NetworkPolicy(Policy):
     @torch.no_grad()
     def act(self, sim: BatchedSimulator) -> Action:
         groups = self.contract.groups
-        obs, priors = observations(sim, groups), prior_logits(sim, groups)
+        obs, priors, means = observations(sim, groups), prior_logits(sim, groups), prior_means(sim, groups)
         actions = {}
         for name, actor in self.actors.items():
             x = obs[name].float()
             if self.obs_norm is not None:
                 x = self.obs_norm[name].normalize(x)
-            logits, mean = actor(x, priors.get(name))
+            logits, mean = actor(x, priors.get(name), means.get(name))
             move = logits.argmax(-1) if actor.num_heads else None
             cont = groups[name].to_bounds(mean).to(sim.dtype) if actor.cont_dim else None
             actions[name] = GroupAction(move, cont)

@@ -191,7 +191,7 @@ class Trainer:
         lam = search_lambdas(self.cfg, device=self.device)[clustered].float()  # [P], BS order
         for actor in self.model.actors.values():
             g = actor.spec
-            if not g.num_bounded:
+            if not g.num_bounded or g.prior_means:  # agents.lam_prior: the env's prior means
                 continue
             u = g.pre_action(lam.cpu())  # [P]
             mean = torch.zeros(g.cont_dim)
@@ -245,14 +245,17 @@ class Trainer:
         for t in range(slots):
             actions = {}
             priors = self.env.prior_logits()  # the groups with prior logits (agents.move_prior)
+            prior_means = self.env.prior_means()  # ... and prior means (agents.lam_prior)
             for name, actor in self.model.actors.items():
                 obs = self.obs[name]  # [N, A, D], normalised
-                prior = priors.get(name)
-                logits, mean = actor(obs, prior)
+                prior, prior_mean = priors.get(name), prior_means.get(name)
+                logits, mean = actor(obs, prior, prior_mean)
                 g = st.groups[name]
                 g.obs[t] = obs
                 if prior is not None:
                     g.prior[t] = prior
+                if prior_mean is not None:
+                    g.prior_mean[t] = prior_mean
                 move = cont = None
                 if actor.num_heads:
                     move = sample_categorical(logits, self.gen)  # [N, A, H]

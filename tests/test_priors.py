@@ -1,4 +1,5 @@
-"""agents.move_prior: prior logits on the moves, handed to the actors by the environment."""
+"""agents.move_prior and agents.lam_prior: prior logits on the moves and prior means of the
+lambdas, handed to the actors by the environment."""
 
 from pathlib import Path
 
@@ -8,13 +9,14 @@ import torch
 from marl_aris.algo.networks import ActorCritic
 from marl_aris.config import load_config
 from marl_aris.contract import NUM_MOVES
-from marl_aris.envs.vector import prior_logits
+from marl_aris.envs.vector import los_lambdas, prior_logits, prior_means
 from marl_aris.errors import ConfigError
 from marl_aris.sim.simulator import BatchedSimulator
 from marl_aris.train.policy import NetworkPolicy
 from marl_aris.train.trainer import Trainer
 
-HEX8 = Path(__file__).resolve().parents[1] / "configs" / "hex8_uav3.yaml"
+ROOT = Path(__file__).resolve().parents[1]
+HEX8, PAPER = ROOT / "configs" / "hex8_uav3.yaml", ROOT / "configs" / "paper.yaml"
 PRIOR = {"agents.move_prior": "edge_users", "agents.move_prior_logit": 3.0,
          "scenario.ris_elements": 4, "scenario.slots": 20}
 
@@ -76,3 +78,25 @@ def test_the_rollout_stores_the_prior_the_moves_were_sampled_with(tmp_path):
         assert followed > 0.6
     finally:
         trainer.close()
+
+
+@pytest.mark.parametrize("mode,group", [("joint", "joint"), ("per_entity", "power")])
+def test_an_untrained_policy_with_the_lambda_prior_acts_the_los_constants_per_bs(mode, group):
+    """agents.lam_prior: los: each lambda's mean starts at the los baseline's constant for its
+    own BS, also where one policy is shared by every power agent."""
+    cfg = load_config(PAPER, {"agents.mode": mode, "agents.lam_prior": "los", "scenario.slots": 20,
+                              "baseline.los_search_episodes": 2, "scenario.ris_elements": 4})
+    sim = BatchedSimulator(cfg, 2, seed=0)
+    sim.reset(seed=0)
+    groups = sim.contract.learning_groups
+    assert groups[group].prior_means and not any(g.prior_means for n, g in groups.items() if n != group)
+    lam = los_lambdas(cfg)  # [I]
+    assert lam[0] != lam[1]  # the paper's two BSs have different optima (0.505 and about 0.9)
+    mean = prior_means(sim, groups)[group]  # [N, A, C]
+    spec = groups[group]
+    torch.testing.assert_close(spec.to_bounds(mean)[..., spec.num_angles:].reshape(2, -1),
+                               lam.expand(2, -1))
+    assert (mean[..., :spec.num_angles] == 0).all()
+    policy = NetworkPolicy(ActorCritic(groups, 10, 8, 0.0).actors, None)
+    policy.reset(sim, 0)
+    torch.testing.assert_close(policy.act(sim).lam, lam.expand(2, -1).to(sim.dtype), atol=0.01, rtol=0)
