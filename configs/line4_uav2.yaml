@@ -64,6 +64,7 @@ agents:
   agent_id_features: false   # off: one-hot ids would tie the observation size to I and M
   move_prior: none           # prior logits on the moves: none | edge_users (toward the assigned edge user)
   move_prior_logit: 2.0      # edge_users: nats on the prior move (0.65 of the probability at the start)
+  mask_illegal_moves: false  # true: moves that would be cancelled get prior logit -20 (an action mask)
   lam_prior: none            # prior means of the lambdas: none | los (residuals on los's constant per BS)
 train:                       # MO-PPO, Table I (marl_aris/config/train.py documents each key)
   episodes: 750              # N

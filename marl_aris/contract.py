@@ -359,7 +359,7 @@ class AgentContract:
         P = len(clustered)
         per_ris = PHASE_PARAMS[a.phase_param].size(K) if phases else 0
         lam = dict(low=LAM_LOW, high=LAM_HIGH, bounded_map=a.lam_param)
-        prior = dict(prior_logits=moves and a.move_prior != "none",  # agents.move_prior
+        prior = dict(prior_logits=moves and (a.move_prior != "none" or a.mask_illegal_moves),
                      prior_means=lams and a.lam_prior != "none")  # agents.lam_prior
         if a.mode == "joint":
             dim = joint_state_dim(M, layout.num_obstacles, layout.num_cells, layout.num_users,

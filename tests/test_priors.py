@@ -1,5 +1,5 @@
-"""agents.move_prior and agents.lam_prior: prior logits on the moves and prior means of the
-lambdas, handed to the actors by the environment."""
+"""agents.move_prior, agents.mask_illegal_moves and agents.lam_prior: prior logits on the moves
+and prior means of the lambdas, handed to the actors by the environment."""
 
 from pathlib import Path
 
@@ -9,8 +9,9 @@ import torch
 from marl_aris.algo.networks import ActorCritic
 from marl_aris.config import load_config
 from marl_aris.contract import NUM_MOVES
-from marl_aris.envs.vector import los_lambdas, prior_logits, prior_means
+from marl_aris.envs.vector import MASK_LOGIT, los_lambdas, prior_logits, prior_means
 from marl_aris.errors import ConfigError
+from marl_aris.physics.mobility import apply_moves
 from marl_aris.sim.simulator import BatchedSimulator
 from marl_aris.train.policy import NetworkPolicy
 from marl_aris.train.trainer import Trainer
@@ -100,3 +101,24 @@ def test_an_untrained_policy_with_the_lambda_prior_acts_the_los_constants_per_bs
     policy = NetworkPolicy(ActorCritic(groups, 10, 8, 0.0).actors, None)
     policy.reset(sim, 0)
     torch.testing.assert_close(policy.act(sim).lam, lam.expand(2, -1).to(sim.dtype), atol=0.01, rtol=0)
+
+
+def test_mask_illegal_moves_masks_the_moves_that_would_be_cancelled():
+    cfg = load_config(HEX8, {"agents.mask_illegal_moves": True, "scenario.ris_elements": 4})
+    sim = BatchedSimulator(cfg, 2, seed=0)
+    sim.reset(seed=0)
+    half = sim.half_area_m
+    sim.uav_xy = sim.uav_xy.clone()
+    sim.uav_xy[0, 0] = torch.tensor([half, 0.0], dtype=sim.uav_xy.dtype)  # on the right edge
+    prior = prior_logits(sim, sim.contract.groups)["uav"][..., 0, :]  # [N, M, 5]
+    assert torch.equal(prior[0, 0], torch.tensor([0.0, MASK_LOGIT, 0.0, 0.0, 0.0]))  # right
+    assert (prior[1] == 0).all()  # the UAVs at their starts may go anywhere
+    ok = sim.legal_moves()
+    assert torch.equal(prior == 0, ok)
+    # a move the mask leaves is one apply_moves does not cancel (one UAV moving at a time)
+    for m in range(5):
+        move = torch.full((2, sim.M), 4, dtype=torch.long)
+        move[0, 0] = m
+        _, violated = apply_moves(sim.uav_xy, move, cfg.scenario.step_m, half, sim.obstacles_xy,
+                                  cfg.scenario.forbidden_radius_m, cfg.scenario.uav_separation_m)
+        assert bool(violated[0, 0]) == (not bool(ok[0, 0, m]))

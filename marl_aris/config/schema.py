@@ -199,6 +199,13 @@ class AgentsConfig:
     move_prior_logit: float = 2.0
     """``move_prior``: the logit (nats) added to the prior move, >= 0; 2 gives it probability
     e^2 / (e^2 + 4) = 0.65 under a uniform learned part (the other four moves 0.09 each)"""
+    mask_illegal_moves: bool = False
+    """the moves that would be cancelled (leaving the area, entering a forbidden disk, closer
+    than the separation to another UAV's current position:
+    :func:`~marl_aris.physics.mobility.legal_moves`) get prior logit
+    :data:`~marl_aris.envs.vector.MASK_LOGIT` (an action mask; with or without ``move_prior``),
+    so that a deterministic policy cannot keep pushing against the area's edge. Training-side
+    only, as ``phase_param``"""
     lam_prior: Literal["none", "los"] = "none"
     """prior means of the lambdas: ``none``, or ``los``, each lambda's Gaussian mean is a learned
     residual on the pre-action of the constant that the ``los`` baseline searches for that

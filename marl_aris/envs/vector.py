@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import torch
 import torch.nn.functional as F
 
-from marl_aris.config import Config, config_to_dict
+from marl_aris.config import Config
 from marl_aris.contract import NUM_MOVES, GroupAction, GroupSpec
 from marl_aris.sim.observations import (
     LocalSizes,
@@ -237,25 +237,37 @@ def observations(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[st
     return obs
 
 
+MASK_LOGIT = -20.0
+"""prior logit (nats) of a masked move (``agents.mask_illegal_moves``): probability below 1e-8
+beside a legal move, finite so that log-probabilities and entropies stay finite"""
+
+
 def prior_logits(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[str, torch.Tensor]:
     """group -> ``[N, A, H, n]`` float32 prior logits of the moves, for the groups whose spec has
-    ``prior_logits`` (``agents.move_prior``; none else): ``edge_users`` puts
+    ``prior_logits`` (none else), the sum of: ``agents.move_prior: edge_users``,
     ``agents.move_prior_logit`` on each UAV's greedy legal unit move toward the edge user
     assigned to it (:meth:`~marl_aris.sim.BatchedSimulator.edge_targets`,
     :meth:`~marl_aris.sim.BatchedSimulator.moves_toward`: the ``los`` baseline's ``edge_users``
-    path, from the positions only) and 0 on the other moves; in joint mode the M heads of the one
+    path, from the positions only) and 0 on the other moves; ``agents.mask_illegal_moves``,
+    :data:`MASK_LOGIT` on the moves that would be cancelled
+    (:meth:`~marl_aris.sim.BatchedSimulator.legal_moves`). In joint mode the M heads of the one
     agent, per entity the one head of each UAV agent."""
     names = [name for name, g in groups.items() if g.prior_logits]
     if not names:
         return {}
-    move = sim.moves_toward(sim.edge_targets())  # [N, M]
-    prior = F.one_hot(move, NUM_MOVES).float().mul_(sim.cfg.agents.move_prior_logit)  # [N, M, n]
+    a = sim.cfg.agents
+    prior = torch.zeros(sim.num_envs, sim.M, NUM_MOVES, device=sim.device)  # [N, M, n]
+    if a.move_prior == "edge_users":
+        move = sim.moves_toward(sim.edge_targets())  # [N, M]
+        prior += F.one_hot(move, NUM_MOVES).float().mul_(a.move_prior_logit)
+    if a.mask_illegal_moves:
+        prior.masked_fill_(~sim.legal_moves(), MASK_LOGIT)
     return {name: prior.unsqueeze(1) if name == "joint" else prior.unsqueeze(2) for name in names}
 
 
-_LOS_LAMBDAS: dict[str, torch.Tensor] = {}
-"""the ``los`` baseline's searched lambdas ``[I]`` (CPU) by config (the search simulates
-``baseline.los_search_episodes`` episodes: once per config and process)"""
+_LOS_LAMBDAS: dict[int, tuple[Config, torch.Tensor]] = {}
+"""the ``los`` baseline's searched lambdas ``[I]`` (CPU) by config object (the search simulates
+``baseline.los_search_episodes`` episodes: once per config, not every slot)"""
 
 
 def los_lambdas(cfg: Config) -> torch.Tensor:
@@ -263,10 +275,10 @@ def los_lambdas(cfg: Config) -> torch.Tensor:
     noise stream ``baseline.los_search_seed``, never an evaluation episode)."""
     from baselines.los import search_lambdas  # the baseline's search, at the edge of the env
 
-    key = repr({k: v for k, v in config_to_dict(cfg).items() if k != "train"})
-    if key not in _LOS_LAMBDAS:
-        _LOS_LAMBDAS[key] = search_lambdas(cfg).float().cpu()
-    return _LOS_LAMBDAS[key]
+    hit = _LOS_LAMBDAS.get(id(cfg))
+    if hit is None or hit[0] is not cfg:
+        hit = _LOS_LAMBDAS[id(cfg)] = (cfg, search_lambdas(cfg).float().cpu())
+    return hit[1]
 
 
 def prior_means(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[str, torch.Tensor]:

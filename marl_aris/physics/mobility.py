@@ -90,6 +90,36 @@ def apply_moves(
     return new_pos, violated
 
 
+def legal_moves(
+    pos: torch.Tensor,
+    step_m: float,
+    half_area_m: float,
+    obstacles: torch.Tensor,
+    forbidden_radius_m: float,
+    separation_m: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Which of the five moves of every UAV :func:`apply_moves` would not cancel, judged against
+    the other UAVs' current positions (their proposed ones are not known yet); hover always.
+
+    Args:
+        pos: ``[N, M, 2]`` float, current positions in metres.
+        step_m, half_area_m, obstacles, forbidden_radius_m, separation_m: as :func:`apply_moves`.
+
+    Returns:
+        ``ok`` ``[N, M, 5]`` bool, and the candidate positions ``[N, M, 5, 2]``.
+    """
+    N, M, _ = pos.shape
+    cand = pos.unsqueeze(2) + _step_table(pos.dtype, pos.device, float(step_m))  # [N, M, 5, 2]
+    ok = _clear(cand.reshape(N, M * NUM_MOVES, 2), half_area_m, obstacles,
+                forbidden_radius_m).reshape(N, M, NUM_MOVES)
+    if M > 1:
+        other = ~torch.eye(M, dtype=torch.bool, device=pos.device)  # [M, M']
+        d2 = (cand.unsqueeze(3) - pos.unsqueeze(1).unsqueeze(1)).square().sum(-1)  # [N, M, 5, M']
+        ok &= ~((d2 < separation_m**2) & other.unsqueeze(1)).any(-1)
+    ok[..., HOVER] = True  # hovering is always legal
+    return ok, cand
+
+
 def moves_toward(
     pos: torch.Tensor,
     target: torch.Tensor,
@@ -100,8 +130,8 @@ def moves_toward(
     separation_m: float,
 ) -> torch.Tensor:
     """The greedy unit move of every UAV toward its target: of the five moves, the one whose
-    position is nearest ``target`` (horizontal distance) among those :func:`apply_moves` would
-    not cancel, judged against the other UAVs' current positions; hover when no move comes
+    position is nearest ``target`` (horizontal distance) among the :func:`legal_moves`; hover
+    when no move comes
     nearer. Positions only, no CSI. An obstacle straight ahead stops the UAV at its forbidden
     disk (a local minimum: the rule does not plan around it).
 
@@ -113,15 +143,7 @@ def moves_toward(
     Returns:
         ``[N, M]`` long, indices into :data:`MOVES`.
     """
-    N, M, _ = pos.shape
-    cand = pos.unsqueeze(2) + _step_table(pos.dtype, pos.device, float(step_m))  # [N, M, 5, 2]
-    ok = _clear(cand.reshape(N, M * NUM_MOVES, 2), half_area_m, obstacles,
-                forbidden_radius_m).reshape(N, M, NUM_MOVES)
-    if M > 1:
-        other = ~torch.eye(M, dtype=torch.bool, device=pos.device)  # [M, M']
-        d2 = (cand.unsqueeze(3) - pos.unsqueeze(1).unsqueeze(1)).square().sum(-1)  # [N, M, 5, M']
-        ok &= ~((d2 < separation_m**2) & other.unsqueeze(1)).any(-1)
-    ok[..., HOVER] = True  # hovering is always legal
+    ok, cand = legal_moves(pos, step_m, half_area_m, obstacles, forbidden_radius_m, separation_m)
     dist = (cand - target.unsqueeze(2)).square().sum(-1).masked_fill(~ok, torch.inf)
     # hover unless a move comes strictly nearer (no dithering around the target)
     best = dist.argmin(-1)

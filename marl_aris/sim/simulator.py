@@ -46,6 +46,7 @@ from marl_aris.physics.mobility import (
     HOVER,
     apply_moves,
     assign_targets,
+    legal_moves,
     move_users,
     moves_toward,
     random_headings,
@@ -569,6 +570,14 @@ class BatchedSimulator:
         edge_xy = self.user_xy[:, self.I:]
         picked = edge_xy.gather(1, f.clamp_min(0).unsqueeze(-1).expand(-1, -1, 2))
         return torch.where((f >= 0).unsqueeze(-1), picked, self.uav_xy)
+
+    def legal_moves(self) -> torch.Tensor:
+        """``[N, M, 5]`` bool: the moves of every UAV that would not be cancelled
+        (:func:`~marl_aris.physics.mobility.legal_moves`, against the other UAVs' current
+        positions)."""
+        sc = self.cfg.scenario
+        return legal_moves(self.uav_xy, sc.step_m, self.half_area_m, self.obstacles_xy,
+                           sc.forbidden_radius_m, sc.uav_separation_m)[0]
 
     def moves_toward(self, target_xy: torch.Tensor) -> torch.Tensor:
         """``[N, M]`` long: every UAV's greedy legal unit move toward ``target_xy [N, M, 2]``
