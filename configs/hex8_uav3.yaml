@@ -79,7 +79,7 @@ train:                       # MO-PPO, Table I (marl_aris/config/train.py docume
   hidden: 64
   advantage: gae             # marl_aris learner
   gae_lambda: 0.0            # marl_aris learner
-  gae_lambda_moves: null     # the moves' own GAE lambda, if not the same advantage
+  gae_lambda_moves: 0.95     # marl_aris learner at scale (SCALE_LEARNER): a move's effect lasts
   continuous_ratios: joint    # eq. 15: one ratio over phases and lambdas; split: one each
   vf_coef: 0.5
   ent_coef: 0.0

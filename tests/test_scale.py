@@ -21,7 +21,7 @@ from test_simulator import recompute
 import marl_aris
 from marl_aris.cli import main
 from marl_aris.config import config_to_dict, load_config
-from marl_aris.config.learner import LEARNER
+from marl_aris.config.learner import LEARNER, SCALE_LEARNER
 from marl_aris.envs.vector import VectorEnv
 from marl_aris.errors import CheckpointError
 from marl_aris.physics.mobility import HOVER, MOVES
@@ -83,7 +83,7 @@ def test_scale_configs_are_the_paper_config_at_their_size(path, point):
 
 def test_line_config_is_the_paper_config_on_a_line():
     over = {"scenario.layout": "line", "scenario.num_cells": 4, "scenario.num_uavs": 2,
-            "scenario.num_obstacles": 7, "agents.mode": "per_entity", **LEARNER}
+            "scenario.num_obstacles": 7, "agents.mode": "per_entity", **LEARNER, **SCALE_LEARNER}
     assert config_to_dict(load_config(LINE4)) == config_to_dict(load_config(PAPER, over))
 
 

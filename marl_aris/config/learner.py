@@ -2,7 +2,8 @@
 
 ``configs/paper.yaml`` runs MO-PPO exactly as published (Table I, two ratios, eq. 14);
 ``configs/default.yaml`` is the same scenario with :data:`LEARNER` on top (a test keeps the two
-equal), and so are the scale-out configs and ``reproduce``'s "MO-PPO (marl_aris)" rows. It stays
+equal), and so are the scale-out configs (with :data:`SCALE_LEARNER` on top) and ``reproduce``'s
+"MO-PPO (marl_aris)" rows. It stays
 MO-PPO (SPEC.md section 3): a discrete and a continuous policy with their own clipped
 objectives, a shared trunk and one critic. What each change is worth is measured in ``docs/learner.md``
 (ablation table).
@@ -31,3 +32,14 @@ LEARNER: dict[str, object] = {
     "train.log_std_init_phase": -2.3,
 }
 """config key -> value of the marl_aris learner, on top of the paper's MO-PPO"""
+
+SCALE_LEARNER: dict[str, object] = {
+    # at scale the path is the lever: at hex-8/3 a UAV starts 50-63 m from the edge users, and
+    # `los` earns 5% more above them than at the starts; a move's effect lasts every later slot,
+    # so the moves' advantage is GAE(0.95) (the phases and lambdas keep one-step advantages).
+    # At the paper point, where the path is worth about 0.3%, it did not help (docs/learner.md)
+    "train.gae_lambda_moves": 0.95,
+}
+"""config key -> value of the marl_aris learner at scale (the multi-UAV configs
+``configs/hex8_uav3.yaml``, ``configs/hex16_uav4.yaml``, ``configs/line4_uav2.yaml`` and
+``reproduce scale``'s points), on top of :data:`LEARNER`"""

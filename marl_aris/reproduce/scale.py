@@ -49,7 +49,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from marl_aris.config import Config, load_config  # noqa: E402
-from marl_aris.config.learner import LEARNER  # noqa: E402
+from marl_aris.config.learner import LEARNER, SCALE_LEARNER  # noqa: E402
 from marl_aris.evaluation import run_episodes, summarize  # noqa: E402
 from marl_aris.io import atomic_write, atomic_write_text  # noqa: E402
 from marl_aris.reproduce.figures import DPI, write_csv  # noqa: E402
@@ -116,11 +116,12 @@ class ScalePoint:
         The number of obstacles keeps the base config's density (paper: O = 2 in 150 x 150 m)
         over the area the layout grows to hold the cells; agent-id features stay off (they would
         tie the observation size to I and M and break transfer); the learner is the package's
-        (:data:`~marl_aris.config.learner.LEARNER`).
+        at scale (:data:`~marl_aris.config.learner.LEARNER` and
+        :data:`~marl_aris.config.learner.SCALE_LEARNER`).
         """
         size = {"scenario.layout": LAYOUT, "scenario.num_cells": self.num_cells,
                 "scenario.num_uavs": self.num_uavs, "agents.mode": "per_entity",
-                "agents.agent_id_features": False, **LEARNER}
+                "agents.agent_id_features": False, **LEARNER, **SCALE_LEARNER}
         grown = build_layout(load_config(base, {**size, "scenario.num_obstacles": 0}).scenario)
         density = base.scenario.num_obstacles / base.scenario.area_m ** 2
         return {**size, "scenario.num_obstacles": round(density * grown.area_m ** 2)}
