@@ -62,6 +62,10 @@ agents:
   actor_rates: false         # marl_aris learner
   actor_lambdas: true        # actors see the last lambdas (paper); false: only the critic does
   agent_id_features: false   # off: one-hot ids would tie the observation size to I and M
+  move_prior: none           # prior logits on the moves: none | edge_users (toward the assigned edge user)
+  move_prior_logit: 2.0      # edge_users: nats on the prior move (0.65 of the probability at the start)
+  mask_illegal_moves: false  # true: moves that would be cancelled get prior logit -20 (an action mask)
+  lam_prior: none            # prior means of the lambdas: none | los (residuals on los's constant per BS)
 train:                       # MO-PPO, Table I (marl_aris/config/train.py documents each key)
   episodes: 750              # N
   num_envs: 25               # paper: 1 -- 25 envs x 10 slots = the paper's 250 transitions
@@ -75,7 +79,7 @@ train:                       # MO-PPO, Table I (marl_aris/config/train.py docume
   hidden: 64
   advantage: gae             # marl_aris learner
   gae_lambda: 0.0            # marl_aris learner
-  gae_lambda_moves: null     # the moves' own GAE lambda, if not the same advantage
+  gae_lambda_moves: 0.95     # marl_aris learner at scale (SCALE_LEARNER): a move's effect lasts
   continuous_ratios: joint    # eq. 15: one ratio over phases and lambdas; split: one each
   vf_coef: 0.5
   ent_coef: 0.0

@@ -18,9 +18,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import torch
+import torch.nn.functional as F
 
 from marl_aris.config import Config
-from marl_aris.contract import GroupAction, GroupSpec
+from marl_aris.contract import NUM_MOVES, GroupAction, GroupSpec
 from marl_aris.sim.observations import (
     LocalSizes,
     joint_state,
@@ -98,6 +99,14 @@ class VectorEnv:
     def state(self) -> torch.Tensor:
         """``[N, S]`` global state (the joint observation generalised)."""
         return joint_state(self.sim)
+
+    def prior_logits(self) -> dict[str, torch.Tensor]:
+        """group -> ``[N, A, H, n]`` prior logits of the next decision (:func:`prior_logits`)."""
+        return prior_logits(self.sim, self.groups)
+
+    def prior_means(self) -> dict[str, torch.Tensor]:
+        """group -> ``[N, A, C]`` prior means of the next decision (:func:`prior_means`)."""
+        return prior_means(self.sim, self.groups)
 
     # ---------------------------------------------------------------------------------------
     # reset / step
@@ -226,3 +235,68 @@ def observations(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[st
             eye = torch.eye(A, dtype=x.dtype, device=x.device).expand(x.shape[0], A, A)
             obs[name] = torch.cat([x, eye], -1)
     return obs
+
+
+MASK_LOGIT = -20.0
+"""prior logit (nats) of a masked move (``agents.mask_illegal_moves``): probability below 1e-8
+beside a legal move, finite so that log-probabilities and entropies stay finite"""
+
+
+def prior_logits(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[str, torch.Tensor]:
+    """group -> ``[N, A, H, n]`` float32 prior logits of the moves, for the groups whose spec has
+    ``prior_logits`` (none else), the sum of: ``agents.move_prior: edge_users``,
+    ``agents.move_prior_logit`` on each UAV's greedy legal unit move toward the edge user
+    assigned to it (:meth:`~marl_aris.sim.BatchedSimulator.edge_targets`,
+    :meth:`~marl_aris.sim.BatchedSimulator.moves_toward`: the ``los`` baseline's ``edge_users``
+    path, from the positions only) and 0 on the other moves; ``agents.mask_illegal_moves``,
+    :data:`MASK_LOGIT` on the moves that would be cancelled
+    (:meth:`~marl_aris.sim.BatchedSimulator.legal_moves`). In joint mode the M heads of the one
+    agent, per entity the one head of each UAV agent."""
+    names = [name for name, g in groups.items() if g.prior_logits]
+    if not names:
+        return {}
+    a = sim.cfg.agents
+    prior = torch.zeros(sim.num_envs, sim.M, NUM_MOVES, device=sim.device)  # [N, M, n]
+    if a.move_prior == "edge_users":
+        move = sim.moves_toward(sim.edge_targets())  # [N, M]
+        prior += F.one_hot(move, NUM_MOVES).float().mul_(a.move_prior_logit)
+    if a.mask_illegal_moves:
+        prior.masked_fill_(~sim.legal_moves(), MASK_LOGIT)
+    return {name: prior.unsqueeze(1) if name == "joint" else prior.unsqueeze(2) for name in names}
+
+
+_LOS_LAMBDAS: dict[int, tuple[Config, torch.Tensor]] = {}
+"""the ``los`` baseline's searched lambdas ``[I]`` (CPU) by config object (the search simulates
+``baseline.los_search_episodes`` episodes: once per config, not every slot)"""
+
+
+def los_lambdas(cfg: Config) -> torch.Tensor:
+    """``[I]`` the constant lambdas the ``los`` baseline searches for ``cfg`` (cached; its own
+    noise stream ``baseline.los_search_seed``, never an evaluation episode)."""
+    from baselines.los import search_lambdas  # the baseline's search, at the edge of the env
+
+    hit = _LOS_LAMBDAS.get(id(cfg))
+    if hit is None or hit[0] is not cfg:
+        hit = _LOS_LAMBDAS[id(cfg)] = (cfg, search_lambdas(cfg).float().cpu())
+    return hit[1]
+
+
+def prior_means(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[str, torch.Tensor]:
+    """group -> ``[N, A, C]`` float32 prior means of the pre-actions, for the groups whose spec
+    has ``prior_means`` (``agents.lam_prior``; none else): ``los`` puts on each lambda the
+    pre-action (:meth:`~marl_aris.contract.GroupSpec.pre_action`) of the ``los`` baseline's
+    constant for that lambda's BS (:func:`los_lambdas`), 0 on the angles; per entity one lambda
+    per power agent, in joint mode the P lambdas of the one agent."""
+    names = [name for name, g in groups.items() if g.prior_means]
+    if not names:
+        return {}
+    lam = los_lambdas(sim.cfg)[list(sim.contract.clustered_bs)]  # [P], the power agents' order
+    out = {}
+    for name in names:
+        g = groups[name]
+        u = g.pre_action(lam).to(sim.device)  # [P]
+        A = g.num_agents
+        mean = torch.zeros(A, g.cont_dim, device=sim.device)
+        mean[:, g.num_angles:] = u.view(A, g.num_bounded)
+        out[name] = mean.expand(sim.num_envs, A, g.cont_dim)
+    return out
