@@ -131,9 +131,8 @@ def moves_toward(
 ) -> torch.Tensor:
     """The greedy unit move of every UAV toward its target: of the five moves, the one whose
     position is nearest ``target`` (horizontal distance) among the :func:`legal_moves`; hover
-    when no move comes
-    nearer. Positions only, no CSI. An obstacle straight ahead stops the UAV at its forbidden
-    disk (a local minimum: the rule does not plan around it).
+    when no move comes nearer. Positions only, no CSI. An obstacle straight ahead stops the UAV
+    at its forbidden disk (a local minimum: the rule does not plan around it).
 
     Args:
         pos: ``[N, M, 2]`` float, current positions in metres.
