@@ -6,10 +6,11 @@ from pathlib import Path
 import pytest
 import torch
 
+from baselines.los import search_lambdas
 from marl_aris.algo.networks import ActorCritic
 from marl_aris.config import load_config
 from marl_aris.contract import NUM_MOVES
-from marl_aris.envs.vector import MASK_LOGIT, los_lambdas, prior_logits, prior_means
+from marl_aris.envs.vector import MASK_LOGIT, prior_logits, prior_means
 from marl_aris.errors import ConfigError
 from marl_aris.physics.mobility import apply_moves
 from marl_aris.sim.simulator import BatchedSimulator
@@ -91,7 +92,7 @@ def test_an_untrained_policy_with_the_lambda_prior_acts_the_los_constants_per_bs
     sim.reset(seed=0)
     groups = sim.contract.learning_groups
     assert groups[group].prior_means and not any(g.prior_means for n, g in groups.items() if n != group)
-    lam = los_lambdas(cfg)  # [I]
+    lam = search_lambdas(cfg).float()  # [I], the los baseline's constants
     assert lam[0] != lam[1]  # the paper's two BSs have different optima (0.505 and about 0.9)
     mean = prior_means(sim, groups)[group]  # [N, A, C]
     spec = groups[group]

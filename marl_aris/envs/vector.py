@@ -87,6 +87,7 @@ class VectorEnv:
         """slots elapsed in the current episodes (the environments reset together: they start
         together and are truncated after T slots)"""
         self._layout_before_reset = self.sim.layout_rng_state()
+        self._prior_means = prior_means(self.sim, self.groups)  # constant: searched once
 
     # ---------------------------------------------------------------------------------------
     # observations
@@ -105,8 +106,9 @@ class VectorEnv:
         return prior_logits(self.sim, self.groups)
 
     def prior_means(self) -> dict[str, torch.Tensor]:
-        """group -> ``[N, A, C]`` prior means of the next decision (:func:`prior_means`)."""
-        return prior_means(self.sim, self.groups)
+        """group -> ``[N, A, C]`` prior means of the decisions (:func:`prior_means`; the same
+        every slot, computed at construction)."""
+        return self._prior_means
 
     # ---------------------------------------------------------------------------------------
     # reset / step
@@ -265,32 +267,20 @@ def prior_logits(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[st
     return {name: prior.unsqueeze(1) if name == "joint" else prior.unsqueeze(2) for name in names}
 
 
-_LOS_LAMBDAS: dict[int, tuple[Config, torch.Tensor]] = {}
-"""the ``los`` baseline's searched lambdas ``[I]`` (CPU) by config object (the search simulates
-``baseline.los_search_episodes`` episodes: once per config, not every slot)"""
-
-
-def los_lambdas(cfg: Config) -> torch.Tensor:
-    """``[I]`` the constant lambdas the ``los`` baseline searches for ``cfg`` (cached; its own
-    noise stream ``baseline.los_search_seed``, never an evaluation episode)."""
-    from baselines.los import search_lambdas  # the baseline's search, at the edge of the env
-
-    hit = _LOS_LAMBDAS.get(id(cfg))
-    if hit is None or hit[0] is not cfg:
-        hit = _LOS_LAMBDAS[id(cfg)] = (cfg, search_lambdas(cfg).float().cpu())
-    return hit[1]
-
-
 def prior_means(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[str, torch.Tensor]:
     """group -> ``[N, A, C]`` float32 prior means of the pre-actions, for the groups whose spec
     has ``prior_means`` (``agents.lam_prior``; none else): ``los`` puts on each lambda the
     pre-action (:meth:`~marl_aris.contract.GroupSpec.pre_action`) of the ``los`` baseline's
-    constant for that lambda's BS (:func:`los_lambdas`), 0 on the angles; per entity one lambda
-    per power agent, in joint mode the P lambdas of the one agent."""
+    constant for that lambda's BS (:func:`baselines.los.search_lambdas`, on its own noise stream
+    ``baseline.los_search_seed``, never an evaluation episode), 0 on the angles; per entity one
+    lambda per power agent, in joint mode the P lambdas of the one agent. The search simulates
+    ``baseline.los_search_episodes`` episodes: call it once per env or evaluation, not per slot."""
     names = [name for name, g in groups.items() if g.prior_means]
     if not names:
         return {}
-    lam = los_lambdas(sim.cfg)[list(sim.contract.clustered_bs)]  # [P], the power agents' order
+    from baselines.los import search_lambdas  # the baseline's search, at the edge of the env
+
+    lam = search_lambdas(sim.cfg).float().cpu()[list(sim.contract.clustered_bs)]  # [P], agents' order
     out = {}
     for name in names:
         g = groups[name]

@@ -250,6 +250,11 @@ class BatchedSimulator:
         """``[N, U, 2]`` the layout's user positions (every episode starts there)"""
         self.obstacles_xy = torch.empty(N, self.O, 2, dtype=self.dtype, device=dev)
         self.uav_start_xy = torch.empty(N, self.M, 2, dtype=self.dtype, device=dev)
+        self.edge_of_uav = torch.empty(N, self.M, dtype=torch.long, device=dev)
+        """``[N, M]`` long: the edge user (index among the F) assigned to each UAV, one-to-one,
+        greedily by distance from the UAV starts to the users' start positions
+        (:func:`~marl_aris.physics.mobility.assign_targets`; -1 for a UAV left without one,
+        M > F); set with the layout"""
         self._direct_scale = torch.empty(N, self.I, self.U, dtype=self.dtype, device=dev)
         # far ends of the two hops of every ARIS, BSs then users [N, I + U, 2], and the squared
         # height differences ARIS - BS, ARIS - user [I + U] (users at 0 m)
@@ -307,6 +312,8 @@ class BatchedSimulator:
         self.user_xy[rows] = self.user_home_xy[rows]
         self.obstacles_xy[rows] = as_t(lay.obstacles_xy).reshape(self.O, 2)
         self.uav_start_xy[rows] = as_t(lay.uav_start_xy)
+        self.edge_of_uav[rows] = assign_targets(self.uav_start_xy[rows],
+                                                self.user_home_xy[rows][:, self.I:])
         self._user_geometry(rows)
 
     def _user_geometry(self, rows) -> None:
@@ -563,10 +570,9 @@ class BatchedSimulator:
 
     def edge_targets(self) -> torch.Tensor:
         """``[N, M, 2]`` metres: the current position of the edge user each UAV is assigned to
-        (one-to-one, greedily by distance from the UAV starts to the users' start positions,
-        :func:`~marl_aris.physics.mobility.assign_targets`); a UAV left without one (M > F)
-        gets its own position (it hovers)."""
-        f = assign_targets(self.uav_start_xy, self.user_home_xy[:, self.I:])  # [N, M]
+        (:attr:`edge_of_uav`); a UAV left without one (M > F) gets its own position (it
+        hovers)."""
+        f = self.edge_of_uav
         edge_xy = self.user_xy[:, self.I:]
         picked = edge_xy.gather(1, f.clamp_min(0).unsqueeze(-1).expand(-1, -1, 2))
         return torch.where((f >= 0).unsqueeze(-1), picked, self.uav_xy)

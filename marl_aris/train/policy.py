@@ -59,6 +59,8 @@ class NetworkPolicy(Policy):
         self.actors = copy.deepcopy(actors).eval()
         self.obs_norm = copy.deepcopy(obs_norm)
         self.contract: AgentContract | None = None
+        self.prior_means: dict[str, torch.Tensor] = {}
+        """group -> the prior means of the simulator's config (set by :meth:`reset`)"""
 
     def reset(self, sim: BatchedSimulator, seed: int) -> None:
         groups = sim.contract.groups
@@ -68,6 +70,7 @@ class NetworkPolicy(Policy):
                 raise ValueError(f"the simulator's agent group {name!r} does not match the policy's "
                                  f"(moves {actor.num_heads}, continuous {actor.cont_dim})")
         self.contract = sim.contract
+        self.prior_means = prior_means(sim, groups)  # constant over the episodes (agents.lam_prior)
         self.actors.to(sim.device)
         if self.obs_norm is not None:
             for norm in self.obs_norm.values():
@@ -76,13 +79,13 @@ class NetworkPolicy(Policy):
     @torch.no_grad()
     def act(self, sim: BatchedSimulator) -> Action:
         groups = self.contract.groups
-        obs, priors, means = observations(sim, groups), prior_logits(sim, groups), prior_means(sim, groups)
+        obs, priors = observations(sim, groups), prior_logits(sim, groups)
         actions = {}
         for name, actor in self.actors.items():
             x = obs[name].float()
             if self.obs_norm is not None:
                 x = self.obs_norm[name].normalize(x)
-            logits, mean = actor(x, priors.get(name), means.get(name))
+            logits, mean = actor(x, priors.get(name), self.prior_means.get(name))
             move = logits.argmax(-1) if actor.num_heads else None
             cont = groups[name].to_bounds(mean).to(sim.dtype) if actor.cont_dim else None
             actions[name] = GroupAction(move, cont)

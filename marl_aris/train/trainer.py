@@ -187,12 +187,14 @@ class Trainer:
         :meth:`~marl_aris.algo.networks.HybridActor.init_mean`."""
         from baselines.los import search_lambdas  # the edge: the algorithm stays wireless-free
 
+        # agents.lam_prior: those groups' means already sit on the env's prior means
+        actors = [a for a in self.model.actors.values() if a.spec.num_bounded and not a.spec.prior_means]
+        if not actors:
+            return
         clustered = list(self.env.contract.clustered_bs)
         lam = search_lambdas(self.cfg, device=self.device)[clustered].float()  # [P], BS order
-        for actor in self.model.actors.values():
+        for actor in actors:
             g = actor.spec
-            if not g.num_bounded or g.prior_means:  # agents.lam_prior: the env's prior means
-                continue
             u = g.pre_action(lam.cpu())  # [P]
             mean = torch.zeros(g.cont_dim)
             # joint: the P lambdas of the one agent; power: one lambda per agent, shared policy
