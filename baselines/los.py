@@ -8,8 +8,9 @@ draw, so it is the reference a learned policy has to beat:
   first; :meth:`~marl_aris.sim.BatchedSimulator.edge_targets`,
   :func:`marl_aris.physics.mobility.moves_toward`), or follows a given list of moves;
 * every ARIS co-phases the line-of-sight parts of its cascaded paths toward the edge user nearest
-  to it, computed from the positions after the slot's move
-  (:meth:`~marl_aris.sim.BatchedSimulator.los_phases`,
+  to it (``baseline.los_targets: 1``), or reflects the superposition of its co-phasings toward
+  its J nearest edge users (``los_targets: J``), computed from the positions after the slot's
+  move (:meth:`~marl_aris.sim.BatchedSimulator.los_phases`,
   :func:`marl_aris.physics.ris.los_cophase`);
 * every clustered BS transmits with one constant lambda, chosen before evaluation by a search on
   other episodes (:func:`search_lambdas`).
@@ -55,7 +56,8 @@ def _moves(sim: BatchedSimulator, moves: torch.Tensor | None) -> torch.Tensor:
 
 def _los(sim: BatchedSimulator):
     """The phase function of a slot: LOS co-phasing at the slot's (post-move) positions."""
-    return lambda channels: sim.los_phases(channels.uav_xy, channels.link_geometry)
+    return lambda channels: sim.los_phases(channels.uav_xy, channels.link_geometry,
+                                           sim.cfg.baseline.los_targets)
 
 
 def search_lambdas(cfg: Config, moves: torch.Tensor | None = None,
@@ -88,6 +90,14 @@ def search_lambdas(cfg: Config, moves: torch.Tensor | None = None,
     return sim.lambda_search.best_constant(torch.cat(gains), torch.cat(gains_int))
 
 
+def learner_lambdas(cfg: Config, device: torch.device | str = "cpu") -> torch.Tensor:
+    """:func:`search_lambdas` along the learner's own line-of-sight phases, those its
+    ``los_residual`` starts at (``agents.los_targets`` edge users per ARIS): where
+    ``train.lam_init: los`` and ``agents.lam_prior: los`` start the lambdas, ``[I]``."""
+    return search_lambdas(load_config(cfg, {"baseline.los_targets": cfg.agents.los_targets}),
+                          device=device)
+
+
 class LosPolicy(Policy):
     """Hover, the edge-user path or a given path + line-of-sight co-phasing + constant searched
     lambdas."""
@@ -95,12 +105,14 @@ class LosPolicy(Policy):
     name = "los"
     overrides = {"agents.phase_mode": "learned", "agents.trajectory": "learned"}
 
-    def __init__(self, moves: torch.Tensor | None = None, path: str | None = None):
+    def __init__(self, moves: torch.Tensor | None = None, path: str | None = None,
+                 targets: int | None = None):
         """``moves``: ``[T, M]`` or ``[T]`` long moves of a path to follow; None: the path of
-        ``baseline.los_path``, which ``path`` (``hover`` or ``edge_users``) sets when given."""
+        ``baseline.los_path``, which ``path`` (``hover`` or ``edge_users``) sets when given;
+        ``targets`` sets ``baseline.los_targets`` (edge users co-phased per ARIS) when given."""
         self.moves = moves
-        if path is not None:
-            self.overrides = {**LosPolicy.overrides, "baseline.los_path": path}
+        given = {"baseline.los_path": path, "baseline.los_targets": targets}
+        self.overrides = {**LosPolicy.overrides, **{k: v for k, v in given.items() if v is not None}}
 
     def reset(self, sim: BatchedSimulator, seed: int) -> None:
         self.lam = None

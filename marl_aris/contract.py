@@ -149,6 +149,9 @@ class GroupSpec:
             decisions (as an action mask would be added; the network learns a residual on them).
         prior_means: likewise prior means ``[A, C]`` added to the policy's Gaussian means of
             the continuous values (pre-actions).
+        own_rewards: the environment hands the group, with every step, a reward per agent
+            ``[A]`` (its own credit) besides the team reward: the agents' continuous values are
+            credited with it (a one-slot advantage), their discrete decisions keep the team's.
     """
 
     name: str
@@ -163,6 +166,7 @@ class GroupSpec:
     bounded_map: str = "sigmoid"
     prior_logits: bool = False
     prior_means: bool = False
+    own_rewards: bool = False
 
     @property
     def num_agents(self) -> int:
@@ -375,7 +379,8 @@ class AgentContract:
                 "power": GroupSpec("power", tuple(f"power_{i}" for i in clustered),
                                    sizes.power_dim + (P if ids else 0), 0, NUM_MOVES, 0,
                                    1 if lams else 0, **lam,
-                                   prior_means=prior["prior_means"]),
+                                   prior_means=prior["prior_means"],
+                                   own_rewards=lams and a.power_credit == "served"),
             }
         return cls(a.mode, M, layout.num_cells, K, clustered, moves, phases, lams, a.phase_mode,
                    a.phase_param, groups)

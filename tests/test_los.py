@@ -10,9 +10,10 @@ import torch
 
 from baselines.los import LosPolicy, search_lambdas, search_seed
 from marl_aris.config import load_config
+from marl_aris.contract import wrap_phase
 from marl_aris.evaluation import run_episodes
 from marl_aris.physics.fading import steering_vector
-from marl_aris.physics.ris import los_cophase, reflected_channel, reflection
+from marl_aris.physics.ris import los_cophase, reflected_channel, reflection, superpose_phases
 from marl_aris.sim.simulator import BatchedSimulator
 
 PAPER = "configs/paper.yaml"
@@ -192,3 +193,38 @@ def test_los_edge_users_path_beats_hover_at_hex8():
                                    {**over, "baseline.los_path": "edge_users"}), LosPolicy(), 4,
                        seed=5)
     assert fly.reward.mean() > 1.015 * hover.reward.mean()
+
+
+def test_superposed_phases_keep_a_coherent_share_for_every_target():
+    """Two phase fronts superposed: each user's array gain keeps about 2/pi of the coherent sum
+    of all K elements (the projection of e^{ia} + e^{ib} onto unit modulus), far above the
+    sqrt(K) of random phases; one front superposed is that front."""
+    K = 256
+    g = torch.Generator().manual_seed(0)
+    a, b = (torch.rand(K, generator=g) * 2 - 1) * math.pi, (torch.rand(K, generator=g) * 2 - 1) * math.pi
+    theta = superpose_phases(torch.stack([a, b]))
+    for front in (a, b):
+        gain = torch.exp(1j * (theta - front)).sum().abs()
+        assert 0.55 * K < gain < 0.8 * K  # 2/pi = 0.64
+    torch.testing.assert_close(superpose_phases(a.unsqueeze(0)), wrap_phase(a))
+
+
+def test_los_targets_serves_the_two_nearest_edge_users_of_each_aris():
+    """baseline.los_targets: 2 at hex-16/4 (4 ARIS, 8 edge users): the edge users that no ARIS
+    is nearest to gain rate, the nearest ones keep above their minimum, the reward rises."""
+    cfg = load_config("configs/hex16_uav4.yaml", {"scenario.slots": 5, "baseline.los_search_episodes": 2})
+    sim = BatchedSimulator(cfg, 2, seed=0)
+    sim.reset(seed=0)
+    two = sim.target_clusters(sim.uav_xy, 2)  # [N, M, 2]
+    assert torch.equal(two[..., 0], sim.target_cluster(sim.uav_xy))
+    assert (two[..., 0] != two[..., 1]).all()
+    assert sim.target_clusters(sim.uav_xy, 99).shape[-1] == sim.F  # at most F targets
+    one = run_episodes(cfg, LosPolicy(), 2, seed=3)
+    both = run_episodes(cfg, LosPolicy(targets=2), 2, seed=3)
+    nearest = sorted(set(two[0, :, 0].tolist()))
+    second = sorted(set(two[0, :, 1].tolist()) - set(nearest))
+    F0 = sim.I
+    rates_one, rates_both = one.rates.mean(0), both.rates.mean(0)  # [U]
+    assert (rates_both[[F0 + f for f in second]] > 2 * rates_one[[F0 + f for f in second]]).all()
+    assert (rates_both[[F0 + f for f in nearest]] > cfg.system.rate_min_edge_bps_hz).all()
+    assert both.reward.mean() > 1.05 * one.reward.mean()

@@ -33,6 +33,8 @@ def test_baselines_come_from_the_registry_with_their_seed():
         policy = m.policy(2)
         if m.name == "los_edge_users":  # the registry's los along baseline.los_path: edge_users
             assert policy.name == "los" and policy.overrides["baseline.los_path"] == "edge_users"
+        elif m.name == "los_superposed":  # ... and with baseline.los_targets: 2
+            assert policy.name == "los" and policy.overrides["baseline.los_targets"] == 2
         else:
             assert policy.name == m.name  # the figures' baselines are the registry's
 

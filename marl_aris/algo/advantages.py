@@ -19,6 +19,13 @@ bootstraps.
 
 :func:`advantages` computes both with the backward recursion ``A_t = delta_t + gamma lambda
 A_{t+1}``, the recursion restarting where an episode was truncated.
+
+* own (one-slot) advantages of agents with rewards of their own, for actions that change only
+  their own slot's reward (:func:`own_advantages`): the reward against the leave-one-out mean of
+  the same agent's rewards over the segment's other samples (the baseline of RLOO, Kool et al.
+  2019), with no critic::
+
+      A_{t,n,i} = r_{t,n,i} - (sum_{t',n'} r_{t',n',i} - r_{t,n,i}) / (T^ N - 1)
 """
 
 from __future__ import annotations
@@ -52,3 +59,20 @@ def advantages(rewards: torch.Tensor, values: torch.Tensor, truncated: torch.Ten
         adv[t] = delta + gamma * gae_lambda * torch.where(cut, 0.0, next_adv)
         next_value, next_adv = values[t], adv[t]
     return adv, adv + values
+
+
+def own_advantages(rewards: torch.Tensor) -> torch.Tensor:
+    """One-slot advantages of the agents' own rewards against the leave-one-out mean of each
+    agent's rewards over the segment (module docstring).
+
+    Args:
+        rewards: ``[T^, N, A]``, r_{t,n,i} of each of A agents.
+
+    Returns:
+        ``[T^, N, A]`` advantages (the rewards minus their mean when there is one sample).
+    """
+    count = rewards.shape[0] * rewards.shape[1]
+    total = rewards.sum((0, 1), keepdim=True)
+    if count == 1:
+        return rewards - total
+    return rewards - (total - rewards) / (count - 1)

@@ -16,7 +16,9 @@ surrogates and entropy bonuses, plus the value loss::
 
 The discrete surrogate uses the batch's ``adv_discrete`` where it has one (per-head advantages:
 a longer GAE for the moves, whose effect lasts, than for the phases and lambdas, whose effect is
-one slot's), else the same A_t as the continuous one.
+one slot's), else the same A_t as the continuous one. A group whose batch carries ``adv`` (the
+agents' own advantages ``[B, A]``, groups with ``own_rewards``) uses it in its continuous
+surrogate instead of the team's.
 
 **Changing the loss.** :func:`moppo_loss` is the loss: it returns the scalar that autograd
 differentiates (the reference gradient) and the logged terms. A new term or variant (per-head
@@ -103,7 +105,7 @@ def clipped_surrogate(logp: torch.Tensor, logp_old: torch.Tensor, adv: torch.Ten
     Args:
         logp, logp_old: ``[B, A]`` log-probabilities of the sampled actions under the current
             policy and under the one that collected them.
-        adv: ``[B, 1]`` advantages.
+        adv: ``[B, 1]`` advantages (the team's), or ``[B, A]`` (each agent's own).
         clip_coef: epsilon.
     """
     logratio = logp - logp_old
@@ -142,14 +144,15 @@ def moppo_loss(model: ActorCritic, mb: Batch,
         if actor.cont_dim:
             ent = gaussian_entropy(actor.log_std)
             a, C = actor.spec.num_angles, actor.cont_dim
+            adv_c = adv if g.adv is None else g.adv  # [B, 1] team, or [B, A] the agents' own
             if opts.continuous_ratios == "split" and 0 < a < C:
                 old_bounded = g.logp_cont_old - g.logp_angles_old
                 for sl, logp_old in ((slice(0, a), g.logp_angles_old), (slice(a, C), old_bounded)):
                     logp = gaussian_log_prob(g.u[..., sl], mean[..., sl], actor.log_std[sl])
-                    policies.append(("continuous", logp, logp_old, ent / 2, adv))
+                    policies.append(("continuous", logp, logp_old, ent / 2, adv_c))
             else:
                 logp = gaussian_log_prob(g.u, mean, actor.log_std)
-                policies.append(("continuous", logp, g.logp_cont_old, ent, adv))
+                policies.append(("continuous", logp, g.logp_cont_old, ent, adv_c))
         for kind, logp, logp_old, ent, a_t in policies:
             pg, kl, cf = clipped_surrogate(logp, logp_old, a_t, opts.clip_coef)
             for key, value in (("pg_loss", pg), ("approx_kl", kl), ("clipfrac", cf),
@@ -219,7 +222,8 @@ def moppo_backward(model: ActorCritic, mb: Batch, opts: LossOptions) -> None:
             z = (g.u - mean).mul_(inv_std)  # [B, A, C]
             z2 = z.square()
             logp = z2.sum(-1).mul_(-0.5).sub_(log_std.sum() + LOG_SQRT_2PI * C)
-            gc = _surrogate_grad(logp, g.logp_cont_old, adv, clip_coef).unsqueeze_(-1)
+            adv_c = adv if g.adv is None else g.adv  # [B, 1] team, or [B, A] the agents' own
+            gc = _surrogate_grad(logp, g.logp_cont_old, adv_c, clip_coef).unsqueeze_(-1)
             torch.mul(z.mul_(inv_std), gc, out=grad_out[..., k:])
             torch.sub(z2.sub_(1.0).mul_(gc).sum((0, 1)), ent_coef, out=log_std.grad)
         net.backward(acts, grad_out.view(B * A, -1))

@@ -19,6 +19,9 @@ field                    shape per sample   meaning
                                             decisions (groups with ``prior_logits``; else None)
 ``prior_mean``           ``[A, C]``         its prior means of the pre-actions (groups with
                                             ``prior_means``; else None)
+``adv``                  ``[A]``            the agents' own advantages of their continuous
+                                            values (groups with ``own_rewards``, in a batch
+                                            only; else None: the team's ``adv``)
 =======================  =================  ==================================================
 
 and a :class:`Batch` adds, per sample, ``state [S]`` (normalised critic input), ``adv`` (the
@@ -26,7 +29,8 @@ advantage), ``ret`` (the critic target) and, where the discrete policy has an ad
 own, ``adv_discrete`` (else None: both policies use ``adv``). The storage also holds, per slot
 and environment, ``value`` (V(s_t), denormalised), ``reward`` (team reward r_t), ``truncated``
 (the episode ended after slot t) and ``final_value`` (V of the episode's final state where
-truncated), and ``last_value [N]``, V of the state after the segment, for bootstrapping.
+truncated), and ``last_value [N]``, V of the state after the segment, for bootstrapping;
+``own_reward`` holds, per group with ``own_rewards``, the agents' own rewards ``[T^, N, A]``.
 
 A new per-sample quantity (say an old value for value clipping) is one field of
 :class:`GroupBatch` or :class:`Batch`; :class:`PackedBatch` packs every field it finds.
@@ -60,6 +64,7 @@ class GroupBatch:
     logp_angles_old: torch.Tensor | None = None
     prior: torch.Tensor | None = None
     prior_mean: torch.Tensor | None = None
+    adv: torch.Tensor | None = None
 
 
 @dataclass
@@ -123,13 +128,19 @@ class RolloutStorage:
                             if g.prior_means and g.cont_dim else None),
             ) for name, g in groups.items()
         }
+        self.own_reward = {name: torch.zeros(T, N, g.num_agents, **f)
+                           for name, g in groups.items() if g.own_rewards}
 
     def batch(self, slots: int, num_envs: int, adv: torch.Tensor, ret: torch.Tensor,
-              adv_discrete: torch.Tensor | None = None) -> Batch:
+              adv_discrete: torch.Tensor | None = None,
+              own_adv: dict[str, torch.Tensor] | None = None) -> Batch:
         """The first ``slots`` slots of the first ``num_envs`` environments as a :class:`Batch`
         of ``slots * num_envs`` samples, with advantages and returns ``[slots, num_envs]`` (and
-        the discrete policy's own advantages, if any)."""
-        full = Batch(self.state, adv, ret, self.groups, adv_discrete)
+        the discrete policy's own advantages, if any, and group -> the agents' own advantages
+        ``[slots, num_envs, A]`` of the groups that have them)."""
+        own_adv = own_adv or {}
+        groups = {n: replace(g, adv=own_adv.get(n)) for n, g in self.groups.items()}
+        full = Batch(self.state, adv, ret, groups, adv_discrete)
         return full.map(lambda v: v[:slots, :num_envs].flatten(0, 1))
 
 

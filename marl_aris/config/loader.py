@@ -451,6 +451,7 @@ def validate(cfg: Config) -> None:
         ("baseline.grid_m", b.grid_m), ("baseline.mc_samples", b.mc_samples),
         ("baseline.lam_grid_step", b.lam_grid_step),
         ("baseline.los_search_episodes", b.los_search_episodes),
+        ("baseline.los_targets", b.los_targets), ("agents.los_targets", a.los_targets),
     ]
     for key, value in positive:
         _require(value > 0, key, "> 0", value)
@@ -471,6 +472,10 @@ def validate(cfg: Config) -> None:
     for key, value in [("baseline.lam", b.lam), ("system.initial_lam", y.initial_lam)]:
         _require(0.5 < value < 1.0, key, "inside (0.5, 1)", value)
     _require(b.lam_grid_step < 0.5, "baseline.lam_grid_step", "< 0.5", b.lam_grid_step)
+    if a.power_credit != "team":  # a joint agent has no power agents of its own to credit
+        _require(a.mode == "per_entity", "agents.power_credit",
+                 "team with agents.mode joint (served credits per_entity power agents)",
+                 a.power_credit)
     if c.phase_bits is not None:
         _require(1 <= c.phase_bits <= 16, "channel.phase_bits", "an integer in 1..16 or null",
                  c.phase_bits)

@@ -165,6 +165,11 @@ class AgentsConfig:
     ``theta = wrap(theta_LOS + residual)`` (:meth:`BatchedSimulator.los_phases`, no CSI: a
     policy with residual 0 co-phases like the ``los`` baseline). Training-side only; the
     PettingZoo and Gymnasium envs always take K phases"""
+    los_targets: int = 1
+    """``los_residual``: edge users each ARIS's line-of-sight co-phasing serves, nearest first:
+    1, the nearest; J > 1, the superposition of its co-phasings toward its J nearest (as
+    ``baseline.los_targets``; :meth:`BatchedSimulator.los_phases`), so that an ARIS between two
+    clusters' edge users lifts both. Training-side only, as ``phase_param``"""
     obs_users: int = 3
     """per-entity observations: nearest users seen by each agent"""
     obs_obstacles: int = 2
@@ -189,13 +194,14 @@ class AgentsConfig:
     The centralised critic's state keeps them. Training-side only, as ``phase_param``"""
     agent_id_features: bool = False
     """append a one-hot agent index to per-entity observations (breaks size transfer if on)"""
-    move_prior: Literal["none", "edge_users"] = "none"
+    move_prior: Literal["none", "edge_users", "hover"] = "none"
     """prior logits added to the learned move logits of every UAV (the actor learns a residual
     on them, :class:`~marl_aris.contract.GroupSpec` ``prior_logits``): ``none``, or
     ``edge_users``, ``move_prior_logit`` on the greedy legal unit move toward the UAV's assigned
     edge user (:meth:`~marl_aris.sim.BatchedSimulator.edge_targets`, from the positions only,
-    no CSI), so that the policy starts as the ``los`` baseline's ``edge_users`` path.
-    Training-side only, as ``phase_param``"""
+    no CSI), so that the policy starts as the ``los`` baseline's ``edge_users`` path, or
+    ``hover``, that logit on hovering (the policy starts as ``los``'s default path and moves
+    where the moves' advantage says it pays). Training-side only, as ``phase_param``"""
     move_prior_logit: float = 2.0
     """``move_prior``: the logit (nats) added to the prior move, >= 0; 2 gives it probability
     e^2 / (e^2 + 4) = 0.65 under a uniform learned part (the other four moves 0.09 each)"""
@@ -212,6 +218,15 @@ class AgentsConfig:
     agent's own BS (on its own noise stream ``baseline.los_search_seed``, never an evaluation
     episode; no CSI), so that per-BS optima survive a power policy shared by every BS (with
     ``train.lam_init: los`` the shared policy starts at their mean instead). Training-side only,
+    as ``phase_param``"""
+    power_credit: Literal["team", "served"] = "team"
+    """what each power agent's lambda is credited with in training (``per_entity`` mode):
+    ``team``, the team advantage of eq. 12's shared reward; ``served``, its own reward, the
+    shares of eq. 12 of the two users its BS serves (its centre user and its cluster's edge user,
+    :func:`~marl_aris.physics.reward.user_shares`), as a one-slot advantage against the mean of
+    the other samples of the segment (:func:`~marl_aris.algo.advantages.own_advantages`): a
+    lambda changes only its own users' rates in its own slot, so the other clusters' fading is
+    noise in its team advantage. The environments' rewards stay eq. 12's. Training-side only,
     as ``phase_param``"""
 
 
@@ -236,6 +251,11 @@ class BaselineConfig:
     """``los``: ``hover`` at the start (the issue's reference), or ``edge_users``: each UAV flies
     greedy legal unit moves toward the edge user assigned to it (one-to-one, nearest first) and
     hovers above it (:meth:`~marl_aris.sim.BatchedSimulator.edge_targets`)"""
+    los_targets: int = 1
+    """``los``: edge users each ARIS co-phases toward, nearest first: 1, the nearest (the issue's
+    reference); J > 1, the superposition of its line-of-sight co-phasings toward its J nearest
+    edge users (:func:`~marl_aris.physics.ris.superpose_phases`), so that an ARIS between two
+    clusters' edge users serves both (at hex-16/4, 4 ARIS and 8 edge users)"""
 
 
 @dataclass

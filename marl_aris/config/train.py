@@ -83,7 +83,8 @@ class TrainConfig:
     """starting Gaussian mean of the lambda pre-actions: ``none``, 0 (lambda 0.75 with the
     sigmoid map; the paper's, CleanRL's zero bias), or ``los``, the constant lambdas that the
     ``los`` baseline searches on its own noise stream (``baseline.los_search_seed``, never an
-    evaluation episode; :func:`baselines.los.search_lambdas`), mapped back through
+    evaluation episode, along the learner's own line-of-sight phases:
+    :func:`baselines.los.learner_lambdas`), mapped back through
     ``agents.lam_param``. In ``per_entity`` mode the power agents share one policy, so they all
     start at the mean pre-action of their BSs' constants"""
     norm_adv: bool = True

@@ -21,7 +21,7 @@ import torch
 import torch.nn.functional as F
 
 from marl_aris.config import Config
-from marl_aris.contract import NUM_MOVES, GroupAction, GroupSpec
+from marl_aris.contract import HOVER, NUM_MOVES, GroupAction, GroupSpec
 from marl_aris.sim.observations import (
     LocalSizes,
     joint_state,
@@ -47,6 +47,9 @@ class VecStep:
         final_state: ``[N, S]`` likewise.
         out: the simulator's :class:`~marl_aris.sim.StepOutput` of the slot.
         episodes: one metrics dict per episode that finished in this step.
+        agent_rewards: group -> ``[N, A]`` the agents' own rewards of the slot, for the groups
+            with ``own_rewards`` (``agents.power_credit: served``: each power agent's BS's part,
+            :meth:`~marl_aris.sim.BatchedSimulator.bs_rewards`).
     """
 
     obs: dict[str, torch.Tensor]
@@ -57,6 +60,7 @@ class VecStep:
     final_state: torch.Tensor | None
     out: StepOutput
     episodes: list[dict] = field(default_factory=list)
+    agent_rewards: dict[str, torch.Tensor] = field(default_factory=dict)
 
 
 class VectorEnv:
@@ -88,6 +92,8 @@ class VectorEnv:
         together and are truncated after T slots)"""
         self._layout_before_reset = self.sim.layout_rng_state()
         self._prior_means = prior_means(self.sim, self.groups)  # constant: searched once
+        self._own_rewards = [n for n, g in self.groups.items() if g.own_rewards]
+        self._clustered = torch.tensor(self.contract.clustered_bs, device=self.device)
 
     # ---------------------------------------------------------------------------------------
     # observations
@@ -152,6 +158,9 @@ class VectorEnv:
                 (:meth:`~marl_aris.contract.AgentContract.decode`).
         """
         out = self.sim.step(*self.contract.decode(actions, self.num_envs, self.device))
+        agent_rewards = {}
+        if self._own_rewards:  # agents.power_credit: served (only the power group has them)
+            agent_rewards["power"] = self.sim.bs_rewards(out)[:, self._clustered]
         self.slot = (self.slot + 1) % self.sim.T
         self._accumulate(out)
         truncated = out.truncated
@@ -164,7 +173,7 @@ class VectorEnv:
             self._layout_before_reset = self.sim.layout_rng_state()
             self.sim.reset(env_ids=done)
         return VecStep(self.observations(), self.state(), out.reward, truncated, final_obs,
-                       final_state, out, episodes)
+                       final_state, out, episodes, agent_rewards)
 
     # ---------------------------------------------------------------------------------------
     # per-episode metrics
@@ -250,7 +259,8 @@ def prior_logits(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[st
     ``agents.move_prior_logit`` on each UAV's greedy legal unit move toward the edge user
     assigned to it (:meth:`~marl_aris.sim.BatchedSimulator.edge_targets`,
     :meth:`~marl_aris.sim.BatchedSimulator.moves_toward`: the ``los`` baseline's ``edge_users``
-    path, from the positions only) and 0 on the other moves; ``agents.mask_illegal_moves``,
+    path, from the positions only) and 0 on the other moves, or ``hover``, that logit on
+    hovering (the ``los`` baseline's default path); ``agents.mask_illegal_moves``,
     :data:`MASK_LOGIT` on the moves that would be cancelled
     (:meth:`~marl_aris.sim.BatchedSimulator.legal_moves`). In joint mode the M heads of the one
     agent, per entity the one head of each UAV agent."""
@@ -262,6 +272,8 @@ def prior_logits(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[st
     if a.move_prior == "edge_users":
         move = sim.moves_toward(sim.edge_targets())  # [N, M]
         prior += F.one_hot(move, NUM_MOVES).float().mul_(a.move_prior_logit)
+    elif a.move_prior == "hover":
+        prior[..., HOVER] += a.move_prior_logit
     if a.mask_illegal_moves:
         prior.masked_fill_(~sim.legal_moves(), MASK_LOGIT)
     return {name: prior.unsqueeze(1) if name == "joint" else prior.unsqueeze(2) for name in names}
@@ -271,16 +283,16 @@ def prior_means(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[str
     """group -> ``[N, A, C]`` float32 prior means of the pre-actions, for the groups whose spec
     has ``prior_means`` (``agents.lam_prior``; none else): ``los`` puts on each lambda the
     pre-action (:meth:`~marl_aris.contract.GroupSpec.pre_action`) of the ``los`` baseline's
-    constant for that lambda's BS (:func:`baselines.los.search_lambdas`, on its own noise stream
+    constant for that lambda's BS (:func:`baselines.los.learner_lambdas`, on its own noise stream
     ``baseline.los_search_seed``, never an evaluation episode), 0 on the angles; per entity one
     lambda per power agent, in joint mode the P lambdas of the one agent. The search simulates
     ``baseline.los_search_episodes`` episodes: call it once per env or evaluation, not per slot."""
     names = [name for name, g in groups.items() if g.prior_means]
     if not names:
         return {}
-    from baselines.los import search_lambdas  # the baseline's search, at the edge of the env
+    from baselines.los import learner_lambdas  # the baseline's search, at the edge of the env
 
-    lam = search_lambdas(sim.cfg).float().cpu()[list(sim.contract.clustered_bs)]  # [P], agents' order
+    lam = learner_lambdas(sim.cfg).float().cpu()[list(sim.contract.clustered_bs)]  # [P], agents' order
     out = {}
     for name in names:
         g = groups[name]

@@ -36,3 +36,15 @@ def reward(
     qos_factor = torch.rsub(zeta.to(rates.dtype).mean(-1), 1.0)  # 1 - mean zeta
     r = rates.sum(-1) * qos_factor - k_viol * safety_violations.to(rates.dtype).sum(-1)
     return r, zeta
+
+
+def user_shares(rates: torch.Tensor, zeta: torch.Tensor) -> torch.Tensor:
+    """Each user's share of eq. 12's rate term: ``w_u = R_u - R_sum zeta_u / |U|``, so that
+    ``sum_u w_u = R_sum (1 - sum_u zeta_u / |U|)`` (a user counts its own rate and the part of
+    the sum rate its QoS violation removes), ``[..., U]`` bps/Hz.
+
+    Args:
+        rates: ``[..., U]`` bps/Hz, R_u.
+        zeta: ``[..., U]`` bool, QoS violations (:func:`qos_violations`).
+    """
+    return rates - rates.sum(-1, keepdim=True) * zeta.to(rates.dtype) / rates.shape[-1]

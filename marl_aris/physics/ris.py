@@ -163,20 +163,38 @@ def los_cophase(
     cluster. They co-phase a pure-LOS channel exactly and are what the ``los`` baseline and the
     ``los_residual`` phase parametrisation use.
 
+    With ``target [N, M, J]`` (J target clusters per ARIS) every ARIS co-phases toward each of
+    its J edge users as if it served that one alone, and reflects the superposition of the J
+    phase fronts (:func:`superpose_phases`): each user keeps a coherent part of the surface's gain
+    (about a 1/J share of its amplitude) instead of an incoherent sum.
+
     Args:
         sin_br: ``[N, I, M]`` steering sines of the BS -> ARIS links; d_br: ``[N, I, M]`` their
             3-D lengths, metres.
         sin_ru: ``[N, M, U]`` steering sines of the ARIS -> user links; d_ru: ``[N, M, U]``
             their lengths, metres.
         K: elements per ARIS. alpha: path-loss exponent of the RIS links (``alpha_ris``).
-        members, member_mask, edge_user, target: the clusters and each ARIS's target cluster, as
-            in :func:`cophase`.
+        members, member_mask, edge_user: the clusters, as in :func:`cophase`.
+        target: ``[N, M]`` long, the cluster each ARIS serves (:func:`cophase`), or ``[N, M, J]``,
+            the J clusters each ARIS serves.
 
     Returns:
         ``[N, M, K]`` float, phases in [-pi, pi).
     """
+    if target.dim() == 3:  # J targets: J copies of every ARIS, one per target, superposed
+        N, M, J = target.shape
+        theta = los_cophase(sin_br.repeat_interleave(J, 2), d_br.repeat_interleave(J, 2),
+                            sin_ru.repeat_interleave(J, 1), d_ru.repeat_interleave(J, 1), K, alpha,
+                            members, member_mask, edge_user, target.reshape(N, M * J))
+        return superpose_phases(theta.view(N, M, J, K))
     a_br = steering_vector(sin_br, K)  # [N, I, M, K]
     a_ru = steering_vector(sin_ru, K)  # [N, M, U, K]
     half = -0.5 * alpha
     return cophase(a_br, d_br.pow(half), a_ru, d_ru.pow(half), members, member_mask, edge_user,
                    target)
+
+
+def superpose_phases(theta: torch.Tensor) -> torch.Tensor:
+    """The unit-modulus projection of the sum of J phase fronts, ``arg sum_j exp(i theta_jk)``
+    per element, ``[..., J, K]`` -> ``[..., K]`` rad in [-pi, pi) (J = 1: the phases)."""
+    return wrap_phase(torch.angle(unit_phasor(theta).sum(-2)))

@@ -106,6 +106,8 @@ METHODS: dict[str, Method] = {m.name: m for m in [
     Method("los", "LOS co-phasing (hover, no CSI)", policy=partial(make_baseline, "los")),
     Method("los_edge_users", "LOS co-phasing (edge-user path, no CSI)",
            policy=lambda seed: policy_class("los")(path="edge_users")),
+    Method("los_superposed", "LOS co-phasing toward the 2 nearest edge users (hover, no CSI)",
+           policy=lambda seed: policy_class("los")(targets=2)),
     Method("no_ris", "No RIS", policy=partial(make_baseline, "no_ris")),
 ]}
 """every method, by CSV name"""

@@ -11,8 +11,10 @@ point (I, M) of the budget:
   local observations have a fixed size, :mod:`marl_aris.sim.observations`);
 * ``closed_form`` (hover, CSI-aware co-phasing, best lambda), ``los`` (hover, line-of-sight
   co-phasing and constant lambdas: no CSI, what MO-PPO sees), ``los_edge_users`` (the same along
-  ``baseline.los_path: edge_users``: each UAV flies to its assigned edge user) and ``no_ris``
-  (best lambda), the baselines of :mod:`baselines`.
+  ``baseline.los_path: edge_users``: each UAV flies to its assigned edge user),
+  ``los_superposed`` (hover, ``baseline.los_targets: 2``: each ARIS superposes its co-phasings
+  toward its two nearest edge users) and ``no_ris`` (best lambda), the baselines of
+  :mod:`baselines`.
 
 A point's config is the paper config (``configs/paper.yaml``) with ``agents.mode: per_entity``, the
 ``hex`` layout at I and M, and the paper's obstacle density over the grown area
@@ -71,12 +73,13 @@ LAYOUT = "hex"
 SCALE_METHODS = {"mo_ppo": "MO-PPO (marl_aris, shared critic)", "mo_ppo_zero_shot": "MO-PPO zero-shot",
                  "closed_form": METHODS["closed_form"].label, "los": METHODS["los"].label,
                  "los_edge_users": METHODS["los_edge_users"].label,
+                 "los_superposed": METHODS["los_superposed"].label,
                  "no_ris": METHODS["no_ris"].label}
 """method name of scale.csv -> label"""
-BASELINES = ("closed_form", "los", "los_edge_users", "no_ris")
+BASELINES = ("closed_form", "los", "los_edge_users", "los_superposed", "no_ris")
 """the baselines evaluated at every point (policies of :data:`~marl_aris.reproduce.points.METHODS`)"""
 COLORS = {"mo_ppo": "C0", "mo_ppo_zero_shot": "C1", "closed_form": "C4", "los": "C5",
-          "los_edge_users": "C6", "no_ris": "C7"}
+          "los_edge_users": "C6", "los_superposed": "C8", "no_ris": "C7"}
 """one colour per method (the baselines as in the paper figures)"""
 RESULT_FORMAT = 1
 """version of the scale result files; bump it when their fields change"""

@@ -54,6 +54,7 @@ from marl_aris.physics.mobility import (
 from marl_aris.physics.power import LambdaSearch
 from marl_aris.physics.rates import cluster_weights, noma_rates, oma_rates
 from marl_aris.physics.reward import reward as eq12_reward
+from marl_aris.physics.reward import user_shares
 from marl_aris.physics.ris import (
     cophase,
     cophase_cascaded,
@@ -228,6 +229,9 @@ class BatchedSimulator:
         self.members = torch.as_tensor(members, device=dev)
         self.member_mask = torch.as_tensor(mask, device=dev)
         self.edge_user = torch.arange(self.I, self.U, device=dev)
+        # served[i, u]: BS i serves user u (its centre user and the edge user of its cluster)
+        self.served = torch.cat([torch.eye(self.I, dtype=torch.bool, device=dev),
+                                 self.membership.T.bool()], 1)  # [I, U]
         self.rate_min = torch.tensor(
             [sy.rate_min_center_bps_hz] * self.I + [sy.rate_min_edge_bps_hz] * self.F,
             dtype=self.dtype, device=dev,
@@ -510,8 +514,8 @@ class BatchedSimulator:
         elif mode == "closed_form":
             theta = self.cophase(channels.csi())
         elif isinstance(theta, LosResidual):
-            theta = wrap_phase(self.los_phases(channels.uav_xy, channels.link_geometry)
-                               + theta.residual)
+            theta = wrap_phase(self.los_phases(channels.uav_xy, channels.link_geometry,
+                                               self.cfg.agents.los_targets) + theta.residual)
         elif callable(theta):
             theta = theta(channels.csi())
         elif theta is None:
@@ -561,12 +565,27 @@ class BatchedSimulator:
     # CSI-aware helpers (closed-form phases, nearest edge user)
     # ---------------------------------------------------------------------------------------
 
+    def bs_rewards(self, out: StepOutput) -> torch.Tensor:
+        """``[N, I]``: each BS's part of the slot's reward, the eq.-12 shares
+        (:func:`~marl_aris.physics.reward.user_shares`) of the users it serves (``served``,
+        its centre user and its cluster's edge user; 0 at a BS outside every cluster, whose
+        centre user counts alone), the credit of its lambda (``agents.power_credit: served``)."""
+        shares = user_shares(out.rates, out.qos_violation)  # [N, U]
+        return shares @ self.served.to(shares.dtype).T
+
     def target_cluster(self, uav_xy: torch.Tensor) -> torch.Tensor:
         """``[N, M]`` long: the cluster whose edge user is nearest each ARIS (its co-phasing
         target)."""
         edge_xy = self.user_xy[:, self.I:]  # [N, F, 2]
         d = (uav_xy.unsqueeze(2) - edge_xy.unsqueeze(1)).square().sum(-1)
         return d.argmin(-1)
+
+    def target_clusters(self, uav_xy: torch.Tensor, targets: int) -> torch.Tensor:
+        """``[N, M, J]`` long: the J = min(``targets``, F) clusters whose edge users are nearest
+        each ARIS, nearest first (its co-phasing targets, :meth:`los_phases`)."""
+        edge_xy = self.user_xy[:, self.I:]  # [N, F, 2]
+        d = (uav_xy.unsqueeze(2) - edge_xy.unsqueeze(1)).square().sum(-1)  # [N, M, F]
+        return d.topk(min(targets, self.F), -1, largest=False).indices
 
     def edge_targets(self) -> torch.Tensor:
         """``[N, M, 2]`` metres: the current position of the edge user each UAV is assigned to
@@ -607,11 +626,14 @@ class BatchedSimulator:
                        self.target_cluster(channels.uav_xy))
 
     def los_phases(self, uav_xy: torch.Tensor,
-                   link_geometry: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+                   link_geometry: tuple[torch.Tensor, torch.Tensor] | None = None,
+                   targets: int = 1) -> torch.Tensor:
         """Line-of-sight co-phasing of every ARIS at ``uav_xy [N, M, 2]`` toward its nearest edge
         user's cluster, from the known positions only (:func:`~marl_aris.physics.ris.los_cophase`,
-        no CSI), ``[N, M, K]``. ``link_geometry`` is :attr:`SlotChannels.link_geometry` of a slot
-        at ``uav_xy`` (computed here when not given)."""
+        no CSI), ``[N, M, K]``; with ``targets`` J > 1 the superposed co-phasing toward its J
+        nearest edge users' clusters (:meth:`target_clusters`). ``link_geometry`` is
+        :attr:`SlotChannels.link_geometry` of a slot at ``uav_xy`` (computed here when not
+        given)."""
         if not self.use_ris or self.F == 0:
             return torch.zeros(self.num_envs, self.M, self.K, dtype=self.dtype, device=self.device)
         sin_w, d = link_geometry or ris_link_geometry(uav_xy, self._far_xy, self._far_dz2)
@@ -619,7 +641,7 @@ class BatchedSimulator:
         return los_cophase(
             sin_w[..., :I].transpose(1, 2), d[..., :I].transpose(1, 2), sin_w[..., I:], d[..., I:],
             self.K, self.cfg.channel.alpha_ris, self.members, self.member_mask, self.edge_user,
-            self.target_cluster(uav_xy))
+            self.target_cluster(uav_xy) if targets == 1 else self.target_clusters(uav_xy, targets))
 
     def rng_state(self) -> dict:
         """Everything random the simulator holds, for exact checkpoint / resume."""

@@ -71,7 +71,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from marl_aris.algo.advantages import advantages
+from marl_aris.algo.advantages import advantages, own_advantages
 from marl_aris.algo.distributions import (
     categorical_log_prob,
     gaussian_log_prob,
@@ -185,14 +185,14 @@ class Trainer:
         """``train.lam_init: los``: start every group's lambda means at the ``los`` baseline's
         searched constants (angles at 0), through the actor's generic
         :meth:`~marl_aris.algo.networks.HybridActor.init_mean`."""
-        from baselines.los import search_lambdas  # the edge: the algorithm stays wireless-free
+        from baselines.los import learner_lambdas  # the edge: the algorithm stays wireless-free
 
         # agents.lam_prior: those groups' means already sit on the env's prior means
         actors = [a for a in self.model.actors.values() if a.spec.num_bounded and not a.spec.prior_means]
         if not actors:
             return
         clustered = list(self.env.contract.clustered_bs)
-        lam = search_lambdas(self.cfg, device=self.device)[clustered].float()  # [P], BS order
+        lam = learner_lambdas(self.cfg, device=self.device)[clustered].float()  # [P], BS order
         for actor in actors:
             g = actor.spec
             u = g.pre_action(lam.cpu())  # [P]
@@ -277,6 +277,8 @@ class Trainer:
             st.value[t] = self._value(self.state)
             step = self.env.step(actions)
             st.reward[t] = step.reward
+            for name, r in step.agent_rewards.items():  # groups with own_rewards
+                st.own_reward[name][t] = r
             st.truncated[t] = step.truncated
             if step.final_state is not None:  # truncation: bootstrap from the final state
                 final = self._normalize(self.state_norm, step.final_state, update=False)
@@ -308,11 +310,14 @@ class Trainer:
         if t.norm_value:
             self.value_norm.update(ret)
             ret = self.value_norm.normalize(ret, clip=None)
+        # the agents' own one-slot advantages (groups with own_rewards: agents.power_credit)
+        own_adv = {name: own_advantages(r[:T_hat, :n]) for name, r in st.own_reward.items()}
         if t.norm_adv:
-            adv = (adv - adv.mean()) / (adv.std() + ADV_EPS)
+            adv = _standardize(adv)
             if adv_moves is not None:
-                adv_moves = (adv_moves - adv_moves.mean()) / (adv_moves.std() + ADV_EPS)
-        batch = st.batch(T_hat, n, adv, ret, adv_moves)
+                adv_moves = _standardize(adv_moves)
+            own_adv = {name: _standardize(a) for name, a in own_adv.items()}
+        batch = st.batch(T_hat, n, adv, ret, adv_moves, own_adv)
         row = ppo_update(self.model, self.optimizer, self.flat_params, batch, self.loss_options,
                          self.update_options, self.gen)
         self.updates_done += 1
@@ -497,6 +502,11 @@ class Trainer:
 # ===============================================================================================
 # helpers
 # ===============================================================================================
+
+
+def _standardize(adv: torch.Tensor) -> torch.Tensor:
+    """Advantages with mean 0 and standard deviation 1 over the batch (``train.norm_adv``)."""
+    return (adv - adv.mean()) / (adv.std() + ADV_EPS)
 
 
 def _check_same_config(stored: dict, cfg: Config, path: Path) -> None:
