@@ -9,7 +9,7 @@ import torch
 from baselines.los import search_lambdas
 from marl_aris.algo.networks import ActorCritic
 from marl_aris.config import load_config
-from marl_aris.contract import NUM_MOVES
+from marl_aris.contract import HOVER, NUM_MOVES
 from marl_aris.envs.vector import MASK_LOGIT, prior_logits, prior_means
 from marl_aris.errors import ConfigError
 from marl_aris.physics.mobility import apply_moves
@@ -123,3 +123,18 @@ def test_mask_illegal_moves_masks_the_moves_that_would_be_cancelled():
         _, violated = apply_moves(sim.uav_xy, move, cfg.scenario.step_m, half, sim.obstacles_xy,
                                   cfg.scenario.forbidden_radius_m, cfg.scenario.uav_separation_m)
         assert bool(violated[0, 0]) == (not bool(ok[0, 0, m]))
+
+
+def test_hover_prior_puts_its_logit_on_hovering_and_the_mask_still_applies():
+    over = {**PRIOR, "agents.move_prior": "hover"}
+    sim = BatchedSimulator(load_config(HEX8, over), 2, seed=0)
+    sim.reset(seed=0)
+    prior = prior_logits(sim, sim.contract.groups)["uav"][..., 0, :]  # [N, M, 5]
+    expected = torch.zeros_like(prior)
+    expected[..., HOVER] = 3.0
+    assert torch.equal(prior, expected)
+    sim = BatchedSimulator(load_config(HEX8, {**over, "agents.mask_illegal_moves": True}), 2, seed=0)
+    sim.reset(seed=0)
+    sim.uav_xy[:, 0] = sim.half_area_m  # a corner: two moves leave the area
+    prior = prior_logits(sim, sim.contract.groups)["uav"][..., 0, :]
+    assert (prior[:, 0] == MASK_LOGIT).sum(-1).eq(2).all() and (prior[..., HOVER] == 3.0).all()
