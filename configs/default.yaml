@@ -58,6 +58,7 @@ agents:
   phase_mode: learned
   trajectory: learned
   phase_param: los_residual  # marl_aris learner
+  los_targets: 1             # los_residual: edge users each ARIS's LOS co-phasing serves (J > 1: superposed)
   obs_users: 3
   obs_obstacles: 2
   obs_uavs: 2
@@ -70,6 +71,7 @@ agents:
   move_prior_logit: 2.0      # edge_users: nats on the prior move (0.65 of the probability at the start)
   mask_illegal_moves: false  # true: moves that would be cancelled get prior logit -20 (an action mask)
   lam_prior: none            # prior means of the lambdas: none | los (residuals on los's constant per BS)
+  power_credit: team         # per_entity: served credits each power agent's lambda with its own BS's users' reward
 train:                       # MO-PPO, Table I (marl_aris/config/train.py documents each key)
   episodes: 750              # N
   num_envs: 25               # paper: 1 -- 25 envs x 10 slots = the paper's 250 transitions
@@ -107,3 +109,4 @@ baseline:
   los_search_episodes: 16    # los: episodes its constant lambdas are chosen on
   los_search_seed: 1         # los: their seed (a stream of its own, never evaluated on)
   los_path: hover            # los: hover at the start, or edge_users (fly to the assigned edge user)
+  los_targets: 1             # los: edge users each ARIS co-phases toward (J > 1: superposed, reproduce's los_superposed)

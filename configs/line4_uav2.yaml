@@ -54,6 +54,7 @@ agents:
   phase_mode: learned
   trajectory: learned
   phase_param: los_residual  # marl_aris learner
+  los_targets: 2             # marl_aris learner at scale: los_residual on the superposed co-phasing toward the 2 nearest edge users
   obs_users: 3
   obs_obstacles: 2
   obs_uavs: 2
@@ -64,8 +65,9 @@ agents:
   agent_id_features: false   # off: one-hot ids would tie the observation size to I and M
   move_prior: none           # prior logits on the moves: none | edge_users (toward the assigned edge user)
   move_prior_logit: 2.0      # edge_users: nats on the prior move (0.65 of the probability at the start)
-  mask_illegal_moves: false  # true: moves that would be cancelled get prior logit -20 (an action mask)
-  lam_prior: none            # prior means of the lambdas: none | los (residuals on los's constant per BS)
+  mask_illegal_moves: true   # marl_aris learner at scale: moves that would be cancelled get prior logit -20 (an action mask)
+  lam_prior: los             # marl_aris learner at scale: each lambda a residual on los's constant for its own BS
+  power_credit: served       # marl_aris learner at scale: each power agent's lambda credited with its own BS's users' reward
 train:                       # MO-PPO, Table I (marl_aris/config/train.py documents each key)
   episodes: 750              # N
   num_envs: 25               # paper: 1 -- 25 envs x 10 slots = the paper's 250 transitions
@@ -86,7 +88,7 @@ train:                       # MO-PPO, Table I (marl_aris/config/train.py docume
   max_grad_norm: 0.5
   gradient: fused            # closed-form gradient of the plain loss; or autograd
   adam_eps: 1.0e-5
-  log_std_init: 0.0
+  log_std_init: -1.0         # marl_aris learner at scale (the lambdas' initial log sigma; the phases' below)
   log_std_init_phase: -2.3   # marl_aris learner
   lam_init: los              # marl_aris learner
   norm_adv: true
@@ -103,3 +105,4 @@ baseline:
   los_search_episodes: 16    # los: episodes its constant lambdas are chosen on
   los_search_seed: 1         # los: their seed (a stream of its own, never evaluated on)
   los_path: hover            # los: hover at the start, or edge_users (fly to the assigned edge user)
+  los_targets: 1             # los: edge users each ARIS co-phases toward (J > 1: superposed, reproduce's los_superposed)

@@ -39,6 +39,21 @@ SCALE_LEARNER: dict[str, object] = {
     # so the moves' advantage is GAE(0.95) (the phases and lambdas keep one-step advantages).
     # At the paper point, where the path is worth about 0.3%, it did not help (docs/learner.md)
     "train.gae_lambda_moves": 0.95,
+    # each power agent's lambda is credited with its own BS's two users' shares of the reward:
+    # with 8-16 BSs, the other clusters' fading is noise in a lambda's team advantage
+    "agents.power_credit": "served",
+    # an ARIS between two clusters co-phases toward the superposition of its two nearest edge
+    # users (at hex-16/4, 4 ARIS serve 8 edge users; `los` toward the nearest leaves half of them
+    # below R_f^min)
+    "agents.los_targets": 2,
+    # each BS's lambda is a residual on its own `los` constant (a power policy shared by 16 BSs
+    # otherwise starts every BS at their mean), with narrower lambda exploration (sigma 0.37 on
+    # the pre-action instead of 1: the sigmoid's optimum sits near its boundary)
+    "agents.lam_prior": "los",
+    "train.log_std_init": -1.0,
+    # the moves that would be cancelled are masked (a deterministic policy otherwise can keep
+    # pushing against the area's edge: K_viol per slot)
+    "agents.mask_illegal_moves": True,
 }
 """config key -> value of the marl_aris learner at scale (the multi-UAV configs
 ``configs/hex8_uav3.yaml``, ``configs/hex16_uav4.yaml``, ``configs/line4_uav2.yaml`` and
