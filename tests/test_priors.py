@@ -19,12 +19,15 @@ from marl_aris.train.trainer import Trainer
 
 ROOT = Path(__file__).resolve().parents[1]
 HEX8, PAPER = ROOT / "configs" / "hex8_uav3.yaml", ROOT / "configs" / "paper.yaml"
+NO_MASK = {"agents.mask_illegal_moves": False}
+"""the hex-8/3 config masks illegal moves (SCALE_LEARNER): these tests switch the mask on where
+they test it"""
 PRIOR = {"agents.move_prior": "edge_users", "agents.move_prior_logit": 3.0,
-         "scenario.ris_elements": 4, "scenario.slots": 20}
+         "scenario.ris_elements": 4, "scenario.slots": 20, **NO_MASK}
 
 
 def test_only_the_moves_of_a_config_with_a_prior_get_prior_logits():
-    for over, expected in (({}, False), (PRIOR, True),
+    for over, expected in ((NO_MASK, False), (PRIOR, True),
                            ({**PRIOR, "agents.trajectory": "hover"}, False)):
         sim = BatchedSimulator(load_config(HEX8, over), 1)
         groups = sim.contract.groups
