@@ -8,12 +8,20 @@ import numpy as np
 import pytest
 import torch
 
+from baselines.closed_form import ClosedFormPolicy
 from baselines.los import LosPolicy, search_lambdas, search_seed
 from marl_aris.config import load_config
 from marl_aris.contract import wrap_phase
+from marl_aris.errors import ConfigError
 from marl_aris.evaluation import run_episodes
 from marl_aris.physics.fading import steering_vector
-from marl_aris.physics.ris import los_cophase, reflected_channel, reflection, superpose_phases
+from marl_aris.physics.ris import (
+    cophase,
+    los_cophase,
+    reflected_channel,
+    reflection,
+    superpose_phases,
+)
 from marl_aris.sim.simulator import BatchedSimulator
 
 PAPER = "configs/paper.yaml"
@@ -228,3 +236,37 @@ def test_los_targets_serves_the_two_nearest_edge_users_of_each_aris():
     assert (rates_both[[F0 + f for f in second]] > 2 * rates_one[[F0 + f for f in second]]).all()
     assert (rates_both[[F0 + f for f in nearest]] > cfg.system.rate_min_edge_bps_hz).all()
     assert both.reward.mean() > 1.05 * one.reward.mean()
+
+
+def test_closed_form_targets_superposes_csi_cophasing_toward_the_two_nearest_edge_users():
+    """baseline.closed_form_targets: 2, the CSI counterpart of los_targets: J = 1 targets per
+    ARIS is the one-target co-phasing; J = 2 lifts the edge users no ARIS is nearest to and the
+    reward, and the superposed phases keep a coherent share of the nearest edge user's gain."""
+    cfg = load_config("configs/hex16_uav4.yaml", {"scenario.slots": 5})
+    sim = BatchedSimulator(cfg, 2, seed=0, prefetch=False)
+    sim.reset(seed=0)
+    ch = sim.draw_channels(sim.uav_xy, torch.randn(sim.num_envs, sim.noise.width,
+                                                   generator=torch.Generator().manual_seed(1),
+                                                   dtype=sim.cdtype))
+    args = (ch.g_br, ch.scale_br, ch.g_ru, ch.scale_ru, sim.members, sim.member_mask, sim.edge_user)
+    nearest = sim.target_cluster(sim.uav_xy)
+    torch.testing.assert_close(cophase(*args, nearest.unsqueeze(-1)), cophase(*args, nearest))
+    one, two = sim.cophase(ch), sim.cophase(ch, targets=2)
+    assert not torch.allclose(one, two)
+
+    def edge_gain(theta):  # [N, F]: sum over the cluster's BSs of |H_if|^2 of each edge user
+        H = reflected_channel(ch.g_br, ch.scale_br, ch.g_ru, ch.scale_ru, reflection(theta))
+        h = H[:, sim.members, sim.edge_user.unsqueeze(-1).expand_as(sim.members)]  # [N, F, S]
+        return (h.abs().square() * sim.member_mask).sum(-1)
+
+    g1, g2 = edge_gain(one), edge_gain(two)
+    served = torch.zeros_like(g1, dtype=torch.bool).scatter_(1, nearest, True)
+    second = torch.zeros_like(served).scatter_(1, sim.target_clusters(sim.uav_xy, 2)[..., 1], True)
+    second &= ~served  # edge users that some ARIS has as its second target only
+    assert second.any()
+    assert (g2[served] > 0.2 * g1[served]).all() and (g2[second] > 2 * g1[second]).all()
+    single = run_episodes(cfg, ClosedFormPolicy(), 2, seed=3)
+    both = run_episodes(cfg, ClosedFormPolicy(targets=2), 2, seed=3)
+    assert both.reward.mean() > 1.05 * single.reward.mean()
+    with pytest.raises(ConfigError, match="baseline.closed_form_targets"):
+        load_config(PAPER, {"baseline.closed_form_targets": 0})

@@ -35,6 +35,9 @@ def test_baselines_come_from_the_registry_with_their_seed():
             assert policy.name == "los" and policy.overrides["baseline.los_path"] == "edge_users"
         elif m.name == "los_superposed":  # ... and with baseline.los_targets: 2
             assert policy.name == "los" and policy.overrides["baseline.los_targets"] == 2
+        elif m.name == "closed_form_superposed":  # closed_form with closed_form_targets: 2
+            assert (policy.name == "closed_form"
+                    and policy.overrides["baseline.closed_form_targets"] == 2)
         else:
             assert policy.name == m.name  # the figures' baselines are the registry's
 

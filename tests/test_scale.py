@@ -346,6 +346,7 @@ def test_reproduce_scale_end_to_end_and_resumable(tmp_path, monkeypatch, capsys)
                    ("los", "2", "1", ""), ("los", "4", "2", ""),
                    ("los_edge_users", "2", "1", ""), ("los_edge_users", "4", "2", ""),
                    ("los_superposed", "2", "1", ""), ("los_superposed", "4", "2", ""),
+                   ("closed_form_superposed", "2", "1", ""), ("closed_form_superposed", "4", "2", ""),
                    ("mo_ppo", "2", "1", "2"), ("mo_ppo", "4", "2", "4"),
                    ("mo_ppo_zero_shot", "4", "2", "2"), ("mo_ppo_zero_shot", "2", "1", "4")}
     for r in rows:

@@ -452,6 +452,7 @@ def validate(cfg: Config) -> None:
         ("baseline.lam_grid_step", b.lam_grid_step),
         ("baseline.los_search_episodes", b.los_search_episodes),
         ("baseline.los_targets", b.los_targets), ("agents.los_targets", a.los_targets),
+        ("baseline.closed_form_targets", b.closed_form_targets),
     ]
     for key, value in positive:
         _require(value > 0, key, "> 0", value)

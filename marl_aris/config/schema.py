@@ -256,6 +256,10 @@ class BaselineConfig:
     reference); J > 1, the superposition of its line-of-sight co-phasings toward its J nearest
     edge users (:func:`~marl_aris.physics.ris.superpose_phases`), so that an ARIS between two
     clusters' edge users serves both (at hex-16/4, 4 ARIS and 8 edge users)"""
+    closed_form_targets: int = 1
+    """``closed_form``: edge users each ARIS co-phases toward with CSI, nearest first: 1, the
+    nearest (SPEC.md section 5); J > 1, the superposition of its CSI co-phasings toward its J
+    nearest edge users (as ``los_targets`` for ``los``), the CSI reference for ``los_superposed``"""
 
 
 @dataclass

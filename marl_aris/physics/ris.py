@@ -89,7 +89,8 @@ def cophase(
         members: ``[F, S]`` long, the BS indices of each cluster, padded with 0.
         member_mask: ``[F, S]`` bool, True for real members.
         edge_user: ``[F]`` long, user index of each cluster's edge user.
-        target: ``[N, M]`` long, the cluster (edge user) each ARIS serves.
+        target: ``[N, M]`` long, the cluster (edge user) each ARIS serves, or ``[N, M, J]``,
+            the J clusters each ARIS serves (:func:`cophase_cascaded`: superposed).
 
     Returns:
         ``[N, M, K]`` float, phases theta in [-pi, pi).
@@ -121,11 +122,20 @@ def cophase_cascaded(cascaded: torch.Tensor, member_mask: torch.Tensor,
         cascaded: ``[N, F, S, M, K]`` complex, member i of cluster f via ARIS m to edge user f
             (:func:`edge_cascaded`).
         member_mask: ``[F, S]`` bool, True for real members.
-        target: ``[N, M]`` long, the cluster (edge user) each ARIS serves.
+        target: ``[N, M]`` long, the cluster (edge user) each ARIS serves, or ``[N, M, J]``,
+            the J clusters each ARIS serves: it co-phases toward each of them as if it served
+            that one alone and reflects the superposition of the J phase fronts
+            (:func:`superpose_phases`), so each of its edge users keeps a coherent part of the
+            surface's gain (about a 1/J share of its amplitude) instead of an incoherent sum.
 
     Returns:
         ``[N, M, K]`` float, phases theta in [-pi, pi).
     """
+    if target.dim() == 3:  # J targets: J copies of every ARIS, one per target, superposed
+        N, M, J = target.shape
+        theta = cophase_cascaded(cascaded.repeat_interleave(J, 3), member_mask,
+                                 target.reshape(N, M * J))
+        return superpose_phases(theta.view(N, M, J, cascaded.shape[-1]))
     N, F, _, M, K = cascaded.shape
     assigned = (target.unsqueeze(-1) == torch.arange(F, device=target.device))  # [N, M, F]
     weight = assigned.permute(0, 2, 1).unsqueeze(2).unsqueeze(-1) * member_mask.view(1, F, -1, 1, 1)
@@ -163,10 +173,8 @@ def los_cophase(
     cluster. They co-phase a pure-LOS channel exactly and are what the ``los`` baseline and the
     ``los_residual`` phase parametrisation use.
 
-    With ``target [N, M, J]`` (J target clusters per ARIS) every ARIS co-phases toward each of
-    its J edge users as if it served that one alone, and reflects the superposition of the J
-    phase fronts (:func:`superpose_phases`): each user keeps a coherent part of the surface's gain
-    (about a 1/J share of its amplitude) instead of an incoherent sum.
+    With ``target [N, M, J]`` (J target clusters per ARIS) every ARIS reflects the superposition
+    of its co-phasings toward its J edge users (:func:`cophase_cascaded`).
 
     Args:
         sin_br: ``[N, I, M]`` steering sines of the BS -> ARIS links; d_br: ``[N, I, M]`` their
@@ -181,12 +189,6 @@ def los_cophase(
     Returns:
         ``[N, M, K]`` float, phases in [-pi, pi).
     """
-    if target.dim() == 3:  # J targets: J copies of every ARIS, one per target, superposed
-        N, M, J = target.shape
-        theta = los_cophase(sin_br.repeat_interleave(J, 2), d_br.repeat_interleave(J, 2),
-                            sin_ru.repeat_interleave(J, 1), d_ru.repeat_interleave(J, 1), K, alpha,
-                            members, member_mask, edge_user, target.reshape(N, M * J))
-        return superpose_phases(theta.view(N, M, J, K))
     a_br = steering_vector(sin_br, K)  # [N, I, M, K]
     a_ru = steering_vector(sin_ru, K)  # [N, M, U, K]
     half = -0.5 * alpha

@@ -103,6 +103,8 @@ METHODS: dict[str, Method] = {m.name: m for m in [
     # baselines from the policy registry (the exhaustive plan of seed s uses Monte Carlo seed s)
     Method("exhaustive", "Exhaustive search", policy=partial(make_baseline, "exhaustive")),
     Method("closed_form", "Closed form (hover)", policy=partial(make_baseline, "closed_form")),
+    Method("closed_form_superposed", "Closed form toward the 2 nearest edge users (hover)",
+           policy=lambda seed: policy_class("closed_form")(targets=2)),
     Method("los", "LOS co-phasing (hover, no CSI)", policy=partial(make_baseline, "los")),
     Method("los_edge_users", "LOS co-phasing (edge-user path, no CSI)",
            policy=lambda seed: policy_class("los")(path="edge_users")),

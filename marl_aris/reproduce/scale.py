@@ -9,8 +9,10 @@ point (I, M) of the budget:
   resumable) and evaluated from its checkpoint (deterministic actions);
 * ``mo_ppo_zero_shot`` -- the checkpoint trained at *another* point evaluated here unchanged (the
   local observations have a fixed size, :mod:`marl_aris.sim.observations`);
-* ``closed_form`` (hover, CSI-aware co-phasing, best lambda), ``los`` (hover, line-of-sight
-  co-phasing and constant lambdas: no CSI, what MO-PPO sees), ``los_edge_users`` (the same along
+* ``closed_form`` (hover, CSI-aware co-phasing, best lambda), ``closed_form_superposed`` (the
+  same with ``baseline.closed_form_targets: 2``, the CSI counterpart of ``los_superposed``),
+  ``los`` (hover, line-of-sight co-phasing and constant lambdas: no CSI, what MO-PPO sees),
+  ``los_edge_users`` (the same along
   ``baseline.los_path: edge_users``: each UAV flies to its assigned edge user),
   ``los_superposed`` (hover, ``baseline.los_targets: 2``: each ARIS superposes its co-phasings
   toward its two nearest edge users) and ``no_ris`` (best lambda), the baselines of
@@ -71,14 +73,18 @@ log = logging.getLogger("marl_aris.reproduce")
 LAYOUT = "hex"
 """``scenario.layout`` of every size point"""
 SCALE_METHODS = {"mo_ppo": "MO-PPO (marl_aris, shared critic)", "mo_ppo_zero_shot": "MO-PPO zero-shot",
-                 "closed_form": METHODS["closed_form"].label, "los": METHODS["los"].label,
+                 "closed_form": METHODS["closed_form"].label,
+                 "closed_form_superposed": METHODS["closed_form_superposed"].label,
+                 "los": METHODS["los"].label,
                  "los_edge_users": METHODS["los_edge_users"].label,
                  "los_superposed": METHODS["los_superposed"].label,
                  "no_ris": METHODS["no_ris"].label}
 """method name of scale.csv -> label"""
-BASELINES = ("closed_form", "los", "los_edge_users", "los_superposed", "no_ris")
+BASELINES = ("closed_form", "closed_form_superposed", "los", "los_edge_users", "los_superposed",
+             "no_ris")
 """the baselines evaluated at every point (policies of :data:`~marl_aris.reproduce.points.METHODS`)"""
-COLORS = {"mo_ppo": "C0", "mo_ppo_zero_shot": "C1", "closed_form": "C4", "los": "C5",
+COLORS = {"mo_ppo": "C0", "mo_ppo_zero_shot": "C1", "closed_form": "C4",
+          "closed_form_superposed": "C9", "los": "C5",
           "los_edge_users": "C6", "los_superposed": "C8", "no_ris": "C7"}
 """one colour per method (the baselines as in the paper figures)"""
 RESULT_FORMAT = 1
@@ -168,7 +174,8 @@ FULL = ScaleBudget(name="full", seeds=3, train_episodes=750, eval_episodes=20,
 """three sizes, all trained with the paper's N = 750 episodes and 3 seeds (9 training runs of
 about 3, 5 and 8 min on one core of the development machine: some 50 min of CPU time, two runs at
 a time on 2 cores), 20 evaluation episodes per seed (the baselines' exact lambda search costs
-about 6 s per episode at 16 cells: some 20 min for all baseline cells), every checkpoint also
+about 6 s per episode at 16 cells: some 30 min for all baseline cells, both closed forms
+included), every checkpoint also
 evaluated zero-shot at the two other sizes; about 45-60 min on 2 cores"""
 QUICK = ScaleBudget(name="quick", seeds=2, train_episodes=200, eval_episodes=5,
                     points=(ScalePoint(4, 2), *TRANSFER), trained=TRANSFER)

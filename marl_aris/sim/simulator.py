@@ -612,18 +612,21 @@ class BatchedSimulator:
         return moves_toward(self.uav_xy, target_xy, sc.step_m, self.half_area_m,
                             self.obstacles_xy, sc.forbidden_radius_m, sc.uav_separation_m)
 
-    def cophase(self, channels: SlotChannels) -> torch.Tensor:
+    def cophase(self, channels: SlotChannels, targets: int = 1) -> torch.Tensor:
         """CSI-aware co-phasing of every ARIS toward its nearest edge user's cluster
         (:func:`~marl_aris.physics.ris.cophase`; on the cascaded channels of an estimate,
-        :func:`~marl_aris.physics.ris.cophase_cascaded`), ``[N, M, K]``."""
+        :func:`~marl_aris.physics.ris.cophase_cascaded`), ``[N, M, K]``; with ``targets`` J > 1
+        the superposed co-phasing toward its J nearest edge users' clusters
+        (:meth:`target_clusters`)."""
         if not self.use_ris or self.F == 0:
             return torch.zeros(self.num_envs, self.M, self.K, dtype=self.dtype, device=self.device)
+        xy = channels.uav_xy
+        target = self.target_cluster(xy) if targets == 1 else self.target_clusters(xy, targets)
         if channels.cascaded is not None:
             return cophase_cascaded(edge_cascaded(channels.cascaded, self.members, self.edge_user),
-                                    self.member_mask, self.target_cluster(channels.uav_xy))
+                                    self.member_mask, target)
         return cophase(channels.g_br, channels.scale_br, channels.g_ru, channels.scale_ru,
-                       self.members, self.member_mask, self.edge_user,
-                       self.target_cluster(channels.uav_xy))
+                       self.members, self.member_mask, self.edge_user, target)
 
     def los_phases(self, uav_xy: torch.Tensor,
                    link_geometry: tuple[torch.Tensor, torch.Tensor] | None = None,
