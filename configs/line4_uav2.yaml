@@ -106,3 +106,4 @@ baseline:
   los_search_seed: 1         # los: their seed (a stream of its own, never evaluated on)
   los_path: hover            # los: hover at the start, or edge_users (fly to the assigned edge user)
   los_targets: 1             # los: edge users each ARIS co-phases toward (J > 1: superposed, reproduce's los_superposed)
+  closed_form_targets: 1     # closed_form: edge users each ARIS co-phases toward with CSI (J > 1: superposed)
