@@ -159,8 +159,9 @@ class VectorEnv:
         """
         out = self.sim.step(*self.contract.decode(actions, self.num_envs, self.device))
         agent_rewards = {}
-        if self._own_rewards:  # agents.power_credit: served (only the power group has them)
-            agent_rewards["power"] = self.sim.bs_rewards(out)[:, self._clustered]
+        if self._own_rewards:  # agents.power_credit: served (the power agents, one per clustered BS)
+            per_bs = self.sim.bs_rewards(out)[:, self._clustered]
+            agent_rewards = {name: per_bs for name in self._own_rewards}
         self.slot = (self.slot + 1) % self.sim.T
         self._accumulate(out)
         truncated = out.truncated

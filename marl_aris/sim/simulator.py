@@ -573,19 +573,26 @@ class BatchedSimulator:
         shares = user_shares(out.rates, out.qos_violation)  # [N, U]
         return shares @ self.served.to(shares.dtype).T
 
+    def _edge_distance2(self, uav_xy: torch.Tensor) -> torch.Tensor:
+        """``[N, M, F]`` m^2: squared horizontal distance of every ARIS to every edge user."""
+        edge_xy = self.user_xy[:, self.I:]  # [N, F, 2]
+        return (uav_xy.unsqueeze(2) - edge_xy.unsqueeze(1)).square().sum(-1)
+
     def target_cluster(self, uav_xy: torch.Tensor) -> torch.Tensor:
         """``[N, M]`` long: the cluster whose edge user is nearest each ARIS (its co-phasing
         target)."""
-        edge_xy = self.user_xy[:, self.I:]  # [N, F, 2]
-        d = (uav_xy.unsqueeze(2) - edge_xy.unsqueeze(1)).square().sum(-1)
-        return d.argmin(-1)
+        return self._edge_distance2(uav_xy).argmin(-1)
 
     def target_clusters(self, uav_xy: torch.Tensor, targets: int) -> torch.Tensor:
         """``[N, M, J]`` long: the J = min(``targets``, F) clusters whose edge users are nearest
         each ARIS, nearest first (its co-phasing targets, :meth:`los_phases`)."""
-        edge_xy = self.user_xy[:, self.I:]  # [N, F, 2]
-        d = (uav_xy.unsqueeze(2) - edge_xy.unsqueeze(1)).square().sum(-1)  # [N, M, F]
-        return d.topk(min(targets, self.F), -1, largest=False).indices
+        return self._edge_distance2(uav_xy).topk(min(targets, self.F), -1, largest=False).indices
+
+    def phase_targets(self, uav_xy: torch.Tensor, targets: int) -> torch.Tensor:
+        """The co-phasing targets of :meth:`cophase` and :meth:`los_phases`: the nearest
+        cluster ``[N, M]`` (:meth:`target_cluster`) for ``targets`` = 1, else the J nearest
+        ``[N, M, J]`` (:meth:`target_clusters`), whose co-phasings are superposed."""
+        return self.target_cluster(uav_xy) if targets == 1 else self.target_clusters(uav_xy, targets)
 
     def edge_targets(self) -> torch.Tensor:
         """``[N, M, 2]`` metres: the current position of the edge user each UAV is assigned to
@@ -620,8 +627,7 @@ class BatchedSimulator:
         (:meth:`target_clusters`)."""
         if not self.use_ris or self.F == 0:
             return torch.zeros(self.num_envs, self.M, self.K, dtype=self.dtype, device=self.device)
-        xy = channels.uav_xy
-        target = self.target_cluster(xy) if targets == 1 else self.target_clusters(xy, targets)
+        target = self.phase_targets(channels.uav_xy, targets)
         if channels.cascaded is not None:
             return cophase_cascaded(edge_cascaded(channels.cascaded, self.members, self.edge_user),
                                     self.member_mask, target)
@@ -644,7 +650,7 @@ class BatchedSimulator:
         return los_cophase(
             sin_w[..., :I].transpose(1, 2), d[..., :I].transpose(1, 2), sin_w[..., I:], d[..., I:],
             self.K, self.cfg.channel.alpha_ris, self.members, self.member_mask, self.edge_user,
-            self.target_cluster(uav_xy) if targets == 1 else self.target_clusters(uav_xy, targets))
+            self.phase_targets(uav_xy, targets))
 
     def rng_state(self) -> dict:
         """Everything random the simulator holds, for exact checkpoint / resume."""
