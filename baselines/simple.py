@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import torch
 
-from marl_aris.contract import LAM_HIGH, LAM_LOW, NUM_MOVES, Action
+from marl_aris.physics.mobility import NUM_MOVES
+from marl_aris.physics.power import LAM_HIGH, LAM_LOW
 from marl_aris.policies import Policy, uniform_phases
+from marl_aris.sim.action import Action
 from marl_aris.sim.simulator import BatchedSimulator
 
 

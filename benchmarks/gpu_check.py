@@ -39,6 +39,7 @@ from pathlib import Path
 import torch
 
 from marl_aris.config import load_config
+from marl_aris.sim.action import Action
 from marl_aris.sim.simulator import BatchedSimulator
 from marl_aris.train.trainer import train, training_throughput
 
@@ -246,7 +247,7 @@ def simulator_throughput(device: torch.device, num_envs: int, slots: int, warmup
         move = torch.randint(0, 5, (N, M), generator=gen, device=sim.device)
         theta = (torch.rand(N, M, K, generator=gen, dtype=sim.dtype, device=sim.device) * 2 - 1) * math.pi
         lam = 0.5 + 0.5 * torch.rand(N, I, generator=gen, dtype=sim.dtype, device=sim.device)
-        sim.step(move, theta, lam)
+        sim.step(Action(move, theta, lam))
 
     for _ in range(warmup):
         slot()

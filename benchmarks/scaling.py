@@ -45,6 +45,7 @@ import torch
 
 from marl_aris.config import Config, load_config
 from marl_aris.io import atomic_write_text
+from marl_aris.sim.action import Action
 from marl_aris.sim.simulator import BatchedSimulator
 from marl_aris.train.trainer import Trainer
 
@@ -117,10 +118,10 @@ def sim_cost(cfg: Config, num_envs: int, steps: int, repeats: int) -> tuple[floa
 
     def loop() -> None:
         for s in range(steps):
-            if bool(sim.step(moves[s], theta, lam).truncated[0]):
+            if bool(sim.step(Action(moves[s], theta, lam)).truncated[0]):
                 sim.reset()
 
-    sim.step(moves[0], theta, lam)  # warm-up
+    sim.step(Action(moves[0], theta, lam))  # warm-up
     per_slot = best_of(repeats, loop) / steps
     users = sim.U
     sim.close()

@@ -100,7 +100,7 @@ def measure(cfg, steps: int, seed: int = 0) -> dict:
         if sim.t[0] >= sim.T:
             sim.reset()
         with torch.inference_mode():
-            outs.append(sim.step(*inputs[len(outs) % len(inputs)]))
+            outs.append(sim.step(inputs[len(outs) % len(inputs)]))
 
     simulator_us = _us_per_call(sim_step, steps)
     observations_us = _us_per_call(single.observations, steps)

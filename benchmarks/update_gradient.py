@@ -20,8 +20,8 @@ from marl_aris.algo.losses import LossOptions, moppo_backward, moppo_loss
 from marl_aris.algo.networks import ActorCritic, clip_grad_norm_, flatten_parameters
 from marl_aris.algo.storage import Batch, GroupBatch, PackedBatch
 from marl_aris.config import load_config
-from marl_aris.contract import AgentContract
 from marl_aris.scenario.build import build_layout
+from marl_aris.task.contract import AgentContract
 
 
 def make(mode: str, seed: int = 0):

@@ -23,11 +23,14 @@ import time
 import torch
 
 from marl_aris.config import Config, load_config
-from marl_aris.contract import LAM_HIGH, LAM_LOW, NUM_MOVES, GroupAction
 from marl_aris.envs.parallel_env import ArisCompNomaParallelEnv
 from marl_aris.envs.vector import VectorEnv
+from marl_aris.physics.mobility import NUM_MOVES
+from marl_aris.physics.power import LAM_HIGH, LAM_LOW
+from marl_aris.sim.action import Action
 from marl_aris.sim.noise import NoiseStream
 from marl_aris.sim.simulator import BatchedSimulator
+from marl_aris.spec import GroupAction
 
 ACTION_POOL = 64
 """random actions drawn before timing and cycled through"""
@@ -80,7 +83,7 @@ def batched_steps_per_s(cfg: Config, num_envs: int, steps: int, device: torch.de
 
     def loop(n: int) -> None:
         for i in range(n):
-            out = sim.step(moves[i % ACTION_POOL], theta, lam)
+            out = sim.step(Action(moves[i % ACTION_POOL], theta, lam))
             if bool(out.truncated[0]):  # every environment truncates in the same slot
                 sim.reset()
 

@@ -16,7 +16,11 @@ Every task is :class:`~marl_aris.envs.torchrl_env.ArisTorchRLEnv` with ``agents.
 per_entity``: groups ``power`` (one agent per clustered BS) and ``uav`` (one per ARIS), each with
 one bounded continuous ``action`` entry (the UAV's move is its continuous encoding, see
 :mod:`marl_aris.envs.torchrl_env`), and the global ``state`` for centralised critics (MAPPO,
-MASAC, ...). The actions are continuous, so the algorithms with continuous actions fit (MAPPO,
+MASAC, ...). The agents' rewards are the env's (each power agent's own with
+``agents.power_credit: served``, as the marl_aris learner is credited); the prior logits and
+means the env hands out are left out of BenchMARL's observation spec (its models take every
+observation key as one feature vector per agent and have no place to add a prior to their
+logits or means). The actions are continuous, so the algorithms with continuous actions fit (MAPPO,
 IPPO, MASAC, ISAC, MADDPG, IDDPG); the discrete-only ones (QMIX, VDN, IQL) do not.
 
 Tasks (the scenario as ``marl-aris`` trains it; ``get_task(config={"overrides": {...}})`` adds
@@ -111,6 +115,10 @@ class MarlArisClass(TaskClass):
         spec = env.observation_spec_unbatched.clone()
         del spec["state"]
         del spec["info"]
+        for group in env.group_map:  # BenchMARL's models read every key as a feature vector
+            for key in ("prior_logits", "prior_means"):
+                if key in spec[group].keys():
+                    del spec[group, key]
         return spec
 
     def info_spec(self, env: EnvBase) -> Composite | None:

@@ -78,7 +78,7 @@ def run_episodes(
                for k in ("reward", "sum_rate", "qos", "safety", "sic")}
         rates = torch.zeros(n, sim.U, dtype=torch.float64, device=sim.device)
         for _ in range(sim.T):
-            out = sim.step(*policy.act(sim))
+            out = sim.step(policy.act(sim))
             acc["reward"] += out.reward
             acc["sum_rate"] += out.sum_rate
             acc["qos"] += out.qos_violation.double().mean(-1)

@@ -1,7 +1,7 @@
 """The policy interface shared by baselines, trained checkpoints, evaluation and recording.
 
 A policy acts on a :class:`~marl_aris.sim.BatchedSimulator` for all N environments at once. Its
-:class:`~marl_aris.contract.Action` (the simulator's one action type) may hold tensors or
+:class:`~marl_aris.sim.action.Action` (the simulator's one action type) may hold tensors or
 CSI-aware functions of the slot's channels (see
 :meth:`BatchedSimulator.step`), so baselines with perfect CSI (the paper's assumption) and learned
 policies that only see observations use the same loop::
@@ -18,7 +18,7 @@ from typing import ClassVar
 
 import torch
 
-from marl_aris.contract import Action
+from marl_aris.sim.action import Action
 from marl_aris.sim.simulator import BatchedSimulator
 
 __all__ = ["Action", "Policy", "uniform_phases"]

@@ -16,7 +16,7 @@
 a Box part of shape s is ``prod(s)`` entries, mapped affinely from [-1, 1] onto its bounds
 (``phase`` onto [-pi, pi] rad, ``power`` onto [0.5, 1]); a ``Discrete(n)`` or ``MultiDiscrete``
 part is one entry per decision with the contract's continuous encoding of a choice
-(:func:`~marl_aris.contract.choice_from_continuous`: [-1, 1] is cut into n equal intervals,
+(:func:`~marl_aris.spec.choice_from_continuous`: [-1, 1] is cut into n equal intervals,
 0 left, 1 right, 2 down, 3 up, 4 hover for a move). So the joint agent of the paper (M = 1,
 K = 120, P = 2) has n = 1 + 120 + 2 = 123 entries, a UAV agent 1 + K, a power agent 1.
 
@@ -43,10 +43,10 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from pettingzoo.utils import BaseParallelWrapper
 
 from marl_aris.config.loader import ConfigSource
-from marl_aris.contract import choice_from_continuous, flat_bounds, split_flat
 from marl_aris.envs.single import env_config
 from marl_aris.envs.vector import VectorEnv as TrainingVectorEnv
 from marl_aris.errors import ConfigError
+from marl_aris.spec import choice_from_continuous, flat_bounds, split_flat
 
 FLAT_LOW, FLAT_HIGH = -1.0, 1.0
 """bounds of every flat action entry"""
@@ -210,7 +210,7 @@ class FlatVectorEnv(VectorEnv):
 
     Spaces: ``single_observation_space`` is the Gymnasium env's (the paper's state, float32);
     ``single_action_space`` is ``Box(-1, 1, (H + C,))``, the joint group's flat action of the
-    agent contract (:func:`~marl_aris.contract.flat_bounds`) rescaled to [-1, 1]: the M moves
+    agent contract (:func:`~marl_aris.spec.flat_bounds`) rescaled to [-1, 1]: the M moves
     (continuous encoding), then the active phase parameters (``agents.phase_param``), then the
     P lambdas; parts a config does not use are not in it (unlike :class:`FlatActions`, which
     flattens the Gymnasium env's always-complete Dict).

@@ -12,9 +12,10 @@ import pytest
 import torch
 
 import marl_aris
-from marl_aris.contract import HOVER, GroupAction, choice_from_continuous
 from marl_aris.envs.vector import VectorEnv
 from marl_aris.errors import ConfigError
+from marl_aris.physics.mobility import HOVER
+from marl_aris.spec import GroupAction, choice_from_continuous
 from marl_aris.wrappers import FlatActions, FlatCodec, FlatParallelActions, FlatVectorEnv
 
 SHORT = {"scenario.slots": 6}

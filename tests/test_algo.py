@@ -30,7 +30,7 @@ from marl_aris.algo.losses import (
 from marl_aris.algo.networks import MLP, ActorCritic, clip_grad_norm_, flatten_parameters
 from marl_aris.algo.normalizers import RunningMeanStd
 from marl_aris.algo.storage import Batch, GroupBatch, PackedBatch
-from marl_aris.contract import GroupSpec
+from marl_aris.spec import GroupSpec
 
 # ---------------------------------------------------------------------------------------------
 # action map and distributions
@@ -336,7 +336,7 @@ def test_split_continuous_ratios_clip_angles_and_bounded_values_apart():
 
 
 def test_fold_map_reaches_the_bounds_with_full_slope_and_stays_inside():
-    from marl_aris.contract import BOUNDED_MAPS, FOLD_MARGIN
+    from marl_aris.spec import BOUNDED_MAPS, FOLD_MARGIN
 
     fold = BOUNDED_MAPS["fold"]
     u = torch.tensor([-2.0, -1.0, 0.0, 1.0, 2.0, 3.0, 6.0, -6.0, 100.0], dtype=torch.float64)

@@ -14,7 +14,7 @@ from marl_aris.algo.losses import LossOptions, moppo_loss
 from marl_aris.algo.networks import ActorCritic, flatten_parameters
 from marl_aris.algo.storage import Batch, GroupBatch
 from marl_aris.algo.update import UpdateOptions, ppo_update, uses_fused
-from marl_aris.contract import GroupSpec
+from marl_aris.spec import GroupSpec
 
 
 @pytest.fixture(autouse=True)

@@ -11,6 +11,7 @@ import pytest
 from marl_aris.config import load_config
 from marl_aris.config.loader import all_keys, config_to_dict, parse_overrides, save_config
 from marl_aris.errors import ConfigError, UserError
+from marl_aris.sim.action import Action
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "configs" / "paper.yaml"
@@ -238,7 +239,8 @@ def test_the_extreme_allowed_values_still_give_finite_rates():
                   "channel.alpha_ris": 10.0}):
         sim = BatchedSimulator(load_config(PAPER, {**over, "scenario.ris_elements": 4}), 2, seed=0)
         try:
-            out = sim.step(sim.hover(), torch.zeros(2, sim.M, sim.K), 0.6 * sim.clustered.expand(2, -1))
+            out = sim.step(Action(sim.hover(), torch.zeros(2, sim.M, sim.K),
+                                  0.6 * sim.clustered.expand(2, -1)))
             assert torch.isfinite(out.rates).all() and torch.isfinite(out.reward).all(), over
         finally:
             sim.close()

@@ -11,21 +11,14 @@ from env_scenarios import SCALE_OUT, SHORT
 
 import marl_aris
 from marl_aris.config import load_config
-from marl_aris.contract import (
-    HOVER,
-    LAM_HIGH,
-    LAM_LOW,
-    NUM_MOVES,
-    PHASE_PARAMS,
-    Action,
-    AgentContract,
-    GroupAction,
-    GroupSpec,
-    wrap_phase,
-)
 from marl_aris.envs.vector import VectorEnv
-from marl_aris.physics.mobility import MOVES
+from marl_aris.physics.mobility import HOVER, MOVES, NUM_MOVES
+from marl_aris.physics.power import LAM_HIGH, LAM_LOW
+from marl_aris.physics.ris import wrap_phase
 from marl_aris.scenario.build import build_layout
+from marl_aris.sim.action import Action
+from marl_aris.spec import GroupAction, GroupSpec
+from marl_aris.task.contract import PHASE_PARAMS, AgentContract
 
 
 def _contract(over):
@@ -41,11 +34,11 @@ def test_constants_are_the_papers_and_the_physics_use_them():
     assert sorted(PHASE_PARAMS) == ["elementwise", "linear", "los_residual"]
 
 
-def test_one_contract_per_simulator_shared_by_the_vector_env_and_the_single_env():
+def test_one_task_per_face_its_contract_shared_by_the_env_and_its_codec():
     venv = VectorEnv(load_config(None, SHORT), 2)
-    assert venv.contract is venv.sim.contract and venv.groups is venv.contract.groups
+    assert venv.contract is venv.task.contract and venv.groups is venv.contract.groups
     env = marl_aris.parallel_env(None, {**SHORT, "agents.mode": "per_entity"})
-    c = env.sim.contract
+    c = env._env.task.contract
     assert env._env.mapper.contract is c
     assert env.possible_agents == c.power_agents + c.uav_agents
     venv.close()

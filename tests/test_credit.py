@@ -14,7 +14,10 @@ from marl_aris.algo.networks import flatten_parameters
 from marl_aris.config import load_config
 from marl_aris.errors import ConfigError
 from marl_aris.physics.reward import reward, user_shares
+from marl_aris.scenario.build import build_layout
+from marl_aris.sim.action import Action
 from marl_aris.sim.simulator import BatchedSimulator
+from marl_aris.task import AgentContract
 from marl_aris.train.trainer import Trainer
 from tests.test_algo import PER_ENTITY, _tiny_batch
 
@@ -38,7 +41,7 @@ def test_bs_rewards_are_the_shares_of_the_centre_user_and_the_cluster_edge_user(
     sim = BatchedSimulator(load_config(HEX8, SMALL), 2, seed=0)
     sim.reset(seed=0)
     lam = torch.linspace(0.55, 0.95, sim.I).expand(2, -1)
-    out = sim.step(sim.hover(), torch.zeros(2, sim.M, 4), lam)
+    out = sim.step(Action(sim.hover(), torch.zeros(2, sim.M, 4), lam))
     shares = user_shares(out.rates, out.qos_violation)  # [N, U]
     bs = sim.bs_rewards(out)  # [N, I]
     assert bs.shape == (2, sim.I)
@@ -105,5 +108,5 @@ def test_training_credits_each_power_agent_with_its_own_bs_reward(tmp_path):
 def test_power_credit_needs_per_entity_agents():
     with pytest.raises(ConfigError, match="agents.power_credit"):
         load_config(ROOT / "configs" / "paper.yaml", {"agents.power_credit": "served"})
-    assert not BatchedSimulator(load_config(HEX8, {**SMALL, "agents.power_credit": "team"}),
-                                1).contract.groups["power"].own_rewards
+    cfg = load_config(HEX8, {**SMALL, "agents.power_credit": "team"})
+    assert not AgentContract.from_config(cfg, build_layout(cfg.scenario)).groups["power"].own_rewards

@@ -22,6 +22,7 @@ from marl_aris.physics.csi import (
 )
 from marl_aris.physics.ris import cophase, cophase_cascaded, edge_cascaded, reflected_channel
 from marl_aris.registry import make_baseline
+from marl_aris.sim.action import Action
 from marl_aris.sim.simulator import BatchedSimulator
 
 PAPER = Path(__file__).resolve().parents[1] / "configs" / "paper.yaml"
@@ -142,7 +143,7 @@ def test_lambda_search_sees_the_estimated_gains_rates_the_true_ones(ris):
         return torch.full((sim.num_envs, sim.I), 0.7)
 
     theta = torch.zeros(sim.num_envs, sim.M, sim.K)
-    out = sim.step(sim.hover(), theta, spy)
+    out = sim.step(Action(sim.hover(), theta, spy))
     est_gain, est_int = sim.gains(out.channels.estimate, out.theta)
     true_gain, _ = sim.gains(out.channels, out.theta)
     assert torch.equal(seen[0][0], est_gain) and torch.equal(seen[0][1], est_int)
@@ -153,7 +154,7 @@ def test_lambda_search_sees_the_estimated_gains_rates_the_true_ones(ris):
 
 def test_closed_form_phase_mode_cophases_on_the_estimate():
     sim = make({"channel.csi_nmse_db": -3.0, "agents.phase_mode": "closed_form"}, base=LAYOUT_C)
-    out = sim.step(sim.hover(), None, None)
+    out = sim.step(Action(sim.hover(), None, None))
     est = out.channels.estimate
     torch.testing.assert_close(out.theta, sim.cophase(est))
     assert not torch.allclose(out.theta, sim.cophase(out.channels))
@@ -161,7 +162,7 @@ def test_closed_form_phase_mode_cophases_on_the_estimate():
 
 def test_csi_rng_state_round_trip():
     sim = make({"channel.csi_nmse_db": -10.0}, per_env_rng=True)
-    sim.step(sim.hover(), sim.cophase, sim.lambda_search)
+    sim.step(Action(sim.hover(), sim.cophase, sim.lambda_search))
     state = sim.rng_state()
     a = sim.advance(sim.hover()).estimate.cascaded.clone()
     sim.set_rng_state(state)

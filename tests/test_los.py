@@ -9,9 +9,8 @@ import pytest
 import torch
 
 from baselines.closed_form import ClosedFormPolicy
-from baselines.los import LosPolicy, search_lambdas, search_seed
+from baselines.los import LosPolicy
 from marl_aris.config import load_config
-from marl_aris.contract import wrap_phase
 from marl_aris.errors import ConfigError
 from marl_aris.evaluation import run_episodes
 from marl_aris.physics.fading import steering_vector
@@ -21,8 +20,11 @@ from marl_aris.physics.ris import (
     reflected_channel,
     reflection,
     superpose_phases,
+    wrap_phase,
 )
+from marl_aris.sim.action import Action
 from marl_aris.sim.simulator import BatchedSimulator
+from marl_aris.task.los import search_lambdas, search_seed
 
 PAPER = "configs/paper.yaml"
 F64 = torch.float64
@@ -127,7 +129,7 @@ def test_los_follows_a_given_path_with_phases_of_the_moved_positions():
     sim = BatchedSimulator(cfg, 3, prefetch=False)
     policy.reset(sim, 0)
     for _ in range(6):
-        out = sim.step(*policy.act(sim))
+        out = sim.step(policy.act(sim))
         torch.testing.assert_close(out.theta, sim.los_phases(out.uav_xy))
     torch.testing.assert_close(sim.uav_xy[0, 0], torch.tensor([-1.0, 33.0]))
 
@@ -146,8 +148,7 @@ def test_los_beats_hover_with_random_phases_and_the_same_lambdas():
 
 
 def test_moves_toward_takes_the_nearest_legal_move_and_hovers_when_none_is_nearer():
-    from marl_aris.contract import HOVER
-    from marl_aris.physics.mobility import moves_toward
+    from marl_aris.physics.mobility import HOVER, moves_toward
 
     pos = torch.tensor([[[0.0, 0.0]], [[0.0, 0.0]], [[0.0, 0.0]], [[5.0, 5.0]]])  # [N=4, M=1, 2]
     target = torch.tensor([[[3.0, 0.0]], [[0.0, -2.0]], [[0.0, 0.0]], [[5.0, 5.4]]])
@@ -186,7 +187,7 @@ def test_edge_users_path_reaches_distinct_edge_users_without_violations(config):
     assert len(set(hits)) == sim.M  # one edge user per UAV
     flagged = 0
     for _ in range(cfg.scenario.slots):
-        out = sim.step(sim.moves_toward(targets), sim.los_phases(sim.uav_xy), None)
+        out = sim.step(Action(sim.moves_toward(targets), sim.los_phases(sim.uav_xy), None))
         flagged += int(out.safety_violation.sum())
     assert flagged == 0
     # unit moves on the 1 m grid: each UAV ends within half a step per axis of its target

@@ -13,6 +13,7 @@ from reference_model import LAYOUT_A, LAYOUT_C, layout_overrides
 
 from marl_aris.config import load_config
 from marl_aris.physics.mobility import HOVER, MOVES, apply_moves
+from marl_aris.sim.action import Action
 from marl_aris.sim.simulator import BatchedSimulator
 
 LEFT, RIGHT, DOWN, UP = 0, 1, 2, 3
@@ -166,13 +167,13 @@ def test_simulator_cancels_flags_and_penalises_a_move_into_forbidden_disk():
     sim = BatchedSimulator(cfg, num_envs=2, seed=0, prefetch=False)
     theta = torch.zeros(2, 1, 4)
     lam = torch.full((2, 2), 0.8)
-    out = sim.step(torch.tensor([[LEFT], [RIGHT]]), theta, lam)
+    out = sim.step(Action(torch.tensor([[LEFT], [RIGHT]]), theta, lam))
     assert out.safety_violation[:, 0].tolist() == [True, False]
     assert out.uav_xy[:, 0].tolist() == [[0.0, 10.0], [1.0, 10.0]]
     qos = 1 - out.qos_violation.float().mean(-1)
     torch.testing.assert_close(out.reward, out.sum_rate * qos - 7.0 * torch.tensor([1.0, 0.0]))
     # the flag is per slot: hovering next slot clears it
-    out = sim.step(sim.hover(), theta, lam)
+    out = sim.step(Action(sim.hover(), theta, lam))
     assert not out.safety_violation.any()
 
 
@@ -180,7 +181,7 @@ def test_simulator_two_uavs_separation_and_trajectory_hover():
     cfg = load_config(None, {**layout_overrides(LAYOUT_C), "scenario.ris_elements": 2,
                              "scenario.uav_start": [[0.0, 30.0], [5.0, 30.0]]})
     sim = BatchedSimulator(cfg, num_envs=1, seed=0, prefetch=False)
-    out = sim.step(torch.tensor([[RIGHT, LEFT]]), torch.zeros(1, 2, 2), torch.full((1, 3), 0.8))
+    out = sim.step(Action(torch.tensor([[RIGHT, LEFT]]), torch.zeros(1, 2, 2), torch.full((1, 3), 0.8)))
     assert out.safety_violation.tolist() == [[True, True]]
     # reward penalty counts each UAV: 2 K_viol
     qos = 1 - out.qos_violation.float().mean(-1)

@@ -366,7 +366,7 @@ def test_finite_phases_are_wrapped_into_minus_pi_pi():
     _, ra, *_ = a.step(_joint(phase=phase))
     _, rb, *_ = b.step(_joint(phase=shifted))
     assert ra["joint"] == pytest.approx(rb["joint"], rel=1e-5)
-    wrapped = ActionMapper(b.sim).phases(["joint"], [shifted], (16,))[0]
+    wrapped = ActionMapper(b._env.task).phases(["joint"], [shifted], (16,))[0]
     assert wrapped.dtype == np.float32
     assert ((wrapped >= -math.pi - 1e-6) & (wrapped <= math.pi + 1e-6)).all()
     np.testing.assert_allclose(wrapped, phase, atol=1e-5)

@@ -5,9 +5,11 @@ import math
 import torch
 
 from marl_aris.config import load_config
-from marl_aris.contract import PHASE_PARAMS, GroupAction, wrap_phase
 from marl_aris.envs import VectorEnv
 from marl_aris.physics.fading import steering_vector
+from marl_aris.physics.ris import wrap_phase
+from marl_aris.spec import GroupAction
+from marl_aris.task.contract import PHASE_PARAMS
 
 
 def phases_from_action(p, K, linear):
@@ -105,7 +107,7 @@ def test_actor_rates_off_hides_the_last_rates_from_the_actors_only():
 
 
 def test_actor_lambdas_off_hides_the_applied_lambdas_from_the_actors_only():
-    from marl_aris.envs.vector import ACTOR_LAMBDA
+    from marl_aris.task.observations import ACTOR_LAMBDA
 
     for mode in ("joint", "per_entity"):
         over = {"agents.mode": mode, "scenario.slots": 10}
@@ -134,7 +136,7 @@ def test_los_residual_starts_at_the_superposed_co_phasing_with_los_targets():
     """agents.los_targets: 2 -- residual 0 applies the superposed co-phasing toward each ARIS's
     two nearest edge users (the los baseline's with baseline.los_targets: 2), not the nearest's;
     its lambdas start at los's constants searched along those phases."""
-    from baselines.los import learner_lambdas, search_lambdas
+    from marl_aris.task.los import learner_lambdas, search_lambdas
 
     over = {"scenario.slots": 5, "scenario.ris_elements": 8, "agents.los_targets": 2,
             "baseline.los_search_episodes": 2}

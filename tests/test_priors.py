@@ -6,14 +6,14 @@ from pathlib import Path
 import pytest
 import torch
 
-from baselines.los import search_lambdas
 from marl_aris.algo.networks import ActorCritic
 from marl_aris.config import load_config
-from marl_aris.contract import HOVER, NUM_MOVES
-from marl_aris.envs.vector import MASK_LOGIT, prior_logits, prior_means
 from marl_aris.errors import ConfigError
-from marl_aris.physics.mobility import apply_moves
+from marl_aris.physics.mobility import HOVER, NUM_MOVES, apply_moves
 from marl_aris.sim.simulator import BatchedSimulator
+from marl_aris.task import Task
+from marl_aris.task.los import search_lambdas
+from marl_aris.task.observations import MASK_LOGIT, prior_logits
 from marl_aris.train.policy import NetworkPolicy
 from marl_aris.train.trainer import Trainer
 
@@ -30,7 +30,7 @@ def test_only_the_moves_of_a_config_with_a_prior_get_prior_logits():
     for over, expected in ((NO_MASK, False), (PRIOR, True),
                            ({**PRIOR, "agents.trajectory": "hover"}, False)):
         sim = BatchedSimulator(load_config(HEX8, over), 1)
-        groups = sim.contract.groups
+        groups = Task(sim.cfg, sim).contract.groups
         assert groups["uav"].prior_logits is expected and not groups["power"].prior_logits
         assert sorted(prior_logits(sim, groups)) == (["uav"] if expected else [])
     with pytest.raises(ConfigError, match="agents.move_prior_logit"):
@@ -40,7 +40,7 @@ def test_only_the_moves_of_a_config_with_a_prior_get_prior_logits():
 def test_edge_users_prior_is_the_logit_on_the_move_toward_the_assigned_edge_user():
     sim = BatchedSimulator(load_config(HEX8, PRIOR), 3, seed=0)
     sim.reset(seed=0)
-    prior = prior_logits(sim, sim.contract.groups)["uav"]  # [N, M, 1, 5]
+    prior = prior_logits(sim, Task(sim.cfg, sim).contract.groups)["uav"]  # [N, M, 1, 5]
     assert prior.shape == (3, 3, 1, NUM_MOVES)
     toward = sim.moves_toward(sim.edge_targets())  # [N, M]
     assert torch.equal(prior[..., 0, :].argmax(-1), toward)
@@ -55,7 +55,7 @@ def test_an_untrained_policy_with_the_prior_flies_the_edge_users_path():
     cfg = load_config(HEX8, PRIOR)
     sim = BatchedSimulator(cfg, 2, seed=0)
     sim.reset(seed=0)
-    groups = sim.contract.learning_groups
+    groups = Task(sim.cfg, sim).contract.learning_groups
     model = ActorCritic(groups, 10, 8, 0.0)
     policy = NetworkPolicy(model.actors, None)
     policy.reset(sim, 0)
@@ -64,7 +64,7 @@ def test_an_untrained_policy_with_the_prior_flies_the_edge_users_path():
         expected = sim.moves_toward(sim.edge_targets())
         action = policy.act(sim)
         assert torch.equal(action.move, expected)
-        sim.step(*action)
+        sim.step(action)
     target = sim.edge_targets()
     assert ((sim.uav_xy - target).norm(dim=-1) < (start - target).norm(dim=-1)).all()
 
@@ -93,11 +93,11 @@ def test_an_untrained_policy_with_the_lambda_prior_acts_the_los_constants_per_bs
                               "baseline.los_search_episodes": 2, "scenario.ris_elements": 4})
     sim = BatchedSimulator(cfg, 2, seed=0)
     sim.reset(seed=0)
-    groups = sim.contract.learning_groups
+    groups = Task(sim.cfg, sim).contract.learning_groups
     assert groups[group].prior_means and not any(g.prior_means for n, g in groups.items() if n != group)
     lam = search_lambdas(cfg).float()  # [I], the los baseline's constants
     assert lam[0] != lam[1]  # the paper's two BSs have different optima (0.505 and about 0.9)
-    mean = prior_means(sim, groups)[group]  # [N, A, C]
+    mean = Task(sim.cfg, sim).prior_means()[group]  # [N, A, C]
     spec = groups[group]
     torch.testing.assert_close(spec.to_bounds(mean)[..., spec.num_angles:].reshape(2, -1),
                                lam.expand(2, -1))
@@ -114,7 +114,7 @@ def test_mask_illegal_moves_masks_the_moves_that_would_be_cancelled():
     half = sim.half_area_m
     sim.uav_xy = sim.uav_xy.clone()
     sim.uav_xy[0, 0] = torch.tensor([half, 0.0], dtype=sim.uav_xy.dtype)  # on the right edge
-    prior = prior_logits(sim, sim.contract.groups)["uav"][..., 0, :]  # [N, M, 5]
+    prior = prior_logits(sim, Task(sim.cfg, sim).contract.groups)["uav"][..., 0, :]  # [N, M, 5]
     assert torch.equal(prior[0, 0], torch.tensor([0.0, MASK_LOGIT, 0.0, 0.0, 0.0]))  # right
     assert (prior[1] == 0).all()  # the UAVs at their starts may go anywhere
     ok = sim.legal_moves()
@@ -132,12 +132,12 @@ def test_hover_prior_puts_its_logit_on_hovering_and_the_mask_still_applies():
     over = {**PRIOR, "agents.move_prior": "hover"}
     sim = BatchedSimulator(load_config(HEX8, over), 2, seed=0)
     sim.reset(seed=0)
-    prior = prior_logits(sim, sim.contract.groups)["uav"][..., 0, :]  # [N, M, 5]
+    prior = prior_logits(sim, Task(sim.cfg, sim).contract.groups)["uav"][..., 0, :]  # [N, M, 5]
     expected = torch.zeros_like(prior)
     expected[..., HOVER] = 3.0
     assert torch.equal(prior, expected)
     sim = BatchedSimulator(load_config(HEX8, {**over, "agents.mask_illegal_moves": True}), 2, seed=0)
     sim.reset(seed=0)
     sim.uav_xy[:, 0] = sim.half_area_m  # a corner: two moves leave the area
-    prior = prior_logits(sim, sim.contract.groups)["uav"][..., 0, :]
+    prior = prior_logits(sim, Task(sim.cfg, sim).contract.groups)["uav"][..., 0, :]
     assert (prior[:, 0] == MASK_LOGIT).sum(-1).eq(2).all() and (prior[..., HOVER] == 3.0).all()

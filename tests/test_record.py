@@ -388,7 +388,7 @@ def test_collector_keeps_copies(paper_cfg):
     policy.reset(sim, 0)
     col, xy = TraceCollector(sim), []
     for _ in range(T):
-        out = sim.step(*policy.act(sim))
+        out = sim.step(policy.act(sim))
         xy.append(out.uav_xy.clone())
         col.add(out)
     sim.reset()

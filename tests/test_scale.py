@@ -38,6 +38,7 @@ from marl_aris.reproduce.scale import (
 )
 from marl_aris.run_dir import CHECKPOINT_NAME
 from marl_aris.scenario import build_layout
+from marl_aris.sim.action import Action
 from marl_aris.sim.simulator import BatchedSimulator
 from marl_aris.train.policy import CheckpointPolicy
 from marl_aris.train.trainer import train
@@ -145,7 +146,7 @@ def test_line_layout_with_the_papers_positions_is_the_paper_scenario():
         move = torch.randint(0, 5, (4, 1), generator=g)
         theta = (torch.rand(4, 1, 8, generator=g) * 2 - 1) * math.pi
         lam = 0.5 + 0.5 * torch.rand(4, 2, generator=g)
-        a, b = (s.step(move, theta, lam) for s in sims)
+        a, b = (s.step(Action(move, theta, lam)) for s in sims)
         assert torch.equal(a.rates, b.rates) and torch.equal(a.reward, b.reward)
         assert torch.equal(a.uav_xy, b.uav_xy)
     for s in sims:
@@ -178,7 +179,7 @@ def test_uavs_keep_their_separation_over_whole_episodes(path, separation_m):
         move = torch.cat([toward_origin(sim.uav_xy[:3]), torch.randint(0, 5, (3, sim.M), generator=g)])
         before = sim.uav_xy.clone()
         proposed = before + cfg.scenario.step_m * table[move]
-        out = sim.step(move, torch.zeros(6, sim.M, sim.K), torch.full((6, sim.I), 0.7))
+        out = sim.step(Action(move, torch.zeros(6, sim.M, sim.K), torch.full((6, sim.I), 0.7)))
         assert torch.all(pairwise_min(out.uav_xy) >= separation_m - 1e-9), f"slot {t}"
         assert torch.all(out.uav_xy.abs() <= half)
         assert torch.all((out.uav_xy.unsqueeze(2) - sim.obstacles_xy.unsqueeze(1)).norm(dim=-1) >= d_min)
@@ -211,7 +212,7 @@ def test_interference_via_ris_at_scale_matches_the_equations():
         lam = np.linspace(0.55, 0.95, sim.I)
         theta = torch.rand(5, sim.M, sim.K, generator=torch.Generator().manual_seed(3),
                            dtype=torch.float64) * 2 * math.pi - math.pi
-        out = sim.step(sim.hover(), theta, torch.tensor(np.tile(lam, (5, 1))))
+        out = sim.step(Action(sim.hover(), theta, torch.tensor(np.tile(lam, (5, 1)))))
         np.testing.assert_allclose(out.rates.numpy(), recompute(sim, out, lam, via), rtol=1e-9)
         outs[via] = out
         sim.close()
@@ -289,7 +290,7 @@ def test_a_hex8_checkpoint_acts_for_every_agent_at_hex16(hex8_run, capsys):
         assert a.move.shape == (3, 4) and torch.all((a.move >= 0) & (a.move < 5))
         assert a.theta.shape == (3, 4, 4) and torch.all(a.theta.abs() <= math.pi)
         assert a.lam.shape == (3, 16) and torch.all((a.lam > 0.5) & (a.lam < 1.0))  # all 16 BSs
-        sim.step(*a)
+        sim.step(a)
     sim.close()
     # the same through the CLI, with the users the 16-cell layout implies
     rc = main(["evaluate", str(hex8_run), "--policy", "checkpoint", "--episodes", "2", "--json",

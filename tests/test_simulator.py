@@ -12,6 +12,7 @@ from reference_model import LAYOUT_A, LAYOUT_C, layout_overrides
 
 from marl_aris.config import load_config
 from marl_aris.physics.mobility import HOVER
+from marl_aris.sim.action import Action
 from marl_aris.sim.simulator import BatchedSimulator
 
 
@@ -33,7 +34,7 @@ def actions(sim: BatchedSimulator, slot: int):
 def run(sim: BatchedSimulator, slots: int, start: int = 0):
     outs = []
     for s in range(start, start + slots):
-        out = sim.step(*actions(sim, s))
+        out = sim.step(actions(sim, s))
         outs.append((out.rates.clone(), out.reward.clone(), out.uav_xy.clone(),
                      out.channels.h_direct.clone()))
     return outs
@@ -138,12 +139,12 @@ def test_partial_reset_of_per_env_stream_only_changes_that_env():
 def test_truncation_at_T_and_reset():
     sim = make(n=2)  # T = 10
     for s in range(1, 11):
-        out = sim.step(*actions(sim, s))
+        out = sim.step(actions(sim, s))
         assert out.t.tolist() == [s, s]
         assert out.truncated.tolist() == [s >= 10] * 2
     sim.reset()
     np.testing.assert_array_equal(sim.uav_xy[:, 0].numpy(), [[0.0, 35.0]] * 2)
-    out = sim.step(*actions(sim, 0))
+    out = sim.step(actions(sim, 0))
     assert out.t.tolist() == [1, 1] and not out.truncated.any()
 
 
@@ -151,7 +152,7 @@ def test_reset_env_ids_only_touches_those_envs():
     sim = make(n=3, prefetch=False)
     right = torch.full((3, 1), 1)
     for _ in range(3):
-        sim.step(right, torch.zeros(3, 1, 6), torch.full((3, 2), 0.8))
+        sim.step(Action(right, torch.zeros(3, 1, 6), torch.full((3, 2), 0.8)))
     sim.reset(env_ids=[1])
     assert sim.t.tolist() == [3, 0, 3]
     assert sim.uav_xy[:, 0].tolist() == [[3.0, 35.0], [0.0, 35.0], [3.0, 35.0]]
@@ -159,7 +160,7 @@ def test_reset_env_ids_only_touches_those_envs():
 
 def test_lambda_of_unclustered_bs_is_zero_and_state_is_kept():
     sim = make(n=2, base=LAYOUT_C)
-    out = sim.step(sim.hover(), torch.zeros(2, 2, 6), torch.tensor([[0.6, 0.7, 0.9]] * 2))
+    out = sim.step(Action(sim.hover(), torch.zeros(2, 2, 6), torch.tensor([[0.6, 0.7, 0.9]] * 2)))
     torch.testing.assert_close(out.lam, torch.tensor([[0.6, 0.7, 0.0]] * 2))
     assert torch.equal(sim.lam, out.lam) and torch.equal(sim.rates, out.rates)
 
@@ -172,15 +173,15 @@ def test_lambda_of_unclustered_bs_is_zero_and_state_is_kept():
 def test_learned_phases_used_as_given_and_required():
     sim = make(n=2)
     _, theta, lam = actions(sim, 0)
-    out = sim.step(sim.hover(), theta, lam)
+    out = sim.step(Action(sim.hover(), theta, lam))
     torch.testing.assert_close(out.theta, theta)
     with pytest.raises(ValueError):
-        sim.step(sim.hover(), None, lam)
+        sim.step(Action(sim.hover(), None, lam))
 
 
 def test_random_phase_mode_uses_stream_uniforms_and_ignores_theta():
     sim = make({"agents.phase_mode": "random"}, n=400)
-    out = sim.step(sim.hover(), torch.zeros(400, 1, 6), torch.full((400, 2), 0.8))
+    out = sim.step(Action(sim.hover(), torch.zeros(400, 1, 6), torch.full((400, 2), 0.8)))
     assert torch.equal(out.theta, out.channels.uniform_phase)
     th = out.theta.flatten()
     assert th.min() >= -math.pi and th.max() < math.pi
@@ -192,7 +193,7 @@ def test_random_phase_mode_uses_stream_uniforms_and_ignores_theta():
 
 def test_closed_form_phase_mode_is_cophasing_of_the_slot():
     sim = make({"agents.phase_mode": "closed_form"}, n=4)
-    out = sim.step(sim.hover(), torch.zeros(4, 1, 6), torch.full((4, 2), 0.8))
+    out = sim.step(Action(sim.hover(), torch.zeros(4, 1, 6), torch.full((4, 2), 0.8)))
     torch.testing.assert_close(out.theta, sim.cophase(out.channels))
     # co-phasing beats the zero phases for the edge user's JT signal
     g_cf, _ = sim.gains(out.channels, out.theta)
@@ -208,7 +209,7 @@ def test_callable_phases_receive_the_slot_channels():
         seen.append(ch)
         return torch.full((2, 1, 6), 0.5)
 
-    out = sim.step(sim.hover(), policy, torch.full((2, 2), 0.8))
+    out = sim.step(Action(sim.hover(), policy, torch.full((2, 2), 0.8)))
     assert seen[0] is out.channels
     torch.testing.assert_close(out.theta, torch.full((2, 1, 6), 0.5))
 
@@ -216,7 +217,7 @@ def test_callable_phases_receive_the_slot_channels():
 def test_phase_bits_quantise_applied_phases():
     sim = make({"channel.phase_bits": 2}, n=2)
     _, theta, lam = actions(sim, 0)
-    out = sim.step(sim.hover(), theta, lam)
+    out = sim.step(Action(sim.hover(), theta, lam))
     levels = (out.theta + math.pi) / (math.pi / 2)
     torch.testing.assert_close(levels, levels.round())
 
@@ -224,13 +225,13 @@ def test_phase_bits_quantise_applied_phases():
 def test_hover_trajectory_ignores_moves():
     sim = make({"agents.trajectory": "hover"}, n=2)
     for s in range(3):
-        out = sim.step(torch.full((2, 1), 1), *actions(sim, s)[1:])
+        out = sim.step(Action(torch.full((2, 1), 1), *actions(sim, s)[1:]))
     assert out.uav_xy[:, 0].tolist() == [[0.0, 35.0]] * 2
 
 
 def test_ris_false_removes_reflection():
     sim = make({"system.ris": False}, n=3)
-    out = sim.step(sim.hover(), None, torch.full((3, 2), 0.8))
+    out = sim.step(Action(sim.hover(), None, torch.full((3, 2), 0.8)))
     assert out.channels.g_br is None and out.channels.g_ru is None
     h = out.channels.h_direct
     g = h.abs() ** 2
@@ -243,7 +244,7 @@ def test_ris_false_removes_reflection():
 
 def test_ris_false_with_open_edge_links_gives_direct_edge_rate():
     sim = make({"system.ris": False, "channel.edge_direct_blocked": False}, n=3)
-    out = sim.step(sim.hover(), None, torch.full((3, 2), 0.8))
+    out = sim.step(Action(sim.hover(), None, torch.full((3, 2), 0.8)))
     g = out.channels.h_direct.abs() ** 2
     inv = sim.inv_rho
     gamma_f = 0.8 * (g[:, 0, 2] + g[:, 1, 2]) / (0.2 * (g[:, 0, 2] + g[:, 1, 2]) + inv)
@@ -297,7 +298,7 @@ def test_slot_rates_recomputed_from_csi(base, over):
     sim = make(over, n=5, base=base)
     lam = [0.6, 0.9, 0.7][: sim.I]
     _, theta, _ = actions(sim, 0)
-    out = sim.step(sim.hover(), theta, torch.tensor([lam] * 5, dtype=torch.float64))
+    out = sim.step(Action(sim.hover(), theta, torch.tensor([lam] * 5, dtype=torch.float64)))
     expected = recompute(sim, out, lam, over.get("system.interference_via_ris", False),
                          over.get("system.access", "noma"))
     np.testing.assert_allclose(out.rates.numpy(), expected, rtol=1e-9)
@@ -375,6 +376,6 @@ def test_resample_layout_rng_state_round_trip():
 def test_hover_gives_start_position_and_no_violation_over_episode():
     sim = make(n=2)
     for _ in range(10):
-        out = sim.step(torch.full((2, 1), HOVER), *actions(sim, 0)[1:])
+        out = sim.step(Action(torch.full((2, 1), HOVER), *actions(sim, 0)[1:]))
         assert not out.safety_violation.any()
     assert out.uav_xy[:, 0].tolist() == [[0.0, 35.0]] * 2

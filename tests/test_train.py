@@ -193,7 +193,7 @@ def test_checkpoint_policy_acts_like_the_trainers_policy_and_deterministically(t
             theta, lam = a.theta, a.lam
             assert theta.shape == (3, 1, 4) and torch.all(theta >= -torch.pi) and torch.all(theta < torch.pi)
             assert torch.all((lam > 0.5) & (lam < 1.0))
-            sim.step(*a)
+            sim.step(a)
     finally:
         sim.close()
 
@@ -403,7 +403,7 @@ def test_lam_init_los_starts_the_lambdas_at_the_los_search(tmp_path, mode, lam_p
     """train.lam_init: los -- the untrained policy's lambdas are the ``los`` baseline's searched
     constants (per_entity: one shared power policy, at the mean pre-action of its BSs'); the
     phase means stay at 0."""
-    from baselines.los import search_lambdas
+    from marl_aris.task.los import search_lambdas
 
     cfg = tiny(**{"train.lam_init": "los", "agents.mode": mode, "agents.lam_param": lam_param,
                   "baseline.los_search_episodes": 2})

@@ -11,8 +11,10 @@ from reference_model import LAYOUT_A, LAYOUT_C, layout_overrides
 
 from marl_aris.config import load_config
 from marl_aris.physics.mobility import in_user_region, move_users, random_headings
+from marl_aris.sim.action import Action
 from marl_aris.sim.observations import joint_state
 from marl_aris.sim.simulator import BatchedSimulator
+from marl_aris.task import Task
 
 WALK = {"scenario.user_mobility": "random_walk", "scenario.user_speed_mps": 2.0}
 
@@ -29,7 +31,7 @@ def walk(sim: BatchedSimulator, slots: int) -> torch.Tensor:
     lam = torch.full((sim.num_envs, sim.I), 0.7)
     xs = [sim.user_xy.clone()]
     for _ in range(slots):
-        sim.step(sim.hover(), theta, lam)
+        sim.step(Action(sim.hover(), theta, lam))
         xs.append(sim.user_xy.clone())
     return torch.stack(xs)
 
@@ -115,7 +117,7 @@ def test_channels_follow_the_users():
     expected = (sim.rho0 * d.pow(-sim._alpha_direct)).sqrt() * sim._direct_open
     torch.testing.assert_close(sim._direct_scale, expected)
     assert torch.equal(sim._far_xy[:, sim.I:], sim.user_xy)
-    out = sim.step(sim.hover(), torch.zeros(sim.num_envs, 1, sim.K), torch.full((4, 2), 0.7))
+    out = sim.step(Action(sim.hover(), torch.zeros(sim.num_envs, 1, sim.K), torch.full((4, 2), 0.7)))
     # the ARIS -> user scales are those of the users' new positions
     uav = torch.cat([out.uav_xy[..., :], torch.full((4, 1, 1), sim.cfg.scenario.uav_height_m)], -1)
     users = torch.cat([sim.user_xy, torch.zeros(4, sim.U, 1)], -1)
@@ -131,7 +133,7 @@ def test_global_state_holds_the_user_positions_only_when_users_move():
     s = joint_state(moving)
     assert s.shape[-1] == 9 + 2 * moving.U
     torch.testing.assert_close(s[:, 9:], (moving.user_xy / moving.half_area_m).reshape(4, -1))
-    assert moving.contract.groups["joint"].obs_dim == 9 + 2 * moving.U
+    assert Task(moving.cfg, moving).groups["joint"].obs_dim == 9 + 2 * moving.U
 
 
 def test_mobility_none_is_the_standing_simulator_bit_for_bit():

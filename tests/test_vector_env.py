@@ -12,8 +12,8 @@ from env_scenarios import SCALE_OUT, SHORT
 
 import marl_aris
 from marl_aris.config import load_config
-from marl_aris.contract import GroupAction
 from marl_aris.envs.vector import VectorEnv
+from marl_aris.spec import GroupAction
 
 
 def random_group_actions(venv: VectorEnv, gen: torch.Generator) -> dict[str, GroupAction]:

@@ -2,7 +2,7 @@
 
 Discrete policy pi_theta_d (paper Sec. III-B): for each of H decisions of an agent (its moves:
 M UAVs in joint mode, 1 per UAV agent) a softmax over that decision's n logits (n = 5 moves,
-:data:`marl_aris.contract.NUM_MOVES`); the decisions are independent, so
+:data:`marl_aris.physics.mobility.NUM_MOVES`); the decisions are independent, so
 ``log pi_d(a|s) = sum_h log softmax(z_h)[a_h]``.
 
 Continuous policy pi_theta_c: a diagonal Gaussian over C unbounded pre-actions ``u`` (the angles
@@ -11,7 +11,7 @@ state-independent log-stds,
 ``log pi_c(u|s) = sum_c [-(u_c - mu_c)^2 / (2 sigma_c^2) - log sigma_c - log sqrt(2 pi)]``.
 
 Bounded actions (SPEC.md section 3: mapped, not silently clipped;
-:meth:`marl_aris.contract.GroupSpec.to_bounds`):
+:meth:`marl_aris.spec.GroupSpec.to_bounds`):
 
 * an angle (phase) ``theta = wrap(u) = ((u + pi) mod 2 pi) - pi`` in [-pi, pi). The reflection
   ``exp(j theta)`` is 2 pi-periodic, so wrapping changes nothing physically, never saturates

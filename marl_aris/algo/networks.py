@@ -28,7 +28,7 @@ import math
 import torch
 from torch import nn
 
-from marl_aris.contract import GroupSpec
+from marl_aris.spec import GroupSpec
 
 HIDDEN_GAIN = math.sqrt(2.0)
 """orthogonal-init gain of hidden layers (CleanRL)"""
@@ -155,7 +155,7 @@ class ActorCritic(nn.Module):
     """The actors of the learning groups and the centralised critic.
 
     Args:
-        groups: name -> :class:`~marl_aris.contract.GroupSpec` of the groups that learn
+        groups: name -> :class:`~marl_aris.spec.GroupSpec` of the groups that learn
             (``spec.learns``).
         state_dim: S, length of the critic's input.
         hidden: neurons per hidden layer.

@@ -44,7 +44,7 @@ from dataclasses import dataclass, fields, replace
 import torch
 import torch.nn.functional as F
 
-from marl_aris.contract import GroupSpec
+from marl_aris.spec import GroupSpec
 
 
 @dataclass

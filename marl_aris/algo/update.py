@@ -6,7 +6,7 @@ The gradient of each step is that of :func:`~marl_aris.algo.losses.moppo_loss`, 
 for the plain loss, by the equal and faster closed form
 :func:`~marl_aris.algo.losses.moppo_backward` (``gradient="fused"``, the default: used only where
 :func:`~marl_aris.algo.losses.fused_supports` says it computes the same gradient, else autograd).
-Nothing here knows what the actions mean: it reads :class:`~marl_aris.contract.GroupSpec` s
+Nothing here knows what the actions mean: it reads :class:`~marl_aris.spec.GroupSpec` s
 through the model.
 """
 

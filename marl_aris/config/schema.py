@@ -182,7 +182,7 @@ class AgentsConfig:
     """how a trained policy's unbounded pre-action u becomes lambda in (0.5, 1): ``sigmoid``,
     ``0.5 + 0.5 sigmoid(u)``, or ``fold``, a triangle wave with slope 1/8 everywhere that reaches
     the bounds (to within 0.0005) at finite u, where the sigmoid's slope vanishes
-    (:data:`marl_aris.contract.BOUNDED_MAPS`). Training-side only, as ``phase_param``"""
+    (:data:`marl_aris.spec.BOUNDED_MAPS`). Training-side only, as ``phase_param``"""
     actor_rates: bool = True
     """the actors' observations hold the last slot's rates (the paper's state); false reads them
     as 0 there (they are the last slot's fading, noise to a decision about the next slot), while
@@ -196,7 +196,7 @@ class AgentsConfig:
     """append a one-hot agent index to per-entity observations (breaks size transfer if on)"""
     move_prior: Literal["none", "edge_users", "hover"] = "none"
     """prior logits added to the learned move logits of every UAV (the actor learns a residual
-    on them, :class:`~marl_aris.contract.GroupSpec` ``prior_logits``): ``none``, or
+    on them, :class:`~marl_aris.spec.GroupSpec` ``prior_logits``): ``none``, or
     ``edge_users``, ``move_prior_logit`` on the greedy legal unit move toward the UAV's assigned
     edge user (:meth:`~marl_aris.sim.BatchedSimulator.edge_targets`, from the positions only,
     no CSI), so that the policy starts as the ``los`` baseline's ``edge_users`` path, or
@@ -209,7 +209,7 @@ class AgentsConfig:
     """the moves that would be cancelled (leaving the area, entering a forbidden disk, closer
     than the separation to another UAV's current position:
     :func:`~marl_aris.physics.mobility.legal_moves`) get prior logit
-    :data:`~marl_aris.envs.vector.MASK_LOGIT` (an action mask; with or without ``move_prior``),
+    :data:`~marl_aris.task.observations.MASK_LOGIT` (an action mask; with or without ``move_prior``),
     so that a deterministic policy cannot keep pushing against the area's edge. Training-side
     only, as ``phase_param``"""
     lam_prior: Literal["none", "los"] = "none"

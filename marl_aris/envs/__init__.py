@@ -2,10 +2,10 @@
 training vector env."""
 
 from marl_aris import GYM_ID
-from marl_aris.contract import GroupAction, GroupSpec
 from marl_aris.envs.gym_env import ArisCompNomaEnv, gym_env
 from marl_aris.envs.parallel_env import ArisCompNomaParallelEnv, parallel_env
 from marl_aris.envs.vector import VecStep, VectorEnv
+from marl_aris.spec import GroupAction, GroupSpec
 
 __all__ = [
     "GYM_ID", "ArisCompNomaEnv", "ArisCompNomaParallelEnv", "GroupAction", "GroupSpec", "VecStep",

@@ -29,7 +29,8 @@ class ArisCompNomaEnv(gymnasium.Env):
     [-pi, pi); NaN, a lambda outside [0.5, 1], a move outside 0..4, a boolean or numpy masked
     array in any part or an unknown key raise ``ValueError`` (the ParallelEnv's codec).
     ``trajectory: hover`` ignores the moves, ``phase_mode: random | closed_form`` and
-    ``ris: false`` the phases, ``access: oma`` the lambdas.
+    ``ris: false`` the phases, ``access: oma`` the lambdas. The phase values are those of
+    ``agents.phase_param`` (absolute phases by default; see the ParallelEnv).
 
     ## Observation Space
     The paper's state, float32, 9 values for the paper's setup: the ``joint`` observation of
@@ -59,7 +60,8 @@ class ArisCompNomaEnv(gymnasium.Env):
     ParallelEnv's), ``max_cycles`` an alias of ``scenario.slots``. ``info`` after a step (and,
     with the values before the first slot, after ``reset``): ``rates``, ``sum_rate``,
     ``qos_violation``, ``safety_violation``, ``sic_ok``, ``lambdas``, ``t`` (see the
-    ParallelEnv).
+    ParallelEnv), and with priors in the config ``prior_logits`` / ``prior_means`` of the next
+    decision.
 
     ## Version History
 
@@ -99,12 +101,12 @@ class ArisCompNomaEnv(gymnasium.Env):
         self._env.check_options(options)
         super().reset(seed=seed)
         self._env.reset(seed)
-        return self._env.state(), self._env.reset_info()
+        return self._env.state(), {**self._env.reset_info(), **self._env.priors().get(JOINT_AGENT, {})}
 
     def step(self, action):
         out = self._env.step({JOINT_AGENT: action})
         return (self._env.state(), self._env.reward(out), False, self._env.truncated(out),
-                self._env.info(out))
+                {**self._env.info(out), **self._env.priors().get(JOINT_AGENT, {})})
 
     def render(self) -> str | None:
         if self.render_mode is None:

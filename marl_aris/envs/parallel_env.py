@@ -41,7 +41,10 @@ class ArisCompNomaParallelEnv(ParallelEnv):
     ``joint``: ``Dict(move, phase, power)``; with M = 1 ``move = Discrete(5)`` and
     ``phase = Box(-pi, pi, (K,))``, with M > 1 ``move = MultiDiscrete([5] * M)`` and
     ``phase = Box(-pi, pi, (M, K))``; ``power = Box(0.5, 1, (P,))``, one lambda per clustered BS
-    in BS order (P = I for the paper).
+    in BS order (P = I for the paper). The phase values are those of ``agents.phase_param``, as
+    in every face of the package: the K absolute phases per ARIS by default (``elementwise``,
+    the paper's), K residuals on the line-of-sight co-phasing with ``los_residual``, and
+    ``(offset, increment)`` (shape 2 instead of K) with ``linear``.
 
     ``power_<i>``: ``Box(0.5, 1, (1,))`` -> lambda_i.
     ``uav_<m>``: ``Dict(move=Discrete(5), phase=Box(-pi, pi, (K,)))``.
@@ -99,7 +102,9 @@ class ArisCompNomaParallelEnv(ParallelEnv):
 
     ## Rewards
 
-    Every agent gets the team reward of paper eq. 12,
+    Every agent gets the team reward of paper eq. 12 (with ``agents.power_credit: served`` each
+    ``power_<i>`` gets its own BS's part of it instead, the eq.-12 shares of the two users BS i
+    serves, as the trainer credits it; :meth:`~marl_aris.task.Task.agent_rewards`),
     ``r = R_sum (1 - sum_u zeta_u / |U|) - K_viol sum_m xi_m``, with zeta_u = 1{R_u <= R_u^min}
     (R_c^min = 0.5, R_f^min = 0.2 bps/Hz) and xi_m = 1 when UAV m's move was cancelled
     (K_viol = 7). It lies in [-K_viol M, R_sum].
@@ -133,7 +138,11 @@ class ArisCompNomaParallelEnv(ParallelEnv):
     without a seed the stream continues (it starts from ``train.seed``). ``infos[agent]`` after a
     step: ``rates`` {user: bps/Hz}, ``sum_rate``, ``qos_violation`` {user: bool},
     ``safety_violation`` {uav: bool}, ``sic_ok`` {edge user: bool}, ``lambdas`` {power agent:
-    lambda}, ``t``.
+    lambda}, ``t``; and, for the agents whose group has priors (``agents.move_prior`` /
+    ``mask_illegal_moves``, ``agents.lam_prior``), the priors of the next decision:
+    ``prior_logits`` float32 ``[H, 5]`` (added to a policy's move logits) and ``prior_means``
+    float32 ``[C]`` (added to its Gaussian means), as :meth:`~marl_aris.task.Task.prior_logits`
+    and :meth:`~marl_aris.task.Task.prior_means` give them to the trainer.
 
     ## Version History
 
@@ -180,20 +189,21 @@ class ArisCompNomaParallelEnv(ParallelEnv):
         self._env.reset(seed, options)
         self.agents = list(self.possible_agents)
         info = self._env.reset_info()
-        return self._env.observations(), {a: dict(info) for a in self.agents}
+        priors = self._env.priors()
+        return self._env.observations(), {a: {**info, **priors.get(a, {})} for a in self.agents}
 
     def step(self, actions: Mapping):
         """One slot for every agent: ``(obs, rewards, terminations, truncations, infos)``."""
         out = self._env.step(actions)
-        reward = self._env.reward(out)
         truncated = self._env.truncated(out)
         info = self._env.info(out)
         agents = self.agents
         obs = self._env.observations()
-        rewards = dict.fromkeys(agents, reward)
+        rewards = self._env.rewards(out)
         terminations = dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, truncated)
-        infos = {a: dict(info) for a in agents}
+        priors = self._env.priors()
+        infos = {a: {**info, **priors.get(a, {})} for a in agents}
         if truncated:
             self.agents = []
         return obs, rewards, terminations, truncations, infos

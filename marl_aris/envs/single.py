@@ -26,10 +26,10 @@ from marl_aris.envs.spaces import (
     uav_action_space,
     uav_observation_space,
 )
-from marl_aris.envs.vector import observations as group_observations
 from marl_aris.errors import ConfigError
-from marl_aris.sim.observations import LocalSizes, joint_state
+from marl_aris.sim.observations import LocalSizes
 from marl_aris.sim.simulator import BatchedSimulator, StepOutput
+from marl_aris.task import Task
 
 JOINT_AGENT = "joint"
 """name of the single agent of ``agents.mode: joint``"""
@@ -102,15 +102,17 @@ class SingleEnv:
             self.live = LiveView(sim, name, viewer)
         self.mode = cfg.agents.mode
         self.sizes = LocalSizes.from_config(cfg.agents)
-        self.mapper = ActionMapper(sim)
-        self._groups = sim.contract.groups
-        self.power_agents = sim.contract.power_agents
-        self.uav_agents = sim.contract.uav_agents
+        self.task = task = Task(cfg, sim)
+        self.mapper = ActionMapper(task)
+        self._groups = task.groups
+        self.power_agents = task.contract.power_agents
+        self.uav_agents = task.contract.uav_agents
+        P_phase = task.contract.phase_size
         self.state_space = joint_state_space(sim)
         if self.mode == "joint":
             self.agents = [JOINT_AGENT]
             self.observation_spaces = {JOINT_AGENT: self.state_space}
-            self.action_spaces = {JOINT_AGENT: joint_action_space(sim.M, sim.K,
+            self.action_spaces = {JOINT_AGENT: joint_action_space(sim.M, P_phase,
                                                                   len(self.power_agents))}
         else:
             ids = cfg.agents.agent_id_features
@@ -120,7 +122,7 @@ class SingleEnv:
             self.observation_spaces = {**dict.fromkeys(self.power_agents, pow_obs),
                                        **dict.fromkeys(self.uav_agents, uav_obs)}
             self.action_spaces = {**{a: power_action_space() for a in self.power_agents},
-                                  **{a: uav_action_space(sim.K) for a in self.uav_agents}}
+                                  **{a: uav_action_space(P_phase) for a in self.uav_agents}}
         self._user_names = sim.user_names
         self._edge_names = self._user_names[sim.I:]
         self._lam_index = list(sim.layout.clustered_bs)
@@ -150,20 +152,45 @@ class SingleEnv:
     @torch.inference_mode()
     def state(self) -> np.ndarray:
         """``[2M + M*O + I + U]`` float32, the paper's state (see :func:`joint_state_space`)."""
-        return self._numpy32(joint_state(self.sim))
+        return self._numpy32(self.task.state())
 
     @torch.inference_mode()
     def observations(self) -> dict[str, np.ndarray]:
         """agent -> float32 observation of the current state (the training vector env's
-        :func:`~marl_aris.envs.vector.observations`, one environment)."""
-        if self.mode == "joint":
-            return {JOINT_AGENT: self.state()}
-        obs = group_observations(self.sim, self._groups)
-        power = self._numpy32(obs["power"])  # [P, D_pow]
-        uav = self._numpy32(obs["uav"])  # [M, D_uav]
-        out = dict(zip(self.power_agents, power))
-        out.update(zip(self.uav_agents, uav))
+        :meth:`~marl_aris.task.Task.observations`, one environment)."""
+        return self._per_agent(self.task.observations())
+
+    def _per_agent(self, per_group: dict[str, torch.Tensor]) -> dict[str, np.ndarray]:
+        """group -> ``[1, A, ...]`` -> agent -> float32 ``[...]`` (the agents of the groups
+        given)."""
+        out = {}
+        for name, x in per_group.items():
+            out.update(zip(self._groups[name].agents, self._numpy32(x)))
         return out
+
+    @torch.inference_mode()
+    def priors(self) -> dict[str, dict[str, np.ndarray]]:
+        """agent -> ``{"prior_logits": [H, 5], "prior_means": [C]}`` float32, the priors of the
+        next decision for the agents whose group has them (``agents.move_prior`` /
+        ``mask_illegal_moves``, ``agents.lam_prior``; :meth:`~marl_aris.task.Task.prior_logits`,
+        :meth:`~marl_aris.task.Task.prior_means`); empty without priors."""
+        out: dict[str, dict[str, np.ndarray]] = {}
+        for key, values in (("prior_logits", self.task.prior_logits()),
+                            ("prior_means", self.task.prior_means())):
+            for agent, x in self._per_agent(values).items():
+                out.setdefault(agent, {})[key] = x
+        return out
+
+    def rewards(self, out: StepOutput) -> dict[str, float]:
+        """agent -> the slot's reward of that agent: its own (``agents.power_credit: served``,
+        :meth:`~marl_aris.task.Task.agent_rewards`) where its group has one, else the team
+        reward of eq. 12 (:meth:`reward`)."""
+        team = self.reward(out)
+        rewards = dict.fromkeys(self.agents, team)
+        with torch.inference_mode():
+            for name, r in self.task.agent_rewards(out).items():
+                rewards.update(zip(self._groups[name].agents, r[0].tolist()))
+        return rewards
 
     # ---------------------------------------------------------------------------------------
     # reset / step
@@ -230,7 +257,7 @@ class SingleEnv:
             inputs = self.mapper.joint(actions[JOINT_AGENT])
         else:
             inputs = self.mapper.per_entity(actions, self.uav_agents, self.power_agents)
-        self.last = self.sim.step(*inputs)
+        self.last = self.sim.step(inputs)
         if self.live is not None:
             self.live.step(self.last)
         return self.last

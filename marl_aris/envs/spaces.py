@@ -20,9 +20,12 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from marl_aris.contract import LAM_HIGH, LAM_LOW, NUM_MOVES, Action
+from marl_aris.physics.mobility import NUM_MOVES
+from marl_aris.physics.power import LAM_HIGH, LAM_LOW
+from marl_aris.sim.action import Action
 from marl_aris.sim.observations import LOCAL_SCALE_M, LocalSizes, joint_state_dim
 from marl_aris.sim.simulator import BatchedSimulator
+from marl_aris.task import Task
 
 INF = np.float32(np.inf)
 
@@ -115,9 +118,10 @@ def phase_box(shape: tuple[int, ...]) -> spaces.Box:
     return spaces.Box(-np.pi, np.pi, shape, dtype=np.float32)
 
 
-def uav_action_space(K: int) -> spaces.Dict:
-    """``Dict(move=Discrete(5), phase=Box(-pi, pi, (K,)))`` of one UAV agent."""
-    return spaces.Dict({"move": spaces.Discrete(NUM_MOVES), "phase": phase_box((K,))})
+def uav_action_space(P: int) -> spaces.Dict:
+    """``Dict(move=Discrete(5), phase=Box(-pi, pi, (P,)))`` of one UAV agent, P the phase
+    parameters of its ARIS (``agents.phase_param``: the K phases by default)."""
+    return spaces.Dict({"move": spaces.Discrete(NUM_MOVES), "phase": phase_box((P,))})
 
 
 def power_action_space() -> spaces.Box:
@@ -129,7 +133,8 @@ def joint_action_space(M: int, K: int, P: int) -> spaces.Dict:
     """The paper's action (Sec. III-A): move, phases and one lambda per clustered BS.
 
     With M = 1: ``move=Discrete(5)``, ``phase=Box(-pi, pi, (K,))`` (the paper's shapes); with
-    M > 1: ``move=MultiDiscrete([5] * M)``, ``phase=Box(-pi, pi, (M, K))``. ``power`` is
+    M > 1: ``move=MultiDiscrete([5] * M)``, ``phase=Box(-pi, pi, (M, K))``, K here the phase
+    parameters per ARIS of ``agents.phase_param`` (the K phases by default). ``power`` is
     ``Box(0.5, 1, (P,))``, P the number of clustered BSs, in BS index order.
     """
     if M == 1:
@@ -154,8 +159,8 @@ _NOT_NUMBERS = (bool, np.bool_, np.ma.MaskedArray)
 
 class ActionMapper:
     """Checks agents' actions and turns them into one slot's simulator action, through the
-    agent contract's codec (:meth:`~marl_aris.contract.AgentContract.sim_action`, which the
-    training vector env's :meth:`~marl_aris.contract.AgentContract.decode` ends in too).
+    task's codec (:meth:`~marl_aris.task.Task.sim_action`, which the training vector env's
+    :meth:`~marl_aris.task.Task.decode` ends in too).
 
     Every part of every action is checked, with a ``ValueError`` naming the agent: a NaN
     anywhere, a move outside 0..4 or not an integer, a lambda outside [0.5, 1], a wrong shape, a
@@ -164,10 +169,12 @@ class ActionMapper:
     wrapped into [-pi, pi).
     """
 
-    def __init__(self, sim: BatchedSimulator):
-        self.sim = sim
-        self.contract = sim.contract
+    def __init__(self, task: Task):
+        self.task = task
+        self.sim = sim = task.sim
+        self.contract = task.contract
         self.clustered_bs = self.contract.clustered_bs  # BS index of each power agent
+        self.phase_size = self.contract.phase_size  # P_phase per ARIS (agents.phase_param)
         self.np_dtype = np.float32 if sim.dtype == torch.float32 else np.float64
 
     # -- parts: each checks one part for a list of agents (stacked along the first axis) ----
@@ -292,29 +299,30 @@ class ActionMapper:
         a = self._mapping("joint", action, ("move", "phase", "power"))
         agent = ["joint"]  # the shapes of joint_action_space
         move = self.moves(agent, [a["move"]], (s.M,))
-        theta = self.phases(agent, [a["phase"]], (s.K,) if s.M == 1 else (s.M, s.K))
+        P = self.phase_size
+        theta = self.phases(agent, [a["phase"]], (P,) if s.M == 1 else (s.M, P))
         lam = self.lambdas(agent, [a["power"]], len(self.clustered_bs), "'power'")
         return self._inputs(move, theta, lam)
 
     def per_entity(self, actions: Mapping, uav_agents: list[str], power_agents: list[str]) -> tuple:
         """``{uav_<m>: Dict, power_<i>: Box}`` -> the simulator's inputs."""
-        s = self.sim
         uav = [self._mapping(agent, actions[agent], ("move", "phase")) for agent in uav_agents]
         move = self.moves(uav_agents, [a["move"] for a in uav], (1,))
-        theta = self.phases(uav_agents, [a["phase"] for a in uav], (s.K,))
+        theta = self.phases(uav_agents, [a["phase"] for a in uav], (self.phase_size,))
         lam = self.lambdas(power_agents, [actions[agent] for agent in power_agents], 1,
                            "the power split")
         return self._inputs(move, theta, lam)
 
-    def _inputs(self, move: np.ndarray, theta: np.ndarray, lam_clustered: np.ndarray) -> Action:
-        """The checked parts of one environment -> the simulator's :class:`Action` (the
-        contract's :meth:`~marl_aris.contract.AgentContract.sim_action`: inactive parts dropped,
-        lambdas scattered into BS order)."""
+    def _inputs(self, move: np.ndarray, phase: np.ndarray, lam_clustered: np.ndarray) -> Action:
+        """The checked parts of one environment -> the simulator's :class:`Action` (the task's
+        :meth:`~marl_aris.task.Task.sim_action`: phase parameters decoded by
+        ``agents.phase_param`` as in every face, inactive parts dropped, lambdas scattered into
+        BS order)."""
         s = self.sim
         lam = lam_clustered.astype(self.np_dtype, copy=False)
-        return self.contract.sim_action(self._tensor(move, (1, s.M)),
-                                        self._tensor(theta, (1, s.M, s.K)),
-                                        self._tensor(lam, (1, lam.size)), 1, s.device)
+        return self.task.sim_action(self._tensor(move, (1, s.M)),
+                                    self._tensor(phase, (1, s.M, self.phase_size)),
+                                    self._tensor(lam, (1, lam.size)))
 
     def _tensor(self, arr: np.ndarray, shape: tuple[int, ...]) -> torch.Tensor:
         t = torch.from_numpy(arr.reshape(shape))

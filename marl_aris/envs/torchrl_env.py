@@ -1,10 +1,10 @@
 """A native batched TorchRL environment over the batched simulator (as VMAS offers one).
 
 :class:`ArisTorchRLEnv` is a TorchRL ``EnvBase`` with ``batch_size = [N]``: N environments of
-one config stepped together by :class:`~marl_aris.sim.BatchedSimulator`, observations from the
-same functions as the training :class:`~marl_aris.envs.VectorEnv`
-(:func:`~marl_aris.envs.vector.observations`, :func:`~marl_aris.sim.observations.joint_state`),
-actions through the agent contract's codec (:meth:`~marl_aris.contract.AgentContract.decode`).
+one config stepped together by :class:`~marl_aris.sim.BatchedSimulator`, with the same
+:class:`~marl_aris.task.Task` as the training :class:`~marl_aris.envs.VectorEnv`: the same
+observations, priors, per-agent rewards and decoding of actions
+(:meth:`~marl_aris.task.Task.decode`).
 TorchRL (``pip install 'marl-aris[torchrl]'``) is imported by this module only; ``import
 marl_aris`` does not need it.
 
@@ -17,7 +17,16 @@ key                            shape / dtype       content
 =============================  ==================  =========================================
 ``(G, "observation")``         ``[N, A, D]`` f32   the group's observations (the VectorEnv's)
 ``(G, "action")``              ``[N, A, H + C]``   the group's flat action (below)
-``(G, "reward")``              ``[N, A, 1]`` f32   team reward of eq. 12 (every agent)
+``(G, "reward")``              ``[N, A, 1]`` f32   each agent's reward: its own where the
+                                                   group has one (``power`` with
+                                                   ``agents.power_credit: served``), else
+                                                   the team reward of eq. 12
+``(G, "prior_logits")``        ``[N, A, H, 5]`` f32 prior logits of the moves (groups with
+                                                   ``prior_logits``: ``agents.move_prior``,
+                                                   ``mask_illegal_moves``)
+``(G, "prior_means")``         ``[N, A, C]`` f32   prior means of the continuous values
+                                                   (groups with ``prior_means``:
+                                                   ``agents.lam_prior``)
 ``state``                      ``[N, S]`` f32      global state, the joint observation (eq. 11)
 ``done``, ``terminated``,      ``[N, 1]`` bool     the episode reached T = ``scenario.slots``
 ``truncated``                                      slots (``terminated`` is always False)
@@ -32,8 +41,8 @@ key                            shape / dtype       content
 
 **One action entry per group** (BenchMARL's MAPPO, IPPO and MASAC need it): the group's H
 discrete decisions (UAV moves) and C continuous values (phase parameters, lambdas) are one
-bounded float vector ``[H + C]``, the contract's flat action (:func:`~marl_aris.contract.flat_bounds`,
-:func:`~marl_aris.contract.split_flat`): entry h < H is the *continuous encoding of the move*, a
+bounded float vector ``[H + C]``, the contract's flat action (:func:`~marl_aris.spec.flat_bounds`,
+:func:`~marl_aris.spec.split_flat`): entry h < H is the *continuous encoding of the move*, a
 value x in ``[0, 5]`` selecting move ``min(floor(x), 4)`` (0 left, 1 right, 2 down, 3 up, 4 hover),
 then the C values in the group's own bounds (phases in [-pi, pi], lambdas in [0.5, 1]). A value
 outside the spec (NaN included) raises ``ValueError`` naming the group, as in every other env of
@@ -52,11 +61,10 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from marl_aris.config.loader import ConfigSource
-from marl_aris.contract import flat_bounds, split_flat
 from marl_aris.envs.single import env_config
-from marl_aris.envs.vector import observations
-from marl_aris.sim.observations import joint_state
 from marl_aris.sim.simulator import BatchedSimulator
+from marl_aris.spec import flat_bounds, split_flat
+from marl_aris.task import Task
 
 
 class ArisTorchRLEnv(EnvBase):
@@ -86,8 +94,10 @@ class ArisTorchRLEnv(EnvBase):
         sim = BatchedSimulator(cfg, num_envs, device, seed=cfg.train.seed if seed is None else seed)
         super().__init__(device=sim.device, batch_size=torch.Size([num_envs]))
         self.cfg, self.sim, self.num_envs = cfg, sim, num_envs
-        self.contract = sim.contract
+        self.task = Task(cfg, sim)
+        self.contract = self.task.contract
         self.groups = {name: g for name, g in self.contract.learning_groups.items() if g.num_agents}
+        self.task.prior_means()  # constant: searched once, here
         self.group_map = {name: list(g.agents) for name, g in self.groups.items()}
         self._make_specs()
 
@@ -99,8 +109,13 @@ class ArisTorchRLEnv(EnvBase):
         obs, act, rew = {}, {}, {}
         for name, g in self.groups.items():
             A = g.num_agents
-            obs[name] = Composite(
-                observation=Unbounded((N, A, g.obs_dim), dtype=f32, device=dev), shape=(N, A))
+            keys = {"observation": Unbounded((N, A, g.obs_dim), dtype=f32, device=dev)}
+            if g.prior_logits:
+                keys["prior_logits"] = Unbounded((N, A, g.num_heads, g.num_choices), dtype=f32,
+                                                 device=dev)
+            if g.prior_means:
+                keys["prior_means"] = Unbounded((N, A, g.cont_dim), dtype=f32, device=dev)
+            obs[name] = Composite(**keys, shape=(N, A))
             low, high = flat_bounds(g, f32, dev)
             act[name] = Composite(
                 action=Bounded(low.expand(N, A, -1), high.expand(N, A, -1), (N, A, low.numel()),
@@ -116,7 +131,7 @@ class ArisTorchRLEnv(EnvBase):
             lam=Unbounded((N, I), dtype=f32, device=dev),
             t=Unbounded((N,), dtype=torch.int64, device=dev),
             shape=(N,))
-        S = joint_state(s).shape[-1]  # the env's own state (moving users add their positions)
+        S = self.task.state_dim  # the env's own state (moving users add their positions)
         self.observation_spec = Composite(
             **obs, state=Unbounded((N, S), dtype=f32, device=dev), info=info, shape=(N,))
         self.action_spec = Composite(**act, shape=(N,))
@@ -127,13 +142,21 @@ class ArisTorchRLEnv(EnvBase):
     # -- observations -----------------------------------------------------------------------------
 
     def _observe(self) -> TensorDict:
-        """A new tensordict with every group's observations (batch ``[N, A]``) and the state."""
-        obs = observations(self.sim, self.groups)
+        """A new tensordict with every group's observations and priors (batch ``[N, A]``) and
+        the state."""
+        task, f32 = self.task, torch.float32
+        obs, logits, means = task.observations(), task.prior_logits(), task.prior_means()
         N, dev = self.num_envs, self.device
-        out = TensorDict({name: TensorDict({"observation": obs[name].to(torch.float32)},
-                                           batch_size=[N, g.num_agents], device=dev)
-                          for name, g in self.groups.items()}, batch_size=[N], device=dev)
-        out["state"] = joint_state(self.sim).to(torch.float32)
+        groups = {}
+        for name, g in self.groups.items():
+            keys = {"observation": obs[name].to(f32)}
+            if name in logits:
+                keys["prior_logits"] = logits[name].to(f32)
+            if name in means:
+                keys["prior_means"] = means[name].to(f32)
+            groups[name] = TensorDict(keys, batch_size=[N, g.num_agents], device=dev)
+        out = TensorDict(groups, batch_size=[N], device=dev)
+        out["state"] = task.state().to(f32)
         return out
 
     def _info(self, step=None) -> TensorDict:
@@ -170,11 +193,11 @@ class ArisTorchRLEnv(EnvBase):
     @torch.no_grad()
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         actions = {name: split_flat(g, tensordict[name, "action"]) for name, g in self.groups.items()}
-        step = self.sim.step(*self.contract.decode(actions, self.num_envs, self.device))
+        step = self.sim.step(self.task.decode(actions))
         out = self._observe()
-        reward = step.reward.to(torch.float32)
-        for name, g in self.groups.items():
-            out[name, "reward"] = reward.view(-1, 1, 1).expand(-1, g.num_agents, 1).clone()
+        rewards = self.task.rewards(step)  # own rewards where a group has them, else the team's
+        for name in self.groups:
+            out[name, "reward"] = rewards[name].to(torch.float32).unsqueeze(-1).clone()
         out["info"] = self._info(step)
         truncated = step.truncated.view(-1, 1)
         out.update({"done": truncated.clone(), "terminated": torch.zeros_like(truncated),

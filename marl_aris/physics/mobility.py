@@ -11,11 +11,15 @@ import functools
 
 import torch
 
-from marl_aris.contract import HOVER, NUM_MOVES
+NUM_MOVES = 5
+"""choices of one UAV's move: 0 left, 1 right, 2 down, 3 up, 4 hover (paper Sec. III-A;
+:data:`MOVES` holds their displacements)"""
+HOVER = 4
+"""move index of hover"""
 
 MOVES = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0), (0.0, 0.0))
-"""unit moves by action index: left, right, down, up, hover (paper Sec. III-A; the indices are
-the agent contract's, :data:`marl_aris.contract.NUM_MOVES` and :data:`~marl_aris.contract.HOVER`)"""
+"""unit moves by action index: left, right, down, up, hover (paper Sec. III-A; the indices of
+:data:`NUM_MOVES` and :data:`HOVER`)"""
 MOVE_NAMES = ("left", "right", "down", "up", "hover")
 assert len(MOVES) == NUM_MOVES and MOVE_NAMES[HOVER] == "hover"
 

@@ -25,6 +25,9 @@ import torch
 from marl_aris.physics.rates import NomaTerms, noma_terms, rates_from_sinr, sinr_from_terms
 from marl_aris.physics.reward import qos_violations
 
+LAM_LOW, LAM_HIGH = 0.5, 1.0
+"""bounds of a power split lambda_i, the edge user's share of BS i's power (paper constraint
+(9g), 0.5 < lambda_i < 1; the action spaces accept the closed interval)"""
 MAX_JOINT_BS = 2
 """clusters up to this size search every BS's lambda jointly; larger ones share one lambda"""
 COARSE_SPACING = 0.05

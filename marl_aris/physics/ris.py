@@ -12,8 +12,13 @@ import math
 
 import torch
 
-from marl_aris.contract import wrap_phase
 from marl_aris.physics.fading import steering_vector, unit_phasor
+
+
+def wrap_phase(theta: torch.Tensor) -> torch.Tensor:
+    """Any phase (rad) -> [-pi, pi): ``((theta + pi) mod 2 pi) - pi``. The reflection
+    exp(j theta) is 2 pi-periodic (paper eq. 3), so this changes nothing physically."""
+    return torch.remainder(theta + math.pi, 2.0 * math.pi) - math.pi
 
 
 def quantize_phase(theta: torch.Tensor, bits: int) -> torch.Tensor:

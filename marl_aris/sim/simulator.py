@@ -32,7 +32,6 @@ import numpy as np
 import torch
 
 from marl_aris.config.schema import Config
-from marl_aris.contract import AgentContract, LamArg, LosResidual, PhaseArg, wrap_phase
 from marl_aris.device import torch_device
 from marl_aris.physics.csi import (
     cascaded_channel,
@@ -63,10 +62,12 @@ from marl_aris.physics.ris import (
     quantize_phase,
     reflected_channel,
     reflection,
+    wrap_phase,
 )
 from marl_aris.physics.units import db_to_linear, noise_power_dbm, transmit_snr
 from marl_aris.scenario.build import build_layout
 from marl_aris.scenario.layout import Layout
+from marl_aris.sim.action import Action, LamArg, LosResidual, PhaseArg
 from marl_aris.sim.noise import NoiseStream
 
 
@@ -205,8 +206,11 @@ class BatchedSimulator:
         self.F, self.O, self.K = lay.num_edge_users, lay.num_obstacles, cfg.scenario.ris_elements
         self.T = cfg.scenario.slots
         self.per_env_rng = per_env_rng
-        self.contract = AgentContract.from_config(cfg, lay)
-        """the agents, their action parts and the codec to :meth:`step`'s arguments"""
+        self.moves_enabled = cfg.agents.trajectory == "learned"
+        """whether the UAVs move (``agents.trajectory: learned``); else every move is hover"""
+        self.phase_mode = cfg.agents.phase_mode
+        """the phase rule (``agents.phase_mode``): ``learned`` (the action's phases), ``random``
+        (uniform each slot) or ``closed_form`` (CSI co-phasing)"""
 
         ch, sy = cfg.channel, cfg.system
         self.kappa = db_to_linear(ch.kappa_db)
@@ -275,7 +279,7 @@ class BatchedSimulator:
         self.rates = torch.zeros(N, self.U, dtype=self.dtype, device=dev)
 
         width = self.I * self.U + (self.I * self.M * self.K + self.M * self.U * self.K) * self.use_ris
-        uniform = self.M * self.K if self.contract.phase_mode == "random" else 0
+        uniform = self.M * self.K if self.phase_mode == "random" else 0
         self.noise = NoiseStream(N, width, uniform, self.cdtype, self.device, per_env_rng, prefetch)
         # imperfect CSI: the estimation errors of the direct and cascaded links, a stream of
         # their own (so the channel draws are those of perfect CSI)
@@ -395,27 +399,29 @@ class BatchedSimulator:
     # step
     # ---------------------------------------------------------------------------------------
 
-    def step(self, move: torch.Tensor, theta: PhaseArg = None, lam: LamArg | None = None) -> StepOutput:
+    def step(self, action: Action) -> StepOutput:
         """Advance every environment by one slot.
 
         Args:
-            move: ``[N, M]`` long, move index per UAV (0 left, 1 right, 2 down, 3 up, 4 hover);
-                ignored with ``trajectory: hover``.
-            theta: ``[N, M, K]`` float phases in radians, in [-pi, pi) (used as given: the
-                reflection is 2 pi-periodic; the adapters wrap user input),
-                or a function of the slot's :class:`SlotChannels` returning them (CSI-aware
-                policies, e.g. :meth:`cophase`). Ignored with ``phase_mode`` random or closed_form.
-            lam: ``[N, I]`` float lambdas in (0.5, 1) (entries of unclustered BSs are ignored), or
-                a function ``(gain, gain_int) -> lam`` of the slot's channel gains (e.g.
-                :attr:`lambda_search`).
+            action: the slot's :class:`~marl_aris.sim.action.Action`: ``move [N, M]`` long,
+                move index per UAV (0 left, 1 right, 2 down, 3 up, 4 hover; ignored with
+                ``trajectory: hover``); ``theta [N, M, K]`` float phases in radians, in
+                [-pi, pi) (used as given: the reflection is 2 pi-periodic; the adapters wrap
+                user input), residuals on line-of-sight co-phasing
+                (:class:`~marl_aris.sim.action.LosResidual`), or a function of the slot's
+                :class:`SlotChannels` returning them (CSI-aware policies, e.g. :meth:`cophase`;
+                ignored with ``phase_mode`` random or closed_form); ``lam [N, I]`` float lambdas
+                in (0.5, 1) (entries of unclustered BSs are ignored), or a function
+                ``(gain, gain_int) -> lam`` of the slot's channel gains (e.g.
+                :attr:`lambda_search`), or None (the last lambdas).
         """
-        channels = self.advance(move)
-        return self.finish(channels, theta, lam)
+        channels = self.advance(action.move)
+        return self.finish(channels, action.theta, action.lam)
 
     def advance(self, move: torch.Tensor) -> SlotChannels:
         """Steps 1-2 of a slot: move the UAVs and draw the slot's channels (the CSI)."""
         sc = self.cfg.scenario
-        if not self.contract.moves:  # trajectory: hover
+        if not self.moves_enabled:  # trajectory: hover
             move = torch.full_like(move, HOVER)
         if self.mobile:
             heading = random_headings(self.user_noise.next()[0])
@@ -508,7 +514,7 @@ class BatchedSimulator:
 
     def phases(self, channels: SlotChannels, theta: PhaseArg) -> torch.Tensor:
         """Step 3: the phases of the slot, ``[N, M, K]``, after ``phase_mode`` and quantisation."""
-        mode = self.contract.phase_mode
+        mode = self.phase_mode
         if mode == "random":
             theta = channels.uniform_phase
         elif mode == "closed_form":

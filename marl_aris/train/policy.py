@@ -1,13 +1,11 @@
 """Trained MO-PPO actors as a :class:`~marl_aris.policies.Policy`.
 
 :class:`NetworkPolicy` acts on any :class:`~marl_aris.sim.BatchedSimulator` whose config gives
-the same agent groups as training: it computes the observations exactly as the training
-:class:`~marl_aris.envs.vector.VectorEnv` does (:func:`~marl_aris.envs.vector.observations`,
-and the prior logits and means, :func:`~marl_aris.envs.vector.prior_logits`,
-:func:`~marl_aris.envs.vector.prior_means`),
-standardises them with the frozen training statistics, and maps actions the same way
-(:meth:`~marl_aris.contract.GroupSpec.to_bounds`, the contract's
-:meth:`~marl_aris.contract.AgentContract.decode`).
+the same agent groups as training: it holds the simulator's :class:`~marl_aris.task.Task`, as
+the training :class:`~marl_aris.envs.vector.VectorEnv` does, so it reads the same observations
+and prior logits and means, standardises them with the frozen training statistics, and maps
+actions the same way (:meth:`~marl_aris.spec.GroupSpec.to_bounds`,
+:meth:`~marl_aris.task.Task.decode`).
 
 Evaluation acts deterministically: the most likely move of every discrete head (the mode of
 pi_d) and the Gaussian mean mapped to the bounds (wrap for phases, 0.5 + 0.5 sigmoid for lambdas)
@@ -31,12 +29,13 @@ from torch import nn
 from marl_aris.algo.networks import HybridActor
 from marl_aris.algo.normalizers import RunningMeanStd
 from marl_aris.config import Config
-from marl_aris.contract import Action, AgentContract, GroupAction, GroupSpec
-from marl_aris.envs.vector import observations, prior_logits, prior_means
 from marl_aris.errors import CheckpointError
 from marl_aris.policies import Policy
 from marl_aris.scenario.build import build_layout
+from marl_aris.sim.action import Action
 from marl_aris.sim.simulator import BatchedSimulator
+from marl_aris.spec import GroupAction, GroupSpec
+from marl_aris.task import AgentContract, Task
 from marl_aris.train.checkpoint import entry, load_checkpoint, load_state_matching
 
 
@@ -58,19 +57,19 @@ class NetworkPolicy(Policy):
     def __init__(self, actors: nn.ModuleDict, obs_norm: dict[str, RunningMeanStd] | None):
         self.actors = copy.deepcopy(actors).eval()
         self.obs_norm = copy.deepcopy(obs_norm)
-        self.contract: AgentContract | None = None
-        self.prior_means: dict[str, torch.Tensor] = {}
-        """group -> the prior means of the simulator's config (set by :meth:`reset`)"""
+        self.task: Task | None = None
+        """the task of the simulator (set by :meth:`reset`)"""
 
     def reset(self, sim: BatchedSimulator, seed: int) -> None:
-        groups = sim.contract.groups
+        task = Task(sim.cfg, sim)
+        groups = task.groups
         for name, actor in self.actors.items():
             g = groups.get(name)
             if g is None or (g.num_heads, g.cont_dim) != (actor.num_heads, actor.cont_dim):
                 raise ValueError(f"the simulator's agent group {name!r} does not match the policy's "
                                  f"(moves {actor.num_heads}, continuous {actor.cont_dim})")
-        self.contract = sim.contract
-        self.prior_means = prior_means(sim, groups)  # constant over the episodes (agents.lam_prior)
+        self.task = task
+        task.prior_means()  # constant over the episodes (agents.lam_prior): searched here
         self.actors.to(sim.device)
         if self.obs_norm is not None:
             for norm in self.obs_norm.values():
@@ -78,18 +77,20 @@ class NetworkPolicy(Policy):
 
     @torch.no_grad()
     def act(self, sim: BatchedSimulator) -> Action:
-        groups = self.contract.groups
-        obs, priors = observations(sim, groups), prior_logits(sim, groups)
+        task = self.task
+        assert task is not None and task.sim is sim, "reset(sim) before act(sim)"
+        groups = task.groups
+        obs, priors, prior_means = task.observations(), task.prior_logits(), task.prior_means()
         actions = {}
         for name, actor in self.actors.items():
             x = obs[name].float()
             if self.obs_norm is not None:
                 x = self.obs_norm[name].normalize(x)
-            logits, mean = actor(x, priors.get(name), self.prior_means.get(name))
+            logits, mean = actor(x, priors.get(name), prior_means.get(name))
             move = logits.argmax(-1) if actor.num_heads else None
             cont = groups[name].to_bounds(mean).to(sim.dtype) if actor.cont_dim else None
             actions[name] = GroupAction(move, cont)
-        return self.contract.decode(actions, sim.num_envs, sim.device)
+        return task.decode(actions)
 
 
 class CheckpointPolicy(NetworkPolicy):

@@ -7,7 +7,7 @@ One iteration (read :meth:`Trainer.run` top to bottom):
    together, or what remains of their episodes when that is less (Algorithm 1's "partial
    trajectories with T^ transitions"; every rollout lies inside one episode). Every slot each learning
    group's actor samples its moves from pi_d and its Gaussian pre-actions u from pi_c; u is mapped
-   to phases in [-pi, pi) and lambdas in (0.5, 1) (:meth:`marl_aris.contract.GroupSpec.to_bounds`)
+   to phases in [-pi, pi) and lambdas in (0.5, 1) (:meth:`marl_aris.spec.GroupSpec.to_bounds`)
    and the log-probabilities of what was sampled are stored. The centralised critic evaluates V on the
    global state (in joint mode the paper's state). Episodes end by truncation after T slots; the
    environments reset themselves and V of the final state is kept for bootstrapping.
@@ -84,7 +84,6 @@ from marl_aris.algo.normalizers import RunningMeanStd
 from marl_aris.algo.storage import RolloutStorage
 from marl_aris.algo.update import UpdateOptions, ppo_update
 from marl_aris.config import Config, config_to_dict, load_config, save_config
-from marl_aris.contract import GroupAction
 from marl_aris.device import torch_device
 from marl_aris.envs.vector import VectorEnv
 from marl_aris.errors import CheckpointError, UserError
@@ -100,6 +99,8 @@ from marl_aris.run_dir import (
     write_rows,
 )
 from marl_aris.runlock import hold_run_folder
+from marl_aris.spec import GroupAction
+from marl_aris.task.los import learner_lambdas
 from marl_aris.train.checkpoint import load_checkpoint, load_state_matching, save_checkpoint
 from marl_aris.train.policy import NetworkPolicy
 
@@ -162,7 +163,7 @@ class Trainer:
         self.obs_norm = {n: RunningMeanStd((g.obs_dim,), self.device) for n, g in self.groups.items()}
         # in joint mode the critic's input is the agent's observation (the paper's state), unless
         # the actor does not see the rates or lambdas (agents.actor_rates / actor_lambdas: false)
-        self.joint = "joint" in self.groups and cfg.agents.actor_rates and cfg.agents.actor_lambdas
+        self.joint = self.env.task.critic_reads_actor_obs
         self.state_norm = (self.obs_norm["joint"] if self.joint
                            else RunningMeanStd((self.env.state_dim,), self.device))
         self.value_norm = RunningMeanStd((), self.device)
@@ -185,8 +186,6 @@ class Trainer:
         """``train.lam_init: los``: start every group's lambda means at the ``los`` baseline's
         searched constants (angles at 0), through the actor's generic
         :meth:`~marl_aris.algo.networks.HybridActor.init_mean`."""
-        from baselines.los import learner_lambdas  # the edge: the algorithm stays wireless-free
-
         # agents.lam_prior: those groups' means already sit on the env's prior means
         actors = [a for a in self.model.actors.values() if a.spec.num_bounded and not a.spec.prior_means]
         if not actors:

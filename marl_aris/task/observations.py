@@ -1,0 +1,109 @@
+"""What the agents of a task observe and the priors they are handed, from the simulator's state.
+
+The views themselves (the joint state, the local views) are built by
+:mod:`marl_aris.sim.observations`; here the task decides which the actors read (the actor-input
+switches ``agents.actor_rates`` / ``agents.actor_lambdas``, the agent-id features) and adds the
+priors of the config (``agents.move_prior``, ``agents.mask_illegal_moves``, ``agents.lam_prior``).
+Every face reads them through :class:`~marl_aris.task.Task`.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import torch
+import torch.nn.functional as F
+
+from marl_aris.physics.mobility import HOVER, NUM_MOVES
+from marl_aris.sim.observations import (
+    LocalSizes,
+    joint_state,
+    power_observations,
+    uav_observations,
+)
+from marl_aris.spec import GroupSpec
+from marl_aris.task.los import learner_lambdas
+
+if TYPE_CHECKING:
+    from marl_aris.sim.simulator import BatchedSimulator
+
+
+ACTOR_LAMBDA = 0.75
+"""the lambda the actors read with ``agents.actor_lambdas: false`` (the middle of (0.5, 1))"""
+
+
+def observations(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[str, torch.Tensor]:
+    """group -> ``[N, A, obs_dim]`` observations of ``sim``'s current state (``groups`` of its
+    contract); with ``agents.actor_rates: false`` the last slot's rates read as 0, with
+    ``agents.actor_lambdas: false`` the last slot's lambdas as 0.75 (the critic's
+    :func:`~marl_aris.sim.observations.joint_state` keeps both)."""
+    a = sim.cfg.agents
+    rates = None if a.actor_rates else torch.zeros_like(sim.rates)
+    lam = None if a.actor_lambdas else torch.full_like(sim.lam, ACTOR_LAMBDA)
+    if "joint" in groups:
+        return {"joint": joint_state(sim, rates, lam).unsqueeze(1)}
+    sizes = LocalSizes.from_config(sim.cfg.agents)
+    obs = {"uav": uav_observations(sim, sizes, rates, lam),
+           "power": power_observations(sim, sizes, rates, lam)}
+    if sim.cfg.agents.agent_id_features:
+        for name, x in obs.items():
+            A = x.shape[1]
+            eye = torch.eye(A, dtype=x.dtype, device=x.device).expand(x.shape[0], A, A)
+            obs[name] = torch.cat([x, eye], -1)
+    return obs
+
+
+MASK_LOGIT = -20.0
+"""prior logit (nats) of a masked move (``agents.mask_illegal_moves``): probability below 1e-8
+beside a legal move, finite so that log-probabilities and entropies stay finite"""
+
+
+def prior_logits(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[str, torch.Tensor]:
+    """group -> ``[N, A, H, n]`` float32 prior logits of the moves, for the groups whose spec has
+    ``prior_logits`` (none else), the sum of: ``agents.move_prior: edge_users``,
+    ``agents.move_prior_logit`` on each UAV's greedy legal unit move toward the edge user
+    assigned to it (:meth:`~marl_aris.sim.BatchedSimulator.edge_targets`,
+    :meth:`~marl_aris.sim.BatchedSimulator.moves_toward`: the ``los`` baseline's ``edge_users``
+    path, from the positions only) and 0 on the other moves, or ``hover``, that logit on
+    hovering (the ``los`` baseline's default path); ``agents.mask_illegal_moves``,
+    :data:`MASK_LOGIT` on the moves that would be cancelled
+    (:meth:`~marl_aris.sim.BatchedSimulator.legal_moves`). In joint mode the M heads of the one
+    agent, per entity the one head of each UAV agent."""
+    names = [name for name, g in groups.items() if g.prior_logits]
+    if not names:
+        return {}
+    a = sim.cfg.agents
+    prior = torch.zeros(sim.num_envs, sim.M, NUM_MOVES, device=sim.device)  # [N, M, n]
+    if a.move_prior == "edge_users":
+        move = sim.moves_toward(sim.edge_targets())  # [N, M]
+        prior += F.one_hot(move, NUM_MOVES).float().mul_(a.move_prior_logit)
+    elif a.move_prior == "hover":
+        prior[..., HOVER] += a.move_prior_logit
+    if a.mask_illegal_moves:
+        prior.masked_fill_(~sim.legal_moves(), MASK_LOGIT)
+    return {name: prior.unsqueeze(1) if name == "joint" else prior.unsqueeze(2) for name in names}
+
+
+def prior_means(sim: BatchedSimulator, groups: dict[str, GroupSpec],
+                clustered_bs: tuple[int, ...]) -> dict[str, torch.Tensor]:
+    """group -> ``[N, A, C]`` float32 prior means of the pre-actions, for the groups whose spec
+    has ``prior_means`` (``agents.lam_prior``; none else; ``clustered_bs`` the BS of every power
+    agent): ``los`` puts on each lambda the pre-action
+    (:meth:`~marl_aris.spec.GroupSpec.pre_action`) of the ``los`` baseline's constant for that
+    lambda's BS (:func:`~marl_aris.task.los.learner_lambdas`, on its own noise stream
+    ``baseline.los_search_seed``, never an evaluation episode), 0 on the angles; per entity one
+    lambda per power agent, in joint mode the P lambdas of the one agent. The search simulates
+    ``baseline.los_search_episodes`` episodes: call it once per env or evaluation, not per slot."""
+    names = [name for name, g in groups.items() if g.prior_means]
+    if not names:
+        return {}
+    lam = learner_lambdas(sim.cfg).float().cpu()[list(clustered_bs)]  # [P], agents' order
+    out = {}
+    for name in names:
+        g = groups[name]
+        u = g.pre_action(lam).to(sim.device)  # [P]
+        A = g.num_agents
+        mean = torch.zeros(A, g.cont_dim, device=sim.device)
+        mean[:, g.num_angles:] = u.view(A, g.num_bounded)
+        out[name] = mean.expand(sim.num_envs, A, g.cont_dim)
+    return out
