@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import torch
 
-if TYPE_CHECKING:  # types only: importing it would load the simulator
-    from marl_aris.sim.simulator import SlotChannels
+if TYPE_CHECKING:  # types only
+    from marl_aris.sim.channels import SlotChannels
 
 
 class LosResidual(NamedTuple):
