@@ -8,8 +8,8 @@ draw, so it is the reference a learned policy has to beat:
   first; :meth:`~marl_aris.sim.BatchedSimulator.edge_targets`,
   :func:`marl_aris.physics.mobility.moves_toward`), or follows a given list of moves;
 * every ARIS co-phases the line-of-sight parts of its cascaded paths toward the edge user nearest
-  to it (``baseline.los_targets: 1``), or reflects the superposition of its co-phasings toward
-  its J nearest edge users (``los_targets: J``), computed from the positions after the slot's
+  to it (``system.cophase_targets: 1``), or reflects the superposition of its co-phasings toward
+  its J nearest edge users (``cophase_targets: J``), computed from the positions after the slot's
   move (:meth:`~marl_aris.sim.BatchedSimulator.los_phases`,
   :func:`marl_aris.physics.ris.los_cophase`);
 * every clustered BS transmits with one constant lambda, chosen before evaluation by a search on
@@ -40,9 +40,9 @@ class LosPolicy(Policy):
                  targets: int | None = None):
         """``moves``: ``[T, M]`` or ``[T]`` long moves of a path to follow; None: the path of
         ``baseline.los_path``, which ``path`` (``hover`` or ``edge_users``) sets when given;
-        ``targets`` sets ``baseline.los_targets`` (edge users co-phased per ARIS) when given."""
+        ``targets`` sets ``system.cophase_targets`` (edge users co-phased per ARIS) when given."""
         self.moves = moves
-        given = {"baseline.los_path": path, "baseline.los_targets": targets}
+        given = {"baseline.los_path": path, "system.cophase_targets": targets}
         self.overrides = {**LosPolicy.overrides, **{k: v for k, v in given.items() if v is not None}}
 
     def reset(self, sim: BatchedSimulator, seed: int) -> None:

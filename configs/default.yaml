@@ -53,12 +53,12 @@ system:
   rate_min_edge_bps_hz: 0.2     # R_f^min
   k_viol: 7.0                   # K_viol
   initial_lam: 0.75
+  cophase_targets: 1         # J edge users each ARIS co-phases toward (los_residual, los, closed_form; J > 1: superposed)
 agents:
   mode: joint
   phase_mode: learned
   trajectory: learned
   phase_param: los_residual  # marl_aris learner
-  los_targets: 1             # los_residual: edge users each ARIS's LOS co-phasing serves (J > 1: superposed)
   obs_users: 3
   obs_obstacles: 2
   obs_uavs: 2
@@ -109,5 +109,3 @@ baseline:
   los_search_episodes: 16    # los: episodes its constant lambdas are chosen on
   los_search_seed: 1         # los: their seed (a stream of its own, never evaluated on)
   los_path: hover            # los: hover at the start, or edge_users (fly to the assigned edge user)
-  los_targets: 1             # los: edge users each ARIS co-phases toward (J > 1: superposed, reproduce's los_superposed)
-  closed_form_targets: 1     # closed_form: edge users each ARIS co-phases toward with CSI (J > 1: superposed)

@@ -49,12 +49,12 @@ system:
   rate_min_edge_bps_hz: 0.2     # R_f^min
   k_viol: 7.0                   # K_viol
   initial_lam: 0.75
+  cophase_targets: 2         # marl_aris learner at scale: every ARIS co-phases toward its 2 nearest edge users (los_residual, los, closed_form)
 agents:
   mode: per_entity           # power_<i> and uav_<m> agents, shared actors, one critic on state()
   phase_mode: learned
   trajectory: learned
   phase_param: los_residual  # marl_aris learner
-  los_targets: 2             # marl_aris learner at scale: los_residual on the superposed co-phasing toward the 2 nearest edge users
   obs_users: 3
   obs_obstacles: 2
   obs_uavs: 2
@@ -105,5 +105,3 @@ baseline:
   los_search_episodes: 16    # los: episodes its constant lambdas are chosen on
   los_search_seed: 1         # los: their seed (a stream of its own, never evaluated on)
   los_path: hover            # los: hover at the start, or edge_users (fly to the assigned edge user)
-  los_targets: 1             # los: edge users each ARIS co-phases toward (J > 1: superposed, reproduce's los_superposed)
-  closed_form_targets: 1     # closed_form: edge users each ARIS co-phases toward with CSI (J > 1: superposed)

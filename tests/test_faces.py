@@ -198,7 +198,7 @@ def test_an_action_means_the_same_everywhere_phase_param_decides():
         actions.update({a: np.array([0.75], np.float32) for a in penv._env.power_agents})
         penv.step(actions)
         out = penv._env.last
-        los = sim.los_phases(out.uav_xy, out.channels.link_geometry, cfg.agents.los_targets)
+        los = sim.los_phases(out.uav_xy, out.channels.link_geometry, cfg.system.cophase_targets)
         torch.testing.assert_close(out.theta, los.to(out.theta.dtype))
         assert out.theta.abs().max() > 0.1
     finally:

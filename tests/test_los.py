@@ -218,8 +218,8 @@ def test_superposed_phases_keep_a_coherent_share_for_every_target():
     torch.testing.assert_close(superpose_phases(a.unsqueeze(0)), wrap_phase(a))
 
 
-def test_los_targets_serves_the_two_nearest_edge_users_of_each_aris():
-    """baseline.los_targets: 2 at hex-16/4 (4 ARIS, 8 edge users): the edge users that no ARIS
+def test_two_cophase_targets_serve_the_two_nearest_edge_users_of_each_aris():
+    """system.cophase_targets: 2 at hex-16/4 (4 ARIS, 8 edge users): the edge users that no ARIS
     is nearest to gain rate, the nearest ones keep above their minimum, the reward rises."""
     cfg = load_config("configs/hex16_uav4.yaml", {"scenario.slots": 5, "baseline.los_search_episodes": 2})
     sim = BatchedSimulator(cfg, 2, seed=0)
@@ -228,7 +228,7 @@ def test_los_targets_serves_the_two_nearest_edge_users_of_each_aris():
     assert torch.equal(two[..., 0], sim.target_cluster(sim.uav_xy))
     assert (two[..., 0] != two[..., 1]).all()
     assert sim.target_clusters(sim.uav_xy, 99).shape[-1] == sim.F  # at most F targets
-    one = run_episodes(cfg, LosPolicy(), 2, seed=3)
+    one = run_episodes(cfg, LosPolicy(targets=1), 2, seed=3)
     both = run_episodes(cfg, LosPolicy(targets=2), 2, seed=3)
     nearest = sorted(set(two[0, :, 0].tolist()))
     second = sorted(set(two[0, :, 1].tolist()) - set(nearest))
@@ -239,8 +239,8 @@ def test_los_targets_serves_the_two_nearest_edge_users_of_each_aris():
     assert both.reward.mean() > 1.05 * one.reward.mean()
 
 
-def test_closed_form_targets_superposes_csi_cophasing_toward_the_two_nearest_edge_users():
-    """baseline.closed_form_targets: 2, the CSI counterpart of los_targets: J = 1 targets per
+def test_closed_form_superposes_csi_cophasing_toward_the_two_nearest_edge_users():
+    """system.cophase_targets: 2 for closed_form, the CSI counterpart of los's: J = 1 targets per
     ARIS is the one-target co-phasing; J = 2 lifts the edge users no ARIS is nearest to and the
     reward, and the superposed phases keep a coherent share of the nearest edge user's gain."""
     cfg = load_config("configs/hex16_uav4.yaml", {"scenario.slots": 5})
@@ -266,8 +266,8 @@ def test_closed_form_targets_superposes_csi_cophasing_toward_the_two_nearest_edg
     second &= ~served  # edge users that some ARIS has as its second target only
     assert second.any()
     assert (g2[served] > 0.2 * g1[served]).all() and (g2[second] > 2 * g1[second]).all()
-    single = run_episodes(cfg, ClosedFormPolicy(), 2, seed=3)
+    single = run_episodes(cfg, ClosedFormPolicy(targets=1), 2, seed=3)
     both = run_episodes(cfg, ClosedFormPolicy(targets=2), 2, seed=3)
     assert both.reward.mean() > 1.05 * single.reward.mean()
-    with pytest.raises(ConfigError, match="baseline.closed_form_targets"):
-        load_config(PAPER, {"baseline.closed_form_targets": 0})
+    with pytest.raises(ConfigError, match="system.cophase_targets"):
+        load_config(PAPER, {"system.cophase_targets": 0})

@@ -132,13 +132,11 @@ def test_actor_lambdas_off_hides_the_applied_lambdas_from_the_actors_only():
             env.close()
 
 
-def test_los_residual_starts_at_the_superposed_co_phasing_with_los_targets():
-    """agents.los_targets: 2 -- residual 0 applies the superposed co-phasing toward each ARIS's
-    two nearest edge users (the los baseline's with baseline.los_targets: 2), not the nearest's;
-    its lambdas start at los's constants searched along those phases."""
-    from marl_aris.task.los import learner_lambdas, search_lambdas
+def test_los_residual_starts_at_the_superposed_co_phasing_with_cophase_targets():
+    """system.cophase_targets: 2 -- residual 0 applies the superposed co-phasing toward each
+    ARIS's two nearest edge users (the los baseline's under the same key), not the nearest's."""
 
-    over = {"scenario.slots": 5, "scenario.ris_elements": 8, "agents.los_targets": 2,
+    over = {"scenario.slots": 5, "scenario.ris_elements": 8, "system.cophase_targets": 2,
             "baseline.los_search_episodes": 2}
     cfg = load_config("configs/hex8_uav3.yaml", over)
     env = VectorEnv(cfg, 2)
@@ -152,5 +150,3 @@ def test_los_residual_starts_at_the_superposed_co_phasing_with_los_targets():
     torch.testing.assert_close(st.out.theta, two)
     assert not torch.allclose(two, env.sim.los_phases(st.out.uav_xy))
     env.close()
-    torch.testing.assert_close(learner_lambdas(cfg),
-                               search_lambdas(load_config(cfg, {"baseline.los_targets": 2})))

@@ -33,13 +33,13 @@ def test_baselines_come_from_the_registry_with_their_seed():
         policy = m.policy(2)
         if m.name == "los_edge_users":  # the registry's los along baseline.los_path: edge_users
             assert policy.name == "los" and policy.overrides["baseline.los_path"] == "edge_users"
-        elif m.name == "los_superposed":  # ... and with baseline.los_targets: 2
-            assert policy.name == "los" and policy.overrides["baseline.los_targets"] == 2
-        elif m.name == "closed_form_superposed":  # closed_form with closed_form_targets: 2
-            assert (policy.name == "closed_form"
-                    and policy.overrides["baseline.closed_form_targets"] == 2)
+        elif m.name in ("los_superposed", "closed_form_superposed"):  # 2 co-phasing targets
+            assert policy.name == m.name.removesuffix("_superposed")
+            assert policy.overrides["system.cophase_targets"] == 2
         else:
             assert policy.name == m.name  # the figures' baselines are the registry's
+        if m.name in ("los", "los_edge_users", "closed_form"):  # the nearest edge user, whatever
+            assert policy.overrides["system.cophase_targets"] == 1  # the config's key
 
 
 def _imports(path: Path) -> set[str]:

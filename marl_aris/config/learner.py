@@ -45,7 +45,7 @@ SCALE_LEARNER: dict[str, object] = {
     # an ARIS between two clusters co-phases toward the superposition of its two nearest edge
     # users (at hex-16/4, 4 ARIS serve 8 edge users; `los` toward the nearest leaves half of them
     # below R_f^min)
-    "agents.los_targets": 2,
+    "system.cophase_targets": 2,
     # each BS's lambda is a residual on its own `los` constant (a power policy shared by 16 BSs
     # otherwise starts every BS at their mean), with narrower lambda exploration (sigma 0.37 on
     # the pre-action instead of 1: the sigmoid's optimum sits near its boundary)

@@ -451,8 +451,7 @@ def validate(cfg: Config) -> None:
         ("baseline.grid_m", b.grid_m), ("baseline.mc_samples", b.mc_samples),
         ("baseline.lam_grid_step", b.lam_grid_step),
         ("baseline.los_search_episodes", b.los_search_episodes),
-        ("baseline.los_targets", b.los_targets), ("agents.los_targets", a.los_targets),
-        ("baseline.closed_form_targets", b.closed_form_targets),
+        ("system.cophase_targets", y.cophase_targets),
     ]
     for key, value in positive:
         _require(value > 0, key, "> 0", value)

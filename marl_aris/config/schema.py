@@ -143,6 +143,14 @@ class SystemConfig:
     """K_viol, reward penalty per UAV safety violation (eq. 12)"""
     initial_lam: float = 0.75
     """lambda reported in the observation before the first action (midpoint of (0.5, 1))"""
+    cophase_targets: int = 1
+    """J, the edge users each ARIS co-phases toward, nearest first, wherever phases are
+    co-phased: the learner's ``agents.phase_param: los_residual`` (its residual 0), the ``los``
+    baseline (line of sight, no CSI), the ``closed_form`` baseline and ``agents.phase_mode:
+    closed_form`` (CSI). 1: toward the nearest edge user's cluster; J > 1: the superposition
+    of the co-phasings toward the J nearest (:func:`~marl_aris.physics.ris.superpose_phases`),
+    so that an ARIS between two clusters' edge users serves both (at hex-16/4, 4 ARIS and 8
+    edge users)"""
 
 
 @dataclass
@@ -165,11 +173,6 @@ class AgentsConfig:
     ``theta = wrap(theta_LOS + residual)`` (:meth:`BatchedSimulator.los_phases`, no CSI: a
     policy with residual 0 co-phases like the ``los`` baseline). Training-side only; the
     PettingZoo and Gymnasium envs always take K phases"""
-    los_targets: int = 1
-    """``los_residual``: edge users each ARIS's line-of-sight co-phasing serves, nearest first:
-    1, the nearest; J > 1, the superposition of its co-phasings toward its J nearest (as
-    ``baseline.los_targets``; :meth:`BatchedSimulator.los_phases`), so that an ARIS between two
-    clusters' edge users lifts both. Training-side only, as ``phase_param``"""
     obs_users: int = 3
     """per-entity observations: nearest users seen by each agent"""
     obs_obstacles: int = 2
@@ -251,15 +254,6 @@ class BaselineConfig:
     """``los``: ``hover`` at the start (the issue's reference), or ``edge_users``: each UAV flies
     greedy legal unit moves toward the edge user assigned to it (one-to-one, nearest first) and
     hovers above it (:meth:`~marl_aris.sim.BatchedSimulator.edge_targets`)"""
-    los_targets: int = 1
-    """``los``: edge users each ARIS co-phases toward, nearest first: 1, the nearest (the issue's
-    reference); J > 1, the superposition of its line-of-sight co-phasings toward its J nearest
-    edge users (:func:`~marl_aris.physics.ris.superpose_phases`), so that an ARIS between two
-    clusters' edge users serves both (at hex-16/4, 4 ARIS and 8 edge users)"""
-    closed_form_targets: int = 1
-    """``closed_form``: edge users each ARIS co-phases toward with CSI, nearest first: 1, the
-    nearest (SPEC.md section 5); J > 1, the superposition of its CSI co-phasings toward its J
-    nearest edge users (as ``los_targets`` for ``los``), the CSI reference for ``los_superposed``"""
 
 
 @dataclass

@@ -84,7 +84,7 @@ class TrainConfig:
     sigmoid map; the paper's, CleanRL's zero bias), or ``los``, the constant lambdas that the
     ``los`` baseline searches on its own noise stream (``baseline.los_search_seed``, never an
     evaluation episode, along the learner's own line-of-sight phases:
-    :func:`marl_aris.task.los.learner_lambdas`), mapped back through
+    :func:`marl_aris.task.los.search_lambdas`), mapped back through
     ``agents.lam_param``. In ``per_entity`` mode the power agents share one policy, so they all
     start at the mean pre-action of their BSs' constants"""
     norm_adv: bool = True

@@ -479,10 +479,10 @@ class BatchedSimulator:
         if mode == "random":
             theta = channels.uniform_phase
         elif mode == "closed_form":
-            theta = self.cophase(channels.csi())
+            theta = self.cophase(channels.csi(), self.cfg.system.cophase_targets)
         elif isinstance(theta, LosResidual):
             theta = wrap_phase(self.los_phases(channels.uav_xy, channels.link_geometry,
-                                               self.cfg.agents.los_targets) + theta.residual)
+                                               self.cfg.system.cophase_targets) + theta.residual)
         elif callable(theta):
             theta = theta(channels.csi())
         elif theta is None:

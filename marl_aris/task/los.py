@@ -46,14 +46,17 @@ def los_moves(sim: BatchedSimulator, moves: torch.Tensor | None) -> torch.Tensor
 
 def los_phase_fn(sim: BatchedSimulator) -> Callable[[SlotChannels], torch.Tensor]:
     """The phase function of a slot: LOS co-phasing at the slot's (post-move) positions
-    (``baseline.los_targets`` edge users per ARIS)."""
+    (``system.cophase_targets`` edge users per ARIS, as the learner's ``los_residual``)."""
     return lambda channels: sim.los_phases(channels.uav_xy, channels.link_geometry,
-                                           sim.cfg.baseline.los_targets)
+                                           sim.cfg.system.cophase_targets)
 
 
 def search_lambdas(cfg: Config, moves: torch.Tensor | None = None,
                    device: torch.device | str = "cpu") -> torch.Tensor:
-    """The constant lambdas ``[I]`` of the ``los`` policy (see the module docstring).
+    """The constant lambdas ``[I]`` of the ``los`` policy (see the module docstring), along
+    the line-of-sight phases that the learner's ``los_residual`` starts at too (the same
+    ``system.cophase_targets``): where ``train.lam_init: los`` and ``agents.lam_prior: los``
+    start the lambdas.
 
     Args:
         cfg: the evaluation config (with the policy's overrides).
@@ -79,11 +82,3 @@ def search_lambdas(cfg: Config, moves: torch.Tensor | None = None,
         sim.step(Action(los_moves(sim, moves), los_phase_fn(sim), capture))
     sim.close()
     return sim.lambda_search.best_constant(torch.cat(gains), torch.cat(gains_int))
-
-
-def learner_lambdas(cfg: Config, device: torch.device | str = "cpu") -> torch.Tensor:
-    """:func:`search_lambdas` along the learner's own line-of-sight phases, those its
-    ``los_residual`` starts at (``agents.los_targets`` edge users per ARIS): where
-    ``train.lam_init: los`` and ``agents.lam_prior: los`` start the lambdas, ``[I]``."""
-    return search_lambdas(load_config(cfg, {"baseline.los_targets": cfg.agents.los_targets}),
-                          device=device)

@@ -22,7 +22,7 @@ from marl_aris.sim.observations import (
     uav_observations,
 )
 from marl_aris.spec import GroupSpec
-from marl_aris.task.los import learner_lambdas
+from marl_aris.task.los import search_lambdas
 
 if TYPE_CHECKING:
     from marl_aris.sim.simulator import BatchedSimulator
@@ -90,14 +90,14 @@ def prior_means(sim: BatchedSimulator, groups: dict[str, GroupSpec],
     has ``prior_means`` (``agents.lam_prior``; none else; ``clustered_bs`` the BS of every power
     agent): ``los`` puts on each lambda the pre-action
     (:meth:`~marl_aris.spec.GroupSpec.pre_action`) of the ``los`` baseline's constant for that
-    lambda's BS (:func:`~marl_aris.task.los.learner_lambdas`, on its own noise stream
+    lambda's BS (:func:`~marl_aris.task.los.search_lambdas`, on its own noise stream
     ``baseline.los_search_seed``, never an evaluation episode), 0 on the angles; per entity one
     lambda per power agent, in joint mode the P lambdas of the one agent. The search simulates
     ``baseline.los_search_episodes`` episodes: call it once per env or evaluation, not per slot."""
     names = [name for name, g in groups.items() if g.prior_means]
     if not names:
         return {}
-    lam = learner_lambdas(sim.cfg).float().cpu()[list(clustered_bs)]  # [P], agents' order
+    lam = search_lambdas(sim.cfg).float().cpu()[list(clustered_bs)]  # [P], agents' order
     out = {}
     for name in names:
         g = groups[name]

@@ -100,7 +100,7 @@ from marl_aris.run_dir import (
 )
 from marl_aris.runlock import hold_run_folder
 from marl_aris.spec import GroupAction
-from marl_aris.task.los import learner_lambdas
+from marl_aris.task.los import search_lambdas
 from marl_aris.train.checkpoint import load_checkpoint, load_state_matching, save_checkpoint
 from marl_aris.train.policy import NetworkPolicy
 
@@ -191,7 +191,7 @@ class Trainer:
         if not actors:
             return
         clustered = list(self.env.contract.clustered_bs)
-        lam = learner_lambdas(self.cfg, device=self.device)[clustered].float()  # [P], BS order
+        lam = search_lambdas(self.cfg, device=self.device)[clustered].float()  # [P], BS order
         for actor in actors:
             g = actor.spec
             u = g.pre_action(lam.cpu())  # [P]
