@@ -60,7 +60,8 @@ nav:
       - Simulator: api/sim.md
       - Physics: api/physics.md
       - Scenario: api/scenario.md
-      - Agent contract: api/contract.md
+      - Task: api/task.md
+      - Spec: api/spec.md
       - Algorithm: api/algo.md
       - Training: api/train.md
       - Configuration: api/config.md

@@ -63,8 +63,6 @@ agents:
   actor_rates: false         # marl_aris learner
   actor_lambdas: true        # actors see the last lambdas (paper); false: only the critic does
   agent_id_features: false   # off: one-hot ids would tie the observation size to I and M
-  move_prior: none           # prior logits on the moves: none | edge_users (toward the assigned edge user)
-  move_prior_logit: 2.0      # edge_users: nats on the prior move (0.65 of the probability at the start)
   mask_illegal_moves: true   # marl_aris learner at scale: moves that would be cancelled get prior logit -20 (an action mask)
   lam_prior: los             # marl_aris learner at scale: each lambda a residual on los's constant for its own BS
   power_credit: served       # marl_aris learner at scale: each power agent's lambda credited with its own BS's users' reward

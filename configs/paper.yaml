@@ -66,8 +66,6 @@ agents:
   actor_rates: true          # actors see the last rates (paper); false: only the critic does
   actor_lambdas: true        # actors see the last lambdas (paper); false: only the critic does
   agent_id_features: false
-  move_prior: none           # prior logits on the moves: none | edge_users (toward the assigned edge user)
-  move_prior_logit: 2.0      # edge_users: nats on the prior move (0.65 of the probability at the start)
   mask_illegal_moves: false  # true: moves that would be cancelled get prior logit -20 (an action mask)
   lam_prior: none            # prior means of the lambdas: none | los (residuals on los's constant per BS)
   power_credit: team         # per_entity: served credits each power agent's lambda with its own BS's users' reward

@@ -135,7 +135,7 @@ JOINT = {"joint": _spec("joint", 1, 6, 2, 4, 2)}
 PER_ENTITY = {"uav": _spec("uav", 3, 7, 1, 4, 0), "power": _spec("power", 2, 4, 0, 0, 1)}
 PRIOR = {"uav": _spec("uav", 3, 7, 1, 4, 0, prior=True),
          "power": _spec("power", 2, 4, 0, 0, 1, prior_mean=True)}
-"""per entity with prior logits on the moves and prior means of the lambdas (agents.move_prior,
+"""per entity with prior logits on the moves and prior means of the lambdas (agents.mask_illegal_moves,
 agents.lam_prior)"""
 
 

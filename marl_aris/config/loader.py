@@ -464,7 +464,6 @@ def validate(cfg: Config) -> None:
         ("system.rate_min_edge_bps_hz", y.rate_min_edge_bps_hz),
         ("agents.obs_users", a.obs_users), ("agents.obs_obstacles", a.obs_obstacles),
         ("agents.obs_uavs", a.obs_uavs), ("agents.obs_bs", a.obs_bs),
-        ("agents.move_prior_logit", a.move_prior_logit),
         ("baseline.los_search_seed", b.los_search_seed),
     ]
     for key, value in nonneg:

@@ -138,8 +138,8 @@ class ArisCompNomaParallelEnv(ParallelEnv):
     without a seed the stream continues (it starts from ``train.seed``). ``infos[agent]`` after a
     step: ``rates`` {user: bps/Hz}, ``sum_rate``, ``qos_violation`` {user: bool},
     ``safety_violation`` {uav: bool}, ``sic_ok`` {edge user: bool}, ``lambdas`` {power agent:
-    lambda}, ``t``; and, for the agents whose group has priors (``agents.move_prior`` /
-    ``mask_illegal_moves``, ``agents.lam_prior``), the priors of the next decision:
+    lambda}, ``t``; and, for the agents whose group has priors (``agents.mask_illegal_moves``,
+    ``agents.lam_prior``), the priors of the next decision:
     ``prior_logits`` float32 ``[H, 5]`` (added to a policy's move logits) and ``prior_means``
     float32 ``[C]`` (added to its Gaussian means), as :meth:`~marl_aris.task.Task.prior_logits`
     and :meth:`~marl_aris.task.Task.prior_means` give them to the trainer.

@@ -171,8 +171,8 @@ class SingleEnv:
     @torch.inference_mode()
     def priors(self) -> dict[str, dict[str, np.ndarray]]:
         """agent -> ``{"prior_logits": [H, 5], "prior_means": [C]}`` float32, the priors of the
-        next decision for the agents whose group has them (``agents.move_prior`` /
-        ``mask_illegal_moves``, ``agents.lam_prior``; :meth:`~marl_aris.task.Task.prior_logits`,
+        next decision for the agents whose group has them (``agents.mask_illegal_moves``,
+        ``agents.lam_prior``; :meth:`~marl_aris.task.Task.prior_logits`,
         :meth:`~marl_aris.task.Task.prior_means`); empty without priors."""
         out: dict[str, dict[str, np.ndarray]] = {}
         for key, values in (("prior_logits", self.task.prior_logits()),

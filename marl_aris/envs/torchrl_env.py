@@ -22,8 +22,7 @@ key                            shape / dtype       content
                                                    ``agents.power_credit: served``), else
                                                    the team reward of eq. 12
 ``(G, "prior_logits")``        ``[N, A, H, 5]`` f32 prior logits of the moves (groups with
-                                                   ``prior_logits``: ``agents.move_prior``,
-                                                   ``mask_illegal_moves``)
+                                                   ``prior_logits``: ``agents.mask_illegal_moves``)
 ``(G, "prior_means")``         ``[N, A, C]`` f32   prior means of the continuous values
                                                    (groups with ``prior_means``:
                                                    ``agents.lam_prior``)

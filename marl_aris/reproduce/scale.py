@@ -10,11 +10,11 @@ point (I, M) of the budget:
 * ``mo_ppo_zero_shot`` -- the checkpoint trained at *another* point evaluated here unchanged (the
   local observations have a fixed size, :mod:`marl_aris.sim.observations`);
 * ``closed_form`` (hover, CSI-aware co-phasing, best lambda), ``closed_form_superposed`` (the
-  same with ``baseline.closed_form_targets: 2``, the CSI counterpart of ``los_superposed``),
+  same with ``system.cophase_targets: 2``, the CSI counterpart of ``los_superposed``),
   ``los`` (hover, line-of-sight co-phasing and constant lambdas: no CSI, what MO-PPO sees),
   ``los_edge_users`` (the same along
   ``baseline.los_path: edge_users``: each UAV flies to its assigned edge user),
-  ``los_superposed`` (hover, ``baseline.los_targets: 2``: each ARIS superposes its co-phasings
+  ``los_superposed`` (hover, ``system.cophase_targets: 2``: each ARIS superposes its co-phasings
   toward its two nearest edge users) and ``no_ris`` (best lambda), the baselines of
   :mod:`baselines`.
 

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from typing import TYPE_CHECKING
 
 import torch
@@ -132,25 +133,25 @@ class AgentContract:
         clustered = tuple(int(i) for i in layout.clustered_bs)
         P = len(clustered)
         per_ris = PHASE_PARAMS[a.phase_param].size(K) if phases else 0
-        lam = dict(low=LAM_LOW, high=LAM_HIGH, bounded_map=a.lam_param)
-        prior = dict(prior_logits=moves and (a.move_prior != "none" or a.mask_illegal_moves),
-                     prior_means=lams and a.lam_prior != "none")  # agents.lam_prior
+        logits = moves and a.mask_illegal_moves  # prior logits: the move mask
+        means = lams and a.lam_prior != "none"  # prior means (agents.lam_prior)
+        bounded = partial(GroupSpec, low=LAM_LOW, high=LAM_HIGH, bounded_map=a.lam_param)
         if a.mode == "joint":
             dim = joint_state_dim(M, layout.num_obstacles, layout.num_cells, layout.num_users,
                                   cfg.scenario.user_mobility != "none")
-            groups = {"joint": GroupSpec("joint", ("joint",), dim, M if moves else 0, NUM_MOVES,
-                                         M * per_ris, P if lams else 0, **lam, **prior)}
+            groups = {"joint": bounded("joint", ("joint",), dim, M if moves else 0, NUM_MOVES,
+                                       M * per_ris, P if lams else 0, prior_logits=logits,
+                                       prior_means=means)}
         else:
             sizes, ids = LocalSizes.from_config(a), a.agent_id_features
             groups = {
-                "uav": GroupSpec("uav", tuple(f"uav_{m}" for m in range(M)),
-                                 sizes.uav_dim + (M if ids else 0), 1 if moves else 0, NUM_MOVES,
-                                 per_ris, 0, **lam, prior_logits=prior["prior_logits"]),
-                "power": GroupSpec("power", tuple(f"power_{i}" for i in clustered),
-                                   sizes.power_dim + (P if ids else 0), 0, NUM_MOVES, 0,
-                                   1 if lams else 0, **lam,
-                                   prior_means=prior["prior_means"],
-                                   own_rewards=lams and a.power_credit == "served"),
+                "uav": bounded("uav", tuple(f"uav_{m}" for m in range(M)),
+                               sizes.uav_dim + (M if ids else 0), 1 if moves else 0, NUM_MOVES,
+                               per_ris, 0, prior_logits=logits),
+                "power": bounded("power", tuple(f"power_{i}" for i in clustered),
+                                 sizes.power_dim + (P if ids else 0), 0, NUM_MOVES, 0,
+                                 1 if lams else 0, prior_means=means,
+                                 own_rewards=lams and a.power_credit == "served"),
             }
         return cls(a.mode, M, layout.num_cells, K, clustered, moves, phases, lams, a.phase_mode,
                    a.phase_param, groups)

@@ -245,7 +245,7 @@ class Trainer:
         finished: list[dict] = []
         for t in range(slots):
             actions = {}
-            priors = self.env.prior_logits()  # the groups with prior logits (agents.move_prior)
+            priors = self.env.prior_logits()  # the groups with prior logits (agents.mask_illegal_moves)
             prior_means = self.env.prior_means()  # ... and prior means (agents.lam_prior)
             for name, actor in self.model.actors.items():
                 obs = self.obs[name]  # [N, A, D], normalised
