@@ -237,7 +237,7 @@ class BaselineConfig:
     """exhaustive search: fading draws per grid cell for the expected reward (shared by all
     cells: common random numbers)"""
     los_search_episodes: int = 16
-    """``los``: episodes simulated to choose its constant lambdas (baselines/los.py)"""
+    """``los``: episodes simulated to choose its constant lambdas (:mod:`marl_aris.task.los`)"""
     los_search_seed: int = 1
     """``los``: seed of those episodes (a stream of its own: never an evaluation's episodes)"""
     los_path: Literal["hover", "edge_users"] = "hover"
