@@ -126,11 +126,11 @@ def compare_case(name: str, overrides: dict, lam_mode: str, device: torch.device
         theta = (torch.rand(N, M, K, generator=gen, dtype=ref.dtype) * 2 - 1) * math.pi
         lam = 0.5 + 0.5 * torch.rand(N, I, generator=gen, dtype=ref.dtype).clamp(1e-3, 1 - 1e-3)
         if lam_mode == "search":
-            out_r = ref.step(move, theta, ref.lambda_search)
-            out_a = acc.step(move.to(acc.device), theta.to(acc.device), acc.lambda_search)
+            out_r = ref.step(Action(move, theta, ref.lambda_search))
+            out_a = acc.step(Action(move.to(acc.device), theta.to(acc.device), acc.lambda_search))
         else:
-            out_r = ref.step(move, theta, lam)
-            out_a = acc.step(move.to(acc.device), theta.to(acc.device), lam.to(acc.device))
+            out_r = ref.step(Action(move, theta, lam))
+            out_a = acc.step(Action(move.to(acc.device), theta.to(acc.device), lam.to(acc.device)))
         a = {k: getattr(out_a, k).cpu() for k in ("rates", "reward", "uav_xy", "lam",
                                                    "safety_violation", "qos_violation", "sic_ok")}
         worst["xy"] = max(worst["xy"], float((a["uav_xy"] - out_r.uav_xy).abs().max()))

@@ -102,7 +102,7 @@ def test_true_channels_do_not_depend_on_the_csi_setting():
         move = torch.randint(0, 5, (4, 1), generator=g)
         theta = torch.rand(4, 1, 6, generator=g) * 6.0 - 3.0
         lam = 0.5 + 0.5 * torch.rand(4, 2, generator=g)
-        a, b = perfect.step(move, theta, lam), noisy.step(move, theta, lam)
+        a, b = perfect.step(Action(move, theta, lam)), noisy.step(Action(move, theta, lam))
         assert torch.equal(a.rates, b.rates) and torch.equal(a.reward, b.reward)
         assert torch.equal(a.channels.g_br, b.channels.g_br)
         assert a.channels.estimate is None and b.channels.estimate is not None
@@ -148,7 +148,7 @@ def test_lambda_search_sees_the_estimated_gains_rates_the_true_ones(ris):
     true_gain, _ = sim.gains(out.channels, out.theta)
     assert torch.equal(seen[0][0], est_gain) and torch.equal(seen[0][1], est_int)
     assert not torch.allclose(est_gain, true_gain)
-    again = make({"system.ris": ris}).step(sim.hover(), theta, torch.full((sim.num_envs, 2), 0.7))
+    again = make({"system.ris": ris}).step(Action(sim.hover(), theta, torch.full((sim.num_envs, 2), 0.7)))
     assert torch.equal(out.rates, again.rates)  # rates on the true channel
 
 

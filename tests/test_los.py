@@ -196,7 +196,7 @@ def test_edge_users_path_reaches_distinct_edge_users_without_violations(config):
 
 def test_los_edge_users_path_beats_hover_at_hex8():
     """Flying to the edge users is worth reward at scale (the UAVs start 50-63 m from them)."""
-    over = {"baseline.los_search_episodes": 4}
+    over = {"baseline.los_search_episodes": 4, "system.cophase_targets": 1}
     hover = run_episodes(load_config("configs/hex8_uav3.yaml", over), LosPolicy(), 4, seed=5)
     fly = run_episodes(load_config("configs/hex8_uav3.yaml",
                                    {**over, "baseline.los_path": "edge_users"}), LosPolicy(), 4,

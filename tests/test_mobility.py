@@ -188,6 +188,6 @@ def test_simulator_two_uavs_separation_and_trajectory_hover():
     torch.testing.assert_close(out.reward, out.sum_rate * qos - 14.0)
     cfg_h = load_config(cfg, {"agents.trajectory": "hover"})
     sim_h = BatchedSimulator(cfg_h, num_envs=1, seed=0, prefetch=False)
-    out = sim_h.step(torch.tensor([[RIGHT, LEFT]]), torch.zeros(1, 2, 2), torch.full((1, 3), 0.8))
+    out = sim_h.step(Action(torch.tensor([[RIGHT, LEFT]]), torch.zeros(1, 2, 2), torch.full((1, 3), 0.8)))
     assert not out.safety_violation.any()
     assert out.uav_xy[0].tolist() == [[0.0, 30.0], [5.0, 30.0]]

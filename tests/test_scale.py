@@ -239,7 +239,13 @@ def test_parallel_env_api_at_hex16_uav4():
                                                     **{f"uav_{m}": (40,) for m in range(4)}}
     assert env.state().shape == (2 * 4 + 4 * 12 + 16 + 24,)
     obs, rewards, term, trunc, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
-    assert len(set(rewards.values())) == 1 and len(infos["uav_3"]["rates"]) == 24
+    # power_credit: served -- each power agent its own BS's part, the UAV agents the team reward
+    out = env._env.last
+    assert len({rewards[f"uav_{m}"] for m in range(4)}) == 1
+    assert rewards["uav_0"] == pytest.approx(float(out.reward[0]))
+    own = env.sim.bs_rewards(out)[0]
+    assert [rewards[a] for a in clustered] == pytest.approx(own.tolist())
+    assert len(infos["uav_3"]["rates"]) == 24 and "prior_logits" in infos["uav_3"]
 
 
 def test_vector_env_groups_at_hex16_uav4():

@@ -22,13 +22,13 @@ def make(overrides=None, n=3, seed=0, base=LAYOUT_A, **kwargs) -> BatchedSimulat
     return BatchedSimulator(load_config(None, over), num_envs=n, seed=seed, **kwargs)
 
 
-def actions(sim: BatchedSimulator, slot: int):
+def actions(sim: BatchedSimulator, slot: int) -> Action:
     """Deterministic per-slot actions: a move pattern, phases and lambdas."""
     g = torch.Generator().manual_seed(100 + slot)
     move = torch.randint(0, 5, (sim.num_envs, sim.M), generator=g)
     theta = (torch.rand(sim.num_envs, sim.M, sim.K, generator=g) * 2 - 1) * math.pi
     lam = 0.5 + 0.5 * torch.rand(sim.num_envs, sim.I, generator=g)
-    return move, theta, lam
+    return Action(move, theta, lam)
 
 
 def run(sim: BatchedSimulator, slots: int, start: int = 0):
@@ -315,8 +315,8 @@ def test_enforce_sic_caps_the_edge_rate():
     free = make(over, n=200, seed=3, prefetch=False)
     capped = make({**over, "system.enforce_sic": True}, n=200, seed=3, prefetch=False)
     lam = torch.full((200, 2), 0.55, dtype=torch.float64)
-    a = free.step(free.hover(), None, lam)
-    b = capped.step(capped.hover(), None, lam)
+    a = free.step(Action(free.hover(), None, lam))
+    b = capped.step(Action(capped.hover(), None, lam))
     torch.testing.assert_close(a.rates[:, :2], b.rates[:, :2])
     assert torch.all(b.rates[:, 2] <= a.rates[:, 2] + 1e-12)
     ok = a.sic_ok[:, 0]

@@ -145,7 +145,7 @@ def test_mobility_none_is_the_standing_simulator_bit_for_bit():
     for _ in range(5):
         move = torch.randint(0, 5, (4, 1), generator=g)
         theta = torch.rand(4, 1, 6, generator=g) * 6.0 - 3.0
-        oa, ob = a.step(move, theta, None), b.step(move, theta, None)
+        oa, ob = a.step(Action(move, theta, None)), b.step(Action(move, theta, None))
         assert torch.equal(oa.rates, ob.rates) and torch.equal(a.user_xy, a.user_home_xy)
 
 
