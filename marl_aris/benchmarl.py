@@ -29,9 +29,21 @@ Tasks (the scenario as ``marl-aris`` trains it; ``get_task(config={"overrides": 
   ``configs/hex16_uav4.yaml``: the hex layout at the paper's obstacle density, the marl_aris
   learner's action and observation settings).
 
-``get_from_yaml()`` builds the task from these definitions (there is no YAML file in BenchMARL's
-own ``conf/task`` folder for them); a ``path`` to a YAML file with an ``overrides`` mapping is
-read instead when given.
+``get_from_yaml()`` builds the task from these definitions; a ``path`` to a YAML file with an
+``overrides`` mapping is read instead when given (through the capped reader of every config,
+:func:`marl_aris.config.loader.load_yaml`).
+
+BenchMARL's own command line finds the tasks as ``marl_aris/paper``, ``marl_aris/hex8_uav3`` and
+``marl_aris/hex16_uav4``::
+
+    python -m benchmarl.run algorithm=mappo task=marl_aris/paper experiment.max_n_frames=6000
+
+The package ships their hydra task files (:data:`CONF_DIR`: ``task/marl_aris/<task>.yaml``, each
+``overrides: {}``) and a hydra search-path plugin (``hydra_plugins/marl_aris_benchmarl``) that
+hydra discovers in any installed package: when the search path is BenchMARL's, it appends
+:data:`CONF_DIR` and registers the tasks in BenchMARL's task registry (:func:`register`), so
+BenchMARL's YAML benchmarks and multiruns (``-m task=marl_aris/paper,marl_aris/hex8_uav3``) list
+them like its own.
 """
 
 from __future__ import annotations
@@ -40,12 +52,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import yaml
 from benchmarl.environments.common import Task, TaskClass
 from torchrl.data import Composite
 from torchrl.envs import EnvBase
 
 from marl_aris.config import Config, load_config
+from marl_aris.config.loader import MAX_YAML_DEPTH, load_yaml
 from marl_aris.envs.torchrl_env import ArisTorchRLEnv
 from marl_aris.errors import ConfigError
 
@@ -53,6 +65,9 @@ ENV_NAME = "marl_aris"
 """BenchMARL's environment name of these tasks"""
 TASK_KEYS = ("overrides",)
 """the keys a task config may have"""
+CONF_DIR = Path(__file__).resolve().parent / "benchmarl_conf"
+"""the hydra config folder of the tasks (``task/marl_aris/<task>.yaml``), appended to BenchMARL's
+search path by the ``marl_aris_benchmarl`` hydra plugin"""
 
 
 def base_overrides(task: str) -> dict:
@@ -63,6 +78,37 @@ def base_overrides(task: str) -> dict:
 
     cells, uavs = (int(x) for x in task.removeprefix("HEX").split("_UAV"))
     return ScalePoint(cells, uavs).overrides(load_config(None))
+
+
+def flat_overrides(overrides: Any, where: str) -> dict[str, Any]:
+    """``{"dotted.key": value}`` from a task's ``overrides``: dotted keys, nested mappings (as
+    hydra's ``+task.overrides.scenario.slots=32`` builds them) or both; at most
+    :data:`~marl_aris.config.loader.MAX_YAML_DEPTH` levels, as every config."""
+    if overrides is None:
+        return {}
+    if not isinstance(overrides, dict):
+        raise ConfigError(f"{where}: overrides must be a mapping of config keys, got "
+                          f"{type(overrides).__name__}")
+    out: dict[str, Any] = {}
+    stack = [(str(k), v, 1) for k, v in overrides.items()]
+    while stack:
+        key, value, depth = stack.pop()
+        if depth > MAX_YAML_DEPTH:
+            raise ConfigError(f"{where}: overrides nested deeper than {MAX_YAML_DEPTH} levels")
+        if isinstance(value, dict):
+            stack.extend((f"{key}.{k}", v, depth + 1) for k, v in value.items())
+        else:
+            out[key] = value
+    return out
+
+
+def register() -> None:
+    """Add the tasks to BenchMARL's task registry (``benchmarl.environments.task_config_registry``,
+    names ``marl_aris/<task>``), which its hydra entry point resolves ``task=`` against; done on
+    import of this module."""
+    from benchmarl.environments import task_config_registry
+
+    task_config_registry.update({f"{ENV_NAME}/{task.name.lower()}": task for task in MarlArisTask})
 
 
 class MarlArisClass(TaskClass):
@@ -76,13 +122,18 @@ class MarlArisClass(TaskClass):
             raise ConfigError(f"marl_aris BenchMARL task {name}: unknown keys {unknown} "
                               f"(a task config has {', '.join(TASK_KEYS)})")
         super().__init__(name, config)
-        self.cfg: Config = load_config(None, {**base_overrides(name), **(config.get("overrides") or {})})
+        overrides = flat_overrides(config.get("overrides"), f"marl_aris BenchMARL task {name}")
+        self.cfg: Config = load_config(None, {**base_overrides(name), **overrides})
         if self.cfg.agents.mode != "per_entity":
             raise ConfigError(f"marl_aris BenchMARL task {name}: agents.mode must be per_entity "
                               "(BenchMARL's groups are the power and uav agents)")
 
     def get_env_fun(self, num_envs: int, continuous_actions: bool, seed: int | None,
                     device) -> Callable[[], EnvBase]:
+        if not continuous_actions:
+            raise ConfigError(f"marl_aris BenchMARL task {self.name}: the actions are continuous only "
+                              "(continuous_actions=False: use a continuous-action algorithm, e.g. "
+                              "MAPPO, IPPO, MASAC)")
         cfg = self.cfg
         return lambda: ArisTorchRLEnv(cfg, num_envs=num_envs, device=device, seed=seed)
 
@@ -140,5 +191,13 @@ class MarlArisTask(Task):
         ``path``."""
         config: dict = {}
         if path is not None:
-            config = yaml.safe_load(Path(path).read_text()) or {}
+            where = f"BenchMARL task file {str(path)!r}"
+            if not Path(path).is_file():
+                raise ConfigError(f"{where} does not exist")
+            config = load_yaml(Path(path).read_text(errors="replace"), where) or {}
+            if not isinstance(config, dict):
+                raise ConfigError(f"{where} must hold a mapping (overrides: ...)")
         return self.get_task(config=config)
+
+
+register()

@@ -4,8 +4,10 @@ Gymnasium vector env, max_cycles, reset infos, the live view and the thread poli
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,6 +19,7 @@ from marl_aris.envs.vector import VectorEnv
 from marl_aris.errors import ConfigError
 from marl_aris.wrappers import FlatActions, FlatCodec, FlatParallelActions, FlatVectorEnv
 
+ROOT = Path(__file__).resolve().parents[1]
 SHORT = {"scenario.slots": 6}
 PER_ENTITY = {**SHORT, "agents.mode": "per_entity"}
 DEVICES = ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(),
@@ -132,6 +135,68 @@ def test_benchmarl_tasks_and_their_checks():
         MarlArisTask.PAPER.get_task(config={"num_envs": 3})
     with pytest.raises(ConfigError, match="per_entity"):
         MarlArisTask.PAPER.get_task(config={"overrides": {"agents.mode": "joint"}})
+
+
+@needs_benchmarl
+def test_benchmarl_task_config_limits_and_action_type():
+    from marl_aris.benchmarl import MarlArisTask
+
+    deep = node = {}
+    for _ in range(5000):  # a RecursionError before the task config went through the limits
+        node["a"] = node = {}
+    with pytest.raises(ConfigError, match="nested deeper than 32"):
+        MarlArisTask.PAPER.get_task(config={"overrides": deep})
+    with pytest.raises(ConfigError, match="scenario.slots: must be > 0"):
+        MarlArisTask.PAPER.get_task(config={"overrides": {"scenario": {"slots": 0}}})
+    with pytest.raises(ConfigError, match="must be a mapping"):
+        MarlArisTask.PAPER.get_task(config={"overrides": [1]})
+    task = MarlArisTask.HEX8_UAV3.get_task(config={"overrides": {"scenario": {"slots": 7}}})
+    assert (task.cfg.scenario.slots, task.cfg.scenario.num_cells) == (7, 8)  # nested keeps the base
+    with pytest.raises(ConfigError, match="continuous only"):
+        task.get_env_fun(2, False, 0, "cpu")
+
+
+@needs_benchmarl
+def test_benchmarl_task_file_goes_through_the_capped_reader(tmp_path):
+    from marl_aris.benchmarl import MarlArisTask
+
+    bomb = tmp_path / "bomb.yaml"
+    bomb.write_text("a: &a [x, x, x, x, x, x, x, x, x, x]\n"
+                    + "".join(f"{c}: &{c} [{', '.join(['*' + p] * 10)}]\n"
+                              for p, c in zip("abcdefgh", "bcdefghi")) + "overrides: {}\n")
+    with pytest.raises(ConfigError, match="refused"):
+        MarlArisTask.PAPER.get_from_yaml(str(bomb))
+    good = tmp_path / "task.yaml"
+    good.write_text("overrides: {scenario.slots: 9}\n")
+    assert MarlArisTask.PAPER.get_from_yaml(str(good)).cfg.scenario.slots == 9
+
+
+@needs_benchmarl
+def test_benchmarl_command_line_finds_the_tasks(tmp_path):
+    """``python -m benchmarl.run algorithm=mappo task=marl_aris/paper`` (BenchMARL's hydra entry
+    point) finds the shipped task file through the package's hydra plugin and trains a tiny
+    budget; the scale tasks resolve the same way (composed in-process)."""
+    from benchmarl.hydra_config import load_task_config_from_hydra
+    from hydra import compose, initialize_config_module
+
+    with initialize_config_module("benchmarl.conf", version_base=None):
+        for name in ("marl_aris/hex8_uav3", "marl_aris/hex16_uav4"):
+            cfg = compose("config", overrides=["algorithm=mappo", f"task={name}",
+                                               "+task.overrides.scenario.slots=5"])
+            task = load_task_config_from_hydra(cfg.task, name)
+            assert task.cfg.scenario.slots == 5 and task.cfg.scenario.layout == "hex"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run(
+        [sys.executable, "-m", "benchmarl.run", "algorithm=mappo", "task=marl_aris/paper",
+         "experiment.max_n_frames=32", "experiment.on_policy_collected_frames_per_batch=32",
+         "experiment.on_policy_n_envs_per_worker=2", "experiment.on_policy_n_minibatch_iters=1",
+         "experiment.on_policy_minibatch_size=16", "experiment.loggers=[]",
+         "experiment.evaluation=False", "experiment.render=False", f"hydra.run.dir={tmp_path}",
+         "+task.overrides.scenario.slots=16"], cwd=tmp_path, env=env, capture_output=True,
+        text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "Task: marl_aris/paper" in done.stdout
+    assert list(tmp_path.glob("mappo_paper_mlp__*"))  # BenchMARL's run folder, in hydra's
 
 
 @needs_benchmarl
