@@ -1,4 +1,6 @@
-"""BenchMARL tasks over the batched TorchRL env (``pip install 'marl-aris[benchmarl]'``).
+"""BenchMARL tasks over the batched TorchRL env (``pip install 'marl-aris[benchmarl]'``, then
+``pip install --no-deps 'benchmarl>=1.5,<1.6'``: BenchMARL's torchvision requirement would replace
+a CPU torch, see docs/libraries.md).
 
 :class:`MarlArisTask` enumerates the package's scenarios as BenchMARL tasks; BenchMARL's
 algorithms then run on them by its usual entry point::
@@ -52,7 +54,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from benchmarl.environments.common import Task, TaskClass
+try:
+    from benchmarl.environments.common import Task, TaskClass
+except ModuleNotFoundError as exc:  # the extra holds BenchMARL's requirements, not BenchMARL
+    raise ModuleNotFoundError(f"{exc}: marl_aris.benchmarl needs BenchMARL, pip install --no-deps "
+                              "'benchmarl>=1.5,<1.6' after the benchmarl extra (docs/libraries.md)",
+                              name=exc.name) from None
 from torchrl.data import Composite
 from torchrl.envs import EnvBase
 
