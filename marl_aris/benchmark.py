@@ -21,6 +21,7 @@ from __future__ import annotations
 import time
 
 import torch
+from tqdm import tqdm
 
 from marl_aris.config import Config, load_config
 from marl_aris.contract import LAM_HIGH, LAM_LOW, NUM_MOVES, GroupAction
@@ -140,7 +141,7 @@ def noise_bound(cfg: Config, num_envs: int, steps: int, device: torch.device,
 
 
 def run_benchmark(cfg: Config, device: torch.device, quick: bool = False,
-                  num_envs: int | None = None) -> dict:
+                  num_envs: int | None = None, progress: bool = False) -> dict:
     """Every figure of the module docstring, measured one after the other in this process.
 
     Args:
@@ -149,21 +150,28 @@ def run_benchmark(cfg: Config, device: torch.device, quick: bool = False,
         quick: a few seconds in all (fewer steps, N = 256, training with two environments): for
             tests, not for figures.
         num_envs: N of the batched simulator and vector env (default 4096, quick 256).
+        progress: a progress bar over the five measurements on a terminal (stderr).
     """
     N = num_envs or (256 if quick else 4096)
     pz_steps = 300 if quick else 3000
     batch_steps = 8 if quick else 40
     train_steps = cfg.scenario.slots  # one round of episodes of every training environment
     tic = time.perf_counter()
-    pz = pettingzoo_steps_per_s(cfg, pz_steps, device)
-    batched, prefetch = batched_steps_per_s(cfg, N, batch_steps, device)
-    vector = vector_env_steps_per_s(cfg, N, batch_steps, device)
-    noise_steps, samples = noise_bound(cfg, N, batch_steps, device)
-    from marl_aris.train.trainer import training_throughput
+    with tqdm(total=5, desc="bench", unit="figure", disable=None if progress else True) as bar:
+        pz = pettingzoo_steps_per_s(cfg, pz_steps, device)
+        bar.update()
+        batched, prefetch = batched_steps_per_s(cfg, N, batch_steps, device)
+        bar.update()
+        vector = vector_env_steps_per_s(cfg, N, batch_steps, device)
+        bar.update()
+        noise_steps, samples = noise_bound(cfg, N, batch_steps, device)
+        bar.update()
+        from marl_aris.train.trainer import training_throughput
 
-    # quick: one round of two environments instead of train.num_envs (a smoke test)
-    train_cfg = load_config(cfg, {"train.num_envs": min(cfg.train.num_envs, 2)}) if quick else cfg
-    train = training_throughput(train_cfg, train_steps, device)
+        # quick: one round of two environments instead of train.num_envs (a smoke test)
+        train_cfg = load_config(cfg, {"train.num_envs": min(cfg.train.num_envs, 2)}) if quick else cfg
+        train = training_throughput(train_cfg, train_steps, device)
+        bar.update()
     return {
         "pettingzoo_env_steps_per_s": pz,
         "batched_env_steps_per_s": batched,

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from marl_aris.config import Config, load_config
 from marl_aris.policies import Policy
@@ -59,16 +60,20 @@ def run_episodes(
     device: str | torch.device = "cpu",
     max_batch: int = 256,
     hook: StepHook | None = None,
+    progress: bool = False,
 ) -> EpisodeStats:
     """Run ``episodes`` full episodes of ``policy`` and collect :class:`EpisodeStats`.
 
     The simulator of batch b is seeded from ``seed`` and b, the policy from a separate stream, so
-    results are reproducible and different seeds give independent fading.
+    results are reproducible and different seeds give independent fading. ``progress``: a
+    progress bar in episodes (fractions as the slots of a batch pass) on a terminal (stderr).
     """
     cfg = policy_config(cfg, policy)
     seeds = np.random.SeedSequence(seed).generate_state(2 * math.ceil(episodes / max_batch))
     chunks: list[dict[str, np.ndarray]] = []
     user_names: list[str] = []
+    bar = tqdm(total=episodes, desc="evaluate", unit="ep", disable=None if progress else True,
+               bar_format="{l_bar}{bar}| {n:.1f}/{total} [{elapsed}<{remaining}]")
     for b, start in enumerate(range(0, episodes, max_batch)):
         n = min(max_batch, episodes - start)
         sim = BatchedSimulator(cfg, num_envs=n, device=device, seed=int(seeds[2 * b]))
@@ -87,6 +92,7 @@ def run_episodes(
             rates += out.rates
             if hook is not None:
                 hook(sim, out, start)
+            bar.update(n / sim.T)
         sim.close()
         T = float(sim.T)
         chunks.append({
@@ -97,6 +103,7 @@ def run_episodes(
             "safety": acc["safety"].cpu().numpy(),
             "sic": (acc["sic"] / T).cpu().numpy(),
         })
+    bar.close()
     cat = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
     return EpisodeStats(cat["reward"], cat["sum_rate"], cat["rates"], cat["qos"], cat["safety"],
                         cat["sic"], user_names)

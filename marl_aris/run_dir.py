@@ -13,6 +13,8 @@ file                   content
 ``error.txt``          a failed sweep job's traceback (:data:`ERROR_NAME`)
 ``training.rrd``       ``train --rerun``'s recording of the curves (:data:`TRAINING_RRD_NAME`)
 ``rollouts/``          ``train --record-every``'s episode recordings (:data:`ROLLOUTS_DIR`)
+``tensorboard/``       ``train --logger tensorboard``'s event files (:data:`TENSORBOARD_DIR`)
+``wandb/``             ``train --logger wandb``'s W&B run (offline or synced)
 ``.marl-aris.lock``    the one-writer lock of a run, sweep or reproduction folder
                        (:mod:`marl_aris.runlock`, :data:`LOCK_NAME`)
 =====================  ======================================================================
@@ -37,6 +39,7 @@ JOB_INFO_NAME = "job.json"
 ERROR_NAME = "error.txt"
 TRAINING_RRD_NAME = "training.rrd"
 ROLLOUTS_DIR = "rollouts"
+TENSORBOARD_DIR = "tensorboard"
 LOCK_NAME = ".marl-aris.lock"
 """the lock file of a run, sweep or reproduction folder (it stays; its content is the last
 holder's ``<pid> <host>``)"""

@@ -22,6 +22,8 @@ def register(sub) -> None:
     p.add_argument("--quick", action="store_true",
                    help="a few seconds with fewer steps (a smoke test, not for figures)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (shown on a terminal only, on stderr)")
     add_set_argument(p)
     add_device_argument(p)
     p.set_defaults(func=run)
@@ -38,7 +40,8 @@ def run(args: argparse.Namespace) -> int:
     device = resolve_device(args.device, cfg)
     from marl_aris.benchmark import run_benchmark
 
-    result = run_benchmark(cfg, device, quick=args.quick, num_envs=args.num_envs)
+    result = run_benchmark(cfg, device, quick=args.quick, num_envs=args.num_envs,
+                           progress=not args.no_progress)
     if args.json:
         print(json.dumps(result, indent=2))
         return 0

@@ -24,6 +24,8 @@ def register(sub) -> None:
     p.add_argument("--episodes", type=int, default=10, help="episodes to run (default 10)")
     p.add_argument("--seed", type=seed, default=0, help="evaluation seed (default 0)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (shown on a terminal only, on stderr)")
     add_set_argument(p)
     add_device_argument(p)
     p.set_defaults(func=run)
@@ -37,7 +39,8 @@ def run(args: argparse.Namespace) -> int:
     policy = make_policy(args.policy, source)
     from marl_aris.evaluation import run_episodes, summarize
 
-    stats = run_episodes(source.config, policy, args.episodes, args.seed, device)
+    stats = run_episodes(source.config, policy, args.episodes, args.seed, device,
+                         progress=not args.no_progress)
     summary = summarize(stats, args.policy, args.seed)
     if policy.variant:
         summary["variant"] = policy.variant

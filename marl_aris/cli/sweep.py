@@ -16,6 +16,8 @@ import signal
 import sys
 from pathlib import Path
 
+from tqdm import tqdm
+
 from marl_aris.cli.common import add_device_argument, add_set_argument, check_out_dir
 from marl_aris.config import load_config
 from marl_aris.run_dir import ERROR_NAME
@@ -53,6 +55,8 @@ def register(sub) -> None:
                         "1 with a GPU)")
     p.add_argument("--gpus-per-job", type=_amount(positive=False), default=None,
                    help="GPUs a job occupies (default 1 for cuda jobs, else 0; fractions share)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar over the jobs (shown on a terminal only, on stderr)")
     add_set_argument(p)
     add_device_argument(p)
     p.set_defaults(func=run)
@@ -123,17 +127,20 @@ def _sweep(args: argparse.Namespace, jobs: list, out: Path, device: str) -> int:
 
     results: dict[str, JobResult] = {}
     order = [j.name for j in jobs]
+    bar = tqdm(total=len(jobs), desc="sweep", unit="job", disable=True if args.no_progress else None)
 
     def on_result(res: JobResult) -> None:
         results[res.job.name] = res
         n = len(results)
         if res.status == "failed":
-            print(f"[{n}/{len(jobs)}] FAILED {res.job.name}: {res.error} "
-                  f"(traceback in {res.job.run_dir / ERROR_NAME})")
+            bar.write(f"[{n}/{len(jobs)}] FAILED {res.job.name}: {res.error} "
+                      f"(traceback in {res.job.run_dir / ERROR_NAME})", file=sys.stdout)
         else:
             where = f" on {res.backend}" + (f"@{res.host}" if res.host else "") if res.backend else ""
             verb = "finished earlier" if res.status == "skipped" else "done"
-            print(f"[{n}/{len(jobs)}] {verb} {res.job.name} ({res.wall_s:.1f} s{where})")
+            bar.write(f"[{n}/{len(jobs)}] {verb} {res.job.name} ({res.wall_s:.1f} s{where})",
+                      file=sys.stdout)
+        bar.update()
         write_results([results[k] for k in order if k in results], out)
 
     handler = logging.StreamHandler(sys.stdout)
@@ -148,6 +155,7 @@ def _sweep(args: argparse.Namespace, jobs: list, out: Path, device: str) -> int:
         final = run_jobs(jobs, backend=args.backend, address=args.address, max_workers=args.workers,
                          resources=_resources(args, device), on_result=on_result)
     finally:
+        bar.close()
         signal.signal(signal.SIGTERM, previous)
         logger.removeHandler(handler)
     paths = write_results(final, out)

@@ -1,7 +1,8 @@
 """``marl-aris train CONFIG``: train MO-PPO into a run folder (SPEC.md section 7).
 
 Writes ``config.yaml`` (resolved), ``metrics.csv`` (a row per episode), ``updates.csv`` (a row per
-PPO update), ``checkpoint.pt`` (atomic) and ``summary.json`` into ``--out``, with a progress bar.
+PPO update), ``checkpoint.pt`` (atomic) and ``summary.json`` into ``--out``, with a progress bar;
+the same curves to TensorBoard (the default when it is installed) or W&B with ``--logger``.
 ``--resume`` continues an interrupted run from its last complete checkpoint.
 """
 
@@ -20,6 +21,7 @@ from marl_aris.cli.common import (
 from marl_aris.config import load_config
 from marl_aris.device import resolve_device
 from marl_aris.errors import UserError
+from marl_aris.train.loggers import LOGGERS, build_loggers, default_loggers
 
 RUNS_DIR = Path("runs")
 """parent of the default run folders, ``runs/<config name>-seed<N>``"""
@@ -36,6 +38,11 @@ def register(sub) -> None:
                    help="continue the run in --out from its last complete checkpoint (a folder "
                         "without one starts afresh)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--logger", action="append", choices=LOGGERS, default=None,
+                   help="where the training curves go besides metrics.csv and updates.csv, "
+                        "repeatable: csv (the CSV files only), tensorboard (RUN/tensorboard), "
+                        "wandb (RUN/wandb; WANDB_MODE=offline works offline); default: "
+                        "tensorboard when it is installed")
     p.add_argument("--rerun", action="store_true",
                    help="log every metrics row to RUN/training.rrd on an 'episode' timeline")
     p.add_argument("--record-every", type=int, default=None, metavar="N",
@@ -47,11 +54,11 @@ def register(sub) -> None:
 
 
 def build_callbacks(args: argparse.Namespace, cfg, out: Path) -> list:
-    """Trainer callbacks requested on the command line: ``--rerun`` and ``--record-every N``
-    (:mod:`marl_aris.record.training`)."""
+    """Trainer callbacks requested on the command line: ``--logger`` (:mod:`marl_aris.train.loggers`),
+    ``--rerun`` and ``--record-every N`` (:mod:`marl_aris.record.training`)."""
     from marl_aris.record.training import RolloutRecorder, TrainingLogger
 
-    callbacks: list = []
+    callbacks: list = build_loggers(args.logger or default_loggers(), cfg, out)
     if args.rerun:
         callbacks.append(TrainingLogger(out))
     if args.record_every is not None:

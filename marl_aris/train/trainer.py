@@ -123,7 +123,7 @@ class Trainer:
         cfg: the run's config (``cfg.train`` holds the hyperparameters).
         out_dir: the run folder.
         device: torch device (None: ``cfg.train.device``).
-        callbacks: objects with optional ``on_episode(row)``, ``on_update(trainer)``, ``close()``.
+        callbacks: objects with the optional methods of :func:`train`'s ``callbacks``.
         progress: show a progress bar.
 
     Attributes:
@@ -342,6 +342,9 @@ class Trainer:
         T = cfg.scenario.slots
         start, start_steps = time.perf_counter(), self.env_steps
         try:
+            for cb in self.callbacks:
+                if hasattr(cb, "on_start"):  # the checkpoint (if any) is loaded
+                    cb.on_start(self)
             while self.episodes_done < t.episodes:
                 tic = time.perf_counter()
                 used = min(t.num_envs, t.episodes - self.episodes_done)  # fixed within a round
@@ -362,6 +365,9 @@ class Trainer:
                             env_steps=self.env_steps, wall_s=round(wall, 3),
                             steps_per_s=used * slots / (time.perf_counter() - tic))
                 update_writer.writerow(diag)
+                for cb in self.callbacks:
+                    if hasattr(cb, "on_update_row"):
+                        cb.on_update_row(dict(diag))
                 if finished:  # the environments have just reset: a point to resume from
                     rounds = math.ceil(self.episodes_done / t.num_envs)
                     if self.episodes_done >= t.episodes or rounds % t.checkpoint_every == 0:
@@ -551,8 +557,10 @@ def train(cfg: Config, out_dir: str | Path, resume: bool = False,
         resume: continue the run in ``out_dir`` from its checkpoint (from scratch if it has none).
         device: torch device (None: ``cfg.train.device``).
         progress: show a progress bar (episode, reward, sum rate, steps/s).
-        callbacks: objects with optional ``on_episode(row)`` (after each metrics.csv row),
-            ``on_update(trainer)`` (after each update; see :class:`Trainer`) and ``close()``.
+        callbacks: objects with optional ``on_start(trainer)`` (before the first rollout, the
+            checkpoint loaded), ``on_episode(row)`` (after each metrics.csv row),
+            ``on_update_row(row)`` (after each updates.csv row), ``on_update(trainer)`` (after
+            each update; see :class:`Trainer`) and ``close()`` (:mod:`marl_aris.train.loggers`).
 
     On the CPU, run it with one torch intra-op thread (:func:`marl_aris.device.resolve_device`,
     as every ``marl-aris`` command does): the networks are small and a second thread only adds
