@@ -9,7 +9,9 @@ status 2 on the command line) and writes nothing, so a ``train --resume`` starte
 running one, a scheduler's retry or a rerun sweep can no longer cut ``metrics.csv`` under the
 first.
 
-The lock is ``fcntl.flock(LOCK_EX | LOCK_NB)`` on :data:`LOCK_NAME` in the folder. The kernel
+The lock is ``fcntl.flock(LOCK_EX | LOCK_NB)`` on :data:`LOCK_NAME` in the folder, opened with
+``O_NOFOLLOW`` and required to be a regular file with one link (a symlink, FIFO or hard link
+planted at its name is a one-line error, and nothing it points to is truncated). The kernel
 drops it when the process ends, however it ends (``kill -9``, the OOM killer), so the file a dead
 holder leaves never blocks anyone: it only records the last holder's pid and host. The holder
 then removes the temporary files that killed writers left in the folder
@@ -26,6 +28,7 @@ import errno
 import fcntl
 import os
 import socket
+import stat
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -105,12 +108,24 @@ def _acquire(folder: Path) -> int:
     for _ in range(ATTEMPTS):
         try:
             folder.mkdir(parents=True, exist_ok=True)
-            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
+            # never through a symlink planted at the lock file's name (its target would be
+            # truncated), never blocking on a FIFO
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | os.O_NOFOLLOW | os.O_NONBLOCK,
+                         0o666)
         except FileNotFoundError:  # the folder was removed between mkdir and open
             continue
         except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                raise UserError(f"run folder {str(folder)!r} cannot be locked: {str(path)!r} is a "
+                                "symbolic link, not a lock file; remove it") from None
             raise UserError(f"run folder {str(folder)!r} cannot be locked: cannot open "
                             f"{str(path)!r} ({exc.strerror or exc})") from None
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode) or st.st_nlink != 1:
+            os.close(fd)  # a FIFO, device or hard link to another file: not ours to truncate
+            kind = "a hard link to another file" if stat.S_ISREG(st.st_mode) else "not a regular file"
+            raise UserError(f"run folder {str(folder)!r} cannot be locked: {str(path)!r} is {kind}, "
+                            "not a lock file; remove it")
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:

@@ -88,9 +88,36 @@ def _nan_wall_time(data):
     return "progress.wall_s is nan"
 
 
+def _alias_bomb_in_config(data):
+    node = ["x"] * 10
+    for _ in range(9):  # one list shared ten times per level: 10^9 leaves, a few hundred bytes
+        node = [node] * 10
+    data["config"]["scenario"]["obstacles"] = node
+    return "its config is refused: more than 100,000 values once its aliases are expanded"
+
+
+def _self_containing_config(data):
+    loop = []
+    loop.append(loop)
+    data["config"]["scenario"]["obstacles"] = loop
+    return "its config is refused: an alias refers to a collection that contains it"
+
+
+def _negative_variance(data):
+    stats = data["normalizers"]["obs"]["joint"]
+    stats["var"] = -stats["var"]
+    return "normalizers.obs.joint.var holds negative values"
+
+
+def _negative_count(data):
+    data["normalizers"]["obs"]["joint"]["count"] = -3.0
+    return "normalizers.obs.joint.count is -3.0; it must be a number > 0"
+
+
 @pytest.mark.parametrize("damage", [_nan_weight, _complex_weight, _inf_in_optimizer,
                                     _negative_episodes, _too_many_episodes, _float_updates,
-                                    _nan_wall_time])
+                                    _nan_wall_time, _alias_bomb_in_config, _self_containing_config,
+                                    _negative_variance, _negative_count])
 def test_a_damaged_checkpoint_is_refused_by_name(trained, tmp_path, capsys, damage):
     config, run = trained
     data = torch.load(run / CHECKPOINT_NAME, weights_only=True)
@@ -139,3 +166,17 @@ def test_a_full_disk_during_training_names_the_run_folder(trained, tmp_path, mon
     assert main(["train", str(config), "--out", str(out), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert err == f"marl-aris train: error: {out}: No space left on device\n"
+
+
+def test_the_value_checks_visit_a_shared_or_self_containing_container_once():
+    from marl_aris.train.checkpoint import check_values
+
+    node = [torch.zeros(1)] * 10
+    for _ in range(12):  # 10^13 leaves if expanded
+        node = [node] * 10
+    loop: list = [torch.zeros(1)]
+    loop.append(loop)
+    check_values({"rng": node, "other": loop}, "x.pt")  # returns at once
+    node[0][0][0][0][0][0][0][0][0][0][0][0][0] = torch.tensor([float("nan")])
+    with pytest.raises(CheckpointError, match="holds NaN"):
+        check_values({"rng": node}, "x.pt")

@@ -21,6 +21,7 @@ import pytest
 import yaml
 
 from marl_aris.cli import main
+from marl_aris.errors import UserError
 from marl_aris.io import atomic_write_text, remove_dead_temporaries, writer_pid
 from marl_aris.runlock import LOCK_NAME, RunFolderBusy, hold_run_folder
 
@@ -262,3 +263,19 @@ def test_sweep_and_reproduce_refuse_a_busy_output_folder_before_any_work(tmp_pat
         assert sorted(p.name for p in folder.iterdir()) == [LOCK_NAME]
     finally:
         _stop(holder)
+
+
+@pytest.mark.parametrize("plant", ["symlink", "hardlink", "fifo"])
+def test_a_lock_file_planted_as_a_link_or_fifo_is_refused_and_its_target_untouched(tmp_path, plant):
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious\n")
+    run = tmp_path / "run"
+    run.mkdir()
+    lock = run / LOCK_NAME
+    {"symlink": lambda: lock.symlink_to(victim), "hardlink": lambda: os.link(victim, lock),
+     "fifo": lambda: os.mkfifo(lock)}[plant]()
+    with pytest.raises(UserError, match="not a lock file; remove it") as info:
+        with hold_run_folder(run):
+            pass
+    assert len(str(info.value).splitlines()) == 1
+    assert victim.read_text() == "precious\n"

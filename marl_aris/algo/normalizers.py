@@ -13,6 +13,8 @@ parallel-variance formula of Chan et al. (1979)::
 
 from __future__ import annotations
 
+import math
+
 import torch
 
 VAR_EPS = 1e-8
@@ -82,11 +84,21 @@ class RunningMeanStd:
         return {"mean": self.mean.clone(), "var": self.var.clone(), "count": float(self.count)}
 
     def load_state_dict(self, state: dict) -> None:
-        """Restore :meth:`state_dict`; a shape that differs is a ValueError naming both."""
+        """Restore :meth:`state_dict`. Statistics no update produces are a ValueError naming the
+        entry: a shape that differs (both named), a negative or non-finite variance, a count
+        that is not a finite number > 0 (every update adds to :data:`COUNT_INIT`)."""
         mean = torch.as_tensor(state["mean"])
+        var = torch.as_tensor(state["var"])
         if tuple(mean.shape) != self.shape:
             raise ValueError(f"normaliser shape {list(mean.shape)} does not match {list(self.shape)}")
+        if tuple(var.shape) != self.shape:
+            raise ValueError(f"normaliser variance shape {list(var.shape)} does not match {list(self.shape)}")
+        if var.is_complex() or not bool((var >= 0).all()) or not bool(torch.isfinite(var).all()):
+            raise ValueError("normaliser variance holds negative or non-finite values")
+        count = state["count"]
+        if isinstance(count, bool) or not isinstance(count, (int, float)) or not 0 < count < math.inf:
+            raise ValueError(f"normaliser count is {count!r}; it must be a finite number > 0")
         self.mean = mean.to(self.mean)
-        self.var = torch.as_tensor(state["var"]).to(self.var)
-        self.count = float(state["count"])
+        self.var = var.to(self.var)
+        self.count = float(count)
         self._refresh()

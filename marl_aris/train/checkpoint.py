@@ -13,8 +13,10 @@ import math
 from pathlib import Path
 
 import torch
+import yaml
 
-from marl_aris.errors import CheckpointError
+from marl_aris.config.loader import load_yaml
+from marl_aris.errors import CheckpointError, ConfigError
 from marl_aris.io import atomic_write_bytes
 
 FORMAT = "marl_aris.checkpoint.v1"
@@ -41,14 +43,35 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise CheckpointError(f"{str(p)!r} is not a marl_aris checkpoint (format {FORMAT})")
     entry(data, p, "config", kind=dict)
-    check_values(data, p)
+    data["config"] = _capped_config(data["config"], p)
+    try:
+        check_values(data, p)
+    except RecursionError:
+        raise CheckpointError(f"checkpoint {str(p)!r} is damaged: nested too deeply") from None
     return data
+
+
+def _capped_config(config: dict, path: Path) -> dict:
+    """The stored config through the capped YAML reader of every config
+    (:func:`marl_aris.config.loader.load_yaml`) before anything walks it: a pickle may share one
+    list among many entries (a "billion laughs" of references, a few hundred bytes), which YAML
+    writes as anchors and aliases, not copies, so the reader's limits refuse it unexpanded."""
+    where = f"checkpoint {str(path)!r} is damaged: its config"
+    try:
+        text = yaml.safe_dump(config, sort_keys=False)
+    except (yaml.YAMLError, RecursionError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{where} holds values no config has ({type(exc).__name__})") from None
+    try:
+        return load_yaml(text, "its config")
+    except ConfigError as exc:
+        raise CheckpointError(f"checkpoint {str(path)!r} is damaged: {exc}") from None
 
 
 def check_values(data: dict, path: str | Path) -> None:
     """Refuse what no training run writes, naming the entry: a complex tensor (torch would load
     it into real weights with a warning, dropping the imaginary part), a NaN or infinite
-    tensor element or number, and impossible ``progress`` counters (negative, not integers, more
+    tensor element or number, normaliser statistics no update gives (a negative variance, a
+    count <= 0), and impossible ``progress`` counters (negative, not integers, more
     episodes than ``train.episodes``, a negative wall time).
 
     Raises:
@@ -66,6 +89,7 @@ def check_values(data: dict, path: str | Path) -> None:
             raise CheckpointError(f"{where}: {name} is complex ({value!r})")
         elif isinstance(value, float) and not math.isfinite(value):
             raise CheckpointError(f"{where}: {name} is {value!r}")
+    _check_normalizers(data.get("normalizers"), "normalizers", where)
     progress = data.get("progress")
     if not isinstance(progress, dict):
         return  # a checkpoint without counters (not one of the trainer's)
@@ -89,14 +113,38 @@ def check_values(data: dict, path: str | Path) -> None:
         raise CheckpointError(f"{where}: progress.wall_s is {wall!r}; it must be a number >= 0")
 
 
-def _leaves(node, name: str):
-    """``(dotted name, value)`` of every non-container entry of a loaded checkpoint."""
+def _check_normalizers(node, name: str, where: str) -> None:
+    """Running statistics (``{"mean", "var", "count"}``, :mod:`marl_aris.algo.normalizers`)
+    anywhere under ``normalizers``: a variance no update gives (negative) or a count that is not
+    a number > 0 is refused by name."""
+    if not isinstance(node, dict):
+        return
+    if {"mean", "var", "count"} <= set(node):
+        var, count = node["var"], node["count"]
+        if isinstance(var, torch.Tensor) and not var.is_complex() and bool((var < 0).any()):
+            raise CheckpointError(f"{where}: {name}.var holds negative values (a variance is >= 0)")
+        if isinstance(count, bool) or not isinstance(count, (int, float)) or not count > 0:
+            raise CheckpointError(f"{where}: {name}.count is {count!r}; it must be a number > 0")
+        return
+    for key, value in node.items():
+        _check_normalizers(value, f"{name}.{key}", where)
+
+
+def _leaves(node, name: str, seen: set[int] | None = None):
+    """``(dotted name, value)`` of every non-container entry of a loaded checkpoint, each
+    container once (a pickle may share one container among many entries, or nest one in
+    itself: the walk stays as long as the file, never its expansion)."""
+    seen = set() if seen is None else seen
+    if isinstance(node, (dict, list, tuple)):
+        if id(node) in seen:
+            return
+        seen.add(id(node))
     if isinstance(node, dict):
         for key, value in node.items():
-            yield from _leaves(value, f"{name}.{key}" if name else str(key))
+            yield from _leaves(value, f"{name}.{key}" if name else str(key), seen)
     elif isinstance(node, (list, tuple)):
         for i, value in enumerate(node):
-            yield from _leaves(value, f"{name}[{i}]")
+            yield from _leaves(value, f"{name}[{i}]", seen)
     else:
         yield name, node
 
