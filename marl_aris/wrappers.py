@@ -26,8 +26,9 @@ into invalid values (a raw power Box [0.5, 1] padded beside a phase Box [-pi, pi
 [-pi, pi], and lambdas outside [0.5, 1] are refused by the env); the padded entries are dropped
 by supersuit before the wrapper sees the action.
 
-Values outside [-1, 1] (and NaN) are not clipped: they decode to a lambda or move out of range,
-which the env refuses with its one-line ``ValueError`` (SPEC.md section 3: mapped, not clipped).
+Values outside [-1, 1], NaN and entries that are not real numbers (complex, bool) are refused,
+not clipped, with a one-line ``ValueError`` naming the entry, its part (and agent) and the value
+passed (:func:`check_flat`; bounded actions are mapped, never clipped).
 """
 
 from __future__ import annotations
@@ -55,6 +56,25 @@ FLAT_LOW, FLAT_HIGH = -1.0, 1.0
 def _unit(x: np.ndarray) -> np.ndarray:
     """[-1, 1] -> [0, 1]."""
     return (np.asarray(x, dtype=np.float64) - FLAT_LOW) / (FLAT_HIGH - FLAT_LOW)
+
+
+def check_flat(x: np.ndarray, who: str, part_of=None) -> None:
+    """Refuse flat actions ``x [..., n]`` that are not real numbers in [FLAT_LOW, FLAT_HIGH].
+
+    Raises:
+        ValueError: one line naming ``who``: a dtype that is not float or int (complex, bool,
+            objects), or the first entry outside the flat bound or NaN, with its index, its part
+            (``part_of(i)`` of the last index, when given) and the value passed.
+    """
+    if x.dtype.kind not in "fiu":
+        raise ValueError(f"{who} must be real numbers (float or int), got dtype {x.dtype}")
+    bad = ~((x >= FLAT_LOW) & (x <= FLAT_HIGH))  # NaN fails both
+    if bad.any():
+        index = np.unravel_index(int(np.flatnonzero(bad)[0]), x.shape)
+        part = part_of(int(index[-1])) if part_of is not None else None
+        where = [int(i) for i in index] if x.ndim > 1 else int(index[0])
+        raise ValueError(f"{who}: entry {where}{f' ({part})' if part is not None else ''} is "
+                         f"{x[index].item()!r}, outside the flat bound [{FLAT_LOW:g}, {FLAT_HIGH:g}]")
 
 
 class FlatCodec:
@@ -90,11 +110,18 @@ class FlatCodec:
         self.size = o
         self.space = spaces.Box(FLAT_LOW, FLAT_HIGH, (o,), dtype=np.float32)
 
-    def decode(self, x) -> Any:
-        """A flat action ``[n]`` -> an action of the original space (moves as int / int64)."""
+    def decode(self, x, who: str = "flat action") -> Any:
+        """A flat action ``[n]`` -> an action of the original space (moves as int / int64).
+
+        Raises:
+            ValueError: one line naming ``who``: a shape other than ``(n,)``, entries that are
+                not real numbers (complex, bool, objects), or an entry outside [-1, 1] or NaN
+                (named with its part and value).
+        """
         x = np.asarray(x)
         if x.shape != (self.size,):
-            raise ValueError(f"flat action needs shape ({self.size},), got {x.shape}")
+            raise ValueError(f"{who} needs shape ({self.size},), got {x.shape}")
+        self.check(x, who)
         out = {}
         for key, part, sl in self._parts:
             u = _unit(x[sl])
@@ -108,6 +135,10 @@ class FlatCodec:
                     choice.reshape(part.nvec.shape)
             out[key] = value
         return out[None] if None in out else out
+
+    def check(self, x: np.ndarray, who: str = "flat action") -> None:
+        """:func:`check_flat` of a flat action ``[n]``, naming the part of a bad entry."""
+        check_flat(x, who, lambda i: next(key for key, _, sl in self._parts if sl.start <= i < sl.stop))
 
     def encode(self, action) -> np.ndarray:
         """An action of the original space -> its flat ``[n]`` float32 (a choice at the centre of
@@ -167,13 +198,13 @@ class FlatParallelActions(BaseParallelWrapper):
         return self._codecs[agent].space
 
     def decode(self, agent: str, action) -> Any:
-        return self._codecs[agent].decode(action)
+        return self._codecs[agent].decode(action, f"flat action of agent {agent!r}")
 
     def encode(self, agent: str, action) -> np.ndarray:
         return self._codecs[agent].encode(action)
 
     def step(self, actions: Mapping):
-        return self.env.step({a: self._codecs[a].decode(x) if a in self._codecs else x
+        return self.env.step({a: self.decode(a, x) if a in self._codecs else x
                               for a, x in actions.items()})
 
 
@@ -274,7 +305,9 @@ class FlatVectorEnv(VectorEnv):
 
     def step(self, actions):
         """One slot of the N environments: ``actions`` ``[N, H + C]`` in [-1, 1]."""
-        x = torch.as_tensor(np.asarray(actions), dtype=self._low.dtype, device=self._venv.device)
+        actions = np.asarray(actions)
+        check_flat(actions, "FlatVectorEnv actions")
+        x = torch.as_tensor(actions, dtype=self._low.dtype, device=self._venv.device)
         if x.shape != (self.num_envs, self._low.numel()):
             raise ValueError(f"actions need shape {(self.num_envs, self._low.numel())}, got "
                              f"{tuple(x.shape)}")
@@ -295,4 +328,4 @@ class FlatVectorEnv(VectorEnv):
 
 
 __all__ = ["FLAT_HIGH", "FLAT_LOW", "ArrayInfos", "FlatActions", "FlatCodec", "FlatParallelActions",
-           "FlatVectorEnv"]
+           "FlatVectorEnv", "check_flat"]

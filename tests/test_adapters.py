@@ -93,6 +93,30 @@ def test_torchrl_env_steps_like_the_vector_env():
 
 
 @needs_torchrl
+@needs_torchrl
+def test_torchrl_env_refuses_other_dtypes_nan_and_sizes_in_one_line():
+    from marl_aris.envs.torchrl_env import ArisTorchRLEnv
+
+    for n in (0, 65537, 2.0, True):
+        with pytest.raises(ValueError, match="num_envs must be an integer in 1..65,536"):
+            ArisTorchRLEnv(overrides=PER_ENTITY, num_envs=n)
+    env = ArisTorchRLEnv(overrides=PER_ENTITY, num_envs=2)
+    td = env.reset()
+    for change, says in [
+        (lambda a: a.to(torch.complex64), "agent group 'power': actions must be real floating-point "
+                                          "numbers, got dtype torch.complex64"),
+        (lambda a: a > 0, "got dtype torch.bool"),
+        (lambda a: a.index_fill(0, torch.tensor([1]), float("nan")),
+         "agent group 'power': power_0 (env 1) action entry 0 is nan, outside its bounds [0.5, 1]"),
+    ]:
+        act = env.action_spec.rand()
+        act["power", "action"] = change(act["power", "action"])
+        with pytest.raises(ValueError) as info:
+            env.step(td.clone().update(act))
+        assert str(info.value) == says or says in str(info.value), str(info.value)
+    assert env.sim.t.tolist() == [0, 0]
+
+
 def test_torchrl_env_rejects_actions_outside_the_spec_and_resets_by_mask():
     env = marl_aris.torchrl_env(None, PER_ENTITY, num_envs=2)
     td = env.reset()
@@ -255,6 +279,41 @@ def test_flat_actions_outside_the_box_are_refused_not_clipped():
     x[-1] = 1.5  # lambda 1.125
     with pytest.raises(ValueError, match="power"):
         env.step(x)
+
+
+@pytest.mark.parametrize("make, says", [
+    (lambda x: x.astype(np.complex64), "must be real numbers (float or int), got dtype complex64"),
+    (lambda x: x > 0, "got dtype bool"),
+    (lambda x: np.array([*x[:-1], "a"], dtype=object), "got dtype object"),
+    (lambda x: np.concatenate([[np.nan], x[1:]]), "entry 0 (move) is nan, outside the flat bound [-1, 1]"),
+    (lambda x: np.concatenate([[1.5], x[1:]]), "entry 0 (move) is 1.5, outside the flat bound [-1, 1]"),
+    (lambda x: np.concatenate([x[:1], [-3.0], x[2:]]), "entry 1 (phase) is -3.0, outside"),
+])
+def test_flat_actions_refuse_other_dtypes_nan_and_values_outside_the_bound(make, says):
+    env = FlatActions(marl_aris.gym_env(overrides=SHORT))
+    env.reset(seed=0)
+    x = make(np.zeros(env.action_space.shape, dtype=np.float32))
+    with pytest.raises(ValueError) as info:
+        env.step(x)
+    assert says in str(info.value) and len(str(info.value).splitlines()) == 1
+    assert env.unwrapped.sim.t.tolist() == [0]  # nothing stepped
+
+
+def test_flat_parallel_and_vector_actions_name_the_agent_and_entry():
+    env = FlatParallelActions(marl_aris.parallel_env(overrides=PER_ENTITY))
+    env.reset(seed=0)
+    actions = {a: np.zeros(env.action_space(a).shape, dtype=np.float32) for a in env.agents}
+    actions["power_1"] = np.array([np.inf], dtype=np.float32)
+    with pytest.raises(ValueError, match="agent 'power_1': entry 0 is inf, outside the flat bound"):
+        env.step(actions)
+    envs = FlatVectorEnv(num_envs=2, overrides=SHORT)
+    envs.reset(seed=0)
+    x = np.zeros((2, envs.single_action_space.shape[0]))
+    x[1, 3] = -1.01
+    with pytest.raises(ValueError, match=r"FlatVectorEnv actions: entry \[1, 3\] is -1.01, outside"):
+        envs.step(x)
+    with pytest.raises(ValueError, match="got dtype complex128"):
+        envs.step(x.astype(complex))
 
 
 def test_flat_parallel_actions_keep_padded_bounds_valid():

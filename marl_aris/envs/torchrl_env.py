@@ -51,7 +51,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from marl_aris.config.loader import ConfigSource
+from marl_aris.config.loader import MAX_SIZES, ConfigSource
 from marl_aris.contract import flat_bounds, split_flat
 from marl_aris.envs.single import env_config
 from marl_aris.envs.vector import observations
@@ -81,8 +81,10 @@ class ArisTorchRLEnv(EnvBase):
     def __init__(self, config: ConfigSource = None, overrides: dict | list[str] | None = None,
                  num_envs: int = 1, device: torch.device | str = "cpu", seed: int | None = None):
         cfg = env_config(config, overrides)  # applies MARL_ARIS_THREADS
-        if num_envs < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        top = MAX_SIZES["train.num_envs"]
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or not 1 <= num_envs <= top:
+            raise ValueError(f"num_envs must be an integer in 1..{top:,} (as train.num_envs), "
+                             f"got {num_envs!r}")
         sim = BatchedSimulator(cfg, num_envs, device, seed=cfg.train.seed if seed is None else seed)
         super().__init__(device=sim.device, batch_size=torch.Size([num_envs]))
         self.cfg, self.sim, self.num_envs = cfg, sim, num_envs
@@ -97,11 +99,13 @@ class ArisTorchRLEnv(EnvBase):
         N, dev, s = self.num_envs, self.device, self.sim
         f32 = torch.float32
         obs, act, rew = {}, {}, {}
+        self._bounds: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
         for name, g in self.groups.items():
             A = g.num_agents
             obs[name] = Composite(
                 observation=Unbounded((N, A, g.obs_dim), dtype=f32, device=dev), shape=(N, A))
             low, high = flat_bounds(g, f32, dev)
+            self._bounds[name] = (low, high)
             act[name] = Composite(
                 action=Bounded(low.expand(N, A, -1), high.expand(N, A, -1), (N, A, low.numel()),
                                dtype=f32, device=dev), shape=(N, A))
@@ -169,8 +173,13 @@ class ArisTorchRLEnv(EnvBase):
 
     @torch.no_grad()
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        actions = {name: split_flat(g, tensordict[name, "action"]) for name, g in self.groups.items()}
-        step = self.sim.step(*self.contract.decode(actions, self.num_envs, self.device))
+        flat = self._group_actions(tensordict)
+        actions = {name: split_flat(g, flat[name]) for name, g in self.groups.items()}
+        try:
+            decoded = self.contract.decode(actions, self.num_envs, self.device)
+        except ValueError as exc:  # outside the bounds or NaN: name the first such entry
+            raise ValueError(self._out_of_bounds(flat) or str(exc)) from None
+        step = self.sim.step(*decoded)
         out = self._observe()
         reward = step.reward.to(torch.float32)
         for name, g in self.groups.items():
@@ -180,6 +189,39 @@ class ArisTorchRLEnv(EnvBase):
         out.update({"done": truncated.clone(), "terminated": torch.zeros_like(truncated),
                     "truncated": truncated})
         return out
+
+    def _group_actions(self, tensordict: TensorDictBase) -> dict[str, torch.Tensor]:
+        """Each group's ``(group, "action")`` ``[N, A, D]``, checked before any use: present,
+        real floating point (not complex, bool or integer), of the spec's shape (one line
+        naming the group otherwise, never a raw torch error)."""
+        out = {}
+        for name, g in self.groups.items():
+            x = tensordict.get((name, "action"), None)
+            if not isinstance(x, torch.Tensor):
+                raise ValueError(f"agent group {name!r}: the tensordict has no ({name!r}, 'action') "
+                                 "tensor")
+            if not x.is_floating_point():
+                raise ValueError(f"agent group {name!r}: actions must be real floating-point "
+                                 f"numbers, got dtype {x.dtype}")
+            shape = (self.num_envs, g.num_agents, self._bounds[name][0].numel())
+            if tuple(x.shape) != shape:
+                raise ValueError(f"agent group {name!r}: actions need shape {list(shape)}, got "
+                                 f"{list(x.shape)}")
+            out[name] = x
+        return out
+
+    def _out_of_bounds(self, flat: dict[str, torch.Tensor]) -> str | None:
+        """The first action entry outside its bounds (or NaN), named by group, agent, env and
+        entry with the value and the bounds; None if there is none."""
+        for name, x in flat.items():
+            low, high = self._bounds[name]
+            bad = ~((x >= low) & (x <= high))
+            if bool(bad.any()):
+                n, a, j = (int(i) for i in torch.nonzero(bad)[0])
+                return (f"agent group {name!r}: {self.group_map[name][a]} (env {n}) action entry "
+                        f"{j} is {float(x[n, a, j])!r}, outside its bounds [{float(low[j]):g}, "
+                        f"{float(high[j]):g}]")
+        return None
 
     def _set_seed(self, seed: int | None) -> None:
         """Reseed the noise stream (and the layout stream with ``resample_layout``) from the
