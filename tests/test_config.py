@@ -206,6 +206,10 @@ def test_paper_yaml_lists_every_key():
     ("scenario.area_m", 1e308), ("baseline.grid_m", 1e6), ("system.k_viol", 1e308),
     ("baseline.lam_grid_step", 1e-300), ("train.log_std_init", 1e10), ("train.seed", -1),
     ("scenario.layout_seed", -1),
+    # each of these gave a traceback in training (NaN weights or probabilities, float32 overflow)
+    ("train.log_std_init_phase", 50.0), ("train.log_std_init_phase", -50.0), ("train.lr", 50.0),
+    ("train.lr", 4e38), ("train.vf_coef", 4e38), ("train.ent_coef", 1e300),
+    ("agents.move_prior_logit", 4e38), ("train.adam_eps", 1e-300),
 ])
 def test_finite_values_that_would_overflow_the_physics_name_key(key, value):
     """Finite but extreme values are rejected up front (they used to overflow 10**(x/10), 1/rho

@@ -126,3 +126,11 @@ def test_memory_error_while_loading_is_a_one_line_config_error(tmp_path, monkeyp
     monkeypatch.setattr(loader_module, "_load_config", exhausted)
     with pytest.raises(ConfigError, match=r"config file '.*x.yaml': too large to load"):
         load_config(tmp_path / "x.yaml")
+
+
+@pytest.mark.parametrize("key, value", [("train.log_std_init_phase", "50"), ("train.lr", "100"),
+                                        ("agents.move_prior_logit", "4e38")])
+def test_extreme_finite_values_are_one_line_errors_on_the_command_line(tmp_path, capsys, key, value):
+    err = error_line(capsys, "train", "configs/default.yaml", "--out", str(tmp_path / "run"),
+                     "--set", f"{key}={value}", "--set", "train.episodes=1")
+    assert key in err and not (tmp_path / "run").exists()

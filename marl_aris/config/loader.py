@@ -548,7 +548,22 @@ MAX_K_VIOL = 1e6
 MIN_LAM_GRID_STEP = 1e-4
 """finest lambda grid: at most 5,000 candidate splits per slot"""
 LOG_STD_RANGE = (-10.0, 5.0)
-"""allowed train.log_std_init: sigma from 4.5e-5 to 148 (beyond, sampling over- or underflows)"""
+"""allowed train.log_std_init and train.log_std_init_phase: sigma from 4.5e-5 to 148 (beyond,
+sampling over- or underflows; log_std_init_phase = +-50 gave a traceback)"""
+MAX_LR = 1.0
+"""largest train.lr: Adam moves every weight by about lr per step, so at 1 a tanh network's
+weights change by O(1) each step (the paper: 2.75e-4); lr = 50 turned the weights into NaN
+within one episode"""
+MAX_LOSS_COEF = 1e6
+"""largest train.vf_coef and train.ent_coef: a million times the policy terms already drowns
+them; near 1e38 the float32 loss overflows and the gradients become NaN"""
+MIN_ADAM_EPS = 1e-30
+"""smallest train.adam_eps: float32 holds normal numbers down to 1.2e-38, and an eps that rounds
+to 0 gives 0/0 = NaN for a weight whose gradient is 0 (1e-300 did)"""
+MAX_PRIOR_LOGIT = 100.0
+"""largest agents.move_prior_logit, in nats: e^-100 = 4e-44 leaves the other moves below float32's
+smallest normal number (1.2e-38), so larger priors change nothing (4e38 overflows to inf and the
+move probabilities become NaN)"""
 
 
 def _validate_magnitudes(cfg: Config) -> None:
@@ -596,5 +611,14 @@ def _validate_magnitudes(cfg: Config) -> None:
     low, high = LOG_STD_RANGE
     _require(low <= t.log_std_init <= high, "train.log_std_init", f"in [{low:g}, {high:g}]",
              t.log_std_init)
+    if t.log_std_init_phase is not None:
+        _require(low <= t.log_std_init_phase <= high, "train.log_std_init_phase",
+                 f"in [{low:g}, {high:g}] or null", t.log_std_init_phase)
+    _require(t.lr <= MAX_LR, "train.lr", f"in (0, {MAX_LR:g}]", t.lr)
+    _require(t.adam_eps >= MIN_ADAM_EPS, "train.adam_eps", f">= {MIN_ADAM_EPS:g}", t.adam_eps)
+    for key, value in [("train.vf_coef", t.vf_coef), ("train.ent_coef", t.ent_coef)]:
+        _require(value <= MAX_LOSS_COEF, key, f"in [0, {MAX_LOSS_COEF:g}]", value)
+    _require(cfg.agents.move_prior_logit <= MAX_PRIOR_LOGIT, "agents.move_prior_logit",
+             f"in [0, {MAX_PRIOR_LOGIT:g}] nats", cfg.agents.move_prior_logit)
     for key, value in [("train.seed", t.seed), ("scenario.layout_seed", s.layout_seed)]:
         _require(value >= 0, key, "an integer >= 0", value)
