@@ -231,8 +231,21 @@ class DamagedPlan(Exception):
     """A cache file that cannot be used; the message says why."""
 
 
-def _checksum(reward: torch.Tensor) -> str:
-    return hashlib.sha256(reward.contiguous().numpy().tobytes()).hexdigest()
+def _checksum(digest: str, body: dict) -> str:
+    """SHA-256 keyed by :data:`CACHE_FORMAT` and the plan's ``digest`` (what it was computed
+    from), over every entry of the plan (name, dtype, shape and bytes of each tensor): a file
+    edited consistently, with a checksum of its map alone recomputed, or moved under another
+    digest or format no longer matches."""
+    h = hashlib.sha256(f"{CACHE_FORMAT}\0{digest}\0".encode())
+    for key in sorted(body, key=str):
+        value = body[key]
+        h.update(f"{key}\0".encode())
+        if isinstance(value, torch.Tensor):
+            h.update(f"{value.dtype}{list(value.shape)}\0".encode())
+            h.update(value.detach().cpu().contiguous().numpy().tobytes())
+        else:
+            h.update(f"{type(value).__name__}:{value!r}\0".encode())
+    return h.hexdigest()
 
 
 def _expect(ok: bool, what: str) -> None:
@@ -255,7 +268,8 @@ def load_cached_plan(path: Path, digest: str, xs: torch.Tensor, ys: torch.Tensor
 
     Checked: the file is a plan of this format computed from ``digest`` (layout, config, seed,
     code version); every entry has its dtype and shape; the grid axes are the layout's; the
-    reward map is finite exactly on the legal cells (-inf elsewhere) and matches its checksum;
+    reward map is finite exactly on the legal cells (-inf elsewhere); the plan matches its
+    checksum (keyed by format and digest, :func:`_checksum`);
     the moves lie in 0..4 and are the best path on the map (the dynamic programme is rerun,
     milliseconds next to the map's Monte Carlo); path and expected return follow from them.
 
@@ -276,7 +290,7 @@ def load_cached_plan(path: Path, digest: str, xs: torch.Tensor, ys: torch.Tensor
     r = _tensor(body, "reward_map", torch.float64, (Gy, Gx))
     _expect(bool(torch.isfinite(r[legal]).all()) and bool((r[~legal] == -math.inf).all()),
             "reward_map is not finite exactly on the legal cells")
-    _expect(data.get("checksum") == _checksum(r), "reward_map does not match its checksum")
+    _expect(data.get("checksum") == _checksum(digest, body), "the plan does not match its checksum")
     moves = _tensor(body, "moves", torch.int64, (T,))
     _expect(bool(((moves >= 0) & (moves < len(MOVES))).all()), f"moves outside 0..{len(MOVES) - 1}")
     best, ret = best_path(r, start_ij, T)
@@ -289,7 +303,7 @@ def load_cached_plan(path: Path, digest: str, xs: torch.Tensor, ys: torch.Tensor
     return ExhaustivePlan(**body)
 
 
-CACHE_FORMAT = "marl_aris.exhaustive_plan.v3"
+CACHE_FORMAT = "marl_aris.exhaustive_plan.v4"
 """``format`` entry of a cache file: ``{"format", "digest", "checksum", "plan"}``"""
 PLAN_KEYS = {f.name for f in dataclasses.fields(ExhaustivePlan)}
 
@@ -305,7 +319,7 @@ def _store(path: Path, digest: str, result: ExhaustivePlan) -> None:
     """Write the plan to the cache; a cache that cannot be written is no cache, not a failure."""
     buf = io.BytesIO()
     torch.save({"format": CACHE_FORMAT, "digest": digest,
-                "checksum": _checksum(result.reward_map), "plan": dict(result.__dict__)}, buf)
+                "checksum": _checksum(digest, dict(result.__dict__)), "plan": dict(result.__dict__)}, buf)
     try:
         atomic_write_bytes(path, buf.getvalue())
     except OSError as exc:

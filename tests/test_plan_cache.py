@@ -83,6 +83,28 @@ def _map_changed_without_checksum(data):
     r[torch.isfinite(r)] += 1.0
 
 
+def _forged_consistently(data):
+    """A forged map with moves, path, return and the old unkeyed checksum (of the map alone) all
+    recomputed to fit it: only the keyed checksum sees it."""
+    import hashlib
+
+    p = data["plan"]
+    r = p["reward_map"]
+    r[torch.isfinite(r)] *= -1.0
+    start_ij = (int(torch.argmin((p["ys"] - 35.0).abs())), int(torch.argmin(p["xs"].abs())))
+    p["moves"], p["expected_return"] = exhaustive.best_path(r, start_ij, len(p["moves"]))
+    p["path"] = exhaustive._path(p["xs"], p["ys"], start_ij, p["moves"], 1.0)
+    data["checksum"] = hashlib.sha256(r.contiguous().numpy().tobytes()).hexdigest()
+
+
+def _moved_under_another_digest(data):
+    """A good plan filed under another config's digest, its checksum recomputed the old way."""
+    import hashlib
+
+    data["digest"] = "0" * 64
+    data["checksum"] = hashlib.sha256(data["plan"]["reward_map"].contiguous().numpy().tobytes()).hexdigest()
+
+
 def _stale_digest(data):
     data["digest"] = "0" * 64
 
@@ -97,7 +119,8 @@ def _missing_entry(data):
 
 @pytest.mark.parametrize("tamper", [_tamper_all_left, _moves_out_of_range, _moves_as_floats,
                                     _nan_map, _map_changed_without_checksum, _stale_digest,
-                                    _wrong_format, _missing_entry])
+                                    _wrong_format, _missing_entry, _forged_consistently,
+                                    _moved_under_another_digest])
 def test_a_planted_cache_file_is_recomputed_never_used(cfg, cache, computed, caplog, tamper):
     reference = computed[0]
     path = _file(cfg)
