@@ -51,3 +51,20 @@ def test_snippet_runs(section, need, code, monkeypatch, tmp_path):
     monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
     monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path))
     exec(compile(code, f"docs/libraries.md: {section}", "exec"), {"__name__": "__snippet__"})
+
+
+def test_no_extra_requires_a_package_that_pins_its_own_torch():
+    """``pip install -e '.[EXTRA]'`` keeps the user's torch: no extra lists torchvision or
+    BenchMARL (whose torchvision requirement pins one exact torch; setup.sh installs it
+    ``--no-deps``), and none constrains torch itself (measured: ``pip install --dry-run`` of every
+    extra over torch 2.13.0+cpu plans no torch change)."""
+    import tomllib
+
+    extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]
+    names = {e: [re.split(r"[<>=!~\[; ]", r, maxsplit=1)[0].lower() for r in reqs]
+             for e, reqs in extras.items()}
+    for extra, reqs in names.items():
+        assert not {"torch", "torchvision", "benchmarl"} & set(reqs), (extra, reqs)
+    assert {"tensorboard", "wandb", "benchmarl", "torchrl"} <= set(extras)
+    setup = (ROOT / "setup.sh").read_text()
+    assert '--no-deps "benchmarl>=1.5,<1.6"' in setup and "tensorboard" in setup
