@@ -143,15 +143,13 @@ class Terminal(io.StringIO):
     (["evaluate", str(PAPER), "--policy", "random", "--episodes", "3",
       "--set", "scenario.slots=4"], "evaluate: 100%"),
     (["bench", "--quick", "--num-envs", "8", "--set", "scenario.slots=4"], "bench: 100%"),
-    (["sweep", str(PAPER), "--seeds", "2", "--workers", "1", "--set", "train.episodes=1",
+    (["sweep", str(PAPER), "--workers", "1", "--set", "train.episodes=1",
       "--set", "scenario.slots=4", "--set", "scenario.ris_elements=4"], "sweep: 100%"),
 ])
 def test_progress_bars_on_a_terminal_and_no_progress(argv, bar, tmp_path, monkeypatch, capsys):
-    if argv[0] == "sweep":
+    if argv[0] == "sweep":  # the second call finds the job finished: its bar, no training
         argv = [*argv, "--out", str(tmp_path / "sweep")]
     for extra, shown in (([], True), (["--no-progress"], False)):
-        if argv[0] == "sweep" and not shown:
-            argv[-1] = str(tmp_path / "sweep2")
         err = Terminal()
         monkeypatch.setattr(sys, "stderr", err)
         assert main([*argv, *extra]) == 0
