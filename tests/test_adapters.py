@@ -4,8 +4,10 @@ Gymnasium vector env, max_cycles, reset infos, the live view and the thread poli
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,6 +19,7 @@ from marl_aris.envs.vector import VectorEnv
 from marl_aris.errors import ConfigError
 from marl_aris.wrappers import FlatActions, FlatCodec, FlatParallelActions, FlatVectorEnv
 
+ROOT = Path(__file__).resolve().parents[1]
 SHORT = {"scenario.slots": 6}
 PER_ENTITY = {**SHORT, "agents.mode": "per_entity"}
 DEVICES = ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(),
@@ -90,6 +93,30 @@ def test_torchrl_env_steps_like_the_vector_env():
 
 
 @needs_torchrl
+@needs_torchrl
+def test_torchrl_env_refuses_other_dtypes_nan_and_sizes_in_one_line():
+    from marl_aris.envs.torchrl_env import ArisTorchRLEnv
+
+    for n in (0, 65537, 2.0, True):
+        with pytest.raises(ValueError, match="num_envs must be an integer in 1..65,536"):
+            ArisTorchRLEnv(overrides=PER_ENTITY, num_envs=n)
+    env = ArisTorchRLEnv(overrides=PER_ENTITY, num_envs=2)
+    td = env.reset()
+    for change, says in [
+        (lambda a: a.to(torch.complex64), "agent group 'power': actions must be real floating-point "
+                                          "numbers, got dtype torch.complex64"),
+        (lambda a: a > 0, "got dtype torch.bool"),
+        (lambda a: a.index_fill(0, torch.tensor([1]), float("nan")),
+         "agent group 'power': power_0 (env 1) action entry 0 is nan, outside its bounds [0.5, 1]"),
+    ]:
+        act = env.action_spec.rand()
+        act["power", "action"] = change(act["power", "action"])
+        with pytest.raises(ValueError) as info:
+            env.step(td.clone().update(act))
+        assert str(info.value) == says or says in str(info.value), str(info.value)
+    assert env.sim.t.tolist() == [0, 0]
+
+
 def test_torchrl_env_rejects_actions_outside_the_spec_and_resets_by_mask():
     env = marl_aris.torchrl_env(None, PER_ENTITY, num_envs=2)
     td = env.reset()
@@ -132,6 +159,68 @@ def test_benchmarl_tasks_and_their_checks():
         MarlArisTask.PAPER.get_task(config={"num_envs": 3})
     with pytest.raises(ConfigError, match="per_entity"):
         MarlArisTask.PAPER.get_task(config={"overrides": {"agents.mode": "joint"}})
+
+
+@needs_benchmarl
+def test_benchmarl_task_config_limits_and_action_type():
+    from marl_aris.benchmarl import MarlArisTask
+
+    deep = node = {}
+    for _ in range(5000):  # a RecursionError before the task config went through the limits
+        node["a"] = node = {}
+    with pytest.raises(ConfigError, match="nested deeper than 32"):
+        MarlArisTask.PAPER.get_task(config={"overrides": deep})
+    with pytest.raises(ConfigError, match="scenario.slots: must be > 0"):
+        MarlArisTask.PAPER.get_task(config={"overrides": {"scenario": {"slots": 0}}})
+    with pytest.raises(ConfigError, match="must be a mapping"):
+        MarlArisTask.PAPER.get_task(config={"overrides": [1]})
+    task = MarlArisTask.HEX8_UAV3.get_task(config={"overrides": {"scenario": {"slots": 7}}})
+    assert (task.cfg.scenario.slots, task.cfg.scenario.num_cells) == (7, 8)  # nested keeps the base
+    with pytest.raises(ConfigError, match="continuous only"):
+        task.get_env_fun(2, False, 0, "cpu")
+
+
+@needs_benchmarl
+def test_benchmarl_task_file_goes_through_the_capped_reader(tmp_path):
+    from marl_aris.benchmarl import MarlArisTask
+
+    bomb = tmp_path / "bomb.yaml"
+    bomb.write_text("a: &a [x, x, x, x, x, x, x, x, x, x]\n"
+                    + "".join(f"{c}: &{c} [{', '.join(['*' + p] * 10)}]\n"
+                              for p, c in zip("abcdefgh", "bcdefghi")) + "overrides: {}\n")
+    with pytest.raises(ConfigError, match="refused"):
+        MarlArisTask.PAPER.get_from_yaml(str(bomb))
+    good = tmp_path / "task.yaml"
+    good.write_text("overrides: {scenario.slots: 9}\n")
+    assert MarlArisTask.PAPER.get_from_yaml(str(good)).cfg.scenario.slots == 9
+
+
+@needs_benchmarl
+def test_benchmarl_command_line_finds_the_tasks(tmp_path):
+    """``python -m benchmarl.run algorithm=mappo task=marl_aris/paper`` (BenchMARL's hydra entry
+    point) finds the shipped task file through the package's hydra plugin and trains a tiny
+    budget; the scale tasks resolve the same way (composed in-process)."""
+    from benchmarl.hydra_config import load_task_config_from_hydra
+    from hydra import compose, initialize_config_module
+
+    with initialize_config_module("benchmarl.conf", version_base=None):
+        for name in ("marl_aris/hex8_uav3", "marl_aris/hex16_uav4"):
+            cfg = compose("config", overrides=["algorithm=mappo", f"task={name}",
+                                               "+task.overrides.scenario.slots=5"])
+            task = load_task_config_from_hydra(cfg.task, name)
+            assert task.cfg.scenario.slots == 5 and task.cfg.scenario.layout == "hex"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run(
+        [sys.executable, "-m", "benchmarl.run", "algorithm=mappo", "task=marl_aris/paper",
+         "experiment.max_n_frames=32", "experiment.on_policy_collected_frames_per_batch=32",
+         "experiment.on_policy_n_envs_per_worker=2", "experiment.on_policy_n_minibatch_iters=1",
+         "experiment.on_policy_minibatch_size=16", "experiment.loggers=[]",
+         "experiment.evaluation=False", "experiment.render=False", f"hydra.run.dir={tmp_path}",
+         "+task.overrides.scenario.slots=16"], cwd=tmp_path, env=env, capture_output=True,
+        text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "Task: marl_aris/paper" in done.stdout
+    assert list(tmp_path.glob("mappo_paper_mlp__*"))  # BenchMARL's run folder, in hydra's
 
 
 @needs_benchmarl
@@ -190,6 +279,41 @@ def test_flat_actions_outside_the_box_are_refused_not_clipped():
     x[-1] = 1.5  # lambda 1.125
     with pytest.raises(ValueError, match="power"):
         env.step(x)
+
+
+@pytest.mark.parametrize("make, says", [
+    (lambda x: x.astype(np.complex64), "must be real numbers (float or int), got dtype complex64"),
+    (lambda x: x > 0, "got dtype bool"),
+    (lambda x: np.array([*x[:-1], "a"], dtype=object), "got dtype object"),
+    (lambda x: np.concatenate([[np.nan], x[1:]]), "entry 0 (move) is nan, outside the flat bound [-1, 1]"),
+    (lambda x: np.concatenate([[1.5], x[1:]]), "entry 0 (move) is 1.5, outside the flat bound [-1, 1]"),
+    (lambda x: np.concatenate([x[:1], [-3.0], x[2:]]), "entry 1 (phase) is -3.0, outside"),
+])
+def test_flat_actions_refuse_other_dtypes_nan_and_values_outside_the_bound(make, says):
+    env = FlatActions(marl_aris.gym_env(overrides=SHORT))
+    env.reset(seed=0)
+    x = make(np.zeros(env.action_space.shape, dtype=np.float32))
+    with pytest.raises(ValueError) as info:
+        env.step(x)
+    assert says in str(info.value) and len(str(info.value).splitlines()) == 1
+    assert env.unwrapped.sim.t.tolist() == [0]  # nothing stepped
+
+
+def test_flat_parallel_and_vector_actions_name_the_agent_and_entry():
+    env = FlatParallelActions(marl_aris.parallel_env(overrides=PER_ENTITY))
+    env.reset(seed=0)
+    actions = {a: np.zeros(env.action_space(a).shape, dtype=np.float32) for a in env.agents}
+    actions["power_1"] = np.array([np.inf], dtype=np.float32)
+    with pytest.raises(ValueError, match="agent 'power_1': entry 0 is inf, outside the flat bound"):
+        env.step(actions)
+    envs = FlatVectorEnv(num_envs=2, overrides=SHORT)
+    envs.reset(seed=0)
+    x = np.zeros((2, envs.single_action_space.shape[0]))
+    x[1, 3] = -1.01
+    with pytest.raises(ValueError, match=r"FlatVectorEnv actions: entry \[1, 3\] is -1.01, outside"):
+        envs.step(x)
+    with pytest.raises(ValueError, match="got dtype complex128"):
+        envs.step(x.astype(complex))
 
 
 def test_flat_parallel_actions_keep_padded_bounds_valid():
