@@ -8,7 +8,7 @@ policies that only see observations use the same loop::
 
     policy.reset(sim, seed)
     while not done:
-        out = sim.step(*policy.act(sim))
+        out = sim.step(policy.act(sim))
 """
 
 from __future__ import annotations
