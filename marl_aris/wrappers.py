@@ -26,8 +26,9 @@ into invalid values (a raw power Box [0.5, 1] padded beside a phase Box [-pi, pi
 [-pi, pi], and lambdas outside [0.5, 1] are refused by the env); the padded entries are dropped
 by supersuit before the wrapper sees the action.
 
-Values outside [-1, 1] (and NaN) are not clipped: they decode to a lambda or move out of range,
-which the env refuses with its one-line ``ValueError`` (SPEC.md section 3: mapped, not clipped).
+Values outside [-1, 1] (and NaN) are neither clipped nor wrapped: they
+are refused with a one-line ``ValueError`` naming the entry, its part, the value passed and the
+flat bound.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from pettingzoo.utils import BaseParallelWrapper
 
+from marl_aris.config import load_config
 from marl_aris.config.loader import ConfigSource
 from marl_aris.contract import choice_from_continuous, flat_bounds, split_flat
 from marl_aris.envs.single import env_config
@@ -95,6 +97,7 @@ class FlatCodec:
         x = np.asarray(x)
         if x.shape != (self.size,):
             raise ValueError(f"flat action needs shape ({self.size},), got {x.shape}")
+        _check_flat(x, "flat action", self._part_name)
         out = {}
         for key, part, sl in self._parts:
             u = _unit(x[sl])
@@ -108,6 +111,11 @@ class FlatCodec:
                     choice.reshape(part.nvec.shape)
             out[key] = value
         return out[None] if None in out else out
+
+    def _part_name(self, index: int) -> str:
+        """The part (``move``, ``phase``, ...) that flat entry ``index`` belongs to."""
+        key = next(k for k, _, sl in self._parts if sl.start <= index < sl.stop)
+        return "the action" if key is None else repr(key)
 
     def encode(self, action) -> np.ndarray:
         """An action of the original space -> its flat ``[n]`` float32 (a choice at the centre of
@@ -123,6 +131,31 @@ class FlatCodec:
                 u = (v + 0.5) / n
             flat[sl] = FLAT_LOW + u * (FLAT_HIGH - FLAT_LOW)
         return flat.astype(np.float32)
+
+
+def _autoreset_mode(mode) -> AutoresetMode:
+    """``mode`` as an ``AutoresetMode`` (given as one, by name or by value, any case)."""
+    if isinstance(mode, AutoresetMode):
+        return mode
+    for m in AutoresetMode:
+        if isinstance(mode, str) and mode.replace("_", "").lower() in (m.name.replace("_", "").lower(),
+                                                                      m.value.lower()):
+            return m
+    raise ValueError(f"autoreset_mode must be one of {[m.name for m in AutoresetMode]}, got {mode!r}")
+
+
+def _check_flat(x: np.ndarray, what: str, part=None) -> None:
+    """Raises ``ValueError`` naming the first entry of ``x`` that is NaN or outside the flat
+    bound [-1, 1], with the value passed (not a decoded one); ``part(index)`` names the part
+    an entry of a 1-D ``x`` belongs to."""
+    bad = ~((x >= FLAT_LOW) & (x <= FLAT_HIGH))  # NaN compares False
+    if bad.any():
+        where = tuple(int(i) for i in np.argwhere(bad)[0])
+        entry = str(where[0]) if len(where) == 1 else str(list(where))
+        if part is not None:
+            entry += f" ({part(where[0])})"
+        raise ValueError(f"{what}: entry {entry} is {float(x[where])!r}, outside the flat bound "
+                         f"[{FLAT_LOW:g}, {FLAT_HIGH:g}] (flat actions are mapped, not clipped)")
 
 
 def _choices(u: np.ndarray, n) -> np.ndarray:
@@ -201,38 +234,73 @@ class ArrayInfos(BaseParallelWrapper):
 class FlatVectorEnv(VectorEnv):
     """N joint-mode environments as a ``gymnasium.vector.VectorEnv`` over the batched simulator.
 
+    ``FlatVectorEnv(...)``, or ``gymnasium.make_vec("marl_aris/ArisCompNoma-v0", N,
+    vectorization_mode="vector_entry_point", config=..., overrides=...)`` after ``import
+    marl_aris`` (the registered vector entry point).
+
     Args:
         config: a YAML path, dict or Config with ``agents.mode: joint`` (None: the paper's).
         overrides: ``{"dotted.key": value}`` as ``--set``.
         num_envs: N.
         device: torch device of the simulator (observations and rewards come back as numpy).
         seed: seed of the noise stream until ``reset(seed=...)`` (default ``train.seed``).
+        autoreset_mode: a ``gymnasium.vector.AutoresetMode`` (or its name or value, e.g.
+            ``"next_step"``): ``NEXT_STEP`` (default, gymnasium's own vector envs' mode, the one
+            ``NormalizeObservation`` and the other stateful vector wrappers accept),
+            ``SAME_STEP`` or ``DISABLED`` (below).
+        max_episode_steps: as gymnasium's ``TimeLimit``: episodes last min(T,
+            ``max_episode_steps``) slots (``make_vec`` passes the registered 250); None or -1:
+            T = ``scenario.slots``.
 
     Spaces: ``single_observation_space`` is the Gymnasium env's (the paper's state, float32);
     ``single_action_space`` is ``Box(-1, 1, (H + C,))``, the joint group's flat action of the
     agent contract (:func:`~marl_aris.contract.flat_bounds`) rescaled to [-1, 1]: the M moves
     (continuous encoding), then the active phase parameters (``agents.phase_param``), then the
     P lambdas; parts a config does not use are not in it (unlike :class:`FlatActions`, which
-    flattens the Gymnasium env's always-complete Dict).
+    flattens the Gymnasium env's always-complete Dict). An entry outside [-1, 1] or NaN is a
+    ``ValueError`` naming it.
 
-    Autoreset: ``AutoresetMode.SAME_STEP`` (``metadata["autoreset_mode"]``). Every episode lasts
-    T = ``scenario.slots`` slots and all N are truncated in the same step; that step returns the
-    first observation of the new episodes, with the last ones in ``infos["final_obs"]`` (mask
-    ``infos["_final_obs"]``). ``terminated`` is always False. ``infos`` after a step: numpy arrays
-    ``sum_rate`` [N], ``rates`` [N, U], ``qos_violation`` [N, U], ``safety_violation`` [N, M],
-    ``sic_ok`` [N, F], ``lam`` [N, I], ``t`` [N]; ``reset`` returns the same keys (as
+    Autoreset (``metadata["autoreset_mode"]``). Every episode lasts T slots and all N are
+    truncated in the same step, which returns the last observations of the episodes:
+
+    * ``NEXT_STEP``: the next ``step`` ignores its actions and starts the new episodes: their
+      first observations, reward 0, ``terminated`` and ``truncated`` False, the reset infos;
+    * ``SAME_STEP``: the truncating step returns the first observations of the new episodes
+      instead, the last ones in ``infos["final_obs"]`` (mask ``infos["_final_obs"]``);
+    * ``DISABLED``: call ``reset()`` before stepping again.
+
+    ``terminated`` is always False. ``infos`` after a step: numpy arrays ``sum_rate`` [N],
+    ``rates`` [N, U], ``qos_violation`` [N, U], ``safety_violation`` [N, M], ``sic_ok`` [N, F],
+    ``lam`` [N, I], ``t`` [N]; ``reset`` returns the same keys (as
     :meth:`~marl_aris.envs.single.SingleEnv.reset_info`: zeros, no violation, SIC holding, the
     initial lambdas).
+
+    ``reset(seed=s)`` reseeds the one noise stream of the N environments; a list of N seeds is
+    taken too (gymnasium's per-environment form): ``[s, s + 1, ..., s + N - 1]`` is the same as
+    ``seed=s`` (what gymnasium's vector envs expand an integer to), any other list of integers
+    seeds the stream with a number derived from the whole list (``numpy.random.SeedSequence``),
+    and a list of None does not reseed.
     """
 
-    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(self, config: ConfigSource = None, overrides: dict | list[str] | None = None,
-                 num_envs: int = 1, device: torch.device | str = "cpu", seed: int | None = None):
+                 num_envs: int = 1, device: torch.device | str = "cpu", seed: int | None = None,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 max_episode_steps: int | None = None):
+        mode = _autoreset_mode(autoreset_mode)
         cfg = env_config(config, overrides)  # applies MARL_ARIS_THREADS
         if cfg.agents.mode != "joint":
             raise ConfigError(f"agents.mode: FlatVectorEnv is the joint agent; got {cfg.agents.mode!r}")
+        if max_episode_steps is not None and max_episode_steps != -1:
+            if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) \
+                    or max_episode_steps < 1:
+                raise ValueError(f"max_episode_steps must be None, -1 or an integer >= 1, got "
+                                 f"{max_episode_steps!r}")
+            if max_episode_steps < cfg.scenario.slots:
+                cfg = load_config(cfg, {"scenario.slots": int(max_episode_steps)})
         self.cfg = cfg
+        self.metadata = {**type(self).metadata, "autoreset_mode": mode}
         self._venv = TrainingVectorEnv(cfg, num_envs, device, seed=cfg.train.seed if seed is None else seed)
         self._spec = self._venv.groups["joint"]
         self.num_envs = num_envs
@@ -244,6 +312,8 @@ class FlatVectorEnv(VectorEnv):
         self.single_action_space = spaces.Box(FLAT_LOW, FLAT_HIGH, (low.numel(),), dtype=np.float32)
         self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, num_envs)
         self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, num_envs)
+        self._next_episode: tuple[np.ndarray, dict] | None = None  # NEXT_STEP: what the next step returns
+        self._ended = False  # DISABLED: the episodes are over until reset()
 
     @property
     def sim(self):
@@ -266,28 +336,75 @@ class FlatVectorEnv(VectorEnv):
                 "sic_ok": out.sic_ok.cpu().numpy(), "lam": self._numpy(out.lam),
                 "t": out.t.cpu().numpy()}
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """Reset all N environments; ``seed`` reseeds the noise stream."""
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        """Reset all N environments; ``seed`` (an integer or a list of N, class docstring)
+        reseeds the noise stream. ``options`` may hold gymnasium's ``reset_mask`` [N] bool,
+        which must be all True: the N episodes end together, so they restart together."""
+        seed = self._stream_seed(seed)
+        mask = None if options is None else options.get("reset_mask")
+        if mask is not None and not np.all(mask):
+            raise ValueError("reset_mask: FlatVectorEnv's N episodes end together and restart "
+                             "together; give no mask or an all-True one")
         super().reset(seed=seed)
         _, state = self._venv.reset(seed=seed)
+        self._next_episode, self._ended = None, False
         return self._numpy(state), self._infos()
 
+    def _stream_seed(self, seed) -> int | None:
+        """The noise stream's seed of ``reset(seed=...)`` (class docstring)."""
+        if not isinstance(seed, (list, tuple, np.ndarray)):
+            return seed
+        seeds = list(seed)
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"reset(seed=[...]) needs one seed per environment ({self.num_envs}), "
+                             f"got {len(seeds)}")
+        if all(x is None for x in seeds):
+            return None
+        ints = [isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_)) and x >= 0
+                for x in seeds]
+        if not all(ints):
+            raise ValueError(f"reset(seed=[...]): every seed must be an integer >= 0 (or every one "
+                             f"None: the N environments share one noise stream), got {seeds!r}")
+        first = int(seeds[0])
+        if [int(x) for x in seeds] == list(range(first, first + self.num_envs)) and first < 2**63:
+            return first
+        return int(np.random.SeedSequence([int(x) for x in seeds]).generate_state(2, np.uint64)[0]
+                   >> np.uint64(1))
+
     def step(self, actions):
-        """One slot of the N environments: ``actions`` ``[N, H + C]`` in [-1, 1]."""
-        x = torch.as_tensor(np.asarray(actions), dtype=self._low.dtype, device=self._venv.device)
-        if x.shape != (self.num_envs, self._low.numel()):
-            raise ValueError(f"actions need shape {(self.num_envs, self._low.numel())}, got "
-                             f"{tuple(x.shape)}")
+        """One slot of the N environments: ``actions`` ``[N, H + C]`` in [-1, 1] (autoreset:
+        class docstring)."""
+        N = self.num_envs
+        if self._next_episode is not None:  # NEXT_STEP: this step starts the new episodes
+            obs, infos = self._next_episode
+            self._next_episode = None
+            return (obs, np.zeros(N, dtype=np.float32), np.zeros(N, dtype=bool),
+                    np.zeros(N, dtype=bool), infos)
+        if self._ended:
+            raise RuntimeError("the episodes are over (autoreset_mode DISABLED): call reset() first")
+        a = np.asarray(actions)
+        if a.shape != (N, self._low.numel()):
+            raise ValueError(f"actions need shape {(N, self._low.numel())}, got {a.shape}")
+        _check_flat(a, "actions")
+        x = torch.as_tensor(a, dtype=self._low.dtype, device=self._venv.device)
         x = self._low + self._span * (x - FLAT_LOW) / (FLAT_HIGH - FLAT_LOW)
         with torch.no_grad():
             vs = self._venv.step({"joint": split_flat(self._spec, x.unsqueeze(1))})
         truncated = vs.truncated.cpu().numpy()
         infos = self._infos(vs.out)
+        obs = self._numpy(vs.state)
+        mode = self.metadata["autoreset_mode"]
         if vs.final_state is not None:
-            infos["final_obs"] = self._numpy(vs.final_state)
-            infos["_final_obs"] = truncated.copy()
-        return (self._numpy(vs.state), self._numpy(vs.reward), np.zeros(self.num_envs, dtype=bool),
-                truncated, infos)
+            final = self._numpy(vs.final_state)
+            if mode == AutoresetMode.SAME_STEP:
+                infos["final_obs"] = final
+                infos["_final_obs"] = truncated.copy()
+            else:
+                if mode == AutoresetMode.NEXT_STEP:
+                    self._next_episode = (obs, self._infos())
+                self._ended = mode == AutoresetMode.DISABLED
+                obs = final
+        return obs, self._numpy(vs.reward), np.zeros(N, dtype=bool), truncated, infos
 
     def close_extras(self, **kwargs) -> None:
         if hasattr(self, "_venv"):  # not when __init__ raised

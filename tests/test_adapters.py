@@ -206,7 +206,7 @@ def test_flat_parallel_actions_keep_padded_bounds_valid():
 def test_flat_vector_env_is_the_batched_gymnasium_env():
     from gymnasium.utils.env_checker import data_equivalence
 
-    envs = FlatVectorEnv(overrides=SHORT, num_envs=3, seed=0)
+    envs = FlatVectorEnv(overrides=SHORT, num_envs=3, seed=0, autoreset_mode="same_step")
     assert envs.metadata["autoreset_mode"].name == "SAME_STEP"
     obs, infos = envs.reset(seed=5)
     assert obs.shape == (3, 9) and envs.single_action_space.shape == (1 + 120 + 2,)

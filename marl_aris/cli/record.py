@@ -10,9 +10,8 @@ and pass the file as an absolute path after ``--`` (:func:`viewer_command`).
 from __future__ import annotations
 
 import argparse
-import shutil
+import signal
 import subprocess
-import sys
 import warnings
 from pathlib import Path
 
@@ -27,16 +26,17 @@ from marl_aris.cli.common import (
 from marl_aris.cli.policies import POLICIES, make_policy
 from marl_aris.device import resolve_device
 from marl_aris.errors import UserError
+from marl_aris.record.viewer import (
+    GRPC_PORT,
+    LOCALHOST,
+    WEB_VIEWER_PORT,
+    has_display,
+    rerun_executable,
+    stop,
+)
 
 RRD_SUFFIX = ".rrd"
 """suffix of rerun recordings (as :data:`marl_aris.record.recorder.RRD_SUFFIX`)"""
-
-LOCALHOST = "127.0.0.1"
-"""the only address ``play`` binds (native and web viewer)"""
-WEB_VIEWER_PORT = 9090
-"""default HTTP port of the web viewer (rerun's default)"""
-GRPC_PORT = 9876
-"""default port of the viewer's gRPC server (rerun's default)"""
 
 
 def register(sub) -> None:
@@ -95,18 +95,6 @@ def run_record(args: argparse.Namespace) -> int:
     return 0
 
 
-def rerun_executable() -> str:
-    """The ``rerun`` CLI of this environment (beside the Python interpreter, else on PATH)."""
-    beside = Path(sys.executable).with_name("rerun")
-    if beside.is_file():
-        return str(beside)
-    found = shutil.which("rerun")
-    if found is None:
-        raise UserError("the rerun viewer was not found: install rerun-sdk (pip install "
-                        "'rerun-sdk>=0.41,<0.42')")
-    return found
-
-
 def viewer_command(file: str | Path, web: bool, web_port: int = WEB_VIEWER_PORT,
                    grpc_port: int = GRPC_PORT) -> list[str]:
     """The ``rerun`` command line that plays ``file``.
@@ -152,7 +140,28 @@ def _check_readable(path: Path) -> None:
 
 
 def run_play(args: argparse.Namespace) -> int:
+    """Run the viewer until it exits; SIGTERM, SIGINT or SIGHUP to ``play`` stop it too (exit
+    status 128 + the signal's number), so no viewer or server is left listening."""
+    if not args.web and not has_display():
+        raise UserError("no display for the native viewer (DISPLAY / WAYLAND_DISPLAY unset): use "
+                        f"`marl-aris play {args.file} --web` and open http://{LOCALHOST}:"
+                        f"{args.web_port} (through `ssh -L` on a remote machine)")
     cmd = viewer_command(args.file, args.web, args.web_port, args.grpc_port)
     if args.web:
         print(f"serving the web viewer on http://{LOCALHOST}:{args.web_port} (Ctrl-C to stop)")
-    return subprocess.run(cmd).returncode
+    proc = subprocess.Popen(cmd)
+    caught: list[int] = []
+
+    def on_signal(signum, frame):
+        caught.append(signum)
+        stop(proc)
+
+    signals = [signal.SIGTERM, signal.SIGINT] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+    previous = {s: signal.signal(s, on_signal) for s in signals}
+    try:
+        code = proc.wait()
+    finally:
+        stop(proc)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    return 128 + caught[0] if caught else code

@@ -6,7 +6,14 @@ import gymnasium
 import torch
 
 from marl_aris.config.loader import ConfigSource
-from marl_aris.envs.single import JOINT_AGENT, SingleEnv, env_config
+from marl_aris.envs.single import (
+    JOINT_AGENT,
+    RENDER_FPS,
+    RENDER_MODES,
+    SingleEnv,
+    check_render_mode,
+    env_config,
+)
 from marl_aris.errors import ConfigError
 
 
@@ -52,11 +59,15 @@ class ArisCompNomaEnv(gymnasium.Env):
 
     ## Arguments
 
-    ``marl_aris.gym_env(config=None, overrides=None, render_mode=None, device="cpu")`` or
-    ``gymnasium.make("marl_aris/ArisCompNoma-v0", config=..., overrides=...)`` after
-    ``import marl_aris``. ``config`` is a YAML path, dict or Config with ``agents.mode: joint``;
-    ``render_mode`` None, ``"ansi"`` or ``"human"`` (live rerun view, ``viewer`` as the
-    ParallelEnv's), ``max_cycles`` an alias of ``scenario.slots``. ``info`` after a step (and,
+    ``marl_aris.gym_env(config=None, overrides=None, render_mode=None, device="cpu",
+    max_cycles=None, viewer=None)`` or ``gymnasium.make("marl_aris/ArisCompNoma-v0",
+    config=..., overrides=...)`` after ``import marl_aris`` (``gymnasium.make`` adds a
+    ``TimeLimit`` at ``spec.max_episode_steps`` = 250 slots, the paper's T: an episode lasts
+    min(T, max_episode_steps) slots, so for a longer T pass ``max_episode_steps=T`` too).
+    ``config`` is a YAML path, dict or Config with ``agents.mode: joint``; ``render_mode`` None,
+    ``"ansi"``, ``"human"`` (live rerun view, ``viewer`` as the ParallelEnv's) or
+    ``"rgb_array"`` (a top-down frame, ``metadata["render_fps"]`` slots per second in a video);
+    ``max_cycles`` an alias of ``scenario.slots``. ``info`` after a step (and,
     with the values before the first slot, after ``reset``): ``rates``, ``sum_rate``,
     ``qos_violation``, ``safety_violation``, ``sic_ok``, ``lambdas``, ``t`` (see the
     ParallelEnv).
@@ -66,13 +77,12 @@ class ArisCompNomaEnv(gymnasium.Env):
     * v0: initial version.
     """
 
-    metadata = {"render_modes": ["ansi", "human"]}
+    metadata = {"render_modes": RENDER_MODES, "render_fps": RENDER_FPS}
 
     def __init__(self, config: ConfigSource = None, overrides: dict | list[str] | None = None,
                  render_mode: str | None = None, device: torch.device | str = "cpu",
                  max_cycles: int | None = None, viewer: str | None = None):
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None, 'ansi' or 'human', got {render_mode!r}")
+        check_render_mode(render_mode)
         cfg = env_config(config, overrides, max_cycles)
         if cfg.agents.mode != "joint":
             raise ConfigError(f"agents.mode: the Gymnasium env is the single (joint) agent; got "
@@ -106,11 +116,16 @@ class ArisCompNomaEnv(gymnasium.Env):
         return (self._env.state(), self._env.reward(out), False, self._env.truncated(out),
                 self._env.info(out))
 
-    def render(self) -> str | None:
+    def render(self):
+        """``"ansi"``: a text summary of the slot; ``"rgb_array"``: the slot seen from above,
+        ``[512, 512, 3]`` uint8 (:mod:`marl_aris.record.frame`); ``"human"``: None (every slot
+        is streamed to the viewer by itself)."""
         if self.render_mode is None:
             gymnasium.logger.warn("render() called without a render_mode; "
-                                  "use gym_env(..., render_mode='ansi')")
+                                  "use gym_env(..., render_mode='rgb_array') or 'ansi'")
             return None
+        if self.render_mode == "rgb_array":
+            return self._env.render_frame()
         return self._env.render_text() if self.render_mode == "ansi" else None
 
     def close(self) -> None:
@@ -118,13 +133,17 @@ class ArisCompNomaEnv(gymnasium.Env):
 
 
 def gym_env(config: ConfigSource = None, overrides: dict | list[str] | None = None,
-            **kwargs) -> ArisCompNomaEnv:
+            render_mode: str | None = None, device: torch.device | str = "cpu",
+            max_cycles: int | None = None, viewer: str | None = None) -> ArisCompNomaEnv:
     """The Gymnasium env of ``config`` (joint mode; see :class:`ArisCompNomaEnv`).
 
     Args:
         config: a YAML path, a nested dict or a Config; None for the paper's defaults.
         overrides: ``{"dotted.key": value}`` (or ``["key=value", ...]``), as ``--set``.
-        **kwargs: ``render_mode`` (None, ``"ansi"`` or ``"human"``), ``device``, ``max_cycles``,
-            ``viewer`` (see :class:`ArisCompNomaEnv`).
+        render_mode: None, ``"ansi"``, ``"human"`` or ``"rgb_array"``.
+        device: torch device of the simulator.
+        max_cycles: an alias of ``scenario.slots`` (T).
+        viewer: where ``"human"`` streams (:class:`~marl_aris.record.live.LiveView`).
     """
-    return ArisCompNomaEnv(config, overrides, **kwargs)
+    return ArisCompNomaEnv(config, overrides, render_mode=render_mode, device=device,
+                           max_cycles=max_cycles, viewer=viewer)

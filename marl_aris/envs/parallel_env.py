@@ -10,7 +10,7 @@ import torch
 from pettingzoo import ParallelEnv
 
 from marl_aris.config.loader import ConfigSource
-from marl_aris.envs.single import SingleEnv, env_config
+from marl_aris.envs.single import RENDER_FPS, RENDER_MODES, SingleEnv, check_render_mode, env_config
 
 ENV_NAME = "aris_comp_noma_v0"
 """PettingZoo's versioned environment name"""
@@ -122,10 +122,12 @@ class ArisCompNomaParallelEnv(ParallelEnv):
     max_cycles=None, viewer=None)``: ``config`` a YAML path, a dict or a
     :class:`~marl_aris.config.Config` (None: the paper's defaults); ``overrides``
     ``{"dotted.key": value}`` as ``--set``; ``render_mode`` None, ``"ansi"`` (``render()``
-    returns a text summary of the slot) or ``"human"`` (every slot streamed live to a rerun
-    viewer: spawned, or ``viewer`` a ``rerun+http://`` URL of a running one or a ``.rrd`` path;
-    :class:`~marl_aris.record.live.LiveView`); ``device`` the torch device; ``max_cycles``
-    PettingZoo's alias of ``scenario.slots`` (giving both with different values is a
+    returns a text summary of the slot), ``"human"`` (every slot streamed live to a rerun
+    viewer: spawned on 127.0.0.1, or ``viewer`` a ``rerun+http://`` URL of a running one or a
+    ``.rrd`` path; with no display a file, :class:`~marl_aris.record.live.LiveView`) or
+    ``"rgb_array"`` (``render()`` returns the slot seen from above, ``[512, 512, 3]`` uint8,
+    :mod:`marl_aris.record.frame`; ``metadata["render_fps"]`` for videos); ``device`` the torch
+    device; ``max_cycles`` PettingZoo's alias of ``scenario.slots`` (giving both with different values is a
     ``ConfigError``). ``reset()`` infos have the keys of ``step()`` infos. Threads: the env sets
     none, except from ``MARL_ARIS_THREADS`` (:func:`~marl_aris.device.apply_thread_env`); on a
     busy CPU call ``torch.set_num_threads(1)`` or set ``MARL_ARIS_THREADS=1``.
@@ -140,13 +142,13 @@ class ArisCompNomaParallelEnv(ParallelEnv):
     * v0: initial version.
     """
 
-    metadata = {"name": ENV_NAME, "render_modes": ["ansi", "human"], "is_parallelizable": True}
+    metadata = {"name": ENV_NAME, "render_modes": RENDER_MODES, "render_fps": RENDER_FPS,
+                "is_parallelizable": True}
 
     def __init__(self, config: ConfigSource = None, overrides: dict | list[str] | None = None,
                  render_mode: str | None = None, device: torch.device | str = "cpu",
                  max_cycles: int | None = None, viewer: str | None = None):
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None, 'ansi' or 'human', got {render_mode!r}")
+        check_render_mode(render_mode)
         self.cfg = cfg = env_config(config, overrides, max_cycles)
         self.max_cycles = cfg.scenario.slots
         """T, slots per episode (PettingZoo's name for ``scenario.slots``)"""
@@ -202,13 +204,17 @@ class ArisCompNomaParallelEnv(ParallelEnv):
         """The global state (the paper's state, eq. 11), float32 ``[2M + M*O + I + U]``."""
         return self._env.state()
 
-    def render(self) -> str | None:
-        """``render_mode="ansi"``: a text summary of the current slot; None otherwise
-        (``"human"`` streams every slot to the viewer by itself, in :meth:`reset` and :meth:`step`)."""
+    def render(self):
+        """``render_mode="ansi"``: a text summary of the current slot; ``"rgb_array"``: the slot
+        seen from above, ``[512, 512, 3]`` uint8 (:mod:`marl_aris.record.frame`); None with
+        ``"human"`` (it streams every slot to the viewer by itself, in :meth:`reset` and
+        :meth:`step`)."""
         if self.render_mode is None:
             gymnasium.logger.warn("render() called without a render_mode; "
-                                  "use parallel_env(..., render_mode='ansi')")
+                                  "use parallel_env(..., render_mode='rgb_array') or 'ansi'")
             return None
+        if self.render_mode == "rgb_array":
+            return self._env.render_frame()
         return self._env.render_text() if self.render_mode == "ansi" else None
 
     def close(self) -> None:
@@ -216,14 +222,30 @@ class ArisCompNomaParallelEnv(ParallelEnv):
 
 
 def parallel_env(config: ConfigSource = None, overrides: dict | list[str] | None = None,
-                 **kwargs) -> ArisCompNomaParallelEnv:
+                 render_mode: str | None = None, device: torch.device | str = "cpu",
+                 max_cycles: int | None = None, viewer: str | None = None) -> ArisCompNomaParallelEnv:
     """The PettingZoo ParallelEnv of ``config`` (see :class:`ArisCompNomaParallelEnv`).
 
     Args:
         config: a YAML path, a nested dict or a :class:`~marl_aris.config.Config`; None for the
             paper's defaults (``configs/paper.yaml``).
         overrides: ``{"dotted.key": value}`` (or ``["key=value", ...]``), as ``--set``.
-        **kwargs: ``render_mode`` (None, ``"ansi"`` or ``"human"``), ``device``, ``max_cycles``,
-            ``viewer`` (see :class:`ArisCompNomaParallelEnv`).
+        render_mode: None, ``"ansi"``, ``"human"`` or ``"rgb_array"``.
+        device: torch device of the simulator.
+        max_cycles: PettingZoo's alias of ``scenario.slots`` (T).
+        viewer: where ``"human"`` streams (:class:`~marl_aris.record.live.LiveView`).
     """
-    return ArisCompNomaParallelEnv(config, overrides, **kwargs)
+    return ArisCompNomaParallelEnv(config, overrides, render_mode=render_mode, device=device,
+                                   max_cycles=max_cycles, viewer=viewer)
+
+
+def env(config: ConfigSource = None, overrides: dict | list[str] | None = None,
+        render_mode: str | None = None, device: torch.device | str = "cpu",
+        max_cycles: int | None = None, viewer: str | None = None):
+    """The same environment as PettingZoo's AEC env (agents act in turn, in
+    ``possible_agents`` order; the slot is simulated once the last agent has acted), built with
+    PettingZoo's ``parallel_to_aec`` over :func:`parallel_env` (same arguments)."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(config, overrides, render_mode=render_mode, device=device,
+                                        max_cycles=max_cycles, viewer=viewer))

@@ -28,11 +28,24 @@ from marl_aris.envs.spaces import (
 )
 from marl_aris.envs.vector import observations as group_observations
 from marl_aris.errors import ConfigError
+from marl_aris.record.style import FRAME_FPS
 from marl_aris.sim.observations import LocalSizes, joint_state
 from marl_aris.sim.simulator import BatchedSimulator, StepOutput
 
 JOINT_AGENT = "joint"
 """name of the single agent of ``agents.mode: joint``"""
+
+RENDER_MODES = ["ansi", "human", "rgb_array"]
+"""the render modes of the Gymnasium and PettingZoo envs: a text summary of the slot, a live
+rerun view (:mod:`marl_aris.record.live`), a top-down RGB frame (:mod:`marl_aris.record.frame`)"""
+RENDER_FPS = FRAME_FPS
+"""``metadata["render_fps"]``: slots per second of a video of frames (display only)"""
+
+
+def check_render_mode(render_mode) -> None:
+    """Raises ``ValueError`` unless ``render_mode`` is None or one of :data:`RENDER_MODES`."""
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
 
 
 def env_config(config: ConfigSource, overrides: dict | list[str] | None,
@@ -74,7 +87,9 @@ class SingleEnv:
         device: torch device of the simulator.
         seed: seed of the noise stream until the first ``reset(seed=...)``.
         render_mode: ``"human"`` streams every slot to a rerun viewer
-            (:class:`~marl_aris.record.live.LiveView`); anything else renders nothing here.
+            (:class:`~marl_aris.record.live.LiveView`), ``"rgb_array"`` keeps what
+            :meth:`render_frame` draws (:class:`~marl_aris.record.frame.FrameRenderer`);
+            anything else renders nothing here.
         viewer, name: where the live view goes and the first part of its recording names.
 
     The simulator runs under ``torch.inference_mode`` (no autograd bookkeeping, which matters at
@@ -95,11 +110,15 @@ class SingleEnv:
                  render_mode: str | None = None, viewer: str | None = None, name: str = "env"):
         self.cfg = cfg
         self.sim = sim = BatchedSimulator(cfg, num_envs=1, device=device, seed=seed)
-        self.live = None
+        self.live = self.frames = None
         if render_mode == "human":  # rerun's live view is only loaded for it
             from marl_aris.record.live import LiveView
 
             self.live = LiveView(sim, name, viewer)
+        elif render_mode == "rgb_array":
+            from marl_aris.record.frame import FrameRenderer
+
+            self.frames = FrameRenderer(sim)
         self.mode = cfg.agents.mode
         self.sizes = LocalSizes.from_config(cfg.agents)
         self.mapper = ActionMapper(sim)
@@ -210,6 +229,8 @@ class SingleEnv:
         self._started = True
         if self.live is not None:
             self.live.reset()
+        if self.frames is not None:
+            self.frames.reset()
 
     @torch.inference_mode()
     def step(self, actions: Mapping) -> StepOutput:
@@ -233,6 +254,8 @@ class SingleEnv:
         self.last = self.sim.step(*inputs)
         if self.live is not None:
             self.live.step(self.last)
+        if self.frames is not None:
+            self.frames.step(self.last)
         return self.last
 
     @property
@@ -328,6 +351,12 @@ class SingleEnv:
             lines.append(f"QoS violated: {', '.join(bad) or 'none'}   SIC fails at: "
                          f"{', '.join(sic) or 'none'}")
         return "\n".join(lines) + "\n"
+
+    @torch.inference_mode()
+    def render_frame(self):
+        """The current slot seen from above, ``[S, S, 3]`` uint8 RGB (``render_mode="rgb_array"``;
+        :mod:`marl_aris.record.frame`)."""
+        return self.frames.frame()
 
     def close(self) -> None:
         if self.live is not None:

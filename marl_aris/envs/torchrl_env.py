@@ -39,6 +39,9 @@ then the C values in the group's own bounds (phases in [-pi, pi], lambdas in [0.
 outside the spec (NaN included) raises ``ValueError`` naming the group, as in every other env of
 the package.
 
+``render(mode="rgb_array")`` draws environment 0 from above (as the Gymnasium and PettingZoo
+envs' ``rgb_array``), so BenchMARL's evaluation videos work.
+
 Episodes end by truncation only. The env does not reset itself: TorchRL's collectors and
 ``rollout`` call ``reset`` with a ``"_reset"`` mask [N, 1] for the finished environments (all of
 them together, since every episode lasts T slots), which starts new episodes there only.
@@ -89,6 +92,7 @@ class ArisTorchRLEnv(EnvBase):
         self.contract = sim.contract
         self.groups = {name: g for name, g in self.contract.learning_groups.items() if g.num_agents}
         self.group_map = {name: list(g.agents) for name, g in self.groups.items()}
+        self._frames = None  # render()'s FrameRenderer, from its first call on
         self._make_specs()
 
     # -- specs ----------------------------------------------------------------------------------
@@ -161,6 +165,8 @@ class ArisTorchRLEnv(EnvBase):
             ids = torch.nonzero(mask.reshape(self.num_envs)).flatten().tolist()
             if ids:
                 self.sim.reset(env_ids=ids)
+        if self._frames is not None and (mask is None or bool(mask.reshape(-1)[0])):
+            self._frames.reset()
         out = self._observe()
         out["info"] = self._info()
         false = torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device)
@@ -171,6 +177,8 @@ class ArisTorchRLEnv(EnvBase):
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         actions = {name: split_flat(g, tensordict[name, "action"]) for name, g in self.groups.items()}
         step = self.sim.step(*self.contract.decode(actions, self.num_envs, self.device))
+        if self._frames is not None:
+            self._frames.step(step)
         out = self._observe()
         reward = step.reward.to(torch.float32)
         for name, g in self.groups.items():
@@ -180,6 +188,18 @@ class ArisTorchRLEnv(EnvBase):
         out.update({"done": truncated.clone(), "terminated": torch.zeros_like(truncated),
                     "truncated": truncated})
         return out
+
+    def render(self, mode: str = "rgb_array"):
+        """Environment 0 seen from above, ``[512, 512, 3]`` uint8 numpy
+        (:mod:`marl_aris.record.frame`), as BenchMARL's video logging calls it
+        (``env.render(mode="rgb_array")``). The ARIS trails start at the first call's slot."""
+        if mode != "rgb_array":
+            raise ValueError(f"render: only mode='rgb_array' is drawn, got {mode!r}")
+        if self._frames is None:
+            from marl_aris.record.frame import FrameRenderer
+
+            self._frames = FrameRenderer(self.sim)
+        return self._frames.frame()
 
     def _set_seed(self, seed: int | None) -> None:
         """Reseed the noise stream (and the layout stream with ``resample_layout``) from the
@@ -193,6 +213,7 @@ class ArisTorchRLEnv(EnvBase):
 
 
 def torchrl_env(config: ConfigSource = None, overrides: dict | list[str] | None = None,
-                num_envs: int = 1, device: torch.device | str = "cpu", **kwargs) -> ArisTorchRLEnv:
-    """The batched TorchRL env of ``config`` (see :class:`ArisTorchRLEnv`)."""
-    return ArisTorchRLEnv(config, overrides, num_envs=num_envs, device=device, **kwargs)
+                num_envs: int = 1, device: torch.device | str = "cpu",
+                seed: int | None = None) -> ArisTorchRLEnv:
+    """The batched TorchRL env of ``config`` (see :class:`ArisTorchRLEnv`, same arguments)."""
+    return ArisTorchRLEnv(config, overrides, num_envs=num_envs, device=device, seed=seed)

@@ -25,12 +25,15 @@ path                          archetype       content
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import rerun as rr
 
 from marl_aris.record import style
 from marl_aris.sim.simulator import BatchedSimulator
+
+if TYPE_CHECKING:  # rerun loads with log_scene, so the top-down frames (record.frame) do without it
+    import rerun as rr
 
 
 @dataclass(frozen=True)
@@ -169,6 +172,8 @@ def masts(bs_xyz: np.ndarray) -> np.ndarray:
 
 def log_scene(rec: rr.RecordingStream, scene: Scene) -> None:
     """Log the static geometry of ``scene`` (once per recording, ``static=True``)."""
+    import rerun as rr
+
     I = scene.num_cells
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log("world/area", rr.LineStrips3D([area_outline(scene.area_m)], colors=style.AREA_COLOR,

@@ -78,3 +78,30 @@ def rate_colors(rate_bps_hz: np.ndarray) -> np.ndarray:
     w = (pos - lo)[..., None]
     rgb = (1.0 - w) * RATE_COLOR_STOPS[lo] + w * RATE_COLOR_STOPS[lo + 1]
     return np.rint(rgb).astype(np.uint8)
+
+# ---------------------------------------------------------------------------------------------
+# top-down RGB frames (render_mode="rgb_array", marl_aris.record.frame), pixels
+# ---------------------------------------------------------------------------------------------
+
+FRAME_SIZE_PX = 512
+"""side of a square frame (a multiple of 16, the macro block of the usual video codecs, so
+``RecordVideo`` and BenchMARL's video logging take it unresized)"""
+FRAME_MARGIN_PX = 16
+"""blank border around the area A"""
+FRAME_BACKGROUND = (255, 255, 255)
+"""outside the area A"""
+FRAME_AREA_FILL = (238, 238, 236)
+"""inside the area A (Tango aluminium 1)"""
+FRAME_FPS = 20
+"""playback speed of frame videos, slots per second (``metadata["render_fps"]``; display only,
+as BenchMARL's own video logging)"""
+BS_MARKER_PX = 5
+"""half side of a BS's square marker"""
+USER_MARKER_PX = 3
+"""radius of a user's marker"""
+UAV_MARKER_PX = 6
+"""radius of an ARIS's marker"""
+OBSTACLE_MIN_PX = 2
+"""smallest drawn radius of an obstacle body (:data:`OBSTACLE_RADIUS_M` to scale otherwise)"""
+PROGRESS_BAR_PX = 4
+"""height of the slot progress bar t/T along the bottom edge"""
