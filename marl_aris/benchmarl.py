@@ -36,6 +36,7 @@ read instead when given.
 
 from __future__ import annotations
 
+import importlib.util
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -93,7 +94,11 @@ class MarlArisClass(TaskClass):
         return False
 
     def has_render(self, env: EnvBase) -> bool:
-        return False
+        """Evaluation videos (``ArisTorchRLEnv.render``) where BenchMARL can write them: its csv
+        logger encodes them with torchvision, which the setup here leaves out (it pins its own
+        torch), so without torchvision the task says it has no render and evaluations run
+        without video."""
+        return importlib.util.find_spec("torchvision") is not None
 
     def max_steps(self, env: EnvBase) -> int:
         return self.cfg.scenario.slots

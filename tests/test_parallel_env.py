@@ -101,7 +101,7 @@ def test_metadata_and_render_modes():
     text = env.render()
     assert text.startswith("slot 1/10") and "reward" in text and "f0" in text
     with pytest.raises(ValueError, match="render_mode"):
-        make(render_mode="rgb_array")
+        make(render_mode="rgb")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -125,8 +125,20 @@ def test_play_commands(tmp_path, monkeypatch):
         record_cli.viewer_command(rrd, web=True, grpc_port=70000)
 
     ran = []
-    monkeypatch.setattr(subprocess, "run", lambda cmd: ran.append(cmd) or
-                        subprocess.CompletedProcess(cmd, 3))
+
+    class Viewer:  # a viewer that exits at once with status 3
+        returncode = 3
+
+        def __init__(self, cmd):
+            ran.append(cmd)
+
+        def wait(self, timeout=None):
+            return 3
+
+        def poll(self):
+            return 3
+
+    monkeypatch.setattr(subprocess, "Popen", Viewer)
     assert main(["play", str(rrd), "--web"]) == 3  # the viewer's exit status is passed on
     assert ran == [record_cli.viewer_command(rrd, web=True)]
 
@@ -141,9 +153,9 @@ def _free_port() -> int:
 
 @pytest.mark.parametrize("name", ["-h.rrd", "--save=victim.rrd"])
 def test_play_binds_localhost_and_reads_no_file_name_as_an_option(tmp_path, name):
-    """The real viewers, started with hostile file names (no display here: the native viewer
-    starts its gRPC server, then fails to open a window; the web viewer is stopped after it has
-    started serving)."""
+    """The real viewers, started with hostile file names (no display here: native ``play``
+    refuses with a hint to use ``--web``; the web viewer is stopped after it has started
+    serving)."""
     import signal
     import time
 
@@ -183,8 +195,8 @@ def test_play_binds_localhost_and_reads_no_file_name_as_an_option(tmp_path, name
         except ProcessLookupError:
             pass
         web_out, _ = proc.communicate(timeout=60)
-    for out in (native_out, web_out):
-        assert "Listening for gRPC connections on 127.0.0.1:" in out, out
-        assert "0.0.0.0" not in out and "Usage:" not in out, out
+    assert proc.returncode != 0 and "Listening for gRPC connections on 127.0.0.1:" in web_out, web_out
+    assert "0.0.0.0" not in web_out and "Usage:" not in web_out, web_out
+    assert "no display" in native_out and "--web" in native_out and len(native_out.splitlines()) == 1
     assert victim.read_bytes() == before  # nothing was saved over it
 

@@ -178,3 +178,43 @@ def test_spawn_viewer_binds_localhost(monkeypatch):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     if os.sys.platform.startswith("linux"):
         assert not viewer.has_display()
+
+
+@pytest.mark.skipif(__import__("importlib").util.find_spec("benchmarl") is None,
+                    reason="benchmarl is not installed (pip install -e '.[benchmarl]')")
+def test_benchmarl_evaluation_renders_video_frames(tmp_path, monkeypatch):
+    """BenchMARL's evaluation calls ``render(mode="rgb_array")`` every slot and stacks the frames
+    into its video tensor; with no logger nothing is written (torchvision, which its csv logger
+    needs for the mp4, is not required)."""
+    import importlib.util
+
+    import benchmarl.algorithms
+    from benchmarl.experiment import Experiment, ExperimentConfig
+    from benchmarl.experiment.logger import Logger
+    from benchmarl.models.mlp import MlpConfig
+
+    from marl_aris.benchmarl import MarlArisClass, MarlArisTask
+
+    has_tv = importlib.util.find_spec("torchvision") is not None
+    assert MarlArisClass.has_render(None, None) == has_tv
+    monkeypatch.setattr(MarlArisClass, "has_render", lambda self, env: True)
+    videos = []
+    original = Logger.log_evaluation
+
+    def log_evaluation(self, rollouts, total_frames, step, video_frames=None):
+        videos.append(video_frames)
+        return original(self, rollouts, total_frames, step, video_frames)
+
+    monkeypatch.setattr(Logger, "log_evaluation", log_evaluation)
+    cfg = ExperimentConfig.get_from_yaml()
+    cfg.max_n_frames = cfg.on_policy_collected_frames_per_batch = 32
+    cfg.on_policy_n_envs_per_worker, cfg.on_policy_n_minibatch_iters = 4, 1
+    cfg.evaluation, cfg.render, cfg.evaluation_interval, cfg.evaluation_episodes = True, True, 32, 1
+    cfg.loggers, cfg.save_folder, cfg.checkpoint_at_end = [], str(tmp_path), False
+    Experiment(task=MarlArisTask.PAPER.get_task(config={"overrides": SHORT}),
+               algorithm_config=benchmarl.algorithms.IppoConfig.get_from_yaml(),
+               model_config=MlpConfig.get_from_yaml(), critic_model_config=MlpConfig.get_from_yaml(),
+               seed=0, config=cfg).run()
+    frames = videos[0]
+    assert len(frames) >= 3 and all(f.shape == (style.FRAME_SIZE_PX,) * 2 + (3,) for f in frames)  # T - 1
+    assert np.stack(frames).dtype == np.uint8  # what BenchMARL turns into its [1, T, 3, H, W] video

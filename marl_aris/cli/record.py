@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import signal
 import subprocess
+import time
 import warnings
 from pathlib import Path
 
@@ -37,6 +38,8 @@ from marl_aris.record.viewer import (
 
 RRD_SUFFIX = ".rrd"
 """suffix of rerun recordings (as :data:`marl_aris.record.recorder.RRD_SUFFIX`)"""
+STOP_TIMEOUT_S = 3.0
+"""after a signal, how long ``play`` waits for the viewer to exit on SIGTERM before SIGKILL"""
 
 
 def register(sub) -> None:
@@ -142,26 +145,31 @@ def _check_readable(path: Path) -> None:
 def run_play(args: argparse.Namespace) -> int:
     """Run the viewer until it exits; SIGTERM, SIGINT or SIGHUP to ``play`` stop it too (exit
     status 128 + the signal's number), so no viewer or server is left listening."""
+    cmd = viewer_command(args.file, args.web, args.web_port, args.grpc_port)  # checks the file first
     if not args.web and not has_display():
         raise UserError("no display for the native viewer (DISPLAY / WAYLAND_DISPLAY unset): use "
                         f"`marl-aris play {args.file} --web` and open http://{LOCALHOST}:"
                         f"{args.web_port} (through `ssh -L` on a remote machine)")
-    cmd = viewer_command(args.file, args.web, args.web_port, args.grpc_port)
     if args.web:
         print(f"serving the web viewer on http://{LOCALHOST}:{args.web_port} (Ctrl-C to stop)")
-    proc = subprocess.Popen(cmd)
-    caught: list[int] = []
-
-    def on_signal(signum, frame):
-        caught.append(signum)
-        stop(proc)
-
+    caught: list[tuple[int, float]] = []  # (signal, when)
     signals = [signal.SIGTERM, signal.SIGINT] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
-    previous = {s: signal.signal(s, on_signal) for s in signals}
+    previous = {s: signal.signal(s, lambda signum, frame: caught.append((signum, time.monotonic())))
+                for s in signals}  # before the viewer starts, so no signal finds it unattended
+    proc = None
     try:
-        code = proc.wait()
+        proc = subprocess.Popen(cmd)
+        while True:  # the handler only notes the signal: waiting on proc inside it would deadlock
+            try:
+                code = proc.wait(timeout=0.1)
+                break
+            except subprocess.TimeoutExpired:
+                if caught and proc.poll() is None:
+                    proc.terminate()
+                    if time.monotonic() - caught[0][1] > STOP_TIMEOUT_S:
+                        proc.kill()
     finally:
         stop(proc)
         for s, handler in previous.items():
             signal.signal(s, handler)
-    return 128 + caught[0] if caught else code
+    return 128 + caught[0][0] if caught else code
