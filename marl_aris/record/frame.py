@@ -64,30 +64,35 @@ class Canvas:
     def points(self, px: np.ndarray, colors, radius_px: int = 0, square: bool = False) -> None:
         """Fill a disc (or square) of ``radius_px`` around each of the ``[n, 2]`` pixel points
         ``px``, in one colour ``(3,)`` or one per point ``[n, 3]``; what falls outside is cut."""
-        px = np.rint(np.asarray(px, dtype=np.float64).reshape(-1, 2)).astype(np.int64)
+        px = np.rint(np.asarray(px).reshape(-1, 2)).astype(np.intp)
         if not len(px):
             return
-        drow, dcol = _disc_offsets(radius_px, square)
-        rows = (px[:, 1:2] + drow[None]).reshape(-1)
-        cols = (px[:, 0:1] + dcol[None]).reshape(-1)
         colors = np.asarray(colors, dtype=np.uint8)
-        if colors.ndim == 2:
-            colors = np.repeat(colors, len(drow), axis=0)
+        if radius_px < 1:  # one pixel per point (lines and rings): no stencil
+            rows, cols = px[:, 1], px[:, 0]
+        else:
+            drow, dcol = _disc_offsets(radius_px, square)
+            rows = (px[:, 1:2] + drow[None]).reshape(-1)
+            cols = (px[:, 0:1] + dcol[None]).reshape(-1)
+            if colors.ndim == 2:
+                colors = np.repeat(colors, len(drow), axis=0)
         inside = (rows >= 0) & (rows < self.size) & (cols >= 0) & (cols < self.size)
-        self.image[rows[inside], cols[inside]] = colors[inside] if colors.ndim == 2 else colors
+        flat = self.image.reshape(-1, 3)  # a view: one index per pixel
+        flat[rows[inside] * self.size + cols[inside]] = colors[inside] if colors.ndim == 2 else colors
 
     def segments(self, a_px: np.ndarray, b_px: np.ndarray, colors, radius_px: int = 0) -> None:
         """Straight segments from ``a_px`` to ``b_px`` (``[n, 2]`` pixels each), one colour or
         one per segment ``[n, 3]``, sampled at every pixel along their longer axis."""
-        a = np.asarray(a_px, dtype=np.float64).reshape(-1, 2)
-        b = np.asarray(b_px, dtype=np.float64).reshape(-1, 2)
+        a = np.asarray(a_px, dtype=np.float32).reshape(-1, 2)
+        b = np.asarray(b_px, dtype=np.float32).reshape(-1, 2)
         if not len(a):
             return
-        steps = np.ceil(np.abs(b - a).max(axis=1)).astype(np.int64) + 1  # samples per segment
+        d = b - a
+        steps = np.ceil(np.abs(d).max(axis=1)).astype(np.intp) + 1  # samples per segment
         seg = np.repeat(np.arange(len(a)), steps)
         first = np.cumsum(steps) - steps
-        t = (np.arange(seg.size) - first[seg]) / np.maximum(steps[seg] - 1, 1)
-        pts = a[seg] + t[:, None] * (b - a)[seg]
+        t = ((np.arange(seg.size) - first[seg]) / np.maximum(steps - 1, 1)[seg]).astype(np.float32)
+        pts = a[seg] + t[:, None] * d[seg]
         colors = np.asarray(colors, dtype=np.uint8)
         self.points(pts, colors[seg] if colors.ndim == 2 else colors, radius_px)
 
