@@ -12,14 +12,13 @@ __version__ = "0.1.0"
 
 import gymnasium as _gymnasium
 
-from marl_aris.config.schema import ScenarioConfig as _ScenarioConfig
-
 GYM_ID = "marl_aris/ArisCompNoma-v0"
 """gymnasium id of the joint-mode env"""
 
-MAX_EPISODE_STEPS = _ScenarioConfig.slots
+MAX_EPISODE_STEPS = 250
 """``spec.max_episode_steps`` of :data:`GYM_ID`: the paper's T, the default ``scenario.slots``
-(250); ``gymnasium.make`` ends episodes there with its ``TimeLimit``"""
+(written out so that ``import marl_aris`` loads no config module; ``tests/test_conventions.py``
+checks they agree); ``gymnasium.make`` ends episodes there with its ``TimeLimit``"""
 
 if GYM_ID not in _gymnasium.registry:
     _gymnasium.register(id=GYM_ID, entry_point="marl_aris.envs.gym_env:ArisCompNomaEnv",

@@ -80,8 +80,10 @@ def test_gymnasium_vector_wrappers_compose():
 
 
 def test_make_vec_returns_the_flat_vector_env_and_max_episode_steps_caps_t():
+    from marl_aris.config.schema import ScenarioConfig
+
     spec = gym.spec(marl_aris.GYM_ID)
-    assert spec.max_episode_steps == marl_aris.MAX_EPISODE_STEPS == 250
+    assert spec.max_episode_steps == marl_aris.MAX_EPISODE_STEPS == ScenarioConfig.slots == 250
     envs = gym.make_vec(marl_aris.GYM_ID, 4, vectorization_mode="vector_entry_point",
                         overrides={"scenario.slots": 6})
     assert isinstance(envs.unwrapped, FlatVectorEnv) and envs.num_envs == 4
