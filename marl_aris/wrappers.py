@@ -26,9 +26,9 @@ into invalid values (a raw power Box [0.5, 1] padded beside a phase Box [-pi, pi
 [-pi, pi], and lambdas outside [0.5, 1] are refused by the env); the padded entries are dropped
 by supersuit before the wrapper sees the action.
 
-Values outside [-1, 1] (and NaN) are neither clipped nor wrapped: they
-are refused with a one-line ``ValueError`` naming the entry, its part, the value passed and the
-flat bound.
+Values outside [-1, 1], NaN and entries that are not real numbers (complex, bool) are refused,
+not clipped, with a one-line ``ValueError`` naming the entry, its part (and agent) and the value
+passed (:func:`check_flat`; bounded actions are mapped, never clipped).
 """
 
 from __future__ import annotations
@@ -57,6 +57,25 @@ FLAT_LOW, FLAT_HIGH = -1.0, 1.0
 def _unit(x: np.ndarray) -> np.ndarray:
     """[-1, 1] -> [0, 1]."""
     return (np.asarray(x, dtype=np.float64) - FLAT_LOW) / (FLAT_HIGH - FLAT_LOW)
+
+
+def check_flat(x: np.ndarray, who: str, part_of=None) -> None:
+    """Refuse flat actions ``x [..., n]`` that are not real numbers in [FLAT_LOW, FLAT_HIGH].
+
+    Raises:
+        ValueError: one line naming ``who``: a dtype that is not float or int (complex, bool,
+            objects), or the first entry outside the flat bound or NaN, with its index, its part
+            (``part_of(i)`` of the last index, when given) and the value passed.
+    """
+    if x.dtype.kind not in "fiu":
+        raise ValueError(f"{who} must be real numbers (float or int), got dtype {x.dtype}")
+    bad = ~((x >= FLAT_LOW) & (x <= FLAT_HIGH))  # NaN fails both
+    if bad.any():
+        index = np.unravel_index(int(np.flatnonzero(bad)[0]), x.shape)
+        part = part_of(int(index[-1])) if part_of is not None else None
+        where = [int(i) for i in index] if x.ndim > 1 else int(index[0])
+        raise ValueError(f"{who}: entry {where}{f' ({part})' if part is not None else ''} is "
+                         f"{x[index].item()!r}, outside the flat bound [{FLAT_LOW:g}, {FLAT_HIGH:g}]")
 
 
 class FlatCodec:
@@ -92,12 +111,18 @@ class FlatCodec:
         self.size = o
         self.space = spaces.Box(FLAT_LOW, FLAT_HIGH, (o,), dtype=np.float32)
 
-    def decode(self, x) -> Any:
-        """A flat action ``[n]`` -> an action of the original space (moves as int / int64)."""
+    def decode(self, x, who: str = "flat action") -> Any:
+        """A flat action ``[n]`` -> an action of the original space (moves as int / int64).
+
+        Raises:
+            ValueError: one line naming ``who``: a shape other than ``(n,)``, entries that are
+                not real numbers (complex, bool, objects), or an entry outside [-1, 1] or NaN
+                (named with its part and value).
+        """
         x = np.asarray(x)
         if x.shape != (self.size,):
-            raise ValueError(f"flat action needs shape ({self.size},), got {x.shape}")
-        _check_flat(x, "flat action", self._part_name)
+            raise ValueError(f"{who} needs shape ({self.size},), got {x.shape}")
+        self.check(x, who)
         out = {}
         for key, part, sl in self._parts:
             u = _unit(x[sl])
@@ -112,10 +137,9 @@ class FlatCodec:
             out[key] = value
         return out[None] if None in out else out
 
-    def _part_name(self, index: int) -> str:
-        """The part (``move``, ``phase``, ...) that flat entry ``index`` belongs to."""
-        key = next(k for k, _, sl in self._parts if sl.start <= index < sl.stop)
-        return "the action" if key is None else repr(key)
+    def check(self, x: np.ndarray, who: str = "flat action") -> None:
+        """:func:`check_flat` of a flat action ``[n]``, naming the part of a bad entry."""
+        check_flat(x, who, lambda i: next(key for key, _, sl in self._parts if sl.start <= i < sl.stop))
 
     def encode(self, action) -> np.ndarray:
         """An action of the original space -> its flat ``[n]`` float32 (a choice at the centre of
@@ -142,20 +166,6 @@ def _autoreset_mode(mode) -> AutoresetMode:
                                                                       m.value.lower()):
             return m
     raise ValueError(f"autoreset_mode must be one of {[m.name for m in AutoresetMode]}, got {mode!r}")
-
-
-def _check_flat(x: np.ndarray, what: str, part=None) -> None:
-    """Raises ``ValueError`` naming the first entry of ``x`` that is NaN or outside the flat
-    bound [-1, 1], with the value passed (not a decoded one); ``part(index)`` names the part
-    an entry of a 1-D ``x`` belongs to."""
-    bad = ~((x >= FLAT_LOW) & (x <= FLAT_HIGH))  # NaN compares False
-    if bad.any():
-        where = tuple(int(i) for i in np.argwhere(bad)[0])
-        entry = str(where[0]) if len(where) == 1 else str(list(where))
-        if part is not None:
-            entry += f" ({part(where[0])})"
-        raise ValueError(f"{what}: entry {entry} is {float(x[where])!r}, outside the flat bound "
-                         f"[{FLAT_LOW:g}, {FLAT_HIGH:g}] (flat actions are mapped, not clipped)")
 
 
 def _choices(u: np.ndarray, n) -> np.ndarray:
@@ -200,13 +210,13 @@ class FlatParallelActions(BaseParallelWrapper):
         return self._codecs[agent].space
 
     def decode(self, agent: str, action) -> Any:
-        return self._codecs[agent].decode(action)
+        return self._codecs[agent].decode(action, f"flat action of agent {agent!r}")
 
     def encode(self, agent: str, action) -> np.ndarray:
         return self._codecs[agent].encode(action)
 
     def step(self, actions: Mapping):
-        return self.env.step({a: self._codecs[a].decode(x) if a in self._codecs else x
+        return self.env.step({a: self.decode(a, x) if a in self._codecs else x
                               for a, x in actions.items()})
 
 
@@ -382,11 +392,11 @@ class FlatVectorEnv(VectorEnv):
                     np.zeros(N, dtype=bool), infos)
         if self._ended:
             raise RuntimeError("the episodes are over (autoreset_mode DISABLED): call reset() first")
-        a = np.asarray(actions)
-        if a.shape != (N, self._low.numel()):
-            raise ValueError(f"actions need shape {(N, self._low.numel())}, got {a.shape}")
-        _check_flat(a, "actions")
-        x = torch.as_tensor(a, dtype=self._low.dtype, device=self._venv.device)
+        actions = np.asarray(actions)
+        check_flat(actions, "FlatVectorEnv actions")
+        x = torch.as_tensor(actions, dtype=self._low.dtype, device=self._venv.device)
+        if x.shape != (N, self._low.numel()):
+            raise ValueError(f"actions need shape {(N, self._low.numel())}, got {tuple(x.shape)}")
         x = self._low + self._span * (x - FLAT_LOW) / (FLAT_HIGH - FLAT_LOW)
         with torch.no_grad():
             vs = self._venv.step({"joint": split_flat(self._spec, x.unsqueeze(1))})
@@ -412,4 +422,4 @@ class FlatVectorEnv(VectorEnv):
 
 
 __all__ = ["FLAT_HIGH", "FLAT_LOW", "ArrayInfos", "FlatActions", "FlatCodec", "FlatParallelActions",
-           "FlatVectorEnv"]
+           "FlatVectorEnv", "check_flat"]

@@ -151,7 +151,7 @@ def test_torchrl_env_signature_is_explicit():
     assert not any(p.kind == p.VAR_KEYWORD for p in params.values())
 
 
-@pytest.mark.parametrize("value,part", [(1.5, "'move'"), (-1.25, "'move'"), (float("nan"), "'move'")])
+@pytest.mark.parametrize("value,part", [(1.5, "move"), (-1.25, "move"), (float("nan"), "move")])
 def test_flat_action_errors_name_the_value_passed_and_the_bound(value, part):
     env = FlatActions(marl_aris.gym_env(overrides=SHORT))
     env.reset(seed=0)
@@ -161,7 +161,7 @@ def test_flat_action_errors_name_the_value_passed_and_the_bound(value, part):
         env.step(a)
     a[0] = 0.0
     a[-1] = 1.2  # a lambda's entry
-    with pytest.raises(ValueError, match=r"entry 122 \('power'\) is 1.2"):
+    with pytest.raises(ValueError, match=r"entry 122 \(power\) is 1.2"):
         env.step(a)
 
 
