@@ -52,6 +52,7 @@ from marl_aris.physics.mobility import MOVES, apply_moves
 from marl_aris.policies import Action, Policy
 from marl_aris.scenario.build import build_layout
 from marl_aris.scenario.layout import Layout
+from marl_aris.seeding import generator
 from marl_aris.sim.simulator import BatchedSimulator
 
 log = logging.getLogger("marl_aris.exhaustive")
@@ -101,7 +102,7 @@ def reward_map(cfg: Config, xs: torch.Tensor, ys: torch.Tensor, seed: int,
     sim = BatchedSimulator(cfg, per_chunk * mc, device, seed=seed, prefetch=False)
     # common random numbers: every cell sees the same mc fading draws, so the map's
     # differences between cells come from geometry, not from sampling noise
-    gen = torch.Generator(device=sim.device).manual_seed(seed)
+    gen = generator(seed, sim.device)
     draws = torch.randn(mc, sim.noise.width, dtype=sim.cdtype, device=sim.device, generator=gen)
     use_search = cfg.system.access == "noma"
 
@@ -373,7 +374,7 @@ class GreedyPlanner:
         cfg = load_config(sim.cfg, {"scenario.user_mobility": "none"})  # users placed by hand
         self.eval = BatchedSimulator(cfg, sim.num_envs * self.candidates * self.mc, sim.device,
                                      seed=seed, prefetch=False, layout=sim.layout)
-        self.gen = torch.Generator(device=sim.device).manual_seed(seed)
+        self.gen = generator(seed, sim.device)
 
     def moves(self) -> torch.Tensor:
         """``[N, 1]`` long: the best legal move of every environment this slot."""

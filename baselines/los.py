@@ -28,21 +28,17 @@ second at the paper size); nothing is cached.
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 
 from marl_aris.config import Config, load_config
 from marl_aris.policies import Action, Policy
+from marl_aris.seeding import SEARCH_STREAM, stream_seed
 from marl_aris.sim.simulator import BatchedSimulator
-
-SEARCH_STREAM = 0x105
-"""spawn key of the lambda search's noise stream (keeps it apart from every evaluation stream)"""
 
 
 def search_seed(los_search_seed: int) -> int:
     """The noise seed of the lambda search's simulator, from ``baseline.los_search_seed``."""
-    seq = np.random.SeedSequence(los_search_seed, spawn_key=(SEARCH_STREAM,))
-    return int(seq.generate_state(1)[0])
+    return stream_seed(los_search_seed, SEARCH_STREAM)
 
 
 def _moves(sim: BatchedSimulator, moves: torch.Tensor | None) -> torch.Tensor:

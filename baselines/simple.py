@@ -6,6 +6,7 @@ import torch
 
 from marl_aris.contract import LAM_HIGH, LAM_LOW, NUM_MOVES, Action
 from marl_aris.policies import Policy, uniform_phases
+from marl_aris.seeding import generator
 from marl_aris.sim.simulator import BatchedSimulator
 
 
@@ -16,7 +17,7 @@ class RandomPolicy(Policy):
     overrides = {"agents.phase_mode": "learned", "agents.trajectory": "learned"}
 
     def reset(self, sim: BatchedSimulator, seed: int) -> None:
-        self.gen = torch.Generator(device=sim.device).manual_seed(seed)
+        self.gen = generator(seed, sim.device)
 
     def act(self, sim: BatchedSimulator) -> Action:
         N = sim.num_envs
@@ -32,7 +33,7 @@ class HoverRandomPhasePolicy(Policy):
     overrides = {"agents.phase_mode": "learned"}
 
     def reset(self, sim: BatchedSimulator, seed: int) -> None:
-        self.gen = torch.Generator(device=sim.device).manual_seed(seed)
+        self.gen = generator(seed, sim.device)
         self.lam = torch.full((sim.num_envs, sim.I), sim.cfg.baseline.lam, dtype=sim.dtype,
                               device=sim.device)
 

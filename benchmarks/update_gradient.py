@@ -16,12 +16,13 @@ import time
 import torch
 import torch.nn.functional as F
 
-from marl_aris.algo.losses import LossOptions, moppo_backward, moppo_loss
+from marl_aris.algo.losses import moppo_backward, moppo_loss
 from marl_aris.algo.networks import ActorCritic, clip_grad_norm_, flatten_parameters
 from marl_aris.algo.storage import Batch, GroupBatch, PackedBatch
 from marl_aris.config import load_config
 from marl_aris.contract import AgentContract
 from marl_aris.scenario.build import build_layout
+from marl_aris.train.options import loss_options
 
 
 def make(mode: str, seed: int = 0):
@@ -53,7 +54,7 @@ def make(mode: str, seed: int = 0):
 def run(path: str, mode: str, steps: int) -> tuple[float, float]:
     cfg, model, flat, opt, packed, g = make(mode)
     t = cfg.train
-    opts = LossOptions(t.clip_coef, t.vf_coef, t.ent_coef)
+    opts = loss_options(t)
     compile_s = 0.0
     loss_fn = moppo_loss
     if path == "compiled":

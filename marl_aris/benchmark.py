@@ -26,6 +26,7 @@ from marl_aris.config import Config, load_config
 from marl_aris.contract import LAM_HIGH, LAM_LOW, NUM_MOVES, GroupAction
 from marl_aris.envs.parallel_env import ArisCompNomaParallelEnv
 from marl_aris.envs.vector import VectorEnv
+from marl_aris.seeding import env_seeds, generator
 from marl_aris.sim.noise import NoiseStream
 from marl_aris.sim.simulator import BatchedSimulator
 
@@ -42,8 +43,8 @@ def action_pool(env: ArisCompNomaParallelEnv, seed: int) -> list[dict]:
     """Reset ``env`` with ``seed`` and draw :data:`ACTION_POOL` joint actions from its spaces
     (seeded ``seed + i`` per agent)."""
     env.reset(seed=seed)
-    for i, agent in enumerate(env.possible_agents):
-        env.action_space(agent).seed(seed + i)
+    for agent, s in zip(env.possible_agents, env_seeds(seed, range(len(env.possible_agents)))):
+        env.action_space(agent).seed(s)
     return [{a: env.action_space(a).sample() for a in env.possible_agents} for _ in range(ACTION_POOL)]
 
 
@@ -71,7 +72,7 @@ def batched_steps_per_s(cfg: Config, num_envs: int, steps: int, device: torch.de
                         seed: int = 0) -> tuple[float, bool]:
     """Env-steps per second of the batched simulator, and whether it prefetched its noise."""
     sim = BatchedSimulator(cfg, num_envs, device, seed=seed)
-    gen = torch.Generator(device=sim.device).manual_seed(seed)
+    gen = generator(seed, sim.device)
     N, M, K, I = num_envs, sim.M, sim.K, sim.I
     moves = torch.randint(0, NUM_MOVES, (ACTION_POOL, N, M), generator=gen, device=sim.device)
     theta = (torch.rand(N, M, K, generator=gen, dtype=sim.dtype, device=sim.device) * 2 - 1) * torch.pi
@@ -100,7 +101,7 @@ def vector_env_steps_per_s(cfg: Config, num_envs: int, steps: int, device: torch
     """Env-steps per second of the training vector env (all groups act)."""
     venv = VectorEnv(cfg, num_envs, device, seed=seed)
     venv.reset(seed=seed)
-    gen = torch.Generator(device=venv.device).manual_seed(seed)
+    gen = generator(seed, venv.device)
     actions = {}
     for name, spec in venv.groups.items():
         shape = (num_envs, spec.num_agents)

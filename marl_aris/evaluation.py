@@ -17,6 +17,7 @@ import torch
 
 from marl_aris.config import Config, load_config
 from marl_aris.policies import Policy
+from marl_aris.seeding import evaluation_seeds
 from marl_aris.sim.simulator import BatchedSimulator, StepOutput
 
 StepHook = Callable[[BatchedSimulator, StepOutput, int], None]
@@ -66,14 +67,14 @@ def run_episodes(
     results are reproducible and different seeds give independent fading.
     """
     cfg = policy_config(cfg, policy)
-    seeds = np.random.SeedSequence(seed).generate_state(2 * math.ceil(episodes / max_batch))
+    seeds = evaluation_seeds(seed, math.ceil(episodes / max_batch))
     chunks: list[dict[str, np.ndarray]] = []
     user_names: list[str] = []
     for b, start in enumerate(range(0, episodes, max_batch)):
         n = min(max_batch, episodes - start)
-        sim = BatchedSimulator(cfg, num_envs=n, device=device, seed=int(seeds[2 * b]))
+        sim = BatchedSimulator(cfg, num_envs=n, device=device, seed=seeds[b][0])
         user_names = sim.user_names
-        policy.reset(sim, int(seeds[2 * b + 1]))
+        policy.reset(sim, seeds[b][1])
         acc = {k: torch.zeros(n, dtype=torch.float64, device=sim.device)
                for k in ("reward", "sum_rate", "qos", "safety", "sic")}
         rates = torch.zeros(n, sim.U, dtype=torch.float64, device=sim.device)

@@ -21,7 +21,6 @@ from marl_aris.algo.distributions import (
     sample_gaussian,
 )
 from marl_aris.algo.losses import (
-    LossOptions,
     clipped_surrogate,
     fused_supports,
     moppo_backward,
@@ -31,6 +30,7 @@ from marl_aris.algo.networks import MLP, ActorCritic, clip_grad_norm_, flatten_p
 from marl_aris.algo.normalizers import RunningMeanStd
 from marl_aris.algo.storage import Batch, GroupBatch, PackedBatch
 from marl_aris.contract import GroupSpec
+from marl_aris.train.options import loss_options, update_options
 
 # ---------------------------------------------------------------------------------------------
 # action map and distributions
@@ -152,12 +152,12 @@ def test_discrete_and_continuous_objectives_are_separate_not_one_joint_ratio():
     mb.adv = torch.ones(4)
     jb.logp_discrete_old, jb.logp_cont_old = lp_d - 2.0, lp_c  # r_d = e^2, r_c = 1
     with torch.no_grad():
-        terms = moppo_loss(model, mb, LossOptions(0.1))[1]
+        terms = moppo_loss(model, mb, loss_options())[1]
     assert float(terms["clipfrac_discrete"]) == 1.0 and float(terms["clipfrac_continuous"]) == 0.0
     assert float(terms["pg_loss_discrete"]) == pytest.approx(-1.1)  # -clip(e^2) A
     assert float(terms["pg_loss_continuous"]) == pytest.approx(-1.0)
     flat = flatten_parameters(model)
-    moppo_backward(model, mb, LossOptions(0.1, vf_coef=0.0, ent_coef=0.0))
+    moppo_backward(model, mb, loss_options(vf_coef=0.0, ent_coef=0.0))
     head = actor.net.layers[-1].weight.grad
     assert torch.all(head[:10] == 0)  # the clipped discrete policy gets no gradient
     assert head[10:].abs().sum() > 0  # the continuous one does
@@ -171,7 +171,7 @@ def test_closed_form_gradient_equals_autograd_of_the_loss(groups, ent_coef):
     model.double()
     mb = mb.map(lambda v: v.double() if v.is_floating_point() else v)
     flat = flatten_parameters(model)
-    opts = LossOptions(0.1, vf_coef=0.5, ent_coef=ent_coef)
+    opts = loss_options(vf_coef=0.5, ent_coef=ent_coef)
     assert fused_supports(opts)
     moppo_backward(model, mb, opts)
     manual = flat.grad.clone()
@@ -325,8 +325,8 @@ def test_split_continuous_ratios_clip_angles_and_bounded_values_apart():
     group = GroupBatch(obs, torch.zeros(B, 1, 0, dtype=torch.long), u, torch.zeros(B, 1),
                        lp_a + 0.5 + lp_b - 0.5, logp_angles_old=lp_a + 0.5)
     batch = Batch(torch.randn(B, 3, generator=gen), torch.ones(B), torch.zeros(B), {"g": group})
-    joint = moppo_loss(model, batch, LossOptions(0.1))[1]
-    split = moppo_loss(model, batch, LossOptions(0.1, continuous_ratios="split"))[1]
+    joint = moppo_loss(model, batch, loss_options())[1]
+    split = moppo_loss(model, batch, loss_options(continuous_ratios="split"))[1]
     assert float(joint["clipfrac_continuous"]) == 0.0
     assert float(split["clipfrac_continuous"]) == 1.0
     adv = torch.ones(B, 1)
@@ -383,7 +383,7 @@ def test_discrete_policy_reads_its_own_advantage_in_both_gradient_paths(groups):
     model, mb = _tiny_batch(groups)
     model.double()
     mb = mb.map(lambda v: v.double() if v.is_floating_point() else v)
-    opts = LossOptions(0.1)
+    opts = loss_options()
     same = moppo_loss(model, replace(mb, adv_discrete=mb.adv.clone()), opts)[1]
     plain = moppo_loss(model, mb, opts)[1]
     for k in plain:
@@ -403,18 +403,40 @@ def test_discrete_policy_reads_its_own_advantage_in_both_gradient_paths(groups):
 
 def test_target_kl_stops_the_epochs_once_the_policy_has_moved_that_far():
     """A tiny target_kl ends the update after its first epoch: the same networks as E = 1."""
-    from marl_aris.algo.update import UpdateOptions, ppo_update
+    from marl_aris.algo.update import ppo_update
 
     def run(opts):
         torch.manual_seed(0)  # the same networks each time
         model, mb = _tiny_batch(JOINT, B=16)
         flat = flatten_parameters(model)
         optimizer = torch.optim.Adam([flat], lr=1e-2)
-        ppo_update(model, optimizer, flat, mb, LossOptions(0.1), opts, torch.Generator().manual_seed(1))
+        ppo_update(model, optimizer, flat, mb, loss_options(), opts, torch.Generator().manual_seed(1))
         return flat.detach().clone()
 
-    one = run(UpdateOptions(epochs=1, minibatch_size=8))
-    early = run(UpdateOptions(epochs=5, minibatch_size=8, target_kl=1e-12))
-    full = run(UpdateOptions(epochs=5, minibatch_size=8))
+    one = run(update_options(epochs=1, minibatch_size=8))
+    early = run(update_options(epochs=5, minibatch_size=8, target_kl=1e-12))
+    full = run(update_options(epochs=5, minibatch_size=8))
     assert torch.equal(early, one)
     assert not torch.equal(full, one)
+
+
+def test_the_algorithms_options_have_no_defaults_of_their_own():
+    """Defaults live once: every field of the loss's and the update's options is the ``train.*``
+    key of its name, taken from :class:`TrainConfig` (no second table of defaults in ``algo/``);
+    the default gradient is autograd, the fused one opt-in."""
+    import dataclasses
+
+    from marl_aris.algo.losses import LossOptions
+    from marl_aris.algo.update import UpdateOptions
+    from marl_aris.config.train import TrainConfig
+
+    train = {f.name: f.default for f in dataclasses.fields(TrainConfig)}
+    for cls, make in ((LossOptions, loss_options), (UpdateOptions, update_options)):
+        for f in dataclasses.fields(cls):
+            assert f.default is dataclasses.MISSING and f.name in train, (cls.__name__, f.name)
+        assert dataclasses.asdict(make()) == {f.name: train[f.name] for f in dataclasses.fields(cls)}
+    assert update_options().gradient == "autograd"
+    assert loss_options().clip_coef == TrainConfig().clip_coef
+    assert fused_supports(loss_options()) and not fused_supports(loss_options(continuous_ratios="split"))
+    with pytest.raises(TypeError, match="no field 'clip'"):
+        loss_options(clip=0.3)

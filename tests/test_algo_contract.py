@@ -10,11 +10,12 @@ import pytest
 import torch
 
 from marl_aris.algo.distributions import categorical_log_prob, sample_categorical, sample_gaussian
-from marl_aris.algo.losses import LossOptions, moppo_loss
+from marl_aris.algo.losses import moppo_loss
 from marl_aris.algo.networks import ActorCritic, flatten_parameters
 from marl_aris.algo.storage import Batch, GroupBatch
-from marl_aris.algo.update import UpdateOptions, ppo_update, uses_fused
+from marl_aris.algo.update import ppo_update, uses_fused
 from marl_aris.contract import GroupSpec
+from marl_aris.train.options import loss_options, update_options
 
 
 @pytest.fixture(autouse=True)
@@ -67,7 +68,8 @@ def _train(gradient: str, iterations: int = 40) -> tuple[float, float]:
     flat = flatten_parameters(model)
     opt = torch.optim.Adam([flat], lr=3e-3)
     gen = torch.Generator().manual_seed(1)
-    loss, upd = LossOptions(clip_coef=0.2), UpdateOptions(4, 64, 0.5, gradient)
+    loss = loss_options(clip_coef=0.2)
+    upd = update_options(epochs=4, minibatch_size=64, max_grad_norm=0.5, gradient=gradient)
     assert uses_fused(moppo_loss, loss, upd) == (gradient == "fused")
     first = float(_toy_rollout(model, gen, 512)[1].mean())
     for _ in range(iterations):
@@ -97,8 +99,8 @@ def test_fused_and_autograd_updates_agree_on_the_toy_task():
             batch, _ = _toy_rollout(model.float(), gen, 64)
             model.double()
             batch = batch.map(lambda v: v.double() if v.is_floating_point() else v)
-            ppo_update(model, opt, flat, batch, LossOptions(0.2, 0.5, 0.01),
-                       UpdateOptions(2, 32, 0.5, gradient), gen)
+            ppo_update(model, opt, flat, batch, loss_options(clip_coef=0.2, ent_coef=0.01),
+                       update_options(epochs=2, minibatch_size=32, gradient=gradient), gen)
         params.append(flat.detach().clone())
     torch.testing.assert_close(params[0], params[1], atol=1e-9, rtol=1e-7)
 
@@ -112,8 +114,8 @@ def test_a_new_loss_term_falls_back_to_autograd_without_touching_the_fused_path(
         penalty = model.critic(mb.state).square().mean()
         return loss + 0.1 * penalty, {**terms, "penalty": penalty}
 
-    upd = UpdateOptions(2, 64, 0.5, "fused")
-    assert not uses_fused(with_penalty, LossOptions(), upd)
+    upd = update_options(epochs=2, minibatch_size=64, gradient="fused")
+    assert not uses_fused(with_penalty, loss_options(clip_coef=0.2), upd)
     torch.manual_seed(0)
     model = ActorCritic({"bandit": TOY}, state_dim=6, hidden=16, log_std_init=0.0)
     flat = flatten_parameters(model)
@@ -121,5 +123,5 @@ def test_a_new_loss_term_falls_back_to_autograd_without_touching_the_fused_path(
     gen = torch.Generator().manual_seed(3)
     batch, _ = _toy_rollout(model, gen, 128)
     before = flat.detach().clone()
-    row = ppo_update(model, opt, flat, batch, LossOptions(), upd, gen, loss_fn=with_penalty)
+    row = ppo_update(model, opt, flat, batch, loss_options(clip_coef=0.2), upd, gen, loss_fn=with_penalty)
     assert "penalty" in row and not torch.equal(before, flat.detach())

@@ -24,10 +24,10 @@ TINY = {"scenario.ris_elements": 4, "scenario.slots": 20, "train.rollout_slots":
 
 
 def _tiny_yaml(folder: Path) -> Path:
-    data = yaml.safe_load(PAPER.read_text())
+    data = yaml.safe_load(PAPER.read_text()) or {}
     for key, value in TINY.items():
         section, name = key.split(".")
-        data[section][name] = value
+        data.setdefault(section, {})[name] = value
     path = folder / "tiny.yaml"
     path.write_text(yaml.safe_dump(data))
     return path

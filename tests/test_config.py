@@ -183,20 +183,88 @@ def test_malformed_override_string():
     assert "channel.tx_power_dbm" in config_error(PAPER, ["channel.tx_power_dbm=[1,"])
 
 
-def test_paper_yaml_lists_every_key():
-    """configs/paper.yaml says it lists every key of the config: keep that true."""
+SHIPPED = sorted((ROOT / "configs").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
+def test_each_shipped_config_extends_another_and_lists_only_what_differs_with_a_comment(path):
+    """paper.yaml is the typed defaults (it sets nothing); every other shipped config names the
+    file it derives from and lists only keys whose value differs from that file's, each with a
+    comment on its line."""
     import yaml
 
-    def leaves(d, prefix=""):
-        for k, v in d.items():
-            if isinstance(v, dict):
-                yield from leaves(v, f"{prefix}{k}.")
-            else:
-                yield prefix + k
+    data = yaml.safe_load(path.read_text()) or {}
+    if path.name == "paper.yaml":
+        assert data == {}
+        assert config_to_dict(load_config(path)) == config_to_dict(load_config(None))
+        return
+    base = path.parent / data.pop("extends")
+    assert base.is_file()
+    resolved = config_to_dict(load_config(base))
+    lines = path.read_text().splitlines()
+    for section, values in data.items():
+        for key, value in values.items():
+            assert resolved[section][key] != value, f"{path.name}: {section}.{key} repeats its base"
+            line = next(ln for ln in lines if ln.startswith(f"  {key}:"))
+            assert "#" in line, f"{path.name}: {section}.{key} has no comment"
 
-    listed = set(leaves(yaml.safe_load(PAPER.read_text())))
-    sections = {k for k in all_keys() if "." not in k}
-    assert sorted(set(all_keys()) - sections - listed) == []
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+def test_extends_merges_a_chain_relative_to_each_file(tmp_path):
+    (tmp_path / "sub").mkdir()
+    _write(tmp_path / "base.yaml", "scenario: {slots: 9, ris_elements: 8}\ntrain: {seed: 4}\n")
+    _write(tmp_path / "sub" / "mid.yaml", "extends: ../base.yaml\nscenario: {slots: 7}\n")
+    top = _write(tmp_path / "top.yaml", "extends: sub/mid.yaml\ntrain: {lr: 0.001}\n")
+    cfg = load_config(top, ["train.seed=5"])
+    assert (cfg.scenario.slots, cfg.scenario.ris_elements) == (7, 8)  # merged key by key
+    assert (cfg.train.seed, cfg.train.lr) == (5, 0.001)
+
+
+@pytest.mark.parametrize("files, message", [
+    ({"a.yaml": "extends: a.yaml\n"}, "extends makes a cycle (a.yaml -> a.yaml)"),
+    ({"a.yaml": "extends: b.yaml\n", "b.yaml": "extends: a.yaml\n"},
+     "extends makes a cycle (a.yaml -> b.yaml -> a.yaml)"),
+    ({"a.yaml": "extends: nope.yaml\n"}, "extends 'nope.yaml' does not exist"),
+    ({"a.yaml": "extends: [b.yaml]\n"}, "extends must name a config file"),
+    ({"a.yaml": "extends: b.yaml\n", "b.yaml": "scenario: [1, 2\n"}, "b.yaml' is not valid YAML"),
+    ({"a.yaml": "extends: b.yaml\n", "b.yaml": "scenario: {nope: 1}\n"},
+     "unknown config key 'scenario.nope'"),
+])
+def test_a_bad_extends_chain_is_a_one_line_error(tmp_path, files, message):
+    for name, text in files.items():
+        _write(tmp_path / name, text)
+    msg = config_error(tmp_path / "a.yaml")
+    assert message in msg and "\n" not in msg
+
+
+def test_the_loaders_limits_apply_to_every_file_of_a_chain(tmp_path):
+    from marl_aris.config.loader import MAX_YAML_ALIASES, MAX_YAML_BYTES
+
+    _write(tmp_path / "big.yaml", "#" * (MAX_YAML_BYTES + 1))
+    assert "big.yaml' is larger than" in config_error(_write(tmp_path / "a.yaml", "extends: big.yaml\n"))
+    aliases = "x: &x 1\ny: [" + ", ".join(["*x"] * (MAX_YAML_ALIASES + 1)) + "]\n"
+    _write(tmp_path / "many.yaml", aliases)
+    assert "many.yaml' is refused" in config_error(_write(tmp_path / "b.yaml", "extends: many.yaml\n"))
+
+
+def test_the_config_command_prints_the_resolved_config(tmp_path, capsys):
+    import yaml
+
+    from marl_aris.cli import main
+
+    hex8 = ROOT / "configs" / "hex8_uav3.yaml"
+    assert main(["config", str(hex8), "--set", "train.seed=3"]) == 0
+    printed = yaml.safe_load(capsys.readouterr().out)
+    assert printed == config_to_dict(load_config(hex8, ["train.seed=3"]))
+    assert printed["agents"]["power_credit"] == "served" and printed["scenario"]["num_cells"] == 8
+    _write(tmp_path / "a.yaml", "extends: b.yaml\n")
+    _write(tmp_path / "b.yaml", "extends: a.yaml\n")
+    assert main(["config", str(tmp_path / "a.yaml")]) == 2
+    assert "extends makes a cycle" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("key, value", [

@@ -9,12 +9,13 @@ import pytest
 import torch
 
 from marl_aris.algo.advantages import own_advantages
-from marl_aris.algo.losses import LossOptions, moppo_backward, moppo_loss
+from marl_aris.algo.losses import moppo_backward, moppo_loss
 from marl_aris.algo.networks import flatten_parameters
 from marl_aris.config import load_config
 from marl_aris.errors import ConfigError
 from marl_aris.physics.reward import reward, user_shares
 from marl_aris.sim.simulator import BatchedSimulator
+from marl_aris.train.options import loss_options
 from marl_aris.train.trainer import Trainer
 from tests.test_algo import PER_ENTITY, _tiny_batch
 
@@ -65,7 +66,7 @@ def test_the_continuous_surrogate_reads_the_agents_own_advantages_in_both_gradie
     model, mb = _tiny_batch(PER_ENTITY)
     model.double()
     mb = mb.map(lambda v: v.double() if v.is_floating_point() else v)
-    opts = LossOptions(0.1)
+    opts = loss_options()
     plain = moppo_loss(model, mb, opts)[1]
     B, A = mb.groups["power"].obs.shape[:2]
     same = replace(mb, groups={**mb.groups, "power": replace(mb.groups["power"],

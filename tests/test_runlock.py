@@ -163,10 +163,10 @@ train(cfg, sys.argv[2], device="cpu", progress=False, callbacks=[Gate()])
 
 
 def _tiny_yaml(tmp_path: Path) -> Path:
-    data = yaml.safe_load(PAPER.read_text())
+    data = yaml.safe_load(PAPER.read_text()) or {}
     for key, value in TINY.items():
         section, name = key.split(".")
-        data[section][name] = value
+        data.setdefault(section, {})[name] = value
     path = tmp_path / "tiny.yaml"
     path.write_text(yaml.safe_dump(data))
     return path

@@ -262,10 +262,10 @@ def test_multi_agent_training_updates_every_actor_and_the_shared_critic(tmp_path
 
 
 def _tiny_yaml(tmp_path: Path, **extra) -> Path:
-    data = yaml.safe_load(PAPER.read_text())
+    data = yaml.safe_load(PAPER.read_text()) or {}
     for key, value in {**TINY, **extra}.items():
         section, name = key.split(".")
-        data[section][name] = value
+        data.setdefault(section, {})[name] = value
     path = tmp_path / "tiny.yaml"
     path.write_text(yaml.safe_dump(data))
     return path

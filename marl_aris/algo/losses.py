@@ -20,20 +20,23 @@ one slot's), else the same A_t as the continuous one. A group whose batch carrie
 agents' own advantages ``[B, A]``, groups with ``own_rewards``) uses it in its continuous
 surrogate instead of the team's.
 
-**Changing the loss.** :func:`moppo_loss` is the loss: it returns the scalar that autograd
-differentiates (the reference gradient) and the logged terms. A new term or variant (per-head
-advantages, value clipping, another distribution) is a change there plus, where it needs a
-switch, a field of :class:`LossOptions` whose default keeps today's loss.
+**Changing the loss.** :func:`moppo_loss` is the loss, written once: it returns the scalar
+whose autograd gradient every update uses by default, and the logged terms. A new term or variant
+(per-head advantages, value clipping, another distribution) is a change there plus, where it
+needs a switch, a field of :class:`LossOptions` and the ``train.*`` key of the same name (the
+defaults live in :class:`marl_aris.config.train.TrainConfig` only; the trainer passes the values
+in, :mod:`marl_aris.train.options`).
 
-**The fused gradient.** :func:`moppo_backward` writes the same gradient in closed form, for
-speed: the update takes about 30k minibatch steps (Table I), and in eager PyTorch the cost of a
-step is the number of tensor operations, so the gradient with respect to the networks' *outputs*
-is written out below and backpropagated through the MLPs by
-:meth:`~marl_aris.algo.networks.MLP.backward`, without autograd. It covers exactly the plain loss:
-:func:`fused_supports` is true only when every field of :class:`LossOptions` but
-:data:`FUSED_OPTIONS` has its default, so a new option falls back to autograd by itself, and
-``tests/test_algo.py`` checks the fused gradient against autograd of :func:`moppo_loss` (a change
-of the formula there that the fused path does not follow fails that test). With ``n = B A``,
+**The fused gradient (opt-in).** :func:`moppo_backward` writes the same gradient in closed form,
+for speed (``train.gradient: fused``): the update takes about 30k minibatch steps (Table I), and
+in eager PyTorch the cost of a step is the number of tensor operations, so the gradient with
+respect to the networks' *outputs* is written out below and backpropagated through the MLPs by
+:meth:`~marl_aris.algo.networks.MLP.backward`, without autograd. It serves only the plain loss:
+:func:`fused_supports` is true only when every field of :class:`LossOptions` is either one it
+implements (:data:`FUSED_OPTIONS`) or has the plain value in :data:`PLAIN_OPTIONS`, so a new
+option falls back to autograd by itself, and ``tests/test_algo.py`` holds the fused gradient
+equal to autograd of :func:`moppo_loss` (a change of the formula there that the fused path does
+not follow fails that test). With ``n = B A``,
 ``m = 1`` where the unclipped term is the minimum (``r A <= clip(r) A``, also inside the clip
 range) and ``m = 0`` where the clipped, constant term is::
 
@@ -73,29 +76,33 @@ TERMS = ("pg_loss_discrete", "pg_loss_continuous", "approx_kl_discrete", "approx
 
 @dataclass(frozen=True)
 class LossOptions:
-    """Coefficients and switches of the MO-PPO loss (``train.*`` of the same names)."""
+    """Coefficients and switches of the MO-PPO loss: the values of the ``train.*`` keys of the
+    same names (documented, with their defaults, in :class:`marl_aris.config.train.TrainConfig`)."""
 
-    clip_coef: float = 0.2
+    clip_coef: float
     """epsilon of the clipped surrogates (eq. 15)"""
-    vf_coef: float = 0.5
+    vf_coef: float
     """c_v, weight of the value loss"""
-    ent_coef: float = 0.0
+    ent_coef: float
     """c_H, weight of the entropy bonus"""
-    continuous_ratios: str = "joint"
+    continuous_ratios: str
     """``joint``: one ratio over all C continuous values of a group (eq. 15); ``split``: the
     angles and the bounded values of a group each have their own ratio and clipped surrogate
     (summed), so that a few bounded values are not drowned by many angles in one ratio"""
 
 
 FUSED_OPTIONS = frozenset({"clip_coef", "vf_coef", "ent_coef"})
-"""the :class:`LossOptions` fields :func:`moppo_backward` implements; any other field must keep
-its default for the fused gradient to apply"""
+"""the :class:`LossOptions` fields :func:`moppo_backward` implements at any value"""
+PLAIN_OPTIONS: dict[str, object] = {"continuous_ratios": "joint"}
+"""field -> the one value of it that :func:`moppo_backward` implements (the plain loss); a field
+in neither this nor :data:`FUSED_OPTIONS` (a new option) means autograd"""
 
 
 def fused_supports(opts: LossOptions) -> bool:
     """Whether :func:`moppo_backward` computes the gradient of :func:`moppo_loss` with ``opts``."""
-    return all(getattr(opts, f.name) == f.default for f in fields(opts)
-               if f.name not in FUSED_OPTIONS)
+    return all(f.name in FUSED_OPTIONS
+               or (f.name in PLAIN_OPTIONS and getattr(opts, f.name) == PLAIN_OPTIONS[f.name])
+               for f in fields(opts))
 
 
 def clipped_surrogate(logp: torch.Tensor, logp_old: torch.Tensor, adv: torch.Tensor,

@@ -2,9 +2,9 @@
 of B, one Adam step per minibatch after global gradient-norm clipping; with a ``target_kl``, the
 epochs stop early once a policy has moved that far (KL early stopping, CleanRL).
 
-The gradient of each step is that of :func:`~marl_aris.algo.losses.moppo_loss`, by autograd or,
-for the plain loss, by the equal and faster closed form
-:func:`~marl_aris.algo.losses.moppo_backward` (``gradient="fused"``, the default: used only where
+The gradient of each step is autograd's of :func:`~marl_aris.algo.losses.moppo_loss` (the
+default) or, opted into with ``gradient="fused"`` and for the plain loss only, the equal and
+faster closed form :func:`~marl_aris.algo.losses.moppo_backward` (used only where
 :func:`~marl_aris.algo.losses.fused_supports` says it computes the same gradient, else autograd).
 Nothing here knows what the actions mean: it reads :class:`~marl_aris.contract.GroupSpec` s
 through the model.
@@ -26,17 +26,18 @@ LossFn = Callable[[ActorCritic, Batch, LossOptions], tuple[torch.Tensor, dict[st
 
 @dataclass(frozen=True)
 class UpdateOptions:
-    """The update's schedule (``train.*`` of the same names)."""
+    """The update's schedule: the values of the ``train.*`` keys of the same names (documented,
+    with their defaults, in :class:`marl_aris.config.train.TrainConfig`)."""
 
-    epochs: int = 20
+    epochs: int
     """E, passes over the batch"""
-    minibatch_size: int = 128
+    minibatch_size: int
     """B, samples per Adam step"""
-    max_grad_norm: float = 0.5
+    max_grad_norm: float
     """global L2 norm the gradient is clipped to"""
-    gradient: str = "fused"
-    """``fused``: the closed-form gradient where it applies (else autograd); ``autograd``"""
-    target_kl: float | None = None
+    gradient: str
+    """``autograd``; or ``fused``: the closed-form gradient where it applies (else autograd)"""
+    target_kl: float | None
     """stop after the epoch at which approx_kl of a policy on the whole batch exceeds this
     (KL early stopping, CleanRL); None: all epochs"""
 

@@ -13,7 +13,7 @@ import sys
 
 from marl_aris.errors import UserError
 
-COMMANDS = ["train", "evaluate", "record", "sweep", "bench", "reproduce"]
+COMMANDS = ["train", "evaluate", "record", "sweep", "bench", "reproduce", "config"]
 """sub-command modules under ``marl_aris.cli``, in help order"""
 
 

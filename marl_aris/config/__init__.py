@@ -3,6 +3,7 @@
 from marl_aris.config.loader import (
     all_keys,
     config_to_dict,
+    config_to_yaml,
     load_config,
     parse_overrides,
     save_config,
@@ -20,6 +21,6 @@ from marl_aris.config.train import TrainConfig
 
 __all__ = [
     "AgentsConfig", "BaselineConfig", "ChannelConfig", "Config", "ScenarioConfig",
-    "SystemConfig", "TrainConfig", "all_keys", "config_to_dict", "load_config",
+    "SystemConfig", "TrainConfig", "all_keys", "config_to_dict", "config_to_yaml", "load_config",
     "parse_overrides", "save_config", "validate",
 ]

@@ -2,10 +2,11 @@
 
 A config comes from YAML (a path), a nested dict, or a :class:`Config`; overrides are
 ``{"dotted.key": value}`` or ``["dotted.key=value", ...]`` with values parsed as YAML, so
-``--set scenario.obstacles=[[10,20],[30,-5]]`` works. Unknown keys are rejected with the closest
-known key suggested, values are type-checked against the dataclass annotations, and ranges are
-checked by :func:`validate`. Every failure is a :class:`~marl_aris.errors.ConfigError` whose
-message names the key.
+``--set scenario.obstacles=[[10,20],[30,-5]]`` works. A file may name the file it derives from
+(``extends: paper.yaml``, relative to the file) and list only the keys that differ. Unknown keys
+are rejected with the closest known key suggested, values are type-checked against the dataclass
+annotations, and ranges are checked by :func:`validate`. Every failure is a
+:class:`~marl_aris.errors.ConfigError` whose message names the key.
 """
 
 from __future__ import annotations
@@ -34,7 +35,8 @@ def load_config(source: ConfigSource = None, overrides: dict | list[str] | None 
     """Build a checked :class:`Config`.
 
     Args:
-        source: a YAML path, a nested dict, a ``Config`` (copied), or None for the paper defaults.
+        source: a YAML path (its ``extends`` chain resolved: :func:`_read_yaml`), a nested dict,
+            a ``Config`` (copied), or None for the paper defaults.
         overrides: ``{"section.key": value}`` or ``["section.key=value", ...]`` applied on top.
 
     Raises:
@@ -95,9 +97,15 @@ def config_to_dict(cfg: Config) -> dict:
     return dataclasses.asdict(cfg)
 
 
+def config_to_yaml(cfg: Config) -> str:
+    """The resolved config as YAML, every key in schema order (what ``config.yaml`` and
+    ``marl-aris config`` hold)."""
+    return yaml.safe_dump(config_to_dict(cfg), sort_keys=False)
+
+
 def save_config(cfg: Config, path: str | Path) -> None:
     """Write the resolved config as YAML, atomically."""
-    atomic_write_text(path, yaml.safe_dump(config_to_dict(cfg), sort_keys=False))
+    atomic_write_text(path, config_to_yaml(cfg))
 
 
 def _sections() -> list[str]:
@@ -143,8 +151,8 @@ class _UniqueKeyLoader(yaml.SafeLoader):
 
 
 MAX_YAML_BYTES = 1 << 20
-"""largest config file or ``--set`` value read, in bytes (1 MiB; configs/paper.yaml, which
-lists every key, is 3.4 KiB)"""
+"""largest config file (each file of an ``extends`` chain) or ``--set`` value read, in bytes
+(1 MiB; a file listing every key is 3.4 KiB)"""
 MAX_YAML_DEPTH = 32
 """deepest nesting of YAML collections (a config nests 4: section, key, list of [x, y] pairs)"""
 MAX_YAML_ALIASES = 100
@@ -243,7 +251,43 @@ def load_yaml(text: str, where: str):
         raise ConfigError(f"{where} is not valid YAML: {shorten(first, MAX_MESSAGE_CHARS)}") from None
 
 
-def _read_yaml(path: Path) -> dict:
+EXTENDS_KEY = "extends"
+"""top-level key of a config file naming the file it derives from (a path relative to the file);
+the file's sections are merged over that file's, key by key"""
+MAX_EXTENDS_DEPTH = 16
+"""longest chain of ``extends`` (the shipped configs chain at most 3)"""
+
+
+def _read_yaml(path: Path, chain: tuple[Path, ...] = ()) -> dict:
+    """The mapping of sections of the config file ``path`` with its ``extends`` chain resolved:
+    each file of the chain is read within the limits of :func:`load_yaml`, and the keys of a
+    file replace those of the file it extends (sections are merged, values replaced whole)."""
+    data = _read_one(path)
+    base = data.pop(EXTENDS_KEY, None)
+    if base is None:
+        return data
+    where = f"config file {str(path)!r}"
+    if not isinstance(base, str) or not base.strip():
+        raise ConfigError(f"{where}: {EXTENDS_KEY} must name a config file, got {excerpt(base)}")
+    here = path.resolve()
+    target = (path.parent / base).resolve()
+    names = [p.name for p in (*chain, here, target)]
+    if target in (*chain, here):
+        raise ConfigError(f"{where}: {EXTENDS_KEY} makes a cycle ({' -> '.join(names)})")
+    if len(chain) + 1 >= MAX_EXTENDS_DEPTH:
+        raise ConfigError(f"{where}: {EXTENDS_KEY} chain longer than {MAX_EXTENDS_DEPTH} files")
+    if not target.is_file():
+        raise ConfigError(f"{where}: {EXTENDS_KEY} {base!r} does not exist (looked for {str(target)!r})")
+    merged = _read_yaml(target, (*chain, here))
+    for section, values in data.items():
+        if isinstance(values, dict) and isinstance(merged.get(section), dict):
+            merged[section] = {**merged[section], **values}
+        else:
+            merged[section] = values
+    return merged
+
+
+def _read_one(path: Path) -> dict:
     where = f"config file {str(path)!r}"
     if not path.is_file():
         raise ConfigError(f"{where} does not exist")
@@ -309,6 +353,11 @@ def _unknown(key: str) -> ConfigError:
 
 def _set_dotted(data: dict, key: str, value: Any) -> None:
     parts = key.split(".")
+    keys = all_keys()
+    for depth in range(1, len(parts)):  # a key under a value (not under a section) is unknown
+        prefix = ".".join(parts[:depth])
+        if prefix in keys and not any(k.startswith(prefix + ".") for k in keys):
+            raise _unknown(key)
     node = data
     for depth, part in enumerate(parts[:-1]):
         child = node.setdefault(part, {})

@@ -68,10 +68,11 @@ class TrainConfig:
     """c_H, weight of the entropy bonus of both policies (CleanRL's continuous-action default)"""
     max_grad_norm: float = 0.5
     """global gradient-norm clipping threshold (CleanRL)"""
-    gradient: Literal["fused", "autograd"] = "fused"
-    """how each minibatch's gradient is computed: ``fused``, the closed form of the plain loss
-    (faster; autograd wherever the loss is not the plain one), or ``autograd`` of
-    :func:`marl_aris.algo.losses.moppo_loss` (equal up to float rounding)"""
+    gradient: Literal["autograd", "fused"] = "autograd"
+    """how each minibatch's gradient is computed: ``autograd`` of the one loss,
+    :func:`marl_aris.algo.losses.moppo_loss`, or (opt-in) ``fused``, its hand-written closed form
+    for the plain loss (faster on a CPU; equal up to float rounding, held so by a test; autograd
+    wherever the loss is not the plain one, e.g. ``continuous_ratios: split``)"""
     adam_eps: float = 1e-5
     """Adam epsilon (CleanRL)"""
     log_std_init: float = 0.0

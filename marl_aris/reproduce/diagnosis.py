@@ -2,7 +2,7 @@
 
 The trained MO-PPO policy decides three things each slot: the move, the K phases and lambda.
 Evaluating it with one decision swapped for a reference shows what each part costs, on the same
-evaluation fading (simulator seed ``EVAL_SEED_BASE + s``) as the cells of the figures:
+evaluation fading (simulator seed :func:`~marl_aris.seeding.eval_seed` of s) as the cells of the figures:
 
 ========================  ======================================================================
 variant                   what changes
@@ -36,9 +36,10 @@ from marl_aris.evaluation import run_episodes
 from marl_aris.io import atomic_write_text
 from marl_aris.policies import Action, Policy
 from marl_aris.reproduce.jobs import run_dir
-from marl_aris.reproduce.points import EVAL_SEED_BASE, PAPER_POINT, Budget
+from marl_aris.reproduce.points import PAPER_POINT, Budget
 from marl_aris.reproduce.results import POINTS_DIR, RESULT_FORMAT, LambdaMeter, load_result
 from marl_aris.run_dir import CHECKPOINT_NAME, CONFIG_NAME, is_finished
+from marl_aris.seeding import eval_seed
 from marl_aris.sim.simulator import BatchedSimulator
 from marl_aris.train.policy import CheckpointPolicy
 
@@ -90,7 +91,7 @@ def diagnosis_path(out: Path, seed: int) -> Path:
 def diagnose(out: Path, seed: int, budget: Budget, device: str | torch.device = "cpu") -> dict | None:
     """Mean episode reward and sum rate of every variant for MO-PPO's run of ``seed`` at the paper
     point (stored, reused like a cell's result); None when the run has not finished."""
-    settings = {"format": RESULT_FORMAT, "seed": seed, "eval_seed": EVAL_SEED_BASE + seed,
+    settings = {"format": RESULT_FORMAT, "seed": seed, "eval_seed": eval_seed(seed),
                 "eval_episodes": budget.eval_episodes, "train_episodes": budget.train_episodes,
                 "variants": list(VARIANTS)}
     path = diagnosis_path(out, seed)
@@ -106,7 +107,7 @@ def diagnose(out: Path, seed: int, budget: Budget, device: str | torch.device = 
     for name, (phases, power) in VARIANTS.items():
         lam = LambdaMeter()
         stats = run_episodes(cfg, Ablated(inner, phases, power), budget.eval_episodes,
-                             EVAL_SEED_BASE + seed, device, hook=lam)
+                             eval_seed(seed), device, hook=lam)
         result[name] = {"mean_reward": float(stats.reward.mean()),
                         "mean_sum_rate": float(stats.sum_rate.mean()),
                         "mean_rates": dict(zip(stats.user_names, stats.rates.mean(0).tolist())),

@@ -36,6 +36,7 @@ from marl_aris.reproduce.paper import Report, reproduce_paper
 from marl_aris.reproduce.points import METHODS, Budget
 from marl_aris.reproduce.results import cell_settings, load_result, result_path
 from marl_aris.reproduce.tables import Finding, fmt
+from marl_aris.seeding import seed_range
 from marl_aris.sweep.aggregate import ci95_t
 
 log = logging.getLogger("marl_aris.reproduce")
@@ -62,7 +63,7 @@ def reproduce_paper_layouts(out: str | Path, budget: Budget, base: Config, devic
     """
     out = Path(out)
     tic = time.perf_counter()
-    seeds = [base.scenario.layout_seed + k for k in range(layouts)]
+    seeds = seed_range(base.scenario.layout_seed, layouts)
     reports = {}
     for ls in seeds:
         log.info("layout seed %d (%d of %d)", ls, seeds.index(ls) + 1, layouts)

@@ -42,11 +42,6 @@ FIG5_EPISODES = 10
 """evaluation episodes averaged for the trajectory of Fig. 5 (its caption)"""
 FIG5_EVERY_SLOTS = 25
 """Fig. 5 shows the position every this many slots (its caption)"""
-EVAL_SEED_BASE = 1000
-"""evaluation of seed s uses simulator seed ``EVAL_SEED_BASE + s``: the fading of evaluation
-episodes is independent of the training noise (seeded from ``train.seed = s``), and every method
-of one seed sees the same evaluation fading (common random numbers between methods)"""
-
 
 @dataclass(frozen=True)
 class Point:

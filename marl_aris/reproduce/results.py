@@ -1,7 +1,8 @@
 """Evaluation of one (method, point, seed) cell, stored in its own JSON file.
 
 ``OUT/points/<method>/<point>/seed<s>.json`` holds the :func:`marl_aris.evaluation.summarize`
-summary of ``Budget.eval_episodes`` evaluation episodes (simulator seed ``EVAL_SEED_BASE + s``),
+summary of ``Budget.eval_episodes`` evaluation episodes (simulator seed
+:func:`~marl_aris.seeding.eval_seed` of s),
 the settings that produced it, the mean lambda applied per BS, and the mean trajectory of UAV 0 over the first
 :data:`~marl_aris.reproduce.points.FIG5_EPISODES` of those episodes (for Fig. 5). A file whose
 settings match is reused, never recomputed, so an interrupted reproduction resumes where it
@@ -26,7 +27,6 @@ from marl_aris.evaluation import run_episodes, summarize
 from marl_aris.io import atomic_write_text
 from marl_aris.reproduce.jobs import run_dir
 from marl_aris.reproduce.points import (
-    EVAL_SEED_BASE,
     FIG5_EPISODES,
     FIG5_EVERY_SLOTS,
     METHODS,
@@ -34,6 +34,7 @@ from marl_aris.reproduce.points import (
     Point,
 )
 from marl_aris.run_dir import CHECKPOINT_NAME, CONFIG_NAME, is_finished
+from marl_aris.seeding import eval_seed
 from marl_aris.sim.simulator import BatchedSimulator, StepOutput
 from marl_aris.train.policy import CheckpointPolicy
 
@@ -95,7 +96,7 @@ class LambdaMeter:
 def cell_settings(method: str, point: Point, seed: int, budget: Budget) -> dict:
     """What a cell's result depends on beyond the code (a stored result is reused only if equal)."""
     settings = {"format": RESULT_FORMAT, "method": method, "point": point.key, "seed": seed,
-                "eval_seed": EVAL_SEED_BASE + seed, "eval_episodes": budget.eval_episodes}
+                "eval_seed": eval_seed(seed), "eval_episodes": budget.eval_episodes}
     if METHODS[method].trained:
         settings["train_episodes"] = budget.train_episodes
     elif method == "exhaustive":
@@ -147,8 +148,8 @@ def evaluate_cell(base: Config, method: str, point: Point, seed: int, budget: Bu
         traj(sim, out, first_episode)
         lam(sim, out, first_episode)
 
-    stats = run_episodes(cfg, policy, budget.eval_episodes, EVAL_SEED_BASE + seed, device, hook=hook)
-    result = {"settings": settings, **summarize(stats, method, EVAL_SEED_BASE + seed),
+    stats = run_episodes(cfg, policy, budget.eval_episodes, eval_seed(seed), device, hook=hook)
+    result = {"settings": settings, **summarize(stats, method, eval_seed(seed)),
               "mean_lambda": lam.mean(), "trajectory": traj.summary(FIG5_EVERY_SLOTS)}
     plan = getattr(policy, "plan", None)
     if plan is not None:  # exhaustive: the Monte Carlo estimate its path maximised

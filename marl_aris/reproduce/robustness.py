@@ -57,11 +57,12 @@ from marl_aris.io import atomic_write, atomic_write_text  # noqa: E402
 from marl_aris.reproduce.figures import DPI, write_csv  # noqa: E402
 from marl_aris.reproduce.jobs import run_info, train_all  # noqa: E402
 from marl_aris.reproduce.paper import Report  # noqa: E402
-from marl_aris.reproduce.points import EVAL_SEED_BASE, METHODS  # noqa: E402
+from marl_aris.reproduce.points import METHODS  # noqa: E402
 from marl_aris.reproduce.results import POINTS_DIR, load_result  # noqa: E402
 from marl_aris.reproduce.scale import ScalePoint  # noqa: E402
 from marl_aris.reproduce.tables import Finding, fmt  # noqa: E402
 from marl_aris.run_dir import CHECKPOINT_NAME, is_finished  # noqa: E402
+from marl_aris.seeding import eval_seed  # noqa: E402
 from marl_aris.sweep import TrainJob  # noqa: E402
 from marl_aris.sweep.aggregate import ci95_t  # noqa: E402
 from marl_aris.train.policy import CheckpointPolicy  # noqa: E402
@@ -134,7 +135,8 @@ class RobustnessBudget:
     name: str
     """``full`` or ``quick``"""
     seeds: int
-    """seeds per method, size and setting (training seed, evaluation seed ``EVAL_SEED_BASE + s``)"""
+    """seeds per method, size and setting (training seed s, evaluation seed
+    :func:`~marl_aris.seeding.eval_seed` of s)"""
     train_episodes: int
     """training episodes of every MO-PPO run (``train.episodes``)"""
     eval_episodes: int
@@ -210,7 +212,7 @@ def evaluate(base: Config, method: str, size: Size, setting: Setting, seed: int,
     """The stored or freshly computed evaluation of one method, size, setting and seed (None when
     the learner's training run has not finished)."""
     settings = {"format": RESULT_FORMAT, "method": method, "size": size.key,
-                "setting": setting.key, "seed": seed, "eval_seed": EVAL_SEED_BASE + seed,
+                "setting": setting.key, "seed": seed, "eval_seed": eval_seed(seed),
                 "eval_episodes": budget.eval_episodes,
                 "train_episodes": budget.train_episodes if method == LEARNED else None}
     path = result_path(out, method, size, setting, seed)
@@ -226,8 +228,8 @@ def evaluate(base: Config, method: str, size: Size, setting: Setting, seed: int,
     else:
         policy = METHODS[method].policy(seed)
     tic = time.perf_counter()
-    stats = run_episodes(cfg, policy, budget.eval_episodes, EVAL_SEED_BASE + seed, device)
-    result = {"settings": settings, **summarize(stats, method, EVAL_SEED_BASE + seed)}
+    stats = run_episodes(cfg, policy, budget.eval_episodes, eval_seed(seed), device)
+    result = {"settings": settings, **summarize(stats, method, eval_seed(seed))}
     atomic_write_text(path, json.dumps(result, indent=2))
     log.info("%s %s %s seed %d: reward %.1f, sum rate %.3f (%.1f s)", method, size.key,
              setting.key, seed, result["mean_reward"], result["mean_sum_rate"],

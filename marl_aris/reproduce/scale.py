@@ -59,11 +59,12 @@ from marl_aris.io import atomic_write, atomic_write_text  # noqa: E402
 from marl_aris.reproduce.figures import DPI, write_csv  # noqa: E402
 from marl_aris.reproduce.jobs import run_dir, run_info, train_all  # noqa: E402
 from marl_aris.reproduce.paper import Report  # noqa: E402
-from marl_aris.reproduce.points import EVAL_SEED_BASE, METHODS  # noqa: E402
+from marl_aris.reproduce.points import METHODS  # noqa: E402
 from marl_aris.reproduce.results import POINTS_DIR, load_result  # noqa: E402
 from marl_aris.reproduce.tables import Cell, Finding, fmt  # noqa: E402
 from marl_aris.run_dir import CHECKPOINT_NAME, is_finished, read_summary  # noqa: E402
 from marl_aris.scenario.build import build_layout  # noqa: E402
+from marl_aris.seeding import eval_seed  # noqa: E402
 from marl_aris.sweep import TrainJob  # noqa: E402
 from marl_aris.sweep.aggregate import ci95_t  # noqa: E402
 from marl_aris.train.policy import CheckpointPolicy  # noqa: E402
@@ -147,7 +148,8 @@ class ScaleBudget:
     name: str
     """``full`` or ``quick``"""
     seeds: int
-    """seeds per method and point (training seed, evaluation seed ``EVAL_SEED_BASE + s``)"""
+    """seeds per method and point (training seed s, evaluation seed
+    :func:`~marl_aris.seeding.eval_seed` of s)"""
     train_episodes: int
     """training episodes of every MO-PPO run (``train.episodes``)"""
     eval_episodes: int
@@ -231,7 +233,7 @@ def evaluate(base: Config, method: str, point: ScalePoint, seed: int, budget: Sc
     source = (trained_at or point) if trained else None
     settings = {"format": RESULT_FORMAT, "method": method, "point": point.key,
                 "trained_at": source.key if source else None, "seed": seed,
-                "eval_seed": EVAL_SEED_BASE + seed, "eval_episodes": budget.eval_episodes,
+                "eval_seed": eval_seed(seed), "eval_episodes": budget.eval_episodes,
                 "train_episodes": budget.train_episodes if trained else None}
     path = result_path(out, method, point, seed, trained_at if method == "mo_ppo_zero_shot" else None)
     stored = load_result(path, settings)
@@ -246,8 +248,8 @@ def evaluate(base: Config, method: str, point: ScalePoint, seed: int, budget: Sc
     else:
         policy = METHODS[method].policy(seed)
     tic = time.perf_counter()
-    stats = run_episodes(cfg, policy, budget.eval_episodes, EVAL_SEED_BASE + seed, device)
-    summary = summarize(stats, method, EVAL_SEED_BASE + seed)
+    stats = run_episodes(cfg, policy, budget.eval_episodes, eval_seed(seed), device)
+    summary = summarize(stats, method, eval_seed(seed))
     users = len(stats.user_names)
     result = {"settings": settings, **summary, "num_users": users,
               "sum_rate_per_user": summary["mean_sum_rate"] / users,

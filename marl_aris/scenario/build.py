@@ -11,6 +11,7 @@ from marl_aris.errors import ConfigError
 from marl_aris.scenario.grids import hex_layout, line_layout
 from marl_aris.scenario.layout import Layout
 from marl_aris.scenario.layouts import explicit_layout, paper_layout
+from marl_aris.seeding import layout_rng
 
 LAYOUT_BUILDERS: dict[str, Callable[[ScenarioConfig, np.random.Generator], Layout]] = {
     "paper": paper_layout,
@@ -26,9 +27,10 @@ def build_layout(cfg: ScenarioConfig, rng: np.random.Generator | None = None) ->
 
     Args:
         cfg: the ``scenario`` config section.
-        rng: source of the random positions; default ``np.random.default_rng(cfg.layout_seed)``.
+        rng: source of the random positions; default :func:`~marl_aris.seeding.layout_rng` of
+            ``cfg.layout_seed``.
     """
-    rng = np.random.default_rng(cfg.layout_seed) if rng is None else rng
+    rng = layout_rng(None, cfg.layout_seed) if rng is None else rng
     try:
         builder = LAYOUT_BUILDERS[cfg.layout]
     except KeyError:

@@ -19,6 +19,8 @@ from concurrent.futures import Future, ThreadPoolExecutor
 
 import torch
 
+from marl_aris.seeding import env_seeds
+
 PREFETCH_MIN_ENVS = 512
 """smallest batch whose noise is prefetched by default: below it the hand-off to the worker thread
 (and its contention for the GIL) costs more than drawing the block in line saves (the crossover
@@ -73,7 +75,7 @@ class NoiseStream:
         pending = self._take()
         if self.per_env:
             ids = list(range(self.num_envs)) if env_ids is None else list(env_ids)
-            seeds = [int(seed) + j for j in ids] if isinstance(seed, int) else [int(s) for s in seed]
+            seeds = env_seeds(seed, ids)
             if len(seeds) != len(ids):
                 raise ValueError(f"got {len(seeds)} seeds for {len(ids)} environments")
             for j, s in zip(ids, seeds):

@@ -67,6 +67,7 @@ from marl_aris.physics.ris import (
 from marl_aris.physics.units import db_to_linear, noise_power_dbm, transmit_snr
 from marl_aris.scenario.build import build_layout
 from marl_aris.scenario.layout import Layout
+from marl_aris.seeding import CSI_STREAM, USER_STREAM, env_seeds, layout_rng, stream_seed
 from marl_aris.sim.noise import NoiseStream
 
 
@@ -146,21 +147,11 @@ class StepOutput:
     channels: SlotChannels
 
 
-CSI_STREAM = 0xC51
-"""spawn key of the CSI-error noise stream (:func:`aux_seed`)"""
-USER_STREAM = 0x05E
-"""spawn key of the user-heading noise stream (:func:`aux_seed`)"""
 
 
 AUX_STREAMS = ("csi", "users")
 """names of the auxiliary streams in :meth:`BatchedSimulator.rng_state` (present only when the
 config uses them: imperfect CSI, moving users)"""
-
-
-def aux_seed(seed: int, key: int) -> int:
-    """The seed of an auxiliary noise stream (CSI errors, user headings) from the simulator's
-    seed: a stream of its own, independent of the channel draws."""
-    return int(np.random.SeedSequence(int(seed), spawn_key=(key,)).generate_state(1)[0])
 
 
 def _abs2(z: torch.Tensor) -> torch.Tensor:
@@ -359,11 +350,10 @@ class BatchedSimulator:
             if resample:
                 base = self.cfg.scenario.layout_seed
                 if self.per_env_rng:
-                    seeds = [seed + j for j in ids] if isinstance(seed, int) else list(seed)
-                    for j, s in zip(ids, seeds):
-                        self._layout_rngs[j] = np.random.default_rng([int(s), base])
+                    for j, s in zip(ids, env_seeds(seed, ids)):
+                        self._layout_rngs[j] = layout_rng(s, base)
                 else:
-                    self._layout_rngs[0] = np.random.default_rng([int(seed), base])
+                    self._layout_rngs[0] = layout_rng(seed, base)
         if resample:
             for j in ids:
                 rng = self._layout_rngs[j if self.per_env_rng else 0]
@@ -386,10 +376,9 @@ class BatchedSimulator:
         """Seed an auxiliary stream (CSI errors, user headings) from the reset's seed through its
         own spawn key: env j of a per-env batch draws what a single env seeded ``seed + j`` does."""
         if self.per_env_rng:
-            seeds = [seed + j for j in ids] if isinstance(seed, int) else list(seed)
-            stream.seed([aux_seed(s, key) for s in seeds], None if everyone else ids)
+            stream.seed([stream_seed(s, key) for s in env_seeds(seed, ids)], None if everyone else ids)
         else:
-            stream.seed(aux_seed(seed, key))
+            stream.seed(stream_seed(seed, key))
 
     # ---------------------------------------------------------------------------------------
     # step

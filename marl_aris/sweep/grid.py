@@ -21,6 +21,7 @@ from marl_aris.config.loader import ConfigSource, excerpt, load_yaml, shorten
 from marl_aris.errors import ConfigError, UserError
 from marl_aris.io import short_digest
 from marl_aris.scenario.build import build_layout
+from marl_aris.seeding import seed_range
 from marl_aris.sweep.jobs import RUNS_DIR, TrainJob
 
 SEED_KEY = "train.seed"
@@ -118,7 +119,7 @@ def make_jobs(
     if layouts > 1 and LAYOUT_KEY in grid:
         raise ConfigError(f"grid key {LAYOUT_KEY!r}: give layouts with --layouts or as a grid key, "
                           "not both")
-    layout_seeds = [base.scenario.layout_seed + k for k in range(layouts)] if layouts > 1 else [None]
+    layout_seeds = seed_range(base.scenario.layout_seed, layouts) if layouts > 1 else [None]
     for key, values in grid.items():
         if not values:
             raise ConfigError(f"grid key {key!r}: no values")
@@ -127,7 +128,7 @@ def make_jobs(
     if isinstance(seeds, int):
         if seeds < 1:
             raise UserError(f"--seeds must be >= 1, got {seeds}")
-        seeds = [base.train.seed + i for i in range(seeds)]
+        seeds = seed_range(base.train.seed, seeds)
     runs = Path(out_dir) / RUNS_DIR
     keys = list(grid)
     jobs: list[TrainJob] = []

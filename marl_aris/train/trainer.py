@@ -78,11 +78,11 @@ from marl_aris.algo.distributions import (
     sample_categorical,
     sample_gaussian,
 )
-from marl_aris.algo.losses import TERMS, LossOptions
+from marl_aris.algo.losses import TERMS
 from marl_aris.algo.networks import ActorCritic, flatten_parameters
 from marl_aris.algo.normalizers import RunningMeanStd
 from marl_aris.algo.storage import RolloutStorage
-from marl_aris.algo.update import UpdateOptions, ppo_update
+from marl_aris.algo.update import ppo_update
 from marl_aris.config import Config, config_to_dict, load_config, save_config
 from marl_aris.contract import GroupAction
 from marl_aris.device import torch_device
@@ -100,7 +100,9 @@ from marl_aris.run_dir import (
     write_rows,
 )
 from marl_aris.runlock import hold_run_folder
+from marl_aris.seeding import forked_torch_seed, generator, train_seeds
 from marl_aris.train.checkpoint import load_checkpoint, load_state_matching, save_checkpoint
+from marl_aris.train.options import loss_options, update_options
 from marl_aris.train.policy import NetworkPolicy
 
 ADV_EPS = 1e-8
@@ -108,12 +110,6 @@ ADV_EPS = 1e-8
 UPDATE_COLUMNS = ("update", "episodes", "env_steps", *TERMS, "explained_variance", "grad_norm",
                   "log_std_mean", "steps_per_s", "wall_s")
 """columns of updates.csv (see the module docstring)"""
-
-
-def _seeds(seed: int) -> tuple[int, int, int]:
-    """Independent seeds of the environment noise, the policy's sampling and the network init."""
-    env, policy, init = np.random.SeedSequence(seed).generate_state(3)
-    return int(env), int(policy), int(init)
 
 
 class Trainer:
@@ -140,7 +136,7 @@ class Trainer:
         self.device = torch_device(device if device is not None else cfg.train.device)
         self.callbacks = list(callbacks)
         self.progress = progress
-        self.env_seed, policy_seed, init_seed = _seeds(t.seed)
+        self.env_seed, policy_seed, init_seed = train_seeds(t.seed)
 
         # -- environments, networks, optimiser, normalisers -------------------------------------
         self.env = VectorEnv(cfg, t.num_envs, self.device, seed=self.env_seed)
@@ -149,8 +145,7 @@ class Trainer:
             self.env.close()
             raise UserError("nothing to learn: agents.trajectory is hover, phases are not learned "
                             "(agents.phase_mode / system.ris) and there is no lambda (system.access)")
-        with torch.random.fork_rng(devices=[]):  # network init from the run's seed only
-            torch.manual_seed(init_seed)
+        with forked_torch_seed(init_seed):  # network init from the run's seed only
             self.model = ActorCritic(self.groups, self.env.state_dim, t.hidden, t.log_std_init,
                                      t.log_std_init_phase)
         if t.lam_init == "los":
@@ -166,12 +161,10 @@ class Trainer:
         self.state_norm = (self.obs_norm["joint"] if self.joint
                            else RunningMeanStd((self.env.state_dim,), self.device))
         self.value_norm = RunningMeanStd((), self.device)
-        self.gen = torch.Generator(device=self.device).manual_seed(policy_seed)
+        self.gen = generator(policy_seed, self.device)
         self.storage = RolloutStorage(self.groups, t.rollout_slots, t.num_envs,
                                       self.env.state_dim, self.device)
-        self.loss_options = LossOptions(t.clip_coef, t.vf_coef, t.ent_coef, t.continuous_ratios)
-        self.update_options = UpdateOptions(t.epochs, t.minibatch_size, t.max_grad_norm, t.gradient,
-                                            t.target_kl)
+        self.loss_options, self.update_options = loss_options(t), update_options(t)
 
         # -- counters and the current observations -------------------------------------------------
         self.episodes_done = 0
