@@ -35,6 +35,7 @@ exclude_docs: |
 nav:
   - Home: index.md
   - Quick start: quickstart.md
+  - Design: design.md
   - Layout of the code: layout.md
   - Environments: environments.md
   - Training: training.md
@@ -64,6 +65,7 @@ nav:
       - Algorithm: api/algo.md
       - Training: api/train.md
       - Configuration: api/config.md
+      - Seeding: api/seeding.md
       - Baselines: api/baselines.md
       - Recording: api/record.md
       - Reproduction and sweeps: api/reproduce.md

@@ -1,4 +1,4 @@
-"""Baseline policies of the paper and beyond (SPEC.md section 5).
+"""Baseline policies of the paper and beyond (docs/baselines.md).
 
 Each is a :class:`marl_aris.policies.Policy`, usable by ``marl-aris evaluate --policy NAME`` and
 ``marl-aris record``.

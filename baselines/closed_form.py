@@ -1,6 +1,6 @@
 """The closed-form baseline: hover, CSI-aware co-phasing, best lambda per slot.
 
-Cheap and strong, the reference a learned policy has to beat (SPEC.md section 5). With perfect CSI
+Cheap and strong, the reference a learned policy has to beat (docs/baselines.md). With perfect CSI
 at the CPU (the paper's assumption) every slot:
 
 * every UAV hovers at its start;

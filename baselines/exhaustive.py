@@ -1,4 +1,4 @@
-"""Exhaustive search, the paper's "optimal" reference (SPEC.md section 5).
+"""Exhaustive search, the paper's "optimal" reference (docs/baselines.md).
 
 1. **Reward map.** On a grid over A (spacing ``baseline.grid_m``, anchored at the UAV start), the
    expected per-slot reward of an ARIS hovering in each cell, estimated by Monte Carlo over

@@ -1,4 +1,4 @@
-"""The ``los`` baseline: line-of-sight co-phasing and constant lambdas, no CSI (SPEC.md section 5).
+"""The ``los`` baseline: line-of-sight co-phasing and constant lambdas, no CSI (docs/baselines.md).
 
 It sees what a learned policy sees (the known positions of BSs, users and UAVs), never a fading
 draw, so it is the reference a learned policy has to beat:

@@ -1,6 +1,6 @@
 """The no-RIS baseline: the reflected paths removed, the best lambda every slot (CSI-aware).
 
-Runs the scenario with ``system.ris: false`` (every reflected term dropped, SPEC.md section 1);
+Runs the scenario with ``system.ris: false`` (every reflected term dropped);
 the UAV is irrelevant and hovers. With the paper's blocked BS -> edge-user links the edge user then
 hears only noise and inter-cluster interference, so this is the floor that every RIS method
 should clear. The lambda search (:class:`marl_aris.physics.power.LambdaSearch`) makes it the best

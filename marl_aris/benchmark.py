@@ -1,4 +1,4 @@
-"""Throughput of the environments, measured in one run (``marl-aris bench``, SPEC.md section 7).
+"""Throughput of the environments, measured in one run (``marl-aris bench``).
 
 Every figure is environment steps (slots of one environment) per second of wall time:
 

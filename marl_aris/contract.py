@@ -185,7 +185,7 @@ class GroupSpec:
     def to_bounds(self, u: torch.Tensor) -> torch.Tensor:
         """Unbounded pre-actions ``u [..., C]`` -> values in the bounds ``[..., C]``: the angles
         wrapped into [-pi, pi), the bounded values ``low + (high - low) m(u)`` in the open
-        interval (low, high) with the map m of ``bounded_map`` (SPEC.md section 3: mapped, not
+        interval (low, high) with the map m of ``bounded_map`` (mapped, not
         clipped)."""
         a = self.num_angles
         theta = wrap_phase(u[..., :a])

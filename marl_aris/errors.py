@@ -2,7 +2,7 @@
 
 Every problem a user can cause (a bad config key, a value out of range, a missing or corrupt file,
 a checkpoint that does not fit the config) raises a :class:`UserError`. The CLI prints its message
-as one line and exits with status 2, without a traceback (SPEC.md section 7).
+as one line and exits with status 2, without a traceback (docs/design.md, "At the command line").
 """
 
 from __future__ import annotations

@@ -109,7 +109,7 @@ def ci95(values: np.ndarray) -> float:
 
 
 def summarize(stats: EpisodeStats, policy: str, seed: int) -> dict:
-    """The JSON summary of ``marl-aris evaluate`` (SPEC.md section 7)."""
+    """The JSON summary of ``marl-aris evaluate`` (docs/design.md, "At the command line")."""
     return {
         "policy": policy,
         "episodes": int(len(stats.reward)),

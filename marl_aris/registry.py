@@ -26,7 +26,7 @@ POLICIES: dict[str, str] = {
     "no_ris": "baselines.no_ris:NoRisPolicy",
 }
 """policy name -> ``module:Class``; ``checkpoint`` is built from a checkpoint file, the others
-(the baselines, SPEC.md section 5) from a seed (:func:`make_baseline`)"""
+(the baselines) from a seed (:func:`make_baseline`)"""
 
 TRAINED = "checkpoint"
 """the name of the trained policy"""

@@ -1,4 +1,4 @@
-"""The run folder (SPEC.md section 7): its file names, and the readers and writers every module
+"""The run folder (docs/training.md): its file names, and the readers and writers every module
 uses (trainer, sweeps, reproduction, recording, CLI).
 
 =====================  ======================================================================

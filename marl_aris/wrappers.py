@@ -27,7 +27,7 @@ into invalid values (a raw power Box [0.5, 1] padded beside a phase Box [-pi, pi
 by supersuit before the wrapper sees the action.
 
 Values outside [-1, 1] (and NaN) are not clipped: they decode to a lambda or move out of range,
-which the env refuses with its one-line ``ValueError`` (SPEC.md section 3: mapped, not clipped).
+which the env refuses with its one-line ``ValueError`` (mapped, not clipped).
 """
 
 from __future__ import annotations

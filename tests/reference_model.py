@@ -1,11 +1,11 @@
-"""An independent numpy model of the paper's system (paper eqs. 1-9, SPEC.md section 1).
+"""An independent numpy model of the paper's system (paper eqs. 1-9).
 
 Written from the equations, not from ``marl_aris.physics``: nothing here imports the package. It
 draws i.i.d. fading slots for a fixed geometry (UAVs hovering) with uniformly random RIS phases
 and a fixed NOMA power split, the ``hover_random_ps`` baseline, and returns per-slot rates, so a
 test can compare mean per-user rates with the simulator's.
 
-Conventions (SPEC.md section 1): users are the I centre users (c_i of cell i) then the F edge
+Conventions (docs/design.md): users are the I centre users (c_i of cell i) then the F edge
 users (f of cluster f); BSs at height H_B, users at 0, ARIS at H_R; every ARIS is a K-element
 half-wavelength ULA along x, ``a(w)_k = exp(j k pi sin w)`` with ``sin w = (x_far - x_ris) /
 d_3D``; ``CN(0, 1)`` has unit total variance.
@@ -123,7 +123,7 @@ def effective_channels(sc: Scenario, n: int, rng: np.random.Generator):
 
 
 def rates_from_channels(sc: Scenario, H: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """Per-slot rates ``[n, U]`` in bps/Hz (paper eqs. 5, 8, 9; OMA as SPEC.md section 1).
+    """Per-slot rates ``[n, U]`` in bps/Hz (paper eqs. 5, 8, 9; OMA: equal time sharing at full power).
 
     Written user by user from the formulas: interference at a centre user goes through the
     direct links only (paper eq. 8: |h_i'c_i|^2).

@@ -1,4 +1,4 @@
-"""``marl-aris bench``: the SPEC section 7 keys, measured in one run."""
+"""``marl-aris bench``: the keys of its JSON summary, measured in one run."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Bad command-line input (SPEC.md section 7): one line on stderr naming the problem, exit status
+"""Bad command-line input (docs/guarantees.md): one line on stderr naming the problem, exit status
 2, no traceback, and nothing written: every case fails before any work starts."""
 
 from __future__ import annotations

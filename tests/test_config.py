@@ -1,4 +1,4 @@
-"""Typed configs: paper defaults, overrides, and one-line errors naming the key (SPEC.md section 7)."""
+"""Typed configs: paper defaults, overrides, extends chains, and one-line errors naming the key."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from marl_aris.errors import ConfigError, UserError
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "configs" / "paper.yaml"
 
-SPEC_KEYS = (
+REQUIRED_KEYS = (
     "scenario.layout scenario.num_cells scenario.num_uavs scenario.ris_elements "
     "scenario.bs_positions scenario.uav_start scenario.center_users scenario.edge_users "
     "scenario.obstacles scenario.layout_seed scenario.slots scenario.step_m channel.tx_power_dbm "
@@ -26,7 +26,7 @@ SPEC_KEYS = (
 
 def test_every_spec_key_exists():
     keys = set(all_keys())
-    assert [k for k in SPEC_KEYS if k not in keys] == []
+    assert [k for k in REQUIRED_KEYS if k not in keys] == []
 
 
 def test_defaults_are_the_papers_setup():

@@ -1,6 +1,6 @@
 """``python -m marl_aris evaluate`` as a user runs it: the JSON summary for good input, and for bad
 input exit status 2 with exactly one stderr line naming the key or file, and no traceback
-(SPEC.md section 7).
+ (docs/design.md, "At the command line").
 
 Every command runs in its own process. Two run as fresh ``python -m marl_aris`` interpreters;
 the others are forked, one at a time, from one interpreter that has imported ``marl_aris.cli``

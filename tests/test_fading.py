@@ -1,4 +1,4 @@
-"""Path gain, steering vector and fading statistics (paper eqs. 1-2, SPEC.md section 1).
+"""Path gain, steering vector and fading statistics (paper eqs. 1-2).
 
 Closed forms on chosen inputs, and statistics of the simulator's own channel draws checked within
 a few standard errors derived from the sample size (Sionna-style).

@@ -1,4 +1,4 @@
-"""Layouts ``paper`` and ``explicit`` (SPEC.md sections 1 and 4) and Layout.check's errors."""
+"""Layouts ``paper`` and ``explicit`` (docs/design.md) and Layout.check's errors."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""SINRs and rates of CoMP-NOMA / CoMP-OMA on hand-built gains (paper eqs. 5-9, SPEC.md section 1).
+"""SINRs and rates of CoMP-NOMA / CoMP-OMA on hand-built gains (paper eqs. 5-9).
 
 Expected values are worked out by hand from the paper's formulas and written as the arithmetic
 they come from; nothing here calls the function under test to get an expected value.
@@ -152,7 +152,7 @@ def test_three_cells_cluster_0_2_and_unclustered_bs_by_hand():
 
 
 def reference_sinr(gain, gain_int, lam, clusters, inv_rho):
-    """User-by-user loops over the SPEC section 1 formulas, one slot (lists of floats)."""
+    """User-by-user loops over the formulas of paper eqs. 5-9, one slot (lists of floats)."""
     I = len(gain)
     cluster_of = {i: f for f, S in enumerate(clusters) for i in S}
     lam = [lam[i] if i in cluster_of else 0.0 for i in range(I)]

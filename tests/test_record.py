@@ -216,7 +216,7 @@ def test_positions_trail_and_links(recorded, paper_cfg):
 
 
 def paper_cfg_start() -> np.ndarray:
-    return np.array([0.0, 35.0])  # SPEC.md section 4, layout paper
+    return np.array([0.0, 35.0])  # the paper layout's UAV start
 
 
 def _rgba(rgb) -> int:

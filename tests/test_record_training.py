@@ -23,7 +23,7 @@ USERS = ["c0", "c1", "f0"]
 
 
 def metrics_row(episode: int) -> dict:
-    """A metrics.csv row as the trainer writes it (SPEC.md section 7)."""
+    """A metrics.csv row as the trainer writes it (docs/design.md, "At the command line")."""
     row = {"episode": episode, "env_steps": 250 * episode, "reward": 10.0 * episode,
            "sum_rate": 1.0 + episode}
     row.update({f"rate_{u}": episode + 0.1 * j for j, u in enumerate(USERS)})

@@ -1,6 +1,6 @@
 """The simulator against an independent implementation of the paper's equations.
 
-``reference_model.py`` (numpy, written from SPEC.md section 1 and the paper, importing nothing of
+``reference_model.py`` (numpy, written from the paper, importing nothing of
 ``marl_aris``) draws i.i.d. slots of the ``hover_random_ps`` baseline: UAVs at their starts,
 phases uniform in [-pi, pi) every slot, a fixed lambda. The mean per-user rates of
 ``marl-aris evaluate --policy hover_random_ps`` (through the CLI once, through the same

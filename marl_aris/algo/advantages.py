@@ -1,7 +1,7 @@
 """Advantage estimators over a rollout segment of T^ slots of N environments.
 
 A rollout holds ``[T^, N]`` tensors. An episode may end inside it: by *truncation* after T slots
-(SPEC.md section 1: the episode is cut, the MDP goes on), so the value after the last slot of the
+(the episode is cut, the MDP goes on), so the value after the last slot of the
 episode is bootstrapped from ``V(s_T)`` of its final state, never set to zero, and no return
 crosses into the next episode. After the segment's last slot the value of the current state
 bootstraps.

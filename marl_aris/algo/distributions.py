@@ -10,7 +10,7 @@ first -- the phases --, then the bounded values -- the lambdas) with state-depen
 state-independent log-stds,
 ``log pi_c(u|s) = sum_c [-(u_c - mu_c)^2 / (2 sigma_c^2) - log sigma_c - log sqrt(2 pi)]``.
 
-Bounded actions (SPEC.md section 3: mapped, not silently clipped;
+Bounded actions (mapped, not silently clipped;
 :meth:`marl_aris.contract.GroupSpec.to_bounds`):
 
 * an angle (phase) ``theta = wrap(u) = ((u + pi) mod 2 pi) - pi`` in [-pi, pi). The reflection

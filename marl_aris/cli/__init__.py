@@ -1,4 +1,4 @@
-"""The ``marl-aris`` command line (SPEC.md section 7).
+"""The ``marl-aris`` command line: train, evaluate, record, sweep, bench, reproduce, config.
 
 Each sub-command lives in its own module with ``register(subparsers)``; a
 :class:`~marl_aris.errors.UserError` anywhere becomes one line on stderr and exit status 2, and

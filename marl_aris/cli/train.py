@@ -1,4 +1,4 @@
-"""``marl-aris train CONFIG``: train MO-PPO into a run folder (SPEC.md section 7).
+"""``marl-aris train CONFIG``: train MO-PPO into a run folder (docs/design.md, "At the command line").
 
 Writes ``config.yaml`` (resolved), ``metrics.csv`` (a row per episode), ``updates.csv`` (a row per
 PPO update), ``checkpoint.pt`` (atomic) and ``summary.json`` into ``--out``, with a progress bar.

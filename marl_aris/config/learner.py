@@ -4,7 +4,7 @@
 ``configs/default.yaml`` is the same scenario with :data:`LEARNER` on top (a test keeps the two
 equal), and so are the scale-out configs (with :data:`SCALE_LEARNER` on top) and ``reproduce``'s
 "MO-PPO (marl_aris)" rows. It stays
-MO-PPO (SPEC.md section 3): a discrete and a continuous policy with their own clipped
+MO-PPO: a discrete and a continuous policy with their own clipped
 objectives, a shared trunk and one critic. What each change is worth is measured in ``docs/learner.md``
 (ablation table).
 """

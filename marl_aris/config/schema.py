@@ -20,7 +20,8 @@ Position = list[float]
 
 @dataclass
 class ScenarioConfig:
-    """Geometry: area, base stations, users, obstacles and UAVs (SPEC.md sections 1 and 4)."""
+    """Geometry: area, base stations, users, obstacles and UAVs (docs/design.md, "What is
+    simulated"; the scale-out layouts in docs/scale.md)."""
 
     layout: Literal["paper", "explicit", "line", "hex"] = "paper"
     """how positions are made: ``paper`` (two BSs at (-35,-35) and (35,35), UAV start (0,35),
@@ -147,7 +148,7 @@ class SystemConfig:
 
 @dataclass
 class AgentsConfig:
-    """Who acts, and which variant of the problem they face (SPEC.md section 2)."""
+    """Who acts, and which variant of the problem they face (docs/design.md, "The task")."""
 
     mode: Literal["joint", "per_entity"] = "joint"
     """``joint``: one agent, the paper's state and action; ``per_entity``: agents ``power_<i>``
@@ -232,7 +233,7 @@ class AgentsConfig:
 
 @dataclass
 class BaselineConfig:
-    """Settings of the non-learning policies (SPEC.md section 5)."""
+    """Settings of the non-learning policies (docs/baselines.md)."""
 
     lam: float = 0.8
     """fixed lambda of ``hover_random_ps``, in (0.5, 1)"""
@@ -258,7 +259,7 @@ class BaselineConfig:
     clusters' edge users serves both (at hex-16/4, 4 ARIS and 8 edge users)"""
     closed_form_targets: int = 1
     """``closed_form``: edge users each ARIS co-phases toward with CSI, nearest first: 1, the
-    nearest (SPEC.md section 5); J > 1, the superposition of its CSI co-phasings toward its J
+    nearest (docs/baselines.md); J > 1, the superposition of its CSI co-phasings toward its J
     nearest edge users (as ``los_targets`` for ``los``), the CSI reference for ``los_superposed``"""
 
 

@@ -1,4 +1,4 @@
-"""The Gymnasium env of the paper's single agent (SPEC.md section 2, ``agents.mode: joint``)."""
+"""The Gymnasium env of the paper's single agent (docs/design.md, "The task", ``agents.mode: joint``)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The PettingZoo ParallelEnv of an aerial-RIS-assisted CoMP-NOMA network (SPEC.md section 2)."""
+"""The PettingZoo ParallelEnv of an aerial-RIS-assisted CoMP-NOMA network (docs/design.md, "The task")."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ class ArisCompNomaParallelEnv(ParallelEnv):
 
     I cells, each a BS serving its centre user and (when the BS is in a CoMP cluster) the
     cluster's edge user by two-user downlink NOMA; M UAVs each carry a K-element RIS (ARIS) that
-    reflects every BS signal to every user (paper Sec. II, generalised as in SPEC.md section 1).
+    reflects every BS signal to every user (paper Sec. II, generalised to I cells and M ARIS).
     Every slot each UAV moves one step, every RIS sets its K phases and every clustered BS splits
     its power with lambda_i (the edge user's share); fading is redrawn i.i.d. every slot. The
     physics run in :class:`~marl_aris.sim.BatchedSimulator` (one environment).

@@ -1,4 +1,4 @@
-"""SINRs and achievable rates of CoMP-NOMA and CoMP-OMA (paper eqs. 5-9, SPEC.md section 1).
+"""SINRs and achievable rates of CoMP-NOMA and CoMP-OMA (paper eqs. 5-9).
 
 All functions broadcast over leading dimensions ``[...]`` (environments, candidate power splits).
 Users are indexed centre users first (u = i for the centre user c_i of BS i), then the F edge
@@ -184,7 +184,7 @@ def oma_rates(
     membership: torch.Tensor,
     inv_rho: float,
 ) -> torch.Tensor:
-    """Rates of CoMP-OMA in bps/Hz (SPEC.md section 1): equal time sharing at full power.
+    """Rates of CoMP-OMA in bps/Hz: equal time sharing at full power.
 
     ``R_ci = share_i log2(1 + |H_ici|^2 / (sum |G|^2 + 1/rho))`` with share 1/2 for a clustered BS
     and 1 otherwise; ``R_f = 1/2 log2(1 + sum_{i in S} |H_if|^2 / (sum_{i not in S} |H_if|^2 +

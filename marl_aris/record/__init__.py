@@ -1,4 +1,4 @@
-"""Rerun recordings of episodes and of training (SPEC.md section 6).
+"""Rerun recordings of episodes and of training (docs/playback.md).
 
 Recording stays outside the environment: it reads what the simulator computed.
 

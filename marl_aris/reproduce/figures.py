@@ -1,4 +1,4 @@
-"""The CSV files and PNG plots of Figs. 2-5 (SPEC.md section 7, ``reproduce``).
+"""The CSV files and PNG plots of Figs. 2-5 (``marl-aris reproduce``).
 
 CSV columns (every file written atomically):
 

@@ -1,4 +1,4 @@
-"""``reproduce paper``: the paper's Figs. 2-5 from one call (SPEC.md section 7).
+"""``reproduce paper``: the paper's Figs. 2-5 from one call (docs/design.md, "At the command line").
 
 Order of work, each step resumable:
 

@@ -1,7 +1,7 @@
 """What ``reproduce paper`` runs: methods, the figures' sweep points, and the two budgets.
 
 Every method is the paper config (``configs/paper.yaml``) plus overrides: the RL variants are
-config switches of the same MO-PPO trainer (SPEC.md sections 2 and 5), ``mo_ppo`` the paper's
+config switches of the same MO-PPO trainer (docs/baselines.md), ``mo_ppo`` the paper's
 algorithm as published and ``mo_ppo_marl_aris`` the package's learner
 (:data:`marl_aris.config.learner.LEARNER`, ``configs/default.yaml``); the baselines are policies
 of :mod:`baselines`. A *point* is one (P_t, K) pair; Figs. 3 and 4 share the point
@@ -72,7 +72,7 @@ class Method:
     """A line (or bar) of the figures.
 
     Attributes:
-        name: the method name of the CSVs (SPEC.md section 7).
+        name: the method name of the CSVs (docs/design.md, "At the command line").
         label: its legend label.
         overrides: config switches of an RL variant (``trained``), applied on top of the point.
         policy: for a baseline, ``seed -> Policy``; None for a trained method.

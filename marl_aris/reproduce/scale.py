@@ -1,6 +1,6 @@
 """``reproduce scale``: shared-critic MO-PPO at scale and zero-shot transfer across sizes.
 
-Scale-out (SPEC.md sections 2 and 4): I cells on the ``hex`` layout (adjacent cells paired into
+Scale-out (docs/scale.md): I cells on the ``hex`` layout (adjacent cells paired into
 CoMP clusters, one edge user per cluster), M aerial RIS, per-entity agents (``power_<i>``,
 ``uav_<m>``) with one shared actor per agent type and one centralised critic. For every size
 point (I, M) of the budget:

@@ -1,4 +1,4 @@
-"""Scale-out layouts ``line`` and ``hex`` (SPEC.md section 4).
+"""Scale-out layouts ``line`` and ``hex`` (docs/scale.md).
 
 I BSs at inter-site distance ``isd_m``: on a line along x, or on a hexagonal lattice filled ring by
 ring around the origin. Adjacent cells are paired into CoMP clusters (greedily, in BS order, each

@@ -7,7 +7,8 @@ a ``summary.json`` (a finished run), submits the others to a backend, and return
 traceback goes to ``error.txt`` in its run folder) and the other jobs go on; a job interrupted
 part-way resumes from its checkpoint the next time.
 
-Backends (:mod:`marl_aris.sweep.local`, :mod:`marl_aris.sweep.ray_backend`):
+Backends (the interface in :mod:`marl_aris.sweep.backend`; :mod:`marl_aris.sweep.local`,
+:mod:`marl_aris.sweep.ray_backend`):
 
 * ``local``: a fresh ``spawn`` process per job, scheduled by a ``concurrent.futures`` thread
   pool sized to the cores of this machine divided by the cores a job occupies;
@@ -24,16 +25,17 @@ import socket
 import time
 import traceback
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import Future, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, Protocol
+from typing import Any, Literal
 
 from marl_aris.config import Config, config_to_dict, load_config
 from marl_aris.errors import UserError
 from marl_aris.io import atomic_write_text
 from marl_aris.run_dir import CONFIG_NAME, ERROR_NAME, JOB_INFO_NAME, read_metrics, read_summary, write_json
 from marl_aris.runlock import RunFolderBusy, hold_run_folder
+from marl_aris.sweep.backend import Backend, BackendName, JobResources
 
 log = logging.getLogger("marl_aris.sweep")
 
@@ -41,12 +43,8 @@ RUNS_DIR = "runs"
 """sub-folder of a sweep folder that holds one run folder per job"""
 CURVE_COUNTERS = ("episode", "env_steps", "wall_s")
 """columns of metrics.csv that count progress rather than measure the policy"""
-NOISE_THREAD_CPUS = 1.0
-"""extra cores a CPU job occupies: the simulator draws the next slot's noise on a worker thread
-(:mod:`marl_aris.sim.noise`) beside the one intra-op torch thread of the training loop"""
 
 Status = Literal["done", "skipped", "failed"]
-BackendName = Literal["local", "ray"]
 
 
 @dataclass(frozen=True)
@@ -69,21 +67,6 @@ class TrainJob:
     def seed(self) -> int:
         """``train.seed`` of the job."""
         return self.config.train.seed
-
-
-@dataclass(frozen=True)
-class JobResources:
-    """What one job occupies while it runs: Ray task resources, and what sizes the local pool."""
-
-    num_cpus: float = 1.0 + NOISE_THREAD_CPUS
-    """cores per job (CPU default: the training thread plus the simulator's noise thread)"""
-    num_gpus: float = 0.0
-    """GPUs per job (fractions share a GPU between jobs)"""
-
-    @classmethod
-    def for_device(cls, gpu: bool) -> JobResources:
-        """Defaults: 2 cores on the CPU; 1 core and 1 GPU on CUDA (no noise thread there)."""
-        return cls(1.0, 1.0) if gpu else cls()
 
 
 @dataclass
@@ -249,28 +232,6 @@ def _dotted(d: dict, key: str) -> Any:
     for part in key.split("."):
         d = d.get(part) if isinstance(d, dict) else None
     return d
-
-
-class Backend(Protocol):
-    """What :func:`run_jobs` needs of a backend (:mod:`~marl_aris.sweep.local`,
-    :mod:`~marl_aris.sweep.ray_backend`)."""
-
-    name: str
-
-    def connect(self) -> None:
-        """Reach the workers (start or join a Ray instance; nothing for the local pool)."""
-
-    def gpus(self) -> float:
-        """GPUs the workers have in total."""
-
-    def start(self, resources: JobResources) -> str:
-        """Get ready to run jobs that each need ``resources``; returns a one-line description."""
-
-    def submit(self, fn: Callable, *args) -> Future:
-        """Run ``fn(*args)`` on a worker."""
-
-    def close(self, cancel: bool) -> None:
-        """Release the workers (cancelling what has not finished when ``cancel``)."""
 
 
 def make_backend(backend: BackendName, address: str | None, max_workers: int | None) -> Backend:

@@ -29,7 +29,7 @@ from multiprocessing.connection import Connection
 
 import torch
 
-from marl_aris.sweep.jobs import JobResources
+from marl_aris.sweep.backend import JobResources
 
 _SPAWN = multiprocessing.get_context("spawn")
 

@@ -16,7 +16,7 @@ from collections.abc import Callable
 from concurrent.futures import Future
 
 from marl_aris.errors import UserError
-from marl_aris.sweep.jobs import JobResources
+from marl_aris.sweep.backend import JobResources
 
 log = logging.getLogger("marl_aris.sweep")
 

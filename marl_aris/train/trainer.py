@@ -28,7 +28,7 @@ episodes remain.
 Observations and the critic's state are standardised once, when they arrive, with running
 statistics updated from every observation the policy acts on (:mod:`marl_aris.algo.normalizers`).
 
-Files of a run folder (SPEC.md section 7):
+Files of a run folder (docs/design.md, "At the command line"):
 
 (names and readers: :mod:`marl_aris.run_dir`)
 
