@@ -153,6 +153,7 @@ def moppo_loss(model: ActorCritic, mb: Batch,
             a, C = actor.spec.num_angles, actor.cont_dim
             adv_c = adv if g.adv is None else g.adv  # [B, 1] team, or [B, A] the agents' own
             if opts.continuous_ratios == "split" and 0 < a < C:
+                assert g.logp_angles_old is not None, "split ratios need logp_angles_old"
                 old_bounded = g.logp_cont_old - g.logp_angles_old
                 for sl, logp_old in ((slice(0, a), g.logp_angles_old), (slice(a, C), old_bounded)):
                     logp = gaussian_log_prob(g.u[..., sl], mean[..., sl], actor.log_std[sl])

@@ -24,6 +24,8 @@ hidden layers, 0.01 for the policy outputs, 1 for the value output, zero biases.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import cast
 
 import torch
 from torch import nn
@@ -57,11 +59,13 @@ class MLP(nn.Module):
 
     def __init__(self, in_dim: int, hidden: int, out_dim: int, out_gain: float):
         super().__init__()
-        self.layers = nn.ModuleList([layer_init(nn.Linear(in_dim, hidden), HIDDEN_GAIN),
-                                     layer_init(nn.Linear(hidden, hidden), HIDDEN_GAIN),
-                                     layer_init(nn.Linear(hidden, out_dim), out_gain)])
+        linears = [layer_init(nn.Linear(in_dim, hidden), HIDDEN_GAIN),
+                   layer_init(nn.Linear(hidden, hidden), HIDDEN_GAIN),
+                   layer_init(nn.Linear(hidden, out_dim), out_gain)]
+        self.layers = nn.ModuleList(linears)
         # (W, b) of each layer, read without nn.Module's attribute lookup in the update loop
-        self.weights = tuple((layer.weight, layer.bias) for layer in self.layers)
+        self.weights: tuple[tuple[torch.Tensor, torch.Tensor], ...] = tuple(
+            (layer.weight, layer.bias) for layer in linears)
 
     def activations(self, x: torch.Tensor) -> list[torch.Tensor]:
         """``[x, h_1, h_2, y]`` for x ``[..., in_dim]``, each flattened to ``[M, width]``."""
@@ -108,21 +112,23 @@ class HybridActor(nn.Module):
     def __init__(self, spec: GroupSpec, hidden: int, log_std_init: float,
                  log_std_init_angles: float | None = None):
         super().__init__()
-        self.spec = spec
-        self.num_heads, self.num_choices, self.cont_dim = spec.num_heads, spec.num_choices, spec.cont_dim
+        self.spec: GroupSpec = spec
+        self.num_heads: int = spec.num_heads
+        self.num_choices: int = spec.num_choices
+        self.cont_dim: int = spec.cont_dim
         self.net = MLP(spec.obs_dim, hidden, self.num_heads * self.num_choices + self.cont_dim,
                        POLICY_GAIN)
         init = torch.full((self.cont_dim,), float(log_std_init))
         if log_std_init_angles is not None:
             init[:spec.num_angles] = float(log_std_init_angles)
-        self.log_std = nn.Parameter(init)
+        self.log_std: nn.Parameter = nn.Parameter(init)
 
     @torch.no_grad()
     def init_mean(self, mean: torch.Tensor) -> None:
         """Start the Gaussian means at ``mean`` ``[C]`` (pre-actions): the bias of the mean
         rows of the output layer, whose weights (gain 0.01) add only a small state-dependent
         part at the start. All agents of the group share it (parameter sharing)."""
-        self.net.layers[-1].bias[self.num_heads * self.num_choices:] = mean
+        self.net.weights[-1][1][self.num_heads * self.num_choices:] = mean
 
     def split(self, out: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The head's output ``[..., n H + C]`` -> logits ``[..., H, n]`` and means ``[..., C]``."""
@@ -166,10 +172,11 @@ class ActorCritic(nn.Module):
     def __init__(self, groups: dict[str, GroupSpec], state_dim: int, hidden: int,
                  log_std_init: float, log_std_init_angles: float | None = None):
         super().__init__()
-        self.actors = nn.ModuleDict({
+        # a ModuleDict (registers the actors' parameters), read as the mapping it is
+        self.actors = cast(Mapping[str, HybridActor], nn.ModuleDict({
             name: HybridActor(g, hidden, log_std_init, log_std_init_angles)
             for name, g in groups.items()
-        })
+        }))
         self.critic = Critic(state_dim, hidden)
 
 

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass, fields, replace
+from typing import Any
 
 import torch
 import torch.nn.functional as F
@@ -107,7 +108,7 @@ class RolloutStorage:
     def __init__(self, groups: dict[str, GroupSpec], slots: int, num_envs: int, state_dim: int,
                  device: torch.device):
         T, N = slots, num_envs
-        f = dict(dtype=torch.float32, device=device)
+        f: dict[str, Any] = dict(dtype=torch.float32, device=device)
         self.state = torch.zeros(T, N, state_dim, **f)
         self.value = torch.zeros(T, N, **f)
         self.reward = torch.zeros(T, N, **f)
@@ -165,7 +166,7 @@ class PackedBatch:
         def plan(obj) -> dict[str, tuple[int, int, tuple[int, ...], torch.dtype] | None]:
             """field -> its column block (None for a None field)."""
             nonlocal start
-            out = {}
+            out: dict[str, tuple[int, int, tuple[int, ...], torch.dtype] | None] = {}
             for f in fields(obj):
                 v = getattr(obj, f.name)
                 if f.name == "groups" or v is None:
@@ -192,8 +193,8 @@ class PackedBatch:
     def _unpack(self, rows: torch.Tensor) -> Batch:
         B = rows.shape[0]
 
-        def views(plan: dict) -> dict[str, torch.Tensor | None]:
-            out = {}
+        def views(plan: dict) -> dict[str, Any]:
+            out: dict[str, Any] = {}
             for name, slot in plan.items():
                 if slot is None:
                     out[name] = None

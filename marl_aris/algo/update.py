@@ -79,6 +79,8 @@ def ppo_update(model: ActorCritic, optimizer: torch.optim.Optimizer, flat_params
         batch = batch.with_onehot({n: a.spec for n, a in model.actors.items()})
     packed = PackedBatch(batch)
     grad = flat_params.grad
+    if grad is None:
+        raise ValueError("flat_params has no .grad: make it with flatten_parameters")
     grad_norm = torch.zeros((), device=grad.device)
     steps = 0
     for _epoch in range(opts.epochs):

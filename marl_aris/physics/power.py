@@ -158,15 +158,16 @@ class LambdaSearch:
         C = candidates.shape[0]
         lam = self._lam(candidates).unsqueeze(0)  # [1, C, I]
         rows = max(EXACT_BUDGET // C, 1)
-        total = 0.0
+        total: torch.Tensor | float = 0.0
         for a in range(0, gain.shape[0], rows):
             terms = self._terms(gain[a:a + rows], gain_int[a:a + rows])
             total = total + self._objective(terms, lam).sum(0)
-        return total / gain.shape[0]
+        return torch.as_tensor(total) / gain.shape[0]
 
     def _terms(self, gain: torch.Tensor, gain_int: torch.Tensor) -> NomaTerms:
         terms = noma_terms(gain, gain_int, self.membership, self.inv_rho)
-        return NomaTerms(*(t.unsqueeze(1) for t in terms[:3]), *terms[3:])  # candidate dim
+        return terms._replace(own=terms.own.unsqueeze(1), noise_int=terms.noise_int.unsqueeze(1),
+                              g_edge=terms.g_edge.unsqueeze(1))  # candidate dim
 
     def _best_of(self, gain, gain_int, candidates: torch.Tensor) -> torch.Tensor:
         """The best of grid-index combinations ``candidates [C, S]`` shared by every row."""
