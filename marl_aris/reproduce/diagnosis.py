@@ -25,23 +25,18 @@ policy takes; the variants bound what each part costs rather than split the gap 
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Literal
 
 import torch
 
-from marl_aris.config import load_config
-from marl_aris.evaluation import run_episodes
-from marl_aris.io import atomic_write_text
 from marl_aris.policies import Action, Policy
 from marl_aris.reproduce.jobs import run_dir
 from marl_aris.reproduce.points import PAPER_POINT, Budget
-from marl_aris.reproduce.results import POINTS_DIR, RESULT_FORMAT, LambdaMeter, load_result
-from marl_aris.run_dir import CHECKPOINT_NAME, CONFIG_NAME, is_finished
+from marl_aris.reproduce.protocol import cached, evaluate_policy, trained_policy
+from marl_aris.reproduce.results import POINTS_DIR, RESULT_FORMAT, LambdaMeter
 from marl_aris.seeding import eval_seed
 from marl_aris.sim.simulator import BatchedSimulator
-from marl_aris.train.policy import CheckpointPolicy
 
 PhaseSource = Literal["policy", "los", "csi"]
 PowerSource = Literal["policy", "best"]
@@ -94,25 +89,23 @@ def diagnose(out: Path, seed: int, budget: Budget, device: str | torch.device = 
     settings = {"format": RESULT_FORMAT, "seed": seed, "eval_seed": eval_seed(seed),
                 "eval_episodes": budget.eval_episodes, "train_episodes": budget.train_episodes,
                 "variants": list(VARIANTS)}
-    path = diagnosis_path(out, seed)
-    stored = load_result(path, settings)
-    if stored is not None:
-        return stored
-    rdir = run_dir(out, "mo_ppo", PAPER_POINT, seed)
-    if not is_finished(rdir):
-        return None
-    cfg = load_config(rdir / CONFIG_NAME)
-    inner = CheckpointPolicy(rdir / CHECKPOINT_NAME, cfg)
-    result: dict = {"settings": settings}
-    for name, (phases, power) in VARIANTS.items():
-        lam = LambdaMeter()
-        stats = run_episodes(cfg, Ablated(inner, phases, power), budget.eval_episodes,
-                             eval_seed(seed), device, hook=lam)
-        result[name] = {"mean_reward": float(stats.reward.mean()),
-                        "mean_sum_rate": float(stats.sum_rate.mean()),
-                        "mean_rates": dict(zip(stats.user_names, stats.rates.mean(0).tolist())),
-                        "qos_violation_rate": float(stats.qos_violation_rate.mean()),
-                        "safety_violations": float(stats.safety_violations.mean()),
-                        "mean_lambda": lam.mean()}
-    atomic_write_text(path, json.dumps(result, indent=2))
-    return result
+
+    def compute() -> dict | None:
+        trained = trained_policy(run_dir(out, "mo_ppo", PAPER_POINT, seed))
+        if trained is None:
+            return None
+        cfg, inner = trained
+        result: dict = {}
+        for name, (phases, power) in VARIANTS.items():
+            lam = LambdaMeter()
+            stats = evaluate_policy(cfg, Ablated(inner, phases, power), "mo_ppo", seed,
+                             budget.eval_episodes, device, hook=lam)[0]
+            result[name] = {"mean_reward": float(stats.reward.mean()),
+                            "mean_sum_rate": float(stats.sum_rate.mean()),
+                            "mean_rates": dict(zip(stats.user_names, stats.rates.mean(0).tolist())),
+                            "qos_violation_rate": float(stats.qos_violation_rate.mean()),
+                            "safety_violations": float(stats.safety_violations.mean()),
+                            "mean_lambda": lam.mean()}
+        return result
+
+    return cached(diagnosis_path(out, seed), settings, compute)

@@ -34,7 +34,8 @@ from marl_aris.io import atomic_write_text
 from marl_aris.reproduce.figures import write_csv
 from marl_aris.reproduce.paper import Report, reproduce_paper
 from marl_aris.reproduce.points import METHODS, Budget
-from marl_aris.reproduce.results import cell_settings, load_result, result_path
+from marl_aris.reproduce.protocol import load_result
+from marl_aris.reproduce.results import cell_settings, result_path
 from marl_aris.reproduce.tables import Finding, fmt
 from marl_aris.seeding import seed_range
 from marl_aris.sweep.aggregate import ci95_t

@@ -12,19 +12,18 @@ stopped; files are written atomically.
   grid and Monte Carlo samples, its plan from Monte Carlo seed s).
 * A trained method is evaluated from its run's checkpoint (deterministic actions, see
   :mod:`marl_aris.train.policy`) on the run's own config.
+
+The steps are the study protocol's (:mod:`marl_aris.reproduce.protocol`).
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from marl_aris.config import Config, load_config
-from marl_aris.evaluation import run_episodes, summarize
-from marl_aris.io import atomic_write_text
 from marl_aris.reproduce.jobs import run_dir
 from marl_aris.reproduce.points import (
     FIG5_EPISODES,
@@ -33,10 +32,9 @@ from marl_aris.reproduce.points import (
     Budget,
     Point,
 )
-from marl_aris.run_dir import CHECKPOINT_NAME, CONFIG_NAME, is_finished
+from marl_aris.reproduce.protocol import cached, evaluate_policy, trained_policy
 from marl_aris.seeding import eval_seed
 from marl_aris.sim.simulator import BatchedSimulator, StepOutput
-from marl_aris.train.policy import CheckpointPolicy
 
 POINTS_DIR = "points"
 """sub-folder of the output folder with one result file per cell and seed"""
@@ -111,48 +109,35 @@ def baseline_config(base: Config, point: Point, budget: Budget) -> Config:
                               "baseline.mc_samples": budget.exhaustive_mc_samples})
 
 
-def load_result(path: Path, settings: dict) -> dict | None:
-    """The stored result at ``path`` when it exists, parses and has these settings."""
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) and data.get("settings") == settings else None
-
-
 def evaluate_cell(base: Config, method: str, point: Point, seed: int, budget: Budget, out: Path,
                   device: str | torch.device = "cpu") -> dict | None:
     """The stored or freshly computed result of one cell and seed.
 
     Returns None for a trained method whose run has not finished (its training failed).
     """
-    settings = cell_settings(method, point, seed, budget)
-    path = result_path(out, method, point, seed)
-    stored = load_result(path, settings)
-    if stored is not None:
-        return stored
-    m = METHODS[method]
-    if m.trained:
-        rdir = run_dir(out, method, point, seed)
-        if not is_finished(rdir):
-            return None
-        cfg = load_config(rdir / CONFIG_NAME)
-        policy = CheckpointPolicy(rdir / CHECKPOINT_NAME, cfg)
-    else:
-        cfg = baseline_config(base, point, budget)
-        policy = m.policy(seed)
-    traj = TrajectoryRecorder(min(FIG5_EPISODES, budget.eval_episodes), cfg.scenario.slots)
-    lam = LambdaMeter()
 
-    def hook(sim: BatchedSimulator, out: StepOutput, first_episode: int) -> None:
-        traj(sim, out, first_episode)
-        lam(sim, out, first_episode)
+    def compute() -> dict | None:
+        m = METHODS[method]
+        if m.trained:
+            trained = trained_policy(run_dir(out, method, point, seed))
+            if trained is None:
+                return None
+            cfg, policy = trained
+        else:
+            cfg, policy = baseline_config(base, point, budget), m.policy(seed)
+        traj = TrajectoryRecorder(min(FIG5_EPISODES, budget.eval_episodes), cfg.scenario.slots)
+        lam = LambdaMeter()
 
-    stats = run_episodes(cfg, policy, budget.eval_episodes, eval_seed(seed), device, hook=hook)
-    result = {"settings": settings, **summarize(stats, method, eval_seed(seed)),
-              "mean_lambda": lam.mean(), "trajectory": traj.summary(FIG5_EVERY_SLOTS)}
-    plan = getattr(policy, "plan", None)
-    if plan is not None:  # exhaustive: the Monte Carlo estimate its path maximised
-        result["expected_reward"] = plan.expected_return
-    atomic_write_text(path, json.dumps(result, indent=2))
-    return result
+        def hook(sim: BatchedSimulator, step: StepOutput, first_episode: int) -> None:
+            traj(sim, step, first_episode)
+            lam(sim, step, first_episode)
+
+        summary = evaluate_policy(cfg, policy, method, seed, budget.eval_episodes, device, hook)[1]
+        result = {**summary, "mean_lambda": lam.mean(), "trajectory": traj.summary(FIG5_EVERY_SLOTS)}
+        plan = getattr(policy, "plan", None)
+        if plan is not None:  # exhaustive: the Monte Carlo estimate its path maximised
+            result["expected_reward"] = plan.expected_return
+        return result
+
+    return cached(result_path(out, method, point, seed), cell_settings(method, point, seed, budget),
+                  compute)

@@ -37,7 +37,6 @@ Files in the output folder (every one written atomically):
 
 from __future__ import annotations
 
-import json
 import logging
 import time
 from dataclasses import dataclass
@@ -52,20 +51,19 @@ import torch  # noqa: E402
 
 from marl_aris.config import Config, load_config  # noqa: E402
 from marl_aris.config.learner import LEARNER  # noqa: E402
-from marl_aris.evaluation import run_episodes, summarize  # noqa: E402
 from marl_aris.io import atomic_write, atomic_write_text  # noqa: E402
+from marl_aris.policies import Policy  # noqa: E402
 from marl_aris.reproduce.figures import DPI, write_csv  # noqa: E402
 from marl_aris.reproduce.jobs import run_info, train_all  # noqa: E402
 from marl_aris.reproduce.paper import Report  # noqa: E402
 from marl_aris.reproduce.points import METHODS  # noqa: E402
-from marl_aris.reproduce.results import POINTS_DIR, load_result  # noqa: E402
+from marl_aris.reproduce.protocol import cached, evaluate_policy, trained_policy  # noqa: E402
+from marl_aris.reproduce.results import POINTS_DIR  # noqa: E402
 from marl_aris.reproduce.scale import ScalePoint  # noqa: E402
 from marl_aris.reproduce.tables import Finding, fmt  # noqa: E402
-from marl_aris.run_dir import CHECKPOINT_NAME, is_finished  # noqa: E402
 from marl_aris.seeding import eval_seed  # noqa: E402
 from marl_aris.sweep import TrainJob  # noqa: E402
 from marl_aris.sweep.aggregate import ci95_t  # noqa: E402
-from marl_aris.train.policy import CheckpointPolicy  # noqa: E402
 
 log = logging.getLogger("marl_aris.reproduce")
 
@@ -215,26 +213,24 @@ def evaluate(base: Config, method: str, size: Size, setting: Setting, seed: int,
                 "setting": setting.key, "seed": seed, "eval_seed": eval_seed(seed),
                 "eval_episodes": budget.eval_episodes,
                 "train_episodes": budget.train_episodes if method == LEARNED else None}
-    path = result_path(out, method, size, setting, seed)
-    stored = load_result(path, settings)
-    if stored is not None:
-        return stored
-    cfg = robustness_config(base, size, setting, budget)
-    if method == LEARNED:
-        rdir = run_dir(out, size, setting.speed_mps, seed)
-        if not is_finished(rdir):
-            return None
-        policy = CheckpointPolicy(rdir / CHECKPOINT_NAME, cfg)
-    else:
-        policy = METHODS[method].policy(seed)
-    tic = time.perf_counter()
-    stats = run_episodes(cfg, policy, budget.eval_episodes, eval_seed(seed), device)
-    result = {"settings": settings, **summarize(stats, method, eval_seed(seed))}
-    atomic_write_text(path, json.dumps(result, indent=2))
-    log.info("%s %s %s seed %d: reward %.1f, sum rate %.3f (%.1f s)", method, size.key,
-             setting.key, seed, result["mean_reward"], result["mean_sum_rate"],
-             time.perf_counter() - tic)
-    return result
+
+    def compute() -> dict | None:
+        cfg = robustness_config(base, size, setting, budget)
+        if method == LEARNED:
+            trained = trained_policy(run_dir(out, size, setting.speed_mps, seed), cfg)
+            if trained is None:
+                return None
+            policy: Policy = trained[1]
+        else:
+            policy = METHODS[method].policy(seed)
+        tic = time.perf_counter()
+        summary = evaluate_policy(cfg, policy, method, seed, budget.eval_episodes, device)[1]
+        log.info("%s %s %s seed %d: reward %.1f, sum rate %.3f (%.1f s)", method, size.key,
+                 setting.key, seed, summary["mean_reward"], summary["mean_sum_rate"],
+                 time.perf_counter() - tic)
+        return summary
+
+    return cached(result_path(out, method, size, setting, seed), settings, compute)
 
 
 Key = tuple[str, str, Setting]

@@ -39,7 +39,6 @@ Files in the output folder (every one written atomically):
 
 from __future__ import annotations
 
-import json
 import logging
 import time
 from dataclasses import dataclass
@@ -54,20 +53,20 @@ import torch  # noqa: E402
 
 from marl_aris.config import Config, load_config  # noqa: E402
 from marl_aris.config.learner import LEARNER, SCALE_LEARNER  # noqa: E402
-from marl_aris.evaluation import run_episodes, summarize  # noqa: E402
 from marl_aris.io import atomic_write, atomic_write_text  # noqa: E402
+from marl_aris.policies import Policy  # noqa: E402
 from marl_aris.reproduce.figures import DPI, write_csv  # noqa: E402
 from marl_aris.reproduce.jobs import run_dir, run_info, train_all  # noqa: E402
 from marl_aris.reproduce.paper import Report  # noqa: E402
 from marl_aris.reproduce.points import METHODS  # noqa: E402
-from marl_aris.reproduce.results import POINTS_DIR, load_result  # noqa: E402
+from marl_aris.reproduce.protocol import cached, evaluate_policy, trained_policy  # noqa: E402
+from marl_aris.reproduce.results import POINTS_DIR  # noqa: E402
 from marl_aris.reproduce.tables import Cell, Finding, fmt  # noqa: E402
-from marl_aris.run_dir import CHECKPOINT_NAME, is_finished, read_summary  # noqa: E402
+from marl_aris.run_dir import read_summary  # noqa: E402
 from marl_aris.scenario.build import build_layout  # noqa: E402
 from marl_aris.seeding import eval_seed  # noqa: E402
 from marl_aris.sweep import TrainJob  # noqa: E402
 from marl_aris.sweep.aggregate import ci95_t  # noqa: E402
-from marl_aris.train.policy import CheckpointPolicy  # noqa: E402
 
 log = logging.getLogger("marl_aris.reproduce")
 
@@ -236,29 +235,29 @@ def evaluate(base: Config, method: str, point: ScalePoint, seed: int, budget: Sc
                 "eval_seed": eval_seed(seed), "eval_episodes": budget.eval_episodes,
                 "train_episodes": budget.train_episodes if trained else None}
     path = result_path(out, method, point, seed, trained_at if method == "mo_ppo_zero_shot" else None)
-    stored = load_result(path, settings)
-    if stored is not None:
-        return stored
-    cfg = scale_config(base, point, budget)
-    if source is not None:
-        rdir = run_dir(out, "mo_ppo", source, seed)
-        if not is_finished(rdir):
-            return None
-        policy = CheckpointPolicy(rdir / CHECKPOINT_NAME, cfg)  # the actors, acting at `point`
-    else:
-        policy = METHODS[method].policy(seed)
-    tic = time.perf_counter()
-    stats = run_episodes(cfg, policy, budget.eval_episodes, eval_seed(seed), device)
-    summary = summarize(stats, method, eval_seed(seed))
-    users = len(stats.user_names)
-    result = {"settings": settings, **summary, "num_users": users,
-              "sum_rate_per_user": summary["mean_sum_rate"] / users,
-              "qos_satisfaction": 1.0 - summary["qos_violation_rate"]}
-    atomic_write_text(path, json.dumps(result, indent=2))
-    log.info("%s at %s%s seed %d: %.3f bps/Hz per user, QoS %.3f (%.1f s)", method, point.key,
-             f" (trained at {source.key})" if source else "", seed, result["sum_rate_per_user"],
-             result["qos_satisfaction"], time.perf_counter() - tic)
-    return result
+
+    def compute() -> dict | None:
+        cfg = scale_config(base, point, budget)
+        if source is not None:
+            # the actors, acting at `point`
+            trained = trained_policy(run_dir(out, "mo_ppo", source, seed), cfg)
+            if trained is None:
+                return None
+            policy: Policy = trained[1]
+        else:
+            policy = METHODS[method].policy(seed)
+        tic = time.perf_counter()
+        stats, summary = evaluate_policy(cfg, policy, method, seed, budget.eval_episodes, device)
+        users = len(stats.user_names)
+        result = {**summary, "num_users": users,
+                  "sum_rate_per_user": summary["mean_sum_rate"] / users,
+                  "qos_satisfaction": 1.0 - summary["qos_violation_rate"]}
+        log.info("%s at %s%s seed %d: %.3f bps/Hz per user, QoS %.3f (%.1f s)", method, point.key,
+                 f" (trained at {source.key})" if source else "", seed, result["sum_rate_per_user"],
+                 result["qos_satisfaction"], time.perf_counter() - tic)
+        return result
+
+    return cached(path, settings, compute)
 
 
 ScaleCells = dict[tuple[str, ScalePoint, ScalePoint | None], Cell]
