@@ -15,8 +15,7 @@ from baselines import ClosedFormPolicy, ExhaustivePolicy, HoverRandomPhasePolicy
 from marl_aris.cli import main
 from marl_aris.config import load_config
 from marl_aris.evaluation import run_episodes
-from marl_aris.reproduce import FULL, QUICK, Budget, reproduce_paper
-from marl_aris.reproduce import results as results_mod
+from marl_aris.reproduce import FULL, QUICK, Budget, protocol, reproduce_paper
 from marl_aris.reproduce.diagnosis import Ablated
 from marl_aris.reproduce.jobs import job_resources, training_jobs
 from marl_aris.reproduce.points import FIG2_METHODS, METHODS, PAPER_POINT, Point
@@ -140,7 +139,7 @@ def test_a_stored_result_is_reused_and_a_changed_budget_recomputes(short_cfg, tm
     def fail(*args, **kwargs):
         raise AssertionError("a stored result was recomputed")
 
-    monkeypatch.setattr(results_mod, "run_episodes", fail)
+    monkeypatch.setattr(protocol, "run_episodes", fail)  # the one evaluation path
     assert evaluate_cell(short_cfg, "closed_form", point, 0, budget, tmp_path) == first
     monkeypatch.undo()
     more = evaluate_cell(short_cfg, "closed_form", point, 0, tiny_budget(eval_episodes=3), tmp_path)

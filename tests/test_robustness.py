@@ -11,7 +11,7 @@ import torch
 from marl_aris.cli import main
 from marl_aris.config import load_config
 from marl_aris.config.learner import LEARNER
-from marl_aris.reproduce import TARGET_BUDGETS, TARGETS
+from marl_aris.reproduce import TARGET_BUDGETS, TARGETS, protocol
 from marl_aris.reproduce import robustness as rob
 from marl_aris.reproduce.robustness import (
     CSV_COLUMNS,
@@ -82,7 +82,7 @@ def test_reproduce_robustness_end_to_end_and_resumable(tmp_path, monkeypatch, ca
     assert "Where learning overtakes CSI-based optimisation" in md
     assert (out / "runs" / "mo_ppo" / "paper" / "v2" / "seed0" / "summary.json").is_file()
     # a second call recomputes nothing: no evaluation, no training
-    monkeypatch.setattr(rob, "run_episodes", lambda *a, **k: pytest.fail("re-evaluated"))
+    monkeypatch.setattr(protocol, "run_episodes", lambda *a, **k: pytest.fail("re-evaluated"))
     base = load_config(PAPER, {a.split("=")[0]: float(a.split("=")[1]) if "." in a.split("=")[1]
                                else int(a.split("=")[1]) for a in TINY_SET[1::2]})
     report = reproduce_robustness(out, TINY, base, torch.device("cpu"))

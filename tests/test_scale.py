@@ -25,7 +25,7 @@ from marl_aris.config.learner import LEARNER, SCALE_LEARNER
 from marl_aris.envs.vector import VectorEnv
 from marl_aris.errors import CheckpointError
 from marl_aris.physics.mobility import HOVER, MOVES
-from marl_aris.reproduce import TARGET_BUDGETS, TARGETS
+from marl_aris.reproduce import TARGET_BUDGETS, TARGETS, protocol
 from marl_aris.reproduce import scale as scale_mod
 from marl_aris.reproduce.scale import (
     CSV_COLUMNS,
@@ -358,7 +358,7 @@ def test_reproduce_scale_end_to_end_and_resumable(tmp_path, monkeypatch, capsys)
     md = (out / "scale.md").read_text()
     assert "Zero-shot transfer: trained at I = 2, M = 1, evaluated at I = 4, M = 2" in md
     # a second call recomputes nothing: no evaluation, no training
-    monkeypatch.setattr(scale_mod, "run_episodes", lambda *a, **k: pytest.fail("re-evaluated"))
+    monkeypatch.setattr(protocol, "run_episodes", lambda *a, **k: pytest.fail("re-evaluated"))
     report = reproduce_scale(out, TINY_SCALE, load_config(PAPER, {"scenario.slots": 10,
                                                                   "scenario.ris_elements": 4}),
                              torch.device("cpu"))
