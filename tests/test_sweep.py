@@ -287,3 +287,16 @@ def test_layouts_repeat_every_point_and_seed_and_aggregate_over_them(tmp_path):
         make_jobs("configs/paper.yaml", {"scenario.layout_seed": [0, 1]}, 1, tmp_path, layouts=2)
     with pytest.raises(UserError, match="--layouts"):
         make_jobs("configs/paper.yaml", {}, 1, tmp_path, layouts=0)
+
+
+def test_the_backends_import_only_the_backend_interface_from_the_sweep():
+    """No circle: ``sweep/jobs.py`` picks a backend; the backends import only ``sweep/backend.py``."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "marl_aris" / "sweep"
+    for name in ("local.py", "ray_backend.py", "backend.py"):
+        tree = ast.parse((root / name).read_text())
+        imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+        sweep = {m for m in imported if m.startswith("marl_aris.sweep")}
+        assert sweep <= ({"marl_aris.sweep.backend"} if name != "backend.py" else set()), (name, sweep)
