@@ -26,16 +26,20 @@ network initialisation draws from torch's global generator inside ``torch.random
 seeded with the init seed (:func:`forked_torch_seed`), so it leaves the caller's global state as
 it was.
 
-Nothing here imports from the package: every layer may use it.
+Nothing here imports from the package (nor torch before a torch stream is made): every layer may
+use it.
 """
 
 from __future__ import annotations
 
 import contextlib
 from collections.abc import Iterator, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
+
+if TYPE_CHECKING:  # torch is imported where a torch stream is made: the CLI parser stays light
+    import torch
 
 CSI_STREAM = 0xC51
 """spawn key of a simulator's CSI-error stream"""
@@ -104,6 +108,8 @@ def layout_rng(seed: int | None, layout_seed: int) -> np.random.Generator:
 
 def generator(seed: int, device: torch.device | str = "cpu") -> torch.Generator:
     """A torch generator on ``device`` seeded with ``seed``."""
+    import torch
+
     return torch.Generator(device=device).manual_seed(int(seed))
 
 
@@ -111,6 +117,8 @@ def generator(seed: int, device: torch.device | str = "cpu") -> torch.Generator:
 def forked_torch_seed(seed: int) -> Iterator[None]:
     """Run the block on torch's global CPU generator seeded with ``seed``, restoring the caller's
     state afterwards (network initialisation from the run's seed only)."""
+    import torch
+
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(int(seed))
         yield
