@@ -7,7 +7,8 @@ here changes every number):
    (:func:`split`): a training run's ``train.seed`` into the environment noise, the policy's
    sampling (and the minibatch shuffles) and the network initialisation (:func:`train_seeds`);
    an evaluation seed into a simulator seed and a policy seed per batch of episodes
-   (:func:`evaluation_seeds`).
+   (:func:`evaluation_seeds`); a list of seeds stands for one seed through the same sequence
+   (:func:`combined_seed`).
 2. **Name** a stream that must not be any other (:func:`stream_seed`): the child of a seed with
    its own spawn key from :data:`STREAMS` -- a simulator's CSI-error and user-heading streams
    (from the simulator's seed: imperfect CSI or moving users never shift the fading draws), and
@@ -72,6 +73,13 @@ def evaluation_seeds(seed: int, batches: int) -> list[tuple[int, int]]:
     """``(simulator seed, policy seed)`` of each of ``batches`` batches of evaluation episodes."""
     s = split(seed, 2 * batches)
     return [(s[2 * b], s[2 * b + 1]) for b in range(batches)]
+
+
+def combined_seed(seeds: Sequence[int]) -> int:
+    """One seed in 0..2**63-1 standing for a whole list of seeds (rule 1 on the list): a batch
+    that shares one noise stream, reset with one seed per environment."""
+    state = np.random.SeedSequence([int(s) for s in seeds]).generate_state(2, np.uint64)[0]
+    return int(state >> np.uint64(1))
 
 
 def stream_seed(seed: int, key: int) -> int:

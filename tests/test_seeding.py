@@ -60,3 +60,10 @@ def test_torch_generators_and_the_forked_global_seed():
     torch.manual_seed(11)
     torch.testing.assert_close(inside, torch.rand(2))
     torch.random.set_rng_state(before)
+
+
+def test_a_list_of_seeds_combines_into_one_through_the_seed_sequence():
+    s = seeding.combined_seed([3, 9, 1])
+    state = np.random.SeedSequence([3, 9, 1]).generate_state(2, np.uint64)[0]
+    assert s == int(state >> np.uint64(1)) and 0 <= s < 2**63
+    assert seeding.combined_seed([3, 9, 2]) != s
