@@ -49,6 +49,7 @@ from marl_aris.contract import choice_from_continuous, flat_bounds, split_flat
 from marl_aris.envs.single import env_config
 from marl_aris.envs.vector import VectorEnv as TrainingVectorEnv
 from marl_aris.errors import ConfigError
+from marl_aris.seeding import combined_seed
 
 FLAT_LOW, FLAT_HIGH = -1.0, 1.0
 """bounds of every flat action entry"""
@@ -378,8 +379,7 @@ class FlatVectorEnv(VectorEnv):
         first = int(seeds[0])
         if [int(x) for x in seeds] == list(range(first, first + self.num_envs)) and first < 2**63:
             return first
-        return int(np.random.SeedSequence([int(x) for x in seeds]).generate_state(2, np.uint64)[0]
-                   >> np.uint64(1))
+        return combined_seed(seeds)
 
     def step(self, actions):
         """One slot of the N environments: ``actions`` ``[N, H + C]`` in [-1, 1] (autoreset:
