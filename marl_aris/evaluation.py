@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from marl_aris.config import Config, load_config
 from marl_aris.policies import Policy
+from marl_aris.seeding import evaluation_seeds
 from marl_aris.sim.simulator import BatchedSimulator, StepOutput
 
 StepHook = Callable[[BatchedSimulator, StepOutput, int], None]
@@ -69,16 +70,16 @@ def run_episodes(
     progress bar in episodes (fractions as the slots of a batch pass) on a terminal (stderr).
     """
     cfg = policy_config(cfg, policy)
-    seeds = np.random.SeedSequence(seed).generate_state(2 * math.ceil(episodes / max_batch))
+    seeds = evaluation_seeds(seed, math.ceil(episodes / max_batch))
     chunks: list[dict[str, np.ndarray]] = []
     user_names: list[str] = []
     bar = tqdm(total=episodes, desc="evaluate", unit="ep", disable=None if progress else True,
                bar_format="{l_bar}{bar}| {n:.1f}/{total} [{elapsed}<{remaining}]")
     for b, start in enumerate(range(0, episodes, max_batch)):
         n = min(max_batch, episodes - start)
-        sim = BatchedSimulator(cfg, num_envs=n, device=device, seed=int(seeds[2 * b]))
+        sim = BatchedSimulator(cfg, num_envs=n, device=device, seed=seeds[b][0])
         user_names = sim.user_names
-        policy.reset(sim, int(seeds[2 * b + 1]))
+        policy.reset(sim, seeds[b][1])
         acc = {k: torch.zeros(n, dtype=torch.float64, device=sim.device)
                for k in ("reward", "sum_rate", "qos", "safety", "sic")}
         rates = torch.zeros(n, sim.U, dtype=torch.float64, device=sim.device)
@@ -115,7 +116,7 @@ def ci95(values: np.ndarray) -> float:
 
 
 def summarize(stats: EpisodeStats, policy: str, seed: int) -> dict:
-    """The JSON summary of ``marl-aris evaluate`` (SPEC.md section 7)."""
+    """The JSON summary of ``marl-aris evaluate`` (docs/design.md, "At the command line")."""
     return {
         "policy": policy,
         "episodes": int(len(stats.reward)),

@@ -20,7 +20,8 @@ Position = list[float]
 
 @dataclass
 class ScenarioConfig:
-    """Geometry: area, base stations, users, obstacles and UAVs (SPEC.md sections 1 and 4)."""
+    """Geometry: area, base stations, users, obstacles and UAVs (docs/design.md, "What is
+    simulated"; the scale-out layouts in docs/scale.md)."""
 
     layout: Literal["paper", "explicit", "line", "hex"] = "paper"
     """how positions are made: ``paper`` (two BSs at (-35,-35) and (35,35), UAV start (0,35),
@@ -155,7 +156,7 @@ class SystemConfig:
 
 @dataclass
 class AgentsConfig:
-    """Who acts, and which variant of the problem they face (SPEC.md section 2)."""
+    """Who acts, and which variant of the problem they face (docs/design.md, "The task")."""
 
     mode: Literal["joint", "per_entity"] = "joint"
     """``joint``: one agent, the paper's state and action; ``per_entity``: agents ``power_<i>``
@@ -225,7 +226,7 @@ class AgentsConfig:
 
 @dataclass
 class BaselineConfig:
-    """Settings of the non-learning policies (SPEC.md section 5)."""
+    """Settings of the non-learning policies (docs/baselines.md)."""
 
     lam: float = 0.8
     """fixed lambda of ``hover_random_ps``, in (0.5, 1)"""
