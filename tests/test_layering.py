@@ -133,10 +133,5 @@ def _circles() -> list[tuple[str, ...]]:
     return sorted(out)
 
 
-KNOWN_CIRCLES = {("marl_aris.sweep.jobs", "marl_aris.sweep.local", "marl_aris.sweep.ray_backend")}
-"""circles still to open (the sweep's backend interface gets a module of its own, issue 23);
-strike an entry once it is gone: with an empty set the test allows none"""
-
-
 def test_no_module_imports_itself_back_through_others():
-    assert set(_circles()) <= KNOWN_CIRCLES
+    assert _circles() == []
