@@ -109,13 +109,14 @@ def test_true_channels_do_not_depend_on_the_csi_setting():
 
 PERFECT_CLOSED_FORM = [689.373607635498, 704.9108457565308, 714.7283878326416, 693.9440288543701]
 """closed_form episode rewards on configs/paper.yaml with T = 40, 4 episodes, seed 3, computed
-before imperfect CSI and moving users existed (main at 74fd91b)"""
+before imperfect CSI and moving users existed (main at 74fd91b); equal to float32 rounding since
+the RIS sum and the co-phasing compute only the blocks the rates read"""
 
 
 def test_perfect_csi_reproduces_the_numbers_of_before():
     cfg = load_config(PAPER, {"scenario.slots": 40})
     stats = run_episodes(cfg, make_baseline("closed_form"), 4, seed=3)
-    assert stats.reward.tolist() == PERFECT_CLOSED_FORM
+    assert stats.reward.tolist() == pytest.approx(PERFECT_CLOSED_FORM, rel=1e-7)
 
 
 def test_closed_form_loses_on_an_estimate():

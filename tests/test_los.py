@@ -78,7 +78,7 @@ def _brute_force_constant(search, gain, gain_int):
     """Mean J_f of every grid pair (the paper's one cluster of two BSs), the best one."""
     j = torch.arange(1, search.J)
     cand = torch.cartesian_prod(j, j).view(-1, 1, 2)  # [C, F=1, S=2]
-    score = search._mean_objective(gain, gain_int, cand)[:, 0]
+    score = search.mean_objective(gain, gain_int, cand)[:, 0]
     return search._lam(cand[score.argmax()]), score.max()
 
 
@@ -96,7 +96,7 @@ def test_best_constant_lambda_is_the_grid_optimum_of_the_mean_reward():
     got = search.best_constant(gain, gain_int)
     want, best = _brute_force_constant(search, gain, gain_int)
     cand = torch.round((got - 0.5) / search.step).long().view(1, 1, 2)
-    assert search._mean_objective(gain, gain_int, cand)[0, 0] == pytest.approx(float(best), rel=1e-6)
+    assert search.mean_objective(gain, gain_int, cand)[0, 0] == pytest.approx(float(best), rel=1e-6)
     torch.testing.assert_close(got, want)
 
 

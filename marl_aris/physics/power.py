@@ -8,8 +8,10 @@ is searched independently and all clusters at once. Each cluster maximises its s
 
 which is the eq.-12 reward itself when one cluster holds every user (the paper's setup).
 The grid is ``lam_j = 0.5 + j * step``, j = 1..J-1 (open interval (0.5, 1)). By default the
-search is exact: every grid combination of the cluster's lambdas is evaluated (rows in chunks of
-``EXACT_BUDGET`` candidate evaluations). ``exact=False`` trades exactness for speed (the
+search is exact: every grid combination of the cluster's lambdas is evaluated. Rows are evaluated
+in chunks whose temporaries (rows x candidates x the widest per-candidate tensor, the U rates or
+the F x S gathered member terms) hold at most ``ELEMENT_BUDGET`` numbers each, so the memory of a
+search is bounded whatever the number of cells. ``exact=False`` trades exactness for speed (the
 exhaustive baseline's Monte Carlo reward map, ~10^6 rows): every ``stride``-th grid value jointly,
 then the full-step grid within half a coarse spacing of the coarse optimum; it reaches ~99.9% of
 the grid optimum on average but can miss an optimum that sits next to a QoS cliff. Clusters of
@@ -22,15 +24,23 @@ import itertools
 
 import torch
 
-from marl_aris.physics.rates import NomaTerms, noma_terms, rates_from_sinr, sinr_from_terms
+from marl_aris.physics.rates import (
+    NomaTerms,
+    cluster_weights,
+    noma_terms,
+    per_member,
+    rates_from_sinr,
+    sinr_from_terms,
+)
 from marl_aris.physics.reward import qos_violations
 
 MAX_JOINT_BS = 2
 """clusters up to this size search every BS's lambda jointly; larger ones share one lambda"""
 COARSE_SPACING = 0.05
 """lambda spacing of the coarse stage"""
-EXACT_BUDGET = 2**22
-"""candidate evaluations (rows x grid combinations) per chunk of the exact search"""
+ELEMENT_BUDGET = 2**24
+"""numbers per temporary of a chunk of rows x candidates (64 MiB in float32, 128 MiB in
+float64); a chunk allocates a few such temporaries"""
 CONSTANT_ROUNDS = 4
 """rounds of coordinate ascent of :meth:`LambdaSearch.best_constant`"""
 
@@ -74,10 +84,10 @@ class LambdaSearch:
         self.bs_cluster = cluster.clamp_min(0)
         self.bs_slot = slot
         self.clustered = cluster >= 0
-        # user -> cluster incidence [U, F]: centre users of member BSs, and the edge user
-        centre = membership.t().to(rate_min.dtype)  # [I, F]
-        edge = torch.eye(F, dtype=rate_min.dtype, device=device)
-        self.incidence = torch.cat([centre, edge], 0)
+        self.weights = cluster_weights(membership, rate_min.dtype)
+        self.members_per_cluster = self.weights.members.shape[1]
+        # |U_f|: the centre users of the cluster's BSs and its edge user
+        self.cluster_users = membership.sum(1).to(rate_min.dtype) + 1.0  # [F]
         self.stride = max(int(round(COARSE_SPACING / step)), 1)
         coarse = torch.arange(max(self.stride // 2, 1), self.J, self.stride, device=device)
         self.coarse = torch.tensor(
@@ -94,13 +104,23 @@ class LambdaSearch:
         return (0.5 + per_bs.to(self.rate_min.dtype) * self.step) * self.clustered
 
     def _objective(self, terms: NomaTerms, lam: torch.Tensor) -> torch.Tensor:
-        """J_f for candidate lambdas ``lam [N, C, I]`` -> ``[N, C, F]``."""
+        """J_f for candidate lambdas ``lam [N, C, I]`` -> ``[N, C, F]``: the rates and QoS
+        violations of each cluster's users (its members' centre users and its edge user),
+        gathered per member."""
         gamma, gamma_sic, _ = sinr_from_terms(terms, lam)
-        rates = rates_from_sinr(gamma, gamma_sic, terms.weights.member, self.enforce_sic)
+        w = terms.weights
+        rates = rates_from_sinr(gamma, gamma_sic, w, self.enforce_sic)
         zeta = qos_violations(rates, self.rate_min).to(rates.dtype)
-        r_sum = rates @ self.incidence
-        share_ok = 1.0 - (zeta @ self.incidence) / self.incidence.sum(0)
-        return r_sum * share_ok
+        I = lam.shape[-1]
+        mask = w.member_mask.to(rates.dtype)
+        r_sum = (per_member(rates, w.members) * mask).sum(-1) + rates[..., I:]
+        violations = (per_member(zeta, w.members) * mask).sum(-1) + zeta[..., I:]
+        return r_sum * (1.0 - violations / self.cluster_users)
+
+    def _rows(self, candidates: int) -> int:
+        """Rows per chunk for ``candidates`` candidates (:data:`ELEMENT_BUDGET`)."""
+        F, S = self.membership.shape[0], self.members_per_cluster
+        return max(ELEMENT_BUDGET // (candidates * max(len(self.rate_min), F * S)), 1)
 
     def __call__(self, gain: torch.Tensor, gain_int: torch.Tensor, exact: bool = True) -> torch.Tensor:
         """Best lambdas for one slot's gains.
@@ -116,7 +136,7 @@ class LambdaSearch:
             return gain.new_zeros(gain.shape[:2])
         if not exact:
             return self._coarse_to_fine(gain, gain_int)
-        rows = max(EXACT_BUDGET // len(self.full), 1)
+        rows = self._rows(len(self.full))
         return torch.cat([self._best_of(gain[a:a + rows], gain_int[a:a + rows], self.full)
                           for a in range(0, gain.shape[0], rows)])
 
@@ -138,35 +158,43 @@ class LambdaSearch:
         F = self.membership.shape[0]
         if F == 0:
             return gain.new_zeros(gain.shape[1])
+        terms = self._terms(gain, gain_int)  # lambda-independent: once for every candidate
         cols = torch.arange(F, device=gain.device)
         coarse = self.coarse.unsqueeze(1).expand(-1, F, -1)  # [C1, F, S]
-        j = self.coarse[self._mean_objective(gain, gain_int, coarse).argmax(0)]  # [F, S]
+        j = self.coarse[self._mean_objective(terms, coarse).argmax(0)]  # [F, S]
         grid = torch.arange(1, self.J, device=gain.device)
         for _ in range(CONSTANT_ROUNDS):
             before = j.clone()
             for s in range(self.slots):
                 cand = j.unsqueeze(0).repeat(len(grid), 1, 1)  # [C, F, S]
                 cand[:, :, s] = grid.unsqueeze(1)
-                j = cand[self._mean_objective(gain, gain_int, cand).argmax(0), cols]
+                j = cand[self._mean_objective(terms, cand).argmax(0), cols]
             if torch.equal(j, before):
                 break
         return self._lam(j)
 
-    def _mean_objective(self, gain: torch.Tensor, gain_int: torch.Tensor,
-                        candidates: torch.Tensor) -> torch.Tensor:
-        """Mean over the rows of J_f for grid-index candidates ``[C, F, S]`` -> ``[C, F]``."""
+    def mean_objective(self, gain: torch.Tensor, gain_int: torch.Tensor,
+                       candidates: torch.Tensor) -> torch.Tensor:
+        """Mean over the rows ``gain, gain_int [R, I, U]`` of J_f for grid-index candidates
+        ``[C, F, S]`` (the same in every row) -> ``[C, F]``."""
+        return self._mean_objective(self._terms(gain, gain_int), candidates)
+
+    def _mean_objective(self, terms: NomaTerms, candidates: torch.Tensor) -> torch.Tensor:
+        """:meth:`mean_objective` on the rows' terms (:meth:`_terms`), in chunks of rows."""
         C = candidates.shape[0]
         lam = self._lam(candidates).unsqueeze(0)  # [1, C, I]
-        rows = max(EXACT_BUDGET // C, 1)
+        R = terms.own.shape[0]
+        rows = self._rows(C)
         total = 0.0
-        for a in range(0, gain.shape[0], rows):
-            terms = self._terms(gain[a:a + rows], gain_int[a:a + rows])
-            total = total + self._objective(terms, lam).sum(0)
-        return total / gain.shape[0]
+        for a in range(0, R, rows):
+            chunk = NomaTerms(*(t[a:a + rows] for t in terms[:4]), *terms[4:])
+            total = total + self._objective(chunk, lam).sum(0)
+        return total / R
 
     def _terms(self, gain: torch.Tensor, gain_int: torch.Tensor) -> NomaTerms:
-        terms = noma_terms(gain, gain_int, self.membership, self.inv_rho)
-        return NomaTerms(*(t.unsqueeze(1) for t in terms[:3]), *terms[3:])  # candidate dim
+        """The rows' :class:`NomaTerms` with a candidate dimension (dim 1)."""
+        terms = noma_terms(gain, gain_int, self.membership, self.inv_rho, self.weights)
+        return NomaTerms(*(t.unsqueeze(1) for t in terms[:4]), *terms[4:])
 
     def _best_of(self, gain, gain_int, candidates: torch.Tensor) -> torch.Tensor:
         """The best of grid-index combinations ``candidates [C, S]`` shared by every row."""

@@ -26,7 +26,7 @@ import torch
 
 
 class ClusterWeights(NamedTuple):
-    """The cluster structure as the float / bool masks the SINRs use (see
+    """The cluster structure as the masks and member lists the SINRs use (see
     :func:`cluster_weights`); a simulator computes them once instead of every slot.
 
     Attributes:
@@ -34,18 +34,29 @@ class ClusterWeights(NamedTuple):
         clustered: ``[I]`` float, 1 where BS i belongs to a cluster.
         outside: ``[I, F]`` float, ``1 - member``.
         not_member: ``[I, F]`` bool, BS i is not in cluster f.
+        members: ``[F, S]`` long, the BSs of each cluster in index order, padded with 0
+            (S = the largest cluster).
+        member_mask: ``[F, S]`` bool, True for real members.
     """
 
     member: torch.Tensor
     clustered: torch.Tensor
     outside: torch.Tensor
     not_member: torch.Tensor
+    members: torch.Tensor
+    member_mask: torch.Tensor
 
 
 def cluster_weights(membership: torch.Tensor, dtype: torch.dtype) -> ClusterWeights:
     """The :class:`ClusterWeights` of ``membership`` ``[F, I]`` bool, floats in ``dtype``."""
     member = membership.t().to(dtype)
-    return ClusterWeights(member, membership.any(0).to(dtype), 1.0 - member, ~(member > 0))
+    count = membership.sum(1)  # [F]
+    S = max(int(count.max()), 1) if membership.shape[0] else 1
+    # the members first, in index order (a stable sort of the non-members' flags)
+    order = torch.sort((~membership).to(torch.uint8), dim=1, stable=True).indices[:, :S]
+    mask = torch.arange(S, device=membership.device) < count.unsqueeze(1)
+    return ClusterWeights(member, membership.any(0).to(dtype), 1.0 - member, ~(member > 0),
+                          torch.where(mask, order, 0), mask)
 
 
 class NomaTerms(NamedTuple):
@@ -54,14 +65,18 @@ class NomaTerms(NamedTuple):
     Attributes:
         own: ``[..., I]`` |H_ici|^2, centre user c_i's gain from its own BS.
         noise_int: ``[..., I]`` sum_{i' != i} |G_i'ci|^2 + 1/rho at c_i.
-        g_edge: ``[..., I, F]`` |H_if|^2, every BS's gain at every edge user.
+        g_members: ``[..., F, S]`` |H_if|^2 of cluster f's members i at its edge user f
+            (:attr:`ClusterWeights.members`; 0 at padding).
+        noise_other: ``[..., F]`` sum_{i not in S_f} |H_if|^2 + 1/rho, the interference of the
+            other clusters' BSs plus noise at edge user f.
         weights: the cluster structure (:class:`ClusterWeights`).
         inv_rho: 1/rho.
     """
 
     own: torch.Tensor
     noise_int: torch.Tensor
-    g_edge: torch.Tensor
+    g_members: torch.Tensor
+    noise_other: torch.Tensor
     weights: ClusterWeights
     inv_rho: float
 
@@ -81,12 +96,19 @@ def _centre_terms(gain: torch.Tensor, gain_int: torch.Tensor, num_cells: int):
     return own, interference
 
 
+def per_member(x: torch.Tensor, members: torch.Tensor) -> torch.Tensor:
+    """``[..., I]`` -> ``[..., F, S]``: the entries of every cluster's members."""
+    return x.index_select(-1, members.flatten()).unflatten(-1, members.shape)
+
+
 def noma_terms(gain: torch.Tensor, gain_int: torch.Tensor, membership: torch.Tensor,
                inv_rho: float, weights: ClusterWeights | None = None) -> NomaTerms:
     """Split the gains into the parts of eqs. 5, 7, 8 that do not depend on lambda.
 
     Args:
-        gain: ``[..., I, U]`` float, |H_iu|^2 of the effective channels.
+        gain: ``[..., I, U]`` float, |H_iu|^2 of the effective channels (the entries the SINRs
+            read: each centre user's own BS ``[i, i]`` and every BS at every edge user
+            ``[:, I:]``).
         gain_int: ``[..., I, U]`` float, |G_iu|^2 of the links counted as inter-cell interference
             at centre users (the direct links, or H when ``interference_via_ris``).
         membership: ``[F, I]`` bool, BS i in cluster f.
@@ -97,27 +119,33 @@ def noma_terms(gain: torch.Tensor, gain_int: torch.Tensor, membership: torch.Ten
     own, interference = _centre_terms(gain, gain_int, num_cells)
     if weights is None:
         weights = cluster_weights(membership, gain.dtype)
-    return NomaTerms(own, interference + inv_rho, gain[..., num_cells:], weights, inv_rho)
+    g_edge = gain[..., num_cells:]  # [..., I, F]
+    F = g_edge.shape[-1]
+    f = torch.arange(F, device=gain.device).unsqueeze(-1).expand_as(weights.members)
+    g_members = g_edge[..., weights.members, f] * weights.member_mask  # [..., F, S]
+    noise_other = (g_edge * weights.outside).sum(-2) + inv_rho
+    return NomaTerms(own, interference + inv_rho, g_members, noise_other, weights, inv_rho)
 
 
 def sinr_from_terms(terms: NomaTerms, lam: torch.Tensor):
     """SINRs of CoMP-NOMA for power splits ``lam`` ``[..., I]`` (paper eqs. 5, 7, 8).
 
     ``lam`` may carry extra leading dimensions (e.g. candidate splits) that broadcast against the
-    terms. Returns ``gamma [..., U]``, ``gamma_sic [..., I]`` (0 for an unclustered BS) and
-    ``sic_ok [..., F]`` bool, as :func:`noma_sinr`.
+    terms. The edge users' terms are gathered per cluster member (``[..., F, S]``). Returns
+    ``gamma [..., U]``, ``gamma_sic [..., I]`` (0 for an unclustered BS) and ``sic_ok [..., F]``
+    bool, as :func:`noma_sinr`.
     """
     w = terms.weights
     lam = lam * w.clustered
     rest = torch.rsub(lam, 1.0)  # 1 - lam
     gamma_c = rest * terms.own / terms.noise_int
     gamma_sic = lam * terms.own / (rest * terms.own + terms.noise_int)
-    weighted = terms.g_edge * w.member
-    signal = (lam.unsqueeze(-1) * weighted).sum(-2)
-    own_cluster_rest = (rest.unsqueeze(-1) * weighted).sum(-2)
-    other_clusters = (terms.g_edge * w.outside).sum(-2)
-    gamma_f = signal / (own_cluster_rest + other_clusters + terms.inv_rho)
-    sic_ok = (w.not_member | (gamma_sic.unsqueeze(-1) >= gamma_f.unsqueeze(-2))).all(-2)
+    lam_m = per_member(lam, w.members)  # [..., F, S]
+    signal = (lam_m * terms.g_members).sum(-1)
+    own_cluster_rest = (torch.rsub(lam_m, 1.0) * terms.g_members).sum(-1)
+    gamma_f = signal / (own_cluster_rest + terms.noise_other)
+    sic_m = per_member(gamma_sic, w.members)
+    sic_ok = (~w.member_mask | (sic_m >= gamma_f.unsqueeze(-1))).all(-1)
     return torch.cat([gamma_c, gamma_f], dim=-1), gamma_sic, sic_ok
 
 
@@ -148,14 +176,15 @@ def noma_sinr(
     return sinr_from_terms(noma_terms(gain, gain_int, membership, inv_rho, weights), lam)
 
 
-def rates_from_sinr(gamma: torch.Tensor, gamma_sic: torch.Tensor, member: torch.Tensor,
+def rates_from_sinr(gamma: torch.Tensor, gamma_sic: torch.Tensor, weights: ClusterWeights,
                     enforce_sic: bool) -> torch.Tensor:
     """R_u = log2(1 + gamma_u) in bps/Hz (paper eq. 9); with ``enforce_sic`` the edge SINR is
-    capped by min_{i in S} gamma_ci->f. ``member``: ``[I, F]`` float or bool."""
+    capped by min_{i in S} gamma_ci->f (over each cluster's members, :class:`ClusterWeights`)."""
     if enforce_sic:
         num_cells = gamma_sic.shape[-1]
         inf = torch.full((), float("inf"), dtype=gamma.dtype, device=gamma.device)
-        cap = torch.where(member > 0, gamma_sic.unsqueeze(-1), inf).amin(-2)  # [..., F]
+        sic_m = per_member(gamma_sic, weights.members)  # [..., F, S]
+        cap = torch.where(weights.member_mask, sic_m, inf).amin(-1)  # [..., F]
         gamma = torch.cat([gamma[..., :num_cells], torch.minimum(gamma[..., num_cells:], cap)], -1)
     return torch.log2(1.0 + gamma)
 
@@ -174,8 +203,10 @@ def noma_rates(
     With ``enforce_sic`` the edge rate is log2(1 + min(gamma_f, min_{i in S} gamma_ci->f)).
     Arguments as :func:`noma_sinr`. Returns ``rates`` ``[..., U]`` and ``sic_ok`` ``[..., F]``.
     """
+    if weights is None:
+        weights = cluster_weights(membership, gain.dtype)
     gamma, gamma_sic, sic_ok = noma_sinr(gain, gain_int, lam, membership, inv_rho, weights)
-    return rates_from_sinr(gamma, gamma_sic, membership.t(), enforce_sic), sic_ok
+    return rates_from_sinr(gamma, gamma_sic, weights, enforce_sic), sic_ok
 
 
 def oma_rates(

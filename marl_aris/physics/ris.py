@@ -1,14 +1,14 @@
 """RIS reflection, effective channels, CSI-aware and line-of-sight co-phasing (paper eqs. 2-4, 6).
 
 Shapes use N environments, I BSs, M ARIS, U users, K elements. Channels are kept as a unit-free
-"normalised" part and a real scale per link (see :mod:`marl_aris.physics.fading`), so that the
-cascaded sum over K runs once on the normalised draws and the scales are applied to the small
-``[N, I, M, U]`` result.
+"normalised" part and a real scale per link (see :mod:`marl_aris.physics.fading`); the cascaded
+sum folds the scales into its two operands and contracts over (m, k) at once.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import torch
 
@@ -45,6 +45,11 @@ def reflected_channel(
 ) -> torch.Tensor:
     """Cascaded channel through every ARIS, ``sum_m h_mu^T Theta_m h_im`` (paper eq. 4, 6).
 
+    One contraction over (m, k) per environment: the separable scales and the reflection are
+    folded into the operands, ``A[i, (m, k)] = scale_im g_imk s_mk`` (the draw's own memory
+    order) and ``B[u, (m, k)] = scale_mu g_muk``, and ``A B^T`` is one batched matrix product
+    (no ``[N, M, I, U]`` intermediate).
+
     Args:
         g_br: ``[N, I, M, K]`` complex, normalised BS i -> ARIS m channels.
         scale_br: ``[N, I, M]`` float, their real scales (h = scale * g).
@@ -55,13 +60,66 @@ def reflected_channel(
     Returns:
         ``[N, I, U]`` complex, the reflected part of the effective channel H_iu.
     """
+    return torch.bmm(_bs_operand(g_br, scale_br, s), _user_operand(g_ru, scale_ru).mT)
+
+
+def reflected_rate_blocks(
+    g_br: torch.Tensor,
+    scale_br: torch.Tensor,
+    g_ru: torch.Tensor,
+    scale_ru: torch.Tensor,
+    s: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The blocks of :func:`reflected_channel` the rates read when the centre users'
+    interference comes over the direct links only: every BS to its own centre user (user
+    u = i) and every BS to every edge user (u >= I), in O((I + F) M K) per environment instead
+    of O(I U M K). Arguments as :func:`reflected_channel` (users: the I centre users first).
+
+    Returns:
+        ``[N, I]`` complex, the reflected channel of BS i to centre user c_i, and ``[N, I, F]``
+        complex, of BS i to edge user f (F = U - I).
+    """
+    I = g_br.shape[1]
+    A = _bs_operand(g_br, scale_br, s)  # [N, I, M K]
+    B = _user_operand(g_ru, scale_ru)  # [N, U, M K]
+    own = (A * B.narrow(1, 0, I)).sum(-1)
+    return own, torch.bmm(A, B.narrow(1, I, B.shape[1] - I).mT)
+
+
+def _bs_operand(g_br: torch.Tensor, scale_br: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
+    """``[N, I, M K]`` complex: ``scale_im g_imk s_mk`` (the BS side of the RIS sum)."""
     N, I, M, K = g_br.shape
-    U = g_ru.shape[2]
-    lhs = (g_br * s.unsqueeze(1)).permute(0, 2, 1, 3).reshape(N * M, I, K)
-    rhs = g_ru.reshape(N * M, U, K).transpose(1, 2)
-    per_ris = torch.bmm(lhs, rhs).view(N, M, I, U)  # sum over k
-    weight = scale_br.permute(0, 2, 1).unsqueeze(-1) * scale_ru.unsqueeze(2)  # [N, M, I, U]
-    return (per_ris * weight).sum(1)
+    return (g_br * (s.unsqueeze(1) * scale_br.unsqueeze(-1))).view(N, I, M * K)
+
+
+def _user_operand(g_ru: torch.Tensor, scale_ru: torch.Tensor) -> torch.Tensor:
+    """``[N, U, M K]`` complex: ``scale_mu g_muk``, written user-major by the scaling itself
+    (no separate transpose copy)."""
+    N, M, U, K = g_ru.shape
+    out = torch.empty(N, U, M, K, dtype=g_ru.dtype, device=g_ru.device)
+    torch.mul(g_ru, scale_ru.unsqueeze(-1), out=out.transpose(1, 2))
+    return out.view(N, U, M * K)
+
+
+class Pairs(NamedTuple):
+    """The (ARIS, target cluster) pairs of a co-phasing: P = M with one target per ARIS, P = M J
+    with J targets (ARIS-major: pair p = m J + j).
+
+    Attributes:
+        aris: ``[P]`` long, the ARIS m of each pair.
+        cluster: ``[N, P]`` long, its target cluster f.
+    """
+
+    aris: torch.Tensor
+    cluster: torch.Tensor
+
+
+def _pairs(target: torch.Tensor) -> Pairs:
+    """The :class:`Pairs` of ``target`` ``[N, M]`` or ``[N, M, J]`` long."""
+    N, M = target.shape[:2]
+    J = target.shape[2] if target.dim() == 3 else 1
+    aris = torch.arange(M, device=target.device).repeat_interleave(J)
+    return Pairs(aris, target.reshape(N, M * J))
 
 
 def cophase(
@@ -81,7 +139,8 @@ def cophase(
     ``sum_{i in S} |c_i^T s|^2 = ||C s||^2`` over unit-modulus s. With one BS the optimum is exact,
     ``s_k = exp(-j arg c_k)``; with several BSs s is the unit-modulus projection of the principal
     eigenvector ``v = C^H w`` of ``C^H C``, where w is the principal eigenvector of the small
-    ``|S| x |S|`` Gram matrix ``C C^H``.
+    ``|S| x |S|`` Gram matrix ``C C^H``. Only the cascaded channels of each (ARIS, target)
+    pair's cluster members are formed (``[N, P, S, K]``, :func:`cophase_members`).
 
     Args:
         g_br, scale_br, g_ru, scale_ru: normalised channels and scales as in
@@ -95,10 +154,15 @@ def cophase(
     Returns:
         ``[N, M, K]`` float, phases theta in [-pi, pi).
     """
-    h_br = g_br * scale_br.unsqueeze(-1)  # [N, I, M, K]
-    h_rf = g_ru[:, :, edge_user] * scale_ru[:, :, edge_user].unsqueeze(-1)  # [N, M, F, K]
-    cascaded = h_br[:, members] * h_rf.permute(0, 2, 1, 3).unsqueeze(2)  # [N, F, S, M, K]
-    return cophase_cascaded(cascaded, member_mask, target)
+    pairs = _pairs(target)
+    N = target.shape[0]
+    n = torch.arange(N, device=target.device).view(N, 1, 1)
+    bs = members[pairs.cluster]  # [N, P, S]
+    m = pairs.aris.view(1, -1, 1)
+    h_br = g_br[n, bs, m] * scale_br[n, bs, m].unsqueeze(-1)  # [N, P, S, K]
+    f = edge_user[pairs.cluster]  # [N, P]
+    h_rf = g_ru[n[..., 0], m[..., 0], f] * scale_ru[n[..., 0], m[..., 0], f].unsqueeze(-1)
+    return cophase_members(h_br * h_rf.unsqueeze(2), member_mask[pairs.cluster], target)
 
 
 def edge_cascaded(cascaded: torch.Tensor, members: torch.Tensor,
@@ -131,23 +195,46 @@ def cophase_cascaded(cascaded: torch.Tensor, member_mask: torch.Tensor,
     Returns:
         ``[N, M, K]`` float, phases theta in [-pi, pi).
     """
-    if target.dim() == 3:  # J targets: J copies of every ARIS, one per target, superposed
-        N, M, J = target.shape
-        theta = cophase_cascaded(cascaded.repeat_interleave(J, 3), member_mask,
-                                 target.reshape(N, M * J))
-        return superpose_phases(theta.view(N, M, J, cascaded.shape[-1]))
-    N, F, _, M, K = cascaded.shape
-    assigned = (target.unsqueeze(-1) == torch.arange(F, device=target.device))  # [N, M, F]
-    weight = assigned.permute(0, 2, 1).unsqueeze(2).unsqueeze(-1) * member_mask.view(1, F, -1, 1, 1)
-    C = (cascaded * weight).flatten(-2)  # [N, F, S, M*K]
-    # only directions matter: rescale so the Gram matrix is O(1) whatever the path gains
-    tiny = torch.finfo(cascaded.real.dtype).tiny
-    C = C / C.abs().amax(dim=(-2, -1), keepdim=True).clamp_min(tiny)
-    gram = C @ C.conj().transpose(-1, -2)  # [N, F, S, S]
+    pairs = _pairs(target)
+    n = torch.arange(target.shape[0], device=target.device).view(-1, 1)
+    picked = cascaded.transpose(2, 3)[n, pairs.cluster, pairs.aris.view(1, -1)]  # [N, P, S, K]
+    return cophase_members(picked, member_mask[pairs.cluster], target)
+
+
+def cophase_members(C: torch.Tensor, mask: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """:func:`cophase_cascaded` on the gathered cascaded channels of each (ARIS, target) pair.
+
+    The pairs that target the same cluster f share one problem: its Gram matrix is the sum of
+    theirs, ``C_f C_f^H = sum_{p -> f} C_p C_p^H`` (``[S, S]``), whose principal eigenvector w
+    gives each pair's phases ``arg C_p^H w``.
+
+    Args:
+        C: ``[N, P, S, K]`` complex, member s of pair p's target cluster via pair p's ARIS to that
+            cluster's edge user (pairs as :class:`Pairs`).
+        mask: ``[N, P, S]`` bool, True for real members.
+        target: ``[N, M]`` or ``[N, M, J]`` long, the targets the pairs come from.
+
+    Returns:
+        ``[N, M, K]`` float, phases theta in [-pi, pi) (J targets: superposed).
+    """
+    N, P, _, K = C.shape
+    cluster = target.reshape(N, P)
+    C = C * mask.unsqueeze(-1)
+    same = cluster.unsqueeze(-1) == cluster.unsqueeze(-2)  # [N, P, P], pairs of one problem
+    # only directions matter: rescale so the Gram matrix is O(1) whatever the path gains (one
+    # scale per problem, the largest entry of its pairs)
+    tiny = torch.finfo(C.real.dtype).tiny
+    peak = C.abs().amax(dim=(-2, -1))  # [N, P]
+    peak = torch.where(same, peak.unsqueeze(1), 0.0).amax(-1)
+    C = C / peak.clamp_min(tiny).view(N, P, 1, 1)
+    gram = C @ C.conj().mT  # [N, P, S, S], per pair
+    gram = torch.einsum("npq,nqab->npab", same.to(C.dtype), gram)  # summed over each problem
     _, vecs = torch.linalg.eigh(gram)
-    w = vecs[..., -1]  # principal eigenvector, [N, F, S]
-    v = (C.conj() * w.unsqueeze(-1)).sum(2).sum(1)  # disjoint ARIS supports: sum over f, [N, M*K]
-    return torch.angle(v).view(N, M, K)
+    w = vecs[..., -1]  # principal eigenvector, [N, P, S]
+    theta = torch.angle((C.conj() * w.unsqueeze(-1)).sum(2))  # [N, P, K]
+    if target.dim() == 3:
+        return superpose_phases(theta.view(N, target.shape[1], target.shape[2], K))
+    return theta
 
 
 def los_cophase(
@@ -171,7 +258,8 @@ def los_cophase(
     LOS channels gives the phases: exact co-phasing ``theta_k = -k pi (sin w_im + sin w_mf)``
     (up to a common phase) for a one-BS cluster, the principal-eigenvector projection for a CoMP
     cluster. They co-phase a pure-LOS channel exactly and are what the ``los`` baseline and the
-    ``los_residual`` phase parametrisation use.
+    ``los_residual`` phase parametrisation use. The steering vectors are formed for the links of
+    each (ARIS, target) pair's cluster members only (``[N, P, S, K]``).
 
     With ``target [N, M, J]`` (J target clusters per ARIS) every ARIS reflects the superposition
     of its co-phasings toward its J edge users (:func:`cophase_cascaded`).
@@ -189,11 +277,17 @@ def los_cophase(
     Returns:
         ``[N, M, K]`` float, phases in [-pi, pi).
     """
-    a_br = steering_vector(sin_br, K)  # [N, I, M, K]
-    a_ru = steering_vector(sin_ru, K)  # [N, M, U, K]
+    pairs = _pairs(target)
+    N = target.shape[0]
+    n = torch.arange(N, device=target.device).view(N, 1, 1)
+    bs = members[pairs.cluster]  # [N, P, S]
+    m = pairs.aris.view(1, -1, 1)
     half = -0.5 * alpha
-    return cophase(a_br, d_br.pow(half), a_ru, d_ru.pow(half), members, member_mask, edge_user,
-                   target)
+    h_br = steering_vector(sin_br[n, bs, m], K) * d_br[n, bs, m].pow(half).unsqueeze(-1)
+    f = edge_user[pairs.cluster]  # [N, P]
+    n, m = n[..., 0], m[..., 0]
+    h_rf = steering_vector(sin_ru[n, m, f], K) * d_ru[n, m, f].pow(half).unsqueeze(-1)
+    return cophase_members(h_br * h_rf.unsqueeze(2), member_mask[pairs.cluster], target)
 
 
 def superpose_phases(theta: torch.Tensor) -> torch.Tensor:

@@ -62,6 +62,7 @@ from marl_aris.physics.ris import (
     los_cophase,
     quantize_phase,
     reflected_channel,
+    reflected_rate_blocks,
     reflection,
 )
 from marl_aris.physics.units import db_to_linear, noise_power_dbm, transmit_snr
@@ -491,18 +492,28 @@ class BatchedSimulator:
         """Effective gains ``|H|^2`` and interference gains ``|G|^2``, both ``[N, I, U]``.
 
         ``H_iu = h_iu + sum_m h_mu^T Theta_m h_im`` (eq. 4); G = h (direct links only, as in the
-        paper) or G = H with ``interference_via_ris``.
+        paper) or G = H with ``interference_via_ris``. With G = h the rates read H only from each
+        centre user's own BS and at the edge users, so only those blocks get the reflected part
+        (:func:`~marl_aris.physics.ris.reflected_rate_blocks`): the other entries of the centre
+        users' columns of ``|H|^2`` are the direct gains there (equal to ``|G|^2``).
         """
         h = channels.h_direct
+        via_ris = self.cfg.system.interference_via_ris
         if self.use_ris and channels.cascaded is not None:  # an estimate
             H = h + reflected_from_cascaded(channels.cascaded, reflection(theta))
-        elif self.use_ris:
+        elif self.use_ris and via_ris:
             H = h + reflected_channel(channels.g_br, channels.scale_br, channels.g_ru,
                                       channels.scale_ru, reflection(theta))
+        elif self.use_ris:  # only the blocks the rates read (see the docstring)
+            own, edge = reflected_rate_blocks(channels.g_br, channels.scale_br, channels.g_ru,
+                                              channels.scale_ru, reflection(theta))
+            H = h.clone()
+            H.narrow(2, self.I, self.F).add_(edge)
+            H.narrow(2, 0, self.I).diagonal(dim1=1, dim2=2).add_(own)
         else:
             H = h
         gain = _abs2(H)
-        if self.cfg.system.interference_via_ris:
+        if via_ris:
             return gain, gain
         return gain, _abs2(h)
 
