@@ -19,7 +19,12 @@ The plan depends only on the layout and the radio/system settings, so it is cach
 from (layout, config, seed, code version; :func:`plan_digest`). A cached plan is checked before
 it is used (:func:`load_cached_plan`): a stale, altered or damaged file is recomputed, and a cache
 that cannot be written means no cache, not a failure.
-Only one UAV is supported (a joint search over M paths grows as 5^(M T)).
+
+**Several UAVs** (M > 1): a joint search over M paths grows as 5^(M T), so the plan is
+*approximate* (labelled so in every report, :data:`MULTI_LABEL`): per-UAV coordinate descent over
+per-UAV reward maps (:func:`coordinate_descent`, :func:`uav_reward_maps`), each UAV's map computed
+with the others hovering where their current paths end, on a Monte Carlo grid of at least
+:data:`MULTI_UAV_GRID_M`; the policy flies every UAV toward its planned position each slot.
 
 **Moving users** (``scenario.user_mobility``): no path can be planned for users whose walk is
 random, so exhaustive search becomes a *per-slot best move* (labelled so in every report): each
@@ -92,8 +97,12 @@ def _axis(start: float, half: float, step: float) -> torch.Tensor:
 
 
 def reward_map(cfg: Config, xs: torch.Tensor, ys: torch.Tensor, seed: int,
-               device: torch.device | str = "cpu") -> torch.Tensor:
-    """Monte Carlo expected per-slot reward ``[Gy, Gx]`` of hovering at every grid cell."""
+               device: torch.device | str = "cpu", uav: int = 0,
+               others_xy: torch.Tensor | None = None) -> torch.Tensor:
+    """Monte Carlo expected per-slot reward ``[Gy, Gx]`` of ARIS ``uav`` hovering at every grid
+    cell (CSI-aware co-phasing, coarse-to-fine lambda search), the other ARIS hovering at
+    ``others_xy`` ``[M, 2]`` metres (row ``uav`` ignored; None: M = 1). One map per UAV is what
+    the multi-UAV plan's coordinate descent optimises (:func:`uav_reward_maps`)."""
     mc = cfg.baseline.mc_samples
     gx, gy = torch.meshgrid(xs, ys, indexing="xy")
     cells = torch.stack([gx.flatten(), gy.flatten()], -1)  # [C, 2]
@@ -104,6 +113,9 @@ def reward_map(cfg: Config, xs: torch.Tensor, ys: torch.Tensor, seed: int,
     gen = torch.Generator(device=sim.device).manual_seed(seed)
     draws = torch.randn(mc, sim.noise.width, dtype=sim.cdtype, device=sim.device, generator=gen)
     use_search = cfg.system.access == "noma"
+    if others_xy is None:
+        others_xy = torch.zeros(sim.M, 2, dtype=torch.float64)
+    fixed = others_xy.to(sim.dtype).to(sim.device)
 
     def fast_search(gain, gain_int):  # coarse-to-fine: ~99.9% of the grid optimum, ~40x cheaper
         return sim.lambda_search(gain, gain_int, exact=False)
@@ -112,14 +124,66 @@ def reward_map(cfg: Config, xs: torch.Tensor, ys: torch.Tensor, seed: int,
     for start in range(0, len(cells), per_chunk):
         chunk = cells[start:start + per_chunk]
         n = len(chunk)
-        uav = chunk.repeat_interleave(mc, 0).to(sim.dtype).to(sim.device)
+        at = chunk.repeat_interleave(mc, 0).to(sim.dtype).to(sim.device)
         if n < per_chunk:  # pad the last chunk to the simulator's batch size
-            uav = torch.cat([uav, uav[:1].expand(sim.num_envs - len(uav), -1)])
-        channels = sim.draw_channels(uav.unsqueeze(1), draws.repeat(per_chunk, 1))
+            at = torch.cat([at, at[:1].expand(sim.num_envs - len(at), -1)])
+        uav_xy = fixed.expand(sim.num_envs, -1, -1).clone()
+        uav_xy[:, uav] = at
+        channels = sim.draw_channels(uav_xy, draws.repeat(per_chunk, 1))
         out = sim.finish(channels, sim.cophase, fast_search if use_search else None)
         total[start:start + n] = out.reward[: n * mc].view(n, mc).double().mean(1).cpu()
     sim.close()
     return total.view(len(ys), len(xs))
+
+
+def uav_reward_maps(cfg: Config, layout: Layout, seed: int, uav_xy: torch.Tensor,
+                    uavs: list[int], device: torch.device | str = "cpu") -> list[UavGrid]:
+    """The per-UAV reward maps on the move grid: for each UAV m of ``uavs``, the expected
+    per-slot reward (:func:`reward_map`) of m hovering in each cell of its move grid (anchored at
+    its start, :func:`uav_grid`) with every other UAV hovering at ``uav_xy [M, 2]`` metres; -inf
+    on illegal cells. The Monte Carlo runs on a ``baseline.grid_m`` grid (at least
+    :data:`MULTI_UAV_GRID_M` when M > 1) interpolated bilinearly onto the move grid."""
+    M = layout.num_uavs
+    g = cfg.baseline.grid_m if M == 1 else max(cfg.baseline.grid_m, MULTI_UAV_GRID_M)
+    grids = []
+    for m in uavs:
+        grid = uav_grid(cfg, layout, m)
+        start = layout.uav_start_xy[m]
+        half, step = layout.area_m / 2.0, cfg.scenario.step_m
+        if abs(g - step) < 1e-9:
+            r = reward_map(cfg, grid.xs, grid.ys, seed, device, m, uav_xy)
+        else:
+            cx, cy = _axis(start[0], half, g), _axis(start[1], half, g)
+            r = bilinear(reward_map(cfg, cx, cy, seed, device, m, uav_xy), cx, cy, grid.xs, grid.ys)
+        grids.append(dataclasses.replace(
+            grid, reward_map=torch.where(grid.legal, r, torch.tensor(float("-inf"), dtype=r.dtype))))
+    return grids
+
+
+@dataclass
+class UavGrid:
+    """The move grid of one UAV (anchored at its start) and, once computed, its reward map.
+
+    Attributes:
+        xs, ys: ``[Gx]``, ``[Gy]`` metres. legal: ``[Gy, Gx]`` bool (:func:`legal_mask`).
+        start_ij: (row, column) of the start cell.
+        reward_map: ``[Gy, Gx]`` float64 (-inf where illegal), or None.
+    """
+
+    xs: torch.Tensor
+    ys: torch.Tensor
+    legal: torch.Tensor
+    start_ij: tuple[int, int]
+    reward_map: torch.Tensor | None = None
+
+
+def uav_grid(cfg: Config, layout: Layout, m: int) -> UavGrid:
+    """The move grid of UAV m: ``scenario.step_m`` spacing from its start, inside A."""
+    start = layout.uav_start_xy[m]
+    half, step = layout.area_m / 2.0, cfg.scenario.step_m
+    xs, ys = _axis(start[0], half, step), _axis(start[1], half, step)
+    start_ij = (int(torch.argmin((ys - start[1]).abs())), int(torch.argmin((xs - start[0]).abs())))
+    return UavGrid(xs, ys, legal_mask(cfg, layout, xs, ys), start_ij)
 
 
 def bilinear(coarse: torch.Tensor, cx: torch.Tensor, cy: torch.Tensor, xs: torch.Tensor,
@@ -262,13 +326,25 @@ def load_cached_plan(path: Path, digest: str, xs: torch.Tensor, ys: torch.Tensor
     Raises:
         DamagedPlan: the first check that fails.
     """
+    data = _load(path, CACHE_FORMAT, digest)
+    return _check_plan(data.get("plan"), data.get("checksum"), UavGrid(xs, ys, legal, start_ij),
+                       T, step_m)
+
+
+def _load(path: Path, fmt: str, digest: str) -> dict:
+    """The dict of a cache file of format ``fmt`` computed from ``digest``."""
     try:
         data = torch.load(path, weights_only=True)
     except Exception as exc:  # torch raises many types (and long messages) for a damaged file
         raise DamagedPlan(f"unreadable as a torch file: {type(exc).__name__}") from None
-    _expect(isinstance(data, dict) and data.get("format") == CACHE_FORMAT, "not a plan of this release")
+    _expect(isinstance(data, dict) and data.get("format") == fmt, "not a plan of this release")
     _expect(data.get("digest") == digest, "computed from another layout, config or code version")
-    body = data.get("plan")
+    return data
+
+
+def _check_plan(body, checksum, grid: UavGrid, T: int, step_m: float) -> ExhaustivePlan:
+    """One UAV's plan entries checked as :func:`load_cached_plan` says, on its grid."""
+    xs, ys, legal, start_ij = grid.xs, grid.ys, grid.legal, grid.start_ij
     _expect(isinstance(body, dict) and set(body) == PLAN_KEYS, "incomplete")
     Gy, Gx = len(ys), len(xs)
     _expect(torch.equal(_tensor(body, "xs", torch.float64, (Gx,)), xs), "xs is not the layout's grid")
@@ -276,7 +352,7 @@ def load_cached_plan(path: Path, digest: str, xs: torch.Tensor, ys: torch.Tensor
     r = _tensor(body, "reward_map", torch.float64, (Gy, Gx))
     _expect(bool(torch.isfinite(r[legal]).all()) and bool((r[~legal] == -math.inf).all()),
             "reward_map is not finite exactly on the legal cells")
-    _expect(data.get("checksum") == _checksum(r), "reward_map does not match its checksum")
+    _expect(checksum == _checksum(r), "reward_map does not match its checksum")
     moves = _tensor(body, "moves", torch.int64, (T,))
     _expect(bool(((moves >= 0) & (moves < len(MOVES))).all()), f"moves outside 0..{len(MOVES) - 1}")
     best, ret = best_path(r, start_ij, T)
@@ -301,11 +377,18 @@ def _path(xs: torch.Tensor, ys: torch.Tensor, start_ij: tuple[int, int], moves: 
     return start + (torch.tensor(MOVES, dtype=torch.float64)[moves] * step_m).cumsum(0)
 
 
-def _store(path: Path, digest: str, result: ExhaustivePlan) -> None:
+def _store(path: Path, digest: str, result: ExhaustivePlan | MultiUavPlan) -> None:
     """Write the plan to the cache; a cache that cannot be written is no cache, not a failure."""
     buf = io.BytesIO()
-    torch.save({"format": CACHE_FORMAT, "digest": digest,
-                "checksum": _checksum(result.reward_map), "plan": dict(result.__dict__)}, buf)
+    if isinstance(result, MultiUavPlan):
+        data = {"format": MULTI_CACHE_FORMAT, "digest": digest,
+                "checksums": [_checksum(p.reward_map) for p in result.plans],
+                "plans": [dict(p.__dict__) for p in result.plans], "hover_xy": result.hover_xy,
+                "rounds": result.rounds}
+    else:
+        data = {"format": CACHE_FORMAT, "digest": digest,
+                "checksum": _checksum(result.reward_map), "plan": dict(result.__dict__)}
+    torch.save(data, buf)
     try:
         atomic_write_bytes(path, buf.getvalue())
     except OSError as exc:
@@ -314,44 +397,135 @@ def _store(path: Path, digest: str, result: ExhaustivePlan) -> None:
 
 
 def plan(cfg: Config, seed: int = 0, device: torch.device | str = "cpu",
-         cache: bool = True) -> ExhaustivePlan:
-    """Compute (or load from the cache) the exhaustive-search plan for ``cfg``'s layout.
+         cache: bool = True) -> ExhaustivePlan | MultiUavPlan:
+    """Compute (or load from the cache) the exhaustive-search plan for ``cfg``'s layout (with
+    M > 1 UAVs the approximate :class:`MultiUavPlan`).
 
     A cache file is used only when :func:`load_cached_plan` accepts it; a stale or damaged one
     is recomputed and replaced (one warning line on stderr says why), and a cache folder that
     cannot be written leaves the plan uncached."""
-    if cfg.scenario.num_uavs != 1:
-        raise UserError("exhaustive search supports scenario.num_uavs = 1 "
-                        f"(got {cfg.scenario.num_uavs})")
     if cfg.scenario.resample_layout:
         raise UserError("exhaustive search needs a fixed layout (scenario.resample_layout: false)")
     cfg = load_config(cfg, {"agents.phase_mode": "learned", "agents.trajectory": "learned"})
     layout = build_layout(cfg.scenario)
-    start = layout.uav_start_xy[0]
-    half, step, g = layout.area_m / 2.0, cfg.scenario.step_m, cfg.baseline.grid_m
-    xs, ys = _axis(start[0], half, step), _axis(start[1], half, step)
-    legal = legal_mask(cfg, layout, xs, ys)
-    start_ij = (int(torch.argmin((ys - start[1]).abs())), int(torch.argmin((xs - start[0]).abs())))
-    T = cfg.scenario.slots
+    step, T = cfg.scenario.step_m, cfg.scenario.slots
     digest = plan_digest(cfg, layout, seed)
     path = cache_path(digest)
+    grids = [uav_grid(cfg, layout, m) for m in range(layout.num_uavs)]
     if cache and path.exists():
         try:
-            return load_cached_plan(path, digest, xs, ys, legal, start_ij, T, step)
+            if len(grids) > 1:
+                return load_cached_multi_plan(path, digest, grids, T, step)
+            g = grids[0]
+            return load_cached_plan(path, digest, g.xs, g.ys, g.legal, g.start_ij, T, step)
         except DamagedPlan as exc:
             log.warning("exhaustive search: ignoring the cached plan %s (%s); recomputing it",
                         path, exc)
-    if abs(g - step) < 1e-9:
-        r = reward_map(cfg, xs, ys, seed, device)
-    else:  # Monte Carlo on the coarse grid, bilinear onto the move grid
-        cx, cy = _axis(start[0], half, g), _axis(start[1], half, g)
-        r = bilinear(reward_map(cfg, cx, cy, seed, device), cx, cy, xs, ys)
-    r = torch.where(legal, r, torch.tensor(float("-inf"), dtype=r.dtype))
-    moves, ret = best_path(r, start_ij, T)
-    result = ExhaustivePlan(xs, ys, r, moves, _path(xs, ys, start_ij, moves, step), ret)
+    if len(grids) > 1:
+        result = coordinate_descent(cfg, layout, seed, device)
+    else:
+        start_xy = torch.as_tensor(layout.uav_start_xy, dtype=torch.float64)
+        g = uav_reward_maps(cfg, layout, seed, start_xy, [0], device)[0]
+        moves, ret = best_path(g.reward_map, g.start_ij, T)
+        result = ExhaustivePlan(g.xs, g.ys, g.reward_map, moves,
+                                _path(g.xs, g.ys, g.start_ij, moves, step), ret)
     if cache:
         _store(path, digest, result)
     return result
+
+
+MULTI_UAV_GRID_M = 5.0
+"""metres: the coarsest spacing of the Monte Carlo grid of the per-UAV maps with M > 1 (each
+round of the coordinate descent computes M maps; 25x fewer cells than a 1 m grid), interpolated
+bilinearly onto the move grid"""
+MULTI_UAV_ROUNDS = 2
+"""rounds of the coordinate descent over the UAVs (at most 2 M reward maps)"""
+MULTI_LABEL = "approximate: per-UAV coordinate descent"
+"""what exhaustive search is with M > 1 UAVs (see :func:`coordinate_descent`)"""
+MULTI_CACHE_FORMAT = "marl_aris.exhaustive_multi_plan.v1"
+"""``format`` entry of a multi-UAV cache file: ``{"format", "digest", "checksums", "plans",
+"hover_xy", "rounds"}``"""
+
+
+@dataclass
+class MultiUavPlan:
+    """The approximate exhaustive-search plan of M > 1 UAVs (:func:`coordinate_descent`).
+
+    Attributes:
+        plans: one :class:`ExhaustivePlan` per UAV: its grid, its last reward map (the others
+            hovering at ``hover_xy``, as they were when it was computed), its best path on it.
+        hover_xy: ``[M, 2]`` metres, where each UAV's path ends.
+        rounds: rounds of coordinate descent run.
+    """
+
+    plans: list[ExhaustivePlan]
+    hover_xy: torch.Tensor
+    rounds: int
+
+    @property
+    def path(self) -> torch.Tensor:
+        """``[T, M, 2]`` metres, every UAV's position after each slot's move."""
+        return torch.stack([p.path for p in self.plans], 1)
+
+    @property
+    def expected_return(self) -> float:
+        """The last map's sum along its path: the expected episode reward of the last UAV's
+        path with the others hovering where their paths end (an approximation)."""
+        return self.plans[-1].expected_return
+
+
+def coordinate_descent(cfg: Config, layout: Layout, seed: int,
+                       device: torch.device | str = "cpu") -> MultiUavPlan:
+    """Per-UAV coordinate descent over the per-UAV reward maps (approximate, M > 1).
+
+    A joint search over M paths grows as 5^(M T); instead, UAV by UAV, the reward map of that
+    UAV with every other one hovering where its current path ends (at its start before it has a
+    path; :func:`uav_reward_maps`), and the best T-slot path on it (:func:`best_path`); rounds
+    repeat until no path changes (at most :data:`MULTI_UAV_ROUNDS`). The others' transit and
+    the separation between UAVs are not modelled by the maps (the policy flies toward each
+    planned position with legal moves), so this is an approximate reference, not an optimum.
+    """
+    M, T, step = layout.num_uavs, cfg.scenario.slots, cfg.scenario.step_m
+    hover = torch.as_tensor(layout.uav_start_xy, dtype=torch.float64).clone()
+    plans: list[ExhaustivePlan | None] = [None] * M
+    rounds = 0
+    for rounds in range(1, MULTI_UAV_ROUNDS + 1):
+        changed = False
+        for m in range(M):
+            g = uav_reward_maps(cfg, layout, seed, hover, [m], device)[0]
+            moves, ret = best_path(g.reward_map, g.start_ij, T)
+            changed |= plans[m] is None or not torch.equal(plans[m].moves, moves)
+            plans[m] = ExhaustivePlan(g.xs, g.ys, g.reward_map, moves,
+                                      _path(g.xs, g.ys, g.start_ij, moves, step), ret)
+            hover[m] = plans[m].path[-1]
+            log.info("exhaustive search (M = %d): round %d, UAV %d: expected return %.1f",
+                     M, rounds, m, ret)
+        if not changed:
+            break
+    return MultiUavPlan(plans, hover, rounds)
+
+
+def load_cached_multi_plan(path: Path, digest: str, grids: list[UavGrid], T: int,
+                           step_m: float) -> MultiUavPlan:
+    """Read a cached :class:`MultiUavPlan` and check every UAV's plan as
+    :func:`load_cached_plan` does (on its own grid), and that ``hover_xy`` is where the paths
+    end.
+
+    Raises:
+        DamagedPlan: the first check that fails.
+    """
+    data = _load(path, MULTI_CACHE_FORMAT, digest)
+    bodies, sums = data.get("plans"), data.get("checksums")
+    M = len(grids)
+    _expect(isinstance(bodies, list) and isinstance(sums, list) and len(bodies) == len(sums) == M,
+            f"not one plan per UAV ({M})")
+    plans = [_check_plan(b, c, g, T, step_m) for b, c, g in zip(bodies, sums, grids)]
+    hover = _tensor(data, "hover_xy", torch.float64, (M, 2))
+    _expect(torch.equal(hover, torch.stack([p.path[-1] for p in plans])),
+            "hover_xy is not where the paths end")
+    rounds = data.get("rounds")
+    _expect(isinstance(rounds, int) and 1 <= rounds <= MULTI_UAV_ROUNDS, "rounds out of range")
+    return MultiUavPlan(plans, hover, rounds)
 
 
 MOBILE_LABEL = "per-slot best move"
@@ -425,14 +599,21 @@ class ExhaustivePolicy(Policy):
             self.greedy = GreedyPlanner(sim, self.plan_seed)
             self.variant = MOBILE_LABEL
             return
-        self.variant = None
         self.plan = plan(sim.cfg, self.plan_seed, sim.device)
-        self.moves = self.plan.moves.to(sim.device)
+        self.multi = isinstance(self.plan, MultiUavPlan)
+        self.variant = MULTI_LABEL if self.multi else None
+        if self.multi:
+            self.path = self.plan.path.to(sim.dtype).to(sim.device)  # [T, M, 2]
+        else:
+            self.moves = self.plan.moves.to(sim.device)
 
     def act(self, sim: BatchedSimulator) -> Action:
         lam = sim.lambda_search if sim.cfg.system.access == "noma" else None
         if self.greedy is not None:
             return Action(self.greedy.moves(), sim.cophase, lam)
         t = int(sim.t[0])  # every environment of a batch runs in lockstep
+        if self.multi:  # toward each planned position (a cancelled move is caught up)
+            target = self.path[t].expand(sim.num_envs, -1, -1)
+            return Action(sim.moves_toward(target), sim.cophase, lam)
         move = self.moves[t].expand(sim.num_envs, 1)
         return Action(move.contiguous(), sim.cophase, lam)

@@ -7,7 +7,6 @@ import torch
 
 from baselines.exhaustive import ExhaustivePolicy, best_path, plan
 from marl_aris.config import load_config
-from marl_aris.errors import UserError
 from marl_aris.evaluation import run_episodes
 from marl_aris.physics.mobility import MOVES
 
@@ -87,11 +86,52 @@ def test_exhaustive_policy_beats_hover_closed_form(small_cfg, tmp_path, monkeypa
     assert ex >= cf - 1.0  # moving optimally can only help (hover is one of its paths)
 
 
-def test_exhaustive_needs_one_uav():
+def test_multi_uav_plan_is_per_uav_coordinate_descent(tmp_path, monkeypatch, caplog):
+    """M = 2: one plan per UAV, each the best path on its own map (the other UAV hovering where
+    its path ends), cached and checked like a one-UAV plan, and the policy labelled approximate."""
+    import logging
+
+    from baselines.exhaustive import (
+        MULTI_LABEL,
+        MultiUavPlan,
+        cache_path,
+        plan_digest,
+        uav_grid,
+        uav_reward_maps,
+    )
+    from marl_aris.scenario.build import build_layout
+
+    monkeypatch.setenv("MARL_ARIS_CACHE", str(tmp_path))
     cfg = load_config(None, {"scenario.layout": "line", "scenario.num_cells": 2,
-                             "scenario.num_uavs": 2})
-    with pytest.raises(UserError, match="num_uavs"):
-        plan(cfg)
+                             "scenario.num_uavs": 2, "scenario.slots": 12,
+                             "baseline.grid_m": 10.0, "baseline.mc_samples": 4})
+    p = plan(cfg)
+    assert isinstance(p, MultiUavPlan) and len(p.plans) == 2 and p.path.shape == (12, 2, 2)
+    torch.testing.assert_close(p.hover_xy, p.path[-1])
+    layout = build_layout(cfg.scenario)
+    for m, one in enumerate(p.plans):
+        moves, value = best_path(one.reward_map, uav_grid(cfg, layout, m).start_ij, 12)
+        assert torch.equal(moves, one.moves) and value == one.expected_return
+    # the last UAV's map was computed with the other hovering where its final path ends
+    again = uav_reward_maps(load_config(cfg, {"agents.phase_mode": "learned",
+                                              "agents.trajectory": "learned"}),
+                            layout, 0, p.hover_xy, [1])[0]
+    torch.testing.assert_close(again.reward_map, p.plans[1].reward_map)
+    # cached: read back whole, a damaged file recomputed
+    digest = plan_digest(load_config(cfg, {"agents.phase_mode": "learned",
+                                           "agents.trajectory": "learned"}), layout, 0)
+    file = cache_path(digest)
+    assert file.exists()
+    assert torch.equal(plan(cfg).path, p.path)
+    data = torch.load(file, weights_only=True)
+    data["hover_xy"] = data["hover_xy"] + 1.0
+    torch.save(data, file)
+    with caplog.at_level(logging.WARNING, logger="marl_aris.exhaustive"):
+        assert torch.equal(plan(cfg).path, p.path)
+    assert "hover_xy is not where the paths end" in caplog.text
+    policy = ExhaustivePolicy()
+    stats = run_episodes(cfg, policy, 2, seed=1)
+    assert policy.variant == MULTI_LABEL and stats.reward.shape == (2,)
 
 
 def test_coarse_map_is_interpolated_at_the_true_coordinates():
