@@ -43,13 +43,13 @@ import io
 import json
 import logging
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from marl_aris.cache import cache_root
 from marl_aris.config import Config, config_to_dict, load_config
 from marl_aris.errors import UserError
 from marl_aris.io import atomic_write_bytes
@@ -283,8 +283,7 @@ def plan_digest(cfg: Config, layout: Layout, seed: int) -> str:
 
 def cache_path(digest: str) -> Path:
     """``$MARL_ARIS_CACHE/exhaustive/<digest>.pt`` (default ``~/.cache/marl_aris``)."""
-    root = Path(os.environ.get("MARL_ARIS_CACHE", Path.home() / ".cache" / "marl_aris"))
-    return root / "exhaustive" / f"{digest[:CACHE_KEY_CHARS]}.pt"
+    return cache_root() / "exhaustive" / f"{digest[:CACHE_KEY_CHARS]}.pt"
 
 
 CACHE_KEY_CHARS = 20

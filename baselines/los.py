@@ -22,17 +22,29 @@ through its own spawn key (:func:`search_seed`), so they are never the episodes 
 two integers); the lambdas on the ``baseline.lam_grid_step`` grid that maximise the mean
 per-slot reward share of every cluster over those slots are kept
 (:meth:`~marl_aris.physics.power.LambdaSearch.best_constant`). The lambdas do not change the
-channels, so the search needs no second pass. It runs again at every ``reset`` (a fraction of a
-second at the paper size); nothing is cached.
+channels, so the search needs no second pass. Its result depends only on the layout, the config
+and the path, so it is computed once and cached on disk (:func:`marl_aris.cache.cached_lambdas`,
+validated, keyed by a digest of layout, config, path and code, written atomically): a training
+run (its priors and lambda initialisation), its evaluations and ``los`` share it. Its cost is
+fixed by the config: ``los_search_episodes`` x T simulator env-slots (with ``resample_layout``
+over that many sampled layouts, still once per config, never per episode) and the constant
+search over those rows, whose memory is O(I) numbers per row
+(:meth:`~marl_aris.physics.power.LambdaSearch.best_constant_of`) plus chunks of at most
+:data:`~marl_aris.physics.power.ELEMENT_BUDGET` numbers per temporary.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import torch
 
+from marl_aris.cache import cached_lambdas
 from marl_aris.config import Config, load_config
+from marl_aris.physics.rates import NomaTerms, cat_terms
 from marl_aris.policies import Action, Policy
+from marl_aris.scenario.build import build_layout
 from marl_aris.sim.simulator import BatchedSimulator
 
 SEARCH_STREAM = 0x105
@@ -62,7 +74,8 @@ def _los(sim: BatchedSimulator):
 
 def search_lambdas(cfg: Config, moves: torch.Tensor | None = None,
                    device: torch.device | str = "cpu") -> torch.Tensor:
-    """The constant lambdas ``[I]`` of the ``los`` policy (see the module docstring).
+    """The constant lambdas ``[I]`` of the ``los`` policy (see the module docstring), searched
+    once per layout, config and path and cached (:func:`marl_aris.cache.cached_lambdas`).
 
     Args:
         cfg: the evaluation config (with the policy's overrides).
@@ -70,24 +83,34 @@ def search_lambdas(cfg: Config, moves: torch.Tensor | None = None,
             ``baseline.los_path``.
         device: torch device of the search.
     """
-    b = cfg.baseline
     # the search scores lambdas on the reward, which is computed on the true channels: the CSI
     # quality of CSI-aware methods (channel.csi_nmse_db) plays no part
     cfg = load_config(cfg, {"channel.csi_nmse_db": None})
+    layout = build_layout(cfg.scenario)
+    dtype = torch.float32 if cfg.channel.dtype == "complex64" else torch.float64
+    clustered = torch.as_tensor(layout.membership).any(0)
+    return cached_lambdas(cfg, layout, moves, device, clustered, dtype, Path(__file__),
+                          lambda: _search(cfg, layout, moves, device))
+
+
+def _search(cfg: Config, layout, moves: torch.Tensor | None,
+            device: torch.device | str) -> torch.Tensor:
+    """:func:`search_lambdas` without the cache: ``los_search_episodes`` episodes of ``T``
+    slots; the search keeps each slot's lambda-independent terms (O(I) numbers per environment
+    and slot, :meth:`~marl_aris.physics.power.LambdaSearch.terms`), not its gains."""
+    b = cfg.baseline
     sim = BatchedSimulator(cfg, b.los_search_episodes, device, seed=search_seed(b.los_search_seed),
-                           prefetch=False)
-    gains: list[torch.Tensor] = []
-    gains_int: list[torch.Tensor] = []
+                           prefetch=False, layout=layout)
+    terms: list[NomaTerms] = []
 
     def capture(gain: torch.Tensor, gain_int: torch.Tensor) -> torch.Tensor:
-        gains.append(gain)
-        gains_int.append(gain_int)
+        terms.append(sim.lambda_search.terms(gain, gain_int))
         return sim.lam
 
     for _ in range(sim.T):
         sim.step(_moves(sim, moves), _los(sim), capture)
     sim.close()
-    return sim.lambda_search.best_constant(torch.cat(gains), torch.cat(gains_int))
+    return sim.lambda_search.best_constant_of(cat_terms(terms))
 
 
 def learner_lambdas(cfg: Config, device: torch.device | str = "cpu") -> torch.Tensor:

@@ -155,14 +155,20 @@ class LambdaSearch:
         Returns:
             ``[I]`` float lambdas on the grid (0 for BSs outside every cluster).
         """
+        return self.best_constant_of(self.terms(gain, gain_int))
+
+    def best_constant_of(self, terms: NomaTerms) -> torch.Tensor:
+        """:meth:`best_constant` from the rows' lambda-independent terms (:meth:`terms`; rows
+        of several calls concatenated with :func:`~marl_aris.physics.rates.cat_terms`): O(I)
+        numbers per row where the gains hold O(I U)."""
         F = self.membership.shape[0]
         if F == 0:
-            return gain.new_zeros(gain.shape[1])
-        terms = self._terms(gain, gain_int)  # lambda-independent: once for every candidate
-        cols = torch.arange(F, device=gain.device)
+            return terms.own.new_zeros(terms.own.shape[-1])
+        device = terms.own.device
+        cols = torch.arange(F, device=device)
         coarse = self.coarse.unsqueeze(1).expand(-1, F, -1)  # [C1, F, S]
         j = self.coarse[self._mean_objective(terms, coarse).argmax(0)]  # [F, S]
-        grid = torch.arange(1, self.J, device=gain.device)
+        grid = torch.arange(1, self.J, device=device)
         for _ in range(CONSTANT_ROUNDS):
             before = j.clone()
             for s in range(self.slots):
@@ -177,10 +183,10 @@ class LambdaSearch:
                        candidates: torch.Tensor) -> torch.Tensor:
         """Mean over the rows ``gain, gain_int [R, I, U]`` of J_f for grid-index candidates
         ``[C, F, S]`` (the same in every row) -> ``[C, F]``."""
-        return self._mean_objective(self._terms(gain, gain_int), candidates)
+        return self._mean_objective(self.terms(gain, gain_int), candidates)
 
     def _mean_objective(self, terms: NomaTerms, candidates: torch.Tensor) -> torch.Tensor:
-        """:meth:`mean_objective` on the rows' terms (:meth:`_terms`), in chunks of rows."""
+        """:meth:`mean_objective` on the rows' terms (:meth:`terms`), in chunks of rows."""
         C = candidates.shape[0]
         lam = self._lam(candidates).unsqueeze(0)  # [1, C, I]
         R = terms.own.shape[0]
@@ -191,8 +197,9 @@ class LambdaSearch:
             total = total + self._objective(chunk, lam).sum(0)
         return total / R
 
-    def _terms(self, gain: torch.Tensor, gain_int: torch.Tensor) -> NomaTerms:
-        """The rows' :class:`NomaTerms` with a candidate dimension (dim 1)."""
+    def terms(self, gain: torch.Tensor, gain_int: torch.Tensor) -> NomaTerms:
+        """The rows' lambda-independent :class:`NomaTerms` (gains ``[R, I, U]``), with a
+        candidate dimension (dim 1)."""
         terms = noma_terms(gain, gain_int, self.membership, self.inv_rho, self.weights)
         return NomaTerms(*(t.unsqueeze(1) for t in terms[:4]), *terms[4:])
 
@@ -200,12 +207,12 @@ class LambdaSearch:
         """The best of grid-index combinations ``candidates [C, S]`` shared by every row."""
         N, F = gain.shape[0], self.membership.shape[0]
         cand = candidates.view(1, -1, 1, self.slots).expand(N, -1, F, -1)  # [N, C, F, S]
-        best = self._objective(self._terms(gain, gain_int), self._lam(cand)).argmax(1)  # [N, F]
+        best = self._objective(self.terms(gain, gain_int), self._lam(cand)).argmax(1)  # [N, F]
         return self._lam(candidates[best])
 
     def _coarse_to_fine(self, gain: torch.Tensor, gain_int: torch.Tensor) -> torch.Tensor:
         N, F = gain.shape[0], self.membership.shape[0]
-        terms = self._terms(gain, gain_int)
+        terms = self.terms(gain, gain_int)
         coarse = self.coarse.view(1, -1, 1, self.slots).expand(N, -1, F, -1)  # [N, C1, F, S]
         best = self._objective(terms, self._lam(coarse)).argmax(1)  # [N, F]
         j0 = self.coarse[best]  # [N, F, S]

@@ -81,6 +81,14 @@ class NomaTerms(NamedTuple):
     inv_rho: float
 
 
+def cat_terms(parts: list[NomaTerms]) -> NomaTerms:
+    """The :class:`NomaTerms` of several batches of rows (same cluster structure), concatenated
+    along the first dimension."""
+    first = parts[0]
+    return NomaTerms(*(torch.cat([p[k] for p in parts]) for k in range(4)), first.weights,
+                     first.inv_rho)
+
+
 @functools.cache
 def _off_diagonal(n: int, device: torch.device) -> torch.Tensor:
     """``[n, n]`` bool, True off the diagonal (cached per size and device: read-only)."""
