@@ -49,6 +49,7 @@ system:
   ris: true
   enforce_sic: false
   interference_via_ris: false
+  interference_radius_m: null  # exact: every BS interferes at every user (opt-in locality, docs/performance.md)
   rate_min_center_bps_hz: 0.5   # R_c^min
   rate_min_edge_bps_hz: 0.2     # R_f^min
   k_viol: 7.0                   # K_viol

@@ -480,6 +480,9 @@ def validate(cfg: Config) -> None:
     if c.phase_bits is not None:
         _require(1 <= c.phase_bits <= 16, "channel.phase_bits", "an integer in 1..16 or null",
                  c.phase_bits)
+    if y.interference_radius_m is not None:
+        _require(0 < y.interference_radius_m <= MAX_LENGTH_M, "system.interference_radius_m",
+                 f"in (0, {MAX_LENGTH_M:g}] m or null (exact, no cutoff)", y.interference_radius_m)
     if c.csi_nmse_db is not None:
         _require(MIN_CSI_NMSE_DB <= c.csi_nmse_db <= 0.0, "channel.csi_nmse_db",
                  f"in [{MIN_CSI_NMSE_DB:g}, 0] dB or null (perfect CSI)", c.csi_nmse_db)

@@ -135,6 +135,11 @@ class SystemConfig:
     interference_via_ris: bool = False
     """inter-cell interference at centre users goes through the full effective channel H, not
     only the direct link (the paper uses the direct link)"""
+    interference_radius_m: float | None = None
+    """opt-in locality (beyond the paper): interference, direct and reflected, from a BS farther
+    than this horizontal distance (metres) from a user is ignored at that user (its own BS and
+    its cluster's BSs always count); null: the exact model, every BS interferes everywhere.
+    ``docs/performance.md`` gives its error against the exact model"""
     rate_min_center_bps_hz: float = 0.5
     """R_c^min, QoS rate of a centre user in bps/Hz"""
     rate_min_edge_bps_hz: float = 0.2

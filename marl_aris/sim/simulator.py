@@ -495,7 +495,8 @@ class BatchedSimulator:
         paper) or G = H with ``interference_via_ris``. With G = h the rates read H only from each
         centre user's own BS and at the edge users, so only those blocks get the reflected part
         (:func:`~marl_aris.physics.ris.reflected_rate_blocks`): the other entries of the centre
-        users' columns of ``|H|^2`` are the direct gains there (equal to ``|G|^2``).
+        users' columns of ``|H|^2`` are the direct gains there (equal to ``|G|^2``). With
+        ``system.interference_radius_m`` the links of :meth:`beyond_radius` are 0 in both.
         """
         h = channels.h_direct
         via_ris = self.cfg.system.interference_via_ris
@@ -513,9 +514,20 @@ class BatchedSimulator:
         else:
             H = h
         gain = _abs2(H)
-        if via_ris:
-            return gain, gain
-        return gain, _abs2(h)
+        gain_int = gain if via_ris else _abs2(h)
+        radius = self.cfg.system.interference_radius_m
+        if radius is not None:  # opt-in locality: far BSs do not interfere
+            far = self.beyond_radius(radius)
+            gain = gain.masked_fill(far, 0.0)
+            gain_int = gain if via_ris else gain_int.masked_fill(far, 0.0)
+        return gain, gain_int
+
+    def beyond_radius(self, radius_m: float) -> torch.Tensor:
+        """``[N, I, U]`` bool: BS i is farther than ``radius_m`` (horizontal metres) from user u
+        at the current positions and does not serve it (:attr:`served`): the links
+        ``system.interference_radius_m`` drops."""
+        d2 = (self.bs_xy.unsqueeze(2) - self.user_xy.unsqueeze(1)).square().sum(-1)
+        return (d2 > radius_m * radius_m) & ~self.served
 
     def phases(self, channels: SlotChannels, theta: PhaseArg) -> torch.Tensor:
         """Step 3: the phases of the slot, ``[N, M, K]``, after ``phase_mode`` and quantisation."""
