@@ -147,6 +147,10 @@ class StepOutput:
     channels: SlotChannels
 
 
+RIS_CHUNK_BYTES = 2**21
+"""bytes of the RIS sum's operands (``[n, I + U, M K]`` complex) per chunk of environments: 2 MiB,
+about a core's L2 cache; at hex-16/4 the sum costs ~2x more per environment at N = 512 unchunked
+than at N = 16-64 (measured on the 2-core development machine)"""
 CSI_STREAM = 0xC51
 """spawn key of the CSI-error noise stream (:func:`aux_seed`)"""
 USER_STREAM = 0x05E
@@ -238,6 +242,9 @@ class BatchedSimulator:
             dtype=self.dtype, device=dev,
         )
         self._weights = cluster_weights(self.membership, self.dtype)
+        operand_bytes = (self.I + self.U) * self.M * self.K * self.cdtype.itemsize
+        self._ris_chunk = max(RIS_CHUNK_BYTES // operand_bytes, 1)
+        """environments per chunk of the RIS sum (:data:`RIS_CHUNK_BYTES`)"""
         self.lambda_search = LambdaSearch(
             self.membership, self.rate_min, cfg.baseline.lam_grid_step, self.inv_rho,
             sy.enforce_sic,
@@ -502,15 +509,21 @@ class BatchedSimulator:
         via_ris = self.cfg.system.interference_via_ris
         if self.use_ris and channels.cascaded is not None:  # an estimate
             H = h + reflected_from_cascaded(channels.cascaded, reflection(theta))
-        elif self.use_ris and via_ris:
-            H = h + reflected_channel(channels.g_br, channels.scale_br, channels.g_ru,
-                                      channels.scale_ru, reflection(theta))
-        elif self.use_ris:  # only the blocks the rates read (see the docstring)
-            own, edge = reflected_rate_blocks(channels.g_br, channels.scale_br, channels.g_ru,
-                                              channels.scale_ru, reflection(theta))
+        elif self.use_ris:
             H = h.clone()
-            H.narrow(2, self.I, self.F).add_(edge)
-            H.narrow(2, 0, self.I).diagonal(dim1=1, dim2=2).add_(own)
+            s = reflection(theta)
+            step = self._ris_chunk
+            for a in range(0, self.num_envs, step):  # chunks of envs whose operands stay in cache
+                hops = [x.narrow(0, a, min(step, self.num_envs - a))
+                        for x in (channels.g_br, channels.scale_br, channels.g_ru,
+                                  channels.scale_ru, s)]
+                Hc = H.narrow(0, a, hops[0].shape[0])
+                if via_ris:
+                    Hc.add_(reflected_channel(*hops))
+                else:  # only the blocks the rates read (see the docstring)
+                    own, edge = reflected_rate_blocks(*hops)
+                    Hc.narrow(2, self.I, self.F).add_(edge)
+                    Hc.narrow(2, 0, self.I).diagonal(dim1=1, dim2=2).add_(own)
         else:
             H = h
         gain = _abs2(H)
