@@ -53,13 +53,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--set", action="append", default=[], help="KEY=VALUE config override")
     a = p.parse_args(argv)
     torch.set_num_threads(1)
+    import yaml
+
     from marl_aris.benchmark import ACTION_POOL
     from marl_aris.config import load_config
     from marl_aris.contract import LAM_HIGH, LAM_LOW, NUM_MOVES, GroupAction
     from marl_aris.envs.vector import VectorEnv
     from marl_aris.sim.simulator import BatchedSimulator
-
-    import yaml
     overrides = {k: yaml.safe_load(v) for k, v in (s.split("=", 1) for s in a.set)}
     cfg = load_config(a.config, overrides or None)
     N = a.num_envs

@@ -7,10 +7,10 @@ input is a fixed draw of the simulator (seeded channels, positions and phases).
 
 from __future__ import annotations
 
+import legacy_model as legacy
 import pytest
 import torch
 
-import legacy_model as legacy
 from marl_aris.config import load_config
 from marl_aris.physics.csi import cascaded_channel
 from marl_aris.physics.power import LambdaSearch
