@@ -294,8 +294,21 @@ class DamagedPlan(Exception):
     """A cache file that cannot be used; the message says why."""
 
 
-def _checksum(reward: torch.Tensor) -> str:
-    return hashlib.sha256(reward.contiguous().numpy().tobytes()).hexdigest()
+def _checksum(key: str, body: dict) -> str:
+    """SHA-256 keyed by ``key`` (the cache format and the plan's digest, what it was computed
+    from; with several UAVs also the UAV's index), over every entry of the plan (name, dtype,
+    shape and bytes of each tensor): a file edited consistently, with a checksum of its map
+    alone recomputed, or moved under another digest, format or UAV no longer matches."""
+    h = hashlib.sha256(f"{key}\0".encode())
+    for key in sorted(body, key=str):
+        value = body[key]
+        h.update(f"{key}\0".encode())
+        if isinstance(value, torch.Tensor):
+            h.update(f"{value.dtype}{list(value.shape)}\0".encode())
+            h.update(value.detach().cpu().contiguous().numpy().tobytes())
+        else:
+            h.update(f"{type(value).__name__}:{value!r}\0".encode())
+    return h.hexdigest()
 
 
 def _expect(ok: bool, what: str) -> None:
@@ -318,7 +331,8 @@ def load_cached_plan(path: Path, digest: str, xs: torch.Tensor, ys: torch.Tensor
 
     Checked: the file is a plan of this format computed from ``digest`` (layout, config, seed,
     code version); every entry has its dtype and shape; the grid axes are the layout's; the
-    reward map is finite exactly on the legal cells (-inf elsewhere) and matches its checksum;
+    reward map is finite exactly on the legal cells (-inf elsewhere); the plan matches its
+    checksum (keyed by format and digest, :func:`_checksum`);
     the moves lie in 0..4 and are the best path on the map (the dynamic programme is rerun,
     milliseconds next to the map's Monte Carlo); path and expected return follow from them.
 
@@ -326,8 +340,8 @@ def load_cached_plan(path: Path, digest: str, xs: torch.Tensor, ys: torch.Tensor
         DamagedPlan: the first check that fails.
     """
     data = _load(path, CACHE_FORMAT, digest)
-    return _check_plan(data.get("plan"), data.get("checksum"), UavGrid(xs, ys, legal, start_ij),
-                       T, step_m)
+    return _check_plan(data.get("plan"), data.get("checksum"), f"{CACHE_FORMAT}\0{digest}",
+                       UavGrid(xs, ys, legal, start_ij), T, step_m)
 
 
 def _load(path: Path, fmt: str, digest: str) -> dict:
@@ -341,8 +355,9 @@ def _load(path: Path, fmt: str, digest: str) -> dict:
     return data
 
 
-def _check_plan(body, checksum, grid: UavGrid, T: int, step_m: float) -> ExhaustivePlan:
-    """One UAV's plan entries checked as :func:`load_cached_plan` says, on its grid."""
+def _check_plan(body, checksum, key: str, grid: UavGrid, T: int, step_m: float) -> ExhaustivePlan:
+    """One UAV's plan entries checked as :func:`load_cached_plan` says, on its grid, against its
+    checksum keyed by ``key`` (:func:`_checksum`)."""
     xs, ys, legal, start_ij = grid.xs, grid.ys, grid.legal, grid.start_ij
     _expect(isinstance(body, dict) and set(body) == PLAN_KEYS, "incomplete")
     Gy, Gx = len(ys), len(xs)
@@ -351,7 +366,7 @@ def _check_plan(body, checksum, grid: UavGrid, T: int, step_m: float) -> Exhaust
     r = _tensor(body, "reward_map", torch.float64, (Gy, Gx))
     _expect(bool(torch.isfinite(r[legal]).all()) and bool((r[~legal] == -math.inf).all()),
             "reward_map is not finite exactly on the legal cells")
-    _expect(checksum == _checksum(r), "reward_map does not match its checksum")
+    _expect(checksum == _checksum(key, body), "the plan does not match its checksum")
     moves = _tensor(body, "moves", torch.int64, (T,))
     _expect(bool(((moves >= 0) & (moves < len(MOVES))).all()), f"moves outside 0..{len(MOVES) - 1}")
     best, ret = best_path(r, start_ij, T)
@@ -364,7 +379,7 @@ def _check_plan(body, checksum, grid: UavGrid, T: int, step_m: float) -> Exhaust
     return ExhaustivePlan(**body)
 
 
-CACHE_FORMAT = "marl_aris.exhaustive_plan.v3"
+CACHE_FORMAT = "marl_aris.exhaustive_plan.v4"
 """``format`` entry of a cache file: ``{"format", "digest", "checksum", "plan"}``"""
 PLAN_KEYS = {f.name for f in dataclasses.fields(ExhaustivePlan)}
 
@@ -380,13 +395,14 @@ def _store(path: Path, digest: str, result: ExhaustivePlan | MultiUavPlan) -> No
     """Write the plan to the cache; a cache that cannot be written is no cache, not a failure."""
     buf = io.BytesIO()
     if isinstance(result, MultiUavPlan):
+        plans = [dict(p.__dict__) for p in result.plans]
         data = {"format": MULTI_CACHE_FORMAT, "digest": digest,
-                "checksums": [_checksum(p.reward_map) for p in result.plans],
-                "plans": [dict(p.__dict__) for p in result.plans], "hover_xy": result.hover_xy,
-                "rounds": result.rounds}
+                "checksums": [_checksum(_multi_key(digest, m), b) for m, b in enumerate(plans)],
+                "plans": plans, "hover_xy": result.hover_xy, "rounds": result.rounds}
     else:
+        body = dict(result.__dict__)
         data = {"format": CACHE_FORMAT, "digest": digest,
-                "checksum": _checksum(result.reward_map), "plan": dict(result.__dict__)}
+                "checksum": _checksum(f"{CACHE_FORMAT}\0{digest}", body), "plan": body}
     torch.save(data, buf)
     try:
         atomic_write_bytes(path, buf.getvalue())
@@ -444,6 +460,11 @@ MULTI_LABEL = "approximate: per-UAV coordinate descent"
 MULTI_CACHE_FORMAT = "marl_aris.exhaustive_multi_plan.v1"
 """``format`` entry of a multi-UAV cache file: ``{"format", "digest", "checksums", "plans",
 "hover_xy", "rounds"}``"""
+
+
+def _multi_key(digest: str, m: int) -> str:
+    """The checksum key of UAV m's plan in a multi-UAV cache file."""
+    return f"{MULTI_CACHE_FORMAT}\0{digest}\0{m}"
 
 
 @dataclass
@@ -518,7 +539,8 @@ def load_cached_multi_plan(path: Path, digest: str, grids: list[UavGrid], T: int
     M = len(grids)
     _expect(isinstance(bodies, list) and isinstance(sums, list) and len(bodies) == len(sums) == M,
             f"not one plan per UAV ({M})")
-    plans = [_check_plan(b, c, g, T, step_m) for b, c, g in zip(bodies, sums, grids)]
+    plans = [_check_plan(b, c, _multi_key(digest, m), g, T, step_m)
+             for m, (b, c, g) in enumerate(zip(bodies, sums, grids))]
     hover = _tensor(data, "hover_xy", torch.float64, (M, 2))
     _expect(torch.equal(hover, torch.stack([p.path[-1] for p in plans])),
             "hover_xy is not where the paths end")
