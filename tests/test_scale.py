@@ -215,10 +215,12 @@ def test_interference_via_ris_at_scale_matches_the_equations():
         np.testing.assert_allclose(out.rates.numpy(), recompute(sim, out, lam, via), rtol=1e-9)
         outs[via] = out
         sim.close()
-    # the same slot (same seed): the edge users' rates do not depend on the switch, every centre
+    # the same slot (same seed): the edge users' rates do not depend on the switch (to float64
+    # rounding: without it the RIS sum contracts the edge users' block alone), every centre
     # user's does (its interferers now reach it through three ARIS as well)
     I = 8
-    np.testing.assert_array_equal(outs[False].rates[:, I:].numpy(), outs[True].rates[:, I:].numpy())
+    np.testing.assert_allclose(outs[False].rates[:, I:].numpy(), outs[True].rates[:, I:].numpy(),
+                               rtol=1e-12, atol=0)
     assert torch.all(outs[False].rates[:, :I] != outs[True].rates[:, :I])
 
 
