@@ -1,4 +1,4 @@
-"""The ``los`` baseline: line-of-sight co-phasing and constant lambdas, no CSI (SPEC.md section 5).
+"""The ``los`` baseline: line-of-sight co-phasing and constant lambdas, no CSI (docs/baselines.md).
 
 It sees what a learned policy sees (the known positions of BSs, users and UAVs), never a fading
 draw, so it is the reference a learned policy has to beat:
@@ -37,7 +37,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from marl_aris.cache import cached_lambdas
@@ -45,16 +44,13 @@ from marl_aris.config import Config, load_config
 from marl_aris.physics.rates import NomaTerms, cat_terms
 from marl_aris.policies import Action, Policy
 from marl_aris.scenario.build import build_layout
+from marl_aris.seeding import SEARCH_STREAM, stream_seed
 from marl_aris.sim.simulator import BatchedSimulator
-
-SEARCH_STREAM = 0x105
-"""spawn key of the lambda search's noise stream (keeps it apart from every evaluation stream)"""
 
 
 def search_seed(los_search_seed: int) -> int:
     """The noise seed of the lambda search's simulator, from ``baseline.los_search_seed``."""
-    seq = np.random.SeedSequence(los_search_seed, spawn_key=(SEARCH_STREAM,))
-    return int(seq.generate_state(1)[0])
+    return stream_seed(los_search_seed, SEARCH_STREAM)
 
 
 def _moves(sim: BatchedSimulator, moves: torch.Tensor | None) -> torch.Tensor:

@@ -1,4 +1,4 @@
-"""The ``marl-aris`` command line (SPEC.md section 7).
+"""The ``marl-aris`` command line: train, evaluate, record, sweep, bench, reproduce, config.
 
 Each sub-command lives in its own module with ``register(subparsers)``; a
 :class:`~marl_aris.errors.UserError` anywhere becomes one line on stderr and exit status 2, and
@@ -13,7 +13,7 @@ import sys
 
 from marl_aris.errors import UserError
 
-COMMANDS = ["train", "evaluate", "record", "sweep", "bench", "reproduce"]
+COMMANDS = ["train", "evaluate", "record", "sweep", "bench", "reproduce", "config"]
 """sub-command modules under ``marl_aris.cli``, in help order"""
 
 

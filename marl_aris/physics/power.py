@@ -191,11 +191,11 @@ class LambdaSearch:
         lam = self._lam(candidates).unsqueeze(0)  # [1, C, I]
         R = terms.own.shape[0]
         rows = self._rows(C)
-        total = 0.0
+        total: torch.Tensor | float = 0.0
         for a in range(0, R, rows):
             chunk = NomaTerms(*(t[a:a + rows] for t in terms[:4]), *terms[4:])
             total = total + self._objective(chunk, lam).sum(0)
-        return total / R
+        return torch.as_tensor(total) / R
 
     def terms(self, gain: torch.Tensor, gain_int: torch.Tensor) -> NomaTerms:
         """The rows' lambda-independent :class:`NomaTerms` (gains ``[R, I, U]``), with a
