@@ -384,7 +384,7 @@ class GreedyPlanner:
         sc = sim.cfg.scenario
         new, bad = apply_moves(pos, move.reshape(N * C, 1), sc.step_m, sim.half_area_m,
                                sim.obstacles_xy.repeat_interleave(C, 0), sc.forbidden_radius_m,
-                               sc.uav_separation_m)
+                               sc.uav_separation_m, sim.no_fly.repeat_interleave(C, 0))
         ev.place_users(sim.user_xy.repeat_interleave(C * mc, 0))
         draws = torch.randn(mc, ev.noise.width, dtype=ev.cdtype, device=ev.device,
                             generator=self.gen)

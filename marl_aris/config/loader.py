@@ -26,6 +26,7 @@ import yaml
 from marl_aris.config.schema import Config
 from marl_aris.errors import ConfigError
 from marl_aris.io import atomic_write_text
+from marl_aris.scenario.city import given_buildings
 
 ConfigSource = str | Path | dict | Config | None
 
@@ -483,6 +484,14 @@ def validate(cfg: Config) -> None:
     if c.csi_nmse_db is not None:
         _require(MIN_CSI_NMSE_DB <= c.csi_nmse_db <= 0.0, "channel.csi_nmse_db",
                  f"in [{MIN_CSI_NMSE_DB:g}, 0] dB or null (perfect CSI)", c.csi_nmse_db)
+    if s.buildings is not None:
+        given_buildings(s.buildings)
+    if c.nlos_excess_db is not None:
+        _require(0.0 <= c.nlos_excess_db <= MAX_NLOS_EXCESS_DB, "channel.nlos_excess_db",
+                 f"in [0, {MAX_NLOS_EXCESS_DB:g}] dB or null (the city's)", c.nlos_excess_db)
+    elif c.blockage and s.city == "none" and s.buildings is not None:
+        raise ConfigError("channel.nlos_excess_db: give it (in dB) for channel.blockage with "
+                          "scenario.buildings and scenario.city none (no environment to take it from)")
     _require(0.0 <= s.user_speed_mps <= MAX_USER_SPEED_MPS, "scenario.user_speed_mps",
              f"in [0, {MAX_USER_SPEED_MPS:g}] m/s", s.user_speed_mps)
     _require(0.0 < s.slot_duration_s <= MAX_SLOT_DURATION_S, "scenario.slot_duration_s",
@@ -511,6 +520,8 @@ def validate(cfg: Config) -> None:
 MIN_CSI_NMSE_DB = -100.0
 """smallest channel.csi_nmse_db (an estimation error 1e-10 of the channel power: perfect CSI for
 every purpose here; 0 dB is an estimate that is pure noise)"""
+MAX_NLOS_EXCESS_DB = 100.0
+"""largest channel.nlos_excess_db (the published environments lie at 20-34 dB)"""
 MAX_USER_SPEED_MPS = 100.0
 """largest scenario.user_speed_mps (360 km/h, a high-speed train; users here walk or drive)"""
 MAX_SLOT_DURATION_S = 3600.0

@@ -83,6 +83,16 @@ class ScenarioConfig:
     """duration of one slot in seconds (not in the paper: our assumption, so that a UAV's unit
     move of ``step_m`` = 1 m is 1 m/s); a user moves ``user_speed_mps * slot_duration_s`` m
     per slot"""
+    city: Literal["none", "suburban", "urban", "dense_urban", "highrise_urban"] = "none"
+    """buildings drawn over the area by the ITU-R P.1410 construction with that environment's
+    (alpha, beta, gamma) (:mod:`marl_aris.scenario.city`), from ``layout_seed`` after every
+    other position (redrawn per episode with ``resample_layout``); a building over a user or a
+    BS is not built. ``none``: no buildings (the paper). Buildings at or above ``uav_height_m``
+    forbid flight over their footprint plus ``forbidden_radius_m``; with
+    ``channel.blockage`` they block radio paths"""
+    buildings: list[list[float]] | None = None
+    """``[x, y, width, depth, height]`` of every building in metres (footprint centre, extent
+    along x and y, height); replaces the drawn city (each must stand clear of the users and BSs)"""
 
 
 @dataclass
@@ -114,6 +124,16 @@ class ChannelConfig:
     """b: quantise every RIS phase to 2^b uniform levels in [-pi, pi) (null: continuous phases)"""
     dtype: Literal["complex64", "complex128"] = "complex64"
     """precision of the simulated channels"""
+    blockage: bool = False
+    """test every BS -> ARIS and ARIS -> user path against the buildings each slot
+    (:mod:`marl_aris.physics.blockage`): a blocked hop loses its line-of-sight component
+    (Rician -> Rayleigh) and takes the NLoS excess loss ``nlos_excess_db``; an unblocked hop is
+    eq. 2's. Direct BS -> user links keep their model (beyond the paper, which assumes every
+    RIS hop in line of sight)"""
+    nlos_excess_db: float | None = None
+    """eta_NLoS, excess loss in dB of a blocked RIS hop; null: the ``scenario.city``
+    environment's (Al-Hourani et al., IEEE WCL 2014: 21 / 20 / 23 / 34 dB suburban / urban /
+    dense urban / high-rise, :data:`~marl_aris.physics.blockage.NLOS_EXCESS_DB`)"""
     csi_nmse_db: float | None = None
     """imperfect CSI (beyond the paper): normalised MSE e of the channel estimates the CSI-aware
     methods (closed form, exhaustive search, no RIS's lambda search, ``phase_mode:

@@ -75,14 +75,19 @@ def cascaded_channel(g_br: torch.Tensor, scale_br: torch.Tensor, g_ru: torch.Ten
     return h_br.unsqueeze(3) * h_ru.unsqueeze(2)
 
 
-def cascaded_power(scale_br: torch.Tensor, scale_ru: torch.Tensor, kappa: float) -> torch.Tensor:
+def cascaded_power(scale_br: torch.Tensor, scale_ru: torch.Tensor, kappa: float | torch.Tensor,
+                   kappa_ru: float | torch.Tensor | None = None) -> torch.Tensor:
     """Mean power ``E|c_iu,mk|^2 = beta_im beta_mu`` of the cascaded channels, ``[N, M, I, U, 1]``.
 
     A Rician hop ``h = scale (sqrt(kappa) a + g)`` has ``E|h_k|^2 = scale^2 (1 + kappa) = beta``
-    (eq. 2), and the two hops are independent.
+    (eq. 2), and the two hops are independent. ``kappa`` is the Rician factor of the BS -> ARIS
+    hops (a float, or ``[N, I, M]`` per hop: 0 where a building blocks it,
+    :mod:`marl_aris.physics.blockage`), ``kappa_ru`` that of the ARIS -> user hops (a float or
+    ``[N, M, U]``; default ``kappa``).
     """
-    beta_br = scale_br.square().permute(0, 2, 1) * (1.0 + kappa)  # [N, M, I]
-    beta_ru = scale_ru.square() * (1.0 + kappa)  # [N, M, U]
+    kappa_ru = kappa if kappa_ru is None else kappa_ru
+    beta_br = (scale_br.square() * (1.0 + kappa)).permute(0, 2, 1)  # [N, M, I]
+    beta_ru = scale_ru.square() * (1.0 + kappa_ru)  # [N, M, U]
     return (beta_br.unsqueeze(-1) * beta_ru.unsqueeze(2)).unsqueeze(-1)
 
 

@@ -1,8 +1,10 @@
 """UAV moves and the safety constraints (paper Sec. III-A, constraints 10b-10c); user mobility.
 
 Every slot each UAV moves by ``step_m`` times one of the paper's five unit moves. A move that would
-leave the area A, enter an obstacle's forbidden disk, or (M > 1) come closer than the separation
-to another UAV is cancelled: the UAV stays and its safety flag xi_m is set.
+leave the area A, enter an obstacle's forbidden disk, come within d_min of the footprint of a
+building at or above the UAV altitude (``no_fly``, :mod:`marl_aris.scenario.city`), or (M > 1)
+come closer than the separation to another UAV is cancelled: the UAV stays and its safety flag
+xi_m is set.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import functools
 import torch
 
 from marl_aris.contract import HOVER, NUM_MOVES
+from marl_aris.physics.blockage import footprint_clearance2
 
 MOVES = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0), (0.0, 0.0))
 """unit moves by action index: left, right, down, up, hover (paper Sec. III-A; the indices are
@@ -39,12 +42,15 @@ def _sq_dist(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 
 
 def _clear(xy: torch.Tensor, half_area_m: float, obstacles: torch.Tensor,
-           forbidden_radius_m: float) -> torch.Tensor:
+           forbidden_radius_m: float, no_fly: torch.Tensor | None = None) -> torch.Tensor:
     """``[N, P]`` bool: points ``xy [N, P, 2]`` lie in A and outside every forbidden disk
-    (constraints 10b-10c; obstacles ``[N, O, 2]``)."""
+    (constraints 10b-10c; obstacles ``[N, O, 2]``), and at least d_min from every ``no_fly``
+    footprint (``[N, B, 6]`` boxes, :func:`~marl_aris.physics.blockage.footprint_clearance2`)."""
     ok = (xy.abs() <= half_area_m).all(-1)
     if obstacles.shape[1]:
         ok &= (_sq_dist(xy, obstacles) >= forbidden_radius_m**2).all(-1)
+    if no_fly is not None and no_fly.shape[1]:
+        ok &= (footprint_clearance2(xy, no_fly) >= forbidden_radius_m**2).all(-1)
     return ok
 
 
@@ -56,6 +62,7 @@ def apply_moves(
     obstacles: torch.Tensor,
     forbidden_radius_m: float,
     separation_m: float,
+    no_fly: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Move every UAV, cancelling illegal moves.
 
@@ -72,13 +79,15 @@ def apply_moves(
         obstacles: ``[N, O, 2]`` float, obstacle centres.
         forbidden_radius_m: d_min.
         separation_m: minimum UAV-UAV distance.
+        no_fly: ``[N, B, 6]`` float boxes of the buildings at or above the UAV altitude (a
+            position closer than d_min to a footprint is illegal); None: no buildings.
 
     Returns:
         ``new_pos`` ``[N, M, 2]`` and ``violated`` ``[N, M]`` bool (xi_m).
     """
     proposed = pos + _step_table(pos.dtype, pos.device, float(step_m))[move]
     moving = move != HOVER
-    ok = _clear(proposed, half_area_m, obstacles, forbidden_radius_m)
+    ok = _clear(proposed, half_area_m, obstacles, forbidden_radius_m, no_fly)
     M = pos.shape[1]
     if M > 1:
         other = ~torch.eye(M, dtype=torch.bool, device=pos.device)
@@ -97,13 +106,15 @@ def legal_moves(
     obstacles: torch.Tensor,
     forbidden_radius_m: float,
     separation_m: float,
+    no_fly: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Which of the five moves of every UAV :func:`apply_moves` would not cancel, judged against
     the other UAVs' current positions (their proposed ones are not known yet); hover always.
 
     Args:
         pos: ``[N, M, 2]`` float, current positions in metres.
-        step_m, half_area_m, obstacles, forbidden_radius_m, separation_m: as :func:`apply_moves`.
+        step_m, half_area_m, obstacles, forbidden_radius_m, separation_m, no_fly: as
+            :func:`apply_moves`.
 
     Returns:
         ``ok`` ``[N, M, 5]`` bool, and the candidate positions ``[N, M, 5, 2]``.
@@ -111,7 +122,7 @@ def legal_moves(
     N, M, _ = pos.shape
     cand = pos.unsqueeze(2) + _step_table(pos.dtype, pos.device, float(step_m))  # [N, M, 5, 2]
     ok = _clear(cand.reshape(N, M * NUM_MOVES, 2), half_area_m, obstacles,
-                forbidden_radius_m).reshape(N, M, NUM_MOVES)
+                forbidden_radius_m, no_fly).reshape(N, M, NUM_MOVES)
     if M > 1:
         other = ~torch.eye(M, dtype=torch.bool, device=pos.device)  # [M, M']
         d2 = (cand.unsqueeze(3) - pos.unsqueeze(1).unsqueeze(1)).square().sum(-1)  # [N, M, 5, M']
@@ -128,6 +139,7 @@ def moves_toward(
     obstacles: torch.Tensor,
     forbidden_radius_m: float,
     separation_m: float,
+    no_fly: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """The greedy unit move of every UAV toward its target: of the five moves, the one whose
     position is nearest ``target`` (horizontal distance) among the :func:`legal_moves`; hover
@@ -137,12 +149,14 @@ def moves_toward(
     Args:
         pos: ``[N, M, 2]`` float, current positions in metres.
         target: ``[N, M, 2]`` float, each UAV's target in metres.
-        step_m, half_area_m, obstacles, forbidden_radius_m, separation_m: as :func:`apply_moves`.
+        step_m, half_area_m, obstacles, forbidden_radius_m, separation_m, no_fly: as
+            :func:`apply_moves`.
 
     Returns:
         ``[N, M]`` long, indices into :data:`MOVES`.
     """
-    ok, cand = legal_moves(pos, step_m, half_area_m, obstacles, forbidden_radius_m, separation_m)
+    ok, cand = legal_moves(pos, step_m, half_area_m, obstacles, forbidden_radius_m, separation_m,
+                           no_fly)
     dist = (cand - target.unsqueeze(2)).square().sum(-1).masked_fill(~ok, torch.inf)
     # hover unless a move comes strictly nearer (no dithering around the target)
     best = dist.argmin(-1)

@@ -1,18 +1,20 @@
 """The data model of a scenario: where every BS, user, obstacle and UAV start lies.
 
 A :class:`Layout` holds I cells (one BS and one centre user each), F CoMP clusters (one edge user
-each), O obstacles and M UAV starts. Users are indexed centre users first, in cell order, then edge
-users in cluster order: ``u = 0..I-1`` is ``c<i>``, ``u = I..I+F-1`` is ``f<f>``.
+each), O obstacles, M UAV starts and B buildings (a city, :mod:`marl_aris.scenario.city`). Users
+are indexed centre users first, in cell order, then edge users in cluster
+order: ``u = 0..I-1`` is ``c<i>``, ``u = I..I+F-1`` is ``f<f>``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
 
 from marl_aris.errors import ConfigError
+from marl_aris.scenario.city import conflicts
 
 
 @dataclass(frozen=True, eq=False)
@@ -30,6 +32,8 @@ class Layout:
         cell_radius_m: r, radius of each cell's disk.
         bs_height_m: H_B. uav_height_m: H_R. obstacle_height_m: H_O.
         forbidden_radius_m: d_min, radius of each obstacle's forbidden disk.
+        buildings: ``[B, 5]`` (x, y, width, depth, height) of every building, metres
+            (:mod:`marl_aris.scenario.city`; ``[0, 5]`` without a city).
     """
 
     area_m: float
@@ -44,6 +48,7 @@ class Layout:
     uav_height_m: float
     obstacle_height_m: float
     forbidden_radius_m: float
+    buildings: np.ndarray = field(default_factory=lambda: np.zeros((0, 5)))
 
     @property
     def num_cells(self) -> int:
@@ -64,6 +69,11 @@ class Layout:
     def num_obstacles(self) -> int:
         """O."""
         return len(self.obstacles_xy)
+
+    @property
+    def num_buildings(self) -> int:
+        """B."""
+        return len(self.buildings)
 
     @property
     def num_uavs(self) -> int:
@@ -157,6 +167,24 @@ class Layout:
                 "users; give exactly one cluster per edge user"
             )
         check_clusters(self.clusters, self.num_cells)
+        self._check_buildings()
+
+    def _check_buildings(self) -> None:
+        """No building stands on a user or a BS, and none at or above the UAV altitude comes within
+        d_min of a UAV start (:func:`~marl_aris.scenario.city.conflicts`)."""
+        sites = [("user " + n, p) for n, p in zip(self.user_names, self.user_xy)]
+        sites += [(f"BS {i}", p) for i, p in enumerate(self.bs_xy)]
+        for b, row in enumerate(self.buildings):
+            one = row[None]
+            for name, p in sites:
+                if conflicts(one, p[None], np.zeros((0, 2)), self.uav_height_m, 0.0)[0]:
+                    raise ConfigError(f"scenario.buildings[{b}] = {_fmt(row)} stands on {name} at "
+                                      f"{_fmt(p)}: users and BSs stand in the streets")
+            if conflicts(one, np.zeros((0, 2)), self.uav_start_xy, self.uav_height_m,
+                         self.forbidden_radius_m)[0]:
+                raise ConfigError(f"scenario.buildings[{b}] = {_fmt(row)} rises to the UAV "
+                                  f"altitude within d_min = {self.forbidden_radius_m:g} m of a "
+                                  "UAV start")
 
 def check_clusters(clusters, num_cells: int) -> None:
     """Raise a ConfigError unless every cluster is a non-empty list of distinct BS indices in

@@ -34,6 +34,12 @@ import torch
 from marl_aris.config.schema import Config
 from marl_aris.contract import AgentContract, LamArg, LosResidual, PhaseArg, wrap_phase
 from marl_aris.device import torch_device
+from marl_aris.physics.blockage import (
+    NLOS_EXCESS_DB,
+    boxes_from_buildings,
+    pad_boxes,
+    segments_blocked,
+)
 from marl_aris.physics.csi import (
     cascaded_channel,
     cascaded_power,
@@ -66,6 +72,7 @@ from marl_aris.physics.ris import (
 )
 from marl_aris.physics.units import db_to_linear, noise_power_dbm, transmit_snr
 from marl_aris.scenario.build import build_layout
+from marl_aris.scenario.city import CITIES, grid_count
 from marl_aris.scenario.layout import Layout
 from marl_aris.sim.noise import NoiseStream
 
@@ -92,6 +99,9 @@ class SlotChannels:
             (:func:`~marl_aris.physics.fading.ris_link_geometry`; None without RIS). Positions
             only, no CSI: :meth:`BatchedSimulator.los_phases` reuses it.
         estimate: the slot's channel estimate (``channel.csi_nmse_db``), None with perfect CSI.
+        blocked_br: ``[N, I, M]`` bool, BS -> ARIS hops blocked by a building this slot
+            (``channel.blockage``; None without it or without RIS).
+        blocked_ru: ``[N, M, U]`` bool, ARIS -> user hops blocked this slot (likewise).
     """
 
     uav_xy: torch.Tensor
@@ -104,6 +114,8 @@ class SlotChannels:
     cascaded: torch.Tensor | None = None
     link_geometry: tuple[torch.Tensor, torch.Tensor] | None = None
     estimate: SlotChannels | None = None
+    blocked_br: torch.Tensor | None = None
+    blocked_ru: torch.Tensor | None = None
 
     def csi(self) -> SlotChannels:
         """What CSI-aware methods see: the estimate with imperfect CSI, else these channels."""
@@ -253,6 +265,13 @@ class BatchedSimulator:
         self.user_home_xy = torch.empty(N, self.U, 2, dtype=self.dtype, device=dev)
         """``[N, U, 2]`` the layout's user positions (every episode starts there)"""
         self.obstacles_xy = torch.empty(N, self.O, 2, dtype=self.dtype, device=dev)
+        self.B = self._building_capacity()
+        self.boxes = torch.empty(N, self.B, 6, dtype=self.dtype, device=dev)
+        """``[N, B, 6]`` every building as a box (x0, y0, 0, x1, y1, height), metres, padded
+        with zero-volume boxes (:func:`~marl_aris.physics.blockage.pad_boxes`)"""
+        self.no_fly = torch.empty(N, self.B, 6, dtype=self.dtype, device=dev)
+        """``[N, B, 6]`` the buildings at or above the UAV altitude H_R (the others padding):
+        their footprints plus d_min forbid flight (:func:`~marl_aris.physics.mobility.apply_moves`)"""
         self.uav_start_xy = torch.empty(N, self.M, 2, dtype=self.dtype, device=dev)
         self.edge_of_uav = torch.empty(N, self.M, dtype=torch.long, device=dev)
         """``[N, M]`` long: the edge user (index among the F) assigned to each UAV, one-to-one,
@@ -266,6 +285,14 @@ class BatchedSimulator:
         sc = cfg.scenario
         dz_far = [sc.uav_height_m - sc.bs_height_m] * self.I + [sc.uav_height_m] * self.U
         self._far_dz2 = torch.tensor(dz_far, dtype=self.dtype, device=dev).square()
+        # heights of the two ends of every hop, for the blockage test: ARIS, then BSs and users
+        self.blockage = ch.blockage and self.use_ris
+        self._far_z = torch.tensor([sc.bs_height_m] * self.I + [0.0] * self.U, dtype=self.dtype,
+                                   device=dev)
+        eta_db = ch.nlos_excess_db if ch.nlos_excess_db is not None else \
+            NLOS_EXCESS_DB.get(sc.city, 0.0)
+        self.nlos_loss = db_to_linear(-eta_db)
+        """eta_NLoS as a linear power factor <= 1 (``channel.nlos_excess_db`` or the city's)"""
         self._write_layout(lay, slice(None))
 
         # state
@@ -308,9 +335,25 @@ class BatchedSimulator:
         alpha[:, self.I:] = ch.alpha_edge_direct
         return alpha
 
+    def _building_capacity(self) -> int:
+        """B, the padded number of buildings per environment: the layout's, or with
+        ``resample_layout`` the most a city of its environment can hold over the area."""
+        sc = self.cfg.scenario
+        count = self.layout.num_buildings
+        if sc.resample_layout and sc.buildings is None and sc.city != "none":
+            count = max(count, grid_count(CITIES[sc.city], self.layout.area_m))
+        return count
+
     def _write_layout(self, lay: Layout, rows) -> None:
         """Copy a layout's positions into environment rows ``rows`` and refresh direct gains."""
         as_t = lambda a: torch.as_tensor(a, dtype=self.dtype, device=self.device)  # noqa: E731
+        if lay.num_buildings > self.B:
+            raise ValueError(f"a layout with {lay.num_buildings} buildings exceeds the "
+                             f"simulator's capacity B = {self.B}")
+        boxes = boxes_from_buildings(as_t(lay.buildings))
+        tall = boxes[:, 5] >= lay.uav_height_m
+        self.boxes[rows] = pad_boxes(boxes, self.B)
+        self.no_fly[rows] = pad_boxes(boxes[tall], self.B)
         self.bs_xy[rows] = as_t(lay.bs_xy)
         self.user_home_xy[rows] = as_t(lay.user_xy)
         self.user_xy[rows] = self.user_home_xy[rows]
@@ -424,7 +467,7 @@ class BatchedSimulator:
             self._user_geometry(slice(None))
         self.uav_xy, self._violated = apply_moves(
             self.uav_xy, move, sc.step_m, self.layout.area_m / 2.0, self.obstacles_xy,
-            sc.forbidden_radius_m, sc.uav_separation_m,
+            sc.forbidden_radius_m, sc.uav_separation_m, self.no_fly,
         )
         return self.draw_channels(self.uav_xy)
 
@@ -451,16 +494,48 @@ class BatchedSimulator:
         a = steering_vector(sin_w, K)  # [N, M, I + U, K]
         g_br = normal.narrow(1, I * U, I * M * K).view(N, I, M, K)
         g_ru = normal.narrow(1, I * U + I * M * K, M * U * K).view(N, M, U, K)
+        blocked = self.blocked_hops(uav_xy) if self.blockage else None  # [N, M, I + U]
+        if blocked is not None:  # a blocked hop has no line-of-sight part (Rician -> Rayleigh)
+            a = a * (~blocked).to(a.real.dtype).unsqueeze(-1)
         g_br.add_(a.narrow(2, 0, I).transpose(1, 2), alpha=math.sqrt(self.kappa))
         g_ru.add_(a.narrow(2, I, U), alpha=math.sqrt(self.kappa))
         d_br = d.narrow(2, 0, I).transpose(1, 2).contiguous()  # [N, I, M]
         d_ru = d.narrow(2, I, U).contiguous()  # [N, M, U]
         alpha = self.cfg.channel.alpha_ris
-        scale_br = rician_scale(self.rho0 * d_br.pow(-alpha), self.kappa)
-        scale_ru = rician_scale(self.rho0 * d_ru.pow(-alpha), self.kappa)
         phase = None if uniform is None else uniform.view(N, M, K)
+        if blocked is None:
+            scale_br = rician_scale(self.rho0 * d_br.pow(-alpha), self.kappa)
+            scale_ru = rician_scale(self.rho0 * d_ru.pow(-alpha), self.kappa)
+            return self._with_estimate(SlotChannels(uav_xy, h_direct, g_br, scale_br, g_ru,
+                                                    scale_ru, phase, link_geometry=(sin_w, d)))
+        # a blocked hop: Rayleigh of mean gain eta_NLoS rho0 d^-alpha (scale without 1 + kappa)
+        blocked_br = blocked.narrow(2, 0, I).transpose(1, 2)  # [N, I, M]
+        blocked_ru = blocked.narrow(2, I, U)  # [N, M, U]
+        scale_br = self._hop_scale(d_br, blocked_br)
+        scale_ru = self._hop_scale(d_ru, blocked_ru)
         return self._with_estimate(SlotChannels(uav_xy, h_direct, g_br, scale_br, g_ru, scale_ru,
-                                                phase, link_geometry=(sin_w, d)))
+                                                phase, link_geometry=(sin_w, d),
+                                                blocked_br=blocked_br, blocked_ru=blocked_ru))
+
+    def _hop_scale(self, d: torch.Tensor, blocked: torch.Tensor) -> torch.Tensor:
+        """Scales of RIS hops of length ``d`` metres: eq. 2's ``sqrt(rho0 d^-alpha / (1 +
+        kappa))`` in line of sight, ``sqrt(eta_NLoS rho0 d^-alpha)`` where ``blocked``
+        (:mod:`marl_aris.physics.blockage`)."""
+        gain = self.rho0 * d.pow(-self.cfg.channel.alpha_ris)
+        factor = torch.where(blocked, self.nlos_loss, 1.0 / (1.0 + self.kappa))
+        return (gain * factor).sqrt()
+
+    def blocked_hops(self, uav_xy: torch.Tensor) -> torch.Tensor:
+        """``[N, M, I + U]`` bool: which straight paths from every ARIS at ``uav_xy [N, M, 2]``
+        (altitude H_R) to every BS (at H_B) and then every user (at 0 m) pass through a building
+        (:func:`~marl_aris.physics.blockage.segments_blocked`, the users' current positions)."""
+        N, M = uav_xy.shape[:2]
+        E = self._far_xy.shape[1]
+        ris = torch.cat([uav_xy, uav_xy.new_full((N, M, 1), self.cfg.scenario.uav_height_m)], -1)
+        far = torch.cat([self._far_xy, self._far_z.expand(N, E).unsqueeze(-1)], -1)  # [N, E, 3]
+        p0 = ris.unsqueeze(2).expand(N, M, E, 3).reshape(N, M * E, 3)
+        p1 = far.unsqueeze(1).expand(N, M, E, 3).reshape(N, M * E, 3)
+        return segments_blocked(p0, p1, self.boxes).view(N, M, E)
 
     def _with_estimate(self, channels: SlotChannels) -> SlotChannels:
         """``channels`` with their estimate attached (imperfect CSI only)."""
@@ -481,11 +556,17 @@ class BatchedSimulator:
             return SlotChannels(channels.uav_xy, h_direct, None, None, None, None,
                                 channels.uniform_phase)
         c = cascaded_channel(channels.g_br, channels.scale_br, channels.g_ru, channels.scale_ru)
-        power = cascaded_power(channels.scale_br, channels.scale_ru, self.kappa)
+        if channels.blocked_br is None:
+            power = cascaded_power(channels.scale_br, channels.scale_ru, self.kappa)
+        else:  # a blocked hop has no line-of-sight part: kappa = 0 there
+            power = cascaded_power(channels.scale_br, channels.scale_ru,
+                                   self.kappa * (~channels.blocked_br),
+                                   self.kappa * (~channels.blocked_ru))
         c_hat = estimate(c, power, e, w.narrow(1, I * U, M * I * U * K).view(N, M, I, U, K))
         return SlotChannels(channels.uav_xy, h_direct, None, None, None, None,
                             channels.uniform_phase, cascaded=c_hat,
-                            link_geometry=channels.link_geometry)
+                            link_geometry=channels.link_geometry, blocked_br=channels.blocked_br,
+                            blocked_ru=channels.blocked_ru)
 
     def gains(self, channels: SlotChannels, theta: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Effective gains ``|H|^2`` and interference gains ``|G|^2``, both ``[N, I, U]``.
@@ -609,7 +690,7 @@ class BatchedSimulator:
         positions)."""
         sc = self.cfg.scenario
         return legal_moves(self.uav_xy, sc.step_m, self.half_area_m, self.obstacles_xy,
-                           sc.forbidden_radius_m, sc.uav_separation_m)[0]
+                           sc.forbidden_radius_m, sc.uav_separation_m, self.no_fly)[0]
 
     def moves_toward(self, target_xy: torch.Tensor) -> torch.Tensor:
         """``[N, M]`` long: every UAV's greedy legal unit move toward ``target_xy [N, M, 2]``
@@ -617,7 +698,8 @@ class BatchedSimulator:
         nearer)."""
         sc = self.cfg.scenario
         return moves_toward(self.uav_xy, target_xy, sc.step_m, self.half_area_m,
-                            self.obstacles_xy, sc.forbidden_radius_m, sc.uav_separation_m)
+                            self.obstacles_xy, sc.forbidden_radius_m, sc.uav_separation_m,
+                            self.no_fly)
 
     def cophase(self, channels: SlotChannels, targets: int = 1) -> torch.Tensor:
         """CSI-aware co-phasing of every ARIS toward its nearest edge user's cluster
