@@ -30,6 +30,8 @@ scenario:
   user_mobility: none        # users stand still (paper); random_walk moves them (beyond the paper)
   user_speed_mps: 1.0        # with user_mobility only
   slot_duration_s: 1.0       # not in the paper: our assumption (UAV unit moves = 1 m/s)
+  city: none                 # no buildings (paper); suburban..highrise_urban draw ITU-R P.1410 cities
+  buildings: null            # or [[x, y, width, depth, height], ...] in metres
 channel:
   tx_power_dbm: 20.0         # P_t (Fig. 2; Fig. 3 sweeps it, Fig. 4 uses 10 dBm)
   bandwidth_hz: 10.0e+6      # BW
@@ -44,6 +46,8 @@ channel:
   phase_bits: null           # continuous phases
   dtype: complex64
   csi_nmse_db: null          # perfect CSI (paper); e.g. -10: CSI-aware methods see estimates
+  blockage: false            # RIS hops always in line of sight (paper); true: buildings block them
+  nlos_excess_db: null       # eta_NLoS of a blocked hop: null takes the city's (Al-Hourani 2014)
 system:
   access: noma
   ris: true

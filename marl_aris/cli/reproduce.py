@@ -5,7 +5,10 @@ the number of cells I and ARIS M, and zero-shot transfer across sizes; files ``s
 (``robustness``: the learned policy, LOS, closed form and no RIS as the CSI NMSE goes from perfect
 to -5 dB and users walk at up to a few m/s, at the paper size and at hex 8/3; files
 ``robustness.csv``, ``robustness.png``, ``robustness.md``, see
-:mod:`marl_aris.reproduce.robustness`; ``--quick`` under 15 minutes on 2 cores).
+:mod:`marl_aris.reproduce.robustness`; ``--quick`` under 15 minutes on 2 cores), or the city check
+(``urban``: the LoS probability of straight UAV -> ground links in drawn ITU-R P.1410 cities by
+elevation, beside the Al-Hourani S-curves; files ``los_probability.csv``,
+``los_probability.png``, ``urban.md``, see :mod:`marl_aris.reproduce.urban`; trains nothing).
 
 ``paper`` writes into DIR (default ``results/paper``, or ``results/paper_quick`` with ``--quick``):
 ``fig2_reward.csv``, ``fig3_rate_vs_pt.csv``, ``fig4_rate_vs_k.csv``, ``fig5_trajectory.csv``,
@@ -36,7 +39,7 @@ from marl_aris.runlock import hold_run_folder
 
 REPO_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "paper.yaml"
 """the paper config of a source checkout, the default ``--config``"""
-TARGET_NAMES = ("paper", "scale", "robustness")
+TARGET_NAMES = ("paper", "scale", "robustness", "urban")
 """the targets of :data:`marl_aris.reproduce.TARGETS` (imported when a target runs, so that
 ``marl-aris --help`` does not load the training stack)"""
 DEFAULT_OUT = Path("results")
@@ -48,7 +51,8 @@ def register(sub) -> None:
                        description=__doc__)
     p.add_argument("target", choices=TARGET_NAMES,
                    help="what to reproduce: paper = Figs. 2-5, scale = the scale-out study, "
-                        "robustness = imperfect CSI and moving users")
+                        "robustness = imperfect CSI and moving users, urban = LoS probability "
+                        "of drawn cities vs the standard's curves")
     p.add_argument("--out", default=None,
                    help="output folder (default results/<target>, results/<target>_quick)")
     p.add_argument("--quick", action="store_true",
