@@ -56,8 +56,19 @@ def pad_boxes(boxes: torch.Tensor, count: int) -> torch.Tensor:
     return torch.cat([boxes, pad.expand(count - boxes.shape[0], 6)], 0)
 
 
+STILL_EPS = 1e-30
+"""direction component that stands in for 0 along an axis the segment does not move along: its
+slab times are then +-1e30 times the offsets, i.e. the whole line or nothing"""
+
+
 def segments_blocked(p0: torch.Tensor, p1: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
     """Which segments ``p0 -> p1`` pass through the interior of any box (slab method, above).
+
+    Written axis by axis on ``[N, S, B]`` tensors (no reductions over the 3 axes, which are slow
+    on the CPU), with the per-segment ``inv = 1 / (p1 - p0)``: ``t = (lo - p0) * inv``. Along an
+    axis the segment does not move along, ``p1 - p0`` is replaced by :data:`STILL_EPS`, which
+    gives the whole line when ``p0`` lies strictly inside the slab, nothing when it lies outside,
+    and an empty interval when it lies exactly on a face (``lo - p0 = 0``; a grazing path).
 
     Args:
         p0: ``[N, S, 3]`` float, first end of every segment (metres).
@@ -69,23 +80,22 @@ def segments_blocked(p0: torch.Tensor, p1: torch.Tensor, boxes: torch.Tensor) ->
     Returns:
         ``[N, S]`` bool, True where the segment is blocked by at least one box.
     """
-    d = (p1 - p0).unsqueeze(2)  # [N, S, 1, 3]
+    d = p1 - p0
+    d = torch.where(d == 0, torch.full_like(d, STILL_EPS), d)
+    inv = d.reciprocal().unsqueeze(2)  # [N, S, 1, 3]
     o = p0.unsqueeze(2)
-    lo = boxes[..., :3].unsqueeze(1)  # [N, 1, B, 3]
-    hi = boxes[..., 3:].unsqueeze(1)
-    moving = d != 0
-    inv = 1.0 / torch.where(moving, d, torch.ones_like(d))
-    t_lo = (lo - o) * inv  # [N, S, B, 3]
-    t_hi = (hi - o) * inv
-    t_near = torch.minimum(t_lo, t_hi)
-    t_far = torch.maximum(t_lo, t_hi)
-    # a still axis: the whole line inside the open slab, or nowhere
-    inside = (o > lo) & (o < hi)
-    inf = torch.full((), torch.inf, dtype=p0.dtype, device=p0.device)
-    t_near = torch.where(moving, t_near, torch.where(inside, -inf, inf))
-    t_far = torch.where(moving, t_far, torch.where(inside, inf, -inf))
-    t_in = t_near.amax(-1).clamp_min(0.0)  # [N, S, B]
-    t_out = t_far.amin(-1).clamp_max(1.0)
+    t_in = t_out = None
+    for a in range(3):
+        inv_a, o_a = inv[..., a], o[..., a]  # [N, S, 1]
+        t1 = (boxes[:, None, :, a] - o_a).mul_(inv_a)  # [N, S, B]
+        t2 = (boxes[:, None, :, a + 3] - o_a).mul_(inv_a)
+        far = torch.maximum(t1, t2)
+        near = torch.minimum(t1, t2, out=t1)
+        if t_in is None:
+            t_in, t_out = near.clamp_min_(0.0), far.clamp_max_(1.0)
+        else:
+            torch.maximum(t_in, near, out=t_in)
+            torch.minimum(t_out, far, out=t_out)
     return (t_in < t_out).any(-1)
 
 

@@ -267,8 +267,10 @@ class BatchedSimulator:
         self.obstacles_xy = torch.empty(N, self.O, 2, dtype=self.dtype, device=dev)
         self.B = self._building_capacity()
         self.boxes = torch.empty(N, self.B, 6, dtype=self.dtype, device=dev)
-        """``[N, B, 6]`` every building as a box (x0, y0, 0, x1, y1, height), metres, padded
-        with zero-volume boxes (:func:`~marl_aris.physics.blockage.pad_boxes`)"""
+        """``[N, B, 6]`` every building as a box (x0, y0, 0, x1, y1, height), metres, tallest
+        first, padded with zero-volume boxes (:func:`~marl_aris.physics.blockage.pad_boxes`)"""
+        self._z_low_bs = min(cfg.scenario.bs_height_m, cfg.scenario.uav_height_m)
+        self._B_above_bs = 0
         self.no_fly = torch.empty(N, self.B, 6, dtype=self.dtype, device=dev)
         """``[N, B, 6]`` the buildings at or above the UAV altitude H_R (the others padding):
         their footprints plus d_min forbid flight (:func:`~marl_aris.physics.mobility.apply_moves`)"""
@@ -351,9 +353,12 @@ class BatchedSimulator:
             raise ValueError(f"a layout with {lay.num_buildings} buildings exceeds the "
                              f"simulator's capacity B = {self.B}")
         boxes = boxes_from_buildings(as_t(lay.buildings))
+        boxes = boxes[boxes[:, 5].argsort(descending=True)]  # tallest first
         tall = boxes[:, 5] >= lay.uav_height_m
         self.boxes[rows] = pad_boxes(boxes, self.B)
         self.no_fly[rows] = pad_boxes(boxes[tall], self.B)
+        # a building no taller than both ends of a BS -> ARIS hop cannot block it
+        self._B_above_bs = int((self.boxes[..., 5] > self._z_low_bs).sum(1).max()) if self.B else 0
         self.bs_xy[rows] = as_t(lay.bs_xy)
         self.user_home_xy[rows] = as_t(lay.user_xy)
         self.user_xy[rows] = self.user_home_xy[rows]
@@ -495,10 +500,13 @@ class BatchedSimulator:
         g_br = normal.narrow(1, I * U, I * M * K).view(N, I, M, K)
         g_ru = normal.narrow(1, I * U + I * M * K, M * U * K).view(N, M, U, K)
         blocked = self.blocked_hops(uav_xy) if self.blockage else None  # [N, M, I + U]
-        if blocked is not None:  # a blocked hop has no line-of-sight part (Rician -> Rayleigh)
-            a = a * (~blocked).to(a.real.dtype).unsqueeze(-1)
-        g_br.add_(a.narrow(2, 0, I).transpose(1, 2), alpha=math.sqrt(self.kappa))
-        g_ru.add_(a.narrow(2, I, U), alpha=math.sqrt(self.kappa))
+        if blocked is None:
+            g_br.add_(a.narrow(2, 0, I).transpose(1, 2), alpha=math.sqrt(self.kappa))
+            g_ru.add_(a.narrow(2, I, U), alpha=math.sqrt(self.kappa))
+        else:  # a blocked hop has no line-of-sight part (Rician -> Rayleigh)
+            coef = ((~blocked) * math.sqrt(self.kappa)).to(g_br.dtype).unsqueeze(-1)
+            g_br.addcmul_(a.narrow(2, 0, I).transpose(1, 2), coef.narrow(2, 0, I).transpose(1, 2))
+            g_ru.addcmul_(a.narrow(2, I, U), coef.narrow(2, I, U))
         d_br = d.narrow(2, 0, I).transpose(1, 2).contiguous()  # [N, I, M]
         d_ru = d.narrow(2, I, U).contiguous()  # [N, M, U]
         alpha = self.cfg.channel.alpha_ris
@@ -533,9 +541,16 @@ class BatchedSimulator:
         E = self._far_xy.shape[1]
         ris = torch.cat([uav_xy, uav_xy.new_full((N, M, 1), self.cfg.scenario.uav_height_m)], -1)
         far = torch.cat([self._far_xy, self._far_z.expand(N, E).unsqueeze(-1)], -1)  # [N, E, 3]
-        p0 = ris.unsqueeze(2).expand(N, M, E, 3).reshape(N, M * E, 3)
-        p1 = far.unsqueeze(1).expand(N, M, E, 3).reshape(N, M * E, 3)
-        return segments_blocked(p0, p1, self.boxes).view(N, M, E)
+
+        def test(ends: slice, boxes: torch.Tensor) -> torch.Tensor:
+            n = ends.stop - ends.start
+            p0 = ris.unsqueeze(2).expand(N, M, n, 3).reshape(N, M * n, 3)
+            p1 = far[:, ends].unsqueeze(1).expand(N, M, n, 3).reshape(N, M * n, 3)
+            return segments_blocked(p0, p1, boxes).view(N, M, n)
+
+        # BS hops only against the buildings taller than their lower end (boxes tallest first)
+        return torch.cat([test(slice(0, self.I), self.boxes[:, :self._B_above_bs]),
+                          test(slice(self.I, E), self.boxes)], -1)
 
     def _with_estimate(self, channels: SlotChannels) -> SlotChannels:
         """``channels`` with their estimate attached (imperfect CSI only)."""
