@@ -504,3 +504,62 @@ def test_live_view_trails_moving_users(tmp_path):
         for s, (strip,) in enumerate(trail):
             assert len(strip) == s + 2
             np.testing.assert_allclose(np.array(strip[1:]), users[:s + 1, u], atol=1e-4)
+
+
+# ---------------------------------------------------------------------------------------------
+# cities: buildings as boxes, blocked hops per slot (channel.blockage)
+# ---------------------------------------------------------------------------------------------
+
+CITY = {"scenario.layout": "explicit", "scenario.num_cells": 2, "scenario.num_uavs": 1,
+        "scenario.bs_positions": [[-35.0, -35.0], [35.0, 35.0]],
+        "scenario.center_users": [[-40.0, -20.0], [30.0, 50.0]],
+        "scenario.edge_users": [[40.0, -40.0]], "scenario.obstacles": [],
+        "scenario.uav_start": [[0.0, 35.0]], "scenario.city": "urban", "channel.blockage": True,
+        "scenario.buildings": [[20.0, -2.5, 6.0, 6.0, 40.0], [-50.0, 60.0, 8.0, 8.0, 70.0]],
+        "scenario.ris_elements": 8, "scenario.slots": T}
+"""a 40 m building between the UAV start and edge user f0, and a 70 m one (no-fly)"""
+
+
+def _blocked_hops(step) -> list[np.ndarray]:
+    """``[n, 2, 3]`` the blocked hops of ARIS 0 in env 0: (BS or user, ARIS), BSs first."""
+    uav = np.append(step["uav"], 50.0)
+    ends = [np.append(b, 25.0) for b in step["bs"]] + [np.append(u, 0.0) for u in step["users"]]
+    mask = np.concatenate([step["br"][:, 0], step["ru"][0]])
+    return np.array([[e, uav] for e, m in zip(ends, mask) if m]).reshape(-1, 2, 3)
+
+
+def test_buildings_and_blocked_hops_are_recorded(tmp_path):
+    cfg = load_config(None, CITY)
+    out = tmp_path / "city.rrd"
+    recorder = EpisodeRecorder(episode_files(out, 1, "city", "random", 0, cfg))
+    steps = []
+
+    def hook(sim, step, first):
+        steps.append({"uav": step.uav_xy[0, 0].numpy().copy(), "bs": sim.bs_xy[0].numpy().copy(),
+                      "users": step.user_xy[0].numpy().copy(),
+                      "br": step.blocked_br[0].numpy().copy(),
+                      "ru": step.blocked_ru[0].numpy().copy()})
+        recorder(sim, step, first)
+
+    run_episodes(cfg, RandomPolicy(), 1, seed=3, hook=hook)
+    assert any(s["ru"].any() for s in steps), "the building should block f0's hop"
+    centers = np.array(static_value(out, "/world/buildings", "Boxes3D:centers"))
+    half = np.array(static_value(out, "/world/buildings", "Boxes3D:half_sizes"))
+    got = sorted(np.concatenate([centers[:, :2], 2 * half], 1).round(4).tolist())
+    assert got == sorted([[20.0, -2.5, 6.0, 6.0, 40.0], [-50.0, 60.0, 8.0, 8.0, 70.0]])
+    colors = static_value(out, "/world/buildings", "Boxes3D:colors")
+    assert sorted(colors) == sorted([_rgba(style.BUILDING_COLOR), _rgba(style.NO_FLY_BUILDING_COLOR)])
+    slots, strips = column(out, "/world/uav/0/blocked", "LineStrips3D:strips")
+    assert list(slots) == list(range(T))
+    for s, row in zip(slots, strips):
+        np.testing.assert_allclose(np.array(row).reshape(-1, 2, 3), _blocked_hops(steps[s]),
+                                   atol=1e-4)
+
+
+def test_no_blockage_records_no_blocked_hops(tmp_path):
+    cfg = load_config(None, {**CITY, "channel.blockage": False})
+    out = tmp_path / "plain.rrd"
+    recorder = EpisodeRecorder(episode_files(out, 1, "plain", "random", 0, cfg))
+    run_episodes(cfg, RandomPolicy(), 1, seed=3, hook=recorder)
+    found = archetypes(out)
+    assert "/world/uav/0/blocked" not in found and "Boxes3D" in found["/world/buildings"]

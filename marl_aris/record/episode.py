@@ -19,6 +19,10 @@ path                           archetype    content
 ``world/uav/<m>/links``        LineStrips3D BS -> ARIS m -> user for every served pair, coloured
                                             by the user's rate (:func:`style.rate_colors`);
                                             not with ``system.ris: false``
+``world/uav/<m>/blocked``      LineStrips3D the hops of ARIS m (BS -> ARIS, ARIS -> user) a
+                                            building blocks in this slot, dark and thick over
+                                            the links (``channel.blockage`` only; the
+                                            simulator's ``blocked_br`` / ``blocked_ru``)
 ``world/users/<kind>``         Points3D     moving users only (``scenario.user_mobility``),
                                             kind ``center`` or ``edge`` (standing users are
                                             static geometry)
@@ -69,6 +73,8 @@ class EpisodeTrace:
         qos_violation: ``[T, U]`` bool, zeta_u.
         safety_violation: ``[T, M]`` bool, xi_m.
         sic_ok: ``[T, F]`` bool, SIC holds for edge user f.
+        blocked_br: ``[T, I, M]`` bool, BS -> ARIS hops blocked by a building.
+        blocked_ru: ``[T, M, U]`` bool, ARIS -> user hops blocked by a building.
     """
 
     uav_xy: np.ndarray
@@ -81,6 +87,8 @@ class EpisodeTrace:
     qos_violation: np.ndarray
     safety_violation: np.ndarray
     sic_ok: np.ndarray
+    blocked_br: np.ndarray
+    blocked_ru: np.ndarray
 
     @property
     def slots(self) -> int:
@@ -172,6 +180,31 @@ def link_strips(scene: Scene, uav_xyz: np.ndarray, user_xyz: np.ndarray | None =
         np.broadcast_to(uav_xyz[:, None, :], (T, P, 3)),
         np.broadcast_to(scene.user_xyz[user], (T, P, 3)) if user_xyz is None else user_xyz[:, user],
     ], axis=2)
+
+
+def blocked_strips(scene: Scene, uav_xyz: np.ndarray, blocked_br: np.ndarray,
+                   blocked_ru: np.ndarray, user_xyz: np.ndarray | None = None,
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """The blocked hops of one ARIS at every slot, as two-point strips.
+
+    Args:
+        scene: the geometry.
+        uav_xyz: ``[T, 3]`` the ARIS positions (metres).
+        blocked_br: ``[T, I]`` bool, its BS -> ARIS hops blocked; blocked_ru: ``[T, U]`` bool,
+            its ARIS -> user hops blocked.
+        user_xyz: ``[T, U, 3]`` the users' positions of every slot (default the scene's).
+
+    Returns:
+        ``points [n, 2, 3]`` metres (slot after slot: BS hops, then user hops) and ``[T]`` the
+        number of blocked hops per slot.
+    """
+    T = len(uav_xyz)
+    users = np.broadcast_to(scene.user_xyz, (T, *scene.user_xyz.shape)) if user_xyz is None \
+        else user_xyz
+    far = np.concatenate([np.broadcast_to(scene.bs_xyz, (T, *scene.bs_xyz.shape)), users], 1)
+    hops = np.stack([far, np.broadcast_to(uav_xyz[:, None], far.shape)], 2)  # [T, I + U, 2, 3]
+    mask = np.concatenate([blocked_br, blocked_ru], 1)
+    return hops[mask], mask.sum(1)
 
 
 def bar_chart_values(values: np.ndarray) -> rr.ComponentColumn:
@@ -346,6 +379,15 @@ def log_episode(rec: rr.RecordingStream, scene: Scene, trace: EpisodeTrace, firs
                 *rr.LineStrips3D.columns(
                     colors=style.rate_colors(trace.rates[:, user]).reshape(T * P, 3),
                     radii=np.full(T * P, style.LINK_RADIUS_M)).partition(rows)])
+        if scene.ris and scene.blockage:
+            hops, rows = blocked_strips(scene, xyz, trace.blocked_br[:, :, m],
+                                        trace.blocked_ru[:, m], users_xyz)
+            n = len(hops)
+            rec.send_columns(f"world/uav/{m}/blocked", slot, [
+                line_strips(hops.reshape(-1, 3), np.full(n, 2), rows),
+                *rr.LineStrips3D.columns(
+                    colors=np.tile(np.asarray(style.BLOCKED_COLOR, np.uint8), (n, 1)),
+                    radii=np.full(n, style.BLOCKED_RADIUS_M)).partition(rows)])
         if scene.ris:
             rec.send_columns(f"phases/uav_{m}", slot, [bar_chart_values(trace.theta[:, m])])
 

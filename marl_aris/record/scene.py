@@ -19,12 +19,14 @@ path                          archetype       content
 ``world/obstacles``           Cylinders3D     obstacle bodies of height H_O (O > 0)
 ``world/obstacles/forbidden`` LineStrips3D    forbidden disk of radius d_min at the flight
                                               altitude H_R, where it constrains the UAVs
+``world/buildings``           Boxes3D         the city's buildings (B > 0), darker where they
+                                              reach the flight altitude (no-fly)
 ============================= =============== ==================================================
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import rerun as rr
@@ -54,6 +56,9 @@ class Scene:
         noma: the BSs split their power (``system.access: noma``); with OMA no lambda is logged.
         users_move: users move (``scenario.user_mobility``): they are logged per slot with
             trails (:func:`~marl_aris.record.episode.log_episode`), ``user_xyz`` is their start.
+        buildings: ``[B, 5]`` (x, y, width, depth, height) of every building, metres.
+        blockage: buildings block the RIS hops (``channel.blockage``): blocked hops are drawn
+            per slot (:func:`~marl_aris.record.episode.log_episode`).
     """
 
     area_m: float
@@ -71,6 +76,8 @@ class Scene:
     ris: bool = True
     noma: bool = True
     users_move: bool = False
+    buildings: np.ndarray = field(default_factory=lambda: np.zeros((0, 5)))
+    blockage: bool = False
 
     @property
     def num_uavs(self) -> int:
@@ -105,6 +112,7 @@ def scenes_from_sim(sim: BatchedSimulator) -> list[Scene]:
     users = sim.user_xy.detach().cpu().double().numpy()
     obstacles = sim.obstacles_xy.detach().cpu().double().numpy()
     starts = sim.uav_start_xy.detach().cpu().double().numpy()
+    boxes = sim.boxes.detach().cpu().double().numpy()
     return [
         Scene(
             area_m=lay.area_m,
@@ -122,6 +130,8 @@ def scenes_from_sim(sim: BatchedSimulator) -> list[Scene]:
             ris=sim.use_ris,
             noma=sim.cfg.system.access == "noma",
             users_move=sim.mobile,
+            buildings=buildings_of(boxes[j]),
+            blockage=sim.blockage,
         )
         for j in range(sim.num_envs)
     ]
@@ -130,6 +140,14 @@ def scenes_from_sim(sim: BatchedSimulator) -> list[Scene]:
 # ---------------------------------------------------------------------------------------------
 # pure helpers
 # ---------------------------------------------------------------------------------------------
+
+
+def buildings_of(boxes: np.ndarray) -> np.ndarray:
+    """``[B', 5]`` (x, y, width, depth, height) of the real buildings among the simulator's
+    boxes ``[B, 6]`` (x0, y0, 0, x1, y1, height; padding has no volume)."""
+    real = boxes[(boxes[:, 3] > boxes[:, 0]) & (boxes[:, 5] > 0)]
+    size = real[:, 3:5] - real[:, 0:2]
+    return np.concatenate([real[:, 0:2] + size / 2, size, real[:, 5:6]], axis=1)
 
 
 def _lift(xy: np.ndarray, z: float) -> np.ndarray:
@@ -199,3 +217,11 @@ def log_scene(rec: rr.RecordingStream, scene: Scene) -> None:
         rec.log("world/obstacles/forbidden", rr.LineStrips3D(
             circles(scene.obstacles_xy, scene.forbidden_radius_m, scene.uav_height_m),
             colors=style.FORBIDDEN_COLOR, radii=style.OUTLINE_RADIUS_M), static=True)
+    b = scene.buildings
+    if len(b):
+        no_fly = b[:, 4:5] >= scene.uav_height_m
+        rec.log("world/buildings", rr.Boxes3D(
+            centers=np.concatenate([b[:, :2], b[:, 4:5] / 2], 1),
+            half_sizes=np.concatenate([b[:, 2:4], b[:, 4:5]], 1) / 2,
+            colors=np.where(no_fly, style.NO_FLY_BUILDING_COLOR, style.BUILDING_COLOR)
+            .astype(np.uint8), fill_mode="solid"), static=True)

@@ -33,6 +33,12 @@ UAV_VIOLATION_COLOR = (239, 41, 41)
 """an ARIS whose move was cancelled in this slot, xi_m = 1 (scarlet red 1)"""
 TRAIL_COLOR = (173, 127, 168)
 """ARIS trajectory trail (plum 1)"""
+BUILDING_COLOR = (211, 215, 207)
+"""buildings below the flight altitude (aluminium 1)"""
+NO_FLY_BUILDING_COLOR = (85, 87, 83)
+"""buildings at or above the flight altitude, which the UAVs must fly around (aluminium 5)"""
+BLOCKED_COLOR = (46, 52, 54)
+"""a RIS hop blocked by a building in this slot (aluminium 6)"""
 
 RATE_COLOR_STOPS = np.array([(204, 0, 0), (237, 212, 0), (78, 154, 6)], dtype=np.float64)
 """``[3, 3]`` link colours at rate 0, half of full scale and full scale: red, yellow, green"""
@@ -57,6 +63,8 @@ OUTLINE_RADIUS_M = 0.2
 """line radius of the area outline, masts, cell disks and forbidden disks"""
 LINK_RADIUS_M = 0.15
 """line radius of a BS -> ARIS -> user link"""
+BLOCKED_RADIUS_M = 0.4
+"""line radius of a blocked hop (drawn over the link, thicker, so that it hides it)"""
 TRAIL_RADIUS_M = 0.3
 """line radius of the trajectory trail"""
 CIRCLE_SEGMENTS = 64

@@ -140,6 +140,9 @@ class StepOutput:
         lam: ``[N, I]``, lambdas applied (0 for BSs outside every cluster).
         t: ``[N]`` long, slots elapsed in the episode after this one.
         truncated: ``[N]`` bool, the episode reached T slots.
+        blocked_br: ``[N, I, M]`` bool, BS -> ARIS hops blocked by a building in this slot
+            (:attr:`SlotChannels.blocked_br`; all False without ``channel.blockage``).
+        blocked_ru: ``[N, M, U]`` bool, ARIS -> user hops blocked in this slot (likewise).
         channels: the slot's :class:`SlotChannels`.
     """
 
@@ -155,6 +158,8 @@ class StepOutput:
     lam: torch.Tensor
     t: torch.Tensor
     truncated: torch.Tensor
+    blocked_br: torch.Tensor
+    blocked_ru: torch.Tensor
     channels: SlotChannels
 
 
@@ -655,7 +660,17 @@ class BatchedSimulator:
             safety_violation=self._violated, sic_ok=sic_ok, uav_xy=self.uav_xy, user_xy=self.user_xy,
             theta=theta,
             lam=lam, t=self.t, truncated=self.t >= self.T, channels=channels,
+            **self._blocked_masks(channels),
         )
+
+    def _blocked_masks(self, channels: SlotChannels) -> dict[str, torch.Tensor]:
+        """The slot's ``blocked_br`` / ``blocked_ru`` for :class:`StepOutput` (fresh all-False
+        tensors where nothing was tested)."""
+        if channels.blocked_br is not None:
+            return {"blocked_br": channels.blocked_br, "blocked_ru": channels.blocked_ru}
+        N, dev = self.num_envs, self.device
+        return {"blocked_br": torch.zeros(N, self.I, self.M, dtype=torch.bool, device=dev),
+                "blocked_ru": torch.zeros(N, self.M, self.U, dtype=torch.bool, device=dev)}
 
     # ---------------------------------------------------------------------------------------
     # CSI-aware helpers (closed-form phases, nearest edge user)
