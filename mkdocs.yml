@@ -48,6 +48,7 @@ nav:
       - Imperfect CSI, moving users, layouts, robustness: beyond-paper.md
       - Robustness summary (quick): beyond/robustness_quick.md
       - Layouts summary (quick): beyond/layouts_quick.md
+  - "Cities: urban blockage": urban.md
   - Sweeps: sweeps.md
   - Playback in rerun: playback.md
   - Use with other libraries: libraries.md

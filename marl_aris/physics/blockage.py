@@ -74,8 +74,8 @@ def segments_blocked(p0: torch.Tensor, p1: torch.Tensor, boxes: torch.Tensor) ->
         p0: ``[N, S, 3]`` float, first end of every segment (metres).
         p1: ``[N, S, 3]`` float, second end.
         boxes: ``[N, B, 6]`` float, (x0, y0, z0, x1, y1, z1) of every box of each environment
-            (:func:`boxes_from_buildings`); a box of zero volume (:func:`pad_boxes`) never
-            blocks.
+            (:func:`boxes_from_buildings`), standing on the ground (z0 = 0, which the test
+            assumes); a box of zero volume (:func:`pad_boxes`) never blocks.
 
     Returns:
         ``[N, S]`` bool, True where the segment is blocked by at least one box.
@@ -84,16 +84,22 @@ def segments_blocked(p0: torch.Tensor, p1: torch.Tensor, boxes: torch.Tensor) ->
     d = torch.where(d == 0, torch.full_like(d, STILL_EPS), d)
     inv = d.reciprocal().unsqueeze(2)  # [N, S, 1, 3]
     o = p0.unsqueeze(2)
-    t_in = t_out = None
+    bounds = boxes.transpose(1, 2).contiguous().unsqueeze(1)  # [N, 1, 6, B], one row per bound
+    shape = (*p0.shape[:2], boxes.shape[1])  # [N, S, B]: five buffers, reused on every axis
+    t_in, t_out, t1, t2, t3 = (p0.new_empty(shape) for _ in range(5))
     for a in range(3):
         inv_a, o_a = inv[..., a], o[..., a]  # [N, S, 1]
-        t1 = (boxes[:, None, :, a] - o_a).mul_(inv_a)  # [N, S, B]
-        t2 = (boxes[:, None, :, a + 3] - o_a).mul_(inv_a)
-        far = torch.maximum(t1, t2)
-        near = torch.minimum(t1, t2, out=t1)
-        if t_in is None:
-            t_in, t_out = near.clamp_min_(0.0), far.clamp_max_(1.0)
+        if a == 2:  # every box stands on the ground, z0 = 0: one time per segment
+            lo_t = -o_a * inv_a  # [N, S, 1]
         else:
+            lo_t = torch.sub(bounds[:, :, a], o_a, out=t1).mul_(inv_a)
+        hi_t = torch.sub(bounds[:, :, a + 3], o_a, out=t2).mul_(inv_a)
+        if a == 0:
+            torch.minimum(lo_t, hi_t, out=t_in).clamp_min_(0.0)
+            torch.maximum(lo_t, hi_t, out=t_out).clamp_max_(1.0)
+        else:
+            far = torch.maximum(lo_t, hi_t, out=t3)
+            near = torch.minimum(lo_t, hi_t, out=t2)
             torch.maximum(t_in, near, out=t_in)
             torch.minimum(t_out, far, out=t_out)
     return (t_in < t_out).any(-1)
