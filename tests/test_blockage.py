@@ -178,6 +178,8 @@ def test_imperfect_csi_and_moving_users_work_with_blockage():
         torch.testing.assert_close(out.channels.blocked_ru,
                                    sim.blocked_hops(out.uav_xy)[..., sim.I:])
         seen.append(out.channels.blocked_ru[..., 2])
+        # a walking user never enters a footprint
+        assert (footprint_clearance2(out.user_xy, sim.boxes) > 0).all()
     assert torch.stack(seen).any()
 
 

@@ -225,12 +225,14 @@ def in_user_region(xy: torch.Tensor, bs_xy: torch.Tensor, home_xy: torch.Tensor,
 
 
 def move_users(xy: torch.Tensor, heading: torch.Tensor, step_m: float, bs_xy: torch.Tensor,
-               home_xy: torch.Tensor, radius_m: float, half_area_m: float) -> torch.Tensor:
+               home_xy: torch.Tensor, radius_m: float, half_area_m: float,
+               buildings: torch.Tensor | None = None) -> torch.Tensor:
     """One slot of the ``random_walk`` user mobility (``scenario.user_mobility``).
 
     Every user steps ``step_m = user_speed_mps * slot_duration_s`` metres along its heading; a
-    step that would leave the user's region (:func:`in_user_region`) is cancelled and the user
-    waits that slot, so centre users stay in their cell and edge users outside every cell.
+    step that would leave the user's region (:func:`in_user_region`) or enter a building's
+    footprint is cancelled and the user waits that slot, so centre users stay in their cell,
+    edge users outside every cell, and every user in the streets.
 
     Args:
         xy: ``[N, U, 2]`` float, user positions in metres (centre users c0.., then edge users).
@@ -238,10 +240,14 @@ def move_users(xy: torch.Tensor, heading: torch.Tensor, step_m: float, bs_xy: to
         step_m: metres per slot.
         bs_xy: ``[N, I, 2]`` BS positions; home_xy: ``[N, U, 2]`` the users' start positions.
         radius_m: r, cell radius; half_area_m: L/2.
+        buildings: ``[N, B, 6]`` float boxes (:func:`~marl_aris.physics.blockage.boxes_from_buildings`);
+            None: no buildings.
 
     Returns:
         ``[N, U, 2]`` the new positions.
     """
     proposed = xy + step_m * heading
     ok = in_user_region(proposed, bs_xy, home_xy, radius_m, half_area_m)
+    if buildings is not None and buildings.shape[1]:
+        ok &= (footprint_clearance2(proposed, buildings) > 0).all(-1)
     return torch.where(ok.unsqueeze(-1), proposed, xy)

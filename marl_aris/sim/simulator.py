@@ -8,9 +8,12 @@ run on it, so there is one implementation of the system model.
 
 A slot, in order (paper Algorithm 1, lines 5-10):
 
-1. each UAV moves (an illegal move is cancelled and flagged, xi_m = 1); with
+1. each UAV moves (an illegal move, e.g. into a building at or above the flight altitude, is
+   cancelled and flagged, xi_m = 1); with
    ``scenario.user_mobility`` every user moves too (:func:`~marl_aris.physics.mobility.move_users`);
-2. the slot's channels are drawn at the new positions (i.i.d. fading, eqs. 1-2), and, with
+2. the slot's channels are drawn at the new positions (i.i.d. fading, eqs. 1-2; with
+   ``channel.blockage`` every RIS hop is first tested against the buildings, and a blocked one is
+   Rayleigh with the NLoS excess loss, :mod:`marl_aris.physics.blockage`), and, with
    ``channel.csi_nmse_db``, their estimate (:mod:`marl_aris.physics.csi`);
 3. the RIS phases are set (agent, random or CSI-aware co-phasing; optional quantisation);
 4. rates (eqs. 5-9), reward (eq. 12), flags; the slot counter advances, truncation at T.
@@ -473,7 +476,8 @@ class BatchedSimulator:
         if self.mobile:
             heading = random_headings(self.user_noise.next()[0])
             self.user_xy = move_users(self.user_xy, heading, self.user_step_m, self.bs_xy,
-                                      self.user_home_xy, sc.cell_radius_m, self.half_area_m)
+                                      self.user_home_xy, sc.cell_radius_m, self.half_area_m,
+                                      self.boxes)
             self._user_geometry(slice(None))
         self.uav_xy, self._violated = apply_moves(
             self.uav_xy, move, sc.step_m, self.layout.area_m / 2.0, self.obstacles_xy,
