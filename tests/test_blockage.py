@@ -224,3 +224,9 @@ def test_resampled_cities_differ_per_environment_and_fit_the_capacity():
     assert real.sum(1).min() > 10 and not torch.equal(sim.boxes[0], sim.boxes[1])
     out = sim.step(sim.hover(), sim.cophase, sim.lambda_search)
     assert out.channels.blocked_ru.any() and not out.channels.blocked_ru.all()
+
+
+def test_a_city_too_large_is_a_config_error():
+    with pytest.raises(ConfigError, match="scenario.city 'suburban' over a 20000 m area"):
+        build_layout(load_config("configs/default.yaml", {"scenario.city": "suburban",
+                                                          "scenario.area_m": 20000.0}).scenario)

@@ -67,6 +67,9 @@ CITIES = {
 
 BUILDING_FIELDS = 5
 """(x, y, width, depth, height) per building"""
+MAX_BUILDINGS = 20_000
+"""most buildings a city may hold (every slot tests every hop against every building: a city of
+20,000 is a 7 km suburban square, far beyond the cells of tens to hundreds of metres here)"""
 
 
 def grid_count(params: CityParams, area_m: float) -> int:
@@ -141,8 +144,16 @@ def city_buildings(city: str, given: list[list[float]] | None, area_m: float,
     """The buildings of a layout: ``given`` when set, else a city of environment ``city`` drawn
     over the area without the buildings that :func:`conflicts` names; ``[0, 5]`` for ``none``."""
     if given is not None:
-        return given_buildings(given)
+        out = given_buildings(given)
+        if len(out) > MAX_BUILDINGS:
+            raise ConfigError(f"scenario.buildings: {len(out):,} buildings, more than "
+                              f"{MAX_BUILDINGS:,}")
+        return out
     if city == "none":
         return np.zeros((0, BUILDING_FIELDS))
+    if grid_count(CITIES[city], area_m) > MAX_BUILDINGS:
+        raise ConfigError(f"scenario.city {city!r} over a {area_m:g} m area holds up to "
+                          f"{grid_count(CITIES[city], area_m):,} buildings, more than "
+                          f"{MAX_BUILDINGS:,}; use a smaller area")
     drawn = draw_city(CITIES[city], area_m, rng)
     return drawn[~conflicts(drawn, sites_xy, uav_xy, uav_height_m, forbidden_radius_m)]

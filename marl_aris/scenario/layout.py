@@ -14,7 +14,7 @@ from functools import cached_property
 import numpy as np
 
 from marl_aris.errors import ConfigError
-from marl_aris.scenario.city import conflicts
+from marl_aris.scenario.city import conflicts, footprint_distance
 
 
 @dataclass(frozen=True, eq=False)
@@ -172,19 +172,22 @@ class Layout:
     def _check_buildings(self) -> None:
         """No building stands on a user or a BS, and none at or above the UAV altitude comes within
         d_min of a UAV start (:func:`~marl_aris.scenario.city.conflicts`)."""
-        sites = [("user " + n, p) for n, p in zip(self.user_names, self.user_xy)]
-        sites += [(f"BS {i}", p) for i, p in enumerate(self.bs_xy)]
-        for b, row in enumerate(self.buildings):
-            one = row[None]
-            for name, p in sites:
-                if conflicts(one, p[None], np.zeros((0, 2)), self.uav_height_m, 0.0)[0]:
-                    raise ConfigError(f"scenario.buildings[{b}] = {_fmt(row)} stands on {name} at "
-                                      f"{_fmt(p)}: users and BSs stand in the streets")
-            if conflicts(one, np.zeros((0, 2)), self.uav_start_xy, self.uav_height_m,
-                         self.forbidden_radius_m)[0]:
-                raise ConfigError(f"scenario.buildings[{b}] = {_fmt(row)} rises to the UAV "
-                                  f"altitude within d_min = {self.forbidden_radius_m:g} m of a "
-                                  "UAV start")
+        if not self.num_buildings:
+            return
+        sites = np.concatenate([self.user_xy, self.bs_xy])
+        names = ["user " + n for n in self.user_names] + [f"BS {i}" for i in range(self.num_cells)]
+        on_site = conflicts(self.buildings, sites, np.zeros((0, 2)), self.uav_height_m, 0.0)
+        near_start = conflicts(self.buildings, np.zeros((0, 2)), self.uav_start_xy,
+                               self.uav_height_m, self.forbidden_radius_m)
+        for b in np.flatnonzero(on_site | near_start)[:1]:  # name the first offender
+            row = self.buildings[b]
+            if on_site[b]:
+                j = int(np.argmin(footprint_distance(row[None], sites)[0]))
+                raise ConfigError(f"scenario.buildings[{b}] = {_fmt(row)} stands on {names[j]} at "
+                                  f"{_fmt(sites[j])}: users and BSs stand in the streets")
+            raise ConfigError(f"scenario.buildings[{b}] = {_fmt(row)} rises to the UAV altitude "
+                              f"within d_min = {self.forbidden_radius_m:g} m of a UAV start")
+
 
 def check_clusters(clusters, num_cells: int) -> None:
     """Raise a ConfigError unless every cluster is a non-empty list of distinct BS indices in
