@@ -230,3 +230,14 @@ def test_a_city_too_large_is_a_config_error():
     with pytest.raises(ConfigError, match="scenario.city 'suburban' over a 20000 m area"):
         build_layout(load_config("configs/default.yaml", {"scenario.city": "suburban",
                                                           "scenario.area_m": 20000.0}).scenario)
+
+
+@pytest.mark.parametrize("urban, base", [("configs/urban.yaml", "configs/default.yaml"),
+                                         ("configs/urban_hex8_uav3.yaml", "configs/hex8_uav3.yaml")])
+def test_urban_configs_are_their_base_in_an_urban_city(urban, base):
+    from marl_aris.config.loader import config_to_dict
+
+    got, want = config_to_dict(load_config(urban)), config_to_dict(load_config(base))
+    diff = {f"{s}.{k}": v for s in got for k, v in got[s].items() if want[s][k] != v}
+    assert diff == {"scenario.city": "urban", "scenario.resample_layout": True,
+                    "channel.blockage": True}
