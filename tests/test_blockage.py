@@ -241,3 +241,8 @@ def test_urban_configs_are_their_base_in_an_urban_city(urban, base):
     diff = {f"{s}.{k}": v for s in got for k, v in got[s].items() if want[s][k] != v}
     assert diff == {"scenario.city": "urban", "scenario.resample_layout": True,
                     "channel.blockage": True}
+
+
+def test_buildings_far_beyond_any_cell_are_refused():
+    with pytest.raises(ConfigError, match=r"scenario.buildings\[0\]: must be within"):
+        load_config(None, {**URBAN, "scenario.buildings": [[1e300, 0, 4, 4, 10]]})

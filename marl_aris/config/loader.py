@@ -485,7 +485,9 @@ def validate(cfg: Config) -> None:
         _require(MIN_CSI_NMSE_DB <= c.csi_nmse_db <= 0.0, "channel.csi_nmse_db",
                  f"in [{MIN_CSI_NMSE_DB:g}, 0] dB or null (perfect CSI)", c.csi_nmse_db)
     if s.buildings is not None:
-        given_buildings(s.buildings)
+        for j, b in enumerate(given_buildings(s.buildings)):
+            _require(bool((abs(b) <= MAX_LENGTH_M).all()), f"scenario.buildings[{j}]",
+                     f"within +-{MAX_LENGTH_M:g} m", b.tolist())
     if c.nlos_excess_db is not None:
         _require(0.0 <= c.nlos_excess_db <= MAX_NLOS_EXCESS_DB, "channel.nlos_excess_db",
                  f"in [0, {MAX_NLOS_EXCESS_DB:g}] dB or null (the city's)", c.nlos_excess_db)
