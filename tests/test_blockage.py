@@ -246,3 +246,18 @@ def test_urban_configs_are_their_base_in_an_urban_city(urban, base):
 def test_buildings_far_beyond_any_cell_are_refused():
     with pytest.raises(ConfigError, match=r"scenario.buildings\[0\]: must be within"):
         load_config(None, {**URBAN, "scenario.buildings": [[1e300, 0, 4, 4, 10]]})
+
+
+def test_top_down_frames_draw_the_footprints():
+    from marl_aris.record import style
+    from marl_aris.record.frame import FrameRenderer
+
+    cfg = load_config(None, {**URBAN, "scenario.buildings": [WALL, [-50.0, 60.0, 8.0, 8.0, 70.0]]})
+    sim = BatchedSimulator(cfg, 1, seed=0)
+    renderer = FrameRenderer(sim)
+    renderer.reset()
+    image = renderer.frame()
+    for (x, y, *_), color in [(WALL, style.BUILDING_COLOR),
+                              ([-50.0, 60.0], style.NO_FLY_BUILDING_COLOR)]:
+        col, row = np.rint(renderer._canvas.to_px(np.array([x + 1.5, y - 1.5]))).astype(int)
+        assert tuple(image[row, col]) == color

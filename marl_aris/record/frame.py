@@ -4,7 +4,8 @@ A frame looks straight down on the area A = [-L/2, L/2]^2 (x to the right, y up,
 linearly onto :data:`~marl_aris.record.style.FRAME_SIZE_PX` pixels less a margin), with the
 colours of the rerun recordings (:mod:`marl_aris.record.style`). Layers, bottom to top:
 
-* static, drawn once per episode (:meth:`FrameRenderer.reset`): the area, the cell disks of
+* static, drawn once per episode (:meth:`FrameRenderer.reset`): the area, the buildings'
+  footprints (darker where they reach the flight altitude), the cell disks of
   radius r, the obstacle bodies with their forbidden disks of radius d_min, the BSs (squares)
   and the standing users (centre users green, edge users orange);
 * per frame: the links BS -> ARIS -> user of every served pair, coloured by the user's rate in
@@ -118,6 +119,7 @@ def static_layers(canvas: Canvas, scene: Scene) -> None:
     (c0, r0), (c1, r1) = np.rint(corners.min(0)).astype(int), np.rint(corners.max(0)).astype(int)
     canvas.image[r0:r1 + 1, c0:c1 + 1] = style.FRAME_AREA_FILL
     canvas.polyline(corners, style.AREA_COLOR, closed=True)
+    footprints(canvas, scene)
     bs_px = canvas.to_px(scene.bs_xyz[:, :2])
     canvas.rings(bs_px, scene.cell_radius_m * canvas.scale, style.CELL_COLOR)
     if len(scene.obstacles_xy):
@@ -128,6 +130,20 @@ def static_layers(canvas: Canvas, scene: Scene) -> None:
     canvas.points(bs_px, style.BS_COLOR, style.BS_MARKER_PX, square=True)
     if not scene.users_move:
         users(canvas, scene, scene.user_xyz[:, :2])
+
+
+def footprints(canvas: Canvas, scene: Scene) -> None:
+    """Fill every building's footprint, in the no-fly colour where it reaches the flight
+    altitude (once per episode: one slice per building)."""
+    b = scene.buildings
+    if not len(b):
+        return
+    lo = np.rint(canvas.to_px(b[:, :2] + b[:, 2:4] * [-0.5, 0.5])).astype(int)  # top left
+    hi = np.rint(canvas.to_px(b[:, :2] + b[:, 2:4] * [0.5, -0.5])).astype(int)  # bottom right
+    lo, hi = lo.clip(0, canvas.size), hi.clip(0, canvas.size - 1)
+    for (c0, r0), (c1, r1), h in zip(lo, hi, b[:, 4]):
+        color = style.NO_FLY_BUILDING_COLOR if h >= scene.uav_height_m else style.BUILDING_COLOR
+        canvas.image[r0:r1 + 1, c0:c1 + 1] = color
 
 
 def users(canvas: Canvas, scene: Scene, user_xy: np.ndarray) -> None:
