@@ -1,0 +1,13 @@
+# The paper point (configs/default.yaml: the paper's scenario, the marl_aris learner) in an
+# ITU-R P.1410 urban city (alpha 0.3, beta 500 /km^2, gamma 15 m: marl_aris/scenario/city.py) whose
+# buildings block the RIS hops (channel.blockage: a blocked hop Rayleigh with 20 dB NLoS excess loss,
+# Al-Hourani 2014). resample_layout: a new city (and users, obstacles) every episode, so that a
+# policy cannot memorise one map; the one-city variant (the radio map learned from experience, no
+# 3-D map) is `--set scenario.resample_layout=false`. docs/urban.md.
+# Evaluate: `marl-aris evaluate configs/urban.yaml --policy los`.
+extends: default.yaml
+scenario:
+  resample_layout: true      # urban: a new city every episode (false: one city, learned from experience)
+  city: urban                # urban: ITU-R P.1410 (0.3, 500, 15) buildings, none on a user or BS
+channel:
+  blockage: true             # urban: buildings block the BS -> ARIS and ARIS -> user hops
