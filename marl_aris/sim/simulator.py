@@ -71,6 +71,7 @@ from marl_aris.physics.ris import (
     los_cophase,
     quantize_phase,
     reflected_channel,
+    reflected_rate_blocks,
     reflection,
 )
 from marl_aris.physics.units import db_to_linear, noise_power_dbm, transmit_snr
@@ -167,6 +168,10 @@ class StepOutput:
     channels: SlotChannels
 
 
+RIS_CHUNK_BYTES = 2**21
+"""bytes of the RIS sum's operands (``[n, I + U, M K]`` complex) per chunk of environments: 2 MiB,
+about a core's L2 cache; at hex-16/4 the sum costs ~2x more per environment at N = 512 unchunked
+than at N = 16-64 (measured on the 2-core development machine)"""
 
 
 AUX_STREAMS = ("csi", "users")
@@ -248,6 +253,9 @@ class BatchedSimulator:
             dtype=self.dtype, device=dev,
         )
         self._weights = cluster_weights(self.membership, self.dtype)
+        operand_bytes = (self.I + self.U) * self.M * self.K * self.cdtype.itemsize
+        self._ris_chunk = max(RIS_CHUNK_BYTES // operand_bytes, 1)
+        """environments per chunk of the RIS sum (:data:`RIS_CHUNK_BYTES`)"""
         self.lambda_search = LambdaSearch(
             self.membership, self.rate_min, cfg.baseline.lam_grid_step, self.inv_rho,
             sy.enforce_sic,
@@ -585,20 +593,48 @@ class BatchedSimulator:
         """Effective gains ``|H|^2`` and interference gains ``|G|^2``, both ``[N, I, U]``.
 
         ``H_iu = h_iu + sum_m h_mu^T Theta_m h_im`` (eq. 4); G = h (direct links only, as in the
-        paper) or G = H with ``interference_via_ris``.
+        paper) or G = H with ``interference_via_ris``. With G = h the rates read H only from each
+        centre user's own BS and at the edge users, so only those blocks get the reflected part
+        (:func:`~marl_aris.physics.ris.reflected_rate_blocks`): the other entries of the centre
+        users' columns of ``|H|^2`` are the direct gains there (equal to ``|G|^2``). With
+        ``system.interference_radius_m`` the links of :meth:`beyond_radius` are 0 in both.
         """
         h = channels.h_direct
+        via_ris = self.cfg.system.interference_via_ris
         if self.use_ris and channels.cascaded is not None:  # an estimate
             H = h + reflected_from_cascaded(channels.cascaded, reflection(theta))
         elif self.use_ris:
-            H = h + reflected_channel(channels.g_br, channels.scale_br, channels.g_ru,
-                                      channels.scale_ru, reflection(theta))
+            H = h.clone()
+            s = reflection(theta)
+            step = self._ris_chunk
+            for a in range(0, self.num_envs, step):  # chunks of envs whose operands stay in cache
+                hops = [x.narrow(0, a, min(step, self.num_envs - a))
+                        for x in (channels.g_br, channels.scale_br, channels.g_ru,
+                                  channels.scale_ru, s)]
+                Hc = H.narrow(0, a, hops[0].shape[0])
+                if via_ris:
+                    Hc.add_(reflected_channel(*hops))
+                else:  # only the blocks the rates read (see the docstring)
+                    own, edge = reflected_rate_blocks(*hops)
+                    Hc.narrow(2, self.I, self.F).add_(edge)
+                    Hc.narrow(2, 0, self.I).diagonal(dim1=1, dim2=2).add_(own)
         else:
             H = h
         gain = _abs2(H)
-        if self.cfg.system.interference_via_ris:
-            return gain, gain
-        return gain, _abs2(h)
+        gain_int = gain if via_ris else _abs2(h)
+        radius = self.cfg.system.interference_radius_m
+        if radius is not None:  # opt-in locality: far BSs do not interfere
+            far = self.beyond_radius(radius)
+            gain = gain.masked_fill(far, 0.0)
+            gain_int = gain if via_ris else gain_int.masked_fill(far, 0.0)
+        return gain, gain_int
+
+    def beyond_radius(self, radius_m: float) -> torch.Tensor:
+        """``[N, I, U]`` bool: BS i is farther than ``radius_m`` (horizontal metres) from user u
+        at the current positions and does not serve it (:attr:`served`): the links
+        ``system.interference_radius_m`` drops."""
+        d2 = (self.bs_xy.unsqueeze(2) - self.user_xy.unsqueeze(1)).square().sum(-1)
+        return (d2 > radius_m * radius_m) & ~self.served
 
     def phases(self, channels: SlotChannels, theta: PhaseArg) -> torch.Tensor:
         """Step 3: the phases of the slot, ``[N, M, K]``, after ``phase_mode`` and quantisation."""
