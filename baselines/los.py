@@ -15,9 +15,8 @@ draw, so it is the reference a learned policy has to beat:
 * every clustered BS transmits with one constant lambda, chosen before evaluation by a search on
   other episodes (:func:`~marl_aris.task.los.search_lambdas`).
 
-The lambda search (its protocol and seeds) is the task's, :mod:`marl_aris.task.los`, shared with
-the learner's priors; it runs again at every ``reset`` (a fraction of a second at the paper size);
-nothing is cached.
+The lambda search (its protocol, seeds and on-disk cache) is the task's, :mod:`marl_aris.task.los`,
+shared with the learner's priors and lambda initialisation.
 """
 
 from __future__ import annotations

@@ -29,6 +29,9 @@ class SlotChannels:
             (:func:`~marl_aris.physics.fading.ris_link_geometry`; None without RIS). Positions
             only, no CSI: :meth:`BatchedSimulator.los_phases` reuses it.
         estimate: the slot's channel estimate (``channel.csi_nmse_db``), None with perfect CSI.
+        blocked_br: ``[N, I, M]`` bool, BS -> ARIS hops blocked by a building this slot
+            (``channel.blockage``; None without it or without RIS).
+        blocked_ru: ``[N, M, U]`` bool, ARIS -> user hops blocked this slot (likewise).
     """
 
     uav_xy: torch.Tensor
@@ -41,6 +44,8 @@ class SlotChannels:
     cascaded: torch.Tensor | None = None
     link_geometry: tuple[torch.Tensor, torch.Tensor] | None = None
     estimate: SlotChannels | None = None
+    blocked_br: torch.Tensor | None = None
+    blocked_ru: torch.Tensor | None = None
 
     def csi(self) -> SlotChannels:
         """What CSI-aware methods see: the estimate with imperfect CSI, else these channels."""

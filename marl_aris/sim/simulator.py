@@ -8,9 +8,12 @@ run on it, so there is one implementation of the system model.
 
 A slot, in order (paper Algorithm 1, lines 5-10):
 
-1. each UAV moves (an illegal move is cancelled and flagged, xi_m = 1); with
+1. each UAV moves (an illegal move, e.g. into a building at or above the flight altitude, is
+   cancelled and flagged, xi_m = 1); with
    ``scenario.user_mobility`` every user moves too (:func:`~marl_aris.physics.mobility.move_users`);
-2. the slot's channels are drawn at the new positions (i.i.d. fading, eqs. 1-2), and, with
+2. the slot's channels are drawn at the new positions (i.i.d. fading, eqs. 1-2; with
+   ``channel.blockage`` every RIS hop is first tested against the buildings, and a blocked one is
+   Rayleigh with the NLoS excess loss, :mod:`marl_aris.physics.blockage`), and, with
    ``channel.csi_nmse_db``, their estimate (:mod:`marl_aris.physics.csi`);
 3. the RIS phases are set (agent, random or CSI-aware co-phasing; optional quantisation);
 4. rates (eqs. 5-9), reward (eq. 12), flags; the slot counter advances, truncation at T.
@@ -33,6 +36,12 @@ import torch
 
 from marl_aris.config.schema import Config
 from marl_aris.device import torch_device
+from marl_aris.physics.blockage import (
+    NLOS_EXCESS_DB,
+    boxes_from_buildings,
+    pad_boxes,
+    segments_blocked,
+)
 from marl_aris.physics.csi import (
     cascaded_channel,
     cascaded_power,
@@ -61,11 +70,13 @@ from marl_aris.physics.ris import (
     los_cophase,
     quantize_phase,
     reflected_channel,
+    reflected_rate_blocks,
     reflection,
     wrap_phase,
 )
 from marl_aris.physics.units import db_to_linear, noise_power_dbm, transmit_snr
 from marl_aris.scenario.build import build_layout
+from marl_aris.scenario.city import CITIES, grid_count
 from marl_aris.scenario.layout import Layout
 from marl_aris.seeding import CSI_STREAM, USER_STREAM, env_seeds, layout_rng, stream_seed
 from marl_aris.sim.action import Action, LamArg, LosResidual, PhaseArg
@@ -91,6 +102,9 @@ class StepOutput:
         lam: ``[N, I]``, lambdas applied (0 for BSs outside every cluster).
         t: ``[N]`` long, slots elapsed in the episode after this one.
         truncated: ``[N]`` bool, the episode reached T slots.
+        blocked_br: ``[N, I, M]`` bool, BS -> ARIS hops blocked by a building in this slot
+            (:attr:`SlotChannels.blocked_br`; all False without ``channel.blockage``).
+        blocked_ru: ``[N, M, U]`` bool, ARIS -> user hops blocked in this slot (likewise).
         channels: the slot's :class:`SlotChannels`.
     """
 
@@ -106,9 +120,15 @@ class StepOutput:
     lam: torch.Tensor
     t: torch.Tensor
     truncated: torch.Tensor
+    blocked_br: torch.Tensor
+    blocked_ru: torch.Tensor
     channels: SlotChannels
 
 
+RIS_CHUNK_BYTES = 2**21
+"""bytes of the RIS sum's operands (``[n, I + U, M K]`` complex) per chunk of environments: 2 MiB,
+about a core's L2 cache; at hex-16/4 the sum costs ~2x more per environment at N = 512 unchunked
+than at N = 16-64 (measured on the 2-core development machine)"""
 
 
 AUX_STREAMS = ("csi", "users")
@@ -193,6 +213,9 @@ class BatchedSimulator:
             dtype=self.dtype, device=dev,
         )
         self._weights = cluster_weights(self.membership, self.dtype)
+        operand_bytes = (self.I + self.U) * self.M * self.K * self.cdtype.itemsize
+        self._ris_chunk = max(RIS_CHUNK_BYTES // operand_bytes, 1)
+        """environments per chunk of the RIS sum (:data:`RIS_CHUNK_BYTES`)"""
         self.lambda_search = LambdaSearch(
             self.membership, self.rate_min, cfg.baseline.lam_grid_step, self.inv_rho,
             sy.enforce_sic,
@@ -209,6 +232,15 @@ class BatchedSimulator:
         self.user_home_xy = torch.empty(N, self.U, 2, dtype=self.dtype, device=dev)
         """``[N, U, 2]`` the layout's user positions (every episode starts there)"""
         self.obstacles_xy = torch.empty(N, self.O, 2, dtype=self.dtype, device=dev)
+        self.B = self._building_capacity()
+        self.boxes = torch.empty(N, self.B, 6, dtype=self.dtype, device=dev)
+        """``[N, B, 6]`` every building as a box (x0, y0, 0, x1, y1, height), metres, tallest
+        first, padded with zero-volume boxes (:func:`~marl_aris.physics.blockage.pad_boxes`)"""
+        self._z_low_bs = min(cfg.scenario.bs_height_m, cfg.scenario.uav_height_m)
+        self._B_above_bs = 0
+        self.no_fly = torch.empty(N, self.B, 6, dtype=self.dtype, device=dev)
+        """``[N, B, 6]`` the buildings at or above the UAV altitude H_R (the others padding):
+        their footprints plus d_min forbid flight (:func:`~marl_aris.physics.mobility.apply_moves`)"""
         self.uav_start_xy = torch.empty(N, self.M, 2, dtype=self.dtype, device=dev)
         self.edge_of_uav = torch.empty(N, self.M, dtype=torch.long, device=dev)
         """``[N, M]`` long: the edge user (index among the F) assigned to each UAV, one-to-one,
@@ -222,6 +254,14 @@ class BatchedSimulator:
         sc = cfg.scenario
         dz_far = [sc.uav_height_m - sc.bs_height_m] * self.I + [sc.uav_height_m] * self.U
         self._far_dz2 = torch.tensor(dz_far, dtype=self.dtype, device=dev).square()
+        # heights of the two ends of every hop, for the blockage test: ARIS, then BSs and users
+        self.blockage = ch.blockage and self.use_ris
+        self._far_z = torch.tensor([sc.bs_height_m] * self.I + [0.0] * self.U, dtype=self.dtype,
+                                   device=dev)
+        eta_db = ch.nlos_excess_db if ch.nlos_excess_db is not None else \
+            NLOS_EXCESS_DB.get(sc.city, 0.0)
+        self.nlos_loss = db_to_linear(-eta_db)
+        """eta_NLoS as a linear power factor <= 1 (``channel.nlos_excess_db`` or the city's)"""
         self._write_layout(lay, slice(None))
 
         # state
@@ -264,9 +304,28 @@ class BatchedSimulator:
         alpha[:, self.I:] = ch.alpha_edge_direct
         return alpha
 
+    def _building_capacity(self) -> int:
+        """B, the padded number of buildings per environment: the layout's, or with
+        ``resample_layout`` the most a city of its environment can hold over the area."""
+        sc = self.cfg.scenario
+        count = self.layout.num_buildings
+        if sc.resample_layout and sc.buildings is None and sc.city != "none":
+            count = max(count, grid_count(CITIES[sc.city], self.layout.area_m))
+        return count
+
     def _write_layout(self, lay: Layout, rows) -> None:
         """Copy a layout's positions into environment rows ``rows`` and refresh direct gains."""
         as_t = lambda a: torch.as_tensor(a, dtype=self.dtype, device=self.device)  # noqa: E731
+        if lay.num_buildings > self.B:
+            raise ValueError(f"a layout with {lay.num_buildings} buildings exceeds the "
+                             f"simulator's capacity B = {self.B}")
+        boxes = boxes_from_buildings(as_t(lay.buildings))
+        boxes = boxes[boxes[:, 5].argsort(descending=True)]  # tallest first
+        tall = boxes[:, 5] >= lay.uav_height_m
+        self.boxes[rows] = pad_boxes(boxes, self.B)
+        self.no_fly[rows] = pad_boxes(boxes[tall], self.B)
+        # a building no taller than both ends of a BS -> ARIS hop cannot block it
+        self._B_above_bs = int((self.boxes[..., 5] > self._z_low_bs).sum(1).max()) if self.B else 0
         self.bs_xy[rows] = as_t(lay.bs_xy)
         self.user_home_xy[rows] = as_t(lay.user_xy)
         self.user_xy[rows] = self.user_home_xy[rows]
@@ -376,11 +435,12 @@ class BatchedSimulator:
         if self.mobile:
             heading = random_headings(self.user_noise.next()[0])
             self.user_xy = move_users(self.user_xy, heading, self.user_step_m, self.bs_xy,
-                                      self.user_home_xy, sc.cell_radius_m, self.half_area_m)
+                                      self.user_home_xy, sc.cell_radius_m, self.half_area_m,
+                                      self.boxes)
             self._user_geometry(slice(None))
         self.uav_xy, self._violated = apply_moves(
             self.uav_xy, move, sc.step_m, self.layout.area_m / 2.0, self.obstacles_xy,
-            sc.forbidden_radius_m, sc.uav_separation_m,
+            sc.forbidden_radius_m, sc.uav_separation_m, self.no_fly,
         )
         return self.draw_channels(self.uav_xy)
 
@@ -407,16 +467,58 @@ class BatchedSimulator:
         a = steering_vector(sin_w, K)  # [N, M, I + U, K]
         g_br = normal.narrow(1, I * U, I * M * K).view(N, I, M, K)
         g_ru = normal.narrow(1, I * U + I * M * K, M * U * K).view(N, M, U, K)
-        g_br.add_(a.narrow(2, 0, I).transpose(1, 2), alpha=math.sqrt(self.kappa))
-        g_ru.add_(a.narrow(2, I, U), alpha=math.sqrt(self.kappa))
+        blocked = self.blocked_hops(uav_xy) if self.blockage else None  # [N, M, I + U]
+        if blocked is None:
+            g_br.add_(a.narrow(2, 0, I).transpose(1, 2), alpha=math.sqrt(self.kappa))
+            g_ru.add_(a.narrow(2, I, U), alpha=math.sqrt(self.kappa))
+        else:  # a blocked hop has no line-of-sight part (Rician -> Rayleigh)
+            coef = ((~blocked) * math.sqrt(self.kappa)).to(g_br.dtype).unsqueeze(-1)
+            g_br.addcmul_(a.narrow(2, 0, I).transpose(1, 2), coef.narrow(2, 0, I).transpose(1, 2))
+            g_ru.addcmul_(a.narrow(2, I, U), coef.narrow(2, I, U))
         d_br = d.narrow(2, 0, I).transpose(1, 2).contiguous()  # [N, I, M]
         d_ru = d.narrow(2, I, U).contiguous()  # [N, M, U]
         alpha = self.cfg.channel.alpha_ris
-        scale_br = rician_scale(self.rho0 * d_br.pow(-alpha), self.kappa)
-        scale_ru = rician_scale(self.rho0 * d_ru.pow(-alpha), self.kappa)
         phase = None if uniform is None else uniform.view(N, M, K)
+        if blocked is None:
+            scale_br = rician_scale(self.rho0 * d_br.pow(-alpha), self.kappa)
+            scale_ru = rician_scale(self.rho0 * d_ru.pow(-alpha), self.kappa)
+            return self._with_estimate(SlotChannels(uav_xy, h_direct, g_br, scale_br, g_ru,
+                                                    scale_ru, phase, link_geometry=(sin_w, d)))
+        # a blocked hop: Rayleigh of mean gain eta_NLoS rho0 d^-alpha (scale without 1 + kappa)
+        blocked_br = blocked.narrow(2, 0, I).transpose(1, 2)  # [N, I, M]
+        blocked_ru = blocked.narrow(2, I, U)  # [N, M, U]
+        scale_br = self._hop_scale(d_br, blocked_br)
+        scale_ru = self._hop_scale(d_ru, blocked_ru)
         return self._with_estimate(SlotChannels(uav_xy, h_direct, g_br, scale_br, g_ru, scale_ru,
-                                                phase, link_geometry=(sin_w, d)))
+                                                phase, link_geometry=(sin_w, d),
+                                                blocked_br=blocked_br, blocked_ru=blocked_ru))
+
+    def _hop_scale(self, d: torch.Tensor, blocked: torch.Tensor) -> torch.Tensor:
+        """Scales of RIS hops of length ``d`` metres: eq. 2's ``sqrt(rho0 d^-alpha / (1 +
+        kappa))`` in line of sight, ``sqrt(eta_NLoS rho0 d^-alpha)`` where ``blocked``
+        (:mod:`marl_aris.physics.blockage`)."""
+        gain = self.rho0 * d.pow(-self.cfg.channel.alpha_ris)
+        factor = torch.where(blocked, self.nlos_loss, 1.0 / (1.0 + self.kappa))
+        return (gain * factor).sqrt()
+
+    def blocked_hops(self, uav_xy: torch.Tensor) -> torch.Tensor:
+        """``[N, M, I + U]`` bool: which straight paths from every ARIS at ``uav_xy [N, M, 2]``
+        (altitude H_R) to every BS (at H_B) and then every user (at 0 m) pass through a building
+        (:func:`~marl_aris.physics.blockage.segments_blocked`, the users' current positions)."""
+        N, M = uav_xy.shape[:2]
+        E = self._far_xy.shape[1]
+        ris = torch.cat([uav_xy, uav_xy.new_full((N, M, 1), self.cfg.scenario.uav_height_m)], -1)
+        far = torch.cat([self._far_xy, self._far_z.expand(N, E).unsqueeze(-1)], -1)  # [N, E, 3]
+
+        def test(ends: slice, boxes: torch.Tensor) -> torch.Tensor:
+            n = ends.stop - ends.start
+            p0 = ris.unsqueeze(2).expand(N, M, n, 3).reshape(N, M * n, 3)
+            p1 = far[:, ends].unsqueeze(1).expand(N, M, n, 3).reshape(N, M * n, 3)
+            return segments_blocked(p0, p1, boxes).view(N, M, n)
+
+        # BS hops only against the buildings taller than their lower end (boxes tallest first)
+        return torch.cat([test(slice(0, self.I), self.boxes[:, :self._B_above_bs]),
+                          test(slice(self.I, E), self.boxes)], -1)
 
     def _with_estimate(self, channels: SlotChannels) -> SlotChannels:
         """``channels`` with their estimate attached (imperfect CSI only)."""
@@ -437,30 +539,64 @@ class BatchedSimulator:
             return SlotChannels(channels.uav_xy, h_direct, None, None, None, None,
                                 channels.uniform_phase)
         c = cascaded_channel(channels.g_br, channels.scale_br, channels.g_ru, channels.scale_ru)
-        power = cascaded_power(channels.scale_br, channels.scale_ru, self.kappa)
+        if channels.blocked_br is None:
+            power = cascaded_power(channels.scale_br, channels.scale_ru, self.kappa)
+        else:  # a blocked hop has no line-of-sight part: kappa = 0 there
+            power = cascaded_power(channels.scale_br, channels.scale_ru,
+                                   self.kappa * (~channels.blocked_br),
+                                   self.kappa * (~channels.blocked_ru))
         c_hat = estimate(c, power, e, w.narrow(1, I * U, M * I * U * K).view(N, M, I, U, K))
         return SlotChannels(channels.uav_xy, h_direct, None, None, None, None,
                             channels.uniform_phase, cascaded=c_hat,
-                            link_geometry=channels.link_geometry)
+                            link_geometry=channels.link_geometry, blocked_br=channels.blocked_br,
+                            blocked_ru=channels.blocked_ru)
 
     def gains(self, channels: SlotChannels, theta: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Effective gains ``|H|^2`` and interference gains ``|G|^2``, both ``[N, I, U]``.
 
         ``H_iu = h_iu + sum_m h_mu^T Theta_m h_im`` (eq. 4); G = h (direct links only, as in the
-        paper) or G = H with ``interference_via_ris``.
+        paper) or G = H with ``interference_via_ris``. With G = h the rates read H only from each
+        centre user's own BS and at the edge users, so only those blocks get the reflected part
+        (:func:`~marl_aris.physics.ris.reflected_rate_blocks`): the other entries of the centre
+        users' columns of ``|H|^2`` are the direct gains there (equal to ``|G|^2``). With
+        ``system.interference_radius_m`` the links of :meth:`beyond_radius` are 0 in both.
         """
         h = channels.h_direct
+        via_ris = self.cfg.system.interference_via_ris
         if self.use_ris and channels.cascaded is not None:  # an estimate
             H = h + reflected_from_cascaded(channels.cascaded, reflection(theta))
         elif self.use_ris:
-            H = h + reflected_channel(channels.g_br, channels.scale_br, channels.g_ru,
-                                      channels.scale_ru, reflection(theta))
+            H = h.clone()
+            s = reflection(theta)
+            step = self._ris_chunk
+            for a in range(0, self.num_envs, step):  # chunks of envs whose operands stay in cache
+                hops = [x.narrow(0, a, min(step, self.num_envs - a))
+                        for x in (channels.g_br, channels.scale_br, channels.g_ru,
+                                  channels.scale_ru, s)]
+                Hc = H.narrow(0, a, hops[0].shape[0])
+                if via_ris:
+                    Hc.add_(reflected_channel(*hops))
+                else:  # only the blocks the rates read (see the docstring)
+                    own, edge = reflected_rate_blocks(*hops)
+                    Hc.narrow(2, self.I, self.F).add_(edge)
+                    Hc.narrow(2, 0, self.I).diagonal(dim1=1, dim2=2).add_(own)
         else:
             H = h
         gain = _abs2(H)
-        if self.cfg.system.interference_via_ris:
-            return gain, gain
-        return gain, _abs2(h)
+        gain_int = gain if via_ris else _abs2(h)
+        radius = self.cfg.system.interference_radius_m
+        if radius is not None:  # opt-in locality: far BSs do not interfere
+            far = self.beyond_radius(radius)
+            gain = gain.masked_fill(far, 0.0)
+            gain_int = gain if via_ris else gain_int.masked_fill(far, 0.0)
+        return gain, gain_int
+
+    def beyond_radius(self, radius_m: float) -> torch.Tensor:
+        """``[N, I, U]`` bool: BS i is farther than ``radius_m`` (horizontal metres) from user u
+        at the current positions and does not serve it (:attr:`served`): the links
+        ``system.interference_radius_m`` drops."""
+        d2 = (self.bs_xy.unsqueeze(2) - self.user_xy.unsqueeze(1)).square().sum(-1)
+        return (d2 > radius_m * radius_m) & ~self.served
 
     def phases(self, channels: SlotChannels, theta: PhaseArg) -> torch.Tensor:
         """Step 3: the phases of the slot, ``[N, M, K]``, after ``phase_mode`` and quantisation."""
@@ -515,7 +651,17 @@ class BatchedSimulator:
             safety_violation=self._violated, sic_ok=sic_ok, uav_xy=self.uav_xy, user_xy=self.user_xy,
             theta=theta,
             lam=lam, t=self.t, truncated=self.t >= self.T, channels=channels,
+            **self._blocked_masks(channels),
         )
+
+    def _blocked_masks(self, channels: SlotChannels) -> dict[str, torch.Tensor]:
+        """The slot's ``blocked_br`` / ``blocked_ru`` for :class:`StepOutput` (fresh all-False
+        tensors where nothing was tested)."""
+        if channels.blocked_br is not None:
+            return {"blocked_br": channels.blocked_br, "blocked_ru": channels.blocked_ru}
+        N, dev = self.num_envs, self.device
+        return {"blocked_br": torch.zeros(N, self.I, self.M, dtype=torch.bool, device=dev),
+                "blocked_ru": torch.zeros(N, self.M, self.U, dtype=torch.bool, device=dev)}
 
     # ---------------------------------------------------------------------------------------
     # CSI-aware helpers (closed-form phases, nearest edge user)
@@ -565,7 +711,7 @@ class BatchedSimulator:
         positions)."""
         sc = self.cfg.scenario
         return legal_moves(self.uav_xy, sc.step_m, self.half_area_m, self.obstacles_xy,
-                           sc.forbidden_radius_m, sc.uav_separation_m)[0]
+                           sc.forbidden_radius_m, sc.uav_separation_m, self.no_fly)[0]
 
     def moves_toward(self, target_xy: torch.Tensor) -> torch.Tensor:
         """``[N, M]`` long: every UAV's greedy legal unit move toward ``target_xy [N, M, 2]``
@@ -573,7 +719,8 @@ class BatchedSimulator:
         nearer)."""
         sc = self.cfg.scenario
         return moves_toward(self.uav_xy, target_xy, sc.step_m, self.half_area_m,
-                            self.obstacles_xy, sc.forbidden_radius_m, sc.uav_separation_m)
+                            self.obstacles_xy, sc.forbidden_radius_m, sc.uav_separation_m,
+                            self.no_fly)
 
     def cophase(self, channels: SlotChannels, targets: int = 1) -> torch.Tensor:
         """CSI-aware co-phasing of every ARIS toward its nearest edge user's cluster

@@ -1,0 +1,11 @@
+# Scale-out in a city: configs/hex8_uav3.yaml (8 cells on a hexagonal lattice, 3 ARIS, the shared-critic
+# marl_aris learner) in an ITU-R P.1410 urban city (alpha 0.3, beta 500 /km^2, gamma 15 m:
+# marl_aris/scenario/city.py) whose buildings block the RIS hops (channel.blockage: a blocked hop
+# Rayleigh with 20 dB NLoS excess loss, Al-Hourani 2014). resample_layout: a new city every episode;
+# one city: `--set scenario.resample_layout=false`. docs/urban.md.
+extends: hex8_uav3.yaml
+scenario:
+  resample_layout: true      # urban: a new city every episode (false: one city, learned from experience)
+  city: urban                # urban: ITU-R P.1410 (0.3, 500, 15) buildings, none on a user or BS
+channel:
+  blockage: true             # urban: buildings block the BS -> ARIS and ARIS -> user hops
