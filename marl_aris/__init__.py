@@ -17,7 +17,7 @@ GYM_ID = "marl_aris/ArisCompNoma-v0"
 
 MAX_EPISODE_STEPS = 250
 """``spec.max_episode_steps`` of :data:`GYM_ID`: the paper's T, the default ``scenario.slots``
-(written out so that ``import marl_aris`` loads no config module; ``tests/test_conventions.py``
+(written out so that ``import marl_aris`` loads no config module; ``tests/envs/test_conventions.py``
 checks they agree); ``gymnasium.make`` ends episodes there with its ``TimeLimit``"""
 
 if GYM_ID not in _gymnasium.registry:

@@ -1,5 +1,5 @@
 """The one registry of policies: ``--policy`` names, the reproduction's baselines and each
-class's :attr:`~marl_aris.policies.Policy.name` (``tests/test_registry.py`` checks that they
+class's :attr:`~marl_aris.policies.Policy.name` (``tests/envs/test_registry.py`` checks that they
 agree).
 
 The classes are named by import path and loaded on first use, so the CLI lists the names

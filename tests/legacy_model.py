@@ -1,6 +1,6 @@
 """A frozen copy of the simulator's RIS sum, co-phasing, SINRs and lambda search as they were
 before the gathered (cluster-member) implementations, for the equality tests of
-``tests/test_exact_work.py``: the new code must give the same results to rounding.
+``tests/physics/test_exact_work.py``: the new code must give the same results to rounding.
 
 Do not edit: this is the reference the optimised code is compared with.
 """

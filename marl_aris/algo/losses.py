@@ -34,7 +34,7 @@ respect to the networks' *outputs* is written out below and backpropagated throu
 :meth:`~marl_aris.algo.networks.MLP.backward`, without autograd. It serves only the plain loss:
 :func:`fused_supports` is true only when every field of :class:`LossOptions` is either one it
 implements (:data:`FUSED_OPTIONS`) or has the plain value in :data:`PLAIN_OPTIONS`, so a new
-option falls back to autograd by itself, and ``tests/test_algo.py`` holds the fused gradient
+option falls back to autograd by itself, and ``tests/algo/test_algo.py`` holds the fused gradient
 equal to autograd of :func:`moppo_loss` (a change of the formula there that the fused path does
 not follow fails that test). With ``n = B A``,
 ``m = 1`` where the unclipped term is the minimum (``r A <= clip(r) A``, also inside the clip

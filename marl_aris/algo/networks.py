@@ -15,7 +15,7 @@
 
 Both are :class:`MLP` s, whose backward pass is written out (:meth:`MLP.backward`): the update
 runs about 30k minibatch steps (paper Table I) on networks of some 20k weights, where autograd's
-bookkeeping costs more than the arithmetic. ``tests/test_algo.py`` checks it against autograd.
+bookkeeping costs more than the arithmetic. ``tests/algo/test_algo.py`` checks it against autograd.
 
 Initialisation as CleanRL ``ppo_continuous_action.py``: orthogonal weights with gain sqrt(2) in
 hidden layers, 0.01 for the policy outputs, 1 for the value output, zero biases.

@@ -15,8 +15,8 @@ colours of the rerun recordings (:mod:`marl_aris.record.style`). Layers, bottom 
   a bar along the bottom edge filled to t/T.
 
 The frame shows environment 0 of the simulator. The static layers are cached, so a frame costs
-one image copy plus the moving parts (about a millisecond on the paper config:
-``tests/test_frame.py`` checks the content, not the time).
+one image copy plus the moving parts (a few milliseconds on the paper config:
+``tests/envs/test_render.py`` checks the content, not the time).
 """
 
 from __future__ import annotations
