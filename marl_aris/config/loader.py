@@ -24,10 +24,9 @@ from typing import Any, Literal, Union
 import numpy as np
 import yaml
 
-from marl_aris.config.schema import Config
+from marl_aris.config.schema import BUILDING_FIELDS, Config
 from marl_aris.errors import ConfigError
 from marl_aris.io import atomic_write_text
-from marl_aris.scenario.city import given_buildings
 
 ConfigSource = str | Path | dict | Config | None
 
@@ -535,9 +534,15 @@ def validate(cfg: Config) -> None:
         _require(MIN_CSI_NMSE_DB <= c.csi_nmse_db <= 0.0, "channel.csi_nmse_db",
                  f"in [{MIN_CSI_NMSE_DB:g}, 0] dB or null (perfect CSI)", c.csi_nmse_db)
     if s.buildings is not None:
-        for j, b in enumerate(given_buildings(s.buildings)):
-            _require(bool((abs(b) <= MAX_LENGTH_M).all()), f"scenario.buildings[{j}]",
-                     f"within +-{MAX_LENGTH_M:g} m", b.tolist())
+        for j, b in enumerate(s.buildings):
+            if len(b) != BUILDING_FIELDS:
+                raise ConfigError(f"scenario.buildings[{j}]: expected [x, y, width, depth, height] "
+                                  f"in metres, got {len(b)} values")
+            if not all(math.isfinite(v) for v in b) or min(b[2:]) <= 0:
+                raise ConfigError(f"scenario.buildings[{j}] = {list(b)}: width, depth and height "
+                                  "must be finite and > 0")
+            _require(all(abs(v) <= MAX_LENGTH_M for v in b), f"scenario.buildings[{j}]",
+                     f"within +-{MAX_LENGTH_M:g} m", list(b))
     if c.nlos_excess_db is not None:
         _require(0.0 <= c.nlos_excess_db <= MAX_NLOS_EXCESS_DB, "channel.nlos_excess_db",
                  f"in [0, {MAX_NLOS_EXCESS_DB:g}] dB or null (the city's)", c.nlos_excess_db)

@@ -18,6 +18,10 @@ Position = list[float]
 """An ``[x, y]`` pair in metres."""
 
 
+BUILDING_FIELDS = 5
+"""values per entry of ``scenario.buildings``: (x, y, width, depth, height), metres"""
+
+
 @dataclass
 class ScenarioConfig:
     """Geometry: area, base stations, users, obstacles and UAVs (docs/design.md, "What is

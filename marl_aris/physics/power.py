@@ -21,6 +21,7 @@ more than ``MAX_JOINT_BS`` BSs search one lambda shared by their BSs.
 from __future__ import annotations
 
 import itertools
+import operator
 
 import torch
 
@@ -196,7 +197,7 @@ class LambdaSearch:
         rows = self._rows(C)
         total: torch.Tensor | float = 0.0
         for a in range(0, R, rows):
-            chunk = NomaTerms(*(t[a:a + rows] for t in terms[:4]), *terms[4:])
+            chunk = terms.map_rows(operator.itemgetter(slice(a, a + rows)))
             total = total + self._objective(chunk, lam).sum(0)
         return torch.as_tensor(total) / R
 
@@ -204,7 +205,7 @@ class LambdaSearch:
         """The rows' lambda-independent :class:`NomaTerms` (gains ``[R, I, U]``), with a
         candidate dimension (dim 1)."""
         terms = noma_terms(gain, gain_int, self.membership, self.inv_rho, self.weights)
-        return NomaTerms(*(t.unsqueeze(1) for t in terms[:4]), *terms[4:])
+        return terms.map_rows(lambda t: t.unsqueeze(1))
 
     def _best_of(self, gain, gain_int, candidates: torch.Tensor) -> torch.Tensor:
         """The best of grid-index combinations ``candidates [C, S]`` shared by every row."""

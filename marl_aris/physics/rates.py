@@ -20,6 +20,7 @@ A BS outside every cluster has lam_i = 0 (all power to its centre user).
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from typing import NamedTuple
 
 import torch
@@ -80,13 +81,20 @@ class NomaTerms(NamedTuple):
     weights: ClusterWeights
     inv_rho: float
 
+    def map_rows(self, fn: Callable[[torch.Tensor], torch.Tensor]) -> NomaTerms:
+        """The same terms with ``fn`` applied to each per-row tensor (``own``, ``noise_int``,
+        ``g_members``, ``noise_other``); the cluster structure and 1/rho are kept."""
+        return self._replace(own=fn(self.own), noise_int=fn(self.noise_int),
+                             g_members=fn(self.g_members), noise_other=fn(self.noise_other))
+
 
 def cat_terms(parts: list[NomaTerms]) -> NomaTerms:
     """The :class:`NomaTerms` of several batches of rows (same cluster structure), concatenated
     along the first dimension."""
-    first = parts[0]
-    return NomaTerms(*(torch.cat([p[k] for p in parts]) for k in range(4)), first.weights,
-                     first.inv_rho)
+    return parts[0]._replace(
+        own=torch.cat([p.own for p in parts]), noise_int=torch.cat([p.noise_int for p in parts]),
+        g_members=torch.cat([p.g_members for p in parts]),
+        noise_other=torch.cat([p.noise_other for p in parts]))
 
 
 @functools.cache

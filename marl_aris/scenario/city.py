@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from marl_aris.config.schema import BUILDING_FIELDS
 from marl_aris.errors import ConfigError
 
 
@@ -65,8 +66,6 @@ CITIES = {
 }
 """``scenario.city`` name -> its (alpha, beta, gamma) (Al-Hourani et al. 2014, Sec. III)"""
 
-BUILDING_FIELDS = 5
-"""(x, y, width, depth, height) per building"""
 MAX_BUILDINGS = 20_000
 """most buildings a city may hold (every slot tests every hop against every building: a city of
 20,000 is a 7 km suburban square, far beyond the cells of tens to hundreds of metres here)"""
@@ -127,14 +126,7 @@ def conflicts(buildings: np.ndarray, sites_xy: np.ndarray, uav_xy: np.ndarray,
 
 
 def given_buildings(value: list[list[float]]) -> np.ndarray:
-    """``scenario.buildings`` as a ``[B, 5]`` array; a ConfigError for a malformed entry."""
-    for j, b in enumerate(value):
-        if len(b) != BUILDING_FIELDS:
-            raise ConfigError(f"scenario.buildings[{j}]: expected [x, y, width, depth, height] in "
-                              f"metres, got {len(b)} values")
-        if not all(math.isfinite(v) for v in b) or min(b[2:]) <= 0:
-            raise ConfigError(f"scenario.buildings[{j}] = {list(b)}: width, depth and height "
-                              "must be finite and > 0")
+    """``scenario.buildings`` (checked by the config loader) as a ``[B, 5]`` array."""
     return np.asarray(value, dtype=float).reshape(-1, BUILDING_FIELDS)
 
 
