@@ -10,5 +10,11 @@ from baselines.los import LosPolicy
 from baselines.no_ris import NoRisPolicy
 from baselines.simple import HoverRandomPhasePolicy, RandomPolicy
 
-__all__ = ["ClosedFormPolicy", "ExhaustivePolicy", "HoverRandomPhasePolicy", "LosPolicy",
-           "NoRisPolicy", "RandomPolicy"]
+__all__ = [
+    "ClosedFormPolicy",
+    "ExhaustivePolicy",
+    "HoverRandomPhasePolicy",
+    "LosPolicy",
+    "NoRisPolicy",
+    "RandomPolicy",
+]

@@ -34,5 +34,6 @@ class ClosedFormPolicy(Policy):
             self.overrides = {**ClosedFormPolicy.overrides, "system.cophase_targets": targets}
 
     def act(self, sim: BatchedSimulator) -> Action:
-        return Action(sim.hover(), partial(sim.cophase, targets=sim.cfg.system.cophase_targets),
-                      sim.lambda_search)
+        return Action(
+            sim.hover(), partial(sim.cophase, targets=sim.cfg.system.cophase_targets), sim.lambda_search
+        )

@@ -97,9 +97,15 @@ def _axis(start: float, half: float, step: float) -> torch.Tensor:
     return start + step * torch.arange(lo, hi + 1, dtype=torch.float64)
 
 
-def reward_map(cfg: Config, xs: torch.Tensor, ys: torch.Tensor, seed: int,
-               device: torch.device | str = "cpu", uav: int = 0,
-               others_xy: torch.Tensor | None = None) -> torch.Tensor:
+def reward_map(
+    cfg: Config,
+    xs: torch.Tensor,
+    ys: torch.Tensor,
+    seed: int,
+    device: torch.device | str = "cpu",
+    uav: int = 0,
+    others_xy: torch.Tensor | None = None,
+) -> torch.Tensor:
     """Monte Carlo expected per-slot reward ``[Gy, Gx]`` of ARIS ``uav`` hovering at every grid
     cell (CSI-aware co-phasing, coarse-to-fine lambda search), the other ARIS hovering at
     ``others_xy`` ``[M, 2]`` metres (row ``uav`` ignored; None: M = 1). One map per UAV is what
@@ -123,7 +129,7 @@ def reward_map(cfg: Config, xs: torch.Tensor, ys: torch.Tensor, seed: int,
 
     total = torch.empty(len(cells), dtype=torch.float64)
     for start in range(0, len(cells), per_chunk):
-        chunk = cells[start:start + per_chunk]
+        chunk = cells[start : start + per_chunk]
         n = len(chunk)
         at = chunk.repeat_interleave(mc, 0).to(sim.dtype).to(sim.device)
         if n < per_chunk:  # pad the last chunk to the simulator's batch size
@@ -132,13 +138,19 @@ def reward_map(cfg: Config, xs: torch.Tensor, ys: torch.Tensor, seed: int,
         uav_xy[:, uav] = at
         channels = sim.draw_channels(uav_xy, draws.repeat(per_chunk, 1))
         out = sim.finish(channels, sim.cophase, fast_search if use_search else None)
-        total[start:start + n] = out.reward[: n * mc].view(n, mc).double().mean(1).cpu()
+        total[start : start + n] = out.reward[: n * mc].view(n, mc).double().mean(1).cpu()
     sim.close()
     return total.view(len(ys), len(xs))
 
 
-def uav_reward_maps(cfg: Config, layout: Layout, seed: int, uav_xy: torch.Tensor,
-                    uavs: list[int], device: torch.device | str = "cpu") -> list[UavGrid]:
+def uav_reward_maps(
+    cfg: Config,
+    layout: Layout,
+    seed: int,
+    uav_xy: torch.Tensor,
+    uavs: list[int],
+    device: torch.device | str = "cpu",
+) -> list[UavGrid]:
     """The per-UAV reward maps on the move grid: for each UAV m of ``uavs``, the expected
     per-slot reward (:func:`reward_map`) of m hovering in each cell of its move grid (anchored at
     its start, :func:`uav_grid`) with every other UAV hovering at ``uav_xy [M, 2]`` metres; -inf
@@ -156,8 +168,11 @@ def uav_reward_maps(cfg: Config, layout: Layout, seed: int, uav_xy: torch.Tensor
         else:
             cx, cy = _axis(start[0], half, g), _axis(start[1], half, g)
             r = bilinear(reward_map(cfg, cx, cy, seed, device, m, uav_xy), cx, cy, grid.xs, grid.ys)
-        grids.append(dataclasses.replace(
-            grid, reward_map=torch.where(grid.legal, r, torch.tensor(float("-inf"), dtype=r.dtype))))
+        grids.append(
+            dataclasses.replace(
+                grid, reward_map=torch.where(grid.legal, r, torch.tensor(float("-inf"), dtype=r.dtype))
+            )
+        )
     return grids
 
 
@@ -187,8 +202,9 @@ def uav_grid(cfg: Config, layout: Layout, m: int) -> UavGrid:
     return UavGrid(xs, ys, legal_mask(cfg, layout, xs, ys), start_ij)
 
 
-def bilinear(coarse: torch.Tensor, cx: torch.Tensor, cy: torch.Tensor, xs: torch.Tensor,
-             ys: torch.Tensor) -> torch.Tensor:
+def bilinear(
+    coarse: torch.Tensor, cx: torch.Tensor, cy: torch.Tensor, xs: torch.Tensor, ys: torch.Tensor
+) -> torch.Tensor:
     """``coarse [Gy', Gx']`` given on the axes (cx, cy), sampled bilinearly at the coordinates
     (xs, ys) -> ``[Gy, Gx]``; beyond the coarse grid's extent the edge value is held."""
 
@@ -198,8 +214,9 @@ def bilinear(coarse: torch.Tensor, cx: torch.Tensor, cy: torch.Tensor, xs: torch
 
     gx, gy = torch.meshgrid(normalised(xs, cx), normalised(ys, cy), indexing="xy")
     where = torch.stack([gx, gy], -1).to(coarse.dtype)[None]  # [1, Gy, Gx, 2], (x, y) order
-    return torch.nn.functional.grid_sample(coarse[None, None], where, mode="bilinear",
-                                           padding_mode="border", align_corners=True)[0, 0]
+    return torch.nn.functional.grid_sample(
+        coarse[None, None], where, mode="bilinear", padding_mode="border", align_corners=True
+    )[0, 0]
 
 
 def legal_mask(cfg: Config, layout, xs: torch.Tensor, ys: torch.Tensor) -> torch.Tensor:
@@ -208,7 +225,7 @@ def legal_mask(cfg: Config, layout, xs: torch.Tensor, ys: torch.Tensor) -> torch
     half = layout.area_m / 2.0
     ok = (gx.abs() <= half + 1e-9) & (gy.abs() <= half + 1e-9)
     for ox, oy in layout.obstacles_xy:
-        ok &= (gx - ox) ** 2 + (gy - oy) ** 2 >= cfg.scenario.forbidden_radius_m ** 2
+        ok &= (gx - ox) ** 2 + (gy - oy) ** 2 >= cfg.scenario.forbidden_radius_m**2
     return ok
 
 
@@ -232,7 +249,7 @@ def best_path(r: torch.Tensor, start_ij: tuple[int, int], T: int) -> tuple[torch
     for t in range(T - 1, -1, -1):
         padded = neg.clone()
         padded[1:-1, 1:-1] = r + V
-        cand = torch.stack([padded[1 + dy: 1 + dy + Gy, 1 + dx: 1 + dx + Gx] for dy, dx in offsets])
+        cand = torch.stack([padded[1 + dy : 1 + dy + Gy, 1 + dx : 1 + dx + Gx] for dy, dx in offsets])
         V, choice[t] = cand.max(0)
     moves = torch.empty(T, dtype=torch.long)
     i, j = start_ij
@@ -276,8 +293,9 @@ def plan_digest(cfg: Config, layout: Layout, seed: int) -> str:
     d = config_to_dict(cfg)
     inputs = {k: d[k] for k in ("scenario", "channel", "system")}
     inputs["baseline"] = {k: d["baseline"][k] for k in ("lam_grid_step", "grid_m", "mc_samples")}
-    inputs["layout"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v)
-                        for k, v in dataclasses.asdict(layout).items()}
+    inputs["layout"] = {
+        k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in dataclasses.asdict(layout).items()
+    }
     inputs.update(seed=seed, version=CACHE_VERSION, code=_code_version())
     return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
 
@@ -325,9 +343,16 @@ def _tensor(data: dict, key: str, dtype: torch.dtype, shape: tuple[int, ...]) ->
     return value
 
 
-def load_cached_plan(path: Path, digest: str, xs: torch.Tensor, ys: torch.Tensor,
-                     legal: torch.Tensor, start_ij: tuple[int, int], T: int,
-                     step_m: float) -> ExhaustivePlan:
+def load_cached_plan(
+    path: Path,
+    digest: str,
+    xs: torch.Tensor,
+    ys: torch.Tensor,
+    legal: torch.Tensor,
+    start_ij: tuple[int, int],
+    T: int,
+    step_m: float,
+) -> ExhaustivePlan:
     """Read a cached plan and check it against what this layout and config make of it.
 
     Checked: the file is a plan of this format computed from ``digest`` (layout, config, seed,
@@ -341,8 +366,14 @@ def load_cached_plan(path: Path, digest: str, xs: torch.Tensor, ys: torch.Tensor
         DamagedPlan: the first check that fails.
     """
     data = _load(path, CACHE_FORMAT, digest)
-    return _check_plan(data.get("plan"), data.get("checksum"), f"{CACHE_FORMAT}\0{digest}",
-                       UavGrid(xs, ys, legal, start_ij), T, step_m)
+    return _check_plan(
+        data.get("plan"),
+        data.get("checksum"),
+        f"{CACHE_FORMAT}\0{digest}",
+        UavGrid(xs, ys, legal, start_ij),
+        T,
+        step_m,
+    )
 
 
 def _load(path: Path, fmt: str, digest: str) -> dict:
@@ -365,18 +396,24 @@ def _check_plan(body, checksum, key: str, grid: UavGrid, T: int, step_m: float) 
     _expect(torch.equal(_tensor(body, "xs", torch.float64, (Gx,)), xs), "xs is not the layout's grid")
     _expect(torch.equal(_tensor(body, "ys", torch.float64, (Gy,)), ys), "ys is not the layout's grid")
     r = _tensor(body, "reward_map", torch.float64, (Gy, Gx))
-    _expect(bool(torch.isfinite(r[legal]).all()) and bool((r[~legal] == -math.inf).all()),
-            "reward_map is not finite exactly on the legal cells")
+    _expect(
+        bool(torch.isfinite(r[legal]).all()) and bool((r[~legal] == -math.inf).all()),
+        "reward_map is not finite exactly on the legal cells",
+    )
     _expect(checksum == _checksum(key, body), "the plan does not match its checksum")
     moves = _tensor(body, "moves", torch.int64, (T,))
     _expect(bool(((moves >= 0) & (moves < len(MOVES))).all()), f"moves outside 0..{len(MOVES) - 1}")
     best, ret = best_path(r, start_ij, T)
     _expect(torch.equal(moves, best), "moves are not the best path on the reward map")
-    _expect(torch.equal(_tensor(body, "path", torch.float64, (T, 2)), _path(xs, ys, start_ij, moves, step_m)),
-            "path does not follow the moves")
+    _expect(
+        torch.equal(_tensor(body, "path", torch.float64, (T, 2)), _path(xs, ys, start_ij, moves, step_m)),
+        "path does not follow the moves",
+    )
     value = body["expected_return"]
-    _expect(isinstance(value, float) and math.isfinite(value) and value == ret,
-            "expected_return is not the map's sum along the path")
+    _expect(
+        isinstance(value, float) and math.isfinite(value) and value == ret,
+        "expected_return is not the map's sum along the path",
+    )
     return ExhaustivePlan(**body)
 
 
@@ -385,8 +422,9 @@ CACHE_FORMAT = "marl_aris.exhaustive_plan.v4"
 PLAN_KEYS = {f.name for f in dataclasses.fields(ExhaustivePlan)}
 
 
-def _path(xs: torch.Tensor, ys: torch.Tensor, start_ij: tuple[int, int], moves: torch.Tensor,
-          step_m: float) -> torch.Tensor:
+def _path(
+    xs: torch.Tensor, ys: torch.Tensor, start_ij: tuple[int, int], moves: torch.Tensor, step_m: float
+) -> torch.Tensor:
     """``[T, 2]`` metres, the position after each move from the start cell."""
     start = torch.stack([xs[start_ij[1]], ys[start_ij[0]]])
     return start + (torch.tensor(MOVES, dtype=torch.float64)[moves] * step_m).cumsum(0)
@@ -397,23 +435,36 @@ def _store(path: Path, digest: str, result: ExhaustivePlan | MultiUavPlan) -> No
     buf = io.BytesIO()
     if isinstance(result, MultiUavPlan):
         plans = [dict(p.__dict__) for p in result.plans]
-        data = {"format": MULTI_CACHE_FORMAT, "digest": digest,
-                "checksums": [_checksum(_multi_key(digest, m), b) for m, b in enumerate(plans)],
-                "plans": plans, "hover_xy": result.hover_xy, "rounds": result.rounds}
+        data = {
+            "format": MULTI_CACHE_FORMAT,
+            "digest": digest,
+            "checksums": [_checksum(_multi_key(digest, m), b) for m, b in enumerate(plans)],
+            "plans": plans,
+            "hover_xy": result.hover_xy,
+            "rounds": result.rounds,
+        }
     else:
         body = dict(result.__dict__)
-        data = {"format": CACHE_FORMAT, "digest": digest,
-                "checksum": _checksum(f"{CACHE_FORMAT}\0{digest}", body), "plan": body}
+        data = {
+            "format": CACHE_FORMAT,
+            "digest": digest,
+            "checksum": _checksum(f"{CACHE_FORMAT}\0{digest}", body),
+            "plan": body,
+        }
     torch.save(data, buf)
     try:
         atomic_write_bytes(path, buf.getvalue())
     except OSError as exc:
-        log.warning("exhaustive search: cannot write the plan cache %s (%s); running without it",
-                    exc.filename or path, exc.strerror or exc)
+        log.warning(
+            "exhaustive search: cannot write the plan cache %s (%s); running without it",
+            exc.filename or path,
+            exc.strerror or exc,
+        )
 
 
-def plan(cfg: Config, seed: int = 0, device: torch.device | str = "cpu",
-         cache: bool = True) -> ExhaustivePlan | MultiUavPlan:
+def plan(
+    cfg: Config, seed: int = 0, device: torch.device | str = "cpu", cache: bool = True
+) -> ExhaustivePlan | MultiUavPlan:
     """Compute (or load from the cache) the exhaustive-search plan for ``cfg``'s layout (with
     M > 1 UAVs the approximate :class:`MultiUavPlan`).
 
@@ -435,16 +486,16 @@ def plan(cfg: Config, seed: int = 0, device: torch.device | str = "cpu",
             g = grids[0]
             return load_cached_plan(path, digest, g.xs, g.ys, g.legal, g.start_ij, T, step)
         except DamagedPlan as exc:
-            log.warning("exhaustive search: ignoring the cached plan %s (%s); recomputing it",
-                        path, exc)
+            log.warning("exhaustive search: ignoring the cached plan %s (%s); recomputing it", path, exc)
     if len(grids) > 1:
         result = coordinate_descent(cfg, layout, seed, device)
     else:
         start_xy = torch.as_tensor(layout.uav_start_xy, dtype=torch.float64)
         g = uav_reward_maps(cfg, layout, seed, start_xy, [0], device)[0]
         moves, ret = best_path(g.reward_map, g.start_ij, T)
-        result = ExhaustivePlan(g.xs, g.ys, g.reward_map, moves,
-                                _path(g.xs, g.ys, g.start_ij, moves, step), ret)
+        result = ExhaustivePlan(
+            g.xs, g.ys, g.reward_map, moves, _path(g.xs, g.ys, g.start_ij, moves, step), ret
+        )
     if cache:
         _store(path, digest, result)
     return result
@@ -495,8 +546,9 @@ class MultiUavPlan:
         return self.plans[-1].expected_return
 
 
-def coordinate_descent(cfg: Config, layout: Layout, seed: int,
-                       device: torch.device | str = "cpu") -> MultiUavPlan:
+def coordinate_descent(
+    cfg: Config, layout: Layout, seed: int, device: torch.device | str = "cpu"
+) -> MultiUavPlan:
     """Per-UAV coordinate descent over the per-UAV reward maps (approximate, M > 1).
 
     A joint search over M paths grows as 5^(M T); instead, UAV by UAV, the reward map of that
@@ -516,18 +568,19 @@ def coordinate_descent(cfg: Config, layout: Layout, seed: int,
             g = uav_reward_maps(cfg, layout, seed, hover, [m], device)[0]
             moves, ret = best_path(g.reward_map, g.start_ij, T)
             changed |= plans[m] is None or not torch.equal(plans[m].moves, moves)
-            plans[m] = ExhaustivePlan(g.xs, g.ys, g.reward_map, moves,
-                                      _path(g.xs, g.ys, g.start_ij, moves, step), ret)
+            plans[m] = ExhaustivePlan(
+                g.xs, g.ys, g.reward_map, moves, _path(g.xs, g.ys, g.start_ij, moves, step), ret
+            )
             hover[m] = plans[m].path[-1]
-            log.info("exhaustive search (M = %d): round %d, UAV %d: expected return %.1f",
-                     M, rounds, m, ret)
+            log.info("exhaustive search (M = %d): round %d, UAV %d: expected return %.1f", M, rounds, m, ret)
         if not changed:
             break
     return MultiUavPlan(plans, hover, rounds)
 
 
-def load_cached_multi_plan(path: Path, digest: str, grids: list[UavGrid], T: int,
-                           step_m: float) -> MultiUavPlan:
+def load_cached_multi_plan(
+    path: Path, digest: str, grids: list[UavGrid], T: int, step_m: float
+) -> MultiUavPlan:
     """Read a cached :class:`MultiUavPlan` and check every UAV's plan as
     :func:`load_cached_plan` does (on its own grid), and that ``hover_xy`` is where the paths
     end.
@@ -538,13 +591,18 @@ def load_cached_multi_plan(path: Path, digest: str, grids: list[UavGrid], T: int
     data = _load(path, MULTI_CACHE_FORMAT, digest)
     bodies, sums = data.get("plans"), data.get("checksums")
     M = len(grids)
-    _expect(isinstance(bodies, list) and isinstance(sums, list) and len(bodies) == len(sums) == M,
-            f"not one plan per UAV ({M})")
-    plans = [_check_plan(b, c, _multi_key(digest, m), g, T, step_m)
-             for m, (b, c, g) in enumerate(zip(bodies, sums, grids))]
+    _expect(
+        isinstance(bodies, list) and isinstance(sums, list) and len(bodies) == len(sums) == M,
+        f"not one plan per UAV ({M})",
+    )
+    plans = [
+        _check_plan(b, c, _multi_key(digest, m), g, T, step_m)
+        for m, (b, c, g) in enumerate(zip(bodies, sums, grids))
+    ]
     hover = _tensor(data, "hover_xy", torch.float64, (M, 2))
-    _expect(torch.equal(hover, torch.stack([p.path[-1] for p in plans])),
-            "hover_xy is not where the paths end")
+    _expect(
+        torch.equal(hover, torch.stack([p.path[-1] for p in plans])), "hover_xy is not where the paths end"
+    )
     rounds = data.get("rounds")
     _expect(isinstance(rounds, int) and 1 <= rounds <= MULTI_UAV_ROUNDS, "rounds out of range")
     return MultiUavPlan(plans, hover, rounds)
@@ -567,8 +625,14 @@ class GreedyPlanner:
         self.mc = sim.cfg.baseline.mc_samples
         self.candidates = len(MOVES)
         cfg = load_config(sim.cfg, {"scenario.user_mobility": "none"})  # users placed by hand
-        self.eval = BatchedSimulator(cfg, sim.num_envs * self.candidates * self.mc, sim.device,
-                                     seed=seed, prefetch=False, layout=sim.layout)
+        self.eval = BatchedSimulator(
+            cfg,
+            sim.num_envs * self.candidates * self.mc,
+            sim.device,
+            seed=seed,
+            prefetch=False,
+            layout=sim.layout,
+        )
         self.gen = generator(seed, sim.device)
 
     def moves(self) -> torch.Tensor:
@@ -578,12 +642,18 @@ class GreedyPlanner:
         move = torch.arange(C, device=sim.device).expand(N, C)
         pos = sim.uav_xy.expand(N, C, 2).reshape(N * C, 1, 2)
         sc = sim.cfg.scenario
-        new, bad = apply_moves(pos, move.reshape(N * C, 1), sc.step_m, sim.half_area_m,
-                               sim.obstacles_xy.repeat_interleave(C, 0), sc.forbidden_radius_m,
-                               sc.uav_separation_m, sim.no_fly.repeat_interleave(C, 0))
+        new, bad = apply_moves(
+            pos,
+            move.reshape(N * C, 1),
+            sc.step_m,
+            sim.half_area_m,
+            sim.obstacles_xy.repeat_interleave(C, 0),
+            sc.forbidden_radius_m,
+            sc.uav_separation_m,
+            sim.no_fly.repeat_interleave(C, 0),
+        )
         ev.place_users(sim.user_xy.repeat_interleave(C * mc, 0))
-        draws = torch.randn(mc, ev.noise.width, dtype=ev.cdtype, device=ev.device,
-                            generator=self.gen)
+        draws = torch.randn(mc, ev.noise.width, dtype=ev.cdtype, device=ev.device, generator=self.gen)
         channels = ev.draw_channels(new.repeat_interleave(mc, 0), draws.repeat(N * C, 1))
 
         def fast_search(gain, gain_int):
@@ -615,9 +685,11 @@ class ExhaustivePolicy(Policy):
         self.greedy = None
         if sim.mobile:
             if sim.M != 1 or sim.cfg.scenario.resample_layout:
-                raise UserError("exhaustive search supports scenario.num_uavs = 1 and a fixed "
-                                f"layout (got {sim.M} UAVs, resample_layout "
-                                f"{sim.cfg.scenario.resample_layout})")
+                raise UserError(
+                    "exhaustive search supports scenario.num_uavs = 1 and a fixed "
+                    f"layout (got {sim.M} UAVs, resample_layout "
+                    f"{sim.cfg.scenario.resample_layout})"
+                )
             self.greedy = GreedyPlanner(sim, self.plan_seed)
             self.variant = MOBILE_LABEL
             return

@@ -35,8 +35,9 @@ class LosPolicy(Policy):
     name = "los"
     overrides = {"agents.phase_mode": "learned", "agents.trajectory": "learned"}
 
-    def __init__(self, moves: torch.Tensor | None = None, path: str | None = None,
-                 targets: int | None = None):
+    def __init__(
+        self, moves: torch.Tensor | None = None, path: str | None = None, targets: int | None = None
+    ):
         """``moves``: ``[T, M]`` or ``[T]`` long moves of a path to follow; None: the path of
         ``baseline.los_path``, which ``path`` (``hover`` or ``edge_users``) sets when given;
         ``targets`` sets ``system.cophase_targets`` (edge users co-phased per ARIS) when given."""

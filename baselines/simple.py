@@ -36,8 +36,7 @@ class HoverRandomPhasePolicy(Policy):
 
     def reset(self, sim: BatchedSimulator, seed: int) -> None:
         self.gen = generator(seed, sim.device)
-        self.lam = torch.full((sim.num_envs, sim.I), sim.cfg.baseline.lam, dtype=sim.dtype,
-                              device=sim.device)
+        self.lam = torch.full((sim.num_envs, sim.I), sim.cfg.baseline.lam, dtype=sim.dtype, device=sim.device)
 
     def act(self, sim: BatchedSimulator) -> Action:
         return Action(sim.hover(), uniform_phases(sim, self.gen), self.lam)

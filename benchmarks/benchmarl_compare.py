@@ -53,19 +53,37 @@ def run_one(task_name: str, seed: int, frames: int, episodes: int, settings: dic
         setattr(cfg, key, value)
     with tempfile.TemporaryDirectory() as folder:
         cfg.save_folder = folder
-        experiment = Experiment(task=task, algorithm_config=MappoConfig.get_from_yaml(),
-                                model_config=MlpConfig.get_from_yaml(),
-                                critic_model_config=MlpConfig.get_from_yaml(), seed=seed, config=cfg)
+        experiment = Experiment(
+            task=task,
+            algorithm_config=MappoConfig.get_from_yaml(),
+            model_config=MlpConfig.get_from_yaml(),
+            critic_model_config=MlpConfig.get_from_yaml(),
+            seed=seed,
+            config=cfg,
+        )
         tic = time.perf_counter()
         experiment.run()
         train_s = time.perf_counter() - tic
-    row = {"task": task_name, "seed": seed, "frames": experiment.total_frames, "train_s": train_s,
-           "env_steps_per_s": experiment.total_frames / train_s,
-           "eval_seed": EVAL_SEED_BASE + seed, "episodes": episodes}
-    row.update(evaluate(task.cfg, experiment.policy, EVAL_SEED_BASE + seed, episodes,
-                        ExplorationType.DETERMINISTIC))
-    row.update({f"{key}_sampled": value for key, value in evaluate(
-        task.cfg, experiment.policy, EVAL_SEED_BASE + seed, episodes, ExplorationType.RANDOM).items()})
+    row = {
+        "task": task_name,
+        "seed": seed,
+        "frames": experiment.total_frames,
+        "train_s": train_s,
+        "env_steps_per_s": experiment.total_frames / train_s,
+        "eval_seed": EVAL_SEED_BASE + seed,
+        "episodes": episodes,
+    }
+    row.update(
+        evaluate(task.cfg, experiment.policy, EVAL_SEED_BASE + seed, episodes, ExplorationType.DETERMINISTIC)
+    )
+    row.update(
+        {
+            f"{key}_sampled": value
+            for key, value in evaluate(
+                task.cfg, experiment.policy, EVAL_SEED_BASE + seed, episodes, ExplorationType.RANDOM
+            ).items()
+        }
+    )
     return row
 
 
@@ -84,12 +102,14 @@ def evaluate(cfg, policy, seed: int, episodes: int, exploration) -> dict:
         td = env.rollout(cfg.scenario.slots, policy=policy, break_when_any_done=False)
     group = next(iter(env.group_map))
     info = td["next", "info"]
-    return {"episode_reward": float(td["next", group, "reward"][..., 0, 0].sum(-1).mean()),
-            "mean_sum_rate": float(info["sum_rate"].mean()),
-            "qos_violation_rate": float(info["qos_violation"].float().mean()),
-            "safety_violation_rate": float(info["safety_violation"].float().mean()),
-            "mean_lam": [round(float(x), 4) for x in info["lam"].mean((0, 1))],
-            "uav_moves": move_shares(td["uav", "action"][..., 0]) if "uav" in env.group_map else None}
+    return {
+        "episode_reward": float(td["next", group, "reward"][..., 0, 0].sum(-1).mean()),
+        "mean_sum_rate": float(info["sum_rate"].mean()),
+        "qos_violation_rate": float(info["qos_violation"].float().mean()),
+        "safety_violation_rate": float(info["safety_violation"].float().mean()),
+        "mean_lam": [round(float(x), 4) for x in info["lam"].mean((0, 1))],
+        "uav_moves": move_shares(td["uav", "action"][..., 0]) if "uav" in env.group_map else None,
+    }
 
 
 def move_shares(x: torch.Tensor) -> list[float]:
@@ -98,11 +118,14 @@ def move_shares(x: torch.Tensor) -> list[float]:
     moves = x.floor().clamp(0, 4).long().flatten()
     return [round(float(s), 4) for s in torch.bincount(moves, minlength=5) / moves.numel()]
 
-SETTINGS = {"--envs": "on_policy_n_envs_per_worker",
-            "--frames-per-batch": "on_policy_collected_frames_per_batch",
-            "--minibatch": "on_policy_minibatch_size",
-            "--epochs": "on_policy_n_minibatch_iters",  # passes over each collected batch
-            "--lr": "lr"}
+
+SETTINGS = {
+    "--envs": "on_policy_n_envs_per_worker",
+    "--frames-per-batch": "on_policy_collected_frames_per_batch",
+    "--minibatch": "on_policy_minibatch_size",
+    "--epochs": "on_policy_n_minibatch_iters",  # passes over each collected batch
+    "--lr": "lr",
+}
 """command-line flag -> the BenchMARL ``ExperimentConfig`` field it sets (unset: BenchMARL's default)"""
 
 
@@ -115,8 +138,9 @@ def summary(rows: list[dict]) -> dict:
         out[task] = {}
         for key in ("episode_reward", "episode_reward_sampled"):
             x = [r[key] for r in rows if r["task"] == task]
-            half = (t975.get(len(x) - 1, 1.96) * statistics.stdev(x) / math.sqrt(len(x))
-                    if len(x) > 1 else None)
+            half = (
+                t975.get(len(x) - 1, 1.96) * statistics.stdev(x) / math.sqrt(len(x)) if len(x) > 1 else None
+            )
             out[task][key] = {"mean": statistics.fmean(x), "ci95": half, "seeds": len(x)}
     return out
 
@@ -129,8 +153,12 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--json", default=None, help="write the rows and the summary here")
     for flag, key in SETTINGS.items():
-        p.add_argument(flag, type=float if key == "lr" else int, default=None,
-                       help=f"ExperimentConfig.{key} (default BenchMARL's)")
+        p.add_argument(
+            flag,
+            type=float if key == "lr" else int,
+            default=None,
+            help=f"ExperimentConfig.{key} (default BenchMARL's)",
+        )
     a = p.parse_args()
     settings = {key: getattr(a, flag[2:].replace("-", "_")) for flag, key in SETTINGS.items()}
     settings = {key: value for key, value in settings.items() if value is not None}

@@ -34,9 +34,11 @@ def actions(sim: BatchedSimulator, steps: int) -> tuple:
     """``steps`` slots of random moves, phases and lambdas (drawn once, seed 0)."""
     gen = torch.Generator().manual_seed(0)
     N, M, K, I = sim.num_envs, sim.M, sim.K, sim.I
-    return (torch.randint(0, 5, (steps, N, M), generator=gen),
-            torch.rand(steps, N, M, K, generator=gen) * 6.283 - 3.1416,
-            0.5 + 0.5 * torch.rand(steps, N, I, generator=gen))
+    return (
+        torch.randint(0, 5, (steps, N, M), generator=gen),
+        torch.rand(steps, N, M, K, generator=gen) * 6.283 - 3.1416,
+        0.5 + 0.5 * torch.rand(steps, N, I, generator=gen),
+    )
 
 
 def slot_seconds(sim: BatchedSimulator, acts: tuple) -> float:
@@ -68,9 +70,15 @@ def main(argv: list[str] | None = None) -> dict:
     args = p.parse_args(argv)
     torch.set_num_threads(1)
     result = {"config": args.config, "city": args.city, "num_envs": args.num_envs}
-    sims = {key: BatchedSimulator(load_config(args.config, {"scenario.city": args.city,
-                                                            "channel.blockage": key == "on"}),
-                                  args.num_envs, seed=0, prefetch=False) for key in ("off", "on")}
+    sims = {
+        key: BatchedSimulator(
+            load_config(args.config, {"scenario.city": args.city, "channel.blockage": key == "on"}),
+            args.num_envs,
+            seed=0,
+            prefetch=False,
+        )
+        for key in ("off", "on")
+    }
     acts = actions(sims["off"], args.steps)
     best = {"off": float("inf"), "on": float("inf"), "test": float("inf")}
     for _ in range(args.repeats):  # interleaved, so that each figure sees the same load
@@ -87,11 +95,13 @@ def main(argv: list[str] | None = None) -> dict:
     if args.json:
         print(json.dumps(result, indent=2))
     else:
-        print(f"{args.config} in a {args.city} city ({result['buildings']} buildings), "
-              f"N = {args.num_envs}, 1 thread: slot {result['slot_ms_off']:.2f} ms without "
-              f"blockage, {result['slot_ms_on']:.2f} ms with (x{result['ratio_on_off']:.3f}); "
-              f"the test alone {result['test_ms']:.2f} ms = "
-              f"{result['test_fraction_of_slot']:.3f} of a slot")
+        print(
+            f"{args.config} in a {args.city} city ({result['buildings']} buildings), "
+            f"N = {args.num_envs}, 1 thread: slot {result['slot_ms_off']:.2f} ms without "
+            f"blockage, {result['slot_ms_on']:.2f} ms with (x{result['ratio_on_off']:.3f}); "
+            f"the test alone {result['test_ms']:.2f} ms = "
+            f"{result['test_fraction_of_slot']:.3f} of a slot"
+        )
     return result
 
 

@@ -51,12 +51,23 @@ slots), so two float32 devices by about twice that; float64 rates by about 1e-13
 CASES = {
     "paper_c64_learned": ({}, "given"),
     "paper_c128_closed_form_lambda_search": (
-        {"channel.dtype": "complex128", "agents.phase_mode": "closed_form"}, "search"),
+        {"channel.dtype": "complex128", "agents.phase_mode": "closed_form"},
+        "search",
+    ),
     "hex6_2aris_random_phases_3bit": (
-        {"scenario.layout": "hex", "scenario.num_cells": 6, "scenario.num_uavs": 2,
-         "agents.phase_mode": "random", "channel.phase_bits": 3}, "given"),
+        {
+            "scenario.layout": "hex",
+            "scenario.num_cells": 6,
+            "scenario.num_uavs": 2,
+            "agents.phase_mode": "random",
+            "channel.phase_bits": 3,
+        },
+        "given",
+    ),
     "paper_oma_interference_via_ris": (
-        {"system.access": "oma", "system.interference_via_ris": True}, "given"),
+        {"system.access": "oma", "system.interference_via_ris": True},
+        "given",
+    ),
 }
 """name -> (config overrides, lambdas: ``given`` random ones or ``search`` (the simulator's
 lambda search)); together they cover learned, closed-form, random and quantised phases, NOMA
@@ -76,8 +87,12 @@ class RecordedNoise:
 
     def next(self):
         normal, uniform = self.stream.next()
-        self.blocks.append((normal.to(self.device, copy=True),
-                            None if uniform is None else uniform.to(self.device, copy=True)))
+        self.blocks.append(
+            (
+                normal.to(self.device, copy=True),
+                None if uniform is None else uniform.to(self.device, copy=True),
+            )
+        )
         return normal, uniform
 
     def seed(self, *args, **kwargs):
@@ -107,8 +122,9 @@ def _max_abs(x: torch.Tensor) -> float:
     return float(x.abs().max()) if x.numel() else 0.0
 
 
-def compare_case(name: str, overrides: dict, lam_mode: str, device: torch.device, num_envs: int,
-                 slots: int, seed: int = 0) -> dict:
+def compare_case(
+    name: str, overrides: dict, lam_mode: str, device: torch.device, num_envs: int, slots: int, seed: int = 0
+) -> dict:
     """Step the case on the CPU and on ``device`` with identical inputs; the largest gaps."""
     cfg = load_config(CONFIG, {**overrides, "scenario.slots": slots})
     ref = BatchedSimulator(cfg, num_envs, "cpu", seed=seed, prefetch=False)
@@ -131,8 +147,10 @@ def compare_case(name: str, overrides: dict, lam_mode: str, device: torch.device
         else:
             out_r = ref.step(Action(move, theta, lam))
             out_a = acc.step(Action(move.to(acc.device), theta.to(acc.device), lam.to(acc.device)))
-        a = {k: getattr(out_a, k).cpu() for k in ("rates", "reward", "uav_xy", "lam",
-                                                   "safety_violation", "qos_violation", "sic_ok")}
+        a = {
+            k: getattr(out_a, k).cpu()
+            for k in ("rates", "reward", "uav_xy", "lam", "safety_violation", "qos_violation", "sic_ok")
+        }
         worst["xy"] = max(worst["xy"], float((a["uav_xy"] - out_r.uav_xy).abs().max()))
         bad["safety"] += int((a["safety_violation"] != out_r.safety_violation).sum())
         same_lam = (a["lam"] == out_r.lam).all(-1)
@@ -149,12 +167,25 @@ def compare_case(name: str, overrides: dict, lam_mode: str, device: torch.device
     ref.close()
     acc.close()
     cells = N * slots
-    ok = (worst["xy"] <= 1e-4 and bad["safety"] == 0 and worst["rate"] <= tol
-          and worst["reward"] <= tol * ref.U * 2 and bad["qos"] == 0
-          and bad["sic"] <= max(1, cells * ref.F // 1000) and bad["lam_choice"] <= cells // 1000)
-    return {"case": name, "ok": ok, "rate_tol": tol, "max_rate_err": worst["rate"],
-            "max_reward_err": worst["reward"], "max_xy_err": worst["xy"], "mismatches": bad,
-            "env_slots": cells}
+    ok = (
+        worst["xy"] <= 1e-4
+        and bad["safety"] == 0
+        and worst["rate"] <= tol
+        and worst["reward"] <= tol * ref.U * 2
+        and bad["qos"] == 0
+        and bad["sic"] <= max(1, cells * ref.F // 1000)
+        and bad["lam_choice"] <= cells // 1000
+    )
+    return {
+        "case": name,
+        "ok": ok,
+        "rate_tol": tol,
+        "max_rate_err": worst["rate"],
+        "max_reward_err": worst["reward"],
+        "max_xy_err": worst["xy"],
+        "mismatches": bad,
+        "env_slots": cells,
+    }
 
 
 # ---------------------------------------------------------------------------------------------
@@ -203,8 +234,10 @@ class DeviceAudit:
 
 def check_trainer(device: torch.device, episodes: int, slots: int, num_envs: int) -> dict:
     """A short run on ``device``: tensors stay there, losses finite, host syncs counted."""
-    cfg = load_config(CONFIG, {"train.episodes": episodes, "train.num_envs": num_envs,
-                               "scenario.slots": slots, "train.epochs": 2})
+    cfg = load_config(
+        CONFIG,
+        {"train.episodes": episodes, "train.num_envs": num_envs, "scenario.slots": slots, "train.epochs": 2},
+    )
     audit = DeviceAudit(device)
     with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -220,10 +253,15 @@ def check_trainer(device: torch.device, episodes: int, slots: int, num_envs: int
     header, *rows = updates
     finite = all(math.isfinite(float(x)) for r in rows for x in r.split(",") if x)
     ok = not audit.off_device and finite and summary["episodes"] == episodes
-    return {"ok": ok, "updates": audit.updates, "off_device": sorted(audit.off_device)[:20],
-            "finite_losses": finite, "host_syncs": syncs,
-            "host_syncs_per_env_step": syncs / max(1, summary["env_steps"]),
-            "reward_last_tenth": summary["reward_last_tenth"]}
+    return {
+        "ok": ok,
+        "updates": audit.updates,
+        "off_device": sorted(audit.off_device)[:20],
+        "finite_losses": finite,
+        "host_syncs": syncs,
+        "host_syncs_per_env_step": syncs / max(1, summary["env_steps"]),
+        "reward_last_tenth": summary["reward_last_tenth"],
+    }
 
 
 # ---------------------------------------------------------------------------------------------
@@ -269,34 +307,46 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     device = torch.device(args.device)
     if device.type == "cuda" and not torch.cuda.is_available():
-        print("gpu_check: CUDA is not available to torch "
-              f"{torch.__version__} (use --device cpu for a dry run)", file=sys.stderr)
+        print(
+            f"gpu_check: CUDA is not available to torch {torch.__version__} (use --device cpu for a dry run)",
+            file=sys.stderr,
+        )
         return 2
     torch.set_num_threads(1)  # the CPU side as a sweep job runs it (marl_aris.device.resolve_device)
     q = args.quick
     envs, slots = (8, 10) if q else (64, 60)
     name = torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
     precision = torch.get_float32_matmul_precision()
-    report: dict = {"device": name, "torch": torch.__version__, "cuda": torch.version.cuda,
-                    "float32_matmul_precision": precision}
-    print(f"gpu_check on {name} (torch {torch.__version__}, CUDA {torch.version.cuda}, "
-          f"float32 matmul precision {precision})")
+    report: dict = {
+        "device": name,
+        "torch": torch.__version__,
+        "cuda": torch.version.cuda,
+        "float32_matmul_precision": precision,
+    }
+    print(
+        f"gpu_check on {name} (torch {torch.__version__}, CUDA {torch.version.cuda}, "
+        f"float32 matmul precision {precision})"
+    )
 
     print("1. simulator, device against CPU on identical draws")
     report["simulator"] = []
     for case, (overrides, lam_mode) in CASES.items():
         r = compare_case(case, overrides, lam_mode, device, envs, slots)
         report["simulator"].append(r)
-        print(f"   {'ok  ' if r['ok'] else 'FAIL'} {case}: max rate err {r['max_rate_err']:.2e} "
-              f"(tol {r['rate_tol']:.0e}), reward {r['max_reward_err']:.2e}, xy {r['max_xy_err']:.1e}, "
-              f"mismatches {r['mismatches']}")
+        print(
+            f"   {'ok  ' if r['ok'] else 'FAIL'} {case}: max rate err {r['max_rate_err']:.2e} "
+            f"(tol {r['rate_tol']:.0e}), reward {r['max_reward_err']:.2e}, xy {r['max_xy_err']:.1e}, "
+            f"mismatches {r['mismatches']}"
+        )
 
     print("2. trainer on the device")
     tr = check_trainer(device, *((4, 10, 2) if q else (32, 50, 16)))
     report["trainer"] = tr
-    print(f"   {'ok  ' if tr['ok'] else 'FAIL'} {tr['updates']} updates, finite losses "
-          f"{tr['finite_losses']}, tensors off the device: {tr['off_device'] or 'none'}, "
-          f"host syncs per env-step {tr['host_syncs_per_env_step']:.3f}")
+    print(
+        f"   {'ok  ' if tr['ok'] else 'FAIL'} {tr['updates']} updates, finite losses "
+        f"{tr['finite_losses']}, tensors off the device: {tr['off_device'] or 'none'}, "
+        f"host syncs per env-step {tr['host_syncs_per_env_step']:.3f}"
+    )
 
     print("3. throughput (env-steps/s)")
     sizes = [16, 64] if q else [16, 256, 1024, 8192]
@@ -305,7 +355,7 @@ def main(argv: list[str] | None = None) -> int:
     for n in sizes:
         thr["batched_env_steps_per_s"][n] = simulator_throughput(device, n, sim_slots)
         print(f"   simulator {device.type} N={n}: {thr['batched_env_steps_per_s'][n]:,.0f}")
-    for n in (sizes[:2] if device.type != "cpu" else []):  # the CPU baseline, same run
+    for n in sizes[:2] if device.type != "cpu" else []:  # the CPU baseline, same run
         thr["batched_env_steps_per_s_cpu"][n] = simulator_throughput(torch.device("cpu"), n, sim_slots)
         print(f"   simulator cpu N={n}: {thr['batched_env_steps_per_s_cpu'][n]:,.0f}")
     paper = load_config(CONFIG, {"scenario.slots": 20} if q else {})
@@ -320,9 +370,11 @@ def main(argv: list[str] | None = None) -> int:
     for label, cfg, steps, dev in runs:
         t = training_throughput(cfg, steps, dev)
         thr[f"train_env_steps_per_s_{label}_{dev.type}"] = t["train_env_steps_per_s"]
-        print(f"   training {dev.type} ({label}: {t['num_envs']} envs, minibatch "
-              f"{cfg.train.minibatch_size}, {t['updates']} updates, {t['wall_s']:.1f} s): "
-              f"{t['train_env_steps_per_s']:,.0f}")
+        print(
+            f"   training {dev.type} ({label}: {t['num_envs']} envs, minibatch "
+            f"{cfg.train.minibatch_size}, {t['updates']} updates, {t['wall_s']:.1f} s): "
+            f"{t['train_env_steps_per_s']:,.0f}"
+        )
     report["throughput"] = thr
 
     ok = all(r["ok"] for r in report["simulator"]) and tr["ok"]

@@ -93,8 +93,13 @@ def main(argv: list[str] | None = None) -> dict:
             if not best or result["hook_ms_per_slot"] < best["hook_ms_per_slot"]:
                 best = result
         best["file_kib"] = (Path(tmp) / "r0_e0.rrd").stat().st_size / 1024
-    best.update(config=args.config, policy=args.policy, slots=T,
-                ris_elements=cfg.scenario.ris_elements, episodes=args.episodes)
+    best.update(
+        config=args.config,
+        policy=args.policy,
+        slots=T,
+        ris_elements=cfg.scenario.ris_elements,
+        episodes=args.episodes,
+    )
     if args.json:
         print(json.dumps(best, indent=2))
     else:

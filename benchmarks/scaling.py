@@ -62,7 +62,9 @@ SWEEPS: dict[str, tuple[Size, ...]] = {
 }
 """sizes per sweep: one factor at a time around (I, M, K) = (8, 2, 120), then all three together"""
 QUICK_SWEEPS: dict[str, tuple[Size, ...]] = {
-    "I": ((2, 1, 8), (4, 1, 8)), "M": ((4, 1, 8), (4, 2, 8)), "K": ((4, 1, 8), (4, 1, 16)),
+    "I": ((2, 1, 8), (4, 1, 8)),
+    "M": ((4, 1, 8), (4, 2, 8)),
+    "K": ((4, 1, 8), (4, 1, 16)),
     "joint": ((2, 1, 8), (4, 2, 16)),
 }
 """a few tiny sizes for ``--quick``"""
@@ -91,10 +93,18 @@ class Row:
 def size_config(size: Size, overrides: dict | None = None) -> Config:
     """The paper config on the hex layout at (I, M, K), per-entity agents."""
     I, M, K = size
-    return load_config(PAPER_CONFIG, {
-        "scenario.layout": "hex", "scenario.num_cells": I, "scenario.num_uavs": M,
-        "scenario.ris_elements": K, "scenario.num_obstacles": NUM_OBSTACLES,
-        "agents.mode": "per_entity", **(overrides or {})})
+    return load_config(
+        PAPER_CONFIG,
+        {
+            "scenario.layout": "hex",
+            "scenario.num_cells": I,
+            "scenario.num_uavs": M,
+            "scenario.ris_elements": K,
+            "scenario.num_obstacles": NUM_OBSTACLES,
+            "agents.mode": "per_entity",
+            **(overrides or {}),
+        },
+    )
 
 
 def best_of(repeats: int, fn) -> float:
@@ -151,8 +161,7 @@ def exponent(rows: list[Row], key: str) -> float:
     return float(np.polyfit(x, y, 1)[0])
 
 
-COSTS = ("sim_us_per_env_slot", "train_us_per_env_step", "rollout_us_per_env_step",
-         "update_us_per_env_step")
+COSTS = ("sim_us_per_env_slot", "train_us_per_env_step", "rollout_us_per_env_step", "update_us_per_env_step")
 """the measured costs, each fitted per sweep"""
 
 
@@ -168,44 +177,83 @@ def run(num_envs: int, steps: int, repeats: int, quick: bool) -> dict:
             sim_s, users = sim_cost(cfg, num_envs, steps, repeats)
             roll_s, upd_s = train_cost(cfg, repeats)
             I, M, K = size
-            rows.append(Row(name, I, M, K, users, I * M * K, 1e6 * sim_s, 1e6 * roll_s,
-                            1e6 * upd_s, 1e6 * (roll_s + upd_s)))
-            print(f"{name:>5} I={I:<3} M={M:<2} K={K:<4} sim {rows[-1].sim_us_per_env_slot:9.2f} "
-                  f"us/env-slot, train {rows[-1].train_us_per_env_step:9.1f} us/env-step",
-                  file=sys.stderr, flush=True)
-    fits = {name: {key: exponent([r for r in rows if r.sweep == name], key) for key in COSTS}
-            for name in sweeps}
+            rows.append(
+                Row(
+                    name,
+                    I,
+                    M,
+                    K,
+                    users,
+                    I * M * K,
+                    1e6 * sim_s,
+                    1e6 * roll_s,
+                    1e6 * upd_s,
+                    1e6 * (roll_s + upd_s),
+                )
+            )
+            print(
+                f"{name:>5} I={I:<3} M={M:<2} K={K:<4} sim {rows[-1].sim_us_per_env_slot:9.2f} "
+                f"us/env-slot, train {rows[-1].train_us_per_env_step:9.1f} us/env-step",
+                file=sys.stderr,
+                flush=True,
+            )
+    fits = {
+        name: {key: exponent([r for r in rows if r.sweep == name], key) for key in COSTS} for name in sweeps
+    }
     t = load_config(PAPER_CONFIG).train if not quick else size_config((2, 1, 8), train_over).train
-    return {"rows": [asdict(r) for r in rows], "exponents": fits, "num_envs": num_envs,
-            "steps": steps, "repeats": repeats, "quick": quick,
-            "train": {"num_envs": t.num_envs, "rollout_slots": t.rollout_slots, "epochs": t.epochs,
-                      "minibatch_size": t.minibatch_size},
-            "torch_threads": torch.get_num_threads(), "torch": torch.__version__,
-            "wall_s": time.perf_counter() - tic}
+    return {
+        "rows": [asdict(r) for r in rows],
+        "exponents": fits,
+        "num_envs": num_envs,
+        "steps": steps,
+        "repeats": repeats,
+        "quick": quick,
+        "train": {
+            "num_envs": t.num_envs,
+            "rollout_slots": t.rollout_slots,
+            "epochs": t.epochs,
+            "minibatch_size": t.minibatch_size,
+        },
+        "torch_threads": torch.get_num_threads(),
+        "torch": torch.__version__,
+        "wall_s": time.perf_counter() - tic,
+    }
 
 
 def markdown(result: dict) -> str:
     """The table of every size and the fitted exponents."""
-    lines = [f"Per-slot cost vs I, M, K (hex layout, per-entity agents, O = {NUM_OBSTACLES}; "
-             f"simulator: N = {result['num_envs']} environments, noise in line; training: "
-             f"{result['train']['num_envs']} envs x {result['train']['rollout_slots']} slots per "
-             f"iteration, {result['train']['epochs']} epochs, minibatch "
-             f"{result['train']['minibatch_size']}; {result['torch_threads']} torch thread, best "
-             f"of {result['repeats']})", "",
-             "| sweep | I | M | K | users | I M K | simulator [us / env-slot] | rollout "
-             "[us / env-step] | update [us / env-step] | training [us / env-step] |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"Per-slot cost vs I, M, K (hex layout, per-entity agents, O = {NUM_OBSTACLES}; "
+        f"simulator: N = {result['num_envs']} environments, noise in line; training: "
+        f"{result['train']['num_envs']} envs x {result['train']['rollout_slots']} slots per "
+        f"iteration, {result['train']['epochs']} epochs, minibatch "
+        f"{result['train']['minibatch_size']}; {result['torch_threads']} torch thread, best "
+        f"of {result['repeats']})",
+        "",
+        "| sweep | I | M | K | users | I M K | simulator [us / env-slot] | rollout "
+        "[us / env-step] | update [us / env-step] | training [us / env-step] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in result["rows"]:
-        lines.append(f"| {r['sweep']} | {r['num_cells']} | {r['num_uavs']} | {r['ris_elements']} | "
-                     f"{r['num_users']} | {r['imk']} | {r['sim_us_per_env_slot']:.2f} | "
-                     f"{r['rollout_us_per_env_step']:.1f} | {r['update_us_per_env_step']:.1f} | "
-                     f"{r['train_us_per_env_step']:.1f} |")
-    lines += ["", "Exponent b of cost ~ (I M K)^b per sweep (least squares on the logarithms):", "",
-              "| sweep | simulator | training | rollout | update |", "|---|---|---|---|---|"]
+        lines.append(
+            f"| {r['sweep']} | {r['num_cells']} | {r['num_uavs']} | {r['ris_elements']} | "
+            f"{r['num_users']} | {r['imk']} | {r['sim_us_per_env_slot']:.2f} | "
+            f"{r['rollout_us_per_env_step']:.1f} | {r['update_us_per_env_step']:.1f} | "
+            f"{r['train_us_per_env_step']:.1f} |"
+        )
+    lines += [
+        "",
+        "Exponent b of cost ~ (I M K)^b per sweep (least squares on the logarithms):",
+        "",
+        "| sweep | simulator | training | rollout | update |",
+        "|---|---|---|---|---|",
+    ]
     for name, fit in result["exponents"].items():
-        lines.append(f"| {name} | {fit['sim_us_per_env_slot']:.2f} | "
-                     f"{fit['train_us_per_env_step']:.2f} | {fit['rollout_us_per_env_step']:.2f} | "
-                     f"{fit['update_us_per_env_step']:.2f} |")
+        lines.append(
+            f"| {name} | {fit['sim_us_per_env_slot']:.2f} | "
+            f"{fit['train_us_per_env_step']:.2f} | {fit['rollout_us_per_env_step']:.2f} | "
+            f"{fit['update_us_per_env_step']:.2f} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -224,8 +272,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--num-envs", type=int, default=None, help="N of the simulator (default 1024, quick 16)")
     p.add_argument("--steps", type=int, default=None, help="slots per simulator timing (default 5)")
-    p.add_argument("--repeats", type=int, default=None, help="timings per figure, the best is kept "
-                                                             "(default 3, quick 1)")
+    p.add_argument(
+        "--repeats", type=int, default=None, help="timings per figure, the best is kept (default 3, quick 1)"
+    )
     p.add_argument("--quick", action="store_true", help="tiny sizes and schedule: a smoke test")
     p.add_argument("--out", type=Path, default=None, help="write scaling.{json,csv,md} here")
     p.add_argument("--json", action="store_true", help="print JSON instead of the markdown table")
@@ -235,8 +284,12 @@ def main(argv: list[str] | None = None) -> int:
         if value is not None and value < 1:
             p.error(f"--{name.replace('_', '-')} must be >= 1, got {value}")
     torch.set_num_threads(1)
-    result = run(args.num_envs or (16 if args.quick else 1024), args.steps or (2 if args.quick else 5),
-                 args.repeats or (1 if args.quick else 3), args.quick)
+    result = run(
+        args.num_envs or (16 if args.quick else 1024),
+        args.steps or (2 if args.quick else 5),
+        args.repeats or (1 if args.quick else 3),
+        args.quick,
+    )
     if args.out is not None:
         write(args.out, result)
     print(json.dumps(result, indent=2) if args.json else markdown(result))

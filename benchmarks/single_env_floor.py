@@ -69,9 +69,12 @@ def python_level_calls(env: ArisCompNomaParallelEnv, pool: list, steps: int) -> 
 
     with profile(activities=[ProfilerActivity.CPU]) as prof:
         step_loop(env, pool, steps)
-    top = [e for e in prof.events()
-           if e.name.startswith("aten::") and (e.cpu_parent is None
-                                               or not e.cpu_parent.name.startswith("aten::"))]
+    top = [
+        e
+        for e in prof.events()
+        if e.name.startswith("aten::")
+        and (e.cpu_parent is None or not e.cpu_parent.name.startswith("aten::"))
+    ]
     return len(top) / steps
 
 
@@ -86,8 +89,10 @@ def measure(cfg, steps: int, seed: int = 0) -> dict:
         map_action = single.mapper.joint
         actions = [a["joint"] for a in pool]
     else:
-        map_action = lambda a: single.mapper.per_entity(a, single.uav_agents,  # noqa: E731
-                                                        single.power_agents)
+
+        def map_action(a):
+            return single.mapper.per_entity(a, single.uav_agents, single.power_agents)
+
         actions = pool
     inputs = [map_action(a) for a in actions]
     k = itertools.count()
@@ -114,10 +119,16 @@ def measure(cfg, steps: int, seed: int = 0) -> dict:
     calls = python_level_calls(env, pool, min(steps, 500))
     env.close()
     parts = actions_us + simulator_us + observations_us + infos_us
-    return {"pettingzoo_us_per_step": whole, "pettingzoo_steps_per_s": 1e6 / whole,
-            "actions_us": actions_us, "simulator_us": simulator_us,
-            "observations_us": observations_us, "infos_us": infos_us,
-            "adapter_us": whole - parts, "torch_calls_per_step": calls}
+    return {
+        "pettingzoo_us_per_step": whole,
+        "pettingzoo_steps_per_s": 1e6 / whole,
+        "actions_us": actions_us,
+        "simulator_us": simulator_us,
+        "observations_us": observations_us,
+        "infos_us": infos_us,
+        "adapter_us": whole - parts,
+        "torch_calls_per_step": calls,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -133,10 +144,16 @@ def main(argv: list[str] | None = None) -> int:
     result = measure(cfg, args.steps)
     torch_us, numpy_us = per_call_overhead()
     calls = result["torch_calls_per_step"]
-    result.update(torch_us_per_call=torch_us, numpy_us_per_call=numpy_us,
-                  floor_us_torch=calls * torch_us, floor_us_numpy=calls * numpy_us,
-                  target_us_per_step=1e6 / args.target, agents_mode=cfg.agents.mode,
-                  torch=torch.__version__, numpy=np.__version__)
+    result.update(
+        torch_us_per_call=torch_us,
+        numpy_us_per_call=numpy_us,
+        floor_us_torch=calls * torch_us,
+        floor_us_numpy=calls * numpy_us,
+        target_us_per_step=1e6 / args.target,
+        agents_mode=cfg.agents.mode,
+        torch=torch.__version__,
+        numpy=np.__version__,
+    )
     if args.json:
         print(json.dumps(result, indent=2))
     else:

@@ -63,6 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     from marl_aris.sim.action import Action
     from marl_aris.sim.simulator import BatchedSimulator
     from marl_aris.spec import GroupAction
+
     overrides = {k: yaml.safe_load(v) for k, v in (s.split("=", 1) for s in a.set)}
     cfg = load_config(a.config, overrides or None)
     N = a.num_envs
@@ -98,8 +99,11 @@ def main(argv: list[str] | None = None) -> int:
     actions = {}
     for name, spec in venv.groups.items():
         shape = (N, spec.num_agents)
-        move = (torch.randint(0, spec.num_choices, (*shape, spec.num_heads), generator=gen)
-                if spec.num_heads else None)
+        move = (
+            torch.randint(0, spec.num_choices, (*shape, spec.num_heads), generator=gen)
+            if spec.num_heads
+            else None
+        )
         u = torch.rand(*shape, spec.cont_dim, generator=gen, dtype=venv.sim.dtype)
         low, high = spec.bounds(venv.sim.dtype, venv.device)
         actions[name] = GroupAction(move, low + (high - low) * u)

@@ -37,8 +37,11 @@ def rollout_rate(env, steps: int) -> float:
     env.rollout(2, break_when_any_done=False)  # warm-up
     tic = time.perf_counter()
     env.rollout(steps, break_when_any_done=False)
-    return env.batch_size.numel() * steps / (time.perf_counter() - tic) if env.batch_size else \
-        steps / (time.perf_counter() - tic)
+    return (
+        env.batch_size.numel() * steps / (time.perf_counter() - tic)
+        if env.batch_size
+        else steps / (time.perf_counter() - tic)
+    )
 
 
 def pettingzoo_wrapper(overrides: dict):
@@ -47,8 +50,11 @@ def pettingzoo_wrapper(overrides: dict):
     import marl_aris
     from marl_aris.wrappers import ArrayInfos, FlatParallelActions
 
-    return PettingZooWrapper(ArrayInfos(FlatParallelActions(marl_aris.parallel_env(overrides=overrides))),
-                             use_mask=False, categorical_actions=False)
+    return PettingZooWrapper(
+        ArrayInfos(FlatParallelActions(marl_aris.parallel_env(overrides=overrides))),
+        use_mask=False,
+        categorical_actions=False,
+    )
 
 
 PER_ENTITY = {"agents.mode": "per_entity"}
@@ -87,8 +93,9 @@ def mlp_config(hidden: int | None):
     return cfg
 
 
-def mappo_rate(task, frames: int, envs: int, iters: int | None, minibatch: int | None = None,
-               hidden: int | None = None) -> float:
+def mappo_rate(
+    task, frames: int, envs: int, iters: int | None, minibatch: int | None = None, hidden: int | None = None
+) -> float:
     from benchmarl.algorithms import MappoConfig
     from benchmarl.experiment import Experiment, ExperimentConfig
 
@@ -103,9 +110,14 @@ def mappo_rate(task, frames: int, envs: int, iters: int | None, minibatch: int |
     cfg.loggers, cfg.evaluation, cfg.render, cfg.create_json = [], False, False, False
     with tempfile.TemporaryDirectory() as folder:
         cfg.save_folder = folder
-        exp = Experiment(task=task, algorithm_config=MappoConfig.get_from_yaml(),
-                         model_config=mlp_config(hidden), critic_model_config=mlp_config(hidden),
-                         seed=0, config=cfg)
+        exp = Experiment(
+            task=task,
+            algorithm_config=MappoConfig.get_from_yaml(),
+            model_config=mlp_config(hidden),
+            critic_model_config=mlp_config(hidden),
+            seed=0,
+            config=cfg,
+        )
         tic = time.perf_counter()
         exp.run()
         return exp.total_frames / (time.perf_counter() - tic)
@@ -118,14 +130,25 @@ def main() -> None:
     p.add_argument("--pz-steps", type=int, default=200, help="steps of the PettingZooWrapper figure")
     p.add_argument("--mappo-frames", type=int, default=3000)
     p.add_argument("--mappo-envs", type=int, default=30)
-    p.add_argument("--mappo-iters", type=int, default=None,
-                   help="on_policy_n_minibatch_iters, passes over each batch (default BenchMARL's, 45: "
-                        "training-bound)")
-    p.add_argument("--mappo-minibatch", type=int, default=None,
-                   help="on_policy_minibatch_size (default BenchMARL's, 400)")
-    p.add_argument("--mappo-hidden", type=int, default=None,
-                   help="units of the actors' and critics' two hidden layers (default BenchMARL's, "
-                        "256; MO-PPO's train.hidden is 64)")
+    p.add_argument(
+        "--mappo-iters",
+        type=int,
+        default=None,
+        help="on_policy_n_minibatch_iters, passes over each batch (default BenchMARL's, 45: training-bound)",
+    )
+    p.add_argument(
+        "--mappo-minibatch",
+        type=int,
+        default=None,
+        help="on_policy_minibatch_size (default BenchMARL's, 400)",
+    )
+    p.add_argument(
+        "--mappo-hidden",
+        type=int,
+        default=None,
+        help="units of the actors' and critics' two hidden layers (default BenchMARL's, "
+        "256; MO-PPO's train.hidden is 64)",
+    )
     p.add_argument("--skip-mappo", action="store_true")
     p.add_argument("--device", default="cpu")
     p.add_argument("--json", default=None)
@@ -139,23 +162,31 @@ def main() -> None:
     dev = torch.device(a.device)
     res: dict = {"num_envs": a.num_envs, "device": str(dev), "torch_threads": torch.get_num_threads()}
     res["vector_env_steps_per_s"] = vector_env_steps_per_s(cfg, a.num_envs, a.steps, dev)
-    res["torchrl_env_steps_per_s"] = rollout_rate(marl_aris.torchrl_env(cfg, num_envs=a.num_envs,
-                                                                        device=dev), a.steps)
+    res["torchrl_env_steps_per_s"] = rollout_rate(
+        marl_aris.torchrl_env(cfg, num_envs=a.num_envs, device=dev), a.steps
+    )
     res["pettingzoo_wrapper_env_steps_per_s"] = rollout_rate(pettingzoo_wrapper(PER_ENTITY), a.pz_steps)
     res["torchrl_over_vector"] = res["torchrl_env_steps_per_s"] / res["vector_env_steps_per_s"]
-    res["torchrl_over_pettingzoo_wrapper"] = (res["torchrl_env_steps_per_s"]
-                                              / res["pettingzoo_wrapper_env_steps_per_s"])
+    res["torchrl_over_pettingzoo_wrapper"] = (
+        res["torchrl_env_steps_per_s"] / res["pettingzoo_wrapper_env_steps_per_s"]
+    )
     if not a.skip_mappo:
         from marl_aris.benchmarl import MarlArisTask
 
         task = MarlArisTask.PAPER.get_from_yaml()
-        res.update(mappo_frames=a.mappo_frames, mappo_envs=a.mappo_envs, mappo_iters=a.mappo_iters,
-                   mappo_minibatch=a.mappo_minibatch, mappo_hidden=a.mappo_hidden)
+        res.update(
+            mappo_frames=a.mappo_frames,
+            mappo_envs=a.mappo_envs,
+            mappo_iters=a.mappo_iters,
+            mappo_minibatch=a.mappo_minibatch,
+            mappo_hidden=a.mappo_hidden,
+        )
         settings = (a.mappo_frames, a.mappo_envs, a.mappo_iters, a.mappo_minibatch, a.mappo_hidden)
         res["benchmarl_mappo_batched_env_steps_per_s"] = mappo_rate(task, *settings)
         res["benchmarl_mappo_pettingzoo_env_steps_per_s"] = mappo_rate(through_wrapper("PAPER"), *settings)
-        res["mappo_batched_over_pettingzoo"] = (res["benchmarl_mappo_batched_env_steps_per_s"]
-                                                / res["benchmarl_mappo_pettingzoo_env_steps_per_s"])
+        res["mappo_batched_over_pettingzoo"] = (
+            res["benchmarl_mappo_batched_env_steps_per_s"] / res["benchmarl_mappo_pettingzoo_env_steps_per_s"]
+        )
     print(json.dumps(res, indent=2))
     if a.json:
         with open(a.json, "w") as f:

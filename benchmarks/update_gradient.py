@@ -43,11 +43,17 @@ def make(mode: str, seed: int = 0):
         with torch.no_grad():
             _, mean = model.actors[name](obs)
         move = torch.randint(0, spec.num_choices, (M, A, spec.num_heads), generator=g)
-        per[name] = GroupBatch(obs, move, mean + torch.randn(M, A, spec.cont_dim, generator=g),
-                               torch.full((M, A), -1.6), torch.randn(M, A, generator=g) - 100.0,
-                               F.one_hot(move, spec.num_choices).float())
-    batch = Batch(torch.randn(M, state_dim, generator=g), torch.randn(M, generator=g),
-                  torch.randn(M, generator=g), per)
+        per[name] = GroupBatch(
+            obs,
+            move,
+            mean + torch.randn(M, A, spec.cont_dim, generator=g),
+            torch.full((M, A), -1.6),
+            torch.randn(M, A, generator=g) - 100.0,
+            F.one_hot(move, spec.num_choices).float(),
+        )
+    batch = Batch(
+        torch.randn(M, state_dim, generator=g), torch.randn(M, generator=g), torch.randn(M, generator=g), per
+    )
     return cfg, model, flat, opt, PackedBatch(batch), g
 
 

@@ -30,12 +30,15 @@ def main(run_dir: str, out: str, *evaluations: str) -> None:
     trailing = np.convolve(reward, np.ones(WINDOW) / WINDOW, mode="valid")
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(episode, reward, color="tab:blue", alpha=0.25, lw=0.8, label="MO-PPO, per episode")
-    ax.plot(episode[WINDOW - 1:], trailing, color="tab:blue", lw=2,
-            label=f"MO-PPO, {WINDOW}-episode mean")
+    ax.plot(episode[WINDOW - 1 :], trailing, color="tab:blue", lw=2, label=f"MO-PPO, {WINDOW}-episode mean")
     for path, color in zip(evaluations, ("tab:green", "tab:orange", "tab:red", "tab:purple")):
         result = json.loads(Path(path).read_text())
-        ax.axhline(result["mean_reward"], color=color, ls="--",
-                   label=f"{result['policy']} (evaluation, seed {result['seed']})")
+        ax.axhline(
+            result["mean_reward"],
+            color=color,
+            ls="--",
+            label=f"{result['policy']} (evaluation, seed {result['seed']})",
+        )
     ax.set_xlabel("training episode")
     ax.set_ylabel("episode reward (eq. 12 over T slots)")
     ax.grid(alpha=0.3)

@@ -40,8 +40,10 @@ def run(overrides: dict, episodes: int, seed: int) -> None:
             ret += rewards[env.possible_agents[0]]
             sum_rates.append(info["sum_rate"])
             violations += sum(info["qos_violation"].values())
-        print(f"  episode {ep}: return {ret:.1f}, mean sum rate {np.mean(sum_rates):.3f} bps/Hz, "
-              f"{violations} QoS violations over {len(sum_rates)} slots")
+        print(
+            f"  episode {ep}: return {ret:.1f}, mean sum rate {np.mean(sum_rates):.3f} bps/Hz, "
+            f"{violations} QoS violations over {len(sum_rates)} slots"
+        )
     env.close()
 
 
@@ -52,8 +54,17 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     run({"scenario.slots": args.slots}, args.episodes, args.seed)
-    run({"scenario.slots": args.slots, "scenario.layout": "hex", "scenario.num_cells": 8,
-         "scenario.num_uavs": 3, "scenario.num_obstacles": 12}, args.episodes, args.seed)
+    run(
+        {
+            "scenario.slots": args.slots,
+            "scenario.layout": "hex",
+            "scenario.num_cells": 8,
+            "scenario.num_uavs": 3,
+            "scenario.num_obstacles": 12,
+        },
+        args.episodes,
+        args.seed,
+    )
 
 
 if __name__ == "__main__":

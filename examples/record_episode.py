@@ -41,7 +41,8 @@ def describe(path: Path) -> None:
     print(f"{path} ({path.stat().st_size / 1024:.0f} KiB)")
     for entity in sorted(static | set(slots)):
         kinds = (["static"] if entity in static else []) + (
-            [f"{slots[entity]} slots"] if entity in slots else [])
+            [f"{slots[entity]} slots"] if entity in slots else []
+        )
         print(f"  {entity:32s} {', '.join(kinds)}")
 
 
@@ -52,13 +53,14 @@ def main() -> None:
     out = Path(args.out)
 
     paper = load_config(PAPER)
-    files, stats = record_episodes(paper, ClosedFormPolicy(), out / "paper_closed_form.rrd",
-                                   run_name="paper")
+    files, stats = record_episodes(paper, ClosedFormPolicy(), out / "paper_closed_form.rrd", run_name="paper")
     print(f"closed form on the paper config: episode reward {stats.reward[0]:.1f}")
     describe(files[0])
 
-    line = load_config(PAPER, {"scenario.layout": "line", "scenario.num_cells": 4,
-                               "scenario.num_uavs": 2, "scenario.slots": 100})
+    line = load_config(
+        PAPER,
+        {"scenario.layout": "line", "scenario.num_cells": 4, "scenario.num_uavs": 2, "scenario.slots": 100},
+    )
     files, stats = record_episodes(line, RandomPolicy(), out / "line_random.rrd", run_name="line")
     print(f"random actions, 4 cells and 2 ARIS: episode reward {stats.reward[0]:.1f}")
     describe(files[0])

@@ -37,26 +37,40 @@ def main() -> None:
     ap.add_argument("--out", default="runs/example", help="run folder (default runs/example)")
     ap.add_argument("--eval-episodes", type=int, default=20, help="evaluation episodes (default 20)")
     ap.add_argument("--seed", type=int, default=123, help="evaluation seed (default 123)")
-    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                    help="config override, as marl-aris --set (repeatable)")
+    ap.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="config override, as marl-aris --set (repeatable)",
+    )
     args = ap.parse_args()
     torch.set_num_threads(1)  # small networks: one thread is the fastest on a CPU
 
     cfg = load_config(PAPER, [f"train.episodes={args.episodes}", *args.overrides])
     summary = train(cfg, args.out)
-    print(f"trained {summary['episodes']} episodes in {summary['wall_s']:.0f} s "
-          f"({summary['train_env_steps_per_s']:.0f} env-steps/s)")
+    print(
+        f"trained {summary['episodes']} episodes in {summary['wall_s']:.0f} s "
+        f"({summary['train_env_steps_per_s']:.0f} env-steps/s)"
+    )
 
-    policies = [("MO-PPO (trained)", CheckpointPolicy(Path(args.out) / "checkpoint.pt", cfg)),
-                ("random", RandomPolicy()), ("hover, random phases", HoverRandomPhasePolicy()),
-                ("closed form", ClosedFormPolicy()), ("no RIS", NoRisPolicy())]
+    policies = [
+        ("MO-PPO (trained)", CheckpointPolicy(Path(args.out) / "checkpoint.pt", cfg)),
+        ("random", RandomPolicy()),
+        ("hover, random phases", HoverRandomPhasePolicy()),
+        ("closed form", ClosedFormPolicy()),
+        ("no RIS", NoRisPolicy()),
+    ]
     edge = cfg.scenario.num_cells  # users are the I centre users, then the edge users
     print(f"{'policy':24s} {'episode reward':>16s} {'sum rate':>10s} {'edge rate':>10s}  [bps/Hz]")
     for label, policy in policies:
         s = summarize(run_episodes(cfg, policy, args.eval_episodes, seed=args.seed), label, args.seed)
         edge_rate = list(s["mean_rates"].values())[edge]
-        print(f"{label:24s} {s['mean_reward']:9.1f} ± {s['reward_ci95']:5.1f} "
-              f"{s['mean_sum_rate']:10.3f} {edge_rate:10.3f}")
+        print(
+            f"{label:24s} {s['mean_reward']:9.1f} ± {s['reward_ci95']:5.1f} "
+            f"{s['mean_sum_rate']:10.3f} {edge_rate:10.3f}"
+        )
 
 
 if __name__ == "__main__":

@@ -21,9 +21,12 @@ MAX_EPISODE_STEPS = 250
 checks they agree); ``gymnasium.make`` ends episodes there with its ``TimeLimit``"""
 
 if GYM_ID not in _gymnasium.registry:
-    _gymnasium.register(id=GYM_ID, entry_point="marl_aris.envs.gym_env:ArisCompNomaEnv",
-                        vector_entry_point="marl_aris.wrappers:FlatVectorEnv",
-                        max_episode_steps=MAX_EPISODE_STEPS)
+    _gymnasium.register(
+        id=GYM_ID,
+        entry_point="marl_aris.envs.gym_env:ArisCompNomaEnv",
+        vector_entry_point="marl_aris.wrappers:FlatVectorEnv",
+        max_episode_steps=MAX_EPISODE_STEPS,
+    )
 
 
 def __getattr__(name: str):

@@ -72,16 +72,16 @@ def pettingzoo_steps_per_s(cfg: Config, steps: int, device: torch.device, seed: 
     return rate
 
 
-def batched_steps_per_s(cfg: Config, num_envs: int, steps: int, device: torch.device,
-                        seed: int = 0) -> tuple[float, bool]:
+def batched_steps_per_s(
+    cfg: Config, num_envs: int, steps: int, device: torch.device, seed: int = 0
+) -> tuple[float, bool]:
     """Env-steps per second of the batched simulator, and whether it prefetched its noise."""
     sim = BatchedSimulator(cfg, num_envs, device, seed=seed)
     gen = generator(seed, sim.device)
     N, M, K, I = num_envs, sim.M, sim.K, sim.I
     moves = torch.randint(0, NUM_MOVES, (ACTION_POOL, N, M), generator=gen, device=sim.device)
     theta = (torch.rand(N, M, K, generator=gen, dtype=sim.dtype, device=sim.device) * 2 - 1) * torch.pi
-    lam = LAM_LOW + (LAM_HIGH - LAM_LOW) * torch.rand(N, I, generator=gen, dtype=sim.dtype,
-                                                      device=sim.device)
+    lam = LAM_LOW + (LAM_HIGH - LAM_LOW) * torch.rand(N, I, generator=gen, dtype=sim.dtype, device=sim.device)
 
     def loop(n: int) -> None:
         for i in range(n):
@@ -100,8 +100,9 @@ def batched_steps_per_s(cfg: Config, num_envs: int, steps: int, device: torch.de
     return rate, prefetch
 
 
-def vector_env_steps_per_s(cfg: Config, num_envs: int, steps: int, device: torch.device,
-                           seed: int = 0) -> float:
+def vector_env_steps_per_s(
+    cfg: Config, num_envs: int, steps: int, device: torch.device, seed: int = 0
+) -> float:
     """Env-steps per second of the training vector env (all groups act)."""
     venv = VectorEnv(cfg, num_envs, device, seed=seed)
     venv.reset(seed=seed)
@@ -109,8 +110,11 @@ def vector_env_steps_per_s(cfg: Config, num_envs: int, steps: int, device: torch
     actions = {}
     for name, spec in venv.groups.items():
         shape = (num_envs, spec.num_agents)
-        move = (torch.randint(0, spec.num_choices, (*shape, spec.num_heads), generator=gen,
-                              device=venv.device) if spec.num_heads else None)
+        move = (
+            torch.randint(0, spec.num_choices, (*shape, spec.num_heads), generator=gen, device=venv.device)
+            if spec.num_heads
+            else None
+        )
         u = torch.rand(*shape, spec.cont_dim, generator=gen, dtype=venv.sim.dtype, device=venv.device)
         low, high = spec.bounds(venv.sim.dtype, venv.device)
         actions[name] = GroupAction(move, low + (high - low) * u)
@@ -126,12 +130,14 @@ def vector_env_steps_per_s(cfg: Config, num_envs: int, steps: int, device: torch
     return rate
 
 
-def noise_bound(cfg: Config, num_envs: int, steps: int, device: torch.device,
-                seed: int = 0) -> tuple[float, float]:
+def noise_bound(
+    cfg: Config, num_envs: int, steps: int, device: torch.device, seed: int = 0
+) -> tuple[float, float]:
     """``(env-steps/s, real Gaussian samples/s)`` of drawing only the slots' random numbers."""
     sim = BatchedSimulator(cfg, 1, device, seed=seed, prefetch=False)
-    stream = NoiseStream(num_envs, sim.noise.width, sim.noise.uniform_width, sim.cdtype,
-                         sim.device, prefetch=False)
+    stream = NoiseStream(
+        num_envs, sim.noise.width, sim.noise.uniform_width, sim.cdtype, sim.device, prefetch=False
+    )
     stream.seed(seed)
     stream.next()
     _sync(sim.device)
@@ -144,8 +150,13 @@ def noise_bound(cfg: Config, num_envs: int, steps: int, device: torch.device,
     return num_envs * steps / wall, samples / wall
 
 
-def run_benchmark(cfg: Config, device: torch.device, quick: bool = False,
-                  num_envs: int | None = None, progress: bool = False) -> dict:
+def run_benchmark(
+    cfg: Config,
+    device: torch.device,
+    quick: bool = False,
+    num_envs: int | None = None,
+    progress: bool = False,
+) -> dict:
     """Every figure of the module docstring, measured one after the other in this process.
 
     Args:

@@ -62,9 +62,11 @@ from typing import Any
 try:
     from benchmarl.environments.common import Task, TaskClass
 except ModuleNotFoundError as exc:  # the extra holds BenchMARL's requirements, not BenchMARL
-    raise ModuleNotFoundError(f"{exc}: marl_aris.benchmarl needs BenchMARL, pip install --no-deps "
-                              "'benchmarl>=1.5,<1.6' after the benchmarl extra (docs/libraries.md)",
-                              name=exc.name) from None
+    raise ModuleNotFoundError(
+        f"{exc}: marl_aris.benchmarl needs BenchMARL, pip install --no-deps "
+        "'benchmarl>=1.5,<1.6' after the benchmarl extra (docs/libraries.md)",
+        name=exc.name,
+    ) from None
 from torchrl.data import Composite
 from torchrl.envs import EnvBase
 
@@ -99,8 +101,9 @@ def flat_overrides(overrides: Any, where: str) -> dict[str, Any]:
     if overrides is None:
         return {}
     if not isinstance(overrides, dict):
-        raise ConfigError(f"{where}: overrides must be a mapping of config keys, got "
-                          f"{type(overrides).__name__}")
+        raise ConfigError(
+            f"{where}: overrides must be a mapping of config keys, got {type(overrides).__name__}"
+        )
     out: dict[str, Any] = {}
     stack = [(str(k), v, 1) for k, v in overrides.items()]
     while stack:
@@ -131,21 +134,28 @@ class MarlArisClass(TaskClass):
         config = dict(config or {})
         unknown = sorted(set(config) - set(TASK_KEYS))
         if unknown:
-            raise ConfigError(f"marl_aris BenchMARL task {name}: unknown keys {unknown} "
-                              f"(a task config has {', '.join(TASK_KEYS)})")
+            raise ConfigError(
+                f"marl_aris BenchMARL task {name}: unknown keys {unknown} "
+                f"(a task config has {', '.join(TASK_KEYS)})"
+            )
         super().__init__(name, config)
         overrides = flat_overrides(config.get("overrides"), f"marl_aris BenchMARL task {name}")
         self.cfg: Config = load_config(None, {**base_overrides(name), **overrides})
         if self.cfg.agents.mode != "per_entity":
-            raise ConfigError(f"marl_aris BenchMARL task {name}: agents.mode must be per_entity "
-                              "(BenchMARL's groups are the power and uav agents)")
+            raise ConfigError(
+                f"marl_aris BenchMARL task {name}: agents.mode must be per_entity "
+                "(BenchMARL's groups are the power and uav agents)"
+            )
 
-    def get_env_fun(self, num_envs: int, continuous_actions: bool, seed: int | None,
-                    device) -> Callable[[], EnvBase]:
+    def get_env_fun(
+        self, num_envs: int, continuous_actions: bool, seed: int | None, device
+    ) -> Callable[[], EnvBase]:
         if not continuous_actions:
-            raise ConfigError(f"marl_aris BenchMARL task {self.name}: the actions are continuous only "
-                              "(continuous_actions=False: use a continuous-action algorithm, e.g. "
-                              "MAPPO, IPPO, MASAC)")
+            raise ConfigError(
+                f"marl_aris BenchMARL task {self.name}: the actions are continuous only "
+                "(continuous_actions=False: use a continuous-action algorithm, e.g. "
+                "MAPPO, IPPO, MASAC)"
+            )
         cfg = self.cfg
         return lambda: ArisTorchRLEnv(cfg, num_envs=num_envs, device=device, seed=seed)
 

@@ -57,8 +57,9 @@ def code_version(*extra: Path) -> str:
 
 def layout_inputs(layout: Layout) -> dict:
     """The layout's positions and clusters as JSON-able lists (part of a digest)."""
-    return {k: (v.tolist() if isinstance(v, np.ndarray) else v)
-            for k, v in dataclasses.asdict(layout).items()}
+    return {
+        k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in dataclasses.asdict(layout).items()
+    }
 
 
 class DamagedEntry(Exception):
@@ -94,8 +95,12 @@ def store_entry(path: Path, data: dict, what: str) -> None:
     try:
         atomic_write_bytes(path, buf.getvalue())
     except OSError as exc:
-        log.warning("%s: cannot write the cache %s (%s); running without it", what,
-                    exc.filename or path, exc.strerror or exc)
+        log.warning(
+            "%s: cannot write the cache %s (%s); running without it",
+            what,
+            exc.filename or path,
+            exc.strerror or exc,
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -109,8 +114,7 @@ LAMBDA_BASELINE_KEYS = ("lam_grid_step", "los_search_episodes", "los_search_seed
 ``system.cophase_targets``, are in the ``system`` section)"""
 
 
-def lambda_digest(cfg: Config, layout: Layout, moves: torch.Tensor | None, device: str,
-                  source: Path) -> str:
+def lambda_digest(cfg: Config, layout: Layout, moves: torch.Tensor | None, device: str, source: Path) -> str:
     """SHA-256 of what the LOS lambda search is computed from: the layout, the config sections
     that decide the slots' rewards (``scenario``, ``channel``, ``system``, ``agents.phase_mode``),
     the search's ``baseline`` keys (:data:`LAMBDA_BASELINE_KEYS`), the path's moves, the device
@@ -121,8 +125,7 @@ def lambda_digest(cfg: Config, layout: Layout, moves: torch.Tensor | None, devic
     inputs["phase_mode"] = d["agents"]["phase_mode"]
     inputs["layout"] = layout_inputs(layout)
     inputs["moves"] = None if moves is None else moves.tolist()
-    inputs.update(device=torch.device(device).type, format=LAMBDA_FORMAT,
-                  code=code_version(source))
+    inputs.update(device=torch.device(device).type, format=LAMBDA_FORMAT, code=code_version(source))
     return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
 
 
@@ -141,21 +144,32 @@ def check_lambdas(lam, clustered: torch.Tensor, step: float, dtype: torch.dtype)
     """
     I = clustered.shape[0]
     expect(isinstance(lam, torch.Tensor), "lam is not a tensor")
-    expect(lam.dtype == dtype and tuple(lam.shape) == (I,),
-           f"lam is {lam.dtype} {list(lam.shape)}, not {dtype} [{I}]")
+    expect(
+        lam.dtype == dtype and tuple(lam.shape) == (I,),
+        f"lam is {lam.dtype} {list(lam.shape)}, not {dtype} [{I}]",
+    )
     expect(bool(torch.isfinite(lam).all()), "lam is not finite")
     J = int(round(0.5 / step))
     j = torch.round((lam.double() - 0.5) / step).long()
     on_grid = (0.5 + j.to(dtype) * step) == lam
     inside = (j >= 1) & (j <= J - 1)
-    expect(bool(torch.where(clustered, on_grid & inside, lam == 0).all()),
-           "lam is not on the lambda grid (0 outside every cluster)")
+    expect(
+        bool(torch.where(clustered, on_grid & inside, lam == 0).all()),
+        "lam is not on the lambda grid (0 outside every cluster)",
+    )
     return lam
 
 
-def cached_lambdas(cfg: Config, layout: Layout, moves: torch.Tensor | None,
-                   device: torch.device | str, clustered: torch.Tensor, dtype: torch.dtype,
-                   source: Path, compute: Callable[[], torch.Tensor]) -> torch.Tensor:
+def cached_lambdas(
+    cfg: Config,
+    layout: Layout,
+    moves: torch.Tensor | None,
+    device: torch.device | str,
+    clustered: torch.Tensor,
+    dtype: torch.dtype,
+    source: Path,
+    compute: Callable[[], torch.Tensor],
+) -> torch.Tensor:
     """The LOS lambda constants ``[I]`` of ``cfg``: from the cache when a checked entry
     (:func:`check_lambdas`) exists for this layout, config, path and code, else ``compute()``,
     stored for the next run, its evaluations and ``los``."""
@@ -167,9 +181,7 @@ def cached_lambdas(cfg: Config, layout: Layout, moves: torch.Tensor | None,
             data = load_entry(path, LAMBDA_FORMAT, digest)
             return check_lambdas(data.get("lam"), clustered.cpu(), step, dtype).to(device)
         except DamagedEntry as exc:
-            log.warning("los lambdas: ignoring the cached lambdas %s (%s); searching again",
-                        path, exc)
+            log.warning("los lambdas: ignoring the cached lambdas %s (%s); searching again", path, exc)
     lam = compute()
-    store_entry(path, {"format": LAMBDA_FORMAT, "digest": digest, "lam": lam.detach().cpu()},
-                "los lambdas")
+    store_entry(path, {"format": LAMBDA_FORMAT, "digest": digest, "lam": lam.detach().cpu()}, "los lambdas")
     return lam

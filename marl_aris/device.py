@@ -44,8 +44,7 @@ def torch_device(device: torch.device | str) -> torch.device:
     except RuntimeError:
         raise UserError(f"device {name!r}: expected cpu, cuda, cuda:<n> or auto") from None
     if dev.type == "cuda" and not torch.cuda.is_available():
-        raise UserError(f"device {name!r} (--device or train.device): no CUDA device is "
-                        "available (use cpu)")
+        raise UserError(f"device {name!r} (--device or train.device): no CUDA device is available (use cpu)")
     return dev
 
 

@@ -73,15 +73,22 @@ def run_episodes(
     seeds = evaluation_seeds(seed, math.ceil(episodes / max_batch))
     chunks: list[dict[str, np.ndarray]] = []
     user_names: list[str] = []
-    bar = tqdm(total=episodes, desc="evaluate", unit="ep", disable=None if progress else True,
-               bar_format="{l_bar}{bar}| {n:.1f}/{total} [{elapsed}<{remaining}]")
+    bar = tqdm(
+        total=episodes,
+        desc="evaluate",
+        unit="ep",
+        disable=None if progress else True,
+        bar_format="{l_bar}{bar}| {n:.1f}/{total} [{elapsed}<{remaining}]",
+    )
     for b, start in enumerate(range(0, episodes, max_batch)):
         n = min(max_batch, episodes - start)
         sim = BatchedSimulator(cfg, num_envs=n, device=device, seed=seeds[b][0])
         user_names = sim.user_names
         policy.reset(sim, seeds[b][1])
-        acc = {k: torch.zeros(n, dtype=torch.float64, device=sim.device)
-               for k in ("reward", "sum_rate", "qos", "safety", "sic")}
+        acc = {
+            k: torch.zeros(n, dtype=torch.float64, device=sim.device)
+            for k in ("reward", "sum_rate", "qos", "safety", "sic")
+        }
         rates = torch.zeros(n, sim.U, dtype=torch.float64, device=sim.device)
         for _ in range(sim.T):
             out = sim.step(policy.act(sim))
@@ -96,18 +103,21 @@ def run_episodes(
             bar.update(n / sim.T)
         sim.close()
         T = float(sim.T)
-        chunks.append({
-            "reward": acc["reward"].cpu().numpy(),
-            "sum_rate": (acc["sum_rate"] / T).cpu().numpy(),
-            "rates": (rates / T).cpu().numpy(),
-            "qos": (acc["qos"] / T).cpu().numpy(),
-            "safety": acc["safety"].cpu().numpy(),
-            "sic": (acc["sic"] / T).cpu().numpy(),
-        })
+        chunks.append(
+            {
+                "reward": acc["reward"].cpu().numpy(),
+                "sum_rate": (acc["sum_rate"] / T).cpu().numpy(),
+                "rates": (rates / T).cpu().numpy(),
+                "qos": (acc["qos"] / T).cpu().numpy(),
+                "safety": acc["safety"].cpu().numpy(),
+                "sic": (acc["sic"] / T).cpu().numpy(),
+            }
+        )
     bar.close()
     cat = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
-    return EpisodeStats(cat["reward"], cat["sum_rate"], cat["rates"], cat["qos"], cat["safety"],
-                        cat["sic"], user_names)
+    return EpisodeStats(
+        cat["reward"], cat["sum_rate"], cat["rates"], cat["qos"], cat["safety"], cat["sic"], user_names
+    )
 
 
 def ci95(values: np.ndarray) -> float:

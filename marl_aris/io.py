@@ -28,8 +28,7 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> None:
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}.", suffix=TMP_SUFFIX,
-                                   dir=path.parent)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}.", suffix=TMP_SUFFIX, dir=path.parent)
     except OSError as exc:
         raise _naming(exc, path) from None
     os.close(fd)
@@ -76,7 +75,7 @@ def writer_pid(name: str) -> int | None:
     not one (or is of an older release, which did not put the pid in it)."""
     if not (name.startswith(".") and name.endswith(TMP_SUFFIX)):
         return None
-    parts = name[1:-len(TMP_SUFFIX)].split(".")
+    parts = name[1 : -len(TMP_SUFFIX)].split(".")
     if len(parts) < 3 or not parts[-2].isdigit():  # <name>.<pid>.<random>; <name> may hold dots
         return None
     return int(parts[-2])

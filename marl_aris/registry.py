@@ -41,8 +41,9 @@ def policy_class(name: str) -> type[Policy]:
     try:
         module, cls = POLICIES[name].split(":")
     except KeyError:
-        raise UserError(f"--policy {name!r} is not known; choose one of "
-                        + ", ".join(sorted(POLICIES))) from None
+        raise UserError(
+            f"--policy {name!r} is not known; choose one of " + ", ".join(sorted(POLICIES))
+        ) from None
     return getattr(importlib.import_module(module), cls)
 
 

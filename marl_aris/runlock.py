@@ -110,22 +110,27 @@ def _acquire(folder: Path) -> int:
             folder.mkdir(parents=True, exist_ok=True)
             # never through a symlink planted at the lock file's name (its target would be
             # truncated), never blocking on a FIFO
-            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | os.O_NOFOLLOW | os.O_NONBLOCK,
-                         0o666)
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | os.O_NOFOLLOW | os.O_NONBLOCK, 0o666)
         except FileNotFoundError:  # the folder was removed between mkdir and open
             continue
         except OSError as exc:
             if exc.errno == errno.ELOOP:
-                raise UserError(f"run folder {str(folder)!r} cannot be locked: {str(path)!r} is a "
-                                "symbolic link, not a lock file; remove it") from None
-            raise UserError(f"run folder {str(folder)!r} cannot be locked: cannot open "
-                            f"{str(path)!r} ({exc.strerror or exc})") from None
+                raise UserError(
+                    f"run folder {str(folder)!r} cannot be locked: {str(path)!r} is a "
+                    "symbolic link, not a lock file; remove it"
+                ) from None
+            raise UserError(
+                f"run folder {str(folder)!r} cannot be locked: cannot open "
+                f"{str(path)!r} ({exc.strerror or exc})"
+            ) from None
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode) or st.st_nlink != 1:
             os.close(fd)  # a FIFO, device or hard link to another file: not ours to truncate
             kind = "a hard link to another file" if stat.S_ISREG(st.st_mode) else "not a regular file"
-            raise UserError(f"run folder {str(folder)!r} cannot be locked: {str(path)!r} is {kind}, "
-                            "not a lock file; remove it")
+            raise UserError(
+                f"run folder {str(folder)!r} cannot be locked: {str(path)!r} is {kind}, "
+                "not a lock file; remove it"
+            )
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
@@ -134,16 +139,18 @@ def _acquire(folder: Path) -> int:
             if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
                 raise RunFolderBusy(
                     f"run folder {str(folder)!r} is in use by another marl-aris process "
-                    f"({holder}); wait for it to end or stop it, or choose another --out") from None
-            raise UserError(f"run folder {str(folder)!r} cannot be locked "
-                            f"({exc.strerror or exc})") from None
+                    f"({holder}); wait for it to end or stop it, or choose another --out"
+                ) from None
+            raise UserError(f"run folder {str(folder)!r} cannot be locked ({exc.strerror or exc})") from None
         if _same_file(fd, path):
             os.ftruncate(fd, 0)
             os.pwrite(fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
             return fd
         os.close(fd)  # we locked a lock file its last holder had just removed: open it again
-    raise UserError(f"run folder {str(folder)!r} cannot be locked: its lock file keeps "
-                    "disappearing (another process removes it)")
+    raise UserError(
+        f"run folder {str(folder)!r} cannot be locked: its lock file keeps "
+        "disappearing (another process removes it)"
+    )
 
 
 def _same_file(fd: int, path: Path) -> bool:

@@ -144,13 +144,16 @@ BOUNDED_INVERSES: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
 _BOUNDS: dict[tuple, tuple[torch.Tensor, torch.Tensor]] = {}
 
 
-def _bounds(a: int, b: int, low: float, high: float, dtype: torch.dtype,
-            device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+def _bounds(
+    a: int, b: int, low: float, high: float, dtype: torch.dtype, device: torch.device
+) -> tuple[torch.Tensor, torch.Tensor]:
     key = (a, b, low, high, dtype, str(device))
     if key not in _BOUNDS:
         with torch.inference_mode(False), torch.no_grad():
-            _BOUNDS[key] = (torch.tensor([-math.pi] * a + [low] * b, dtype=dtype, device=device),
-                            torch.tensor([math.pi] * a + [high] * b, dtype=dtype, device=device))
+            _BOUNDS[key] = (
+                torch.tensor([-math.pi] * a + [low] * b, dtype=dtype, device=device),
+                torch.tensor([math.pi] * a + [high] * b, dtype=dtype, device=device),
+            )
     return _BOUNDS[key]
 
 
@@ -173,16 +176,19 @@ def choice_from_continuous(x: torch.Tensor, num_choices: int) -> torch.Tensor:
     return torch.where(bad, -1, x.floor().clamp(max=num_choices - 1).long())
 
 
-def flat_bounds(spec: GroupSpec, dtype: torch.dtype,
-                device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+def flat_bounds(
+    spec: GroupSpec, dtype: torch.dtype, device: torch.device
+) -> tuple[torch.Tensor, torch.Tensor]:
     """``[H + C]`` closed bounds of one agent's *flat action*, the group's action as one bounded
     float vector (for libraries that take one continuous action per agent): its H discrete
     decisions in ``[0, num_choices]`` (:func:`choice_from_continuous`), then its C continuous
     values in :meth:`GroupSpec.bounds`."""
     low, high = spec.bounds(dtype, device)
     H = spec.num_heads
-    return (torch.cat([low.new_zeros(H), low]),
-            torch.cat([low.new_full((H,), float(spec.num_choices)), high]))
+    return (
+        torch.cat([low.new_zeros(H), low]),
+        torch.cat([low.new_full((H,), float(spec.num_choices)), high]),
+    )
 
 
 def split_flat(spec: GroupSpec, x: torch.Tensor) -> GroupAction:

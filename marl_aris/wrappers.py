@@ -75,8 +75,10 @@ def check_flat(x: np.ndarray, who: str, part_of=None) -> None:
         index = np.unravel_index(int(np.flatnonzero(bad)[0]), x.shape)
         part = part_of(int(index[-1])) if part_of is not None else None
         where = [int(i) for i in index] if x.ndim > 1 else int(index[0])
-        raise ValueError(f"{who}: entry {where}{f' ({part})' if part is not None else ''} is "
-                         f"{x[index].item()!r}, outside the flat bound [{FLAT_LOW:g}, {FLAT_HIGH:g}]")
+        raise ValueError(
+            f"{who}: entry {where}{f' ({part})' if part is not None else ''} is "
+            f"{x[index].item()!r}, outside the flat bound [{FLAT_LOW:g}, {FLAT_HIGH:g}]"
+        )
 
 
 class FlatCodec:
@@ -105,8 +107,10 @@ class FlatCodec:
             elif isinstance(part, spaces.MultiDiscrete):
                 n = int(np.prod(part.nvec.shape))
             else:
-                raise ValueError(f"FlatCodec: part {key!r} is a {type(part).__name__}; only Box, "
-                                 "Discrete and MultiDiscrete parts can be flattened")
+                raise ValueError(
+                    f"FlatCodec: part {key!r} is a {type(part).__name__}; only Box, "
+                    "Discrete and MultiDiscrete parts can be flattened"
+                )
             self._parts.append((key, part, slice(o, o + n)))
             o += n
         self.size = o
@@ -133,8 +137,9 @@ class FlatCodec:
             else:
                 n = int(part.n) if isinstance(part, spaces.Discrete) else part.nvec.reshape(-1)
                 choice = _choices(u, n)
-                value = int(choice[0]) if isinstance(part, spaces.Discrete) else \
-                    choice.reshape(part.nvec.shape)
+                value = (
+                    int(choice[0]) if isinstance(part, spaces.Discrete) else choice.reshape(part.nvec.shape)
+                )
             out[key] = value
         return out[None] if None in out else out
 
@@ -163,8 +168,10 @@ def _autoreset_mode(mode) -> AutoresetMode:
     if isinstance(mode, AutoresetMode):
         return mode
     for m in AutoresetMode:
-        if isinstance(mode, str) and mode.replace("_", "").lower() in (m.name.replace("_", "").lower(),
-                                                                      m.value.lower()):
+        if isinstance(mode, str) and mode.replace("_", "").lower() in (
+            m.name.replace("_", "").lower(),
+            m.value.lower(),
+        ):
             return m
     raise ValueError(f"autoreset_mode must be one of {[m.name for m in AutoresetMode]}, got {mode!r}")
 
@@ -217,8 +224,7 @@ class FlatParallelActions(BaseParallelWrapper):
         return self._codecs[agent].encode(action)
 
     def step(self, actions: Mapping):
-        return self.env.step({a: self.decode(a, x) if a in self._codecs else x
-                              for a, x in actions.items()})
+        return self.env.step({a: self.decode(a, x) if a in self._codecs else x for a, x in actions.items()})
 
 
 def array_info(info: Mapping) -> dict:
@@ -295,19 +301,29 @@ class FlatVectorEnv(VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
-    def __init__(self, config: ConfigSource = None, overrides: dict | list[str] | None = None,
-                 num_envs: int = 1, device: torch.device | str = "cpu", seed: int | None = None,
-                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-                 max_episode_steps: int | None = None):
+    def __init__(
+        self,
+        config: ConfigSource = None,
+        overrides: dict | list[str] | None = None,
+        num_envs: int = 1,
+        device: torch.device | str = "cpu",
+        seed: int | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        max_episode_steps: int | None = None,
+    ):
         mode = _autoreset_mode(autoreset_mode)
         cfg = env_config(config, overrides)  # applies MARL_ARIS_THREADS
         if cfg.agents.mode != "joint":
             raise ConfigError(f"agents.mode: FlatVectorEnv is the joint agent; got {cfg.agents.mode!r}")
         if max_episode_steps is not None and max_episode_steps != -1:
-            if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) \
-                    or max_episode_steps < 1:
-                raise ValueError(f"max_episode_steps must be None, -1 or an integer >= 1, got "
-                                 f"{max_episode_steps!r}")
+            if (
+                isinstance(max_episode_steps, bool)
+                or not isinstance(max_episode_steps, (int, np.integer))
+                or max_episode_steps < 1
+            ):
+                raise ValueError(
+                    f"max_episode_steps must be None, -1 or an integer >= 1, got {max_episode_steps!r}"
+                )
             if max_episode_steps < cfg.scenario.slots:
                 cfg = load_config(cfg, {"scenario.slots": int(max_episode_steps)})
         self.cfg = cfg
@@ -338,14 +354,24 @@ class FlatVectorEnv(VectorEnv):
         s, N = self._venv.sim, self.num_envs
         if out is None:
             z = lambda *shape, dtype=np.float32: np.zeros((N, *shape), dtype=dtype)  # noqa: E731
-            return {"sum_rate": z(), "rates": z(s.U), "qos_violation": z(s.U, dtype=bool),
-                    "safety_violation": z(s.M, dtype=bool), "sic_ok": np.ones((N, s.F), dtype=bool),
-                    "lam": self._numpy(s.lam), "t": s.t.cpu().numpy()}
-        return {"sum_rate": self._numpy(out.sum_rate), "rates": self._numpy(out.rates),
-                "qos_violation": out.qos_violation.cpu().numpy(),
-                "safety_violation": out.safety_violation.cpu().numpy(),
-                "sic_ok": out.sic_ok.cpu().numpy(), "lam": self._numpy(out.lam),
-                "t": out.t.cpu().numpy()}
+            return {
+                "sum_rate": z(),
+                "rates": z(s.U),
+                "qos_violation": z(s.U, dtype=bool),
+                "safety_violation": z(s.M, dtype=bool),
+                "sic_ok": np.ones((N, s.F), dtype=bool),
+                "lam": self._numpy(s.lam),
+                "t": s.t.cpu().numpy(),
+            }
+        return {
+            "sum_rate": self._numpy(out.sum_rate),
+            "rates": self._numpy(out.rates),
+            "qos_violation": out.qos_violation.cpu().numpy(),
+            "safety_violation": out.safety_violation.cpu().numpy(),
+            "sic_ok": out.sic_ok.cpu().numpy(),
+            "lam": self._numpy(out.lam),
+            "t": out.t.cpu().numpy(),
+        }
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         """Reset all N environments; ``seed`` (an integer or a list of N, class docstring)
@@ -354,8 +380,10 @@ class FlatVectorEnv(VectorEnv):
         seed = self._stream_seed(seed)
         mask = None if options is None else options.get("reset_mask")
         if mask is not None and not np.all(mask):
-            raise ValueError("reset_mask: FlatVectorEnv's N episodes end together and restart "
-                             "together; give no mask or an all-True one")
+            raise ValueError(
+                "reset_mask: FlatVectorEnv's N episodes end together and restart "
+                "together; give no mask or an all-True one"
+            )
         super().reset(seed=seed)
         _, state = self._venv.reset(seed=seed)
         self._next_episode, self._ended = None, False
@@ -367,15 +395,19 @@ class FlatVectorEnv(VectorEnv):
             return seed
         seeds = list(seed)
         if len(seeds) != self.num_envs:
-            raise ValueError(f"reset(seed=[...]) needs one seed per environment ({self.num_envs}), "
-                             f"got {len(seeds)}")
+            raise ValueError(
+                f"reset(seed=[...]) needs one seed per environment ({self.num_envs}), got {len(seeds)}"
+            )
         if all(x is None for x in seeds):
             return None
-        ints = [isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_)) and x >= 0
-                for x in seeds]
+        ints = [
+            isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_)) and x >= 0 for x in seeds
+        ]
         if not all(ints):
-            raise ValueError(f"reset(seed=[...]): every seed must be an integer >= 0 (or every one "
-                             f"None: the N environments share one noise stream), got {seeds!r}")
+            raise ValueError(
+                f"reset(seed=[...]): every seed must be an integer >= 0 (or every one "
+                f"None: the N environments share one noise stream), got {seeds!r}"
+            )
         first = int(seeds[0])
         if [int(x) for x in seeds] == list(range(first, first + self.num_envs)) and first < 2**63:
             return first
@@ -388,8 +420,13 @@ class FlatVectorEnv(VectorEnv):
         if self._next_episode is not None:  # NEXT_STEP: this step starts the new episodes
             obs, infos = self._next_episode
             self._next_episode = None
-            return (obs, np.zeros(N, dtype=np.float32), np.zeros(N, dtype=bool),
-                    np.zeros(N, dtype=bool), infos)
+            return (
+                obs,
+                np.zeros(N, dtype=np.float32),
+                np.zeros(N, dtype=bool),
+                np.zeros(N, dtype=bool),
+                infos,
+            )
         if self._ended:
             raise RuntimeError("the episodes are over (autoreset_mode DISABLED): call reset() first")
         actions = np.asarray(actions)
@@ -421,5 +458,13 @@ class FlatVectorEnv(VectorEnv):
             self._venv.close()
 
 
-__all__ = ["FLAT_HIGH", "FLAT_LOW", "ArrayInfos", "FlatActions", "FlatCodec", "FlatParallelActions",
-           "FlatVectorEnv", "check_flat"]
+__all__ = [
+    "FLAT_HIGH",
+    "FLAT_LOW",
+    "ArrayInfos",
+    "FlatActions",
+    "FlatCodec",
+    "FlatParallelActions",
+    "FlatVectorEnv",
+    "check_flat",
+]

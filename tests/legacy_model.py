@@ -94,8 +94,7 @@ def cophase(
     return cophase_cascaded(cascaded, member_mask, target)
 
 
-def edge_cascaded(cascaded: torch.Tensor, members: torch.Tensor,
-                  edge_user: torch.Tensor) -> torch.Tensor:
+def edge_cascaded(cascaded: torch.Tensor, members: torch.Tensor, edge_user: torch.Tensor) -> torch.Tensor:
     """The cascaded channels of every cluster's members to its edge user, ``[N, F, S, M, K]``.
 
     Args:
@@ -106,8 +105,7 @@ def edge_cascaded(cascaded: torch.Tensor, members: torch.Tensor,
     return picked.permute(0, 2, 3, 1, 4)
 
 
-def cophase_cascaded(cascaded: torch.Tensor, member_mask: torch.Tensor,
-                     target: torch.Tensor) -> torch.Tensor:
+def cophase_cascaded(cascaded: torch.Tensor, member_mask: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """:func:`cophase` from the cascaded channels ``c_i = h_if^R (.) h_iR`` of every cluster
     (what a passive RIS's channel estimation delivers, :mod:`marl_aris.physics.csi`).
 
@@ -126,11 +124,10 @@ def cophase_cascaded(cascaded: torch.Tensor, member_mask: torch.Tensor,
     """
     if target.dim() == 3:  # J targets: J copies of every ARIS, one per target, superposed
         N, M, J = target.shape
-        theta = cophase_cascaded(cascaded.repeat_interleave(J, 3), member_mask,
-                                 target.reshape(N, M * J))
+        theta = cophase_cascaded(cascaded.repeat_interleave(J, 3), member_mask, target.reshape(N, M * J))
         return superpose_phases(theta.view(N, M, J, cascaded.shape[-1]))
     N, F, _, M, K = cascaded.shape
-    assigned = (target.unsqueeze(-1) == torch.arange(F, device=target.device))  # [N, M, F]
+    assigned = target.unsqueeze(-1) == torch.arange(F, device=target.device)  # [N, M, F]
     weight = assigned.permute(0, 2, 1).unsqueeze(2).unsqueeze(-1) * member_mask.view(1, F, -1, 1, 1)
     C = (cascaded * weight).flatten(-2)  # [N, F, S, M*K]
     # only directions matter: rescale so the Gram matrix is O(1) whatever the path gains
@@ -185,8 +182,7 @@ def los_cophase(
     a_br = steering_vector(sin_br, K)  # [N, I, M, K]
     a_ru = steering_vector(sin_ru, K)  # [N, M, U, K]
     half = -0.5 * alpha
-    return cophase(a_br, d_br.pow(half), a_ru, d_ru.pow(half), members, member_mask, edge_user,
-                   target)
+    return cophase(a_br, d_br.pow(half), a_ru, d_ru.pow(half), members, member_mask, edge_user, target)
 
 
 def superpose_phases(theta: torch.Tensor) -> torch.Tensor:
@@ -251,8 +247,13 @@ def _centre_terms(gain: torch.Tensor, gain_int: torch.Tensor, num_cells: int):
     return own, interference
 
 
-def noma_terms(gain: torch.Tensor, gain_int: torch.Tensor, membership: torch.Tensor,
-               inv_rho: float, weights: ClusterWeights | None = None) -> NomaTerms:
+def noma_terms(
+    gain: torch.Tensor,
+    gain_int: torch.Tensor,
+    membership: torch.Tensor,
+    inv_rho: float,
+    weights: ClusterWeights | None = None,
+) -> NomaTerms:
     """Split the gains into the parts of eqs. 5, 7, 8 that do not depend on lambda.
 
     Args:
@@ -318,8 +319,9 @@ def noma_sinr(
     return sinr_from_terms(noma_terms(gain, gain_int, membership, inv_rho, weights), lam)
 
 
-def rates_from_sinr(gamma: torch.Tensor, gamma_sic: torch.Tensor, member: torch.Tensor,
-                    enforce_sic: bool) -> torch.Tensor:
+def rates_from_sinr(
+    gamma: torch.Tensor, gamma_sic: torch.Tensor, member: torch.Tensor, enforce_sic: bool
+) -> torch.Tensor:
     """R_u = log2(1 + gamma_u) in bps/Hz (paper eq. 9); with ``enforce_sic`` the edge SINR is
     capped by min_{i in S} gamma_ci->f. ``member``: ``[I, F]`` float or bool."""
     if enforce_sic:
@@ -464,8 +466,12 @@ class LambdaSearch:
         if not exact:
             return self._coarse_to_fine(gain, gain_int)
         rows = max(EXACT_BUDGET // len(self.full), 1)
-        return torch.cat([self._best_of(gain[a:a + rows], gain_int[a:a + rows], self.full)
-                          for a in range(0, gain.shape[0], rows)])
+        return torch.cat(
+            [
+                self._best_of(gain[a : a + rows], gain_int[a : a + rows], self.full)
+                for a in range(0, gain.shape[0], rows)
+            ]
+        )
 
     def best_constant(self, gain: torch.Tensor, gain_int: torch.Tensor) -> torch.Tensor:
         """The grid lambdas, one per BS and the same in every row, that maximise the mean of J_f
@@ -499,15 +505,16 @@ class LambdaSearch:
                 break
         return self._lam(j)
 
-    def _mean_objective(self, gain: torch.Tensor, gain_int: torch.Tensor,
-                        candidates: torch.Tensor) -> torch.Tensor:
+    def _mean_objective(
+        self, gain: torch.Tensor, gain_int: torch.Tensor, candidates: torch.Tensor
+    ) -> torch.Tensor:
         """Mean over the rows of J_f for grid-index candidates ``[C, F, S]`` -> ``[C, F]``."""
         C = candidates.shape[0]
         lam = self._lam(candidates).unsqueeze(0)  # [1, C, I]
         rows = max(EXACT_BUDGET // C, 1)
         total = 0.0
         for a in range(0, gain.shape[0], rows):
-            terms = self._terms(gain[a:a + rows], gain_int[a:a + rows])
+            terms = self._terms(gain[a : a + rows], gain_int[a : a + rows])
             total = total + self._objective(terms, lam).sum(0)
         return total / gain.shape[0]
 

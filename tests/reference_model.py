@@ -113,9 +113,11 @@ def effective_channels(sc: Scenario, n: int, rng: np.random.Generator):
     H = h.copy()
     for m in range(M):
         h_im = np.sqrt(beta_br[:, m]).astype(f32)[None, :, None] * (
-            (los * steering(sin_br[:, m], K)).astype(c64)[None] + f32(nlos) * _cn(rng, (n, I, K)))
+            (los * steering(sin_br[:, m], K)).astype(c64)[None] + f32(nlos) * _cn(rng, (n, I, K))
+        )
         h_mu = np.sqrt(beta_ru[m]).astype(f32)[None, :, None] * (
-            (los * steering(sin_ru[m], K)).astype(c64)[None] + f32(nlos) * _cn(rng, (n, U, K)))
+            (los * steering(sin_ru[m], K)).astype(c64)[None] + f32(nlos) * _cn(rng, (n, U, K))
+        )
         theta = rng.uniform(-np.pi, np.pi, (n, 1, K)).astype(f32)
         # sum_k h_im[k] e^{j theta_k} h_mu[k], no conjugation (h^T Theta h)
         H = H + (h_im * np.exp(1j * theta)) @ h_mu.transpose(0, 2, 1)
@@ -194,8 +196,11 @@ LAYOUT_C = {  # three cells, cluster {0, 1} (explicit default), BS 2 unclustered
 
 def layout_overrides(layout: dict) -> dict:
     """``--set``-style overrides selecting the explicit layout ``layout``."""
-    out = {"scenario.layout": "explicit", "scenario.num_cells": len(layout["bs_positions"]),
-           "scenario.num_uavs": len(layout["uav_start"])}
+    out = {
+        "scenario.layout": "explicit",
+        "scenario.num_cells": len(layout["bs_positions"]),
+        "scenario.num_uavs": len(layout["uav_start"]),
+    }
     out.update({f"scenario.{k}": v for k, v in layout.items()})
     return out
 
@@ -206,5 +211,11 @@ def scenario_of(layout: dict, clusters: list | None = None, **kwargs) -> Scenari
     edge = np.asarray(layout["edge_users"], float)
     if clusters is None:
         clusters = [[2 * f, 2 * f + 1] for f in range(len(edge))]
-    return Scenario(bs=bs, centre=np.asarray(layout["center_users"], float), edge=edge,
-                    clusters=clusters, uav=np.asarray(layout["uav_start"], float), **kwargs)
+    return Scenario(
+        bs=bs,
+        centre=np.asarray(layout["center_users"], float),
+        edge=edge,
+        clusters=clusters,
+        uav=np.asarray(layout["uav_start"], float),
+        **kwargs,
+    )

@@ -36,8 +36,7 @@ def _imports() -> dict[str, set[str]]:
                     anchor = name.split(".") if is_pkg else name.split(".")[:-1]
                     anchor = anchor[: len(anchor) - node.level + 1]
                     base = ".".join(anchor + ([base] if base else []))
-                targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in files else base
-                           for a in node.names]
+                targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in files else base for a in node.names]
             else:
                 continue
             deps.update(t for t in targets if t.split(".")[0] in PACKAGES)
@@ -54,13 +53,19 @@ def _within(module: str, prefix: str) -> bool:
 
 
 def _offenders(layer: str, allowed) -> list[str]:
-    return sorted(f"{m} -> {d}" for m, deps in GRAPH.items() if _within(m, layer)
-                  for d in deps if not allowed(d))
+    return sorted(
+        f"{m} -> {d}" for m, deps in GRAPH.items() if _within(m, layer) for d in deps if not allowed(d)
+    )
 
 
 def test_the_graph_reads_the_package():
-    assert {"marl_aris.spec", "marl_aris.task", "marl_aris.sim.action", "marl_aris.physics.ris",
-            "baselines.los"} <= set(GRAPH)
+    assert {
+        "marl_aris.spec",
+        "marl_aris.task",
+        "marl_aris.sim.action",
+        "marl_aris.physics.ris",
+        "baselines.los",
+    } <= set(GRAPH)
     assert "marl_aris.task.contract" in GRAPH["marl_aris.task.task"]
 
 
@@ -92,8 +97,7 @@ def test_envs_and_train_import_nothing_from_the_baselines(layer):
 def test_no_subpackage_imports_the_package_root():
     """The root (``marl_aris/__init__.py``) sits on top of the package: it registers the gym id
     and hands out the env factories lazily; nothing of the package imports it back."""
-    assert sorted(m for m, deps in GRAPH.items()
-                  if m.startswith("marl_aris.") and "marl_aris" in deps) == []
+    assert sorted(m for m, deps in GRAPH.items() if m.startswith("marl_aris.") and "marl_aris" in deps) == []
 
 
 def _circles() -> list[tuple[str, ...]]:

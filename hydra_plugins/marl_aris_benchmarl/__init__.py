@@ -16,9 +16,11 @@ from hydra.plugins.search_path_plugin import SearchPathPlugin
 def _is_benchmarl(search_path: ConfigSearchPath) -> bool:
     """Whether BenchMARL's own config folder is on ``search_path`` (``pkg://benchmarl.conf``, or
     the folder itself when its ``run.py`` is run as a script)."""
-    return any(element.path is not None and element.path.replace("\\", "/").rstrip("/")
-               .endswith(("benchmarl.conf", "benchmarl/conf"))
-               for element in search_path.get_path())
+    return any(
+        element.path is not None
+        and element.path.replace("\\", "/").rstrip("/").endswith(("benchmarl.conf", "benchmarl/conf"))
+        for element in search_path.get_path()
+    )
 
 
 class MarlArisBenchmarlSearchPath(SearchPathPlugin):

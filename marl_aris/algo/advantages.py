@@ -33,9 +33,15 @@ from __future__ import annotations
 import torch
 
 
-def advantages(rewards: torch.Tensor, values: torch.Tensor, truncated: torch.Tensor,
-               final_values: torch.Tensor, last_value: torch.Tensor, gamma: float,
-               gae_lambda: float) -> tuple[torch.Tensor, torch.Tensor]:
+def advantages(
+    rewards: torch.Tensor,
+    values: torch.Tensor,
+    truncated: torch.Tensor,
+    final_values: torch.Tensor,
+    last_value: torch.Tensor,
+    gamma: float,
+    gae_lambda: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """GAE(gamma, lambda) over a segment; lambda = 1 is the eq.-14 n-step estimator.
 
     Args:

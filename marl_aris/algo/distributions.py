@@ -44,13 +44,13 @@ def categorical_log_prob(logits: torch.Tensor, moves: torch.Tensor) -> torch.Ten
     return logp.gather(-1, moves.unsqueeze(-1)).squeeze(-1).sum(-1)
 
 
-def categorical_log_prob_entropy(logits: torch.Tensor,
-                                 moves: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def categorical_log_prob_entropy(
+    logits: torch.Tensor, moves: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
     """``log pi_d(a|s)`` and the entropy of pi_d summed over the H heads (nats), both ``[...]``,
     from one log-softmax of logits ``[..., H, n]``; choices ``[..., H]`` long."""
     logp = logits.log_softmax(-1)
-    return (logp.gather(-1, moves.unsqueeze(-1)).squeeze(-1).sum(-1),
-            -(logp.exp() * logp).sum((-1, -2)))
+    return (logp.gather(-1, moves.unsqueeze(-1)).squeeze(-1).sum(-1), -(logp.exp() * logp).sum((-1, -2)))
 
 
 def sample_categorical(logits: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
@@ -71,12 +71,12 @@ def gaussian_entropy(log_std: torch.Tensor) -> torch.Tensor:
     return log_std.sum() + (0.5 + LOG_SQRT_2PI) * log_std.numel()
 
 
-def sample_gaussian(mean: torch.Tensor, log_std: torch.Tensor,
-                    gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+def sample_gaussian(
+    mean: torch.Tensor, log_std: torch.Tensor, gen: torch.Generator
+) -> tuple[torch.Tensor, torch.Tensor]:
     """``u = mu + sigma eps``, eps ~ N(0, I), and its log-density ``log pi_c(u|s)``
     ``= -|eps|^2 / 2 - sum log sigma - C log sqrt(2 pi)``: mean ``[..., C]``, log_std ``[C]`` ->
     u ``[..., C]`` and ``[...]``."""
     eps = torch.randn(mean.shape, generator=gen, dtype=mean.dtype, device=mean.device)
     logp = eps.square().sum(-1).mul_(-0.5).sub_(log_std.sum() + LOG_SQRT_2PI * mean.shape[-1])
     return torch.addcmul(mean, log_std.exp(), eps), logp
-

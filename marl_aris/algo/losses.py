@@ -68,9 +68,17 @@ from marl_aris.algo.distributions import (
 from marl_aris.algo.networks import ActorCritic
 from marl_aris.algo.storage import Batch
 
-TERMS = ("pg_loss_discrete", "pg_loss_continuous", "approx_kl_discrete", "approx_kl_continuous",
-         "clipfrac_discrete", "clipfrac_continuous", "entropy_discrete", "entropy_continuous",
-         "value_loss")
+TERMS = (
+    "pg_loss_discrete",
+    "pg_loss_continuous",
+    "approx_kl_discrete",
+    "approx_kl_continuous",
+    "clipfrac_discrete",
+    "clipfrac_continuous",
+    "entropy_discrete",
+    "entropy_continuous",
+    "value_loss",
+)
 """names of the logged terms of :func:`moppo_loss`"""
 
 
@@ -100,13 +108,16 @@ in neither this nor :data:`FUSED_OPTIONS` (a new option) means autograd"""
 
 def fused_supports(opts: LossOptions) -> bool:
     """Whether :func:`moppo_backward` computes the gradient of :func:`moppo_loss` with ``opts``."""
-    return all(f.name in FUSED_OPTIONS
-               or (f.name in PLAIN_OPTIONS and getattr(opts, f.name) == PLAIN_OPTIONS[f.name])
-               for f in fields(opts))
+    return all(
+        f.name in FUSED_OPTIONS
+        or (f.name in PLAIN_OPTIONS and getattr(opts, f.name) == PLAIN_OPTIONS[f.name])
+        for f in fields(opts)
+    )
 
 
-def clipped_surrogate(logp: torch.Tensor, logp_old: torch.Tensor, adv: torch.Tensor,
-                      clip_coef: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def clipped_surrogate(
+    logp: torch.Tensor, logp_old: torch.Tensor, adv: torch.Tensor, clip_coef: float
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """``-L^CLIP`` (eq. 15), approx_kl and clipfrac of one policy (scalars).
 
     Args:
@@ -123,8 +134,9 @@ def clipped_surrogate(logp: torch.Tensor, logp_old: torch.Tensor, adv: torch.Ten
     return -surrogate.mean(), approx_kl, clipfrac
 
 
-def moppo_loss(model: ActorCritic, mb: Batch,
-               opts: LossOptions) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+def moppo_loss(
+    model: ActorCritic, mb: Batch, opts: LossOptions
+) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """The MO-PPO loss of a batch (module docstring) and its logged terms.
 
     Args:
@@ -163,16 +175,22 @@ def moppo_loss(model: ActorCritic, mb: Batch,
                 policies.append(("continuous", logp, g.logp_cont_old, ent, adv_c))
         for kind, logp, logp_old, ent, a_t in policies:
             pg, kl, cf = clipped_surrogate(logp, logp_old, a_t, opts.clip_coef)
-            for key, value in (("pg_loss", pg), ("approx_kl", kl), ("clipfrac", cf),
-                               ("entropy", ent)):
+            for key, value in (("pg_loss", pg), ("approx_kl", kl), ("clipfrac", cf), ("entropy", ent)):
                 parts[f"{key}_{kind}"].append(value)
     parts["value_loss"].append(0.5 * (model.critic(mb.state) - mb.ret).square().mean())
     zero = adv.new_zeros(())
-    t = {k: (torch.stack(v).mean() if k.startswith(("approx_kl", "clipfrac"))
-             else torch.stack(v).sum()) if v else zero for k, v in parts.items()}
-    loss = (t["pg_loss_discrete"] + t["pg_loss_continuous"]
-            - opts.ent_coef * (t["entropy_discrete"] + t["entropy_continuous"])
-            + opts.vf_coef * t["value_loss"])
+    t = {
+        k: (torch.stack(v).mean() if k.startswith(("approx_kl", "clipfrac")) else torch.stack(v).sum())
+        if v
+        else zero
+        for k, v in parts.items()
+    }
+    loss = (
+        t["pg_loss_discrete"]
+        + t["pg_loss_continuous"]
+        - opts.ent_coef * (t["entropy_discrete"] + t["entropy_continuous"])
+        + opts.vf_coef * t["value_loss"]
+    )
     return loss, t
 
 
@@ -181,8 +199,9 @@ def moppo_loss(model: ActorCritic, mb: Batch,
 # ---------------------------------------------------------------------------------------------
 
 
-def _surrogate_grad(logp: torch.Tensor, logp_old: torch.Tensor, adv: torch.Tensor,
-                    clip_coef: float) -> torch.Tensor:
+def _surrogate_grad(
+    logp: torch.Tensor, logp_old: torch.Tensor, adv: torch.Tensor, clip_coef: float
+) -> torch.Tensor:
     """``d(-L^CLIP)/d logp = -m r A / n`` for ``[B, A]`` log-probabilities (module docstring)."""
     ratio = (logp - logp_old).exp_()
     unclipped = ratio * adv

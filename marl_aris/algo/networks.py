@@ -59,13 +59,16 @@ class MLP(nn.Module):
 
     def __init__(self, in_dim: int, hidden: int, out_dim: int, out_gain: float):
         super().__init__()
-        linears = [layer_init(nn.Linear(in_dim, hidden), HIDDEN_GAIN),
-                   layer_init(nn.Linear(hidden, hidden), HIDDEN_GAIN),
-                   layer_init(nn.Linear(hidden, out_dim), out_gain)]
+        linears = [
+            layer_init(nn.Linear(in_dim, hidden), HIDDEN_GAIN),
+            layer_init(nn.Linear(hidden, hidden), HIDDEN_GAIN),
+            layer_init(nn.Linear(hidden, out_dim), out_gain),
+        ]
         self.layers = nn.ModuleList(linears)
         # (W, b) of each layer, read without nn.Module's attribute lookup in the update loop
         self.weights: tuple[tuple[torch.Tensor, torch.Tensor], ...] = tuple(
-            (layer.weight, layer.bias) for layer in linears)
+            (layer.weight, layer.bias) for layer in linears
+        )
 
     def activations(self, x: torch.Tensor) -> list[torch.Tensor]:
         """``[x, h_1, h_2, y]`` for x ``[..., in_dim]``, each flattened to ``[M, width]``."""
@@ -109,18 +112,18 @@ class HybridActor(nn.Module):
             ``spec.num_angles``) when given, else ``log_std_init``.
     """
 
-    def __init__(self, spec: GroupSpec, hidden: int, log_std_init: float,
-                 log_std_init_angles: float | None = None):
+    def __init__(
+        self, spec: GroupSpec, hidden: int, log_std_init: float, log_std_init_angles: float | None = None
+    ):
         super().__init__()
         self.spec: GroupSpec = spec
         self.num_heads: int = spec.num_heads
         self.num_choices: int = spec.num_choices
         self.cont_dim: int = spec.cont_dim
-        self.net = MLP(spec.obs_dim, hidden, self.num_heads * self.num_choices + self.cont_dim,
-                       POLICY_GAIN)
+        self.net = MLP(spec.obs_dim, hidden, self.num_heads * self.num_choices + self.cont_dim, POLICY_GAIN)
         init = torch.full((self.cont_dim,), float(log_std_init))
         if log_std_init_angles is not None:
-            init[:spec.num_angles] = float(log_std_init_angles)
+            init[: spec.num_angles] = float(log_std_init_angles)
         self.log_std: nn.Parameter = nn.Parameter(init)
 
     @torch.no_grad()
@@ -128,22 +131,25 @@ class HybridActor(nn.Module):
         """Start the Gaussian means at ``mean`` ``[C]`` (pre-actions): the bias of the mean
         rows of the output layer, whose weights (gain 0.01) add only a small state-dependent
         part at the start. All agents of the group share it (parameter sharing)."""
-        self.net.weights[-1][1][self.num_heads * self.num_choices:] = mean
+        self.net.weights[-1][1][self.num_heads * self.num_choices :] = mean
 
     def split(self, out: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The head's output ``[..., n H + C]`` -> logits ``[..., H, n]`` and means ``[..., C]``."""
         k = self.num_heads * self.num_choices
         return out[..., :k].unflatten(-1, (self.num_heads, self.num_choices)), out[..., k:]
 
-    def forward(self, obs: torch.Tensor, prior: torch.Tensor | None = None,
-                prior_mean: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(
+        self, obs: torch.Tensor, prior: torch.Tensor | None = None, prior_mean: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """obs ``[..., D]`` -> logits ``[..., H, n]`` and means ``[..., C]``; the environment's
         prior logits ``[..., H, n]`` (``spec.prior_logits``) and prior means ``[..., C]``
         (``spec.prior_means``), where given, are added to the network's (it learns residuals
         on them)."""
         logits, mean = self.split(self.net(obs))
-        return (logits if prior is None else logits + prior,
-                mean if prior_mean is None else mean + prior_mean)
+        return (
+            logits if prior is None else logits + prior,
+            mean if prior_mean is None else mean + prior_mean,
+        )
 
 
 class Critic(nn.Module):
@@ -169,14 +175,25 @@ class ActorCritic(nn.Module):
         log_std_init_angles: that of the angle dimensions, if different (None: the same).
     """
 
-    def __init__(self, groups: dict[str, GroupSpec], state_dim: int, hidden: int,
-                 log_std_init: float, log_std_init_angles: float | None = None):
+    def __init__(
+        self,
+        groups: dict[str, GroupSpec],
+        state_dim: int,
+        hidden: int,
+        log_std_init: float,
+        log_std_init_angles: float | None = None,
+    ):
         super().__init__()
         # a ModuleDict (registers the actors' parameters), read as the mapping it is
-        self.actors = cast(Mapping[str, HybridActor], nn.ModuleDict({
-            name: HybridActor(g, hidden, log_std_init, log_std_init_angles)
-            for name, g in groups.items()
-        }))
+        self.actors = cast(
+            Mapping[str, HybridActor],
+            nn.ModuleDict(
+                {
+                    name: HybridActor(g, hidden, log_std_init, log_std_init_angles)
+                    for name, g in groups.items()
+                }
+            ),
+        )
         self.critic = Critic(state_dim, hidden)
 
 
@@ -197,8 +214,8 @@ def flatten_parameters(module: nn.Module) -> nn.Parameter:
     offset = 0
     for p in params:
         n = p.numel()
-        p.data = flat.data[offset:offset + n].view_as(p)
-        p.grad = flat.grad[offset:offset + n].view_as(p)
+        p.data = flat.data[offset : offset + n].view_as(p)
+        p.grad = flat.grad[offset : offset + n].view_as(p)
         offset += n
     return flat
 

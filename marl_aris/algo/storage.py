@@ -82,16 +82,30 @@ class Batch:
 
     def map(self, fn) -> Batch:
         """A batch of ``fn(tensor)`` for every tensor (None stays None)."""
+
         def one(obj):
-            return replace(obj, **{f.name: None if getattr(obj, f.name) is None else fn(getattr(obj, f.name))
-                                   for f in fields(obj) if f.name != "groups"})
+            return replace(
+                obj,
+                **{
+                    f.name: None if getattr(obj, f.name) is None else fn(getattr(obj, f.name))
+                    for f in fields(obj)
+                    if f.name != "groups"
+                },
+            )
+
         return replace(one(self), groups={n: one(g) for n, g in self.groups.items()})
 
     def with_onehot(self, specs: dict[str, GroupSpec]) -> Batch:
         """The batch with ``onehot`` filled for every group with discrete decisions."""
-        return replace(self, groups={
-            n: replace(g, onehot=F.one_hot(g.discrete, specs[n].num_choices).float())
-            if specs[n].num_heads else g for n, g in self.groups.items()})
+        return replace(
+            self,
+            groups={
+                n: replace(g, onehot=F.one_hot(g.discrete, specs[n].num_choices).float())
+                if specs[n].num_heads
+                else g
+                for n, g in self.groups.items()
+            },
+        )
 
 
 class RolloutStorage:
@@ -105,8 +119,9 @@ class RolloutStorage:
         device: torch device.
     """
 
-    def __init__(self, groups: dict[str, GroupSpec], slots: int, num_envs: int, state_dim: int,
-                 device: torch.device):
+    def __init__(
+        self, groups: dict[str, GroupSpec], slots: int, num_envs: int, state_dim: int, device: torch.device
+    ):
         T, N = slots, num_envs
         f: dict[str, Any] = dict(dtype=torch.float32, device=device)
         self.state = torch.zeros(T, N, state_dim, **f)
@@ -123,18 +138,30 @@ class RolloutStorage:
                 logp_discrete_old=torch.zeros(T, N, g.num_agents, **f),
                 logp_cont_old=torch.zeros(T, N, g.num_agents, **f),
                 logp_angles_old=torch.zeros(T, N, g.num_agents, **f),
-                prior=(torch.zeros(T, N, g.num_agents, g.num_heads, g.num_choices, **f)
-                       if g.prior_logits and g.num_heads else None),
-                prior_mean=(torch.zeros(T, N, g.num_agents, g.cont_dim, **f)
-                            if g.prior_means and g.cont_dim else None),
-            ) for name, g in groups.items()
+                prior=(
+                    torch.zeros(T, N, g.num_agents, g.num_heads, g.num_choices, **f)
+                    if g.prior_logits and g.num_heads
+                    else None
+                ),
+                prior_mean=(
+                    torch.zeros(T, N, g.num_agents, g.cont_dim, **f) if g.prior_means and g.cont_dim else None
+                ),
+            )
+            for name, g in groups.items()
         }
-        self.own_reward = {name: torch.zeros(T, N, g.num_agents, **f)
-                           for name, g in groups.items() if g.own_rewards}
+        self.own_reward = {
+            name: torch.zeros(T, N, g.num_agents, **f) for name, g in groups.items() if g.own_rewards
+        }
 
-    def batch(self, slots: int, num_envs: int, adv: torch.Tensor, ret: torch.Tensor,
-              adv_discrete: torch.Tensor | None = None,
-              own_adv: dict[str, torch.Tensor] | None = None) -> Batch:
+    def batch(
+        self,
+        slots: int,
+        num_envs: int,
+        adv: torch.Tensor,
+        ret: torch.Tensor,
+        adv_discrete: torch.Tensor | None = None,
+        own_adv: dict[str, torch.Tensor] | None = None,
+    ) -> Batch:
         """The first ``slots`` slots of the first ``num_envs`` environments as a :class:`Batch`
         of ``slots * num_envs`` samples, with advantages and returns ``[slots, num_envs]`` (and
         the discrete policy's own advantages, if any, and group -> the agents' own advantages
@@ -188,7 +215,7 @@ class PackedBatch:
         rows, each a :class:`Batch` of ``[B, ...]`` views."""
         rows = self.data[perm]
         for start in range(0, self.size, size):
-            yield self._unpack(rows[start:start + size])
+            yield self._unpack(rows[start : start + size])
 
     def _unpack(self, rows: torch.Tensor) -> Batch:
         B = rows.shape[0]
@@ -204,5 +231,4 @@ class PackedBatch:
                 out[name] = v if dtype == rows.dtype else v.to(dtype)
             return out
 
-        return Batch(**views(self._top),
-                     groups={n: GroupBatch(**views(p)) for n, p in self._groups.items()})
+        return Batch(**views(self._top), groups={n: GroupBatch(**views(p)) for n, p in self._groups.items()})

@@ -42,20 +42,29 @@ class UpdateOptions:
     (KL early stopping, CleanRL); None: all epochs"""
 
 
-def uses_fused(loss_fn: LossFn, loss: LossOptions, opts: UpdateOptions,
-               model: ActorCritic | None = None) -> bool:
+def uses_fused(
+    loss_fn: LossFn, loss: LossOptions, opts: UpdateOptions, model: ActorCritic | None = None
+) -> bool:
     """Whether :func:`ppo_update` takes the closed-form gradient: asked for, the plain
     :func:`~marl_aris.algo.losses.moppo_loss`, options it implements and (given ``model``) the
     plain actors and critic it differentiates (a subclass, e.g. another distribution, falls back
     to autograd)."""
-    plain = model is None or (all(type(a) is HybridActor for a in model.actors.values())
-                              and type(model.critic) is Critic)
+    plain = model is None or (
+        all(type(a) is HybridActor for a in model.actors.values()) and type(model.critic) is Critic
+    )
     return opts.gradient == "fused" and loss_fn is moppo_loss and fused_supports(loss) and plain
 
 
-def ppo_update(model: ActorCritic, optimizer: torch.optim.Optimizer, flat_params: torch.nn.Parameter,
-               batch: Batch, loss: LossOptions, opts: UpdateOptions, gen: torch.Generator,
-               loss_fn: LossFn = moppo_loss) -> dict[str, float]:
+def ppo_update(
+    model: ActorCritic,
+    optimizer: torch.optim.Optimizer,
+    flat_params: torch.nn.Parameter,
+    batch: Batch,
+    loss: LossOptions,
+    opts: UpdateOptions,
+    gen: torch.Generator,
+    loss_fn: LossFn = moppo_loss,
+) -> dict[str, float]:
     """Update ``model`` on ``batch``; returns the diagnostics.
 
     Args:

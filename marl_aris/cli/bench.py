@@ -13,17 +13,27 @@ from marl_aris.errors import UserError
 
 
 def register(sub) -> None:
-    p = sub.add_parser("bench", help="measure env-steps/s of the envs and of training",
-                       description=__doc__)
-    p.add_argument("--config", default=None, metavar="CONFIG",
-                   help="config to measure (default: the paper's, as configs/paper.yaml)")
-    p.add_argument("--num-envs", type=int, default=None, metavar="N",
-                   help="environments of the batched simulator (default 4096; --quick 256)")
-    p.add_argument("--quick", action="store_true",
-                   help="a few seconds with fewer steps (a smoke test, not for figures)")
+    p = sub.add_parser("bench", help="measure env-steps/s of the envs and of training", description=__doc__)
+    p.add_argument(
+        "--config",
+        default=None,
+        metavar="CONFIG",
+        help="config to measure (default: the paper's, as configs/paper.yaml)",
+    )
+    p.add_argument(
+        "--num-envs",
+        type=int,
+        default=None,
+        metavar="N",
+        help="environments of the batched simulator (default 4096; --quick 256)",
+    )
+    p.add_argument(
+        "--quick", action="store_true", help="a few seconds with fewer steps (a smoke test, not for figures)"
+    )
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
-    p.add_argument("--no-progress", action="store_true",
-                   help="no progress bar (shown on a terminal only, on stderr)")
+    p.add_argument(
+        "--no-progress", action="store_true", help="no progress bar (shown on a terminal only, on stderr)"
+    )
     add_set_argument(p)
     add_device_argument(p)
     p.set_defaults(func=run)
@@ -40,14 +50,17 @@ def run(args: argparse.Namespace) -> int:
     device = resolve_device(args.device, cfg)
     from marl_aris.benchmark import run_benchmark
 
-    result = run_benchmark(cfg, device, quick=args.quick, num_envs=args.num_envs,
-                           progress=not args.no_progress)
+    result = run_benchmark(
+        cfg, device, quick=args.quick, num_envs=args.num_envs, progress=not args.no_progress
+    )
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
-    print(f"marl-aris bench: {result['agents_mode']} agents, K = {result['ris_elements']}, "
-          f"{result['device']}, {result['torch_threads']} torch thread(s)"
-          + (" (quick)" if result["quick"] else ""))
+    print(
+        f"marl-aris bench: {result['agents_mode']} agents, K = {result['ris_elements']}, "
+        f"{result['device']}, {result['torch_threads']} torch thread(s)"
+        + (" (quick)" if result["quick"] else "")
+    )
     rows = [
         ("PettingZoo env loop (1 env)", result["pettingzoo_env_steps_per_s"]),
         (f"batched simulator (N = {result['batched_num_envs']})", result["batched_env_steps_per_s"]),

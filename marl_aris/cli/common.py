@@ -17,7 +17,11 @@ CONFIG_SUFFIXES = (".yaml", ".yml")
 
 def add_set_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
         help="override a config key (YAML value), e.g. --set channel.tx_power_dbm=10; repeatable",
     )
 
@@ -34,8 +38,12 @@ def seed(text: str) -> int:
 
 
 def add_device_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--device", choices=["auto", "cpu", "cuda"], default=None,
-                        help="torch device (default: the config's train.device)")
+    parser.add_argument(
+        "--device",
+        choices=["auto", "cpu", "cuda"],
+        default=None,
+        help="torch device (default: the config's train.device)",
+    )
 
 
 @dataclass
@@ -51,8 +59,7 @@ def resolve_source(path: str, overrides: list[str]) -> Source:
     """Load the config behind a CONFIG file, a RUN_DIR (its ``config.yaml``) or a CHECKPOINT."""
     p = Path(path)
     if not p.exists():
-        raise UserError(f"{path!r} does not exist (expected a config .yaml, a run folder or a "
-                        "checkpoint)")
+        raise UserError(f"{path!r} does not exist (expected a config .yaml, a run folder or a checkpoint)")
     if p.is_dir():
         cfg_file = p / CONFIG_NAME
         if not cfg_file.is_file():
@@ -78,16 +85,18 @@ def _check_writable(folder: Path, flag: str, path: str) -> None:
     is named (creating through it would fail with a bare "File exists")."""
     for p in (folder, *folder.parents):
         if p.is_symlink() and not p.exists():
-            raise UserError(f"{flag} {path!r}: {str(p)!r} is a symbolic link to "
-                            f"{os.readlink(p)!r}, which does not exist")
+            raise UserError(
+                f"{flag} {path!r}: {str(p)!r} is a symbolic link to {os.readlink(p)!r}, which does not exist"
+            )
     existing = next(p for p in (folder, *folder.parents) if p.exists())
     if not existing.is_dir():
         raise UserError(f"{flag} {path!r} lies under {str(existing)!r}, which is a file")
     try:
         tempfile.TemporaryFile(dir=existing).close()
     except OSError as exc:
-        raise UserError(f"{flag} {path!r}: cannot write in {str(existing)!r} "
-                        f"({exc.strerror or exc})") from None
+        raise UserError(
+            f"{flag} {path!r}: cannot write in {str(existing)!r} ({exc.strerror or exc})"
+        ) from None
 
 
 def check_out_dir(path: str, flag: str = "--out") -> Path:
@@ -124,7 +133,6 @@ def check_out_file(path: str | Path, flag: str = "--out") -> Path:
     if out.is_dir():
         raise UserError(f"{flag} {path!r} is a folder, not a file")
     if out.is_symlink() and not out.exists():
-        raise UserError(f"{flag} {path!r} is a symbolic link to {os.readlink(out)!r}, which "
-                        "does not exist")
+        raise UserError(f"{flag} {path!r} is a symbolic link to {os.readlink(out)!r}, which does not exist")
     _check_writable(out.parent, flag, path)
     return out

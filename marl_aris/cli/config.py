@@ -14,10 +14,14 @@ from marl_aris.config import config_to_yaml
 
 
 def register(sub) -> None:
-    p = sub.add_parser("config", help="print the resolved config (extends chain, --set applied)",
-                       description=__doc__)
-    p.add_argument("source", metavar="CONFIG|RUN_DIR|CHECKPOINT",
-                   help="a config .yaml, a run folder (its config.yaml) or a checkpoint")
+    p = sub.add_parser(
+        "config", help="print the resolved config (extends chain, --set applied)", description=__doc__
+    )
+    p.add_argument(
+        "source",
+        metavar="CONFIG|RUN_DIR|CHECKPOINT",
+        help="a config .yaml, a run folder (its config.yaml) or a checkpoint",
+    )
     add_set_argument(p)
     p.set_defaults(func=run)
 

@@ -43,27 +43,40 @@ STOP_TIMEOUT_S = 3.0
 
 
 def register(sub) -> None:
-    p = sub.add_parser("record", help="record episodes of a policy to rerun .rrd files",
-                       description=__doc__)
+    p = sub.add_parser("record", help="record episodes of a policy to rerun .rrd files", description=__doc__)
     p.add_argument("source", metavar="CONFIG|RUN_DIR|CHECKPOINT")
     p.add_argument("--policy", required=True, help="one of: " + ", ".join(POLICIES))
-    p.add_argument("--out", required=True, metavar="FILE.rrd",
-                   help="recording file; with --episodes N > 1, FILE_ep000.rrd ... FILE_ep<N-1>.rrd")
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="FILE.rrd",
+        help="recording file; with --episodes N > 1, FILE_ep000.rrd ... FILE_ep<N-1>.rrd",
+    )
     p.add_argument("--episodes", type=int, default=1, help="episodes to record (default 1)")
     p.add_argument("--seed", type=seed, default=0, help="evaluation seed (default 0)")
     add_set_argument(p)
     add_device_argument(p)
     p.set_defaults(func=run_record)
 
-    q = sub.add_parser("play", help="open a .rrd recording in the rerun viewer",
-                       description=__doc__)
+    q = sub.add_parser("play", help="open a .rrd recording in the rerun viewer", description=__doc__)
     q.add_argument("file", metavar="FILE.rrd")
-    q.add_argument("--web", action="store_true",
-                   help=f"serve the web viewer on http://{LOCALHOST}:PORT instead of the native one")
-    q.add_argument("--web-port", type=int, default=WEB_VIEWER_PORT,
-                   help=f"web viewer HTTP port (default {WEB_VIEWER_PORT})")
-    q.add_argument("--grpc-port", type=int, default=GRPC_PORT,
-                   help=f"port of the viewer's gRPC server, native or web (default {GRPC_PORT})")
+    q.add_argument(
+        "--web",
+        action="store_true",
+        help=f"serve the web viewer on http://{LOCALHOST}:PORT instead of the native one",
+    )
+    q.add_argument(
+        "--web-port",
+        type=int,
+        default=WEB_VIEWER_PORT,
+        help=f"web viewer HTTP port (default {WEB_VIEWER_PORT})",
+    )
+    q.add_argument(
+        "--grpc-port",
+        type=int,
+        default=GRPC_PORT,
+        help=f"port of the viewer's gRPC server, native or web (default {GRPC_PORT})",
+    )
     q.set_defaults(func=run_play)
 
 
@@ -87,19 +100,30 @@ def run_record(args: argparse.Namespace) -> int:
     source = resolve_source(args.source, args.overrides)
     device = resolve_device(args.device, source.config)
     policy = make_policy(args.policy, source)
-    written, stats = record_episodes(source.config, policy, args.out, args.episodes, args.seed,
-                                     device, run_name(source, args.source), args.policy)
+    written, stats = record_episodes(
+        source.config,
+        policy,
+        args.out,
+        args.episodes,
+        args.seed,
+        device,
+        run_name(source, args.source),
+        args.policy,
+    )
     summary = summarize(stats, args.policy, args.seed)
-    print(f"policy {args.policy}: {len(written)} episode(s), mean reward "
-          f"{summary['mean_reward']:.2f}, mean sum rate {summary['mean_sum_rate']:.3f} bps/Hz")
+    print(
+        f"policy {args.policy}: {len(written)} episode(s), mean reward "
+        f"{summary['mean_reward']:.2f}, mean sum rate {summary['mean_sum_rate']:.3f} bps/Hz"
+    )
     for path in written:
         print(f"  wrote {path}")
     print(f"play with: marl-aris play {written[0]}")
     return 0
 
 
-def viewer_command(file: str | Path, web: bool, web_port: int = WEB_VIEWER_PORT,
-                   grpc_port: int = GRPC_PORT) -> list[str]:
+def viewer_command(
+    file: str | Path, web: bool, web_port: int = WEB_VIEWER_PORT, grpc_port: int = GRPC_PORT
+) -> list[str]:
     """The ``rerun`` command line that plays ``file``.
 
     Both viewers bind their servers to :data:`LOCALHOST` only (``--bind``; rerun's default is
@@ -147,15 +171,18 @@ def run_play(args: argparse.Namespace) -> int:
     status 128 + the signal's number), so no viewer or server is left listening."""
     cmd = viewer_command(args.file, args.web, args.web_port, args.grpc_port)  # checks the file first
     if not args.web and not has_display():
-        raise UserError("no display for the native viewer (DISPLAY / WAYLAND_DISPLAY unset): use "
-                        f"`marl-aris play {args.file} --web` and open http://{LOCALHOST}:"
-                        f"{args.web_port} (through `ssh -L` on a remote machine)")
+        raise UserError(
+            "no display for the native viewer (DISPLAY / WAYLAND_DISPLAY unset): use "
+            f"`marl-aris play {args.file} --web` and open http://{LOCALHOST}:"
+            f"{args.web_port} (through `ssh -L` on a remote machine)"
+        )
     if args.web:
         print(f"serving the web viewer on http://{LOCALHOST}:{args.web_port} (Ctrl-C to stop)")
     caught: list[tuple[int, float]] = []  # (signal, when)
     signals = [signal.SIGTERM, signal.SIGINT] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
-    previous = {s: signal.signal(s, lambda signum, frame: caught.append((signum, time.monotonic())))
-                for s in signals}  # before the viewer starts, so no signal finds it unattended
+    previous = {
+        s: signal.signal(s, lambda signum, frame: caught.append((signum, time.monotonic()))) for s in signals
+    }  # before the viewer starts, so no signal finds it unattended
     proc = None
     try:
         proc = subprocess.Popen(cmd)

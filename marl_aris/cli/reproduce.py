@@ -47,27 +47,49 @@ DEFAULT_OUT = Path("results")
 
 
 def register(sub) -> None:
-    p = sub.add_parser("reproduce", help="reproduce the paper's figures (CSVs, PNGs, summary.md)",
-                       description=__doc__)
-    p.add_argument("target", choices=TARGET_NAMES,
-                   help="what to reproduce: paper = Figs. 2-5, scale = the scale-out study, "
-                        "robustness = imperfect CSI and moving users, urban = LoS probability "
-                        "of drawn cities vs the standard's curves")
-    p.add_argument("--out", default=None,
-                   help="output folder (default results/<target>, results/<target>_quick)")
-    p.add_argument("--quick", action="store_true",
-                   help="the quick budget: fewer points, 2 seeds, shorter training (about 8 min on 2 cores)")
-    p.add_argument("--config", default=None,
-                   help=f"paper config every method starts from (default {REPO_CONFIG})")
-    p.add_argument("--layouts", type=int, default=1, metavar="N",
-                   help="paper: repeat the reproduction over N layout seeds (scenario.layout_seed "
-                        "+ 0..N-1, each in DIR/layout<seed>/) and report every method over "
-                        "layouts x seeds and each finding as 'holds on X of N layouts' "
-                        "(layouts.md, layouts.csv); default 1, one layout")
-    p.add_argument("--backend", choices=["local", "ray"], default="local",
-                   help="sweep backend of the training runs (default local)")
-    p.add_argument("--workers", type=int, default=None,
-                   help="local backend: training runs at a time (default: cores / 2)")
+    p = sub.add_parser(
+        "reproduce", help="reproduce the paper's figures (CSVs, PNGs, summary.md)", description=__doc__
+    )
+    p.add_argument(
+        "target",
+        choices=TARGET_NAMES,
+        help="what to reproduce: paper = Figs. 2-5, scale = the scale-out study, "
+        "robustness = imperfect CSI and moving users, urban = LoS probability "
+        "of drawn cities vs the standard's curves",
+    )
+    p.add_argument(
+        "--out", default=None, help="output folder (default results/<target>, results/<target>_quick)"
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="the quick budget: fewer points, 2 seeds, shorter training (about 8 min on 2 cores)",
+    )
+    p.add_argument(
+        "--config", default=None, help=f"paper config every method starts from (default {REPO_CONFIG})"
+    )
+    p.add_argument(
+        "--layouts",
+        type=int,
+        default=1,
+        metavar="N",
+        help="paper: repeat the reproduction over N layout seeds (scenario.layout_seed "
+        "+ 0..N-1, each in DIR/layout<seed>/) and report every method over "
+        "layouts x seeds and each finding as 'holds on X of N layouts' "
+        "(layouts.md, layouts.csv); default 1, one layout",
+    )
+    p.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default="local",
+        help="sweep backend of the training runs (default local)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="local backend: training runs at a time (default: cores / 2)",
+    )
     add_set_argument(p)
     add_device_argument(p)
     p.set_defaults(func=run)
@@ -78,8 +100,10 @@ def run(args: argparse.Namespace) -> int:
 
     config = Path(args.config) if args.config else REPO_CONFIG
     if not config.is_file():
-        raise UserError(f"--config {str(config)!r} does not exist (give the paper config, "
-                        "configs/paper.yaml of the repository)")
+        raise UserError(
+            f"--config {str(config)!r} does not exist (give the paper config, "
+            "configs/paper.yaml of the repository)"
+        )
     if args.layouts < 1:
         raise UserError(f"--layouts must be >= 1, got {args.layouts}")
     if args.layouts > 1 and args.target != "paper":
@@ -97,14 +121,17 @@ def run(args: argparse.Namespace) -> int:
         if args.layouts > 1:
             from marl_aris.reproduce.layouts import SUMMARY_NAME, reproduce_paper_layouts
 
-            report = reproduce_paper_layouts(out, budget, base, device, args.backend, args.workers,
-                                             args.layouts)
+            report = reproduce_paper_layouts(
+                out, budget, base, device, args.backend, args.workers, args.layouts
+            )
             summary = SUMMARY_NAME
         else:
             report = TARGETS[args.target](out, budget, base, device, args.backend, args.workers)
             summary = TARGET_SUMMARIES[args.target]
-    print(f"reproduce {args.target} ({budget.name}): {report.wall_s / 60:.1f} min, "
-          f"files in {report.out}/ ({summary})")
+    print(
+        f"reproduce {args.target} ({budget.name}): {report.wall_s / 60:.1f} min, "
+        f"files in {report.out}/ ({summary})"
+    )
     mark = {True: "holds", False: "DOES NOT HOLD", None: "not measured"}
     for f in report.findings:
         print(f"  [{mark[f.holds]}] {f.claim}: {f.detail}")

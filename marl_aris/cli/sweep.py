@@ -31,32 +31,63 @@ SHOWN_METRICS = ("reward_last_tenth", "sum_rate_last_tenth")
 
 
 def register(sub) -> None:
-    p = sub.add_parser("sweep", help="train over a grid of config values and seeds (local or Ray)",
-                       description=__doc__)
+    p = sub.add_parser(
+        "sweep", help="train over a grid of config values and seeds (local or Ray)", description=__doc__
+    )
     p.add_argument("config", metavar="CONFIG", help="base config (.yaml)")
-    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2",
-                   help="a config key and its values (YAML, comma-separated); repeatable: the "
-                        "grid is the product of all keys")
-    p.add_argument("--seeds", type=int, default=1,
-                   help="seeds per grid point: train.seed + 0..N-1 (default 1)")
-    p.add_argument("--layouts", type=int, default=1,
-                   help="layout seeds per grid point and seed: scenario.layout_seed + 0..N-1; "
-                        "aggregate.csv is then over layouts x seeds (default 1)")
-    p.add_argument("--backend", choices=["local", "ray"], default="local",
-                   help="local: process pool on this machine (default); ray: a Ray task per job")
-    p.add_argument("--address", default=None,
-                   help="Ray cluster address (auto, host:port, ray://host:10001); default: start "
-                        "a local Ray instance")
+    p.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2",
+        help="a config key and its values (YAML, comma-separated); repeatable: the "
+        "grid is the product of all keys",
+    )
+    p.add_argument(
+        "--seeds", type=int, default=1, help="seeds per grid point: train.seed + 0..N-1 (default 1)"
+    )
+    p.add_argument(
+        "--layouts",
+        type=int,
+        default=1,
+        help="layout seeds per grid point and seed: scenario.layout_seed + 0..N-1; "
+        "aggregate.csv is then over layouts x seeds (default 1)",
+    )
+    p.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default="local",
+        help="local: process pool on this machine (default); ray: a Ray task per job",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="Ray cluster address (auto, host:port, ray://host:10001); default: start a local Ray instance",
+    )
     p.add_argument("--out", default=None, help="sweep folder (default sweeps/<config name>)")
-    p.add_argument("--workers", type=int, default=None,
-                   help="local backend: jobs at a time (default: cores / --cpus-per-job)")
-    p.add_argument("--cpus-per-job", type=_amount(positive=True), default=None,
-                   help="cores a job occupies (default 2 on the CPU: training and noise threads; "
-                        "1 with a GPU)")
-    p.add_argument("--gpus-per-job", type=_amount(positive=False), default=None,
-                   help="GPUs a job occupies (default 1 for cuda jobs, else 0; fractions share)")
-    p.add_argument("--no-progress", action="store_true",
-                   help="no progress bar over the jobs (shown on a terminal only, on stderr)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="local backend: jobs at a time (default: cores / --cpus-per-job)",
+    )
+    p.add_argument(
+        "--cpus-per-job",
+        type=_amount(positive=True),
+        default=None,
+        help="cores a job occupies (default 2 on the CPU: training and noise threads; 1 with a GPU)",
+    )
+    p.add_argument(
+        "--gpus-per-job",
+        type=_amount(positive=False),
+        default=None,
+        help="GPUs a job occupies (default 1 for cuda jobs, else 0; fractions share)",
+    )
+    p.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bar over the jobs (shown on a terminal only, on stderr)",
+    )
     add_set_argument(p)
     add_device_argument(p)
     p.set_defaults(func=run)
@@ -72,8 +103,9 @@ def _amount(positive: bool):
         except ValueError:
             value = math.nan
         if not math.isfinite(value) or value < 0 or (positive and value == 0):
-            raise argparse.ArgumentTypeError(f"must be a finite number {'>' if positive else '>='} 0, "
-                                             f"got {text!r}")
+            raise argparse.ArgumentTypeError(
+                f"must be a finite number {'>' if positive else '>='} 0, got {text!r}"
+            )
         return value
 
     return parse
@@ -116,8 +148,7 @@ def run(args: argparse.Namespace) -> int:
     make_backend(args.backend, args.address, args.workers)  # bad options fail before any work
     default = Path("sweeps") / Path(args.config).stem
     out = check_out_dir(str(default) if args.out is None else args.out)
-    jobs = make_jobs(base, parse_grid(args.grid), args.seeds, out, device=device,
-                     layouts=args.layouts)
+    jobs = make_jobs(base, parse_grid(args.grid), args.seeds, out, device=device, layouts=args.layouts)
     with hold_run_folder(out):  # one sweep per sweep folder (each job locks its run folder)
         return _sweep(args, jobs, out, device)
 
@@ -133,13 +164,15 @@ def _sweep(args: argparse.Namespace, jobs: list, out: Path, device: str) -> int:
         results[res.job.name] = res
         n = len(results)
         if res.status == "failed":
-            bar.write(f"[{n}/{len(jobs)}] FAILED {res.job.name}: {res.error} "
-                      f"(traceback in {res.job.run_dir / ERROR_NAME})", file=sys.stdout)
+            bar.write(
+                f"[{n}/{len(jobs)}] FAILED {res.job.name}: {res.error} "
+                f"(traceback in {res.job.run_dir / ERROR_NAME})",
+                file=sys.stdout,
+            )
         else:
             where = f" on {res.backend}" + (f"@{res.host}" if res.host else "") if res.backend else ""
             verb = "finished earlier" if res.status == "skipped" else "done"
-            bar.write(f"[{n}/{len(jobs)}] {verb} {res.job.name} ({res.wall_s:.1f} s{where})",
-                      file=sys.stdout)
+            bar.write(f"[{n}/{len(jobs)}] {verb} {res.job.name} ({res.wall_s:.1f} s{where})", file=sys.stdout)
         bar.update()
         write_results([results[k] for k in order if k in results], out)
 
@@ -152,16 +185,24 @@ def _sweep(args: argparse.Namespace, jobs: list, out: Path, device: str) -> int:
     # not left behind, and resume from their checkpoints on the next call
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
-        final = run_jobs(jobs, backend=args.backend, address=args.address, max_workers=args.workers,
-                         resources=_resources(args, device), on_result=on_result)
+        final = run_jobs(
+            jobs,
+            backend=args.backend,
+            address=args.address,
+            max_workers=args.workers,
+            resources=_resources(args, device),
+            on_result=on_result,
+        )
     finally:
         bar.close()
         signal.signal(signal.SIGTERM, previous)
         logger.removeHandler(handler)
     paths = write_results(final, out)
     counts = {s: sum(r.status == s for r in final) for s in ("done", "skipped", "failed")}
-    print(f"{counts['done']} job(s) ran, {counts['skipped']} finished earlier, "
-          f"{counts['failed']} failed; backend {args.backend}")
+    print(
+        f"{counts['done']} job(s) ran, {counts['skipped']} finished earlier, "
+        f"{counts['failed']} failed; backend {args.backend}"
+    )
     _print_aggregate(final)
     print(f"results: {paths[0]}, {paths[1]}")
     return 1 if counts["failed"] else 0

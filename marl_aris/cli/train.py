@@ -28,26 +28,42 @@ RUNS_DIR = Path("runs")
 
 
 def register(sub) -> None:
-    p = sub.add_parser("train", help="train MO-PPO (single-agent or shared-critic multi-agent)",
-                       description=__doc__)
+    p = sub.add_parser(
+        "train", help="train MO-PPO (single-agent or shared-critic multi-agent)", description=__doc__
+    )
     p.add_argument("config", metavar="CONFIG", help="config YAML, e.g. configs/paper.yaml")
-    p.add_argument("--out", default=None,
-                   help="run folder (default: runs/<config name>-seed<N>)")
+    p.add_argument("--out", default=None, help="run folder (default: runs/<config name>-seed<N>)")
     p.add_argument("--seed", type=seed, default=None, help="train.seed (default: the config's)")
-    p.add_argument("--resume", action="store_true",
-                   help="continue the run in --out from its last complete checkpoint (a folder "
-                        "without one starts afresh)")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --out from its last complete checkpoint (a folder "
+        "without one starts afresh)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--logger", action="append", choices=LOGGERS, default=None,
-                   help="where the training curves go besides metrics.csv and updates.csv, "
-                        "repeatable: csv (the CSV files only), tensorboard (RUN/tensorboard), "
-                        "wandb (RUN/wandb; WANDB_MODE=offline works offline); default: "
-                        "tensorboard when it is installed")
-    p.add_argument("--rerun", action="store_true",
-                   help="log every metrics row to RUN/training.rrd on an 'episode' timeline")
-    p.add_argument("--record-every", type=int, default=None, metavar="N",
-                   help="every N training episodes, record one evaluation episode of the current "
-                        "policy to RUN/rollouts/episode_<k>.rrd")
+    p.add_argument(
+        "--logger",
+        action="append",
+        choices=LOGGERS,
+        default=None,
+        help="where the training curves go besides metrics.csv and updates.csv, "
+        "repeatable: csv (the CSV files only), tensorboard (RUN/tensorboard), "
+        "wandb (RUN/wandb; WANDB_MODE=offline works offline); default: "
+        "tensorboard when it is installed",
+    )
+    p.add_argument(
+        "--rerun",
+        action="store_true",
+        help="log every metrics row to RUN/training.rrd on an 'episode' timeline",
+    )
+    p.add_argument(
+        "--record-every",
+        type=int,
+        default=None,
+        metavar="N",
+        help="every N training episodes, record one evaluation episode of the current "
+        "policy to RUN/rollouts/episode_<k>.rrd",
+    )
     add_set_argument(p)
     add_device_argument(p)
     p.set_defaults(func=run)
@@ -84,8 +100,14 @@ def run(args: argparse.Namespace) -> int:
     from marl_aris.train.trainer import train
 
     try:
-        summary = train(cfg, out, resume=args.resume, device=device,
-                        progress=not args.no_progress, callbacks=build_callbacks(args, cfg, out))
+        summary = train(
+            cfg,
+            out,
+            resume=args.resume,
+            device=device,
+            progress=not args.no_progress,
+            callbacks=build_callbacks(args, cfg, out),
+        )
     except OSError as exc:
         if exc.filename is not None:
             raise

@@ -20,7 +20,18 @@ from marl_aris.config.schema import (
 from marl_aris.config.train import TrainConfig
 
 __all__ = [
-    "AgentsConfig", "BaselineConfig", "ChannelConfig", "Config", "ScenarioConfig",
-    "SystemConfig", "TrainConfig", "all_keys", "config_to_dict", "config_to_yaml", "load_config",
-    "parse_overrides", "save_config", "validate",
+    "AgentsConfig",
+    "BaselineConfig",
+    "ChannelConfig",
+    "Config",
+    "ScenarioConfig",
+    "SystemConfig",
+    "TrainConfig",
+    "all_keys",
+    "config_to_dict",
+    "config_to_yaml",
+    "load_config",
+    "parse_overrides",
+    "save_config",
+    "validate",
 ]

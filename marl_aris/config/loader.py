@@ -66,13 +66,14 @@ def _load_config(source: ConfigSource, overrides: dict | list[str] | None) -> Co
     elif isinstance(source, (str, Path)):
         data = _read_yaml(Path(source))
     else:
-        raise ConfigError(f"config must be a YAML path, a dict or a Config, got "
-                          f"{type(source).__name__}")
+        raise ConfigError(f"config must be a YAML path, a dict or a Config, got {type(source).__name__}")
     if isinstance(overrides, (list, tuple)):
         overrides = parse_overrides(overrides)
     elif overrides is not None and not isinstance(overrides, dict):
-        raise ConfigError("overrides must be a dict {'section.key': value} or a list of "
-                          f"'section.key=value' strings, got {type(overrides).__name__}")
+        raise ConfigError(
+            "overrides must be a dict {'section.key': value} or a list of "
+            f"'section.key=value' strings, got {type(overrides).__name__}"
+        )
     for key, value in (overrides or {}).items():
         _set_dotted(data, key, value)
     cfg = _build(Config, data, "")
@@ -86,8 +87,7 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
     for item in items:
         key, sep, raw = item.partition("=")
         if not sep or not key.strip():
-            raise ConfigError(f"--set {excerpt(item)}: expected key=value, e.g. "
-                              "channel.tx_power_dbm=10")
+            raise ConfigError(f"--set {excerpt(item)}: expected key=value, e.g. channel.tx_power_dbm=10")
         out[key.strip()] = load_yaml(raw, f"--set {shorten(key.strip())}") if raw.strip() else None
     return out
 
@@ -144,8 +144,11 @@ class _UniqueKeyLoader(yaml.SafeLoader):
                 continue  # PyYAML's own error ("found unhashable key") follows
             if key in seen:
                 raise yaml.constructor.ConstructorError(
-                    None, None, f"key {key!r} appears twice (line {key_node.start_mark.line + 1})",
-                    key_node.start_mark)
+                    None,
+                    None,
+                    f"key {key!r} appears twice (line {key_node.start_mark.line + 1})",
+                    key_node.start_mark,
+                )
             seen.add(key)
         return super().construct_mapping(node, deep)
 
@@ -218,8 +221,7 @@ def _check_expanded_size(root: yaml.Node) -> None:
             on_path.discard(id(node))
             count[id(node)] = 1 + sum(count[id(c)] for c in children(node))
             if count[id(node)] > MAX_YAML_NODES:
-                raise YamlTooLarge(f"more than {MAX_YAML_NODES:,} values once its aliases are "
-                                   "expanded")
+                raise YamlTooLarge(f"more than {MAX_YAML_NODES:,} values once its aliases are expanded")
             continue
         if id(node) in count:
             continue
@@ -322,7 +324,7 @@ def excerpt(value: Any, limit: int = MAX_EXCERPT_CHARS) -> str:
 
 def shorten(text: str, limit: int = MAX_EXCERPT_CHARS) -> str:
     """``text`` cut to ``limit`` characters (``...`` at the end when cut)."""
-    return text if len(text) <= limit else text[:limit - 3] + "..."
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _unknown(key: str) -> ConfigError:
@@ -331,13 +333,17 @@ def _unknown(key: str) -> ConfigError:
     keys = all_keys()
     section, _, name = key.rpartition(".")
     if section in keys:  # a known section: the closest key in it, else the list of its keys
-        names = [k[len(section) + 1:] for k in keys
-                 if k.startswith(section + ".") and "." not in k[len(section) + 1:]]
+        names = [
+            k[len(section) + 1 :]
+            for k in keys
+            if k.startswith(section + ".") and "." not in k[len(section) + 1 :]
+        ]
         close = [f"{section}.{n}" for n in difflib.get_close_matches(name, names, n=1, cutoff=0.6)]
     else:
         names = []
-        close = difflib.get_close_matches(key, [k for k in keys if k.count(".") == key.count(".")],
-                                          n=1, cutoff=0.6)
+        close = difflib.get_close_matches(
+            key, [k for k in keys if k.count(".") == key.count(".")], n=1, cutoff=0.6
+        )
     if not close:  # a key put under the wrong section
         close = [k for k in keys if k.rsplit(".", 1)[-1] == name][:1]
     if close:
@@ -362,10 +368,11 @@ def _set_dotted(data: dict, key: str, value: Any) -> None:
     for depth, part in enumerate(parts[:-1]):
         child = node.setdefault(part, {})
         if not isinstance(child, dict):
-            section = ".".join(parts[:depth + 1])
+            section = ".".join(parts[: depth + 1])
             if depth == 0 and section in _sections():  # a section holding a value
-                raise ConfigError(f"{section}: expected a mapping of keys, got "
-                                  f"{type(child).__name__} ({excerpt(child)})")
+                raise ConfigError(
+                    f"{section}: expected a mapping of keys, got {type(child).__name__} ({excerpt(child)})"
+                )
             raise _unknown(key)
         node = child
     node[parts[-1]] = value
@@ -403,9 +410,7 @@ def _describe(hint: Any) -> str:
         return " or ".join(parts) + " or null"
     if origin is list:
         return f"a list of {_describe(typing.get_args(hint)[0])}"
-    return {float: "a number", int: "an integer", bool: "true or false", str: "a string"}.get(
-        hint, str(hint)
-    )
+    return {float: "a number", int: "an integer", bool: "true or false", str: "a string"}.get(hint, str(hint))
 
 
 class _Mismatch(ConfigError):
@@ -459,8 +464,9 @@ def _coerce(value: Any, hint: Any, key: str):
                 value = float(value)
             except ValueError:
                 raise bad from None
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
-                                                                          np.floating)):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(
+            value, (int, float, np.integer, np.floating)
+        ):
             raise bad
         try:
             value = float(value)
@@ -490,14 +496,23 @@ def validate(cfg: Config) -> None:
     """Check value ranges that types cannot express. Geometry is checked by the layout builder."""
     s, c, y, a, t, b = cfg.scenario, cfg.channel, cfg.system, cfg.agents, cfg.train, cfg.baseline
     positive = [
-        ("scenario.num_cells", s.num_cells), ("scenario.num_uavs", s.num_uavs),
-        ("scenario.ris_elements", s.ris_elements), ("scenario.slots", s.slots),
-        ("scenario.step_m", s.step_m), ("scenario.area_m", s.area_m),
-        ("scenario.cell_radius_m", s.cell_radius_m), ("scenario.isd_m", s.isd_m),
-        ("channel.bandwidth_hz", c.bandwidth_hz), ("train.episodes", t.episodes),
-        ("train.num_envs", t.num_envs), ("train.lr", t.lr), ("train.epochs", t.epochs),
-        ("train.minibatch_size", t.minibatch_size), ("train.hidden", t.hidden),
-        ("baseline.grid_m", b.grid_m), ("baseline.mc_samples", b.mc_samples),
+        ("scenario.num_cells", s.num_cells),
+        ("scenario.num_uavs", s.num_uavs),
+        ("scenario.ris_elements", s.ris_elements),
+        ("scenario.slots", s.slots),
+        ("scenario.step_m", s.step_m),
+        ("scenario.area_m", s.area_m),
+        ("scenario.cell_radius_m", s.cell_radius_m),
+        ("scenario.isd_m", s.isd_m),
+        ("channel.bandwidth_hz", c.bandwidth_hz),
+        ("train.episodes", t.episodes),
+        ("train.num_envs", t.num_envs),
+        ("train.lr", t.lr),
+        ("train.epochs", t.epochs),
+        ("train.minibatch_size", t.minibatch_size),
+        ("train.hidden", t.hidden),
+        ("baseline.grid_m", b.grid_m),
+        ("baseline.mc_samples", b.mc_samples),
         ("baseline.lam_grid_step", b.lam_grid_step),
         ("baseline.los_search_episodes", b.los_search_episodes),
         ("system.cophase_targets", y.cophase_targets),
@@ -505,14 +520,19 @@ def validate(cfg: Config) -> None:
     for key, value in positive:
         _require(value > 0, key, "> 0", value)
     nonneg = [
-        ("scenario.num_obstacles", s.num_obstacles), ("scenario.forbidden_radius_m",
-        s.forbidden_radius_m), ("scenario.uav_separation_m", s.uav_separation_m),
-        ("scenario.bs_height_m", s.bs_height_m), ("scenario.uav_height_m", s.uav_height_m),
-        ("scenario.obstacle_height_m", s.obstacle_height_m), ("system.k_viol", y.k_viol),
+        ("scenario.num_obstacles", s.num_obstacles),
+        ("scenario.forbidden_radius_m", s.forbidden_radius_m),
+        ("scenario.uav_separation_m", s.uav_separation_m),
+        ("scenario.bs_height_m", s.bs_height_m),
+        ("scenario.uav_height_m", s.uav_height_m),
+        ("scenario.obstacle_height_m", s.obstacle_height_m),
+        ("system.k_viol", y.k_viol),
         ("system.rate_min_center_bps_hz", y.rate_min_center_bps_hz),
         ("system.rate_min_edge_bps_hz", y.rate_min_edge_bps_hz),
-        ("agents.obs_users", a.obs_users), ("agents.obs_obstacles", a.obs_obstacles),
-        ("agents.obs_uavs", a.obs_uavs), ("agents.obs_bs", a.obs_bs),
+        ("agents.obs_users", a.obs_users),
+        ("agents.obs_obstacles", a.obs_obstacles),
+        ("agents.obs_uavs", a.obs_uavs),
+        ("agents.obs_bs", a.obs_bs),
         ("baseline.los_search_seed", b.los_search_seed),
     ]
     for key, value in nonneg:
@@ -521,56 +541,95 @@ def validate(cfg: Config) -> None:
         _require(0.5 < value < 1.0, key, "inside (0.5, 1)", value)
     _require(b.lam_grid_step < 0.5, "baseline.lam_grid_step", "< 0.5", b.lam_grid_step)
     if a.power_credit != "team":  # a joint agent has no power agents of its own to credit
-        _require(a.mode == "per_entity", "agents.power_credit",
-                 "team with agents.mode joint (served credits per_entity power agents)",
-                 a.power_credit)
+        _require(
+            a.mode == "per_entity",
+            "agents.power_credit",
+            "team with agents.mode joint (served credits per_entity power agents)",
+            a.power_credit,
+        )
     if c.phase_bits is not None:
-        _require(1 <= c.phase_bits <= 16, "channel.phase_bits", "an integer in 1..16 or null",
-                 c.phase_bits)
+        _require(1 <= c.phase_bits <= 16, "channel.phase_bits", "an integer in 1..16 or null", c.phase_bits)
     if y.interference_radius_m is not None:
-        _require(0 < y.interference_radius_m <= MAX_LENGTH_M, "system.interference_radius_m",
-                 f"in (0, {MAX_LENGTH_M:g}] m or null (exact, no cutoff)", y.interference_radius_m)
+        _require(
+            0 < y.interference_radius_m <= MAX_LENGTH_M,
+            "system.interference_radius_m",
+            f"in (0, {MAX_LENGTH_M:g}] m or null (exact, no cutoff)",
+            y.interference_radius_m,
+        )
     if c.csi_nmse_db is not None:
-        _require(MIN_CSI_NMSE_DB <= c.csi_nmse_db <= 0.0, "channel.csi_nmse_db",
-                 f"in [{MIN_CSI_NMSE_DB:g}, 0] dB or null (perfect CSI)", c.csi_nmse_db)
+        _require(
+            MIN_CSI_NMSE_DB <= c.csi_nmse_db <= 0.0,
+            "channel.csi_nmse_db",
+            f"in [{MIN_CSI_NMSE_DB:g}, 0] dB or null (perfect CSI)",
+            c.csi_nmse_db,
+        )
     if s.buildings is not None:
         for j, b in enumerate(s.buildings):
             if len(b) != BUILDING_FIELDS:
-                raise ConfigError(f"scenario.buildings[{j}]: expected [x, y, width, depth, height] "
-                                  f"in metres, got {len(b)} values")
+                raise ConfigError(
+                    f"scenario.buildings[{j}]: expected [x, y, width, depth, height] "
+                    f"in metres, got {len(b)} values"
+                )
             if not all(math.isfinite(v) for v in b) or min(b[2:]) <= 0:
-                raise ConfigError(f"scenario.buildings[{j}] = {list(b)}: width, depth and height "
-                                  "must be finite and > 0")
-            _require(all(abs(v) <= MAX_LENGTH_M for v in b), f"scenario.buildings[{j}]",
-                     f"within +-{MAX_LENGTH_M:g} m", list(b))
+                raise ConfigError(
+                    f"scenario.buildings[{j}] = {list(b)}: width, depth and height must be finite and > 0"
+                )
+            _require(
+                all(abs(v) <= MAX_LENGTH_M for v in b),
+                f"scenario.buildings[{j}]",
+                f"within +-{MAX_LENGTH_M:g} m",
+                list(b),
+            )
     if c.nlos_excess_db is not None:
-        _require(0.0 <= c.nlos_excess_db <= MAX_NLOS_EXCESS_DB, "channel.nlos_excess_db",
-                 f"in [0, {MAX_NLOS_EXCESS_DB:g}] dB or null (the city's)", c.nlos_excess_db)
+        _require(
+            0.0 <= c.nlos_excess_db <= MAX_NLOS_EXCESS_DB,
+            "channel.nlos_excess_db",
+            f"in [0, {MAX_NLOS_EXCESS_DB:g}] dB or null (the city's)",
+            c.nlos_excess_db,
+        )
     elif c.blockage and s.city == "none" and s.buildings is not None:
-        raise ConfigError("channel.nlos_excess_db: give it (in dB) for channel.blockage with "
-                          "scenario.buildings and scenario.city none (no environment to take it from)")
-    _require(0.0 <= s.user_speed_mps <= MAX_USER_SPEED_MPS, "scenario.user_speed_mps",
-             f"in [0, {MAX_USER_SPEED_MPS:g}] m/s", s.user_speed_mps)
-    _require(0.0 < s.slot_duration_s <= MAX_SLOT_DURATION_S, "scenario.slot_duration_s",
-             f"in (0, {MAX_SLOT_DURATION_S:g}] s", s.slot_duration_s)
+        raise ConfigError(
+            "channel.nlos_excess_db: give it (in dB) for channel.blockage with "
+            "scenario.buildings and scenario.city none (no environment to take it from)"
+        )
+    _require(
+        0.0 <= s.user_speed_mps <= MAX_USER_SPEED_MPS,
+        "scenario.user_speed_mps",
+        f"in [0, {MAX_USER_SPEED_MPS:g}] m/s",
+        s.user_speed_mps,
+    )
+    _require(
+        0.0 < s.slot_duration_s <= MAX_SLOT_DURATION_S,
+        "scenario.slot_duration_s",
+        f"in (0, {MAX_SLOT_DURATION_S:g}] s",
+        s.slot_duration_s,
+    )
     _require(0.0 < t.gamma <= 1.0, "train.gamma", "in (0, 1]", t.gamma)
     _require(0.0 < t.clip_coef < 1.0, "train.clip_coef", "in (0, 1)", t.clip_coef)
-    for key, value in [("train.rollout_slots", t.rollout_slots), ("train.max_grad_norm",
-                       t.max_grad_norm), ("train.adam_eps", t.adam_eps),
-                       ("train.checkpoint_every", t.checkpoint_every)]:
+    for key, value in [
+        ("train.rollout_slots", t.rollout_slots),
+        ("train.max_grad_norm", t.max_grad_norm),
+        ("train.adam_eps", t.adam_eps),
+        ("train.checkpoint_every", t.checkpoint_every),
+    ]:
         _require(value > 0, key, "> 0", value)
     for key, value in [("train.vf_coef", t.vf_coef), ("train.ent_coef", t.ent_coef)]:
         _require(value >= 0, key, ">= 0", value)
     _require(0.0 <= t.gae_lambda <= 1.0, "train.gae_lambda", "in [0, 1]", t.gae_lambda)
     if t.gae_lambda_moves is not None:
-        _require(0.0 <= t.gae_lambda_moves <= 1.0, "train.gae_lambda_moves", "in [0, 1] or null",
-                 t.gae_lambda_moves)
+        _require(
+            0.0 <= t.gae_lambda_moves <= 1.0,
+            "train.gae_lambda_moves",
+            "in [0, 1] or null",
+            t.gae_lambda_moves,
+        )
     if t.target_kl is not None:
         _require(t.target_kl > 0.0, "train.target_kl", "positive or null", t.target_kl)
     for key in ("alpha_direct", "alpha_interference", "alpha_ris", "alpha_edge_direct"):
         value = getattr(c, key)
-        _require(0 < value <= MAX_PATHLOSS_EXPONENT, f"channel.{key}",
-                 f"in (0, {MAX_PATHLOSS_EXPONENT:g}]", value)
+        _require(
+            0 < value <= MAX_PATHLOSS_EXPONENT, f"channel.{key}", f"in (0, {MAX_PATHLOSS_EXPONENT:g}]", value
+        )
     _validate_magnitudes(cfg)
 
 
@@ -587,12 +646,21 @@ MAX_LENGTH_M = 1e5
 """largest distance, height or coordinate a config may hold, in metres (100 km: the path-loss
 model is referenced to 1 m and meant for cells of tens to hundreds of metres; the bound keeps
 every squared distance finite in float32)"""
-MAX_SIZES = {"scenario.num_cells": 1024, "scenario.num_uavs": 256,
-             "scenario.ris_elements": 16384, "scenario.num_obstacles": 1024,
-             "scenario.slots": 10**6, "train.num_envs": 65536, "train.rollout_slots": 10**6,
-             "train.minibatch_size": 2**20, "train.hidden": 65536, "train.episodes": 10**9,
-             "train.epochs": 10**4, "baseline.mc_samples": 65536,
-             "baseline.los_search_episodes": 65536}
+MAX_SIZES = {
+    "scenario.num_cells": 1024,
+    "scenario.num_uavs": 256,
+    "scenario.ris_elements": 16384,
+    "scenario.num_obstacles": 1024,
+    "scenario.slots": 10**6,
+    "train.num_envs": 65536,
+    "train.rollout_slots": 10**6,
+    "train.minibatch_size": 2**20,
+    "train.hidden": 65536,
+    "train.episodes": 10**9,
+    "train.epochs": 10**4,
+    "baseline.mc_samples": 65536,
+    "baseline.los_search_episodes": 65536,
+}
 """largest sizes a config may ask for: far beyond the scale-out experiments (I = 16, M = 4,
 K = 480) and the largest RIS prototypes (thousands of elements), small enough that a typo like
 K = 1e8 fails here instead of exhausting memory"""
@@ -638,8 +706,17 @@ def _validate_magnitudes(cfg: Config) -> None:
         section, name = key.split(".")
         value = getattr(getattr(cfg, section), name)
         _require(value <= top, key, f"<= {top:,}", value)
-    lengths = ["step_m", "area_m", "cell_radius_m", "isd_m", "bs_height_m", "uav_height_m",
-               "obstacle_height_m", "forbidden_radius_m", "uav_separation_m"]
+    lengths = [
+        "step_m",
+        "area_m",
+        "cell_radius_m",
+        "isd_m",
+        "bs_height_m",
+        "uav_height_m",
+        "obstacle_height_m",
+        "forbidden_radius_m",
+        "uav_separation_m",
+    ]
     for key in lengths:
         value = getattr(s, key)
         _require(value <= MAX_LENGTH_M, f"scenario.{key}", f"<= {MAX_LENGTH_M:g} m", value)
@@ -647,37 +724,58 @@ def _validate_magnitudes(cfg: Config) -> None:
     # users stand at 0 m: these keep every link at least the reference distance of rho_0 long
     for key in ("bs_height_m", "uav_height_m"):
         value = getattr(s, key)
-        _require(value >= REFERENCE_DISTANCE_M, f"scenario.{key}",
-                 f">= {REFERENCE_DISTANCE_M:g} m (the reference distance of rho_0)", value)
+        _require(
+            value >= REFERENCE_DISTANCE_M,
+            f"scenario.{key}",
+            f">= {REFERENCE_DISTANCE_M:g} m (the reference distance of rho_0)",
+            value,
+        )
     if abs(s.uav_height_m - s.bs_height_m) < REFERENCE_DISTANCE_M:
-        raise ConfigError(f"scenario.uav_height_m = {s.uav_height_m:g} m must differ from "
-                          f"scenario.bs_height_m = {s.bs_height_m:g} m by >= "
-                          f"{REFERENCE_DISTANCE_M:g} m: an ARIS overhead a BS would be closer "
-                          "than the reference distance of rho_0")
+        raise ConfigError(
+            f"scenario.uav_height_m = {s.uav_height_m:g} m must differ from "
+            f"scenario.bs_height_m = {s.bs_height_m:g} m by >= "
+            f"{REFERENCE_DISTANCE_M:g} m: an ARIS overhead a BS would be closer "
+            "than the reference distance of rho_0"
+        )
     for key in ("bs_positions", "center_users", "edge_users", "obstacles", "uav_start"):
         for i, xy in enumerate(getattr(s, key) or []):
             if any(abs(v) > MAX_LENGTH_M for v in xy):
-                raise ConfigError(f"scenario.{key}[{i}]: coordinates must lie within "
-                                  f"+-{MAX_LENGTH_M:g} m, got {excerpt(xy)}")
+                raise ConfigError(
+                    f"scenario.{key}[{i}]: coordinates must lie within "
+                    f"+-{MAX_LENGTH_M:g} m, got {excerpt(xy)}"
+                )
     for key, (low, high) in DB_RANGES.items():
         value = getattr(c, key.split(".")[1])
         _require(low <= value <= high, key, f"in [{low:g}, {high:g}]", value)
-    _require(c.bandwidth_hz <= MAX_BANDWIDTH_HZ, "channel.bandwidth_hz",
-             f"in (0, {MAX_BANDWIDTH_HZ:g}] Hz", c.bandwidth_hz)
+    _require(
+        c.bandwidth_hz <= MAX_BANDWIDTH_HZ,
+        "channel.bandwidth_hz",
+        f"in (0, {MAX_BANDWIDTH_HZ:g}] Hz",
+        c.bandwidth_hz,
+    )
     snr_db = c.tx_power_dbm - c.noise_psd_dbm_hz - 10.0 * math.log10(c.bandwidth_hz)
     if abs(snr_db) > MAX_SNR_DB:
-        raise ConfigError(f"channel: the transmit SNR P_t / sigma^2 = {snr_db:.4g} dB (from "
-                          "tx_power_dbm, noise_psd_dbm_hz and bandwidth_hz) must lie within "
-                          f"+-{MAX_SNR_DB:g} dB")
+        raise ConfigError(
+            f"channel: the transmit SNR P_t / sigma^2 = {snr_db:.4g} dB (from "
+            "tx_power_dbm, noise_psd_dbm_hz and bandwidth_hz) must lie within "
+            f"+-{MAX_SNR_DB:g} dB"
+        )
     _require(y.k_viol <= MAX_K_VIOL, "system.k_viol", f"<= {MAX_K_VIOL:g}", y.k_viol)
-    _require(b.lam_grid_step >= MIN_LAM_GRID_STEP, "baseline.lam_grid_step",
-             f">= {MIN_LAM_GRID_STEP:g}", b.lam_grid_step)
+    _require(
+        b.lam_grid_step >= MIN_LAM_GRID_STEP,
+        "baseline.lam_grid_step",
+        f">= {MIN_LAM_GRID_STEP:g}",
+        b.lam_grid_step,
+    )
     low, high = LOG_STD_RANGE
-    _require(low <= t.log_std_init <= high, "train.log_std_init", f"in [{low:g}, {high:g}]",
-             t.log_std_init)
+    _require(low <= t.log_std_init <= high, "train.log_std_init", f"in [{low:g}, {high:g}]", t.log_std_init)
     if t.log_std_init_phase is not None:
-        _require(low <= t.log_std_init_phase <= high, "train.log_std_init_phase",
-                 f"in [{low:g}, {high:g}] or null", t.log_std_init_phase)
+        _require(
+            low <= t.log_std_init_phase <= high,
+            "train.log_std_init_phase",
+            f"in [{low:g}, {high:g}] or null",
+            t.log_std_init_phase,
+        )
     _require(t.lr <= MAX_LR, "train.lr", f"in (0, {MAX_LR:g}]", t.lr)
     _require(t.adam_eps >= MIN_ADAM_EPS, "train.adam_eps", f">= {MIN_ADAM_EPS:g}", t.adam_eps)
     for key, value in [("train.vf_coef", t.vf_coef), ("train.ent_coef", t.ent_coef)]:

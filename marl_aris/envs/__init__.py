@@ -7,6 +7,12 @@ from marl_aris.envs.vector import VecStep, VectorEnv
 from marl_aris.spec import GroupAction, GroupSpec
 
 __all__ = [
-    "ArisCompNomaEnv", "ArisCompNomaParallelEnv", "GroupAction", "GroupSpec", "VecStep",
-    "VectorEnv", "gym_env", "parallel_env",
+    "ArisCompNomaEnv",
+    "ArisCompNomaParallelEnv",
+    "GroupAction",
+    "GroupSpec",
+    "VecStep",
+    "VectorEnv",
+    "gym_env",
+    "parallel_env",
 ]

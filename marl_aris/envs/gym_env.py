@@ -81,18 +81,27 @@ class ArisCompNomaEnv(gymnasium.Env):
 
     metadata = {"render_modes": RENDER_MODES, "render_fps": RENDER_FPS}
 
-    def __init__(self, config: ConfigSource = None, overrides: dict | list[str] | None = None,
-                 render_mode: str | None = None, device: torch.device | str = "cpu",
-                 max_cycles: int | None = None, viewer: str | None = None):
+    def __init__(
+        self,
+        config: ConfigSource = None,
+        overrides: dict | list[str] | None = None,
+        render_mode: str | None = None,
+        device: torch.device | str = "cpu",
+        max_cycles: int | None = None,
+        viewer: str | None = None,
+    ):
         check_render_mode(render_mode)
         cfg = env_config(config, overrides, max_cycles)
         if cfg.agents.mode != "joint":
-            raise ConfigError(f"agents.mode: the Gymnasium env is the single (joint) agent; got "
-                              f"{cfg.agents.mode!r} (use marl_aris.parallel_env for per_entity)")
+            raise ConfigError(
+                f"agents.mode: the Gymnasium env is the single (joint) agent; got "
+                f"{cfg.agents.mode!r} (use marl_aris.parallel_env for per_entity)"
+            )
         self.cfg = cfg
         self.render_mode = render_mode
-        self._env = SingleEnv(cfg, device, seed=cfg.train.seed, render_mode=render_mode,
-                              viewer=viewer, name="ArisCompNoma-v0")
+        self._env = SingleEnv(
+            cfg, device, seed=cfg.train.seed, render_mode=render_mode, viewer=viewer, name="ArisCompNoma-v0"
+        )
         self.observation_space = self._env.observation_spaces[JOINT_AGENT]
         self.action_space = self._env.action_spaces[JOINT_AGENT]
 
@@ -115,16 +124,22 @@ class ArisCompNomaEnv(gymnasium.Env):
 
     def step(self, action):
         out = self._env.step({JOINT_AGENT: action})
-        return (self._env.state(), self._env.reward(out), False, self._env.truncated(out),
-                {**self._env.info(out), **self._env.priors().get(JOINT_AGENT, {})})
+        return (
+            self._env.state(),
+            self._env.reward(out),
+            False,
+            self._env.truncated(out),
+            {**self._env.info(out), **self._env.priors().get(JOINT_AGENT, {})},
+        )
 
     def render(self):
         """``"ansi"``: a text summary of the slot; ``"rgb_array"``: the slot seen from above,
         ``[512, 512, 3]`` uint8 (:mod:`marl_aris.record.frame`); ``"human"``: None (every slot
         is streamed to the viewer by itself)."""
         if self.render_mode is None:
-            gymnasium.logger.warn("render() called without a render_mode; "
-                                  "use gym_env(..., render_mode='rgb_array') or 'ansi'")
+            gymnasium.logger.warn(
+                "render() called without a render_mode; use gym_env(..., render_mode='rgb_array') or 'ansi'"
+            )
             return None
         if self.render_mode == "rgb_array":
             return self._env.render_frame()
@@ -134,9 +149,14 @@ class ArisCompNomaEnv(gymnasium.Env):
         self._env.close()
 
 
-def gym_env(config: ConfigSource = None, overrides: dict | list[str] | None = None,
-            render_mode: str | None = None, device: torch.device | str = "cpu",
-            max_cycles: int | None = None, viewer: str | None = None) -> ArisCompNomaEnv:
+def gym_env(
+    config: ConfigSource = None,
+    overrides: dict | list[str] | None = None,
+    render_mode: str | None = None,
+    device: torch.device | str = "cpu",
+    max_cycles: int | None = None,
+    viewer: str | None = None,
+) -> ArisCompNomaEnv:
     """The Gymnasium env of ``config`` (joint mode; see :class:`ArisCompNomaEnv`).
 
     Args:
@@ -147,5 +167,6 @@ def gym_env(config: ConfigSource = None, overrides: dict | list[str] | None = No
         max_cycles: an alias of ``scenario.slots`` (T).
         viewer: where ``"human"`` streams (:class:`~marl_aris.record.live.LiveView`).
     """
-    return ArisCompNomaEnv(config, overrides, render_mode=render_mode, device=device,
-                           max_cycles=max_cycles, viewer=viewer)
+    return ArisCompNomaEnv(
+        config, overrides, render_mode=render_mode, device=device, max_cycles=max_cycles, viewer=viewer
+    )

@@ -151,19 +151,30 @@ class ArisCompNomaParallelEnv(ParallelEnv):
     * v0: initial version.
     """
 
-    metadata = {"name": ENV_NAME, "render_modes": RENDER_MODES, "render_fps": RENDER_FPS,
-                "is_parallelizable": True}
+    metadata = {
+        "name": ENV_NAME,
+        "render_modes": RENDER_MODES,
+        "render_fps": RENDER_FPS,
+        "is_parallelizable": True,
+    }
 
-    def __init__(self, config: ConfigSource = None, overrides: dict | list[str] | None = None,
-                 render_mode: str | None = None, device: torch.device | str = "cpu",
-                 max_cycles: int | None = None, viewer: str | None = None):
+    def __init__(
+        self,
+        config: ConfigSource = None,
+        overrides: dict | list[str] | None = None,
+        render_mode: str | None = None,
+        device: torch.device | str = "cpu",
+        max_cycles: int | None = None,
+        viewer: str | None = None,
+    ):
         check_render_mode(render_mode)
         self.cfg = cfg = env_config(config, overrides, max_cycles)
         self.max_cycles = cfg.scenario.slots
         """T, slots per episode (PettingZoo's name for ``scenario.slots``)"""
         self.render_mode = render_mode
-        self._env = SingleEnv(cfg, device, seed=cfg.train.seed, render_mode=render_mode,
-                              viewer=viewer, name=ENV_NAME)
+        self._env = SingleEnv(
+            cfg, device, seed=cfg.train.seed, render_mode=render_mode, viewer=viewer, name=ENV_NAME
+        )
         self.possible_agents = list(self._env.agents)
         self.agents: list[str] = []
         self.state_space = self._env.state_space
@@ -220,8 +231,10 @@ class ArisCompNomaParallelEnv(ParallelEnv):
         ``"human"`` (it streams every slot to the viewer by itself, in :meth:`reset` and
         :meth:`step`)."""
         if self.render_mode is None:
-            gymnasium.logger.warn("render() called without a render_mode; "
-                                  "use parallel_env(..., render_mode='rgb_array') or 'ansi'")
+            gymnasium.logger.warn(
+                "render() called without a render_mode; "
+                "use parallel_env(..., render_mode='rgb_array') or 'ansi'"
+            )
             return None
         if self.render_mode == "rgb_array":
             return self._env.render_frame()
@@ -231,9 +244,14 @@ class ArisCompNomaParallelEnv(ParallelEnv):
         self._env.close()
 
 
-def parallel_env(config: ConfigSource = None, overrides: dict | list[str] | None = None,
-                 render_mode: str | None = None, device: torch.device | str = "cpu",
-                 max_cycles: int | None = None, viewer: str | None = None) -> ArisCompNomaParallelEnv:
+def parallel_env(
+    config: ConfigSource = None,
+    overrides: dict | list[str] | None = None,
+    render_mode: str | None = None,
+    device: torch.device | str = "cpu",
+    max_cycles: int | None = None,
+    viewer: str | None = None,
+) -> ArisCompNomaParallelEnv:
     """The PettingZoo ParallelEnv of ``config`` (see :class:`ArisCompNomaParallelEnv`).
 
     Args:
@@ -245,17 +263,26 @@ def parallel_env(config: ConfigSource = None, overrides: dict | list[str] | None
         max_cycles: PettingZoo's alias of ``scenario.slots`` (T).
         viewer: where ``"human"`` streams (:class:`~marl_aris.record.live.LiveView`).
     """
-    return ArisCompNomaParallelEnv(config, overrides, render_mode=render_mode, device=device,
-                                   max_cycles=max_cycles, viewer=viewer)
+    return ArisCompNomaParallelEnv(
+        config, overrides, render_mode=render_mode, device=device, max_cycles=max_cycles, viewer=viewer
+    )
 
 
-def env(config: ConfigSource = None, overrides: dict | list[str] | None = None,
-        render_mode: str | None = None, device: torch.device | str = "cpu",
-        max_cycles: int | None = None, viewer: str | None = None):
+def env(
+    config: ConfigSource = None,
+    overrides: dict | list[str] | None = None,
+    render_mode: str | None = None,
+    device: torch.device | str = "cpu",
+    max_cycles: int | None = None,
+    viewer: str | None = None,
+):
     """The same environment as PettingZoo's AEC env (agents act in turn, in
     ``possible_agents`` order; the slot is simulated once the last agent has acted), built with
     PettingZoo's ``parallel_to_aec`` over :func:`parallel_env` (same arguments)."""
     from pettingzoo.utils.conversions import parallel_to_aec
 
-    return parallel_to_aec(parallel_env(config, overrides, render_mode=render_mode, device=device,
-                                        max_cycles=max_cycles, viewer=viewer))
+    return parallel_to_aec(
+        parallel_env(
+            config, overrides, render_mode=render_mode, device=device, max_cycles=max_cycles, viewer=viewer
+        )
+    )

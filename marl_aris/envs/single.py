@@ -48,8 +48,9 @@ def check_render_mode(render_mode) -> None:
         raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
 
 
-def env_config(config: ConfigSource, overrides: dict | list[str] | None,
-               max_cycles: int | None = None) -> Config:
+def env_config(
+    config: ConfigSource, overrides: dict | list[str] | None, max_cycles: int | None = None
+) -> Config:
     """The checked config of an env: ``config`` with ``overrides`` and PettingZoo's
     ``max_cycles``, an alias of ``scenario.slots`` (T) applied like one more override; also
     applies ``MARL_ARIS_THREADS`` (:func:`~marl_aris.device.apply_thread_env`).
@@ -63,8 +64,11 @@ def env_config(config: ConfigSource, overrides: dict | list[str] | None,
     apply_thread_env()
     if max_cycles is None:
         return load_config(config, overrides)
-    if isinstance(max_cycles, (bool, np.bool_)) or not isinstance(max_cycles, (int, np.integer)) \
-            or max_cycles < 1:
+    if (
+        isinstance(max_cycles, (bool, np.bool_))
+        or not isinstance(max_cycles, (int, np.integer))
+        or max_cycles < 1
+    ):
         raise ConfigError(f"max_cycles must be an integer >= 1 (slots per episode), got {max_cycles!r}")
     overrides = parse_overrides(list(overrides)) if isinstance(overrides, (list, tuple)) else overrides
     given = [(overrides or {}).get("scenario.slots")] if isinstance(overrides, dict) else []
@@ -72,8 +76,10 @@ def env_config(config: ConfigSource, overrides: dict | list[str] | None,
         given.append(config["scenario"].get("slots"))
     for slots in given:
         if slots is not None and slots != max_cycles:
-            raise ConfigError(f"max_cycles={max_cycles} conflicts with scenario.slots={slots!r} "
-                              "(max_cycles is an alias of scenario.slots: give one of them)")
+            raise ConfigError(
+                f"max_cycles={max_cycles} conflicts with scenario.slots={slots!r} "
+                "(max_cycles is an alias of scenario.slots: give one of them)"
+            )
     if overrides is not None and not isinstance(overrides, dict):
         return load_config(config, overrides)  # load_config names the wrong type
     return load_config(config, {**(overrides or {}), "scenario.slots": int(max_cycles)})
@@ -106,8 +112,15 @@ class SingleEnv:
     """
 
     @torch.inference_mode()
-    def __init__(self, cfg: Config, device: torch.device | str = "cpu", seed: int = 0,
-                 render_mode: str | None = None, viewer: str | None = None, name: str = "env"):
+    def __init__(
+        self,
+        cfg: Config,
+        device: torch.device | str = "cpu",
+        seed: int = 0,
+        render_mode: str | None = None,
+        viewer: str | None = None,
+        name: str = "env",
+    ):
         self.cfg = cfg
         self.sim = sim = BatchedSimulator(cfg, num_envs=1, device=device, seed=seed)
         self.live = self.frames = None
@@ -131,19 +144,22 @@ class SingleEnv:
         if self.mode == "joint":
             self.agents = [JOINT_AGENT]
             self.observation_spaces = {JOINT_AGENT: self.state_space}
-            self.action_spaces = {JOINT_AGENT: joint_action_space(sim.M, P_phase,
-                                                                  len(self.power_agents))}
+            self.action_spaces = {JOINT_AGENT: joint_action_space(sim.M, P_phase, len(self.power_agents))}
         else:
             ids = cfg.agents.agent_id_features
             uav_obs = uav_observation_space(sim, self.sizes, sim.M if ids else 0)
             pow_obs = power_observation_space(sim, self.sizes, len(self.power_agents) if ids else 0)
             self.agents = self.power_agents + self.uav_agents
-            self.observation_spaces = {**dict.fromkeys(self.power_agents, pow_obs),
-                                       **dict.fromkeys(self.uav_agents, uav_obs)}
-            self.action_spaces = {**{a: power_action_space() for a in self.power_agents},
-                                  **{a: uav_action_space(P_phase) for a in self.uav_agents}}
+            self.observation_spaces = {
+                **dict.fromkeys(self.power_agents, pow_obs),
+                **dict.fromkeys(self.uav_agents, uav_obs),
+            }
+            self.action_spaces = {
+                **{a: power_action_space() for a in self.power_agents},
+                **{a: uav_action_space(P_phase) for a in self.uav_agents},
+            }
         self._user_names = sim.user_names
-        self._edge_names = self._user_names[sim.I:]
+        self._edge_names = self._user_names[sim.I :]
         self._lam_index = list(sim.layout.clustered_bs)
         U, M, F = sim.U, sim.M, sim.F
         # slices of _values(): reward, truncated, sum_rate, then rates, lam, qos, safety, sic
@@ -194,8 +210,10 @@ class SingleEnv:
         ``agents.lam_prior``; :meth:`~marl_aris.task.Task.prior_logits`,
         :meth:`~marl_aris.task.Task.prior_means`); empty without priors."""
         out: dict[str, dict[str, np.ndarray]] = {}
-        for key, values in (("prior_logits", self.task.prior_logits()),
-                            ("prior_means", self.task.prior_means())):
+        for key, values in (
+            ("prior_logits", self.task.prior_logits()),
+            ("prior_means", self.task.prior_means()),
+        ):
             for agent, x in self._per_agent(values).items():
                 out.setdefault(agent, {})[key] = x
         return out
@@ -222,8 +240,11 @@ class SingleEnv:
         Raises:
             ValueError: not None and not an integer in 0..2**63-1 (a bool included).
         """
-        if seed is not None and (isinstance(seed, (bool, np.bool_))
-                                 or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**63):
+        if seed is not None and (
+            isinstance(seed, (bool, np.bool_))
+            or not isinstance(seed, (int, np.integer))
+            or not 0 <= seed < 2**63
+        ):
             raise ValueError(f"seed must be None or an integer in 0..2**63-1, got {seed!r}")
         return None if seed is None else int(seed)
 
@@ -241,9 +262,12 @@ class SingleEnv:
         if not isinstance(options, Mapping):
             raise ValueError(f"reset options must be None or a dict, got {type(options).__name__}")
         if options:
-            warnings.warn(f"reset options {', '.join(map(repr, options))} ignored: this env takes "
-                          "no options (configure it with config / overrides)", UserWarning,
-                          stacklevel=4)
+            warnings.warn(
+                f"reset options {', '.join(map(repr, options))} ignored: this env takes "
+                "no options (configure it with config / overrides)",
+                UserWarning,
+                stacklevel=4,
+            )
 
     @torch.inference_mode()
     def reset(self, seed: int | None = None, options: Mapping | None = None) -> None:
@@ -265,15 +289,18 @@ class SingleEnv:
         if not self._started:
             raise RuntimeError("call reset() before the first step")
         if self.done:
-            raise RuntimeError("the episode is over (truncated after scenario.slots slots); "
-                               "call reset() first")
+            raise RuntimeError(
+                "the episode is over (truncated after scenario.slots slots); call reset() first"
+            )
         if not isinstance(actions, Mapping):
             raise ValueError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
         if len(actions) != len(self.agents) or any(a not in actions for a in self.agents):
             missing = [a for a in self.agents if a not in actions]
             unknown = [a for a in actions if a not in self.action_spaces]
-            raise ValueError(f"actions: missing agents {missing}, unknown agents {unknown}; "
-                             f"every agent of {self.agents} acts every slot")
+            raise ValueError(
+                f"actions: missing agents {missing}, unknown agents {unknown}; "
+                f"every agent of {self.agents} acts every slot"
+            )
         if self.mode == "joint":
             inputs = self.mapper.joint(actions[JOINT_AGENT])
         else:
@@ -297,9 +324,19 @@ class SingleEnv:
         if cached is not None and cached[0] is out:
             return cached[1]
         with torch.inference_mode():
-            row = torch.cat([out.reward.view(-1, 1), out.truncated.view(-1, 1),
-                             out.sum_rate.view(-1, 1), out.rates, out.lam, out.qos_violation,
-                             out.safety_violation, out.sic_ok], -1)[0].tolist()
+            row = torch.cat(
+                [
+                    out.reward.view(-1, 1),
+                    out.truncated.view(-1, 1),
+                    out.sum_rate.view(-1, 1),
+                    out.rates,
+                    out.lam,
+                    out.qos_violation,
+                    out.safety_violation,
+                    out.sic_ok,
+                ],
+                -1,
+            )[0].tolist()
         self._last_values = (out, row)
         return row
 
@@ -360,8 +397,7 @@ class SingleEnv:
         lines = [f"slot {int(sim.t[0])}/{sim.T}"]
         out = self.last
         if out is not None:
-            lines[0] += (f"  reward {float(out.reward[0]):.3f}  sum rate "
-                         f"{float(out.sum_rate[0]):.3f} bps/Hz")
+            lines[0] += f"  reward {float(out.reward[0]):.3f}  sum rate {float(out.sum_rate[0]):.3f} bps/Hz"
         for m, (x, y) in enumerate(sim.uav_xy[0].tolist()):
             flag = ""
             if out is not None and bool(out.safety_violation[0, m]):
@@ -370,13 +406,15 @@ class SingleEnv:
         lam = sim.lam[0].tolist()
         lines.append("lambda " + "  ".join(f"BS{i} {lam[i]:.3f}" for i in sim.layout.clustered_bs))
         rates = sim.rates[0].tolist()
-        lines.append("rates  " + "  ".join(f"{u} {r:.3f}" for u, r in zip(self._user_names, rates))
-                     + " bps/Hz")
+        lines.append(
+            "rates  " + "  ".join(f"{u} {r:.3f}" for u, r in zip(self._user_names, rates)) + " bps/Hz"
+        )
         if out is not None:
             bad = [u for u, z in zip(self._user_names, out.qos_violation[0].tolist()) if z]
             sic = [f for f, ok in zip(self._edge_names, out.sic_ok[0].tolist()) if not ok]
-            lines.append(f"QoS violated: {', '.join(bad) or 'none'}   SIC fails at: "
-                         f"{', '.join(sic) or 'none'}")
+            lines.append(
+                f"QoS violated: {', '.join(bad) or 'none'}   SIC fails at: {', '.join(sic) or 'none'}"
+            )
         return "\n".join(lines) + "\n"
 
     @torch.inference_mode()
@@ -389,4 +427,3 @@ class SingleEnv:
         if self.live is not None:
             self.live.close()
         self.sim.close()
-

@@ -36,8 +36,7 @@ def _up(x: float) -> np.float32:
 
 
 def _box(low: list[float], high: list[float]) -> spaces.Box:
-    return spaces.Box(np.asarray(low, dtype=np.float32), np.asarray(high, dtype=np.float32),
-                      dtype=np.float32)
+    return spaces.Box(np.asarray(low, dtype=np.float32), np.asarray(high, dtype=np.float32), dtype=np.float32)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -86,8 +85,7 @@ def uav_observation_space(sim: BatchedSimulator, sizes: LocalSizes, id_features:
     return _box(low, high)
 
 
-def power_observation_space(sim: BatchedSimulator, sizes: LocalSizes,
-                            id_features: int) -> spaces.Box:
+def power_observation_space(sim: BatchedSimulator, sizes: LocalSizes, id_features: int) -> spaces.Box:
     """Box of one row of :func:`~marl_aris.sim.observations.power_observations`.
 
     Own and partner lambda in [0, 1]; rates R_ci, R_f in [0, inf) bps/Hz; the offset to the own
@@ -143,8 +141,9 @@ def joint_action_space(M: int, K: int, P: int) -> spaces.Dict:
     else:
         move = spaces.MultiDiscrete([NUM_MOVES] * M)
         phase = phase_box((M, K))
-    return spaces.Dict({"move": move, "phase": phase,
-                        "power": spaces.Box(LAM_LOW, LAM_HIGH, (P,), dtype=np.float32)})
+    return spaces.Dict(
+        {"move": move, "phase": phase, "power": spaces.Box(LAM_LOW, LAM_HIGH, (P,), dtype=np.float32)}
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -183,20 +182,23 @@ class ActionMapper:
     @staticmethod
     def _mapping(agent: str, action, keys: tuple[str, ...]) -> Mapping:
         if not isinstance(action, Mapping):
-            raise ValueError(f"agent {agent!r}: the action must be a dict with keys "
-                             f"{', '.join(keys)}, got {type(action).__name__}")
+            raise ValueError(
+                f"agent {agent!r}: the action must be a dict with keys "
+                f"{', '.join(keys)}, got {type(action).__name__}"
+            )
         missing = [k for k in keys if k not in action]
         if missing:
             raise ValueError(f"agent {agent!r}: the action misses {', '.join(missing)}")
         if len(action) != len(keys):
             extra = [repr(k) for k in action if k not in keys]
-            raise ValueError(f"agent {agent!r}: unknown action keys {', '.join(extra)} (the "
-                             f"action has keys {', '.join(keys)})")
+            raise ValueError(
+                f"agent {agent!r}: unknown action keys {', '.join(extra)} (the "
+                f"action has keys {', '.join(keys)})"
+            )
         return action
 
     @staticmethod
-    def _stack(agents: list[str], values: list, key: str, shape: tuple[int, ...],
-               dtype=None) -> np.ndarray:
+    def _stack(agents: list[str], values: list, key: str, shape: tuple[int, ...], dtype=None) -> np.ndarray:
         """``[A, *shape]`` array of the agents' ``values``, each exactly of its space's ``shape``
         (a plain number stands for a ``(1,)`` part, as gymnasium samples a Discrete move).
 
@@ -223,19 +225,23 @@ class ActionMapper:
     def _check_one(agent: str, value, key: str, shape: tuple[int, ...]) -> np.ndarray:
         """One agent's value of ``shape`` as an array of real numbers, or a ValueError naming it."""
         if isinstance(value, np.ma.MaskedArray):
-            raise ValueError(f"agent {agent!r}: {key} is a numpy masked array; pass a plain array "
-                             "(np.ma.filled chooses what masked entries become)")
+            raise ValueError(
+                f"agent {agent!r}: {key} is a numpy masked array; pass a plain array "
+                "(np.ma.filled chooses what masked entries become)"
+            )
         try:
             arr = np.asarray(value)
         except (ValueError, TypeError):
             arr = None
         if arr is not None and arr.dtype.kind == "b":
-            raise ValueError(f"agent {agent!r}: {key} must be real numbers of shape {shape}, "
-                             f"got booleans ({value!r})")
+            raise ValueError(
+                f"agent {agent!r}: {key} must be real numbers of shape {shape}, got booleans ({value!r})"
+            )
         if arr is None or arr.dtype.kind not in "iuf":
             what = "complex numbers" if arr is not None and arr.dtype.kind == "c" else "ragged or not numbers"
-            raise ValueError(f"agent {agent!r}: {key} must be real numbers of shape {shape}, "
-                             f"got {what}") from None
+            raise ValueError(
+                f"agent {agent!r}: {key} must be real numbers of shape {shape}, got {what}"
+            ) from None
         if arr.shape == () and shape == (1,):
             return arr.reshape(1)
         if arr.shape != shape:
@@ -260,8 +266,10 @@ class ActionMapper:
             if own.dtype.kind == "f" and np.isnan(own).any():
                 raise ValueError(f"agent {agent!r}: NaN in 'move'")
             if own.dtype.kind not in "iu" or own.min() < 0 or own.max() >= NUM_MOVES:
-                raise ValueError(f"agent {agent!r}: 'move' must be an integer in 0..4 (left, "
-                                 f"right, down, up, hover), got {own.tolist()}")
+                raise ValueError(
+                    f"agent {agent!r}: 'move' must be an integer in 0..4 (left, "
+                    f"right, down, up, hover), got {own.tolist()}"
+                )
         raise AssertionError("unreachable: some move was out of range")  # pragma: no cover
 
     def phases(self, agents: list[str], values: list, shape: tuple[int, ...]) -> np.ndarray:
@@ -287,9 +295,11 @@ class ActionMapper:
         if np.isnan(arr).any():
             raise ValueError(f"agent {self._first_bad(agents, np.isnan(per))!r}: NaN in {key}")
         agent = self._first_bad(agents, (per < LAM_LOW) | (per > LAM_HIGH))
-        raise ValueError(f"agent {agent!r}: {key} must lie in [{LAM_LOW:g}, {LAM_HIGH:g}] (paper "
-                         "constraint 9g), "
-                         f"got {per[agents.index(agent)].tolist()}")
+        raise ValueError(
+            f"agent {agent!r}: {key} must lie in [{LAM_LOW:g}, {LAM_HIGH:g}] (paper "
+            "constraint 9g), "
+            f"got {per[agents.index(agent)].tolist()}"
+        )
 
     # -- whole actions -----------------------------------------------------------------------
 
@@ -309,8 +319,7 @@ class ActionMapper:
         uav = [self._mapping(agent, actions[agent], ("move", "phase")) for agent in uav_agents]
         move = self.moves(uav_agents, [a["move"] for a in uav], (1,))
         theta = self.phases(uav_agents, [a["phase"] for a in uav], (self.phase_size,))
-        lam = self.lambdas(power_agents, [actions[agent] for agent in power_agents], 1,
-                           "the power split")
+        lam = self.lambdas(power_agents, [actions[agent] for agent in power_agents], 1, "the power split")
         return self._inputs(move, theta, lam)
 
     def _inputs(self, move: np.ndarray, phase: np.ndarray, lam_clustered: np.ndarray) -> Action:
@@ -320,9 +329,11 @@ class ActionMapper:
         BS order)."""
         s = self.sim
         lam = lam_clustered.astype(self.np_dtype, copy=False)
-        return self.task.sim_action(self._tensor(move, (1, s.M)),
-                                    self._tensor(phase, (1, s.M, self.phase_size)),
-                                    self._tensor(lam, (1, lam.size)))
+        return self.task.sim_action(
+            self._tensor(move, (1, s.M)),
+            self._tensor(phase, (1, s.M, self.phase_size)),
+            self._tensor(lam, (1, lam.size)),
+        )
 
     def _tensor(self, arr: np.ndarray, shape: tuple[int, ...]) -> torch.Tensor:
         t = torch.from_numpy(arr.reshape(shape))

@@ -88,13 +88,20 @@ class ArisTorchRLEnv(EnvBase):
 
     batch_locked = True
 
-    def __init__(self, config: ConfigSource = None, overrides: dict | list[str] | None = None,
-                 num_envs: int = 1, device: torch.device | str = "cpu", seed: int | None = None):
+    def __init__(
+        self,
+        config: ConfigSource = None,
+        overrides: dict | list[str] | None = None,
+        num_envs: int = 1,
+        device: torch.device | str = "cpu",
+        seed: int | None = None,
+    ):
         cfg = env_config(config, overrides)  # applies MARL_ARIS_THREADS
         top = MAX_SIZES["train.num_envs"]
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or not 1 <= num_envs <= top:
-            raise ValueError(f"num_envs must be an integer in 1..{top:,} (as train.num_envs), "
-                             f"got {num_envs!r}")
+            raise ValueError(
+                f"num_envs must be an integer in 1..{top:,} (as train.num_envs), got {num_envs!r}"
+            )
         sim = BatchedSimulator(cfg, num_envs, device, seed=cfg.train.seed if seed is None else seed)
         super().__init__(device=sim.device, batch_size=torch.Size([num_envs]))
         self.cfg, self.sim, self.num_envs = cfg, sim, num_envs
@@ -117,16 +124,18 @@ class ArisTorchRLEnv(EnvBase):
             A = g.num_agents
             keys = {"observation": Unbounded((N, A, g.obs_dim), dtype=f32, device=dev)}
             if g.prior_logits:
-                keys["prior_logits"] = Unbounded((N, A, g.num_heads, g.num_choices), dtype=f32,
-                                                 device=dev)
+                keys["prior_logits"] = Unbounded((N, A, g.num_heads, g.num_choices), dtype=f32, device=dev)
             if g.prior_means:
                 keys["prior_means"] = Unbounded((N, A, g.cont_dim), dtype=f32, device=dev)
             obs[name] = Composite(**keys, shape=(N, A))
             low, high = flat_bounds(g, f32, dev)
             self._bounds[name] = (low, high)
             act[name] = Composite(
-                action=Bounded(low.expand(N, A, -1), high.expand(N, A, -1), (N, A, low.numel()),
-                               dtype=f32, device=dev), shape=(N, A))
+                action=Bounded(
+                    low.expand(N, A, -1), high.expand(N, A, -1), (N, A, low.numel()), dtype=f32, device=dev
+                ),
+                shape=(N, A),
+            )
             rew[name] = Composite(reward=Unbounded((N, A, 1), dtype=f32, device=dev), shape=(N, A))
         U, M, F, I = s.U, s.M, s.F, s.I
         info = Composite(
@@ -137,10 +146,12 @@ class ArisTorchRLEnv(EnvBase):
             sic_ok=Categorical(2, (N, F), dtype=torch.bool, device=dev),
             lam=Unbounded((N, I), dtype=f32, device=dev),
             t=Unbounded((N,), dtype=torch.int64, device=dev),
-            shape=(N,))
+            shape=(N,),
+        )
         S = self.task.state_dim  # the env's own state (moving users add their positions)
         self.observation_spec = Composite(
-            **obs, state=Unbounded((N, S), dtype=f32, device=dev), info=info, shape=(N,))
+            **obs, state=Unbounded((N, S), dtype=f32, device=dev), info=info, shape=(N,)
+        )
         self.action_spec = Composite(**act, shape=(N,))
         self.reward_spec = Composite(**rew, shape=(N,))
         flag = lambda: Categorical(2, (N, 1), dtype=torch.bool, device=dev)  # noqa: E731
@@ -170,14 +181,25 @@ class ArisTorchRLEnv(EnvBase):
         s, N, dev, f32 = self.sim, self.num_envs, self.device, torch.float32
         if step is None:  # before the first slot: as SingleEnv.reset_info
             z = lambda *shape, dtype=f32: torch.zeros(N, *shape, dtype=dtype, device=dev)  # noqa: E731
-            vals = dict(sum_rate=z(), rates=z(s.U), qos_violation=z(s.U, dtype=torch.bool),
-                        safety_violation=z(s.M, dtype=torch.bool),
-                        sic_ok=torch.ones(N, s.F, dtype=torch.bool, device=dev),
-                        lam=s.lam.to(f32), t=s.t.clone())
+            vals = dict(
+                sum_rate=z(),
+                rates=z(s.U),
+                qos_violation=z(s.U, dtype=torch.bool),
+                safety_violation=z(s.M, dtype=torch.bool),
+                sic_ok=torch.ones(N, s.F, dtype=torch.bool, device=dev),
+                lam=s.lam.to(f32),
+                t=s.t.clone(),
+            )
         else:
-            vals = dict(sum_rate=step.sum_rate.to(f32), rates=step.rates.to(f32),
-                        qos_violation=step.qos_violation, safety_violation=step.safety_violation,
-                        sic_ok=step.sic_ok, lam=step.lam.to(f32), t=step.t)
+            vals = dict(
+                sum_rate=step.sum_rate.to(f32),
+                rates=step.rates.to(f32),
+                qos_violation=step.qos_violation,
+                safety_violation=step.safety_violation,
+                sic_ok=step.sic_ok,
+                lam=step.lam.to(f32),
+                t=step.t,
+            )
         return TensorDict(vals, batch_size=[N], device=dev)
 
     # -- EnvBase ---------------------------------------------------------------------------------
@@ -216,8 +238,9 @@ class ArisTorchRLEnv(EnvBase):
             out[name, "reward"] = rewards[name].to(torch.float32).unsqueeze(-1).clone()
         out["info"] = self._info(step)
         truncated = step.truncated.view(-1, 1)
-        out.update({"done": truncated.clone(), "terminated": torch.zeros_like(truncated),
-                    "truncated": truncated})
+        out.update(
+            {"done": truncated.clone(), "terminated": torch.zeros_like(truncated), "truncated": truncated}
+        )
         return out
 
     def render(self, mode: str = "rgb_array"):
@@ -240,15 +263,16 @@ class ArisTorchRLEnv(EnvBase):
         for name, g in self.groups.items():
             x = tensordict.get((name, "action"), None)
             if not isinstance(x, torch.Tensor):
-                raise ValueError(f"agent group {name!r}: the tensordict has no ({name!r}, 'action') "
-                                 "tensor")
+                raise ValueError(f"agent group {name!r}: the tensordict has no ({name!r}, 'action') tensor")
             if not x.is_floating_point():
-                raise ValueError(f"agent group {name!r}: actions must be real floating-point "
-                                 f"numbers, got dtype {x.dtype}")
+                raise ValueError(
+                    f"agent group {name!r}: actions must be real floating-point numbers, got dtype {x.dtype}"
+                )
             shape = (self.num_envs, g.num_agents, self._bounds[name][0].numel())
             if tuple(x.shape) != shape:
-                raise ValueError(f"agent group {name!r}: actions need shape {list(shape)}, got "
-                                 f"{list(x.shape)}")
+                raise ValueError(
+                    f"agent group {name!r}: actions need shape {list(shape)}, got {list(x.shape)}"
+                )
             out[name] = x
         return out
 
@@ -260,9 +284,11 @@ class ArisTorchRLEnv(EnvBase):
             bad = ~((x >= low) & (x <= high))
             if bool(bad.any()):
                 n, a, j = (int(i) for i in torch.nonzero(bad)[0])
-                return (f"agent group {name!r}: {self.group_map[name][a]} (env {n}) action entry "
-                        f"{j} is {float(x[n, a, j])!r}, outside its bounds [{float(low[j]):g}, "
-                        f"{float(high[j]):g}]")
+                return (
+                    f"agent group {name!r}: {self.group_map[name][a]} (env {n}) action entry "
+                    f"{j} is {float(x[n, a, j])!r}, outside its bounds [{float(low[j]):g}, "
+                    f"{float(high[j]):g}]"
+                )
         return None
 
     def _set_seed(self, seed: int | None) -> None:
@@ -276,8 +302,12 @@ class ArisTorchRLEnv(EnvBase):
         super().close(raise_if_closed=raise_if_closed)
 
 
-def torchrl_env(config: ConfigSource = None, overrides: dict | list[str] | None = None,
-                num_envs: int = 1, device: torch.device | str = "cpu",
-                seed: int | None = None) -> ArisTorchRLEnv:
+def torchrl_env(
+    config: ConfigSource = None,
+    overrides: dict | list[str] | None = None,
+    num_envs: int = 1,
+    device: torch.device | str = "cpu",
+    seed: int | None = None,
+) -> ArisTorchRLEnv:
     """The batched TorchRL env of ``config`` (see :class:`ArisTorchRLEnv`, same arguments)."""
     return ArisTorchRLEnv(config, overrides, num_envs=num_envs, device=device, seed=seed)

@@ -67,8 +67,14 @@ class VectorEnv:
             environment seeded ``seed + j``).
     """
 
-    def __init__(self, cfg: Config, num_envs: int, device: torch.device | str = "cpu",
-                 seed: int = 0, per_env_rng: bool = False):
+    def __init__(
+        self,
+        cfg: Config,
+        num_envs: int,
+        device: torch.device | str = "cpu",
+        seed: int = 0,
+        per_env_rng: bool = False,
+    ):
         self.cfg = cfg
         self.sim = BatchedSimulator(cfg, num_envs, device, seed=seed, per_env_rng=per_env_rng)
         self.num_envs = num_envs
@@ -138,8 +144,7 @@ class VectorEnv:
             KeyError, ValueError, TypeError: ``state`` is not a :meth:`state_dict` of this env.
         """
         aux = {k: state[k] for k in AUX_STREAMS if k in state}
-        self.sim.set_rng_state({"noise": state["noise"], "layout": state["layout_before_reset"],
-                                **aux})
+        self.sim.set_rng_state({"noise": state["noise"], "layout": state["layout_before_reset"], **aux})
         return self.reset()
 
     def step(self, actions: dict[str, GroupAction]) -> VecStep:
@@ -162,8 +167,17 @@ class VectorEnv:
             episodes = self._finish_episodes(done)
             self._layout_before_reset = self.sim.layout_rng_state()
             self.sim.reset(env_ids=done)
-        return VecStep(self.observations(), self.state(), out.reward, truncated, final_obs,
-                       final_state, out, episodes, agent_rewards)
+        return VecStep(
+            self.observations(),
+            self.state(),
+            out.reward,
+            truncated,
+            final_obs,
+            final_state,
+            out,
+            episodes,
+            agent_rewards,
+        )
 
     # ---------------------------------------------------------------------------------------
     # per-episode metrics
@@ -188,8 +202,11 @@ class VectorEnv:
         rows = []
         for n in range(len(done)):
             self._episodes_done += 1
-            row = {"episode": self._episodes_done, "reward": float(a["reward"][n]),
-                   "sum_rate": float(a["sum_rate"][n]) / T}
+            row = {
+                "episode": self._episodes_done,
+                "reward": float(a["reward"][n]),
+                "sum_rate": float(a["sum_rate"][n]) / T,
+            }
             for u, name in enumerate(self.sim.user_names):
                 row[f"rate_{name}"] = float(a["rates"][n, u]) / T
             row["qos_violations"] = int(a["qos"][n])

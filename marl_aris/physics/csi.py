@@ -58,8 +58,9 @@ def estimate(h: torch.Tensor, power: torch.Tensor, e: float, w: torch.Tensor) ->
     return math.sqrt(1.0 - e) * h + (e * power).sqrt() * w
 
 
-def cascaded_channel(g_br: torch.Tensor, scale_br: torch.Tensor, g_ru: torch.Tensor,
-                     scale_ru: torch.Tensor) -> torch.Tensor:
+def cascaded_channel(
+    g_br: torch.Tensor, scale_br: torch.Tensor, g_ru: torch.Tensor, scale_ru: torch.Tensor
+) -> torch.Tensor:
     """The cascaded channels ``c_iu,mk = [h_mu]_k [h_im]_k`` of every element (paper eq. 4).
 
     Args:
@@ -75,8 +76,12 @@ def cascaded_channel(g_br: torch.Tensor, scale_br: torch.Tensor, g_ru: torch.Ten
     return h_br.unsqueeze(3) * h_ru.unsqueeze(2)
 
 
-def cascaded_power(scale_br: torch.Tensor, scale_ru: torch.Tensor, kappa: float | torch.Tensor,
-                   kappa_ru: float | torch.Tensor | None = None) -> torch.Tensor:
+def cascaded_power(
+    scale_br: torch.Tensor,
+    scale_ru: torch.Tensor,
+    kappa: float | torch.Tensor,
+    kappa_ru: float | torch.Tensor | None = None,
+) -> torch.Tensor:
     """Mean power ``E|c_iu,mk|^2 = beta_im beta_mu`` of the cascaded channels, ``[N, M, I, U, 1]``.
 
     A Rician hop ``h = scale (sqrt(kappa) a + g)`` has ``E|h_k|^2 = scale^2 (1 + kappa) = beta``

@@ -95,9 +95,7 @@ def rician_scale(gain: torch.Tensor, kappa: float) -> torch.Tensor:
     return (gain / (1.0 + kappa)).sqrt()
 
 
-def rician_channel(
-    gain: torch.Tensor, sin_w: torch.Tensor, kappa: float, g: torch.Tensor
-) -> torch.Tensor:
+def rician_channel(gain: torch.Tensor, sin_w: torch.Tensor, kappa: float, g: torch.Tensor) -> torch.Tensor:
     """The Rician channel of eq. 2, ``[..., K]`` complex (not in place; for tests and tools)."""
     scale = rician_scale(gain, kappa).unsqueeze(-1)
     return scale * rician_normalized_(g.clone(), sin_w, kappa)

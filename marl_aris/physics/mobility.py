@@ -46,8 +46,13 @@ def _sq_dist(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return (a.unsqueeze(2) - b.unsqueeze(1)).square().sum(-1)
 
 
-def _clear(xy: torch.Tensor, half_area_m: float, obstacles: torch.Tensor,
-           forbidden_radius_m: float, no_fly: torch.Tensor | None = None) -> torch.Tensor:
+def _clear(
+    xy: torch.Tensor,
+    half_area_m: float,
+    obstacles: torch.Tensor,
+    forbidden_radius_m: float,
+    no_fly: torch.Tensor | None = None,
+) -> torch.Tensor:
     """``[N, P]`` bool: points ``xy [N, P, 2]`` lie in A and outside every forbidden disk
     (constraints 10b-10c; obstacles ``[N, O, 2]``), and at least d_min from every ``no_fly``
     footprint (``[N, B, 6]`` boxes, :func:`~marl_aris.physics.blockage.footprint_clearance2`)."""
@@ -126,8 +131,9 @@ def legal_moves(
     """
     N, M, _ = pos.shape
     cand = pos.unsqueeze(2) + _step_table(pos.dtype, pos.device, float(step_m))  # [N, M, 5, 2]
-    ok = _clear(cand.reshape(N, M * NUM_MOVES, 2), half_area_m, obstacles,
-                forbidden_radius_m, no_fly).reshape(N, M, NUM_MOVES)
+    ok = _clear(
+        cand.reshape(N, M * NUM_MOVES, 2), half_area_m, obstacles, forbidden_radius_m, no_fly
+    ).reshape(N, M, NUM_MOVES)
     if M > 1:
         other = ~torch.eye(M, dtype=torch.bool, device=pos.device)  # [M, M']
         d2 = (cand.unsqueeze(3) - pos.unsqueeze(1).unsqueeze(1)).square().sum(-1)  # [N, M, 5, M']
@@ -160,13 +166,13 @@ def moves_toward(
     Returns:
         ``[N, M]`` long, indices into :data:`MOVES`.
     """
-    ok, cand = legal_moves(pos, step_m, half_area_m, obstacles, forbidden_radius_m, separation_m,
-                           no_fly)
+    ok, cand = legal_moves(pos, step_m, half_area_m, obstacles, forbidden_radius_m, separation_m, no_fly)
     dist = (cand - target.unsqueeze(2)).square().sum(-1).masked_fill(~ok, torch.inf)
     # hover unless a move comes strictly nearer (no dithering around the target)
     best = dist.argmin(-1)
-    return torch.where(dist.gather(-1, best.unsqueeze(-1)).squeeze(-1) < dist[..., HOVER],
-                       best, torch.full_like(best, HOVER))
+    return torch.where(
+        dist.gather(-1, best.unsqueeze(-1)).squeeze(-1) < dist[..., HOVER], best, torch.full_like(best, HOVER)
+    )
 
 
 def assign_targets(src: torch.Tensor, dst: torch.Tensor) -> torch.Tensor:
@@ -206,8 +212,9 @@ def random_headings(z: torch.Tensor) -> torch.Tensor:
     return xy / xy.square().sum(-1, keepdim=True).sqrt().clamp_min(torch.finfo(xy.dtype).tiny)
 
 
-def in_user_region(xy: torch.Tensor, bs_xy: torch.Tensor, home_xy: torch.Tensor,
-                   radius_m: float, half_area_m: float) -> torch.Tensor:
+def in_user_region(
+    xy: torch.Tensor, bs_xy: torch.Tensor, home_xy: torch.Tensor, radius_m: float, half_area_m: float
+) -> torch.Tensor:
     """``[N, U]`` bool: each user lies in its region.
 
     Centre user i (the first I users): inside its own cell's disk (``|p - BS_i| <= r``). Edge
@@ -220,7 +227,7 @@ def in_user_region(xy: torch.Tensor, bs_xy: torch.Tensor, home_xy: torch.Tensor,
             (the episode's start positions); radius_m: r; half_area_m: L/2.
     """
     I = bs_xy.shape[1]
-    r2 = radius_m ** 2
+    r2 = radius_m**2
     ok = (xy.abs() <= half_area_m).all(-1)
     own = (xy[:, :I] - bs_xy).square().sum(-1) <= r2  # [N, I]
     edge = xy[:, I:]
@@ -229,9 +236,16 @@ def in_user_region(xy: torch.Tensor, bs_xy: torch.Tensor, home_xy: torch.Tensor,
     return ok & torch.cat([own, outside & near_home], -1)
 
 
-def move_users(xy: torch.Tensor, heading: torch.Tensor, step_m: float, bs_xy: torch.Tensor,
-               home_xy: torch.Tensor, radius_m: float, half_area_m: float,
-               buildings: torch.Tensor | None = None) -> torch.Tensor:
+def move_users(
+    xy: torch.Tensor,
+    heading: torch.Tensor,
+    step_m: float,
+    bs_xy: torch.Tensor,
+    home_xy: torch.Tensor,
+    radius_m: float,
+    half_area_m: float,
+    buildings: torch.Tensor | None = None,
+) -> torch.Tensor:
     """One slot of the ``random_walk`` user mobility (``scenario.user_mobility``).
 
     Every user steps ``step_m = user_speed_mps * slot_duration_s`` metres along its heading; a

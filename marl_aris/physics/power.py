@@ -141,8 +141,12 @@ class LambdaSearch:
         if not exact:
             return self._coarse_to_fine(gain, gain_int)
         rows = self._rows(len(self.full))
-        return torch.cat([self._best_of(gain[a:a + rows], gain_int[a:a + rows], self.full)
-                          for a in range(0, gain.shape[0], rows)])
+        return torch.cat(
+            [
+                self._best_of(gain[a : a + rows], gain_int[a : a + rows], self.full)
+                for a in range(0, gain.shape[0], rows)
+            ]
+        )
 
     def best_constant(self, gain: torch.Tensor, gain_int: torch.Tensor) -> torch.Tensor:
         """The grid lambdas, one per BS and the same in every row, that maximise the mean of J_f
@@ -183,8 +187,9 @@ class LambdaSearch:
                 break
         return self._lam(j)
 
-    def mean_objective(self, gain: torch.Tensor, gain_int: torch.Tensor,
-                       candidates: torch.Tensor) -> torch.Tensor:
+    def mean_objective(
+        self, gain: torch.Tensor, gain_int: torch.Tensor, candidates: torch.Tensor
+    ) -> torch.Tensor:
         """Mean over the rows ``gain, gain_int [R, I, U]`` of J_f for grid-index candidates
         ``[C, F, S]`` (the same in every row) -> ``[C, F]``."""
         return self._mean_objective(self.terms(gain, gain_int), candidates)

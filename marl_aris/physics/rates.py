@@ -56,8 +56,9 @@ def cluster_weights(membership: torch.Tensor, dtype: torch.dtype) -> ClusterWeig
     # the members first, in index order (a stable sort of the non-members' flags)
     order = torch.sort((~membership).to(torch.uint8), dim=1, stable=True).indices[:, :S]
     mask = torch.arange(S, device=membership.device) < count.unsqueeze(1)
-    return ClusterWeights(member, membership.any(0).to(dtype), 1.0 - member, ~(member > 0),
-                          torch.where(mask, order, 0), mask)
+    return ClusterWeights(
+        member, membership.any(0).to(dtype), 1.0 - member, ~(member > 0), torch.where(mask, order, 0), mask
+    )
 
 
 class NomaTerms(NamedTuple):
@@ -84,17 +85,23 @@ class NomaTerms(NamedTuple):
     def map_rows(self, fn: Callable[[torch.Tensor], torch.Tensor]) -> NomaTerms:
         """The same terms with ``fn`` applied to each per-row tensor (``own``, ``noise_int``,
         ``g_members``, ``noise_other``); the cluster structure and 1/rho are kept."""
-        return self._replace(own=fn(self.own), noise_int=fn(self.noise_int),
-                             g_members=fn(self.g_members), noise_other=fn(self.noise_other))
+        return self._replace(
+            own=fn(self.own),
+            noise_int=fn(self.noise_int),
+            g_members=fn(self.g_members),
+            noise_other=fn(self.noise_other),
+        )
 
 
 def cat_terms(parts: list[NomaTerms]) -> NomaTerms:
     """The :class:`NomaTerms` of several batches of rows (same cluster structure), concatenated
     along the first dimension."""
     return parts[0]._replace(
-        own=torch.cat([p.own for p in parts]), noise_int=torch.cat([p.noise_int for p in parts]),
+        own=torch.cat([p.own for p in parts]),
+        noise_int=torch.cat([p.noise_int for p in parts]),
         g_members=torch.cat([p.g_members for p in parts]),
-        noise_other=torch.cat([p.noise_other for p in parts]))
+        noise_other=torch.cat([p.noise_other for p in parts]),
+    )
 
 
 @functools.cache
@@ -117,8 +124,13 @@ def per_member(x: torch.Tensor, members: torch.Tensor) -> torch.Tensor:
     return x.index_select(-1, members.flatten()).unflatten(-1, members.shape)
 
 
-def noma_terms(gain: torch.Tensor, gain_int: torch.Tensor, membership: torch.Tensor,
-               inv_rho: float, weights: ClusterWeights | None = None) -> NomaTerms:
+def noma_terms(
+    gain: torch.Tensor,
+    gain_int: torch.Tensor,
+    membership: torch.Tensor,
+    inv_rho: float,
+    weights: ClusterWeights | None = None,
+) -> NomaTerms:
     """Split the gains into the parts of eqs. 5, 7, 8 that do not depend on lambda.
 
     Args:
@@ -192,8 +204,9 @@ def noma_sinr(
     return sinr_from_terms(noma_terms(gain, gain_int, membership, inv_rho, weights), lam)
 
 
-def rates_from_sinr(gamma: torch.Tensor, gamma_sic: torch.Tensor, weights: ClusterWeights,
-                    enforce_sic: bool) -> torch.Tensor:
+def rates_from_sinr(
+    gamma: torch.Tensor, gamma_sic: torch.Tensor, weights: ClusterWeights, enforce_sic: bool
+) -> torch.Tensor:
     """R_u = log2(1 + gamma_u) in bps/Hz (paper eq. 9); with ``enforce_sic`` the edge SINR is
     capped by min_{i in S} gamma_ci->f (over each cluster's members, :class:`ClusterWeights`)."""
     if enforce_sic:

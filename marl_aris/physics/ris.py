@@ -23,7 +23,7 @@ def wrap_phase(theta: torch.Tensor) -> torch.Tensor:
 
 def quantize_phase(theta: torch.Tensor, bits: int) -> torch.Tensor:
     """Round phases to the 2^b uniform levels ``-pi + 2 pi q / 2^b`` (practical RIS)."""
-    levels = 2 ** bits
+    levels = 2**bits
     step = 2.0 * math.pi / levels
     q = torch.round((wrap_phase(theta) + math.pi) / step).remainder(levels)
     return q * step - math.pi
@@ -170,8 +170,7 @@ def cophase(
     return cophase_members(h_br * h_rf.unsqueeze(2), member_mask[pairs.cluster], target)
 
 
-def edge_cascaded(cascaded: torch.Tensor, members: torch.Tensor,
-                  edge_user: torch.Tensor) -> torch.Tensor:
+def edge_cascaded(cascaded: torch.Tensor, members: torch.Tensor, edge_user: torch.Tensor) -> torch.Tensor:
     """The cascaded channels of every cluster's members to its edge user, ``[N, F, S, M, K]``.
 
     Args:
@@ -182,8 +181,7 @@ def edge_cascaded(cascaded: torch.Tensor, members: torch.Tensor,
     return picked.permute(0, 2, 3, 1, 4)
 
 
-def cophase_cascaded(cascaded: torch.Tensor, member_mask: torch.Tensor,
-                     target: torch.Tensor) -> torch.Tensor:
+def cophase_cascaded(cascaded: torch.Tensor, member_mask: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """:func:`cophase` from the cascaded channels ``c_i = h_if^R (.) h_iR`` of every cluster
     (what a passive RIS's channel estimation delivers, :mod:`marl_aris.physics.csi`).
 

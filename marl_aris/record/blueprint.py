@@ -24,8 +24,9 @@ PHASE_SHARE = 1
 
 def episode_blueprint(num_uavs: int) -> rrb.Blueprint:
     """The layout of an episode recording with ``num_uavs`` ARIS (one phase chart each)."""
-    phases = [rrb.BarChartView(name=f"phases ARIS {m} (rad)", origin=f"phases/uav_{m}")
-              for m in range(num_uavs)]
+    phases = [
+        rrb.BarChartView(name=f"phases ARIS {m} (rad)", origin=f"phases/uav_{m}") for m in range(num_uavs)
+    ]
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
@@ -34,12 +35,13 @@ def episode_blueprint(num_uavs: int) -> rrb.Blueprint:
                 row_shares=[SCENE_SHARE, PHASE_SHARE],
             ),
             rrb.Vertical(
-                rrb.TimeSeriesView(name="rates (bps/Hz)",
-                                   contents=["metrics/rates", "metrics/sum_rate"]),
+                rrb.TimeSeriesView(name="rates (bps/Hz)", contents=["metrics/rates", "metrics/sum_rate"]),
                 rrb.TimeSeriesView(name="reward", contents=["metrics/reward"]),
                 rrb.TimeSeriesView(name="lambda", contents=["metrics/lambda"]),
-                rrb.TimeSeriesView(name="flags", contents=[
-                    "metrics/qos_violation", "metrics/safety_violation", "metrics/sic_ok"]),
+                rrb.TimeSeriesView(
+                    name="flags",
+                    contents=["metrics/qos_violation", "metrics/safety_violation", "metrics/sic_ok"],
+                ),
             ),
             column_shares=[SCENE_SHARE, PLOT_SHARE],
         ),
@@ -49,15 +51,20 @@ def episode_blueprint(num_uavs: int) -> rrb.Blueprint:
 
 def training_blueprint() -> rrb.Blueprint:
     """The layout of a training recording (entities under ``training/``)."""
-    shown = ["training/reward", "training/sum_rate", "training/rates",
-             "training/qos_violations", "training/safety_violations"]
+    shown = [
+        "training/reward",
+        "training/sum_rate",
+        "training/rates",
+        "training/qos_violations",
+        "training/safety_violations",
+    ]
     return rrb.Blueprint(
         rrb.Grid(
             rrb.TimeSeriesView(name="episode reward", contents=["training/reward"]),
-            rrb.TimeSeriesView(name="rates (bps/Hz)",
-                               contents=["training/sum_rate", "training/rates"]),
-            rrb.TimeSeriesView(name="violations", contents=[
-                "training/qos_violations", "training/safety_violations"]),
+            rrb.TimeSeriesView(name="rates (bps/Hz)", contents=["training/sum_rate", "training/rates"]),
+            rrb.TimeSeriesView(
+                name="violations", contents=["training/qos_violations", "training/safety_violations"]
+            ),
             rrb.TimeSeriesView(name="other", contents=["training/**"] + [f"- {p}" for p in shown]),
         ),
         rrb.TimePanel(timeline=EPISODE_TIMELINE),

@@ -118,8 +118,9 @@ class TraceCollector:
         if self.filled >= self.slots:
             raise RuntimeError(f"TraceCollector: more than T = {self.slots} slots in an episode")
         if self._buffers is None:
-            self._buffers = {k: getattr(out, k).new_empty((self.slots, *getattr(out, k).shape))
-                             for k in _FIELDS}
+            self._buffers = {
+                k: getattr(out, k).new_empty((self.slots, *getattr(out, k).shape)) for k in _FIELDS
+            }
         for k, buf in self._buffers.items():
             buf[self.filled] = getattr(out, k)
         self.filled += 1
@@ -175,16 +176,23 @@ def link_strips(scene: Scene, uav_xyz: np.ndarray, user_xyz: np.ndarray | None =
     """
     bs, user = scene.links()
     T, P = len(uav_xyz), len(bs)
-    return np.stack([
-        np.broadcast_to(scene.bs_xyz[bs], (T, P, 3)),
-        np.broadcast_to(uav_xyz[:, None, :], (T, P, 3)),
-        np.broadcast_to(scene.user_xyz[user], (T, P, 3)) if user_xyz is None else user_xyz[:, user],
-    ], axis=2)
+    return np.stack(
+        [
+            np.broadcast_to(scene.bs_xyz[bs], (T, P, 3)),
+            np.broadcast_to(uav_xyz[:, None, :], (T, P, 3)),
+            np.broadcast_to(scene.user_xyz[user], (T, P, 3)) if user_xyz is None else user_xyz[:, user],
+        ],
+        axis=2,
+    )
 
 
-def blocked_strips(scene: Scene, uav_xyz: np.ndarray, blocked_br: np.ndarray,
-                   blocked_ru: np.ndarray, user_xyz: np.ndarray | None = None,
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def blocked_strips(
+    scene: Scene,
+    uav_xyz: np.ndarray,
+    blocked_br: np.ndarray,
+    blocked_ru: np.ndarray,
+    user_xyz: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """The blocked hops of one ARIS at every slot, as two-point strips.
 
     Args:
@@ -199,8 +207,7 @@ def blocked_strips(scene: Scene, uav_xyz: np.ndarray, blocked_br: np.ndarray,
         number of blocked hops per slot.
     """
     T = len(uav_xyz)
-    users = np.broadcast_to(scene.user_xyz, (T, *scene.user_xyz.shape)) if user_xyz is None \
-        else user_xyz
+    users = np.broadcast_to(scene.user_xyz, (T, *scene.user_xyz.shape)) if user_xyz is None else user_xyz
     far = np.concatenate([np.broadcast_to(scene.bs_xyz, (T, *scene.bs_xyz.shape)), users], 1)
     hops = np.stack([far, np.broadcast_to(uav_xyz[:, None], far.shape)], 2)  # [T, I + U, 2, 3]
     mask = np.concatenate([blocked_br, blocked_ru], 1)
@@ -220,29 +227,32 @@ def bar_chart_values(values: np.ndarray) -> rr.ComponentColumn:
     """
     values = np.ascontiguousarray(values, dtype=np.float32)
     T, K = values.shape
-    struct = _arrow_type(rr.components.TensorDataBatch,
-                         rr.components.TensorData(array=np.zeros(1, dtype=np.float32)))
+    struct = _arrow_type(
+        rr.components.TensorDataBatch, rr.components.TensorData(array=np.zeros(1, dtype=np.float32))
+    )
     shape_f, names_f, buffer_f = (struct.field(n) for n in ("shape", "names", "buffer"))
     union = buffer_f.type
     rows = np.arange(T + 1, dtype=np.int32)
-    shape = pa.ListArray.from_arrays(pa.array(rows), pa.array(np.full(T, K, dtype=np.uint64)),
-                                     type=shape_f.type)
+    shape = pa.ListArray.from_arrays(
+        pa.array(rows), pa.array(np.full(T, K, dtype=np.uint64)), type=shape_f.type
+    )
     children = [
         pa.ListArray.from_arrays(pa.array(rows * K), pa.array(values.ravel()), type=f.type)
-        if f.name == "F32" else pa.array([], type=f.type)
+        if f.name == "F32"
+        else pa.array([], type=f.type)
         for f in union
     ]
     f32 = union.type_codes[[f.name for f in union].index("F32")]
     type_ids = pa.array(np.full(T, f32, dtype=np.int8)).buffers()[1]
     offsets = pa.array(rows[:-1]).buffers()[1]
     buffer = pa.Array.from_buffers(union, T, [None, type_ids, offsets], children=children)
-    tensors = pa.StructArray.from_arrays([shape, pa.nulls(T, names_f.type), buffer],
-                                         fields=[shape_f, names_f, buffer_f])
+    tensors = pa.StructArray.from_arrays(
+        [shape, pa.nulls(T, names_f.type), buffer], fields=[shape_f, names_f, buffer_f]
+    )
     return rr.ComponentColumn(rr.BarChart.descriptor_values(), _ArrowBatch(tensors))
 
 
-def line_strips(points: np.ndarray, strip_lengths: np.ndarray,
-                row_lengths: np.ndarray) -> rr.ComponentColumn:
+def line_strips(points: np.ndarray, strip_lengths: np.ndarray, row_lengths: np.ndarray) -> rr.ComponentColumn:
     """A ``LineStrips3D:strips`` column built in one go (rerun converts strip by strip).
 
     Args:
@@ -252,11 +262,11 @@ def line_strips(points: np.ndarray, strip_lengths: np.ndarray,
     """
     strip_type = _arrow_type(rr.components.LineStrip3DBatch, [np.zeros((2, 3))])
     offsets = np.concatenate([[0], np.cumsum(strip_lengths)]).astype(np.int32)
-    xyz = pa.FixedSizeListArray.from_arrays(pa.array(np.ravel(points).astype(np.float32)),
-                                            type=strip_type.value_type)
+    xyz = pa.FixedSizeListArray.from_arrays(
+        pa.array(np.ravel(points).astype(np.float32)), type=strip_type.value_type
+    )
     strips = pa.ListArray.from_arrays(pa.array(offsets), xyz, type=strip_type)
-    return rr.ComponentColumn(rr.LineStrips3D.descriptor_strips(), _ArrowBatch(strips),
-                              lengths=row_lengths)
+    return rr.ComponentColumn(rr.LineStrips3D.descriptor_strips(), _ArrowBatch(strips), lengths=row_lengths)
 
 
 _ARROW_TYPES: dict[type, pa.DataType] = {}
@@ -288,7 +298,7 @@ def log_series_styles(rec: rr.RecordingStream, scene: Scene) -> None:
     """Name every time series once, static (``SeriesLines``)."""
     users = scene.user_names
     uavs = [f"uav_{m}" for m in range(scene.num_uavs)]
-    edge = users[scene.num_cells:]
+    edge = users[scene.num_cells :]
     series = {
         "metrics/rates": users,
         "metrics/sum_rate": ["sum rate"],
@@ -303,8 +313,13 @@ def log_series_styles(rec: rr.RecordingStream, scene: Scene) -> None:
             rec.log(path, rr.SeriesLines(names=names), static=True)
 
 
-def log_users(rec: rr.RecordingStream, scene: Scene, slot: list, users_xyz: np.ndarray,
-              trail_before: list[np.ndarray] | None = None) -> None:
+def log_users(
+    rec: rr.RecordingStream,
+    scene: Scene,
+    slot: list,
+    users_xyz: np.ndarray,
+    trail_before: list[np.ndarray] | None = None,
+) -> None:
     """Moving users on the ``slot`` timeline: centre and edge users as points, each user's trail
     from its start (``scene.user_xyz``) to the slot.
 
@@ -315,30 +330,47 @@ def log_users(rec: rr.RecordingStream, scene: Scene, slot: list, users_xyz: np.n
     """
     T, U = users_xyz.shape[:2]
     I = scene.num_cells
-    groups = [("center", slice(0, I), style.CENTER_USER_COLOR),
-              ("edge", slice(I, U), style.EDGE_USER_COLOR)]
+    groups = [("center", slice(0, I), style.CENTER_USER_COLOR), ("edge", slice(I, U), style.EDGE_USER_COLOR)]
     for kind, rows, color in groups:
         names = scene.user_names[rows]
         n = len(names)
         if not n:
             continue
         rows_n = np.full(T, n)
-        rec.send_columns(f"world/users/{kind}", slot, rr.Points3D.columns(
-            positions=users_xyz[:, rows].reshape(T * n, 3),
-            colors=np.tile(np.asarray(color, dtype=np.uint8), (T * n, 1)),
-            radii=np.full(T * n, style.USER_RADIUS_M), labels=names * T).partition(rows_n))
+        rec.send_columns(
+            f"world/users/{kind}",
+            slot,
+            rr.Points3D.columns(
+                positions=users_xyz[:, rows].reshape(T * n, 3),
+                colors=np.tile(np.asarray(color, dtype=np.uint8), (T * n, 1)),
+                radii=np.full(T * n, style.USER_RADIUS_M),
+                labels=names * T,
+            ).partition(rows_n),
+        )
     for u, name in enumerate(scene.user_names):
         before = scene.user_xyz[u] if trail_before is None else trail_before[u]
         points, lengths = trails(users_xyz[:, u], before)
-        rec.send_columns(f"world/users/{name}/trail", slot, [
-            line_strips(points, lengths, np.ones(T, dtype=np.int64)),
-            *rr.LineStrips3D.columns(colors=np.tile(style.TRAIL_COLOR, (T, 1)).astype(np.uint8),
-                                     radii=np.full(T, style.TRAIL_RADIUS_M))])
+        rec.send_columns(
+            f"world/users/{name}/trail",
+            slot,
+            [
+                line_strips(points, lengths, np.ones(T, dtype=np.int64)),
+                *rr.LineStrips3D.columns(
+                    colors=np.tile(style.TRAIL_COLOR, (T, 1)).astype(np.uint8),
+                    radii=np.full(T, style.TRAIL_RADIUS_M),
+                ),
+            ],
+        )
 
 
-def log_episode(rec: rr.RecordingStream, scene: Scene, trace: EpisodeTrace, first_slot: int = 0,
-                trail_before: list[np.ndarray] | None = None,
-                user_trail_before: list[np.ndarray] | None = None) -> None:
+def log_episode(
+    rec: rr.RecordingStream,
+    scene: Scene,
+    trace: EpisodeTrace,
+    first_slot: int = 0,
+    trail_before: list[np.ndarray] | None = None,
+    user_trail_before: list[np.ndarray] | None = None,
+) -> None:
     """Log one episode on the ``slot`` timeline (static geometry is :func:`log_scene`'s job).
 
     Args:
@@ -361,33 +393,58 @@ def log_episode(rec: rr.RecordingStream, scene: Scene, trace: EpisodeTrace, firs
         log_users(rec, scene, slot, users_xyz, user_trail_before)
     for m in range(scene.num_uavs):
         xyz = np.concatenate([trace.uav_xy[:, m], np.full((T, 1), scene.uav_height_m)], axis=1)
-        color = np.where(trace.safety_violation[:, m, None], style.UAV_VIOLATION_COLOR,
-                         style.UAV_COLOR).astype(np.uint8)
-        rec.send_columns(f"world/uav/{m}", slot, rr.Points3D.columns(
-            positions=xyz, colors=color, radii=np.full(T, style.UAV_RADIUS_M),
-            labels=[f"ARIS {m}"] * T))
+        color = np.where(
+            trace.safety_violation[:, m, None], style.UAV_VIOLATION_COLOR, style.UAV_COLOR
+        ).astype(np.uint8)
+        rec.send_columns(
+            f"world/uav/{m}",
+            slot,
+            rr.Points3D.columns(
+                positions=xyz, colors=color, radii=np.full(T, style.UAV_RADIUS_M), labels=[f"ARIS {m}"] * T
+            ),
+        )
         start = np.append(scene.uav_start_xy[m], scene.uav_height_m)
         points, lengths = trails(xyz, start if trail_before is None else trail_before[m])
-        rec.send_columns(f"world/uav/{m}/trail", slot, [
-            line_strips(points, lengths, np.ones(T, dtype=np.int64)),
-            *rr.LineStrips3D.columns(colors=np.tile(style.TRAIL_COLOR, (T, 1)).astype(np.uint8),
-                                     radii=np.full(T, style.TRAIL_RADIUS_M))])
+        rec.send_columns(
+            f"world/uav/{m}/trail",
+            slot,
+            [
+                line_strips(points, lengths, np.ones(T, dtype=np.int64)),
+                *rr.LineStrips3D.columns(
+                    colors=np.tile(style.TRAIL_COLOR, (T, 1)).astype(np.uint8),
+                    radii=np.full(T, style.TRAIL_RADIUS_M),
+                ),
+            ],
+        )
         if P and scene.ris:  # no reflected path without a RIS
             rows = np.full(T, P)
-            rec.send_columns(f"world/uav/{m}/links", slot, [
-                line_strips(link_strips(scene, xyz, users_xyz), np.full(T * P, 3), rows),
-                *rr.LineStrips3D.columns(
-                    colors=style.rate_colors(trace.rates[:, user]).reshape(T * P, 3),
-                    radii=np.full(T * P, style.LINK_RADIUS_M)).partition(rows)])
+            rec.send_columns(
+                f"world/uav/{m}/links",
+                slot,
+                [
+                    line_strips(link_strips(scene, xyz, users_xyz), np.full(T * P, 3), rows),
+                    *rr.LineStrips3D.columns(
+                        colors=style.rate_colors(trace.rates[:, user]).reshape(T * P, 3),
+                        radii=np.full(T * P, style.LINK_RADIUS_M),
+                    ).partition(rows),
+                ],
+            )
         if scene.ris and scene.blockage:
-            hops, rows = blocked_strips(scene, xyz, trace.blocked_br[:, :, m],
-                                        trace.blocked_ru[:, m], users_xyz)
+            hops, rows = blocked_strips(
+                scene, xyz, trace.blocked_br[:, :, m], trace.blocked_ru[:, m], users_xyz
+            )
             n = len(hops)
-            rec.send_columns(f"world/uav/{m}/blocked", slot, [
-                line_strips(hops.reshape(-1, 3), np.full(n, 2), rows),
-                *rr.LineStrips3D.columns(
-                    colors=np.tile(np.asarray(style.BLOCKED_COLOR, np.uint8), (n, 1)),
-                    radii=np.full(n, style.BLOCKED_RADIUS_M)).partition(rows)])
+            rec.send_columns(
+                f"world/uav/{m}/blocked",
+                slot,
+                [
+                    line_strips(hops.reshape(-1, 3), np.full(n, 2), rows),
+                    *rr.LineStrips3D.columns(
+                        colors=np.tile(np.asarray(style.BLOCKED_COLOR, np.uint8), (n, 1)),
+                        radii=np.full(n, style.BLOCKED_RADIUS_M),
+                    ).partition(rows),
+                ],
+            )
         if scene.ris:
             rec.send_columns(f"phases/uav_{m}", slot, [bar_chart_values(trace.theta[:, m])])
 

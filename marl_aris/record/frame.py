@@ -31,7 +31,7 @@ from marl_aris.sim.simulator import BatchedSimulator, StepOutput
 def _disc_offsets(radius_px: int, square: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """``(drow, dcol)`` of the pixels of a filled disc (or square) of ``radius_px``."""
     r = int(radius_px)
-    drow, dcol = np.mgrid[-r:r + 1, -r:r + 1]
+    drow, dcol = np.mgrid[-r : r + 1, -r : r + 1]
     keep = np.ones_like(drow, dtype=bool) if square else drow**2 + dcol**2 <= r * r + r
     return drow[keep], dcol[keep]
 
@@ -45,8 +45,9 @@ class Canvas:
         margin_px: blank border around A.
     """
 
-    def __init__(self, area_m: float, size_px: int = style.FRAME_SIZE_PX,
-                 margin_px: int = style.FRAME_MARGIN_PX):
+    def __init__(
+        self, area_m: float, size_px: int = style.FRAME_SIZE_PX, margin_px: int = style.FRAME_MARGIN_PX
+    ):
         self.size = int(size_px)
         self.margin = int(margin_px)
         self.scale = (self.size - 2 * self.margin) / float(area_m)
@@ -109,7 +110,7 @@ class Canvas:
         first with ``closed``)."""
         px = np.asarray(px, dtype=np.float64).reshape(-1, 2)
         ends = np.concatenate([px[1:], px[:1]]) if closed else px[1:]
-        self.segments(px[:len(ends)], ends, color)
+        self.segments(px[: len(ends)], ends, color)
 
 
 def static_layers(canvas: Canvas, scene: Scene) -> None:
@@ -117,7 +118,7 @@ def static_layers(canvas: Canvas, scene: Scene) -> None:
     h = scene.area_m / 2.0
     corners = canvas.to_px(np.array([[-h, -h], [h, -h], [h, h], [-h, h]]))
     (c0, r0), (c1, r1) = np.rint(corners.min(0)).astype(int), np.rint(corners.max(0)).astype(int)
-    canvas.image[r0:r1 + 1, c0:c1 + 1] = style.FRAME_AREA_FILL
+    canvas.image[r0 : r1 + 1, c0 : c1 + 1] = style.FRAME_AREA_FILL
     canvas.polyline(corners, style.AREA_COLOR, closed=True)
     footprints(canvas, scene)
     bs_px = canvas.to_px(scene.bs_xyz[:, :2])
@@ -143,7 +144,7 @@ def footprints(canvas: Canvas, scene: Scene) -> None:
     lo, hi = lo.clip(0, canvas.size), hi.clip(0, canvas.size - 1)
     for (c0, r0), (c1, r1), h in zip(lo, hi, b[:, 4]):
         color = style.NO_FLY_BUILDING_COLOR if h >= scene.uav_height_m else style.BUILDING_COLOR
-        canvas.image[r0:r1 + 1, c0:c1 + 1] = color
+        canvas.image[r0 : r1 + 1, c0 : c1 + 1] = color
 
 
 def users(canvas: Canvas, scene: Scene, user_xy: np.ndarray) -> None:
@@ -197,8 +198,9 @@ class FrameRenderer:
         sim, scene, canvas = self.sim, self.scene, self._canvas
         canvas.image = self._background.copy()
         uav_px = canvas.to_px(self._uav_xy())  # [M, 2]
-        user_xy = sim.user_xy[0].detach().cpu().double().numpy() if scene.users_move \
-            else scene.user_xyz[:, :2]
+        user_xy = (
+            sim.user_xy[0].detach().cpu().double().numpy() if scene.users_move else scene.user_xyz[:, :2]
+        )
         t = int(sim.t[0])
         if scene.ris and t > 0:
             bs, user = scene.links()
@@ -206,17 +208,19 @@ class FrameRenderer:
             colors = np.tile(style.rate_colors(rates[user]), (scene.num_uavs, 1))  # [M P, 3]
             P = len(bs)
             uav = np.repeat(uav_px, P, axis=0)  # [M P, 2], ARIS by ARIS
-            canvas.segments(np.tile(canvas.to_px(scene.bs_xyz[bs, :2]), (scene.num_uavs, 1)), uav,
-                            colors)
+            canvas.segments(np.tile(canvas.to_px(scene.bs_xyz[bs, :2]), (scene.num_uavs, 1)), uav, colors)
             canvas.segments(uav, np.tile(canvas.to_px(user_xy[user]), (scene.num_uavs, 1)), colors)
         if len(self._trail) > 1:
             trail = canvas.to_px(np.stack(self._trail))  # [k, M, 2]
             canvas.segments(trail[:-1].reshape(-1, 2), trail[1:].reshape(-1, 2), style.TRAIL_COLOR)
         if scene.users_move:
             users(canvas, scene, user_xy)
-        colors = np.where(self._violation[:, None], np.array(style.UAV_VIOLATION_COLOR, np.uint8),
-                          np.array(style.UAV_COLOR, np.uint8))
+        colors = np.where(
+            self._violation[:, None],
+            np.array(style.UAV_VIOLATION_COLOR, np.uint8),
+            np.array(style.UAV_COLOR, np.uint8),
+        )
         canvas.points(uav_px, colors, style.UAV_MARKER_PX)
         done = round(canvas.size * min(t / sim.T, 1.0))
-        canvas.image[canvas.size - style.PROGRESS_BAR_PX:, :done] = style.BS_COLOR
+        canvas.image[canvas.size - style.PROGRESS_BAR_PX :, :done] = style.BS_COLOR
         return canvas.image

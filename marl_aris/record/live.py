@@ -57,10 +57,15 @@ class LiveView:
     """
 
     def __init__(self, sim: BatchedSimulator, name: str, viewer: str | Path | None = None):
-        if viewer is not None and not str(viewer).startswith(URL_SCHEMES) \
-                and Path(viewer).suffix != RRD_SUFFIX:
-            raise ValueError(f"viewer must be None (spawn), a rerun+http:// URL or a path ending "
-                             f"in {RRD_SUFFIX}, got {str(viewer)!r}")
+        if (
+            viewer is not None
+            and not str(viewer).startswith(URL_SCHEMES)
+            and Path(viewer).suffix != RRD_SUFFIX
+        ):
+            raise ValueError(
+                f"viewer must be None (spawn), a rerun+http:// URL or a path ending "
+                f"in {RRD_SUFFIX}, got {str(viewer)!r}"
+            )
         self.sim, self.name, self.viewer = sim, name, viewer
         self.episode = -1
         self.rec: rr.RecordingStream | None = None
@@ -73,9 +78,13 @@ class LiveView:
         """Stream to a file in a new private temporary folder from now on, and say where."""
         folder = Path(tempfile.mkdtemp(prefix="marl_aris_live_"))
         self.viewer = folder / f"{self.name.replace('/', '_')}{RRD_SUFFIX}"
-        warnings.warn(f"render_mode='human': {why}; the live view goes to {self.viewer} (open it "
-                      f"with `rerun FILE` or `marl-aris play FILE --web`; choose with "
-                      f"viewer='episode.rrd' or viewer='{grpc_url()}')", UserWarning, stacklevel=2)
+        warnings.warn(
+            f"render_mode='human': {why}; the live view goes to {self.viewer} (open it "
+            f"with `rerun FILE` or `marl-aris play FILE --web`; choose with "
+            f"viewer='episode.rrd' or viewer='{grpc_url()}')",
+            UserWarning,
+            stacklevel=2,
+        )
 
     def _viewer_url(self) -> str | None:
         """The localhost viewer's URL, started if none listens; None (and streaming to a file
@@ -125,14 +134,19 @@ class LiveView:
         row = {k: getattr(out, k)[:1].detach().cpu().numpy() for k in EpisodeTrace.__dataclass_fields__}
         trace = EpisodeTrace(**row)  # one slot: [1, ...]
         slot = int(out.t[0]) - 1
-        log_episode(self.rec, self.scene, trace, first_slot=slot, trail_before=self._trail,
-                    user_trail_before=self._user_trail)
+        log_episode(
+            self.rec,
+            self.scene,
+            trace,
+            first_slot=slot,
+            trail_before=self._trail,
+            user_trail_before=self._user_trail,
+        )
         xyz = np.append(trace.uav_xy[0], np.full((self.sim.M, 1), self.scene.uav_height_m), 1)
         self._trail = [np.concatenate([tr, xyz[m][None]]) for m, tr in enumerate(self._trail)]
         if self.scene.users_move:
             users = np.append(trace.user_xy[0], np.zeros((len(self._user_trail), 1)), 1)
-            self._user_trail = [np.concatenate([tr, users[u][None]])
-                                for u, tr in enumerate(self._user_trail)]
+            self._user_trail = [np.concatenate([tr, users[u][None]]) for u, tr in enumerate(self._user_trail)]
 
     def close(self) -> None:
         """End the current episode's recording (the viewer stays open); never raises: a stream
@@ -144,8 +158,12 @@ class LiveView:
             rec.flush(timeout_sec=CLOSE_TIMEOUT_S)
         except Exception as exc:  # noqa: BLE001 -- whatever rerun raises, closing the env goes on
             reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            warnings.warn(f"render_mode='human': the live view's last slots were not delivered "
-                          f"to {self.viewer} ({reason[:160]})", UserWarning, stacklevel=3)
+            warnings.warn(
+                f"render_mode='human': the live view's last slots were not delivered "
+                f"to {self.viewer} ({reason[:160]})",
+                UserWarning,
+                stacklevel=3,
+            )
         try:
             rec.disconnect()
         except Exception:  # noqa: BLE001, S110 -- nothing more to deliver

@@ -69,8 +69,13 @@ def _number(e: int, episodes: int) -> str:
     return f"{e:0{max(EPISODE_DIGITS, len(str(episodes - 1)))}d}"
 
 
-def write_rrd(path: str | Path, recording_name: str, recording_id: str, blueprint: rrb.Blueprint,
-              log: Callable[[rr.RecordingStream], None]) -> None:
+def write_rrd(
+    path: str | Path,
+    recording_name: str,
+    recording_id: str,
+    blueprint: rrb.Blueprint,
+    log: Callable[[rr.RecordingStream], None],
+) -> None:
     """Write one recording to ``path`` atomically.
 
     Args:
@@ -95,8 +100,9 @@ def write_rrd(path: str | Path, recording_name: str, recording_id: str, blueprin
     atomic_write(path, write)
 
 
-def write_episode(path: str | Path, scene: Scene, trace: EpisodeTrace, recording_name: str,
-                  recording_id: str) -> None:
+def write_episode(
+    path: str | Path, scene: Scene, trace: EpisodeTrace, recording_name: str, recording_id: str
+) -> None:
     """One episode's .rrd: static scene and series names, the ``slot`` timeline, the blueprint."""
 
     def log(rec: rr.RecordingStream) -> None:
@@ -122,8 +128,9 @@ def config_digest(cfg: Config) -> str:
     return short_digest(yaml.safe_dump(config_to_dict(cfg), sort_keys=True))
 
 
-def episode_files(out: str | Path, episodes: int, run_name: str, policy_name: str,
-                  seed: int, cfg: Config) -> list[EpisodeFile]:
+def episode_files(
+    out: str | Path, episodes: int, run_name: str, policy_name: str, seed: int, cfg: Config
+) -> list[EpisodeFile]:
     """The :class:`EpisodeFile` of each of ``episodes`` episodes of ``cfg`` (see the module
     docstring)."""
     paths = episode_paths(out, episodes)

@@ -194,39 +194,88 @@ def log_scene(rec: rr.RecordingStream, scene: Scene) -> None:
 
     I = scene.num_cells
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    rec.log("world/area", rr.LineStrips3D([area_outline(scene.area_m)], colors=style.AREA_COLOR,
-                                          radii=style.OUTLINE_RADIUS_M), static=True)
-    rec.log("world/bs", rr.Points3D(scene.bs_xyz, labels=[f"BS{i}" for i in range(I)],
-                                    colors=style.BS_COLOR, radii=style.BS_RADIUS_M), static=True)
-    rec.log("world/bs/masts", rr.LineStrips3D(masts(scene.bs_xyz), colors=style.BS_COLOR,
-                                              radii=style.OUTLINE_RADIUS_M), static=True)
-    rec.log("world/cells", rr.LineStrips3D(circles(scene.bs_xyz[:, :2], scene.cell_radius_m, 0.0),
-                                           labels=[f"cell {i}" for i in range(I)],
-                                           colors=style.CELL_COLOR, radii=style.OUTLINE_RADIUS_M),
-            static=True)
+    rec.log(
+        "world/area",
+        rr.LineStrips3D([area_outline(scene.area_m)], colors=style.AREA_COLOR, radii=style.OUTLINE_RADIUS_M),
+        static=True,
+    )
+    rec.log(
+        "world/bs",
+        rr.Points3D(
+            scene.bs_xyz, labels=[f"BS{i}" for i in range(I)], colors=style.BS_COLOR, radii=style.BS_RADIUS_M
+        ),
+        static=True,
+    )
+    rec.log(
+        "world/bs/masts",
+        rr.LineStrips3D(masts(scene.bs_xyz), colors=style.BS_COLOR, radii=style.OUTLINE_RADIUS_M),
+        static=True,
+    )
+    rec.log(
+        "world/cells",
+        rr.LineStrips3D(
+            circles(scene.bs_xyz[:, :2], scene.cell_radius_m, 0.0),
+            labels=[f"cell {i}" for i in range(I)],
+            colors=style.CELL_COLOR,
+            radii=style.OUTLINE_RADIUS_M,
+        ),
+        static=True,
+    )
     if not scene.users_move:  # moving users are logged per slot by log_episode
-        rec.log("world/users/center", rr.Points3D(scene.user_xyz[:I], labels=scene.user_names[:I],
-                                                  colors=style.CENTER_USER_COLOR,
-                                                  radii=style.USER_RADIUS_M), static=True)
+        rec.log(
+            "world/users/center",
+            rr.Points3D(
+                scene.user_xyz[:I],
+                labels=scene.user_names[:I],
+                colors=style.CENTER_USER_COLOR,
+                radii=style.USER_RADIUS_M,
+            ),
+            static=True,
+        )
     if len(scene.user_xyz) > I and not scene.users_move:
-        rec.log("world/users/edge", rr.Points3D(scene.user_xyz[I:], labels=scene.user_names[I:],
-                                                colors=style.EDGE_USER_COLOR,
-                                                radii=style.USER_RADIUS_M), static=True)
+        rec.log(
+            "world/users/edge",
+            rr.Points3D(
+                scene.user_xyz[I:],
+                labels=scene.user_names[I:],
+                colors=style.EDGE_USER_COLOR,
+                radii=style.USER_RADIUS_M,
+            ),
+            static=True,
+        )
     O = len(scene.obstacles_xy)
     if O:
         h = scene.obstacle_height_m
-        rec.log("world/obstacles", rr.Cylinders3D(
-            centers=_lift(scene.obstacles_xy, h / 2.0), lengths=np.full(O, h),
-            radii=np.full(O, style.OBSTACLE_RADIUS_M), labels=[f"obstacle {o}" for o in range(O)],
-            colors=style.OBSTACLE_COLOR), static=True)
-        rec.log("world/obstacles/forbidden", rr.LineStrips3D(
-            circles(scene.obstacles_xy, scene.forbidden_radius_m, scene.uav_height_m),
-            colors=style.FORBIDDEN_COLOR, radii=style.OUTLINE_RADIUS_M), static=True)
+        rec.log(
+            "world/obstacles",
+            rr.Cylinders3D(
+                centers=_lift(scene.obstacles_xy, h / 2.0),
+                lengths=np.full(O, h),
+                radii=np.full(O, style.OBSTACLE_RADIUS_M),
+                labels=[f"obstacle {o}" for o in range(O)],
+                colors=style.OBSTACLE_COLOR,
+            ),
+            static=True,
+        )
+        rec.log(
+            "world/obstacles/forbidden",
+            rr.LineStrips3D(
+                circles(scene.obstacles_xy, scene.forbidden_radius_m, scene.uav_height_m),
+                colors=style.FORBIDDEN_COLOR,
+                radii=style.OUTLINE_RADIUS_M,
+            ),
+            static=True,
+        )
     b = scene.buildings
     if len(b):
         no_fly = b[:, 4:5] >= scene.uav_height_m
-        rec.log("world/buildings", rr.Boxes3D(
-            centers=np.concatenate([b[:, :2], b[:, 4:5] / 2], 1),
-            half_sizes=np.concatenate([b[:, 2:4], b[:, 4:5]], 1) / 2,
-            colors=np.where(no_fly, style.NO_FLY_BUILDING_COLOR, style.BUILDING_COLOR)
-            .astype(np.uint8), fill_mode="solid"), static=True)
+        rec.log(
+            "world/buildings",
+            rr.Boxes3D(
+                centers=np.concatenate([b[:, :2], b[:, 4:5] / 2], 1),
+                half_sizes=np.concatenate([b[:, 2:4], b[:, 4:5]], 1) / 2,
+                colors=np.where(no_fly, style.NO_FLY_BUILDING_COLOR, style.BUILDING_COLOR).astype(np.uint8),
+                fill_mode="solid",
+            ),
+            static=True,
+        )

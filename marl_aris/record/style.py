@@ -87,6 +87,7 @@ def rate_colors(rate_bps_hz: np.ndarray) -> np.ndarray:
     rgb = (1.0 - w) * RATE_COLOR_STOPS[lo] + w * RATE_COLOR_STOPS[lo + 1]
     return np.rint(rgb).astype(np.uint8)
 
+
 # ---------------------------------------------------------------------------------------------
 # top-down RGB frames (render_mode="rgb_array", marl_aris.record.frame), pixels
 # ---------------------------------------------------------------------------------------------

@@ -47,12 +47,10 @@ def log_training(rec: rr.RecordingStream, rows: list[dict[str, float]]) -> None:
     values = np.array([[r.get(k, math.nan) for k in keys] for r in rows], dtype=np.float64)
     groups: dict[str, list[int]] = {}
     for j, k in enumerate(keys):
-        groups.setdefault("training/rates" if k.startswith(RATE_PREFIX) else f"training/{k}",
-                          []).append(j)
+        groups.setdefault("training/rates" if k.startswith(RATE_PREFIX) else f"training/{k}", []).append(j)
     index = [rr.TimeColumn(EPISODE_TIMELINE, sequence=episode)]
     for path, cols in groups.items():
-        names = [keys[j].removeprefix(RATE_PREFIX) if path == "training/rates" else keys[j]
-                 for j in cols]
+        names = [keys[j].removeprefix(RATE_PREFIX) if path == "training/rates" else keys[j] for j in cols]
         rec.log(path, rr.SeriesLines(names=names), static=True)
         rec.send_columns(path, index, rr.Scalars.columns(scalars=values[:, cols]))
 
@@ -109,8 +107,13 @@ class TrainingLogger:
         if len(self.rows) == self._written:
             return
         rows = list(self.rows)
-        write_rrd(self.path, self.name, f"{self.run_dir.resolve()}/training", training_blueprint(),
-                  lambda rec: log_training(rec, rows))
+        write_rrd(
+            self.path,
+            self.name,
+            f"{self.run_dir.resolve()}/training",
+            training_blueprint(),
+            lambda rec: log_training(rec, rows),
+        )
         self._written = len(rows)
         self._last_write = time.monotonic()
 
@@ -136,8 +139,15 @@ class RolloutRecorder:
         run_name: recording name prefix (default: the folder's name).
     """
 
-    def __init__(self, cfg: Config, run_dir: str | Path, every: int, seed: int = 0,
-                 device: str | torch.device | None = None, run_name: str | None = None):
+    def __init__(
+        self,
+        cfg: Config,
+        run_dir: str | Path,
+        every: int,
+        seed: int = 0,
+        device: str | torch.device | None = None,
+        run_name: str | None = None,
+    ):
         if every < 1:
             raise UserError(f"--record-every must be >= 1, got {every}")
         self.cfg, self.every, self.seed, self.device = cfg, int(every), seed, device
@@ -145,8 +155,11 @@ class RolloutRecorder:
         self.run_name = run_name or Path(run_dir).resolve().name
         self.written: list[Path] = []
         # a resumed run continues after its last recording
-        done = [int(m.group(1)) for p in self.dir.glob("episode_*.rrd")
-                if (m := re.fullmatch(r"episode_(\d+)\.rrd", p.name))]
+        done = [
+            int(m.group(1))
+            for p in self.dir.glob("episode_*.rrd")
+            if (m := re.fullmatch(r"episode_(\d+)\.rrd", p.name))
+        ]
         self._last = max(done, default=0)
 
     def on_update(self, trainer) -> None:

@@ -53,8 +53,9 @@ def rerun_executable() -> str:
         return str(beside)
     found = shutil.which("rerun")
     if found is None:
-        raise UserError("the rerun viewer was not found: install rerun-sdk (pip install "
-                        "'rerun-sdk>=0.41,<0.42')")
+        raise UserError(
+            "the rerun viewer was not found: install rerun-sdk (pip install 'rerun-sdk>=0.41,<0.42')"
+        )
     return found
 
 
@@ -84,12 +85,27 @@ def spawn_viewer(port: int = GRPC_PORT, timeout_s: float = SPAWN_TIMEOUT_S) -> s
     """
     if not has_display():
         raise UserError("no display for the native rerun viewer (DISPLAY / WAYLAND_DISPLAY unset)")
-    cmd = [rerun_executable(), "--bind", LOCALHOST, "--port", str(port),
-           "--memory-limit", VIEWER_MEMORY_LIMIT, "--server-memory-limit", SERVER_MEMORY_LIMIT,
-           "--expect-data-soon"]
+    cmd = [
+        rerun_executable(),
+        "--bind",
+        LOCALHOST,
+        "--port",
+        str(port),
+        "--memory-limit",
+        VIEWER_MEMORY_LIMIT,
+        "--server-memory-limit",
+        SERVER_MEMORY_LIMIT,
+        "--expect-data-soon",
+    ]
     err = tempfile.TemporaryFile()
-    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err,
-                            start_new_session=True, env={**os.environ, "RERUN_APP_ONLY": "true"})
+    proc = subprocess.Popen(
+        cmd,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=err,
+        start_new_session=True,
+        env={**os.environ, "RERUN_APP_ONLY": "true"},
+    )
     deadline = time.monotonic() + timeout_s
     while not listening(port):
         if proc.poll() is not None or time.monotonic() > deadline:

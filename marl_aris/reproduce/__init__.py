@@ -24,16 +24,42 @@ from marl_aris.reproduce.urban import BUDGETS as URBAN_BUDGETS
 from marl_aris.reproduce.urban import SUMMARY_NAME as URBAN_SUMMARY_NAME
 from marl_aris.reproduce.urban import reproduce_urban
 
-TARGETS = {"paper": reproduce_paper, "scale": reproduce_scale, "robustness": reproduce_robustness,
-           "urban": reproduce_urban}
+TARGETS = {
+    "paper": reproduce_paper,
+    "scale": reproduce_scale,
+    "robustness": reproduce_robustness,
+    "urban": reproduce_urban,
+}
 """reproduction target name -> ``fn(out, budget, base, device, backend, workers) -> Report``"""
-TARGET_BUDGETS = {"paper": BUDGETS, "scale": SCALE_BUDGETS, "robustness": ROBUSTNESS_BUDGETS,
-                  "urban": URBAN_BUDGETS}
+TARGET_BUDGETS = {
+    "paper": BUDGETS,
+    "scale": SCALE_BUDGETS,
+    "robustness": ROBUSTNESS_BUDGETS,
+    "urban": URBAN_BUDGETS,
+}
 """reproduction target name -> its budgets by name (``full``, ``quick``)"""
-TARGET_SUMMARIES = {"paper": SUMMARY_NAME, "scale": SCALE_SUMMARY_NAME,
-                    "robustness": ROBUSTNESS_SUMMARY_NAME, "urban": URBAN_SUMMARY_NAME}
+TARGET_SUMMARIES = {
+    "paper": SUMMARY_NAME,
+    "scale": SCALE_SUMMARY_NAME,
+    "robustness": ROBUSTNESS_SUMMARY_NAME,
+    "urban": URBAN_SUMMARY_NAME,
+}
 """reproduction target name -> the markdown file it writes"""
 
-__all__ = ["BUDGETS", "FULL", "QUICK", "ROBUSTNESS_BUDGETS", "SCALE_BUDGETS", "TARGETS", "TARGET_BUDGETS",
-           "TARGET_SUMMARIES", "URBAN_BUDGETS", "Budget", "Report", "reproduce_paper",
-           "reproduce_robustness", "reproduce_scale", "reproduce_urban"]
+__all__ = [
+    "BUDGETS",
+    "FULL",
+    "QUICK",
+    "ROBUSTNESS_BUDGETS",
+    "SCALE_BUDGETS",
+    "TARGETS",
+    "TARGET_BUDGETS",
+    "TARGET_SUMMARIES",
+    "URBAN_BUDGETS",
+    "Budget",
+    "Report",
+    "reproduce_paper",
+    "reproduce_robustness",
+    "reproduce_scale",
+    "reproduce_urban",
+]

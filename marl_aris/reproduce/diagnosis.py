@@ -72,8 +72,11 @@ class Ablated(Policy):
 
     def act(self, sim: BatchedSimulator) -> Action:
         a = self.inner.act(sim)
-        theta = {"policy": a.theta, "csi": sim.cophase,
-                 "los": lambda ch: sim.los_phases(ch.uav_xy, ch.link_geometry)}[self.phase_source]
+        theta = {
+            "policy": a.theta,
+            "csi": sim.cophase,
+            "los": lambda ch: sim.los_phases(ch.uav_xy, ch.link_geometry),
+        }[self.phase_source]
         lam = a.lam if self.power_source == "policy" else sim.lambda_search
         return Action(a.move, theta, lam)
 
@@ -86,9 +89,14 @@ def diagnosis_path(out: Path, seed: int) -> Path:
 def diagnose(out: Path, seed: int, budget: Budget, device: str | torch.device = "cpu") -> dict | None:
     """Mean episode reward and sum rate of every variant for MO-PPO's run of ``seed`` at the paper
     point (stored, reused like a cell's result); None when the run has not finished."""
-    settings = {"format": RESULT_FORMAT, "seed": seed, "eval_seed": eval_seed(seed),
-                "eval_episodes": budget.eval_episodes, "train_episodes": budget.train_episodes,
-                "variants": list(VARIANTS)}
+    settings = {
+        "format": RESULT_FORMAT,
+        "seed": seed,
+        "eval_seed": eval_seed(seed),
+        "eval_episodes": budget.eval_episodes,
+        "train_episodes": budget.train_episodes,
+        "variants": list(VARIANTS),
+    }
 
     def compute() -> dict | None:
         trained = trained_policy(run_dir(out, "mo_ppo", PAPER_POINT, seed))
@@ -98,14 +106,17 @@ def diagnose(out: Path, seed: int, budget: Budget, device: str | torch.device = 
         result: dict = {}
         for name, (phases, power) in VARIANTS.items():
             lam = LambdaMeter()
-            stats = evaluate_policy(cfg, Ablated(inner, phases, power), "mo_ppo", seed,
-                             budget.eval_episodes, device, hook=lam)[0]
-            result[name] = {"mean_reward": float(stats.reward.mean()),
-                            "mean_sum_rate": float(stats.sum_rate.mean()),
-                            "mean_rates": dict(zip(stats.user_names, stats.rates.mean(0).tolist())),
-                            "qos_violation_rate": float(stats.qos_violation_rate.mean()),
-                            "safety_violations": float(stats.safety_violations.mean()),
-                            "mean_lambda": lam.mean()}
+            stats = evaluate_policy(
+                cfg, Ablated(inner, phases, power), "mo_ppo", seed, budget.eval_episodes, device, hook=lam
+            )[0]
+            result[name] = {
+                "mean_reward": float(stats.reward.mean()),
+                "mean_sum_rate": float(stats.sum_rate.mean()),
+                "mean_rates": dict(zip(stats.user_names, stats.rates.mean(0).tolist())),
+                "qos_violation_rate": float(stats.qos_violation_rate.mean()),
+                "safety_violations": float(stats.safety_violations.mean()),
+                "mean_lambda": lam.mean(),
+            }
         return result
 
     return cached(diagnosis_path(out, seed), settings, compute)

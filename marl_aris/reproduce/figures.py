@@ -53,8 +53,17 @@ FIG5_SIZE_IN = (8.6, 6.0)
 """width, height of Fig. 5 in inches (a square map and its legend beside it)"""
 LABEL_SPACING_M = 6.0
 """Fig. 5 labels a marker with its slot only this far (metres) from the last labelled one"""
-COLORS = {"mo_ppo": "C0", "mo_ppo_marl_aris": "C8", "mo_ppo_random_ps": "C1", "h_ppo": "C2", "comp_oma": "C3",
-          "exhaustive": "k", "closed_form": "C4", "los": "C5", "no_ris": "C7"}
+COLORS = {
+    "mo_ppo": "C0",
+    "mo_ppo_marl_aris": "C8",
+    "mo_ppo_random_ps": "C1",
+    "h_ppo": "C2",
+    "comp_oma": "C3",
+    "exhaustive": "k",
+    "closed_form": "C4",
+    "los": "C5",
+    "no_ris": "C7",
+}
 """one colour per method, the same in every figure"""
 
 
@@ -84,8 +93,12 @@ def _band(ax, x, curves: np.ndarray, color: str, label: str) -> None:
 
 def fig2(out: Path, curves: dict[str, list[np.ndarray]], cells: Cells, window: int) -> None:
     """Training reward vs episode (smoothed, mean and CI over seeds) and the exhaustive level."""
-    rows = [(m, s, e + 1, float(v)) for m in FIG2_METHODS for s, c in enumerate(curves.get(m, []))
-            for e, v in enumerate(c)]
+    rows = [
+        (m, s, e + 1, float(v))
+        for m in FIG2_METHODS
+        for s, c in enumerate(curves.get(m, []))
+        for e, v in enumerate(c)
+    ]
     ex = cells.get(("exhaustive", PAPER_POINT))
     ex_results = ex.results if ex else []
     rows += [("exhaustive", r["settings"]["seed"], "", r["mean_reward"]) for r in ex_results]
@@ -96,15 +109,25 @@ def fig2(out: Path, curves: dict[str, list[np.ndarray]], cells: Cells, window: i
         cs = curves.get(m, [])
         if cs:
             n = min(len(c) for c in cs)
-            _band(ax, np.arange(1, n + 1), np.array([smoothed(c[:n], window) for c in cs]),
-                  COLORS[m], METHODS[m].label)
+            _band(
+                ax,
+                np.arange(1, n + 1),
+                np.array([smoothed(c[:n], window) for c in cs]),
+                COLORS[m],
+                METHODS[m].label,
+            )
     if levels:
-        ax.axhline(float(np.mean(levels)), color=COLORS["exhaustive"], ls="--",
-                   label=METHODS["exhaustive"].label + " (evaluated)")
+        ax.axhline(
+            float(np.mean(levels)),
+            color=COLORS["exhaustive"],
+            ls="--",
+            label=METHODS["exhaustive"].label + " (evaluated)",
+        )
     ax.set_xlabel("training episode")
     ax.set_ylabel(f"episode reward (eq. 12 summed over T slots)\n{window}-episode trailing mean")
-    ax.set_title(f"Fig. 2: training reward, $P_t$ = {PAPER_POINT.tx_power_dbm:g} dBm, "
-                 f"K = {PAPER_POINT.ris_elements}")
+    ax.set_title(
+        f"Fig. 2: training reward, $P_t$ = {PAPER_POINT.tx_power_dbm:g} dBm, K = {PAPER_POINT.ris_elements}"
+    )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     _save(fig, out / "fig2_reward.png")
@@ -115,7 +138,7 @@ def _point_rows(cells: Cells, methods: Sequence[str], points, coord) -> list[tup
     for m in methods:
         for p in points:
             c = cells.get((m, p))
-            for r in (c.results if c else []):
+            for r in c.results if c else []:
                 rows.append((m, coord(p), r["mean_sum_rate"], r["settings"]["seed"], r["mean_reward"]))
     return rows
 
@@ -123,17 +146,28 @@ def _point_rows(cells: Cells, methods: Sequence[str], points, coord) -> list[tup
 def fig3(out: Path, cells: Cells, budget: Budget) -> None:
     """Sum rate vs P_t, error bars = 95% CI over seeds."""
     points = budget.fig3_points()
-    write_csv(out / "fig3_rate_vs_pt.csv", ("method", "tx_power_dbm", "sum_rate", "seed", "reward"),
-              _point_rows(cells, FIG3_METHODS, points, lambda p: p.tx_power_dbm))
+    write_csv(
+        out / "fig3_rate_vs_pt.csv",
+        ("method", "tx_power_dbm", "sum_rate", "seed", "reward"),
+        _point_rows(cells, FIG3_METHODS, points, lambda p: p.tx_power_dbm),
+    )
     fig, ax = plt.subplots(figsize=FIGSIZE_IN)
     for m in FIG3_METHODS:
         have = [p for p in points if (m, p) in cells and cells[(m, p)].results]
         if not have:
             continue
         stats = np.array([cells[(m, p)].stat("mean_sum_rate") for p in have])
-        ax.errorbar([p.tx_power_dbm for p in have], stats[:, 0], yerr=np.nan_to_num(stats[:, 1]),
-                    color=COLORS[m], marker="o", ms=4, capsize=3, label=METHODS[m].label,
-                    ls="--" if m == "exhaustive" else "-")
+        ax.errorbar(
+            [p.tx_power_dbm for p in have],
+            stats[:, 0],
+            yerr=np.nan_to_num(stats[:, 1]),
+            color=COLORS[m],
+            marker="o",
+            ms=4,
+            capsize=3,
+            label=METHODS[m].label,
+            ls="--" if m == "exhaustive" else "-",
+        )
     ax.set_xlabel("transmit power per BS $P_t$ [dBm]")
     ax.set_ylabel("sum rate [bps/Hz]")
     ax.set_title(f"Fig. 3: sum rate vs transmit power, K = {PAPER_RIS_ELEMENTS}")
@@ -145,8 +179,11 @@ def fig3(out: Path, cells: Cells, budget: Budget) -> None:
 def fig4(out: Path, cells: Cells, budget: Budget) -> None:
     """Sum rate vs K as grouped bars, error bars = 95% CI over seeds."""
     points = budget.fig4_points()
-    write_csv(out / "fig4_rate_vs_k.csv", ("method", "ris_elements", "sum_rate", "seed", "reward"),
-              _point_rows(cells, FIG4_METHODS, points, lambda p: p.ris_elements))
+    write_csv(
+        out / "fig4_rate_vs_k.csv",
+        ("method", "ris_elements", "sum_rate", "seed", "reward"),
+        _point_rows(cells, FIG4_METHODS, points, lambda p: p.ris_elements),
+    )
     shown = [m for m in FIG4_METHODS if any((m, p) in cells and cells[(m, p)].results for p in points)]
     fig, ax = plt.subplots(figsize=FIGSIZE_IN)
     width = 0.8 / max(len(shown), 1)
@@ -183,20 +220,43 @@ def fig5(out: Path, layout: Layout, trajectory: dict | None, exhaustive: dict | 
     ax.add_patch(Rectangle((-half, -half), layout.area_m, layout.area_m, fill=False, color="0.3"))
     for i, (x, y) in enumerate(layout.bs_xy):
         ax.add_patch(Circle((x, y), layout.cell_radius_m, color="C0", alpha=0.08))
-        ax.plot(x, y, "^", color="C0", ms=10,
-                label=f"BS, cell disk r = {layout.cell_radius_m:g} m" if i == 0 else None)
+        ax.plot(
+            x,
+            y,
+            "^",
+            color="C0",
+            ms=10,
+            label=f"BS, cell disk r = {layout.cell_radius_m:g} m" if i == 0 else None,
+        )
     ax.plot(*layout.center_xy.T, "o", color="C2", label="centre users")
     ax.plot(*layout.edge_xy.T, "*", color="C3", ms=12, label="edge user")
     for o, (x, y) in enumerate(layout.obstacles_xy):
-        ax.add_patch(Circle((x, y), layout.forbidden_radius_m, color="C7", alpha=0.35,
-                            label="obstacle, forbidden disk" if o == 0 else None))
+        ax.add_patch(
+            Circle(
+                (x, y),
+                layout.forbidden_radius_m,
+                color="C7",
+                alpha=0.35,
+                label="obstacle, forbidden disk" if o == 0 else None,
+            )
+        )
         ax.plot(x, y, "s", color="0.2", ms=5)
     ax.plot(*layout.uav_start_xy[0], "D", color="k", mfc="none", ms=8, label="UAV start")
-    for traj, color, label in ((exhaustive, COLORS["exhaustive"], "exhaustive-search path"),
-                               (trajectory, COLORS["mo_ppo"], "MO-PPO (mean of episodes)")):
+    for traj, color, label in (
+        (exhaustive, COLORS["exhaustive"], "exhaustive-search path"),
+        (trajectory, COLORS["mo_ppo"], "MO-PPO (mean of episodes)"),
+    ):
         if traj:
-            ax.plot(traj["x"], traj["y"], marker="o", color=color, ms=4, lw=1.2, label=label,
-                    ls="--" if traj is exhaustive else "-")
+            ax.plot(
+                traj["x"],
+                traj["y"],
+                marker="o",
+                color=color,
+                ms=4,
+                lw=1.2,
+                label=label,
+                ls="--" if traj is exhaustive else "-",
+            )
     if trajectory:
         last = None
         for s, x, y in zip(trajectory["slot"], trajectory["x"], trajectory["y"]):

@@ -30,9 +30,15 @@ def training_config(base: Config, method: str, point: Point, seed: int, budget: 
     """The paper config at ``point`` with the method's switches, the budget and the seed."""
     m = METHODS[method]
     assert m.trained, f"{method} is not trained"
-    return load_config(base, {
-        **point.overrides, **m.overrides, "train.episodes": budget.train_episodes, "train.seed": seed,
-    })
+    return load_config(
+        base,
+        {
+            **point.overrides,
+            **m.overrides,
+            "train.episodes": budget.train_episodes,
+            "train.seed": seed,
+        },
+    )
 
 
 def training_jobs(base: Config, budget: Budget, out: Path, device: str) -> list[TrainJob]:
@@ -44,8 +50,11 @@ def training_jobs(base: Config, budget: Budget, out: Path, device: str) -> list[
         for seed in range(budget.seeds):
             cfg = training_config(base, method, point, seed, budget)
             name = f"{method}_{point.key}_seed{seed}"
-            params = {"method": method, "tx_power_dbm": point.tx_power_dbm,
-                      "ris_elements": point.ris_elements}
+            params = {
+                "method": method,
+                "tx_power_dbm": point.tx_power_dbm,
+                "ris_elements": point.ris_elements,
+            }
             jobs.append(TrainJob(name, cfg, run_dir(out, method, point, seed), params, device))
     return jobs
 
@@ -69,8 +78,9 @@ def train_all(jobs: list[TrainJob], backend: str = "local", workers: int | None 
         else:
             log.info("training %s %s (%.0f s)", res.job.name, res.status, res.wall_s)
 
-    return run_jobs(jobs, backend=backend, max_workers=workers, resources=job_resources(jobs),
-                    on_result=report)
+    return run_jobs(
+        jobs, backend=backend, max_workers=workers, resources=job_resources(jobs), on_result=report
+    )
 
 
 def run_info(results: list[JobResult], tic: float) -> tuple[dict, list[str]]:
@@ -85,7 +95,11 @@ def run_info(results: list[JobResult], tic: float) -> tuple[dict, list[str]]:
         ``trained``, ``skipped`` (finished in an earlier call) and ``failed`` jobs.
     """
     failed = [r.job.name for r in results if r.status == "failed"]
-    info = {"finished": time.strftime("%Y-%m-%d %H:%M"), "wall_s": time.perf_counter() - tic,
-            "trained": sum(r.status == "done" for r in results),
-            "skipped": sum(r.status == "skipped" for r in results), "failed": len(failed)}
+    info = {
+        "finished": time.strftime("%Y-%m-%d %H:%M"),
+        "wall_s": time.perf_counter() - tic,
+        "trained": sum(r.status == "done" for r in results),
+        "skipped": sum(r.status == "skipped" for r in results),
+        "failed": len(failed),
+    }
     return info, failed

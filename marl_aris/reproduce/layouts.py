@@ -43,8 +43,7 @@ from marl_aris.sweep.aggregate import ci95_t
 log = logging.getLogger("marl_aris.reproduce")
 
 CSV_NAME, SUMMARY_NAME = "layouts.csv", "layouts.md"
-CSV_COLUMNS = ("method", "tx_power_dbm", "ris_elements", "layout_seed", "seed", "reward",
-               "sum_rate")
+CSV_COLUMNS = ("method", "tx_power_dbm", "ris_elements", "layout_seed", "seed", "reward", "sum_rate")
 """columns of layouts.csv (see the module docstring)"""
 
 
@@ -53,9 +52,15 @@ def layout_dir(out: Path, layout_seed: int) -> Path:
     return out / f"layout{layout_seed}"
 
 
-def reproduce_paper_layouts(out: str | Path, budget: Budget, base: Config, device: torch.device,
-                            backend: str = "local", workers: int | None = None,
-                            layouts: int = 2) -> Report:
+def reproduce_paper_layouts(
+    out: str | Path,
+    budget: Budget,
+    base: Config,
+    device: torch.device,
+    backend: str = "local",
+    workers: int | None = None,
+    layouts: int = 2,
+) -> Report:
     """Run (or resume) the paper reproduction over ``layouts`` layout seeds and aggregate it.
 
     Args:
@@ -75,12 +80,23 @@ def reproduce_paper_layouts(out: str | Path, budget: Budget, base: Config, devic
     for ls in seeds:
         for method, point in budget.cells():
             for s in range(budget.seeds):
-                res = load_result(result_path(layout_dir(out, ls), method, point, s),
-                                  cell_settings(method, point, s, budget))
+                res = load_result(
+                    result_path(layout_dir(out, ls), method, point, s),
+                    cell_settings(method, point, s, budget),
+                )
                 if res is None:
                     continue
-                rows.append((method, point.tx_power_dbm, point.ris_elements, ls, s,
-                             res["mean_reward"], res["mean_sum_rate"]))
+                rows.append(
+                    (
+                        method,
+                        point.tx_power_dbm,
+                        point.ris_elements,
+                        ls,
+                        s,
+                        res["mean_reward"],
+                        res["mean_sum_rate"],
+                    )
+                )
                 v = values.setdefault((method, point), {"mean_reward": [], "mean_sum_rate": []})
                 v["mean_reward"].append(res["mean_reward"])
                 v["mean_sum_rate"].append(res["mean_sum_rate"])
@@ -111,30 +127,34 @@ def count_findings(reports: dict[int, Report], seeds: list[int]) -> list[Finding
         if len(measured) < len(seeds):
             detail += f" ({len(seeds) - len(measured)} not measured)"
         if fails:
-            detail += "; not on layout seed" + ("s " if len(fails) > 1 else " ") + \
-                ", ".join(map(str, fails))
+            detail += "; not on layout seed" + ("s " if len(fails) > 1 else " ") + ", ".join(map(str, fails))
         out.append(Finding(claim, len(held) == len(measured), detail))
     return out
 
 
-def summary_markdown(values: dict, found: list[Finding], budget: Budget, seeds: list[int],
-                     wall_s: float) -> str:
+def summary_markdown(
+    values: dict, found: list[Finding], budget: Budget, seeds: list[int], wall_s: float
+) -> str:
     lines = [
-        f"# Paper reproduction over {len(seeds)} layouts (`{budget.name}` budget)", "",
+        f"# Paper reproduction over {len(seeds)} layouts (`{budget.name}` budget)",
+        "",
         f"Layout seeds {', '.join(map(str, seeds))} (`scenario.layout_seed`), each a whole "
-        f"reproduction in `layout<seed>/`; {wall_s / 60:.1f} min in this call.", "",
+        f"reproduction in `layout<seed>/`; {wall_s / 60:.1f} min in this call.",
+        "",
         f"Every entry: mean ± 95% CI (Student t) over layouts x seeds ({len(seeds)} x "
-        f"{budget.seeds}); each value the mean of {budget.eval_episodes} evaluation episodes.", "",
+        f"{budget.seeds}); each value the mean of {budget.eval_episodes} evaluation episodes.",
+        "",
         "| method | P_t [dBm] | K | runs | episode reward | sum rate [bps/Hz] |",
         "|---|---|---|---|---|---|",
     ]
     for (method, point), v in values.items():
         r, s = v["mean_reward"], v["mean_sum_rate"]
-        lines.append(f"| {METHODS[method].label} | {point.tx_power_dbm:g} | {point.ris_elements} | "
-                     f"{len(r)} | {fmt(float(np.mean(r)), ci95_t(r), 0)} | "
-                     f"{fmt(float(np.mean(s)), ci95_t(s), 3)} |")
+        lines.append(
+            f"| {METHODS[method].label} | {point.tx_power_dbm:g} | {point.ris_elements} | "
+            f"{len(r)} | {fmt(float(np.mean(r)), ci95_t(r), 0)} | "
+            f"{fmt(float(np.mean(s)), ci95_t(s), 3)} |"
+        )
     lines += ["", "## The paper's findings over layouts", ""]
-    mark = {True: "holds on every layout", False: "does not hold on every layout",
-            None: "not measured"}
+    mark = {True: "holds on every layout", False: "does not hold on every layout", None: "not measured"}
     lines += [f"- **{mark[f.holds]}**: {f.claim} — {f.detail}" for f in found]
     return "\n".join(lines) + "\n"

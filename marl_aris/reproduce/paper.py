@@ -77,8 +77,9 @@ def training_curve(rdir: Path) -> np.ndarray | None:
     return np.array([float(row["reward"]) for row in read_metrics(rdir)])
 
 
-def _evaluate(base: Config, budget: Budget, out: Path, device: torch.device, cells: Cells,
-              trained: bool) -> None:
+def _evaluate(
+    base: Config, budget: Budget, out: Path, device: torch.device, cells: Cells, trained: bool
+) -> None:
     for method, point in budget.cells():
         if METHODS[method].trained != trained:
             continue
@@ -90,13 +91,25 @@ def _evaluate(base: Config, budget: Budget, out: Path, device: torch.device, cel
                 cell.missing += 1
                 continue
             cell.results.append(res)
-            log.info("%s %s seed %d: sum rate %.3f, episode reward %.1f (%.1f s)",
-                     method, point.key, seed, res["mean_sum_rate"], res["mean_reward"],
-                     time.perf_counter() - tic)
+            log.info(
+                "%s %s seed %d: sum rate %.3f, episode reward %.1f (%.1f s)",
+                method,
+                point.key,
+                seed,
+                res["mean_sum_rate"],
+                res["mean_reward"],
+                time.perf_counter() - tic,
+            )
 
 
-def reproduce_paper(out: str | Path, budget: Budget, base: Config, device: torch.device,
-                    backend: str = "local", workers: int | None = None) -> Report:
+def reproduce_paper(
+    out: str | Path,
+    budget: Budget,
+    base: Config,
+    device: torch.device,
+    backend: str = "local",
+    workers: int | None = None,
+) -> Report:
     """Run (or resume) the reproduction into ``out`` and write its files.
 
     Args:
@@ -115,20 +128,28 @@ def reproduce_paper(out: str | Path, budget: Budget, base: Config, device: torch
     results = train_all(jobs, backend, workers)
     _evaluate(base, budget, out, device, cells, trained=True)
 
-    curves = {m: [c for s in range(budget.seeds)
-                  if (c := training_curve(run_dir(out, m, PAPER_POINT, s))) is not None]
-              for m in FIG2_METHODS}
+    curves = {
+        m: [
+            c
+            for s in range(budget.seeds)
+            if (c := training_curve(run_dir(out, m, PAPER_POINT, s))) is not None
+        ]
+        for m in FIG2_METHODS
+    }
     finals = {}
     for m, cs in curves.items():
         if cs:
-            tails = [float(c[-max(1, round(FINAL_FRACTION * len(c))):].mean()) for c in cs]
+            tails = [float(c[-max(1, round(FINAL_FRACTION * len(c))) :].mean()) for c in cs]
             finals[m] = (float(np.mean(tails)), ci95_t(tails))
     layout = build_layout(baseline_config(base, PAPER_POINT, budget).scenario)
     mo = cells.get(("mo_ppo", PAPER_POINT))
     ex = cells.get(("exhaustive", PAPER_POINT))
     # Fig. 5 shows one trained policy: the first seed that finished
-    trajectory = {**mo.results[0]["trajectory"], "seed": mo.results[0]["settings"]["seed"]} \
-        if mo and mo.results else None
+    trajectory = (
+        {**mo.results[0]["trajectory"], "seed": mo.results[0]["settings"]["seed"]}
+        if mo and mo.results
+        else None
+    )
     figures.fig2(out, curves, cells, SMOOTH_EPISODES)
     figures.fig3(out, cells, budget)
     figures.fig4(out, cells, budget)
@@ -137,16 +158,33 @@ def reproduce_paper(out: str | Path, budget: Budget, base: Config, device: torch
     diagnoses = [d for s in range(budget.seeds) if (d := diagnose(out, s, budget, device)) is not None]
     found = findings(cells, budget, curves, SMOOTH_EPISODES)
     info, failed = run_info(results, tic)
-    atomic_write_text(out / SUMMARY_NAME,
-                      summary_markdown(cells, budget, found, finals, trajectory, diagnoses, info))
-    atomic_write_text(out / RESULTS_NAME, json.dumps({
-        "budget": asdict(budget), "run": info, "failed_runs": failed,
-        "findings": [asdict(f) for f in found],
-        "cells": [{"method": c.method, "tx_power_dbm": c.point.tx_power_dbm,
-                   "ris_elements": c.point.ris_elements, "seeds": len(c.results),
-                   "missing": c.missing,
-                   **{k: dict(zip(("mean", "ci95"), map(_finite, c.stat(k))))
-                      for k in ("mean_reward", "mean_sum_rate")}}
-                  for c in cells.values()],
-    }, indent=2))
+    atomic_write_text(
+        out / SUMMARY_NAME, summary_markdown(cells, budget, found, finals, trajectory, diagnoses, info)
+    )
+    atomic_write_text(
+        out / RESULTS_NAME,
+        json.dumps(
+            {
+                "budget": asdict(budget),
+                "run": info,
+                "failed_runs": failed,
+                "findings": [asdict(f) for f in found],
+                "cells": [
+                    {
+                        "method": c.method,
+                        "tx_power_dbm": c.point.tx_power_dbm,
+                        "ris_elements": c.point.ris_elements,
+                        "seeds": len(c.results),
+                        "missing": c.missing,
+                        **{
+                            k: dict(zip(("mean", "ci95"), map(_finite, c.stat(k))))
+                            for k in ("mean_reward", "mean_sum_rate")
+                        },
+                    }
+                    for c in cells.values()
+                ],
+            },
+            indent=2,
+        ),
+    )
     return Report(out, found, failed, info["wall_s"])

@@ -43,6 +43,7 @@ FIG5_EPISODES = 10
 FIG5_EVERY_SLOTS = 25
 """Fig. 5 shows the position every this many slots (its caption)"""
 
+
 @dataclass(frozen=True)
 class Point:
     """One sweep point: BS transmit power and ARIS size."""
@@ -89,25 +90,38 @@ class Method:
         return self.policy is None
 
 
-METHODS: dict[str, Method] = {m.name: m for m in [
-    Method("mo_ppo", "MO-PPO as published", overrides={}),
-    Method("mo_ppo_marl_aris", "MO-PPO (marl_aris)", overrides=dict(LEARNER)),
-    Method("mo_ppo_random_ps", "MO-PPO, random PS", overrides={"agents.phase_mode": "random"}),
-    Method("h_ppo", "H-PPO (hover)", overrides={"agents.trajectory": "hover"}),
-    Method("comp_oma", "CoMP-OMA", overrides={"system.access": "oma"}),
-    # baselines from the policy registry (the exhaustive plan of seed s uses Monte Carlo seed s)
-    Method("exhaustive", "Exhaustive search", policy=partial(make_baseline, "exhaustive")),
-    Method("closed_form", "Closed form (hover)",
-           policy=lambda seed: policy_class("closed_form")(targets=1)),
-    Method("closed_form_superposed", "Closed form toward the 2 nearest edge users (hover)",
-           policy=lambda seed: policy_class("closed_form")(targets=2)),
-    Method("los", "LOS co-phasing (hover, no CSI)", policy=lambda seed: policy_class("los")(targets=1)),
-    Method("los_edge_users", "LOS co-phasing (edge-user path, no CSI)",
-           policy=lambda seed: policy_class("los")(path="edge_users", targets=1)),
-    Method("los_superposed", "LOS co-phasing toward the 2 nearest edge users (hover, no CSI)",
-           policy=lambda seed: policy_class("los")(targets=2)),
-    Method("no_ris", "No RIS", policy=partial(make_baseline, "no_ris")),
-]}
+METHODS: dict[str, Method] = {
+    m.name: m
+    for m in [
+        Method("mo_ppo", "MO-PPO as published", overrides={}),
+        Method("mo_ppo_marl_aris", "MO-PPO (marl_aris)", overrides=dict(LEARNER)),
+        Method("mo_ppo_random_ps", "MO-PPO, random PS", overrides={"agents.phase_mode": "random"}),
+        Method("h_ppo", "H-PPO (hover)", overrides={"agents.trajectory": "hover"}),
+        Method("comp_oma", "CoMP-OMA", overrides={"system.access": "oma"}),
+        # baselines from the policy registry (the exhaustive plan of seed s uses Monte Carlo seed s)
+        Method("exhaustive", "Exhaustive search", policy=partial(make_baseline, "exhaustive")),
+        Method(
+            "closed_form", "Closed form (hover)", policy=lambda seed: policy_class("closed_form")(targets=1)
+        ),
+        Method(
+            "closed_form_superposed",
+            "Closed form toward the 2 nearest edge users (hover)",
+            policy=lambda seed: policy_class("closed_form")(targets=2),
+        ),
+        Method("los", "LOS co-phasing (hover, no CSI)", policy=lambda seed: policy_class("los")(targets=1)),
+        Method(
+            "los_edge_users",
+            "LOS co-phasing (edge-user path, no CSI)",
+            policy=lambda seed: policy_class("los")(path="edge_users", targets=1),
+        ),
+        Method(
+            "los_superposed",
+            "LOS co-phasing toward the 2 nearest edge users (hover, no CSI)",
+            policy=lambda seed: policy_class("los")(targets=2),
+        ),
+        Method("no_ris", "No RIS", policy=partial(make_baseline, "no_ris")),
+    ]
+}
 """every method, by CSV name"""
 
 FIG2_METHODS = ("mo_ppo", "mo_ppo_marl_aris", "mo_ppo_random_ps", "comp_oma")
@@ -162,11 +176,17 @@ class Budget:
             return True
         if point == PAPER_POINT and method in FIG2_METHODS:
             return True
-        if point.ris_elements == PAPER_RIS_ELEMENTS and method in FIG3_METHODS \
-                and point.tx_power_dbm in self.trained_tx_powers_dbm:
+        if (
+            point.ris_elements == PAPER_RIS_ELEMENTS
+            and method in FIG3_METHODS
+            and point.tx_power_dbm in self.trained_tx_powers_dbm
+        ):
             return True
-        return (point.tx_power_dbm == FIG4_TX_POWER_DBM and method in FIG4_METHODS
-                and point.ris_elements in self.trained_ris_elements)
+        return (
+            point.tx_power_dbm == FIG4_TX_POWER_DBM
+            and method in FIG4_METHODS
+            and point.ris_elements in self.trained_ris_elements
+        )
 
     def cells(self) -> list[tuple[str, Point]]:
         """Every (method, point) to evaluate, each once, in a stable order."""
@@ -181,19 +201,31 @@ class Budget:
 
 
 FULL = Budget(
-    name="full", seeds=3, train_episodes=750, eval_episodes=50,
-    tx_powers_dbm=(0.0, 10.0, 20.0, 30.0), trained_tx_powers_dbm=(0.0, 10.0, 20.0, 30.0),
-    ris_elements=(15, 30, 60, 120, 240), trained_ris_elements=(15, 30, 60, 120, 240),
-    exhaustive_grid_m=1.0, exhaustive_mc_samples=32,
+    name="full",
+    seeds=3,
+    train_episodes=750,
+    eval_episodes=50,
+    tx_powers_dbm=(0.0, 10.0, 20.0, 30.0),
+    trained_tx_powers_dbm=(0.0, 10.0, 20.0, 30.0),
+    ris_elements=(15, 30, 60, 120, 240),
+    trained_ris_elements=(15, 30, 60, 120, 240),
+    exhaustive_grid_m=1.0,
+    exhaustive_mc_samples=32,
 )
 """the paper's budget: N = 750 episodes (Table I), 3 seeds, every point, exhaustive on the 1 m
 move grid (``configs/paper.yaml``)"""
 
 QUICK = Budget(
-    name="quick", seeds=2, train_episodes=300, eval_episodes=FIG5_EPISODES,
-    tx_powers_dbm=(0.0, 10.0, 20.0), trained_tx_powers_dbm=(20.0,),
-    ris_elements=(15, 60, 240), trained_ris_elements=(),
-    exhaustive_grid_m=5.0, exhaustive_mc_samples=16,
+    name="quick",
+    seeds=2,
+    train_episodes=300,
+    eval_episodes=FIG5_EPISODES,
+    tx_powers_dbm=(0.0, 10.0, 20.0),
+    trained_tx_powers_dbm=(20.0,),
+    ris_elements=(15, 60, 240),
+    trained_ris_elements=(),
+    exhaustive_grid_m=5.0,
+    exhaustive_mc_samples=16,
 )
 """budgeted for about 15 minutes on 2 CPU cores (measured: 6.3 min from a clean clone with another
 job on the machine, before the marl_aris learner's two runs were added): 2 seeds, 300 training

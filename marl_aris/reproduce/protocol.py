@@ -67,9 +67,15 @@ def trained_policy(rdir: Path, cfg: Config | None = None) -> tuple[Config, Check
     return cfg, CheckpointPolicy(rdir / CHECKPOINT_NAME, cfg)
 
 
-def evaluate_policy(cfg: Config, policy: Policy, method: str, seed: int, episodes: int,
-             device: str | torch.device = "cpu",
-             hook: StepHook | None = None) -> tuple[EpisodeStats, dict]:
+def evaluate_policy(
+    cfg: Config,
+    policy: Policy,
+    method: str,
+    seed: int,
+    episodes: int,
+    device: str | torch.device = "cpu",
+    hook: StepHook | None = None,
+) -> tuple[EpisodeStats, dict]:
     """``episodes`` whole episodes of ``policy`` on training seed ``seed``'s evaluation seed: the
     statistics and their :func:`~marl_aris.evaluation.summarize` summary."""
     stats = run_episodes(cfg, policy, episodes, eval_seed(seed), device, hook=hook)

@@ -62,8 +62,8 @@ class TrajectoryRecorder:
             return
         t = int(out.t[0])  # every environment of a batch runs in lockstep
         if t == 1:
-            self.xy[first_episode:first_episode + rows, 0] = sim.uav_start_xy[:rows, 0].cpu().numpy()
-        self.xy[first_episode:first_episode + rows, t] = out.uav_xy[:rows, 0].cpu().numpy()
+            self.xy[first_episode : first_episode + rows, 0] = sim.uav_start_xy[:rows, 0].cpu().numpy()
+        self.xy[first_episode : first_episode + rows, t] = out.uav_xy[:rows, 0].cpu().numpy()
 
     def summary(self, every: int) -> dict:
         """Mean position every ``every`` slots, and how far episodes stray from it (metres)."""
@@ -71,8 +71,13 @@ class TrajectoryRecorder:
         sampled = self.xy[:, slots]
         mean = sampled.mean(0)
         spread = np.sqrt(((sampled - mean) ** 2).sum(-1)).max()
-        return {"episodes": self.episodes, "slot": slots, "x": mean[:, 0].tolist(),
-                "y": mean[:, 1].tolist(), "max_deviation_m": float(spread)}
+        return {
+            "episodes": self.episodes,
+            "slot": slots,
+            "x": mean[:, 0].tolist(),
+            "y": mean[:, 1].tolist(),
+            "max_deviation_m": float(spread),
+        }
 
 
 class LambdaMeter:
@@ -93,8 +98,14 @@ class LambdaMeter:
 
 def cell_settings(method: str, point: Point, seed: int, budget: Budget) -> dict:
     """What a cell's result depends on beyond the code (a stored result is reused only if equal)."""
-    settings = {"format": RESULT_FORMAT, "method": method, "point": point.key, "seed": seed,
-                "eval_seed": eval_seed(seed), "eval_episodes": budget.eval_episodes}
+    settings = {
+        "format": RESULT_FORMAT,
+        "method": method,
+        "point": point.key,
+        "seed": seed,
+        "eval_seed": eval_seed(seed),
+        "eval_episodes": budget.eval_episodes,
+    }
     if METHODS[method].trained:
         settings["train_episodes"] = budget.train_episodes
     elif method == "exhaustive":
@@ -105,12 +116,25 @@ def cell_settings(method: str, point: Point, seed: int, budget: Budget) -> dict:
 
 def baseline_config(base: Config, point: Point, budget: Budget) -> Config:
     """The config a baseline is evaluated on: the paper config at the point, the budget's grid."""
-    return load_config(base, {**point.overrides, "baseline.grid_m": budget.exhaustive_grid_m,
-                              "baseline.mc_samples": budget.exhaustive_mc_samples})
+    return load_config(
+        base,
+        {
+            **point.overrides,
+            "baseline.grid_m": budget.exhaustive_grid_m,
+            "baseline.mc_samples": budget.exhaustive_mc_samples,
+        },
+    )
 
 
-def evaluate_cell(base: Config, method: str, point: Point, seed: int, budget: Budget, out: Path,
-                  device: str | torch.device = "cpu") -> dict | None:
+def evaluate_cell(
+    base: Config,
+    method: str,
+    point: Point,
+    seed: int,
+    budget: Budget,
+    out: Path,
+    device: str | torch.device = "cpu",
+) -> dict | None:
     """The stored or freshly computed result of one cell and seed.
 
     Returns None for a trained method whose run has not finished (its training failed).
@@ -139,5 +163,4 @@ def evaluate_cell(base: Config, method: str, point: Point, seed: int, budget: Bu
             result["expected_reward"] = plan.expected_return
         return result
 
-    return cached(result_path(out, method, point, seed), cell_settings(method, point, seed, budget),
-                  compute)
+    return cached(result_path(out, method, point, seed), cell_settings(method, point, seed, budget), compute)

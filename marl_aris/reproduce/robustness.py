@@ -77,8 +77,16 @@ COLORS = {LEARNED: "C0", "los": "C5", "closed_form": "C4", "no_ris": "C7"}
 RESULT_FORMAT = 1
 """version of the robustness result files; bump it when their fields change"""
 CSV_NAME, PNG_NAME, SUMMARY_NAME = "robustness.csv", "robustness.png", "robustness.md"
-CSV_COLUMNS = ("method", "size", "csi_nmse_db", "user_speed_mps", "seed", "reward", "sum_rate",
-               "qos_violation_rate")
+CSV_COLUMNS = (
+    "method",
+    "size",
+    "csi_nmse_db",
+    "user_speed_mps",
+    "seed",
+    "reward",
+    "sum_rate",
+    "qos_violation_rate",
+)
 """columns of robustness.csv (see the module docstring)"""
 
 
@@ -99,8 +107,10 @@ class Size:
         return self.scale_point.overrides(base)  # per-entity agents, LEARNER, grown area
 
 
-SIZES = {s.key: s for s in (Size("paper", "paper (I = 2, M = 1)"),
-                             Size("hex8_uav3", "hex I = 8, M = 3", ScalePoint(8, 3)))}
+SIZES = {
+    s.key: s
+    for s in (Size("paper", "paper (I = 2, M = 1)"), Size("hex8_uav3", "hex I = 8, M = 3", ScalePoint(8, 3)))
+}
 """the sizes by key"""
 
 
@@ -121,9 +131,11 @@ class Setting:
     @property
     def overrides(self) -> dict:
         moving = self.speed_mps > 0
-        return {"channel.csi_nmse_db": self.csi_nmse_db,
-                "scenario.user_mobility": "random_walk" if moving else "none",
-                **({"scenario.user_speed_mps": self.speed_mps} if moving else {})}
+        return {
+            "channel.csi_nmse_db": self.csi_nmse_db,
+            "scenario.user_mobility": "random_walk" if moving else "none",
+            **({"scenario.user_speed_mps": self.speed_mps} if moving else {}),
+        }
 
 
 @dataclass(frozen=True)
@@ -153,14 +165,26 @@ class RobustnessBudget:
         return out
 
 
-FULL = RobustnessBudget(name="full", seeds=3, train_episodes=750, eval_episodes=20,
-                        sizes=("paper", "hex8_uav3"), csi_nmse_db=(None, -20.0, -15.0, -10.0, -5.0),
-                        speeds_mps=(0.0, 1.0, 2.0, 4.0))
+FULL = RobustnessBudget(
+    name="full",
+    seeds=3,
+    train_episodes=750,
+    eval_episodes=20,
+    sizes=("paper", "hex8_uav3"),
+    csi_nmse_db=(None, -20.0, -15.0, -10.0, -5.0),
+    speeds_mps=(0.0, 1.0, 2.0, 4.0),
+)
 """the paper's N = 750 training episodes, 3 seeds, five CSI qualities and four speeds (24 training
 runs: 2 sizes x 4 speeds x 3 seeds; about an hour or two on 2 cores)"""
-QUICK = RobustnessBudget(name="quick", seeds=2, train_episodes=150, eval_episodes=3,
-                         sizes=("paper", "hex8_uav3"), csi_nmse_db=(None, -10.0, -5.0),
-                         speeds_mps=(0.0, 3.0))
+QUICK = RobustnessBudget(
+    name="quick",
+    seeds=2,
+    train_episodes=150,
+    eval_episodes=3,
+    sizes=("paper", "hex8_uav3"),
+    csi_nmse_db=(None, -10.0, -5.0),
+    speeds_mps=(0.0, 3.0),
+)
 """budgeted for under 15 minutes on 2 cores: 2 seeds, MO-PPO trained for 150 episodes per size
 and speed (8 runs, two at a time), three CSI qualities and two speeds, 3 evaluation episodes per
 seed"""
@@ -173,11 +197,19 @@ BUDGETS = {b.name: b for b in (FULL, QUICK)}
 # ---------------------------------------------------------------------------------------------
 
 
-def robustness_config(base: Config, size: Size, setting: Setting, budget: RobustnessBudget,
-                      seed: int = 0) -> Config:
+def robustness_config(
+    base: Config, size: Size, setting: Setting, budget: RobustnessBudget, seed: int = 0
+) -> Config:
     """The config of a size and setting (training run ``seed``'s; seed 0 for evaluation)."""
-    return load_config(base, {**size.overrides(base), **setting.overrides,
-                              "train.episodes": budget.train_episodes, "train.seed": seed})
+    return load_config(
+        base,
+        {
+            **size.overrides(base),
+            **setting.overrides,
+            "train.episodes": budget.train_episodes,
+            "train.seed": seed,
+        },
+    )
 
 
 def run_dir(out: Path, size: Size, speed_mps: float, seed: int) -> Path:
@@ -194,10 +226,15 @@ def training_jobs(base: Config, budget: RobustnessBudget, out: Path, device: str
         for v in budget.speeds_mps:
             for s in range(budget.seeds):
                 cfg = robustness_config(base, size, Setting(None, v), budget, s)
-                jobs.append(TrainJob(f"{LEARNED}_{size.key}_v{v:g}_seed{s}", cfg,
-                                     run_dir(out, size, v, s),
-                                     {"method": LEARNED, "size": size.key, "user_speed_mps": v},
-                                     device))
+                jobs.append(
+                    TrainJob(
+                        f"{LEARNED}_{size.key}_v{v:g}_seed{s}",
+                        cfg,
+                        run_dir(out, size, v, s),
+                        {"method": LEARNED, "size": size.key, "user_speed_mps": v},
+                        device,
+                    )
+                )
     return jobs
 
 
@@ -205,14 +242,28 @@ def result_path(out: Path, method: str, size: Size, setting: Setting, seed: int)
     return out / POINTS_DIR / method / size.key / setting.key / f"seed{seed}.json"
 
 
-def evaluate(base: Config, method: str, size: Size, setting: Setting, seed: int,
-             budget: RobustnessBudget, out: Path, device: str | torch.device = "cpu") -> dict | None:
+def evaluate(
+    base: Config,
+    method: str,
+    size: Size,
+    setting: Setting,
+    seed: int,
+    budget: RobustnessBudget,
+    out: Path,
+    device: str | torch.device = "cpu",
+) -> dict | None:
     """The stored or freshly computed evaluation of one method, size, setting and seed (None when
     the learner's training run has not finished)."""
-    settings = {"format": RESULT_FORMAT, "method": method, "size": size.key,
-                "setting": setting.key, "seed": seed, "eval_seed": eval_seed(seed),
-                "eval_episodes": budget.eval_episodes,
-                "train_episodes": budget.train_episodes if method == LEARNED else None}
+    settings = {
+        "format": RESULT_FORMAT,
+        "method": method,
+        "size": size.key,
+        "setting": setting.key,
+        "seed": seed,
+        "eval_seed": eval_seed(seed),
+        "eval_episodes": budget.eval_episodes,
+        "train_episodes": budget.train_episodes if method == LEARNED else None,
+    }
 
     def compute() -> dict | None:
         cfg = robustness_config(base, size, setting, budget)
@@ -225,9 +276,16 @@ def evaluate(base: Config, method: str, size: Size, setting: Setting, seed: int,
             policy = METHODS[method].policy(seed)
         tic = time.perf_counter()
         summary = evaluate_policy(cfg, policy, method, seed, budget.eval_episodes, device)[1]
-        log.info("%s %s %s seed %d: reward %.1f, sum rate %.3f (%.1f s)", method, size.key,
-                 setting.key, seed, summary["mean_reward"], summary["mean_sum_rate"],
-                 time.perf_counter() - tic)
+        log.info(
+            "%s %s %s seed %d: reward %.1f, sum rate %.3f (%.1f s)",
+            method,
+            size.key,
+            setting.key,
+            seed,
+            summary["mean_reward"],
+            summary["mean_sum_rate"],
+            time.perf_counter() - tic,
+        )
         return summary
 
     return cached(result_path(out, method, size, setting, seed), settings, compute)
@@ -252,8 +310,9 @@ class Cell:
         return float(np.mean(v)), ci95_t(v)
 
 
-def collect(base: Config, budget: RobustnessBudget, out: Path, device: torch.device,
-            methods: tuple[str, ...]) -> dict[Key, Cell]:
+def collect(
+    base: Config, budget: RobustnessBudget, out: Path, device: torch.device, methods: tuple[str, ...]
+) -> dict[Key, Cell]:
     """Evaluate (or load) ``methods`` at every size and setting."""
     cells: dict[Key, Cell] = {}
     for key in budget.sizes:
@@ -278,9 +337,18 @@ def write_robustness_csv(out: Path, cells: dict[Key, Cell]) -> None:
     rows = []
     for (method, size, setting), cell in cells.items():
         for r in cell.results:
-            rows.append((method, size, "" if setting.csi_nmse_db is None else setting.csi_nmse_db,
-                         setting.speed_mps, r["settings"]["seed"], r["mean_reward"],
-                         r["mean_sum_rate"], r["qos_violation_rate"]))
+            rows.append(
+                (
+                    method,
+                    size,
+                    "" if setting.csi_nmse_db is None else setting.csi_nmse_db,
+                    setting.speed_mps,
+                    r["settings"]["seed"],
+                    r["mean_reward"],
+                    r["mean_sum_rate"],
+                    r["qos_violation_rate"],
+                )
+            )
     write_csv(out / CSV_NAME, CSV_COLUMNS, rows)
 
 
@@ -288,9 +356,14 @@ def _axes(budget: RobustnessBudget) -> list[tuple[str, list[Setting], list[str]]
     """The two axes: (title, settings in order, tick labels)."""
     csi = [Setting(e, 0.0) for e in budget.csi_nmse_db]
     speed = [Setting(None, v) for v in budget.speeds_mps]
-    return [("CSI NMSE of closed form / no RIS [dB] (users standing)", csi,
-             ["perfect" if s.csi_nmse_db is None else f"{s.csi_nmse_db:g}" for s in csi]),
-            ("user speed [m/s] (perfect CSI)", speed, [f"{s.speed_mps:g}" for s in speed])]
+    return [
+        (
+            "CSI NMSE of closed form / no RIS [dB] (users standing)",
+            csi,
+            ["perfect" if s.csi_nmse_db is None else f"{s.csi_nmse_db:g}" for s in csi],
+        ),
+        ("user speed [m/s] (perfect CSI)", speed, [f"{s.speed_mps:g}" for s in speed]),
+    ]
 
 
 def plot(out: Path, cells: dict[Key, Cell], budget: RobustnessBudget) -> None:
@@ -299,16 +372,28 @@ def plot(out: Path, cells: dict[Key, Cell], budget: RobustnessBudget) -> None:
     rows = len(budget.sizes)
     fig, axes = plt.subplots(rows, 4, figsize=(16.0, 3.6 * rows), squeeze=False)
     for r, key in enumerate(budget.sizes):
-        for c, (metric, ylabel) in enumerate((("mean_reward", "episode reward"),
-                                              ("mean_sum_rate", "sum rate [bps/Hz]"))):
+        for c, (metric, ylabel) in enumerate(
+            (("mean_reward", "episode reward"), ("mean_sum_rate", "sum rate [bps/Hz]"))
+        ):
             for a, (title, settings, ticks) in enumerate(axes_def):
                 ax = axes[r, 2 * c + a]
                 for method in (LEARNED, *BASELINES):
-                    stats = [cells[(method, key, s)].stat(metric) if (method, key, s) in cells
-                             else (np.nan, np.nan) for s in settings]
+                    stats = [
+                        cells[(method, key, s)].stat(metric)
+                        if (method, key, s) in cells
+                        else (np.nan, np.nan)
+                        for s in settings
+                    ]
                     ys, cis = (np.array(v) for v in zip(*stats))
-                    ax.errorbar(range(len(settings)), ys, yerr=np.nan_to_num(cis), marker="o",
-                                capsize=3, color=COLORS[method], label=LABELS[method])
+                    ax.errorbar(
+                        range(len(settings)),
+                        ys,
+                        yerr=np.nan_to_num(cis),
+                        marker="o",
+                        capsize=3,
+                        color=COLORS[method],
+                        label=LABELS[method],
+                    )
                 ax.set_xticks(range(len(settings)), ticks)
                 ax.set_xlabel(title, fontsize=8)
                 ax.set_ylabel(ylabel)
@@ -329,32 +414,43 @@ def overtakes(cells: dict[Key, Cell], budget: RobustnessBudget) -> list[Finding]
         for title, settings, ticks in _axes(budget):
             axis = title.split(" [")[0].split(" (")[0]
             for ref in (*CSI_BASELINES, "los"):
-                claim = (f"{SIZES[key].label}: {LABELS[LEARNED]} overtakes {LABELS[ref]} in "
-                         f"episode reward along {axis}")
-                pairs = [(t, cells.get((LEARNED, key, s)), cells.get((ref, key, s)))
-                         for s, t in zip(settings, ticks)]
+                claim = (
+                    f"{SIZES[key].label}: {LABELS[LEARNED]} overtakes {LABELS[ref]} in "
+                    f"episode reward along {axis}"
+                )
+                pairs = [
+                    (t, cells.get((LEARNED, key, s)), cells.get((ref, key, s)))
+                    for s, t in zip(settings, ticks)
+                ]
                 if not all(a and a.results and b and b.results for _, a, b in pairs):
                     found.append(Finding(claim, None, "not run"))
                     continue
                 ahead = [a.stat("mean_reward")[0] > b.stat("mean_reward")[0] for _, a, b in pairs]
-                detail = ", ".join(f"{t}: {a.stat('mean_reward')[0]:,.0f} vs "
-                                   f"{b.stat('mean_reward')[0]:,.0f}" for t, a, b in pairs)
+                detail = ", ".join(
+                    f"{t}: {a.stat('mean_reward')[0]:,.0f} vs {b.stat('mean_reward')[0]:,.0f}"
+                    for t, a, b in pairs
+                )
                 if all(ahead):
                     where = "everywhere"
                 elif not any(ahead):
                     where = "nowhere"
                 else:
                     first = ahead.index(True)
-                    where = f"from {pairs[first][0]}" if all(ahead[first:]) else \
-                        "at " + ", ".join(t for (t, _, _), h in zip(pairs, ahead) if h)
+                    where = (
+                        f"from {pairs[first][0]}"
+                        if all(ahead[first:])
+                        else "at " + ", ".join(t for (t, _, _), h in zip(pairs, ahead) if h)
+                    )
                 found.append(Finding(claim, any(ahead), f"{where} ({detail})"))
     return found
 
 
-def summary_markdown(cells: dict[Key, Cell], budget: RobustnessBudget, found: list[Finding],
-                     info: dict) -> str:
+def summary_markdown(
+    cells: dict[Key, Cell], budget: RobustnessBudget, found: list[Finding], info: dict
+) -> str:
     lines = [
-        f"# Robustness: learning vs CSI-based optimisation (`{budget.name}` budget)", "",
+        f"# Robustness: learning vs CSI-based optimisation (`{budget.name}` budget)",
+        "",
         f"Run: {info['finished']}, {info['wall_s'] / 60:.1f} min in this call ({info['trained']} "
         f"training runs trained now, {info['skipped']} found finished, {info['failed']} failed).",
         "",
@@ -363,23 +459,32 @@ def summary_markdown(cells: dict[Key, Cell], budget: RobustnessBudget, found: li
         "CSI quality: its numbers along the CSI axis are the same policy on the same episodes. "
         "Closed form and no RIS optimise phases and lambda on the estimate "
         "(`channel.csi_nmse_db`); LOS co-phasing uses positions only. Moving users: "
-        "`scenario.user_mobility: random_walk` at the speed given, 1 s slots.", "",
+        "`scenario.user_mobility: random_walk` at the speed given, 1 s slots.",
+        "",
         f"Every entry: mean ± 95% CI over {budget.seeds} seeds (Student t); each seed: the mean "
         f"of {budget.eval_episodes} evaluation episodes, the same fading and walks for every "
-        "method of a seed.", "",
+        "method of a seed.",
+        "",
     ]
     for key in budget.sizes:
-        for metric, what, digits in (("mean_reward", "episode reward (eq. 12)", 0),
-                                     ("mean_sum_rate", "sum rate [bps/Hz]", 2)):
+        for metric, what, digits in (
+            ("mean_reward", "episode reward (eq. 12)", 0),
+            ("mean_sum_rate", "sum rate [bps/Hz]", 2),
+        ):
             for title, settings, ticks in _axes(budget):
-                lines += [f"## {SIZES[key].label}: {what} vs {title}", "",
-                          "| method | " + " | ".join(ticks) + " |", "|---" * (len(ticks) + 1) + "|"]
+                lines += [
+                    f"## {SIZES[key].label}: {what} vs {title}",
+                    "",
+                    "| method | " + " | ".join(ticks) + " |",
+                    "|---" * (len(ticks) + 1) + "|",
+                ]
                 for method in (LEARNED, *BASELINES):
                     entries = []
                     for s in settings:
                         c = cells.get((method, key, s))
-                        entries.append("—" if c is None else
-                                       fmt(*c.stat(metric), digits) if c.results else "failed")
+                        entries.append(
+                            "—" if c is None else fmt(*c.stat(metric), digits) if c.results else "failed"
+                        )
                     lines.append(f"| {LABELS[method]} | " + " | ".join(entries) + " |")
                 lines.append("")
     lines += ["## Where learning overtakes CSI-based optimisation", ""]
@@ -393,9 +498,14 @@ def summary_markdown(cells: dict[Key, Cell], budget: RobustnessBudget, found: li
 # ---------------------------------------------------------------------------------------------
 
 
-def reproduce_robustness(out: str | Path, budget: RobustnessBudget, base: Config,
-                         device: torch.device, backend: str = "local",
-                         workers: int | None = None) -> Report:
+def reproduce_robustness(
+    out: str | Path,
+    budget: RobustnessBudget,
+    base: Config,
+    device: torch.device,
+    backend: str = "local",
+    workers: int | None = None,
+) -> Report:
     """Run (or resume) the robustness study into ``out`` and write its files.
 
     Order of work, each step resumable: the baselines at every size, setting and seed; the

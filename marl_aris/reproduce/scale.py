@@ -72,20 +72,29 @@ log = logging.getLogger("marl_aris.reproduce")
 
 LAYOUT = "hex"
 """``scenario.layout`` of every size point"""
-SCALE_METHODS = {"mo_ppo": "MO-PPO (marl_aris, shared critic)", "mo_ppo_zero_shot": "MO-PPO zero-shot",
-                 "closed_form": METHODS["closed_form"].label,
-                 "closed_form_superposed": METHODS["closed_form_superposed"].label,
-                 "los": METHODS["los"].label,
-                 "los_edge_users": METHODS["los_edge_users"].label,
-                 "los_superposed": METHODS["los_superposed"].label,
-                 "no_ris": METHODS["no_ris"].label}
+SCALE_METHODS = {
+    "mo_ppo": "MO-PPO (marl_aris, shared critic)",
+    "mo_ppo_zero_shot": "MO-PPO zero-shot",
+    "closed_form": METHODS["closed_form"].label,
+    "closed_form_superposed": METHODS["closed_form_superposed"].label,
+    "los": METHODS["los"].label,
+    "los_edge_users": METHODS["los_edge_users"].label,
+    "los_superposed": METHODS["los_superposed"].label,
+    "no_ris": METHODS["no_ris"].label,
+}
 """method name of scale.csv -> label"""
-BASELINES = ("closed_form", "closed_form_superposed", "los", "los_edge_users", "los_superposed",
-             "no_ris")
+BASELINES = ("closed_form", "closed_form_superposed", "los", "los_edge_users", "los_superposed", "no_ris")
 """the baselines evaluated at every point (policies of :data:`~marl_aris.reproduce.points.METHODS`)"""
-COLORS = {"mo_ppo": "C0", "mo_ppo_zero_shot": "C1", "closed_form": "C4",
-          "closed_form_superposed": "C9", "los": "C5",
-          "los_edge_users": "C6", "los_superposed": "C8", "no_ris": "C7"}
+COLORS = {
+    "mo_ppo": "C0",
+    "mo_ppo_zero_shot": "C1",
+    "closed_form": "C4",
+    "closed_form_superposed": "C9",
+    "los": "C5",
+    "los_edge_users": "C6",
+    "los_superposed": "C8",
+    "no_ris": "C7",
+}
 """one colour per method (the baselines as in the paper figures)"""
 RESULT_FORMAT = 1
 """version of the scale result files; bump it when their fields change"""
@@ -93,9 +102,20 @@ TRANSFER_GOAL = 0.95
 """the zero-shot policy should keep this share of the sum rate per user of the policy trained at
 the target size (our acceptance level, the same fraction as ``reproduce paper``'s quality goal)"""
 CSV_NAME, PNG_NAME, SUMMARY_NAME = "scale.csv", "scale.png", "scale.md"
-CSV_COLUMNS = ("method", "num_cells", "num_uavs", "seed", "sum_rate_per_user", "qos_satisfaction",
-               "trained_num_cells", "trained_num_uavs", "num_users", "sum_rate", "reward",
-               "safety_violations")
+CSV_COLUMNS = (
+    "method",
+    "num_cells",
+    "num_uavs",
+    "seed",
+    "sum_rate_per_user",
+    "qos_satisfaction",
+    "trained_num_cells",
+    "trained_num_uavs",
+    "num_users",
+    "sum_rate",
+    "reward",
+    "safety_violations",
+)
 """columns of scale.csv (see the module docstring)"""
 FIGSIZE_IN = (10.0, 4.2)
 """width, height of scale.png in inches (two panels)"""
@@ -128,12 +148,18 @@ class ScalePoint:
         at scale (:data:`~marl_aris.config.learner.LEARNER` and
         :data:`~marl_aris.config.learner.SCALE_LEARNER`).
         """
-        size = {"scenario.layout": LAYOUT, "scenario.num_cells": self.num_cells,
-                "scenario.num_uavs": self.num_uavs, "agents.mode": "per_entity",
-                "agents.agent_id_features": False, **LEARNER, **SCALE_LEARNER}
+        size = {
+            "scenario.layout": LAYOUT,
+            "scenario.num_cells": self.num_cells,
+            "scenario.num_uavs": self.num_uavs,
+            "agents.mode": "per_entity",
+            "agents.agent_id_features": False,
+            **LEARNER,
+            **SCALE_LEARNER,
+        }
         grown = build_layout(load_config(base, {**size, "scenario.num_obstacles": 0}).scenario)
-        density = base.scenario.num_obstacles / base.scenario.area_m ** 2
-        return {**size, "scenario.num_obstacles": round(density * grown.area_m ** 2)}
+        density = base.scenario.num_obstacles / base.scenario.area_m**2
+        return {**size, "scenario.num_obstacles": round(density * grown.area_m**2)}
 
 
 TRANSFER = (ScalePoint(8, 3), ScalePoint(16, 4))
@@ -170,16 +196,28 @@ class ScaleBudget:
         return TRANSFER if TRANSFER in pairs else (pairs[0] if pairs else None)
 
 
-FULL = ScaleBudget(name="full", seeds=3, train_episodes=750, eval_episodes=20,
-                   points=(ScalePoint(4, 2), *TRANSFER), trained=(ScalePoint(4, 2), *TRANSFER))
+FULL = ScaleBudget(
+    name="full",
+    seeds=3,
+    train_episodes=750,
+    eval_episodes=20,
+    points=(ScalePoint(4, 2), *TRANSFER),
+    trained=(ScalePoint(4, 2), *TRANSFER),
+)
 """three sizes, all trained with the paper's N = 750 episodes and 3 seeds (9 training runs of
 about 3, 5 and 8 min on one core of the development machine: some 50 min of CPU time, two runs at
 a time on 2 cores), 20 evaluation episodes per seed (the baselines' exact lambda search costs
 about 6 s per episode at 16 cells: some 30 min for all baseline cells, both closed forms
 included), every checkpoint also
 evaluated zero-shot at the two other sizes; about 45-60 min on 2 cores"""
-QUICK = ScaleBudget(name="quick", seeds=2, train_episodes=200, eval_episodes=5,
-                    points=(ScalePoint(4, 2), *TRANSFER), trained=TRANSFER)
+QUICK = ScaleBudget(
+    name="quick",
+    seeds=2,
+    train_episodes=200,
+    eval_episodes=5,
+    points=(ScalePoint(4, 2), *TRANSFER),
+    trained=TRANSFER,
+)
 """about 10-15 minutes on 2 cores: 2 seeds, MO-PPO trained for 200 episodes only at the two
 transfer sizes (4 runs of about 1 and 2 min, two at a time), the baselines at three sizes
 with 5 evaluation episodes per seed (1,250 slots of i.i.d. fading each)"""
@@ -194,30 +232,46 @@ BUDGETS = {b.name: b for b in (FULL, QUICK)}
 
 def scale_config(base: Config, point: ScalePoint, budget: ScaleBudget, seed: int = 0) -> Config:
     """The config of a point: training run ``seed``'s, and (seed 0) what baselines run on."""
-    return load_config(base, {**point.overrides(base), "train.episodes": budget.train_episodes,
-                              "train.seed": seed})
+    return load_config(
+        base, {**point.overrides(base), "train.episodes": budget.train_episodes, "train.seed": seed}
+    )
 
 
 def training_jobs(base: Config, budget: ScaleBudget, out: Path, device: str) -> list[TrainJob]:
     """One MO-PPO run per trained point and seed, largest sizes first (they take longest, so
     the pool of workers ends together)."""
     order = sorted(budget.trained, key=lambda p: -p.num_cells * p.num_uavs)
-    return [TrainJob(f"mo_ppo_{p.key}_seed{s}", scale_config(base, p, budget, s),
-                     run_dir(out, "mo_ppo", p, s),
-                     {"method": "mo_ppo", "num_cells": p.num_cells, "num_uavs": p.num_uavs}, device)
-            for p in order for s in range(budget.seeds)]
+    return [
+        TrainJob(
+            f"mo_ppo_{p.key}_seed{s}",
+            scale_config(base, p, budget, s),
+            run_dir(out, "mo_ppo", p, s),
+            {"method": "mo_ppo", "num_cells": p.num_cells, "num_uavs": p.num_uavs},
+            device,
+        )
+        for p in order
+        for s in range(budget.seeds)
+    ]
 
 
-def result_path(out: Path, method: str, point: ScalePoint, seed: int,
-                trained_at: ScalePoint | None = None) -> Path:
+def result_path(
+    out: Path, method: str, point: ScalePoint, seed: int, trained_at: ScalePoint | None = None
+) -> Path:
     """Where one evaluation is stored (a zero-shot one names where it was trained)."""
     name = f"seed{seed}.json" if trained_at is None else f"from_{trained_at.key}_seed{seed}.json"
     return out / POINTS_DIR / method / point.key / name
 
 
-def evaluate(base: Config, method: str, point: ScalePoint, seed: int, budget: ScaleBudget,
-             out: Path, device: str | torch.device = "cpu",
-             trained_at: ScalePoint | None = None) -> dict | None:
+def evaluate(
+    base: Config,
+    method: str,
+    point: ScalePoint,
+    seed: int,
+    budget: ScaleBudget,
+    out: Path,
+    device: str | torch.device = "cpu",
+    trained_at: ScalePoint | None = None,
+) -> dict | None:
     """The stored or freshly computed evaluation of one method at one point and seed.
 
     Args:
@@ -230,10 +284,16 @@ def evaluate(base: Config, method: str, point: ScalePoint, seed: int, budget: Sc
     """
     trained = method in ("mo_ppo", "mo_ppo_zero_shot")
     source = (trained_at or point) if trained else None
-    settings = {"format": RESULT_FORMAT, "method": method, "point": point.key,
-                "trained_at": source.key if source else None, "seed": seed,
-                "eval_seed": eval_seed(seed), "eval_episodes": budget.eval_episodes,
-                "train_episodes": budget.train_episodes if trained else None}
+    settings = {
+        "format": RESULT_FORMAT,
+        "method": method,
+        "point": point.key,
+        "trained_at": source.key if source else None,
+        "seed": seed,
+        "eval_seed": eval_seed(seed),
+        "eval_episodes": budget.eval_episodes,
+        "train_episodes": budget.train_episodes if trained else None,
+    }
     path = result_path(out, method, point, seed, trained_at if method == "mo_ppo_zero_shot" else None)
 
     def compute() -> dict | None:
@@ -249,12 +309,22 @@ def evaluate(base: Config, method: str, point: ScalePoint, seed: int, budget: Sc
         tic = time.perf_counter()
         stats, summary = evaluate_policy(cfg, policy, method, seed, budget.eval_episodes, device)
         users = len(stats.user_names)
-        result = {**summary, "num_users": users,
-                  "sum_rate_per_user": summary["mean_sum_rate"] / users,
-                  "qos_satisfaction": 1.0 - summary["qos_violation_rate"]}
-        log.info("%s at %s%s seed %d: %.3f bps/Hz per user, QoS %.3f (%.1f s)", method, point.key,
-                 f" (trained at {source.key})" if source else "", seed, result["sum_rate_per_user"],
-                 result["qos_satisfaction"], time.perf_counter() - tic)
+        result = {
+            **summary,
+            "num_users": users,
+            "sum_rate_per_user": summary["mean_sum_rate"] / users,
+            "qos_satisfaction": 1.0 - summary["qos_violation_rate"],
+        }
+        log.info(
+            "%s at %s%s seed %d: %.3f bps/Hz per user, QoS %.3f (%.1f s)",
+            method,
+            point.key,
+            f" (trained at {source.key})" if source else "",
+            seed,
+            result["sum_rate_per_user"],
+            result["qos_satisfaction"],
+            time.perf_counter() - tic,
+        )
         return result
 
     return cached(path, settings, compute)
@@ -264,8 +334,7 @@ ScaleCells = dict[tuple[str, ScalePoint, ScalePoint | None], Cell]
 """(method, evaluated at, trained at or None) -> the results over seeds"""
 
 
-def collect(base: Config, budget: ScaleBudget, out: Path, device: torch.device,
-            trained: bool) -> ScaleCells:
+def collect(base: Config, budget: ScaleBudget, out: Path, device: torch.device, trained: bool) -> ScaleCells:
     """Evaluate (or load) the baselines (``trained=False``) or the MO-PPO checkpoints."""
     wanted: list[tuple[str, ScalePoint, ScalePoint | None]]
     if trained:
@@ -295,11 +364,22 @@ def write_scale_csv(out: Path, cells: ScaleCells) -> None:
     rows = []
     for (method, point, source), cell in cells.items():
         for r in cell.results:
-            rows.append((method, point.num_cells, point.num_uavs, r["settings"]["seed"],
-                         r["sum_rate_per_user"], r["qos_satisfaction"],
-                         source.num_cells if source else "", source.num_uavs if source else "",
-                         r["num_users"], r["mean_sum_rate"], r["mean_reward"],
-                         r["safety_violations"]))
+            rows.append(
+                (
+                    method,
+                    point.num_cells,
+                    point.num_uavs,
+                    r["settings"]["seed"],
+                    r["sum_rate_per_user"],
+                    r["qos_satisfaction"],
+                    source.num_cells if source else "",
+                    source.num_uavs if source else "",
+                    r["num_users"],
+                    r["mean_sum_rate"],
+                    r["mean_reward"],
+                    r["safety_violations"],
+                )
+            )
     write_csv(out / CSV_NAME, CSV_COLUMNS, rows)
 
 
@@ -307,8 +387,10 @@ def plot(out: Path, cells: ScaleCells, budget: ScaleBudget) -> None:
     """``scale.png``: sum rate per user and QoS satisfaction vs size, 95% CI error bars."""
     fig, axes = plt.subplots(1, 2, figsize=FIGSIZE_IN)
     x_of = {p: i for i, p in enumerate(budget.points)}
-    for ax, key, ylabel in ((axes[0], "sum_rate_per_user", "sum rate per user [bps/Hz]"),
-                            (axes[1], "qos_satisfaction", "QoS satisfaction (share of user-slots)")):
+    for ax, key, ylabel in (
+        (axes[0], "sum_rate_per_user", "sum rate per user [bps/Hz]"),
+        (axes[1], "qos_satisfaction", "QoS satisfaction (share of user-slots)"),
+    ):
         series: dict[str, list[tuple[float, float, float]]] = {}
         for (method, point, source), cell in cells.items():
             if not cell.results or point not in x_of:
@@ -322,9 +404,17 @@ def plot(out: Path, cells: ScaleCells, budget: ScaleBudget) -> None:
             pts.sort()
             xs, ys, cis = (np.array(v) for v in zip(*pts))
             zero_shot = method == "mo_ppo_zero_shot"
-            ax.errorbar(xs + (0.08 if zero_shot else 0.0), ys, yerr=np.nan_to_num(cis),
-                        color=COLORS[method], capsize=3, label=label, ms=6 if zero_shot else 4,
-                        marker=next(markers) if zero_shot else "o", ls="none" if zero_shot else "-")
+            ax.errorbar(
+                xs + (0.08 if zero_shot else 0.0),
+                ys,
+                yerr=np.nan_to_num(cis),
+                color=COLORS[method],
+                capsize=3,
+                label=label,
+                ms=6 if zero_shot else 4,
+                marker=next(markers) if zero_shot else "o",
+                ls="none" if zero_shot else "-",
+            )
         ax.set_xticks(range(len(budget.points)), [p.label for p in budget.points])
         ax.set_xlabel(f"size: I cells ({LAYOUT} layout), M aerial RIS")
         ax.set_ylabel(ylabel)
@@ -346,8 +436,10 @@ def _entry(cells: ScaleCells, key: tuple, metric: str, digits: int) -> str:
 def findings(cells: ScaleCells, budget: ScaleBudget) -> list[Finding]:
     """What the data say: MO-PPO against the baselines at each trained size, and transfer."""
     out = []
-    compared = (("sum_rate_per_user", "sum rate per user", 3, " bps/Hz"),
-                ("mean_reward", "episode reward (eq. 12, the objective it is trained on)", 0, ""))
+    compared = (
+        ("sum_rate_per_user", "sum rate per user", 3, " bps/Hz"),
+        ("mean_reward", "episode reward (eq. 12, the objective it is trained on)", 0, ""),
+    )
     for p in budget.trained:
         mo = cells.get(("mo_ppo", p, p))
         for ref in BASELINES:
@@ -364,12 +456,19 @@ def findings(cells: ScaleCells, budget: ScaleBudget) -> list[Finding]:
         return out
     src, dst = budget.headline()
     zs, tr = cells.get(("mo_ppo_zero_shot", dst, src)), cells.get(("mo_ppo", dst, dst))
-    claim = (f"the {src.label} checkpoint keeps >= {TRANSFER_GOAL:.0%} of the sum rate per user "
-             f"of the policy trained at {dst.label}, zero-shot")
+    claim = (
+        f"the {src.label} checkpoint keeps >= {TRANSFER_GOAL:.0%} of the sum rate per user "
+        f"of the policy trained at {dst.label}, zero-shot"
+    )
     if zs and zs.results and tr and tr.results:
         r = zs.mean(metric) / tr.mean(metric)
-        out.append(Finding(claim, r >= TRANSFER_GOAL, f"{r:.1%} ({fmt(*zs.stat(metric), 3)} vs "
-                                                       f"{fmt(*tr.stat(metric), 3)} bps/Hz)"))
+        out.append(
+            Finding(
+                claim,
+                r >= TRANSFER_GOAL,
+                f"{r:.1%} ({fmt(*zs.stat(metric), 3)} vs {fmt(*tr.stat(metric), 3)} bps/Hz)",
+            )
+        )
     else:
         out.append(Finding(claim, None, "not run"))
     return out
@@ -381,29 +480,54 @@ def transfer_section(cells: ScaleCells, budget: ScaleBudget) -> list[str]:
     if budget.headline() is None:
         return ["## Zero-shot transfer", "", "Not measured: the budget trains fewer than two sizes."]
     src, dst = budget.headline()
-    lines = [f"## Zero-shot transfer: trained at {src.label}, evaluated at {dst.label}", "",
-             f"| policy at {dst.label} | sum rate per user [bps/Hz] | QoS satisfaction | "
-             "episode reward | safety violations / episode |", "|---|---|---|---|---|"]
-    metrics = (("sum_rate_per_user", 3), ("qos_satisfaction", 3), ("mean_reward", 0),
-               ("safety_violations", 1))
-    for label, key in ((f"MO-PPO trained at {dst.label}", ("mo_ppo", dst, dst)),
-                       (f"MO-PPO trained at {src.label}, zero-shot", ("mo_ppo_zero_shot", dst, src)),
-                       *((SCALE_METHODS[b], (b, dst, None)) for b in BASELINES)):
-        lines.append(f"| {label} | " + " | ".join(_entry(cells, key, m, d) for m, d in metrics)
-                     + " |")
-    lines += ["", "Every trained checkpoint at every trained size (sum rate per user, bps/Hz; the "
-                  "diagonal is the policy trained there):", "",
-              "| trained at \\ evaluated at | " + " | ".join(p.label for p in budget.trained) + " |",
-              "|---" * (len(budget.trained) + 1) + "|"]
+    lines = [
+        f"## Zero-shot transfer: trained at {src.label}, evaluated at {dst.label}",
+        "",
+        f"| policy at {dst.label} | sum rate per user [bps/Hz] | QoS satisfaction | "
+        "episode reward | safety violations / episode |",
+        "|---|---|---|---|---|",
+    ]
+    metrics = (
+        ("sum_rate_per_user", 3),
+        ("qos_satisfaction", 3),
+        ("mean_reward", 0),
+        ("safety_violations", 1),
+    )
+    for label, key in (
+        (f"MO-PPO trained at {dst.label}", ("mo_ppo", dst, dst)),
+        (f"MO-PPO trained at {src.label}, zero-shot", ("mo_ppo_zero_shot", dst, src)),
+        *((SCALE_METHODS[b], (b, dst, None)) for b in BASELINES),
+    ):
+        lines.append(f"| {label} | " + " | ".join(_entry(cells, key, m, d) for m, d in metrics) + " |")
+    lines += [
+        "",
+        "Every trained checkpoint at every trained size (sum rate per user, bps/Hz; the "
+        "diagonal is the policy trained there):",
+        "",
+        "| trained at \\ evaluated at | " + " | ".join(p.label for p in budget.trained) + " |",
+        "|---" * (len(budget.trained) + 1) + "|",
+    ]
     for a in budget.trained:
-        lines.append(f"| {a.label} | " + " | ".join(
-            _entry(cells, ("mo_ppo", b, b) if a == b else ("mo_ppo_zero_shot", b, a),
-                   "sum_rate_per_user", 3) for b in budget.trained) + " |")
+        lines.append(
+            f"| {a.label} | "
+            + " | ".join(
+                _entry(
+                    cells, ("mo_ppo", b, b) if a == b else ("mo_ppo_zero_shot", b, a), "sum_rate_per_user", 3
+                )
+                for b in budget.trained
+            )
+            + " |"
+        )
     return lines
 
 
-def summary_markdown(cells: ScaleCells, budget: ScaleBudget, found: list[Finding],
-                     training: dict[ScalePoint, list[dict]], info: dict) -> str:
+def summary_markdown(
+    cells: ScaleCells,
+    budget: ScaleBudget,
+    found: list[Finding],
+    training: dict[ScalePoint, list[dict]],
+    info: dict,
+) -> str:
     """The text of ``scale.md``."""
     cols = list(budget.points)
     head = "| method | " + " | ".join(p.label for p in cols) + " |"
@@ -414,15 +538,18 @@ def summary_markdown(cells: ScaleCells, budget: ScaleBudget, found: list[Finding
         f"Run: {info['finished']}, {info['wall_s'] / 60:.1f} min in this call ({info['trained']} "
         f"training runs trained now, {info['skipped']} found finished, {info['failed']} failed). "
         f"Layout `{LAYOUT}`, per-entity agents, the paper's config otherwise; MO-PPO: "
-        f"{budget.train_episodes} training episodes per run.", "",
+        f"{budget.train_episodes} training episodes per run.",
+        "",
         f"Every entry: mean ± 95% CI over {budget.seeds} seeds (Student t); each seed: the mean of "
         f"{budget.eval_episodes} evaluation episodes (deterministic actions for MO-PPO; the same "
-        "evaluation fading for every method of a seed).", "",
+        "evaluation fading for every method of a seed).",
+        "",
     ]
-    for metric, title, digits in (("sum_rate_per_user", "Sum rate per user [bps/Hz]", 3),
-                                  ("qos_satisfaction", "QoS satisfaction (share of user-slots "
-                                   "with R_u > R_u^min)", 3),
-                                  ("mean_reward", "Episode reward (eq. 12 summed over T slots)", 0)):
+    for metric, title, digits in (
+        ("sum_rate_per_user", "Sum rate per user [bps/Hz]", 3),
+        ("qos_satisfaction", "QoS satisfaction (share of user-slots with R_u > R_u^min)", 3),
+        ("mean_reward", "Episode reward (eq. 12 summed over T slots)", 0),
+    ):
         lines += [f"## {title}", "", head, rule]
         for m in ("mo_ppo", *BASELINES):
             keys = [(m, p, p if m == "mo_ppo" else None) for p in cols]
@@ -430,14 +557,24 @@ def summary_markdown(cells: ScaleCells, budget: ScaleBudget, found: list[Finding
             lines.append(f"| {SCALE_METHODS[m]} | " + " | ".join(entries) + " |")
         for a, b in budget.transfers():
             if b in cols:
-                lines.append(f"| {SCALE_METHODS['mo_ppo_zero_shot']}, trained at {a.label} | "
-                             + " | ".join(_entry(cells, ("mo_ppo_zero_shot", b, a), metric, digits)
-                                          if p == b else "" for p in cols) + " |")
+                lines.append(
+                    f"| {SCALE_METHODS['mo_ppo_zero_shot']}, trained at {a.label} | "
+                    + " | ".join(
+                        _entry(cells, ("mo_ppo_zero_shot", b, a), metric, digits) if p == b else ""
+                        for p in cols
+                    )
+                    + " |"
+                )
         lines.append("")
     lines += transfer_section(cells, budget)
-    lines += ["", "## Training", "",
-              "| size | users | runs | wall time per run [min] | env-steps/s | training reward, "
-              "first / last tenth |", "|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "## Training",
+        "",
+        "| size | users | runs | wall time per run [min] | env-steps/s | training reward, "
+        "first / last tenth |",
+        "|---|---|---|---|---|---|",
+    ]
     for p in budget.trained:
         runs = training.get(p, [])
         c = cells.get(("mo_ppo", p, p))
@@ -449,8 +586,10 @@ def summary_markdown(cells: ScaleCells, budget: ScaleBudget, found: list[Finding
         sps = np.mean([r["train_env_steps_per_s"] for r in runs])
         first = np.mean([r["reward_first_tenth"] for r in runs])
         last = np.mean([r["reward_last_tenth"] for r in runs])
-        lines.append(f"| {p.label} | {users} | {len(runs)} | {fmt(float(np.mean(wall)), ci95_t(wall), 1)} "
-                     f"| {sps:,.0f} | {first:,.0f} / {last:,.0f} |")
+        lines.append(
+            f"| {p.label} | {users} | {len(runs)} | {fmt(float(np.mean(wall)), ci95_t(wall), 1)} "
+            f"| {sps:,.0f} | {first:,.0f} / {last:,.0f} |"
+        )
     lines += ["", "## Findings", ""]
     mark = {True: "holds", False: "does not hold", None: "not measured"}
     lines += [f"- **{mark[f.holds]}**: {f.claim} — {f.detail}" for f in found]
@@ -473,8 +612,14 @@ def training_summaries(out: Path, budget: ScaleBudget) -> dict[ScalePoint, list[
     return found
 
 
-def reproduce_scale(out: str | Path, budget: ScaleBudget, base: Config, device: torch.device,
-                    backend: str = "local", workers: int | None = None) -> Report:
+def reproduce_scale(
+    out: str | Path,
+    budget: ScaleBudget,
+    base: Config,
+    device: torch.device,
+    backend: str = "local",
+    workers: int | None = None,
+) -> Report:
     """Run (or resume) the scale-out study into ``out`` and write its files.
 
     Order of work, each step resumable: the baselines at every point and seed; every MO-PPO
@@ -499,6 +644,7 @@ def reproduce_scale(out: str | Path, budget: ScaleBudget, base: Config, device: 
     plot(out, cells, budget)
     found = findings(cells, budget)
     info, failed = run_info(results, tic)
-    atomic_write_text(out / SUMMARY_NAME, summary_markdown(cells, budget, found,
-                                                           training_summaries(out, budget), info))
+    atomic_write_text(
+        out / SUMMARY_NAME, summary_markdown(cells, budget, found, training_summaries(out, budget), info)
+    )
     return Report(out, found, failed, info["wall_s"])

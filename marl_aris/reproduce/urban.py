@@ -50,8 +50,12 @@ from marl_aris.reproduce.paper import Report  # noqa: E402
 from marl_aris.reproduce.tables import Finding  # noqa: E402
 from marl_aris.scenario.city import CITIES, draw_city, footprint_distance  # noqa: E402
 
-S_CURVES = {"suburban": (4.88, 0.43), "urban": (9.61, 0.16), "dense_urban": (12.08, 0.11),
-            "highrise_urban": (27.23, 0.08)}
+S_CURVES = {
+    "suburban": (4.88, 0.43),
+    "urban": (9.61, 0.16),
+    "dense_urban": (12.08, 0.11),
+    "highrise_urban": (27.23, 0.08),
+}
 """environment -> (a, b) of the Al-Hourani et al. (2014) LoS S-curve"""
 BIN_DEG = 5.0
 """width of the elevation bins, degrees"""
@@ -147,16 +151,25 @@ def city_links(env: str, budget: UrbanBudget, city: int) -> tuple[np.ndarray, np
     offset = rng.uniform(0.0, BIN_DEG, size=G)
     theta = edges[:-1][None, :] + offset[:, None]  # [G, bins], one elevation per bin
     reach = height[:, None] / np.tan(np.radians(theta))
-    uav = np.stack([ground[:, None, 0] + reach * np.cos(phi)[:, None],
-                    ground[:, None, 1] + reach * np.sin(phi)[:, None],
-                    np.broadcast_to(height[:, None], reach.shape)], -1)  # [G, bins, 3]
+    uav = np.stack(
+        [
+            ground[:, None, 0] + reach * np.cos(phi)[:, None],
+            ground[:, None, 1] + reach * np.sin(phi)[:, None],
+            np.broadcast_to(height[:, None], reach.shape),
+        ],
+        -1,
+    )  # [G, bins, 3]
     p0 = torch.as_tensor(np.concatenate([ground, np.zeros((G, 1))], -1), dtype=torch.float64)
     p0 = p0[:, None, :].expand(G, theta.shape[1], 3).reshape(-1, 3)
     p1 = torch.as_tensor(uav, dtype=torch.float64).reshape(-1, 3)
     boxes = boxes_from_buildings(torch.as_tensor(buildings, dtype=torch.float64))[None]
     step = max(CHUNK_TESTS // len(buildings), 1)
-    blocked = torch.cat([segments_blocked(p0[None, s:s + step], p1[None, s:s + step], boxes)[0]
-                         for s in range(0, len(p0), step)])
+    blocked = torch.cat(
+        [
+            segments_blocked(p0[None, s : s + step], p1[None, s : s + step], boxes)[0]
+            for s in range(0, len(p0), step)
+        ]
+    )
     return (~blocked).numpy().reshape(theta.shape), theta
 
 
@@ -167,8 +180,14 @@ def measure(budget: UrbanBudget) -> list[dict]:
     for env in S_CURVES:
         los = np.concatenate([city_links(env, budget, c)[0] for c in range(budget.cities)])
         for b in range(len(edges) - 1):
-            rows.append({"environment": env, "elevation_deg": (edges[b] + edges[b + 1]) / 2,
-                         "los_fraction": float(los[:, b].mean()), "links": int(los.shape[0])})
+            rows.append(
+                {
+                    "environment": env,
+                    "elevation_deg": (edges[b] + edges[b + 1]) / 2,
+                    "los_fraction": float(los[:, b].mean()),
+                    "links": int(los.shape[0]),
+                }
+            )
     return rows
 
 
@@ -177,8 +196,7 @@ def curves(rows: list[dict]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     out = {}
     for env in S_CURVES:
         mine = [r for r in rows if r["environment"] == env]
-        out[env] = (np.array([r["elevation_deg"] for r in mine]),
-                    np.array([r["los_fraction"] for r in mine]))
+        out[env] = (np.array([r["elevation_deg"] for r in mine]), np.array([r["los_fraction"] for r in mine]))
     return out
 
 
@@ -201,33 +219,48 @@ def checks(rows: list[dict]) -> list[Finding]:
     found = []
     for env, (_, frac) in cur.items():
         drops = np.flatnonzero(np.diff(frac) < 0)
-        found.append(Finding(f"{env}: the LoS fraction rises with elevation", not len(drops),
-                             f"{frac[0]:.3f} at {ELEVATION_RANGE_DEG[0] + BIN_DEG / 2:g} deg to "
-                             f"{frac[-1]:.3f} at {ELEVATION_RANGE_DEG[1] - BIN_DEG / 2:g} deg"
-                             + (f"; drops after bins {drops.tolist()}" if len(drops) else "")))
+        found.append(
+            Finding(
+                f"{env}: the LoS fraction rises with elevation",
+                not len(drops),
+                f"{frac[0]:.3f} at {ELEVATION_RANGE_DEG[0] + BIN_DEG / 2:g} deg to "
+                f"{frac[-1]:.3f} at {ELEVATION_RANGE_DEG[1] - BIN_DEG / 2:g} deg"
+                + (f"; drops after bins {drops.tolist()}" if len(drops) else ""),
+            )
+        )
     envs = list(S_CURVES)
     stack = np.stack([cur[e][1] for e in envs])  # [4, bins]
     bad = np.flatnonzero((np.diff(stack, axis=0) > 0).any(0))
     theta = cur[envs[0]][0]
-    found.append(Finding("the LoS fraction falls from suburban to high-rise at every angle",
-                         not len(bad),
-                         "at every bin" if not len(bad) else
-                         "not at " + ", ".join(f"{t:g} deg" for t in theta[bad])))
+    found.append(
+        Finding(
+            "the LoS fraction falls from suburban to high-rise at every angle",
+            not len(bad),
+            "at every bin" if not len(bad) else "not at " + ", ".join(f"{t:g} deg" for t in theta[bad]),
+        )
+    )
     for env, (d, t) in largest_differences(rows).items():
-        found.append(Finding(f"{env}: largest difference from the Al-Hourani S-curve, "
-                             f"{COMPARE_RANGE_DEG[0]:g}-{COMPARE_RANGE_DEG[1]:g} deg", None,
-                             f"{d:+.3f} at {t:g} deg (measured - curve)"))
+        found.append(
+            Finding(
+                f"{env}: largest difference from the Al-Hourani S-curve, "
+                f"{COMPARE_RANGE_DEG[0]:g}-{COMPARE_RANGE_DEG[1]:g} deg",
+                None,
+                f"{d:+.3f} at {t:g} deg (measured - curve)",
+            )
+        )
     return found
 
 
 def write_csv(out: Path, rows: list[dict]) -> None:
     buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=["environment", "elevation_deg", "los_fraction", "links"],
-                       lineterminator="\n")
+    w = csv.DictWriter(
+        buf, fieldnames=["environment", "elevation_deg", "los_fraction", "links"], lineterminator="\n"
+    )
     w.writeheader()
     for r in rows:
-        w.writerow({**r, "elevation_deg": f"{r['elevation_deg']:g}",
-                    "los_fraction": f"{r['los_fraction']:.4f}"})
+        w.writerow(
+            {**r, "elevation_deg": f"{r['elevation_deg']:g}", "los_fraction": f"{r['los_fraction']:.4f}"}
+        )
     atomic_write_text(out / CSV_NAME, buf.getvalue())
 
 
@@ -237,8 +270,15 @@ def plot(out: Path, rows: list[dict]) -> None:
     for k, (env, (theta, frac)) in enumerate(curves(rows).items()):
         color = f"C{k}"
         ax.plot(fine, s_curve(env, fine), color=color, lw=1.2, ls="--")
-        ax.plot(theta, frac, color=color, marker="o", ms=3.5, lw=1.2,
-                label=f"{env} (a, b = {S_CURVES[env][0]:g}, {S_CURVES[env][1]:g})")
+        ax.plot(
+            theta,
+            frac,
+            color=color,
+            marker="o",
+            ms=3.5,
+            lw=1.2,
+            label=f"{env} (a, b = {S_CURVES[env][0]:g}, {S_CURVES[env][1]:g})",
+        )
     ax.set_xlabel("elevation angle (deg)")
     ax.set_ylabel("LoS probability")
     ax.set_title("drawn ITU-R P.1410 cities (solid) vs Al-Hourani 2014 S-curves (dashed)")
@@ -251,32 +291,46 @@ def plot(out: Path, rows: list[dict]) -> None:
     plt.close(fig)
 
 
-def summary_markdown(rows: list[dict], budget: UrbanBudget, found: list[Finding],
-                     wall_s: float) -> str:
+def summary_markdown(rows: list[dict], budget: UrbanBudget, found: list[Finding], wall_s: float) -> str:
     cur = curves(rows)
     envs = list(S_CURVES)
     links = {e: next(r["links"] for r in rows if r["environment"] == e) for e in envs}
-    lines = [f"# LoS probability in drawn cities ({budget.name} budget)", "",
-             "`marl-aris reproduce urban" + (" --quick" if budget.name == "quick" else "") + "`: "
-             f"{budget.cities} cities per environment, {budget.ground_points} street-level ground "
-             f"points per city, one link per point in each {BIN_DEG:g} deg bin; UAV altitudes "
-             f"uniform in [{UAV_HEIGHTS_M[0]:g}, {UAV_HEIGHTS_M[1]:g}] m; {wall_s:.0f} s. "
-             "Measured LoS fraction (Al-Hourani S-curve in brackets):", "",
-             "| elevation (deg) | " + " | ".join(envs) + " |",
-             "|---|" + "---|" * len(envs)]
+    lines = [
+        f"# LoS probability in drawn cities ({budget.name} budget)",
+        "",
+        "`marl-aris reproduce urban" + (" --quick" if budget.name == "quick" else "") + "`: "
+        f"{budget.cities} cities per environment, {budget.ground_points} street-level ground "
+        f"points per city, one link per point in each {BIN_DEG:g} deg bin; UAV altitudes "
+        f"uniform in [{UAV_HEIGHTS_M[0]:g}, {UAV_HEIGHTS_M[1]:g}] m; {wall_s:.0f} s. "
+        "Measured LoS fraction (Al-Hourani S-curve in brackets):",
+        "",
+        "| elevation (deg) | " + " | ".join(envs) + " |",
+        "|---|" + "---|" * len(envs),
+    ]
     theta = cur[envs[0]][0]
     for b, t in enumerate(theta):
         cells = [f"{cur[e][1][b]:.3f} ({s_curve(e, t):.3f})" for e in envs]
         lines.append(f"| {t:g} | " + " | ".join(cells) + " |")
-    lines += ["", "Links per bin: " + ", ".join(f"{e} {links[e]}" for e in envs) + ".", "",
-              "| check | holds | detail |", "|---|---|---|"]
+    lines += [
+        "",
+        "Links per bin: " + ", ".join(f"{e} {links[e]}" for e in envs) + ".",
+        "",
+        "| check | holds | detail |",
+        "|---|---|---|",
+    ]
     mark = {True: "yes", False: "**no**", None: "-"}
     lines += [f"| {f.claim} | {mark[f.holds]} | {f.detail} |" for f in found]
     return "\n".join(lines) + "\n"
 
 
-def reproduce_urban(out: str | Path, budget: UrbanBudget, base: Config, device: torch.device,
-                    backend: str = "local", workers: int | None = None) -> Report:
+def reproduce_urban(
+    out: str | Path,
+    budget: UrbanBudget,
+    base: Config,
+    device: torch.device,
+    backend: str = "local",
+    workers: int | None = None,
+) -> Report:
     """Measure the LoS probability of every environment and write the files (module docstring).
 
     ``base``, ``device``, ``backend`` and ``workers`` are the reproduce targets' common

@@ -44,8 +44,16 @@ def build_layout(cfg: ScenarioConfig, rng: np.random.Generator | None = None) ->
     layout = builder(cfg, rng)
     if cfg.city != "none" or cfg.buildings is not None:  # drawn after every other position
         sites = np.concatenate([layout.user_xy, layout.bs_xy], 0)
-        buildings = city_buildings(cfg.city, cfg.buildings, layout.area_m, rng, sites,
-                                   layout.uav_start_xy, cfg.uav_height_m, cfg.forbidden_radius_m)
+        buildings = city_buildings(
+            cfg.city,
+            cfg.buildings,
+            layout.area_m,
+            rng,
+            sites,
+            layout.uav_start_xy,
+            cfg.uav_height_m,
+            cfg.forbidden_radius_m,
+        )
         layout = dataclasses.replace(layout, buildings=buildings)
     layout.check(cfg.uav_separation_m)
     return layout

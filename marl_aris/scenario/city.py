@@ -109,8 +109,13 @@ def footprint_distance(buildings: np.ndarray, xy: np.ndarray) -> np.ndarray:
     return np.sqrt(np.square(gap).sum(-1))
 
 
-def conflicts(buildings: np.ndarray, sites_xy: np.ndarray, uav_xy: np.ndarray,
-              uav_height_m: float, forbidden_radius_m: float) -> np.ndarray:
+def conflicts(
+    buildings: np.ndarray,
+    sites_xy: np.ndarray,
+    uav_xy: np.ndarray,
+    uav_height_m: float,
+    forbidden_radius_m: float,
+) -> np.ndarray:
     """``[B]`` bool: buildings that stand on a site (a user or BS ``sites_xy [P, 2]`` on or inside
     the footprint) or that rise to the UAV altitude within ``forbidden_radius_m`` of a UAV
     start ``uav_xy [M, 2]``."""
@@ -130,22 +135,30 @@ def given_buildings(value: list[list[float]]) -> np.ndarray:
     return np.asarray(value, dtype=float).reshape(-1, BUILDING_FIELDS)
 
 
-def city_buildings(city: str, given: list[list[float]] | None, area_m: float,
-                   rng: np.random.Generator, sites_xy: np.ndarray, uav_xy: np.ndarray,
-                   uav_height_m: float, forbidden_radius_m: float) -> np.ndarray:
+def city_buildings(
+    city: str,
+    given: list[list[float]] | None,
+    area_m: float,
+    rng: np.random.Generator,
+    sites_xy: np.ndarray,
+    uav_xy: np.ndarray,
+    uav_height_m: float,
+    forbidden_radius_m: float,
+) -> np.ndarray:
     """The buildings of a layout: ``given`` when set, else a city of environment ``city`` drawn
     over the area without the buildings that :func:`conflicts` names; ``[0, 5]`` for ``none``."""
     if given is not None:
         out = given_buildings(given)
         if len(out) > MAX_BUILDINGS:
-            raise ConfigError(f"scenario.buildings: {len(out):,} buildings, more than "
-                              f"{MAX_BUILDINGS:,}")
+            raise ConfigError(f"scenario.buildings: {len(out):,} buildings, more than {MAX_BUILDINGS:,}")
         return out
     if city == "none":
         return np.zeros((0, BUILDING_FIELDS))
     if grid_count(CITIES[city], area_m) > MAX_BUILDINGS:
-        raise ConfigError(f"scenario.city {city!r} over a {area_m:g} m area holds up to "
-                          f"{grid_count(CITIES[city], area_m):,} buildings, more than "
-                          f"{MAX_BUILDINGS:,}; use a smaller area")
+        raise ConfigError(
+            f"scenario.city {city!r} over a {area_m:g} m area holds up to "
+            f"{grid_count(CITIES[city], area_m):,} buildings, more than "
+            f"{MAX_BUILDINGS:,}; use a smaller area"
+        )
     drawn = draw_city(CITIES[city], area_m, rng)
     return drawn[~conflicts(drawn, sites_xy, uav_xy, uav_height_m, forbidden_radius_m)]

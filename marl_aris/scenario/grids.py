@@ -102,4 +102,3 @@ def line_layout(cfg: ScenarioConfig, rng: np.random.Generator) -> Layout:
 def hex_layout(cfg: ScenarioConfig, rng: np.random.Generator) -> Layout:
     """I cells on a hexagonal lattice, adjacent cells paired into CoMP clusters."""
     return _grid_layout(cfg, rng, hex_sites(cfg.num_cells, cfg.isd_m))
-

@@ -88,9 +88,7 @@ class Layout:
     @cached_property
     def user_names(self) -> list[str]:
         """``c0..c<I-1>, f0..f<F-1>``."""
-        return [f"c{i}" for i in range(self.num_cells)] + [
-            f"f{f}" for f in range(self.num_edge_users)
-        ]
+        return [f"c{i}" for i in range(self.num_cells)] + [f"f{f}" for f in range(self.num_edge_users)]
 
     @cached_property
     def membership(self) -> np.ndarray:
@@ -177,16 +175,21 @@ class Layout:
         sites = np.concatenate([self.user_xy, self.bs_xy])
         names = ["user " + n for n in self.user_names] + [f"BS {i}" for i in range(self.num_cells)]
         on_site = conflicts(self.buildings, sites, np.zeros((0, 2)), self.uav_height_m, 0.0)
-        near_start = conflicts(self.buildings, np.zeros((0, 2)), self.uav_start_xy,
-                               self.uav_height_m, self.forbidden_radius_m)
+        near_start = conflicts(
+            self.buildings, np.zeros((0, 2)), self.uav_start_xy, self.uav_height_m, self.forbidden_radius_m
+        )
         for b in np.flatnonzero(on_site | near_start)[:1]:  # name the first offender
             row = self.buildings[b]
             if on_site[b]:
                 j = int(np.argmin(footprint_distance(row[None], sites)[0]))
-                raise ConfigError(f"scenario.buildings[{b}] = {_fmt(row)} stands on {names[j]} at "
-                                  f"{_fmt(sites[j])}: users and BSs stand in the streets")
-            raise ConfigError(f"scenario.buildings[{b}] = {_fmt(row)} rises to the UAV altitude "
-                              f"within d_min = {self.forbidden_radius_m:g} m of a UAV start")
+                raise ConfigError(
+                    f"scenario.buildings[{b}] = {_fmt(row)} stands on {names[j]} at "
+                    f"{_fmt(sites[j])}: users and BSs stand in the streets"
+                )
+            raise ConfigError(
+                f"scenario.buildings[{b}] = {_fmt(row)} rises to the UAV altitude "
+                f"within d_min = {self.forbidden_radius_m:g} m of a UAV start"
+            )
 
 
 def check_clusters(clusters, num_cells: int) -> None:
@@ -198,9 +201,7 @@ def check_clusters(clusters, num_cells: int) -> None:
             raise ConfigError(f"scenario.clusters[{f}] is empty: a cluster needs >= 1 BS")
         for i in members:
             if not 0 <= i < num_cells:
-                raise ConfigError(
-                    f"scenario.clusters[{f}] names BS {i}; BS indices are 0..{num_cells - 1}"
-                )
+                raise ConfigError(f"scenario.clusters[{f}] names BS {i}; BS indices are 0..{num_cells - 1}")
             if i in seen:
                 raise ConfigError(
                     f"scenario.clusters: BS {i} is in clusters {seen[i]} and {f}; a BS serves "

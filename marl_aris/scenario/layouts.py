@@ -83,22 +83,34 @@ def draw_users_and_obstacles(
 
     center = given_positions(cfg, "center_users", len(bs_xy))
     if center is None:
-        center = np.stack([
-            rejection_sample(rng, lambda c=c: uniform_in_disk(rng, c, r), in_area,
-                             f"centre user {i}")
-            for i, c in enumerate(bs_xy)
-        ]) if len(bs_xy) else np.zeros((0, 2))
+        center = (
+            np.stack(
+                [
+                    rejection_sample(rng, lambda c=c: uniform_in_disk(rng, c, r), in_area, f"centre user {i}")
+                    for i, c in enumerate(bs_xy)
+                ]
+            )
+            if len(bs_xy)
+            else np.zeros((0, 2))
+        )
     edge = given_positions(cfg, "edge_users", num_edge)
     if edge is None:
+
         def draw_edge(f: int) -> np.ndarray:
             if edge_near is None:
                 return rng.uniform(-half, half, size=2)
             return uniform_in_disk(rng, edge_near(f), r)
 
-        edge = np.stack([
-            rejection_sample(rng, lambda f=f: draw_edge(f), outside_cells, f"edge user {f}")
-            for f in range(num_edge)
-        ]) if num_edge else np.zeros((0, 2))
+        edge = (
+            np.stack(
+                [
+                    rejection_sample(rng, lambda f=f: draw_edge(f), outside_cells, f"edge user {f}")
+                    for f in range(num_edge)
+                ]
+            )
+            if num_edge
+            else np.zeros((0, 2))
+        )
     obstacles = given_positions(cfg, "obstacles", None)
     if obstacles is None:
         d_min = cfg.forbidden_radius_m
@@ -106,11 +118,18 @@ def draw_users_and_obstacles(
         def clear_of_uavs(p: np.ndarray) -> bool:
             return bool(np.all(np.linalg.norm(uav_xy - p, axis=1) >= d_min))
 
-        obstacles = np.stack([
-            rejection_sample(rng, lambda: rng.uniform(-half, half, size=2), clear_of_uavs,
-                             f"obstacle {o}")
-            for o in range(cfg.num_obstacles)
-        ]) if cfg.num_obstacles else np.zeros((0, 2))
+        obstacles = (
+            np.stack(
+                [
+                    rejection_sample(
+                        rng, lambda: rng.uniform(-half, half, size=2), clear_of_uavs, f"obstacle {o}"
+                    )
+                    for o in range(cfg.num_obstacles)
+                ]
+            )
+            if cfg.num_obstacles
+            else np.zeros((0, 2))
+        )
     return center, edge, obstacles
 
 
@@ -153,15 +172,17 @@ def paper_layout(cfg: ScenarioConfig, rng: np.random.Generator) -> Layout:
     uav_xy = given_positions(cfg, "uav_start", 1)
     uav_xy = PAPER_UAV_START_XY.copy() if uav_xy is None else uav_xy
     clusters = cfg.clusters if cfg.clusters is not None else [[0, 1]]
-    center, edge, obstacles = draw_users_and_obstacles(cfg, rng, cfg.area_m, bs_xy, uav_xy,
-                                                       len(clusters))
+    center, edge, obstacles = draw_users_and_obstacles(cfg, rng, cfg.area_m, bs_xy, uav_xy, len(clusters))
     return make_layout(cfg, cfg.area_m, bs_xy, center, edge, clusters, obstacles, uav_xy)
 
 
 def explicit_layout(cfg: ScenarioConfig, rng: np.random.Generator) -> Layout:
     """Every position from the config; clusters default to BS pairs (0, 1), (2, 3), ..."""
-    missing = [k for k in ("bs_positions", "center_users", "edge_users", "obstacles", "uav_start")
-               if getattr(cfg, k) is None]
+    missing = [
+        k
+        for k in ("bs_positions", "center_users", "edge_users", "obstacles", "uav_start")
+        if getattr(cfg, k) is None
+    ]
     if missing:
         raise ConfigError(
             "scenario.layout 'explicit' needs every position list; missing: "
@@ -176,8 +197,7 @@ def explicit_layout(cfg: ScenarioConfig, rng: np.random.Generator) -> Layout:
         )
     if len(uav_xy) != cfg.num_uavs:
         raise ConfigError(
-            f"scenario.num_uavs = {cfg.num_uavs} does not match scenario.uav_start "
-            f"({len(uav_xy)} positions)"
+            f"scenario.num_uavs = {cfg.num_uavs} does not match scenario.uav_start ({len(uav_xy)} positions)"
         )
     edge = given_positions(cfg, "edge_users", None)
     if cfg.clusters is not None:

@@ -89,8 +89,10 @@ class NoiseStream:
                 return
         else:
             if env_ids is not None and len(env_ids) != self.num_envs:
-                raise ValueError("a batch noise stream is seeded for all environments at once; "
-                                 "use per_env=True to seed environments separately")
+                raise ValueError(
+                    "a batch noise stream is seeded for all environments at once; "
+                    "use per_env=True to seed environments separately"
+                )
             if not isinstance(seed, int):
                 raise ValueError("a batch noise stream takes a single int seed")
             self.generators[0].manual_seed(int(seed))
@@ -116,7 +118,8 @@ class NoiseStream:
         normal = torch.empty(self.num_envs, self.width, dtype=self.dtype, device=self.device)
         uniform = (
             torch.empty(self.num_envs, self.uniform_width, dtype=self.real_dtype, device=self.device)
-            if self.uniform_width else None
+            if self.uniform_width
+            else None
         )
         if self.per_env:
             for j in range(self.num_envs):

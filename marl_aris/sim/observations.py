@@ -31,15 +31,15 @@ LOCAL_SCALE_M = 75.0
 """metres per unit of the local (per-entity) offsets: half the paper's 150 m area"""
 
 
-def joint_state_dim(num_uavs: int, num_obstacles: int, num_cells: int, num_users: int,
-                    moving_users: bool = False) -> int:
+def joint_state_dim(
+    num_uavs: int, num_obstacles: int, num_cells: int, num_users: int, moving_users: bool = False
+) -> int:
     """2M + M*O + I + U (paper: 2 + O + I + sum C_i + F = 9), + 2U with moving users."""
     users = num_users * (3 if moving_users else 1)
     return 2 * num_uavs + num_uavs * num_obstacles + num_cells + users
 
 
-def joint_state(sim, rates: torch.Tensor | None = None,
-                lam: torch.Tensor | None = None) -> torch.Tensor:
+def joint_state(sim, rates: torch.Tensor | None = None, lam: torch.Tensor | None = None) -> torch.Tensor:
     """The paper's state for every environment, ``[N, 2M + M*O + I + U]`` float.
 
     Layout of one row: ``x_0/(L/2), y_0/(L/2), ..., x_{M-1}/(L/2), y_{M-1}/(L/2)``, then
@@ -120,8 +120,9 @@ def _nearest(origin: torch.Tensor, points: torch.Tensor, k: int, exclude_self: b
     return off * present.unsqueeze(-1), idx, present
 
 
-def uav_observations(sim, sizes: LocalSizes, rates: torch.Tensor | None = None,
-                     lam: torch.Tensor | None = None) -> torch.Tensor:
+def uav_observations(
+    sim, sizes: LocalSizes, rates: torch.Tensor | None = None, lam: torch.Tensor | None = None
+) -> torch.Tensor:
     """Local observation of every UAV agent, ``[N, M, sizes.uav_dim]`` float.
 
     Per UAV m, in order:
@@ -148,8 +149,9 @@ def uav_observations(sim, sizes: LocalSizes, rates: torch.Tensor | None = None,
     rates = sim.rates if rates is None else rates
     rate = torch.gather(rates.unsqueeze(1).expand(N, M, -1), 2, idx) * present
     is_edge = (idx >= sim.I) * present
-    parts += [_flat(torch.cat([off / s, rate.unsqueeze(-1), is_edge.unsqueeze(-1),
-                               present.unsqueeze(-1)], -1))]
+    parts += [
+        _flat(torch.cat([off / s, rate.unsqueeze(-1), is_edge.unsqueeze(-1), present.unsqueeze(-1)], -1))
+    ]
 
     off, idx, present = _nearest(pos, sim.bs_xy, sizes.bs)
     lam = sim.lam if lam is None else lam
@@ -161,8 +163,9 @@ def uav_observations(sim, sizes: LocalSizes, rates: torch.Tensor | None = None,
     return torch.cat(parts, -1)
 
 
-def power_observations(sim, sizes: LocalSizes, rates: torch.Tensor | None = None,
-                       lam: torch.Tensor | None = None) -> torch.Tensor:
+def power_observations(
+    sim, sizes: LocalSizes, rates: torch.Tensor | None = None, lam: torch.Tensor | None = None
+) -> torch.Tensor:
     """Local observation of every power agent (one per clustered BS), ``[N, P, power_dim]``.
 
     Per clustered BS i (cluster f), in order: own lambda_i, the mean lambda of the other BSs of

@@ -206,24 +206,29 @@ class BatchedSimulator:
         self.member_mask = torch.as_tensor(mask, device=dev)
         self.edge_user = torch.arange(self.I, self.U, device=dev)
         # served[i, u]: BS i serves user u (its centre user and the edge user of its cluster)
-        self.served = torch.cat([torch.eye(self.I, dtype=torch.bool, device=dev),
-                                 self.membership.T.bool()], 1)  # [I, U]
+        self.served = torch.cat(
+            [torch.eye(self.I, dtype=torch.bool, device=dev), self.membership.T.bool()], 1
+        )  # [I, U]
         self.rate_min = torch.tensor(
             [sy.rate_min_center_bps_hz] * self.I + [sy.rate_min_edge_bps_hz] * self.F,
-            dtype=self.dtype, device=dev,
+            dtype=self.dtype,
+            device=dev,
         )
         self._weights = cluster_weights(self.membership, self.dtype)
         operand_bytes = (self.I + self.U) * self.M * self.K * self.cdtype.itemsize
         self._ris_chunk = max(RIS_CHUNK_BYTES // operand_bytes, 1)
         """environments per chunk of the RIS sum (:data:`RIS_CHUNK_BYTES`)"""
         self.lambda_search = LambdaSearch(
-            self.membership, self.rate_min, cfg.baseline.lam_grid_step, self.inv_rho,
+            self.membership,
+            self.rate_min,
+            cfg.baseline.lam_grid_step,
+            self.inv_rho,
             sy.enforce_sic,
         )
         self._alpha_direct = torch.as_tensor(self._direct_exponents(), dtype=self.dtype, device=dev)
         blocked = np.zeros((self.I, self.U), dtype=bool)
         if ch.edge_direct_blocked:
-            blocked[:, self.I:] = True
+            blocked[:, self.I :] = True
         self._direct_open = torch.as_tensor(~blocked, device=dev)
 
         # per-environment geometry [N, ...]
@@ -256,10 +261,8 @@ class BatchedSimulator:
         self._far_dz2 = torch.tensor(dz_far, dtype=self.dtype, device=dev).square()
         # heights of the two ends of every hop, for the blockage test: ARIS, then BSs and users
         self.blockage = ch.blockage and self.use_ris
-        self._far_z = torch.tensor([sc.bs_height_m] * self.I + [0.0] * self.U, dtype=self.dtype,
-                                   device=dev)
-        eta_db = ch.nlos_excess_db if ch.nlos_excess_db is not None else \
-            NLOS_EXCESS_DB.get(sc.city, 0.0)
+        self._far_z = torch.tensor([sc.bs_height_m] * self.I + [0.0] * self.U, dtype=self.dtype, device=dev)
+        eta_db = ch.nlos_excess_db if ch.nlos_excess_db is not None else NLOS_EXCESS_DB.get(sc.city, 0.0)
         self.nlos_loss = db_to_linear(-eta_db)
         """eta_NLoS as a linear power factor <= 1 (``channel.nlos_excess_db`` or the city's)"""
         self._write_layout(lay, slice(None))
@@ -279,15 +282,13 @@ class BatchedSimulator:
         self.csi_noise = None
         if self.csi_e is not None:
             csi_width = self.I * self.U + self.M * self.I * self.U * self.K * self.use_ris
-            self.csi_noise = NoiseStream(N, csi_width, 0, self.cdtype, self.device, per_env_rng,
-                                         prefetch)
+            self.csi_noise = NoiseStream(N, csi_width, 0, self.cdtype, self.device, per_env_rng, prefetch)
         # moving users: one heading per user per slot, a stream of its own
         self.mobile = sc.user_mobility != "none"
         self.user_step_m = sc.user_speed_mps * sc.slot_duration_s
         self.user_noise = None
         if self.mobile:
-            self.user_noise = NoiseStream(N, self.U, 0, self.cdtype, self.device, per_env_rng,
-                                          prefetch=False)
+            self.user_noise = NoiseStream(N, self.U, 0, self.cdtype, self.device, per_env_rng, prefetch=False)
         self._layout_rngs: list[np.random.Generator | None] = [None] * (N if per_env_rng else 1)
         self._violated = torch.zeros(N, self.M, dtype=torch.bool, device=dev)
         self.reset(seed=seed)
@@ -301,7 +302,7 @@ class BatchedSimulator:
         ch = self.cfg.channel
         alpha = np.full((self.I, self.U), ch.alpha_interference)
         alpha[np.arange(self.I), np.arange(self.I)] = ch.alpha_direct
-        alpha[:, self.I:] = ch.alpha_edge_direct
+        alpha[:, self.I :] = ch.alpha_edge_direct
         return alpha
 
     def _building_capacity(self) -> int:
@@ -317,8 +318,9 @@ class BatchedSimulator:
         """Copy a layout's positions into environment rows ``rows`` and refresh direct gains."""
         as_t = lambda a: torch.as_tensor(a, dtype=self.dtype, device=self.device)  # noqa: E731
         if lay.num_buildings > self.B:
-            raise ValueError(f"a layout with {lay.num_buildings} buildings exceeds the "
-                             f"simulator's capacity B = {self.B}")
+            raise ValueError(
+                f"a layout with {lay.num_buildings} buildings exceeds the simulator's capacity B = {self.B}"
+            )
         boxes = boxes_from_buildings(as_t(lay.buildings))
         boxes = boxes[boxes[:, 5].argsort(descending=True)]  # tallest first
         tall = boxes[:, 5] >= lay.uav_height_m
@@ -331,16 +333,16 @@ class BatchedSimulator:
         self.user_xy[rows] = self.user_home_xy[rows]
         self.obstacles_xy[rows] = as_t(lay.obstacles_xy).reshape(self.O, 2)
         self.uav_start_xy[rows] = as_t(lay.uav_start_xy)
-        self.edge_of_uav[rows] = assign_targets(self.uav_start_xy[rows],
-                                                self.user_home_xy[rows][:, self.I:])
+        self.edge_of_uav[rows] = assign_targets(self.uav_start_xy[rows], self.user_home_xy[rows][:, self.I :])
         self._user_geometry(rows)
 
     def _user_geometry(self, rows) -> None:
         """Refresh the direct-link scales and the ARIS far ends of rows ``rows`` from the user
         positions (once per layout; every slot with moving users)."""
         dz = self.layout.bs_height_m  # users at height 0
-        d = ((self.bs_xy[rows].unsqueeze(2) - self.user_xy[rows].unsqueeze(1)).square().sum(-1)
-             + dz**2).sqrt()
+        d = (
+            (self.bs_xy[rows].unsqueeze(2) - self.user_xy[rows].unsqueeze(1)).square().sum(-1) + dz**2
+        ).sqrt()
         scale = (self.rho0 * d.pow(-self._alpha_direct)).sqrt() * self._direct_open
         self._direct_scale[rows] = scale
         self._far_xy[rows] = torch.cat([self.bs_xy[rows], self.user_xy[rows]], -2)
@@ -390,8 +392,7 @@ class BatchedSimulator:
         init = self.cfg.system.initial_lam * self.clustered.to(self.dtype)
         self.lam = self.lam.index_put(rows, init)
         self.rates = self.rates.index_put(rows, zero)
-        self._violated = self._violated.index_put(rows, torch.zeros((), dtype=torch.bool,
-                                                                   device=self.device))
+        self._violated = self._violated.index_put(rows, torch.zeros((), dtype=torch.bool, device=self.device))
         if self.mobile:  # every episode starts from the layout's user positions
             self.user_xy = self.user_xy.index_put(rows, self.user_home_xy[rows])
             self._user_geometry(rows)
@@ -434,13 +435,26 @@ class BatchedSimulator:
             move = torch.full_like(move, HOVER)
         if self.mobile:
             heading = random_headings(self.user_noise.next()[0])
-            self.user_xy = move_users(self.user_xy, heading, self.user_step_m, self.bs_xy,
-                                      self.user_home_xy, sc.cell_radius_m, self.half_area_m,
-                                      self.boxes)
+            self.user_xy = move_users(
+                self.user_xy,
+                heading,
+                self.user_step_m,
+                self.bs_xy,
+                self.user_home_xy,
+                sc.cell_radius_m,
+                self.half_area_m,
+                self.boxes,
+            )
             self._user_geometry(slice(None))
         self.uav_xy, self._violated = apply_moves(
-            self.uav_xy, move, sc.step_m, self.layout.area_m / 2.0, self.obstacles_xy,
-            sc.forbidden_radius_m, sc.uav_separation_m, self.no_fly,
+            self.uav_xy,
+            move,
+            sc.step_m,
+            self.layout.area_m / 2.0,
+            self.obstacles_xy,
+            sc.forbidden_radius_m,
+            sc.uav_separation_m,
+            self.no_fly,
         )
         return self.draw_channels(self.uav_xy)
 
@@ -482,16 +496,30 @@ class BatchedSimulator:
         if blocked is None:
             scale_br = rician_scale(self.rho0 * d_br.pow(-alpha), self.kappa)
             scale_ru = rician_scale(self.rho0 * d_ru.pow(-alpha), self.kappa)
-            return self._with_estimate(SlotChannels(uav_xy, h_direct, g_br, scale_br, g_ru,
-                                                    scale_ru, phase, link_geometry=(sin_w, d)))
+            return self._with_estimate(
+                SlotChannels(
+                    uav_xy, h_direct, g_br, scale_br, g_ru, scale_ru, phase, link_geometry=(sin_w, d)
+                )
+            )
         # a blocked hop: Rayleigh of mean gain eta_NLoS rho0 d^-alpha (scale without 1 + kappa)
         blocked_br = blocked.narrow(2, 0, I).transpose(1, 2)  # [N, I, M]
         blocked_ru = blocked.narrow(2, I, U)  # [N, M, U]
         scale_br = self._hop_scale(d_br, blocked_br)
         scale_ru = self._hop_scale(d_ru, blocked_ru)
-        return self._with_estimate(SlotChannels(uav_xy, h_direct, g_br, scale_br, g_ru, scale_ru,
-                                                phase, link_geometry=(sin_w, d),
-                                                blocked_br=blocked_br, blocked_ru=blocked_ru))
+        return self._with_estimate(
+            SlotChannels(
+                uav_xy,
+                h_direct,
+                g_br,
+                scale_br,
+                g_ru,
+                scale_ru,
+                phase,
+                link_geometry=(sin_w, d),
+                blocked_br=blocked_br,
+                blocked_ru=blocked_ru,
+            )
+        )
 
     def _hop_scale(self, d: torch.Tensor, blocked: torch.Tensor) -> torch.Tensor:
         """Scales of RIS hops of length ``d`` metres: eq. 2's ``sqrt(rho0 d^-alpha / (1 +
@@ -517,8 +545,10 @@ class BatchedSimulator:
             return segments_blocked(p0, p1, boxes).view(N, M, n)
 
         # BS hops only against the buildings taller than their lower end (boxes tallest first)
-        return torch.cat([test(slice(0, self.I), self.boxes[:, :self._B_above_bs]),
-                          test(slice(self.I, E), self.boxes)], -1)
+        return torch.cat(
+            [test(slice(0, self.I), self.boxes[:, : self._B_above_bs]), test(slice(self.I, E), self.boxes)],
+            -1,
+        )
 
     def _with_estimate(self, channels: SlotChannels) -> SlotChannels:
         """``channels`` with their estimate attached (imperfect CSI only)."""
@@ -533,23 +563,35 @@ class BatchedSimulator:
         N, I, M, U, K = self.num_envs, self.I, self.M, self.U, self.K
         w = self.csi_noise.next()[0]
         e = self.csi_e
-        h_direct = estimate(channels.h_direct, self._direct_scale.square(), e,
-                            w.narrow(1, 0, I * U).view(N, I, U))
+        h_direct = estimate(
+            channels.h_direct, self._direct_scale.square(), e, w.narrow(1, 0, I * U).view(N, I, U)
+        )
         if not self.use_ris:
-            return SlotChannels(channels.uav_xy, h_direct, None, None, None, None,
-                                channels.uniform_phase)
+            return SlotChannels(channels.uav_xy, h_direct, None, None, None, None, channels.uniform_phase)
         c = cascaded_channel(channels.g_br, channels.scale_br, channels.g_ru, channels.scale_ru)
         if channels.blocked_br is None:
             power = cascaded_power(channels.scale_br, channels.scale_ru, self.kappa)
         else:  # a blocked hop has no line-of-sight part: kappa = 0 there
-            power = cascaded_power(channels.scale_br, channels.scale_ru,
-                                   self.kappa * (~channels.blocked_br),
-                                   self.kappa * (~channels.blocked_ru))
+            power = cascaded_power(
+                channels.scale_br,
+                channels.scale_ru,
+                self.kappa * (~channels.blocked_br),
+                self.kappa * (~channels.blocked_ru),
+            )
         c_hat = estimate(c, power, e, w.narrow(1, I * U, M * I * U * K).view(N, M, I, U, K))
-        return SlotChannels(channels.uav_xy, h_direct, None, None, None, None,
-                            channels.uniform_phase, cascaded=c_hat,
-                            link_geometry=channels.link_geometry, blocked_br=channels.blocked_br,
-                            blocked_ru=channels.blocked_ru)
+        return SlotChannels(
+            channels.uav_xy,
+            h_direct,
+            None,
+            None,
+            None,
+            None,
+            channels.uniform_phase,
+            cascaded=c_hat,
+            link_geometry=channels.link_geometry,
+            blocked_br=channels.blocked_br,
+            blocked_ru=channels.blocked_ru,
+        )
 
     def gains(self, channels: SlotChannels, theta: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Effective gains ``|H|^2`` and interference gains ``|G|^2``, both ``[N, I, U]``.
@@ -570,9 +612,10 @@ class BatchedSimulator:
             s = reflection(theta)
             step = self._ris_chunk
             for a in range(0, self.num_envs, step):  # chunks of envs whose operands stay in cache
-                hops = [x.narrow(0, a, min(step, self.num_envs - a))
-                        for x in (channels.g_br, channels.scale_br, channels.g_ru,
-                                  channels.scale_ru, s)]
+                hops = [
+                    x.narrow(0, a, min(step, self.num_envs - a))
+                    for x in (channels.g_br, channels.scale_br, channels.g_ru, channels.scale_ru, s)
+                ]
                 Hc = H.narrow(0, a, hops[0].shape[0])
                 if via_ris:
                     Hc.add_(reflected_channel(*hops))
@@ -606,8 +649,10 @@ class BatchedSimulator:
         elif mode == "closed_form":
             theta = self.cophase(channels.csi(), self.cfg.system.cophase_targets)
         elif isinstance(theta, LosResidual):
-            theta = wrap_phase(self.los_phases(channels.uav_xy, channels.link_geometry,
-                                               self.cfg.system.cophase_targets) + theta.residual)
+            theta = wrap_phase(
+                self.los_phases(channels.uav_xy, channels.link_geometry, self.cfg.system.cophase_targets)
+                + theta.residual
+            )
         elif callable(theta):
             theta = theta(channels.csi())
         elif theta is None:
@@ -628,8 +673,11 @@ class BatchedSimulator:
         theta = self.phases(channels, theta)
         gain, gain_int = self.gains(channels, theta)
         if callable(lam):
-            lam = lam(*self.gains(channels.estimate, theta)) if channels.estimate is not None \
+            lam = (
+                lam(*self.gains(channels.estimate, theta))
+                if channels.estimate is not None
                 else lam(gain, gain_int)
+            )
         elif lam is None:
             lam = self.lam
         if lam.dtype != self.dtype:
@@ -637,8 +685,9 @@ class BatchedSimulator:
         lam = lam * self.clustered
         sy = self.cfg.system
         if sy.access == "noma":
-            rates, sic_ok = noma_rates(gain, gain_int, lam, self.membership, self.inv_rho,
-                                       sy.enforce_sic, self._weights)
+            rates, sic_ok = noma_rates(
+                gain, gain_int, lam, self.membership, self.inv_rho, sy.enforce_sic, self._weights
+            )
         else:
             rates = oma_rates(gain, gain_int, self.membership, self.inv_rho)
             sic_ok = torch.ones(self.num_envs, self.F, dtype=torch.bool, device=self.device)
@@ -647,10 +696,19 @@ class BatchedSimulator:
         self.lam = lam
         self.rates = rates
         return StepOutput(
-            rates=rates, sum_rate=rates.sum(-1), reward=r, qos_violation=zeta,
-            safety_violation=self._violated, sic_ok=sic_ok, uav_xy=self.uav_xy, user_xy=self.user_xy,
+            rates=rates,
+            sum_rate=rates.sum(-1),
+            reward=r,
+            qos_violation=zeta,
+            safety_violation=self._violated,
+            sic_ok=sic_ok,
+            uav_xy=self.uav_xy,
+            user_xy=self.user_xy,
             theta=theta,
-            lam=lam, t=self.t, truncated=self.t >= self.T, channels=channels,
+            lam=lam,
+            t=self.t,
+            truncated=self.t >= self.T,
+            channels=channels,
             **self._blocked_masks(channels),
         )
 
@@ -660,8 +718,10 @@ class BatchedSimulator:
         if channels.blocked_br is not None:
             return {"blocked_br": channels.blocked_br, "blocked_ru": channels.blocked_ru}
         N, dev = self.num_envs, self.device
-        return {"blocked_br": torch.zeros(N, self.I, self.M, dtype=torch.bool, device=dev),
-                "blocked_ru": torch.zeros(N, self.M, self.U, dtype=torch.bool, device=dev)}
+        return {
+            "blocked_br": torch.zeros(N, self.I, self.M, dtype=torch.bool, device=dev),
+            "blocked_ru": torch.zeros(N, self.M, self.U, dtype=torch.bool, device=dev),
+        }
 
     # ---------------------------------------------------------------------------------------
     # CSI-aware helpers (closed-form phases, nearest edge user)
@@ -677,7 +737,7 @@ class BatchedSimulator:
 
     def _edge_distance2(self, uav_xy: torch.Tensor) -> torch.Tensor:
         """``[N, M, F]`` m^2: squared horizontal distance of every ARIS to every edge user."""
-        edge_xy = self.user_xy[:, self.I:]  # [N, F, 2]
+        edge_xy = self.user_xy[:, self.I :]  # [N, F, 2]
         return (uav_xy.unsqueeze(2) - edge_xy.unsqueeze(1)).square().sum(-1)
 
     def target_cluster(self, uav_xy: torch.Tensor) -> torch.Tensor:
@@ -701,7 +761,7 @@ class BatchedSimulator:
         (:attr:`edge_of_uav`); a UAV left without one (M > F) gets its own position (it
         hovers)."""
         f = self.edge_of_uav
-        edge_xy = self.user_xy[:, self.I:]
+        edge_xy = self.user_xy[:, self.I :]
         picked = edge_xy.gather(1, f.clamp_min(0).unsqueeze(-1).expand(-1, -1, 2))
         return torch.where((f >= 0).unsqueeze(-1), picked, self.uav_xy)
 
@@ -710,17 +770,31 @@ class BatchedSimulator:
         (:func:`~marl_aris.physics.mobility.legal_moves`, against the other UAVs' current
         positions)."""
         sc = self.cfg.scenario
-        return legal_moves(self.uav_xy, sc.step_m, self.half_area_m, self.obstacles_xy,
-                           sc.forbidden_radius_m, sc.uav_separation_m, self.no_fly)[0]
+        return legal_moves(
+            self.uav_xy,
+            sc.step_m,
+            self.half_area_m,
+            self.obstacles_xy,
+            sc.forbidden_radius_m,
+            sc.uav_separation_m,
+            self.no_fly,
+        )[0]
 
     def moves_toward(self, target_xy: torch.Tensor) -> torch.Tensor:
         """``[N, M]`` long: every UAV's greedy legal unit move toward ``target_xy [N, M, 2]``
         metres (:func:`~marl_aris.physics.mobility.moves_toward`; hover when none comes
         nearer)."""
         sc = self.cfg.scenario
-        return moves_toward(self.uav_xy, target_xy, sc.step_m, self.half_area_m,
-                            self.obstacles_xy, sc.forbidden_radius_m, sc.uav_separation_m,
-                            self.no_fly)
+        return moves_toward(
+            self.uav_xy,
+            target_xy,
+            sc.step_m,
+            self.half_area_m,
+            self.obstacles_xy,
+            sc.forbidden_radius_m,
+            sc.uav_separation_m,
+            self.no_fly,
+        )
 
     def cophase(self, channels: SlotChannels, targets: int = 1) -> torch.Tensor:
         """CSI-aware co-phasing of every ARIS toward its nearest edge user's cluster
@@ -732,14 +806,26 @@ class BatchedSimulator:
             return torch.zeros(self.num_envs, self.M, self.K, dtype=self.dtype, device=self.device)
         target = self.phase_targets(channels.uav_xy, targets)
         if channels.cascaded is not None:
-            return cophase_cascaded(edge_cascaded(channels.cascaded, self.members, self.edge_user),
-                                    self.member_mask, target)
-        return cophase(channels.g_br, channels.scale_br, channels.g_ru, channels.scale_ru,
-                       self.members, self.member_mask, self.edge_user, target)
+            return cophase_cascaded(
+                edge_cascaded(channels.cascaded, self.members, self.edge_user), self.member_mask, target
+            )
+        return cophase(
+            channels.g_br,
+            channels.scale_br,
+            channels.g_ru,
+            channels.scale_ru,
+            self.members,
+            self.member_mask,
+            self.edge_user,
+            target,
+        )
 
-    def los_phases(self, uav_xy: torch.Tensor,
-                   link_geometry: tuple[torch.Tensor, torch.Tensor] | None = None,
-                   targets: int = 1) -> torch.Tensor:
+    def los_phases(
+        self,
+        uav_xy: torch.Tensor,
+        link_geometry: tuple[torch.Tensor, torch.Tensor] | None = None,
+        targets: int = 1,
+    ) -> torch.Tensor:
         """Line-of-sight co-phasing of every ARIS at ``uav_xy [N, M, 2]`` toward its nearest edge
         user's cluster, from the known positions only (:func:`~marl_aris.physics.ris.los_cophase`,
         no CSI), ``[N, M, K]``; with ``targets`` J > 1 the superposed co-phasing toward its J
@@ -751,9 +837,17 @@ class BatchedSimulator:
         sin_w, d = link_geometry or ris_link_geometry(uav_xy, self._far_xy, self._far_dz2)
         I = self.I
         return los_cophase(
-            sin_w[..., :I].transpose(1, 2), d[..., :I].transpose(1, 2), sin_w[..., I:], d[..., I:],
-            self.K, self.cfg.channel.alpha_ris, self.members, self.member_mask, self.edge_user,
-            self.phase_targets(uav_xy, targets))
+            sin_w[..., :I].transpose(1, 2),
+            d[..., :I].transpose(1, 2),
+            sin_w[..., I:],
+            d[..., I:],
+            self.K,
+            self.cfg.channel.alpha_ris,
+            self.members,
+            self.member_mask,
+            self.edge_user,
+            self.phase_targets(uav_xy, targets),
+        )
 
     def rng_state(self) -> dict:
         """Everything random the simulator holds, for exact checkpoint / resume."""
@@ -804,6 +898,7 @@ class BatchedSimulator:
         return self.layout.area_m / 2.0
 
     def __repr__(self) -> str:
-        return (f"BatchedSimulator(N={self.num_envs}, I={self.I}, M={self.M}, U={self.U}, "
-                f"K={self.K}, O={self.O}, device={self.device})")
-
+        return (
+            f"BatchedSimulator(N={self.num_envs}, I={self.I}, M={self.M}, U={self.U}, "
+            f"K={self.K}, O={self.O}, device={self.device})"
+        )

@@ -16,6 +16,15 @@ from marl_aris.sweep.grid import job_name, make_jobs, parse_grid
 from marl_aris.sweep.jobs import JobResources, JobResult, TrainJob, run_jobs, train_job
 
 __all__ = [
-    "AGGREGATE_NAME", "JobResources", "JobResult", "RESULTS_NAME", "TrainJob", "job_name",
-    "make_jobs", "parse_grid", "run_jobs", "train_job", "write_results",
+    "AGGREGATE_NAME",
+    "JobResources",
+    "JobResult",
+    "RESULTS_NAME",
+    "TrainJob",
+    "job_name",
+    "make_jobs",
+    "parse_grid",
+    "run_jobs",
+    "train_job",
+    "write_results",
 ]

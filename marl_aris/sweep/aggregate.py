@@ -29,9 +29,38 @@ AGGREGATE_NAME = "aggregate.csv"
 """a row per grid point"""
 JOB_COLUMNS = ("name", "seed", "status", "error", "wall_s", "backend", "host", "run_dir")
 """the fixed columns of results.csv (the grid values come after ``name``, metrics last)"""
-_T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
-         2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
-         2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
+_T975 = (
+    12.706,
+    4.303,
+    3.182,
+    2.776,
+    2.571,
+    2.447,
+    2.365,
+    2.306,
+    2.262,
+    2.228,
+    2.201,
+    2.179,
+    2.160,
+    2.145,
+    2.131,
+    2.120,
+    2.110,
+    2.101,
+    2.093,
+    2.086,
+    2.080,
+    2.074,
+    2.069,
+    2.064,
+    2.060,
+    2.056,
+    2.052,
+    2.048,
+    2.045,
+    2.042,
+)
 """0.975 quantiles of Student's t for 1..30 degrees of freedom (standard tables)"""
 _Z975 = 1.959963984540054
 
@@ -81,8 +110,7 @@ def _csv(columns: Sequence[str], rows: Iterable[dict]) -> str:
     writer = csv.DictWriter(buf, fieldnames=list(columns), lineterminator="\n")
     writer.writeheader()
     for row in rows:
-        writer.writerow({k: ("" if isinstance(v, float) and math.isnan(v) else v)
-                         for k, v in row.items()})
+        writer.writerow({k: ("" if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()})
     return buf.getvalue()
 
 
@@ -92,8 +120,9 @@ def results_table(results: Sequence[JobResult]) -> tuple[list[str], list[dict]]:
     params = _param_keys(results)
     metrics = _metric_keys(results, set(params) | set(JOB_COLUMNS) | {"layout_seed"})
     # several layouts per grid point (``sweep --layouts``): say which layout each run had
-    layouts = len({r.job.config.scenario.layout_seed for r in results}) > 1 and \
-        "scenario.layout_seed" not in params
+    layouts = (
+        len({r.job.config.scenario.layout_seed for r in results}) > 1 and "scenario.layout_seed" not in params
+    )
     fixed = [JOB_COLUMNS[1], *(["layout_seed"] if layouts else []), *JOB_COLUMNS[2:]]
     columns = ["name", *params, *fixed, *metrics]
     rows = []
@@ -102,8 +131,15 @@ def results_table(results: Sequence[JobResult]) -> tuple[list[str], list[dict]]:
         row.update({k: _cell(r.job.params[k]) if k in r.job.params else "" for k in params})
         if layouts:
             row["layout_seed"] = r.job.config.scenario.layout_seed
-        row.update(seed=r.job.seed, status=r.status, error=r.error, wall_s=round(r.wall_s, 3),
-                   backend=r.backend, host=r.host, run_dir=str(r.job.run_dir))
+        row.update(
+            seed=r.job.seed,
+            status=r.status,
+            error=r.error,
+            wall_s=round(r.wall_s, 3),
+            backend=r.backend,
+            host=r.host,
+            run_dir=str(r.job.run_dir),
+        )
         row.update({k: r.metrics.get(k, "") for k in metrics})
         rows.append(row)
     return columns, rows

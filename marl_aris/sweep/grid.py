@@ -117,8 +117,7 @@ def make_jobs(
     if layouts < 1:
         raise UserError(f"--layouts must be >= 1, got {layouts}")
     if layouts > 1 and LAYOUT_KEY in grid:
-        raise ConfigError(f"grid key {LAYOUT_KEY!r}: give layouts with --layouts or as a grid key, "
-                          "not both")
+        raise ConfigError(f"grid key {LAYOUT_KEY!r}: give layouts with --layouts or as a grid key, not both")
     layout_seeds = seed_range(base.scenario.layout_seed, layouts) if layouts > 1 else [None]
     for key, values in grid.items():
         if not values:
@@ -191,8 +190,11 @@ def _format_value(value: Any) -> str:
         return yaml.safe_dump(value).split("\n")[0]  # true / false / null
     if isinstance(value, float) and value.is_integer():
         return str(int(value))
-    text = str(value) if isinstance(value, (int, float, str)) else yaml.safe_dump(
-        value, default_flow_style=True).strip()
+    text = (
+        str(value)
+        if isinstance(value, (int, float, str))
+        else yaml.safe_dump(value, default_flow_style=True).strip()
+    )
     if _SAFE.fullmatch(text):
         return text
     safe = "_".join(_SAFE.findall(text))[:40]

@@ -133,8 +133,13 @@ def _execute(job_fn: JobFn, job: TrainJob, backend: str) -> JobResult:
             pass
         return JobResult(job, "failed", None, _one_line(exc), wall_s, backend, host)
     wall_s = time.perf_counter() - start
-    info = {"name": job.name, "backend": backend, "host": host, "wall_s": wall_s,
-            "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    info = {
+        "name": job.name,
+        "backend": backend,
+        "host": host,
+        "wall_s": wall_s,
+        "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
     write_json(job.run_dir / JOB_INFO_NAME, info)
     (job.run_dir / ERROR_NAME).unlink(missing_ok=True)
     return JobResult(job, "done", summary, "", wall_s, backend, host, run_metrics(summary, job.run_dir))
@@ -154,9 +159,16 @@ def finished_result(job: TrainJob) -> JobResult | None:
         info = json.loads((job.run_dir / JOB_INFO_NAME).read_text())
     except (OSError, ValueError):
         info = {}
-    return JobResult(job, "skipped", summary, "", float(info.get("wall_s", 0.0)),
-                     str(info.get("backend", "")), str(info.get("host", "")),
-                     run_metrics(summary, job.run_dir))
+    return JobResult(
+        job,
+        "skipped",
+        summary,
+        "",
+        float(info.get("wall_s", 0.0)),
+        str(info.get("backend", "")),
+        str(info.get("host", "")),
+        run_metrics(summary, job.run_dir),
+    )
 
 
 def run_metrics(summary: dict | None, run_dir: Path) -> dict[str, float]:
@@ -169,8 +181,8 @@ def run_metrics(summary: dict | None, run_dir: Path) -> dict[str, float]:
     """
     out = _flatten(summary or {})
     rows = read_metrics(run_dir)
-    tail = rows[-max(1, len(rows) // 10):] if rows else []
-    for column in (tail[0] if tail else {}):
+    tail = rows[-max(1, len(rows) // 10) :] if rows else []
+    for column in tail[0] if tail else {}:
         if column in CURVE_COUNTERS:
             continue
         try:
@@ -213,7 +225,8 @@ def check_run_dir(job: TrainJob) -> None:
     if key is not None:
         raise UserError(
             f"run folder {str(job.run_dir)!r} holds a run with a different config ({key}: "
-            f"{_dotted(old, key)!r} there, {_dotted(new, key)!r} now); use another --out")
+            f"{_dotted(old, key)!r} there, {_dotted(new, key)!r} now); use another --out"
+        )
 
 
 def _first_difference(a: dict, b: dict, prefix: str = "") -> str | None:
@@ -254,8 +267,10 @@ def make_backend(backend: BackendName, address: str | None, max_workers: int | N
         return LocalBackend(max_workers)
     if backend == "ray":
         if max_workers is not None:
-            raise UserError("--workers is for --backend local (Ray sizes itself from the "
-                            "cluster's resources and --cpus-per-job / --gpus-per-job)")
+            raise UserError(
+                "--workers is for --backend local (Ray sizes itself from the "
+                "cluster's resources and --cpus-per-job / --gpus-per-job)"
+            )
         from marl_aris.sweep.ray_backend import RayBackend
 
         return RayBackend(address)
@@ -308,15 +323,19 @@ def run_jobs(
             if on_result is not None:
                 on_result(done)
     if todo:
-        log.info("%d of %d jobs finished earlier; running %d", len(jobs) - len(todo), len(jobs),
-                 len(todo))
+        log.info("%d of %d jobs finished earlier; running %d", len(jobs) - len(todo), len(jobs), len(todo))
         for res in _run_on(runner, todo, resources, job_fn, on_result):
             results[res.job.name] = res
     return [results[name] for name in names]
 
 
-def _run_on(runner: Backend, todo: list[TrainJob], resources: JobResources | None, job_fn: JobFn,
-            on_result: Callable[[JobResult], None] | None) -> list[JobResult]:
+def _run_on(
+    runner: Backend,
+    todo: list[TrainJob],
+    resources: JobResources | None,
+    job_fn: JobFn,
+    on_result: Callable[[JobResult], None] | None,
+) -> list[JobResult]:
     runner.connect()
     cancel = True
     try:
@@ -334,8 +353,9 @@ def _run_on(runner: Backend, todo: list[TrainJob], resources: JobResources | Non
             try:
                 res = fut.result()
             except Exception as exc:  # the worker died (killed, out of memory): not the job's code
-                res = JobResult(futures[fut], "failed", None, f"worker lost: {_one_line(exc)}",
-                                backend=runner.name)
+                res = JobResult(
+                    futures[fut], "failed", None, f"worker lost: {_one_line(exc)}", backend=runner.name
+                )
             out.append(res)
             if on_result is not None:
                 on_result(res)
@@ -343,4 +363,3 @@ def _run_on(runner: Backend, todo: list[TrainJob], resources: JobResources | Non
         return out
     finally:
         runner.close(cancel)
-

@@ -71,8 +71,9 @@ def _die_with_parent(parent_pid: int) -> None:
     except (OSError, AttributeError):  # no libc prctl: not Linux
         armed = False
     if not armed:
-        threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True,
-                         name="marl-aris-parent-watch").start()
+        threading.Thread(
+            target=_watch_parent, args=(parent_pid,), daemon=True, name="marl-aris-parent-watch"
+        ).start()
     if os.getppid() != parent_pid:  # the sweep died before the signal was armed
         os.kill(os.getpid(), signal.SIGTERM)
 
@@ -128,8 +129,10 @@ class LocalBackend:
         workers = self.max_workers or default_workers(resources)
         self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="marl-aris-sweep")
         gpu = f", {resources.num_gpus:g} of the default GPU" if resources.num_gpus else ""
-        return (f"local backend: {workers} job(s) at a time on {available_cores()} core(s), "
-                f"{resources.num_cpus:g} core(s){gpu} per job, a fresh process each")
+        return (
+            f"local backend: {workers} job(s) at a time on {available_cores()} core(s), "
+            f"{resources.num_cpus:g} core(s){gpu} per job, a fresh process each"
+        )
 
     def submit(self, fn: Callable, *args) -> Future:
         """Run ``fn(*args)`` in a fresh process once a worker thread is free."""
@@ -149,8 +152,9 @@ class LocalBackend:
             return recv.recv()
         except EOFError:
             proc.join()
-            raise ChildProcessError(f"the job's process ended with exit code {proc.exitcode} "
-                                    "before returning a result") from None
+            raise ChildProcessError(
+                f"the job's process ended with exit code {proc.exitcode} before returning a result"
+            ) from None
         finally:
             recv.close()
             proc.join()

@@ -25,8 +25,9 @@ def _ray():
     try:
         import ray
     except ImportError:
-        raise UserError("--backend ray needs Ray: pip install 'marl-aris[ray]' "
-                        "(or use --backend local)") from None
+        raise UserError(
+            "--backend ray needs Ray: pip install 'marl-aris[ray]' (or use --backend local)"
+        ) from None
     return ray
 
 
@@ -94,14 +95,22 @@ class RayBackend:
             if self._local():
                 num_cpus = cpus  # one machine: a job that asks for more cores than it has never starts
             else:
-                log.warning("a job asks for %g CPUs but the cluster has %g now: jobs wait until "
-                            "the cluster grows", num_cpus, cpus)
+                log.warning(
+                    "a job asks for %g CPUs but the cluster has %g now: jobs wait until the cluster grows",
+                    num_cpus,
+                    cpus,
+                )
         self._options = {"num_cpus": num_cpus, "num_gpus": resources.num_gpus, "max_calls": 1}
         gcs = ray.get_runtime_context().gcs_address
-        where = (f"started a local Ray instance at {gcs}" if self._local()
-                 else f"connected to the Ray cluster at {gcs}")
-        return (f"ray backend (Ray {ray.__version__}): {where} with {cpus:g} CPU(s), {gpus:g} "
-                f"GPU(s); each job a Ray task with {num_cpus:g} CPU(s), {resources.num_gpus:g} GPU(s)")
+        where = (
+            f"started a local Ray instance at {gcs}"
+            if self._local()
+            else f"connected to the Ray cluster at {gcs}"
+        )
+        return (
+            f"ray backend (Ray {ray.__version__}): {where} with {cpus:g} CPU(s), {gpus:g} "
+            f"GPU(s); each job a Ray task with {num_cpus:g} CPU(s), {resources.num_gpus:g} GPU(s)"
+        )
 
     def _local(self) -> bool:
         """Whether this backend started the Ray instance itself, on this machine."""

@@ -137,24 +137,64 @@ class AgentContract:
         means = lams and a.lam_prior != "none"  # prior means (agents.lam_prior)
         bounded = partial(GroupSpec, low=LAM_LOW, high=LAM_HIGH, bounded_map=a.lam_param)
         if a.mode == "joint":
-            dim = joint_state_dim(M, layout.num_obstacles, layout.num_cells, layout.num_users,
-                                  cfg.scenario.user_mobility != "none")
-            groups = {"joint": bounded("joint", ("joint",), dim, M if moves else 0, NUM_MOVES,
-                                       M * per_ris, P if lams else 0, prior_logits=logits,
-                                       prior_means=means)}
+            dim = joint_state_dim(
+                M,
+                layout.num_obstacles,
+                layout.num_cells,
+                layout.num_users,
+                cfg.scenario.user_mobility != "none",
+            )
+            groups = {
+                "joint": bounded(
+                    "joint",
+                    ("joint",),
+                    dim,
+                    M if moves else 0,
+                    NUM_MOVES,
+                    M * per_ris,
+                    P if lams else 0,
+                    prior_logits=logits,
+                    prior_means=means,
+                )
+            }
         else:
             sizes, ids = LocalSizes.from_config(a), a.agent_id_features
             groups = {
-                "uav": bounded("uav", tuple(f"uav_{m}" for m in range(M)),
-                               sizes.uav_dim + (M if ids else 0), 1 if moves else 0, NUM_MOVES,
-                               per_ris, 0, prior_logits=logits),
-                "power": bounded("power", tuple(f"power_{i}" for i in clustered),
-                                 sizes.power_dim + (P if ids else 0), 0, NUM_MOVES, 0,
-                                 1 if lams else 0, prior_means=means,
-                                 own_rewards=lams and a.power_credit == "served"),
+                "uav": bounded(
+                    "uav",
+                    tuple(f"uav_{m}" for m in range(M)),
+                    sizes.uav_dim + (M if ids else 0),
+                    1 if moves else 0,
+                    NUM_MOVES,
+                    per_ris,
+                    0,
+                    prior_logits=logits,
+                ),
+                "power": bounded(
+                    "power",
+                    tuple(f"power_{i}" for i in clustered),
+                    sizes.power_dim + (P if ids else 0),
+                    0,
+                    NUM_MOVES,
+                    0,
+                    1 if lams else 0,
+                    prior_means=means,
+                    own_rewards=lams and a.power_credit == "served",
+                ),
             }
-        return cls(a.mode, M, layout.num_cells, K, clustered, moves, phases, lams, a.phase_mode,
-                   a.phase_param, groups)
+        return cls(
+            a.mode,
+            M,
+            layout.num_cells,
+            K,
+            clustered,
+            moves,
+            phases,
+            lams,
+            a.phase_mode,
+            a.phase_param,
+            groups,
+        )
 
     @property
     def learning_groups(self) -> dict[str, GroupSpec]:
@@ -181,8 +221,14 @@ class AgentContract:
         """Phase parameters ``[N, M, P_phase]`` -> the K phases ``[N, M, K]`` (``phase_param``)."""
         return PHASE_PARAMS[self.phase_param].to_phases(p, self.ris_elements)
 
-    def sim_action(self, move: torch.Tensor | None, theta: PhaseArg,
-                   lam: torch.Tensor | None, num_envs: int, device: torch.device) -> Action:
+    def sim_action(
+        self,
+        move: torch.Tensor | None,
+        theta: PhaseArg,
+        lam: torch.Tensor | None,
+        num_envs: int,
+        device: torch.device,
+    ) -> Action:
         """Checked parts -> the simulator's :class:`Action`, the inactive parts at their defaults.
 
         Args:
@@ -210,8 +256,7 @@ class AgentContract:
                 lam_bs[:, list(self.clustered_bs)] = lam
         return Action(move, theta, lam_bs)
 
-    def decode(self, actions: dict[str, GroupAction], num_envs: int,
-               device: torch.device) -> Action:
+    def decode(self, actions: dict[str, GroupAction], num_envs: int, device: torch.device) -> Action:
         """Group actions (in the groups' bounds) -> the simulator's :class:`Action`.
 
         Raises:
@@ -226,19 +271,27 @@ class AgentContract:
             act = actions.get(name, GroupAction())
             if spec.num_heads:
                 mv = _require(act.discrete, name, "discrete")
-                checks.append((((mv >= 0) & (mv < NUM_MOVES)).all(),
-                               f"agent group {name!r}: a move outside 0..{NUM_MOVES - 1}"))
+                checks.append(
+                    (
+                        ((mv >= 0) & (mv < NUM_MOVES)).all(),
+                        f"agent group {name!r}: a move outside 0..{NUM_MOVES - 1}",
+                    )
+                )
                 move = mv.reshape(N, M) if name == "joint" else mv[..., 0]
             if spec.cont_dim:
                 c = _require(act.cont, name, "cont")
                 low, high = spec.bounds(c.dtype, c.device)
-                checks.append((((c >= low) & (c <= high)).all(),  # NaN fails
-                               f"agent group {name!r}: a continuous action outside its bounds "
-                               f"(phases in [-pi, pi], lambdas in [{LAM_LOW:g}, {LAM_HIGH:g}]) or NaN"))
+                checks.append(
+                    (
+                        ((c >= low) & (c <= high)).all(),  # NaN fails
+                        f"agent group {name!r}: a continuous action outside its bounds "
+                        f"(phases in [-pi, pi], lambdas in [{LAM_LOW:g}, {LAM_HIGH:g}]) or NaN",
+                    )
+                )
                 if spec.num_angles:
                     theta = self.theta(c[..., : spec.num_angles].reshape(N, M, -1))
                 if spec.num_bounded:
-                    lam = c[..., spec.num_angles:].reshape(N, -1)  # [N, P]
+                    lam = c[..., spec.num_angles :].reshape(N, -1)  # [N, P]
         if checks and not bool(torch.stack([ok for ok, _ in checks]).all()):
             raise ValueError(next(message for ok, message in checks if not bool(ok)))
         return self.sim_action(move, theta, lam, N, device)

@@ -56,12 +56,14 @@ def los_moves(sim: BatchedSimulator, moves: torch.Tensor | None) -> torch.Tensor
 def los_phase_fn(sim: BatchedSimulator) -> Callable[[SlotChannels], torch.Tensor]:
     """The phase function of a slot: LOS co-phasing at the slot's (post-move) positions
     (``system.cophase_targets`` edge users per ARIS, as the learner's ``los_residual``)."""
-    return lambda channels: sim.los_phases(channels.uav_xy, channels.link_geometry,
-                                           sim.cfg.system.cophase_targets)
+    return lambda channels: sim.los_phases(
+        channels.uav_xy, channels.link_geometry, sim.cfg.system.cophase_targets
+    )
 
 
-def search_lambdas(cfg: Config, moves: torch.Tensor | None = None,
-                   device: torch.device | str = "cpu") -> torch.Tensor:
+def search_lambdas(
+    cfg: Config, moves: torch.Tensor | None = None, device: torch.device | str = "cpu"
+) -> torch.Tensor:
     """The constant lambdas ``[I]`` of the ``los`` policy (see the module docstring), along
     the line-of-sight phases that the learner's ``los_residual`` starts at too (the same
     ``system.cophase_targets``): where ``train.lam_init: los`` and ``agents.lam_prior: los``
@@ -79,18 +81,28 @@ def search_lambdas(cfg: Config, moves: torch.Tensor | None = None,
     layout = build_layout(cfg.scenario)
     dtype = torch.float32 if cfg.channel.dtype == "complex64" else torch.float64
     clustered = torch.as_tensor(layout.membership).any(0)
-    return cached_lambdas(cfg, layout, moves, device, clustered, dtype, Path(__file__),
-                          lambda: _search(cfg, layout, moves, device))
+    return cached_lambdas(
+        cfg,
+        layout,
+        moves,
+        device,
+        clustered,
+        dtype,
+        Path(__file__),
+        lambda: _search(cfg, layout, moves, device),
+    )
 
 
-def _search(cfg: Config, layout: Layout, moves: torch.Tensor | None,
-            device: torch.device | str) -> torch.Tensor:
+def _search(
+    cfg: Config, layout: Layout, moves: torch.Tensor | None, device: torch.device | str
+) -> torch.Tensor:
     """:func:`search_lambdas` without the cache: ``los_search_episodes`` episodes of ``T``
     slots; the search keeps each slot's lambda-independent terms (O(I) numbers per environment
     and slot, :meth:`~marl_aris.physics.power.LambdaSearch.terms`), not its gains."""
     b = cfg.baseline
-    sim = BatchedSimulator(cfg, b.los_search_episodes, device, seed=search_seed(b.los_search_seed),
-                           prefetch=False, layout=layout)
+    sim = BatchedSimulator(
+        cfg, b.los_search_episodes, device, seed=search_seed(b.los_search_seed), prefetch=False, layout=layout
+    )
     terms: list[NomaTerms] = []
 
     def capture(gain: torch.Tensor, gain_int: torch.Tensor) -> torch.Tensor:

@@ -42,8 +42,10 @@ def observations(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[st
     if "joint" in groups:
         return {"joint": joint_state(sim, rates, lam).unsqueeze(1)}
     sizes = LocalSizes.from_config(sim.cfg.agents)
-    obs = {"uav": uav_observations(sim, sizes, rates, lam),
-           "power": power_observations(sim, sizes, rates, lam)}
+    obs = {
+        "uav": uav_observations(sim, sizes, rates, lam),
+        "power": power_observations(sim, sizes, rates, lam),
+    }
     if sim.cfg.agents.agent_id_features:
         for name, x in obs.items():
             A = x.shape[1]
@@ -71,8 +73,9 @@ def prior_logits(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[st
     return {name: prior.unsqueeze(1) if name == "joint" else prior.unsqueeze(2) for name in names}
 
 
-def prior_means(sim: BatchedSimulator, groups: dict[str, GroupSpec],
-                clustered_bs: tuple[int, ...]) -> dict[str, torch.Tensor]:
+def prior_means(
+    sim: BatchedSimulator, groups: dict[str, GroupSpec], clustered_bs: tuple[int, ...]
+) -> dict[str, torch.Tensor]:
     """group -> ``[N, A, C]`` float32 prior means of the pre-actions, for the groups whose spec
     has ``prior_means`` (``agents.lam_prior``; none else; ``clustered_bs`` the BS of every power
     agent): ``los`` puts on each lambda the pre-action
@@ -91,6 +94,6 @@ def prior_means(sim: BatchedSimulator, groups: dict[str, GroupSpec],
         u = g.pre_action(lam).to(sim.device)  # [P]
         A = g.num_agents
         mean = torch.zeros(A, g.cont_dim, device=sim.device)
-        mean[:, g.num_angles:] = u.view(A, g.num_bounded)
+        mean[:, g.num_angles :] = u.view(A, g.num_bounded)
         out[name] = mean.expand(sim.num_envs, A, g.cont_dim)
     return out

@@ -44,8 +44,7 @@ class Task:
         self.groups = self.contract.groups
         self.state_dim = joint_state_dim(sim.M, sim.O, sim.I, sim.U, sim.mobile)
         self._own_rewards = [n for n, g in self.groups.items() if g.own_rewards]
-        self._clustered = torch.tensor(self.contract.clustered_bs, dtype=torch.long,
-                                       device=sim.device)
+        self._clustered = torch.tensor(self.contract.clustered_bs, dtype=torch.long, device=sim.device)
         self._prior_means: dict[str, torch.Tensor] | None = None
 
     @property
@@ -103,9 +102,10 @@ class Task:
         """group -> ``[N, A]`` the reward of every agent of every group: its own
         (:meth:`agent_rewards`) where its group has one, else the team reward of eq. 12."""
         own = self.agent_rewards(out)
-        return {name: own[name] if name in own
-                else out.reward.unsqueeze(1).expand(-1, g.num_agents)
-                for name, g in self.groups.items()}
+        return {
+            name: own[name] if name in own else out.reward.unsqueeze(1).expand(-1, g.num_agents)
+            for name, g in self.groups.items()
+        }
 
     def decode(self, actions: dict[str, GroupAction]) -> Action:
         """Group actions (in the groups' bounds) -> the simulator's
@@ -118,8 +118,9 @@ class Task:
         """
         return self.contract.decode(actions, self.sim.num_envs, self.sim.device)
 
-    def sim_action(self, move: torch.Tensor | None, phase: torch.Tensor | None,
-                   lam: torch.Tensor | None) -> Action:
+    def sim_action(
+        self, move: torch.Tensor | None, phase: torch.Tensor | None, lam: torch.Tensor | None
+    ) -> Action:
         """Checked parts -> the simulator's :class:`~marl_aris.sim.action.Action`: ``phase``
         ``[N, M, P_phase]`` the phase parameters of ``agents.phase_param`` (the K phases with
         the default ``elementwise``), decoded as :meth:`decode` does; the other parts as

@@ -81,8 +81,9 @@ def check_values(data: dict, path: str | Path) -> None:
     for name, value in _leaves(data, ""):
         if isinstance(value, torch.Tensor):
             if value.is_complex():
-                raise CheckpointError(f"{where}: {name} is complex ({value.dtype}); every saved "
-                                      "tensor is real")
+                raise CheckpointError(
+                    f"{where}: {name} is complex ({value.dtype}); every saved tensor is real"
+                )
             if value.is_floating_point() and not bool(torch.isfinite(value).all()):
                 raise CheckpointError(f"{where}: {name} holds NaN or infinite values")
         elif isinstance(value, complex):
@@ -102,14 +103,16 @@ def check_values(data: dict, path: str | Path) -> None:
         top = most if key == "episodes" else None
         if value is None:
             continue
-        if (isinstance(value, bool) or not isinstance(value, int) or value < 0
-                or (top is not None and value > top)):
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int)
+            or value < 0
+            or (top is not None and value > top)
+        ):
             allowed = f"0..{top} (train.episodes)" if top is not None else ">= 0"
-            raise CheckpointError(f"{where}: progress.{key} is {value!r}; it must be an integer "
-                                  f"in {allowed}")
+            raise CheckpointError(f"{where}: progress.{key} is {value!r}; it must be an integer in {allowed}")
     wall = progress.get("wall_s")
-    if wall is not None and (isinstance(wall, bool) or not isinstance(wall, (int, float))
-                             or wall < 0):
+    if wall is not None and (isinstance(wall, bool) or not isinstance(wall, (int, float)) or wall < 0):
         raise CheckpointError(f"{where}: progress.wall_s is {wall!r}; it must be a number >= 0")
 
 
@@ -155,12 +158,15 @@ def entry(data: dict, path: str | Path, *keys: str, kind: type | None = None):
     node = data
     for depth, key in enumerate(keys):
         if not isinstance(node, dict) or key not in node:
-            raise CheckpointError(f"checkpoint {str(path)!r} is incomplete: it has no "
-                                  f"{'.'.join(keys[:depth + 1])}")
+            raise CheckpointError(
+                f"checkpoint {str(path)!r} is incomplete: it has no {'.'.join(keys[: depth + 1])}"
+            )
         node = node[key]
     if kind is not None and not isinstance(node, kind):
-        raise CheckpointError(f"checkpoint {str(path)!r} is damaged: {'.'.join(keys)} is of type "
-                              f"{type(node).__name__}, not {kind.__name__}")
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} is damaged: {'.'.join(keys)} is of type "
+            f"{type(node).__name__}, not {kind.__name__}"
+        )
     return node
 
 
@@ -181,13 +187,16 @@ def load_state_matching(module: torch.nn.Module, state: dict, path: str | Path, 
         if key not in state:
             raise CheckpointError(f"{where}: it has no {prefix}{key}")
         if not isinstance(state[key], torch.Tensor):
-            raise CheckpointError(f"checkpoint {str(path)!r} is damaged: {prefix}{key} is of type "
-                                  f"{type(state[key]).__name__}, not a tensor")
+            raise CheckpointError(
+                f"checkpoint {str(path)!r} is damaged: {prefix}{key} is of type "
+                f"{type(state[key]).__name__}, not a tensor"
+            )
         got = tuple(state[key].shape)
         if got != tuple(tensor.shape):
             raise CheckpointError(
                 f"{where}: {prefix}{key} is {list(got)} in the checkpoint but {list(tensor.shape)} "
-                "for this config (scenario sizes, agents.* or train.hidden differ from the run's)")
+                "for this config (scenario sizes, agents.* or train.hidden differ from the run's)"
+            )
     extra = sorted(set(state) - set(own))
     if extra:
         raise CheckpointError(f"{where}: unexpected {prefix}{extra[0]}")

@@ -58,16 +58,20 @@ def build_loggers(names: list[str], cfg: Config, run_dir: str | Path) -> list:
         if name == "csv":
             continue
         if importlib.util.find_spec(name) is None:
-            raise UserError(f"--logger {name} needs the {name} package: pip install "
-                            f"'marl-aris[{name}]' (or --logger csv)")
+            raise UserError(
+                f"--logger {name} needs the {name} package: pip install 'marl-aris[{name}]' (or --logger csv)"
+            )
         out.append(TensorBoardLogger(run_dir) if name == "tensorboard" else WandbLogger(cfg, run_dir))
     return out
 
 
 def _scalars(row: dict, group: str) -> dict[str, float]:
     """``{"<group>/<column>": value}`` of a CSV row's numeric columns but the counters."""
-    return {f"{group}/{k}": float(v) for k, v in row.items()
-            if k not in COUNTERS and isinstance(v, (int, float)) and not isinstance(v, bool)}
+    return {
+        f"{group}/{k}": float(v)
+        for k, v in row.items()
+        if k not in COUNTERS and isinstance(v, (int, float)) and not isinstance(v, bool)
+    }
 
 
 class TensorBoardLogger:
@@ -107,9 +111,12 @@ class WandbLogger:
     def on_start(self, trainer) -> None:
         import wandb
 
-        self.run = wandb.init(project=os.environ.get("WANDB_PROJECT", "marl_aris"),
-                              dir=str(self.run_dir), name=self.run_dir.resolve().name,
-                              config=config_to_dict(self.cfg))
+        self.run = wandb.init(
+            project=os.environ.get("WANDB_PROJECT", "marl_aris"),
+            dir=str(self.run_dir),
+            name=self.run_dir.resolve().name,
+            config=config_to_dict(self.cfg),
+        )
         self.run.define_metric(STEP)
         self.run.define_metric("*", step_metric=STEP)
 

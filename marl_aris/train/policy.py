@@ -66,8 +66,10 @@ class NetworkPolicy(Policy):
         for name, actor in self.actors.items():
             g = groups.get(name)
             if g is None or (g.num_heads, g.cont_dim) != (actor.num_heads, actor.cont_dim):
-                raise ValueError(f"the simulator's agent group {name!r} does not match the policy's "
-                                 f"(moves {actor.num_heads}, continuous {actor.cont_dim})")
+                raise ValueError(
+                    f"the simulator's agent group {name!r} does not match the policy's "
+                    f"(moves {actor.num_heads}, continuous {actor.cont_dim})"
+                )
         self.task = task
         task.prior_means()  # constant over the episodes (agents.lam_prior): searched here
         self.actors.to(sim.device)
@@ -106,8 +108,10 @@ class CheckpointPolicy(NetworkPolicy):
         groups = learning_groups(cfg)
         stored = sorted(entry(data, path, "model", "actors", kind=dict))
         if stored != sorted(groups):
-            raise CheckpointError(f"checkpoint {str(path)!r} holds actors for groups {stored} but "
-                                  f"the config (agents.mode={cfg.agents.mode}) needs {sorted(groups)}")
+            raise CheckpointError(
+                f"checkpoint {str(path)!r} holds actors for groups {stored} but "
+                f"the config (agents.mode={cfg.agents.mode}) needs {sorted(groups)}"
+            )
         hidden, log_std = cfg.train.hidden, cfg.train.log_std_init
         actors = nn.ModuleDict({n: HybridActor(g, hidden, log_std) for n, g in groups.items()})
         for name, actor in actors.items():
@@ -121,6 +125,8 @@ class CheckpointPolicy(NetworkPolicy):
                 try:
                     norm.load_state_dict(entry(data, path, "normalizers", "obs", name, kind=dict))
                 except (KeyError, ValueError, TypeError) as exc:
-                    raise CheckpointError(f"checkpoint {str(path)!r} does not fit the config: "
-                                          f"observation statistics of {name!r}: {exc}") from None
+                    raise CheckpointError(
+                        f"checkpoint {str(path)!r} does not fit the config: "
+                        f"observation statistics of {name!r}: {exc}"
+                    ) from None
         super().__init__(actors, obs_norm)

@@ -108,8 +108,17 @@ from marl_aris.train.policy import NetworkPolicy
 
 ADV_EPS = 1e-8
 """added to the advantage standard deviation (CleanRL)"""
-UPDATE_COLUMNS = ("update", "episodes", "env_steps", *TERMS, "explained_variance", "grad_norm",
-                  "log_std_mean", "steps_per_s", "wall_s")
+UPDATE_COLUMNS = (
+    "update",
+    "episodes",
+    "env_steps",
+    *TERMS,
+    "explained_variance",
+    "grad_norm",
+    "log_std_mean",
+    "steps_per_s",
+    "wall_s",
+)
 """columns of updates.csv (see the module docstring)"""
 
 
@@ -130,8 +139,14 @@ class Trainer:
         device: the torch device of simulator and networks.
     """
 
-    def __init__(self, cfg: Config, out_dir: str | Path, device: str | torch.device | None = None,
-                 callbacks: Sequence = (), progress: bool = True):
+    def __init__(
+        self,
+        cfg: Config,
+        out_dir: str | Path,
+        device: str | torch.device | None = None,
+        callbacks: Sequence = (),
+        progress: bool = True,
+    ):
         t = cfg.train
         self.cfg, self.out_dir = cfg, Path(out_dir)
         self.device = torch_device(device if device is not None else cfg.train.device)
@@ -144,11 +159,14 @@ class Trainer:
         self.groups = self.env.contract.learning_groups
         if not self.groups:
             self.env.close()
-            raise UserError("nothing to learn: agents.trajectory is hover, phases are not learned "
-                            "(agents.phase_mode / system.ris) and there is no lambda (system.access)")
+            raise UserError(
+                "nothing to learn: agents.trajectory is hover, phases are not learned "
+                "(agents.phase_mode / system.ris) and there is no lambda (system.access)"
+            )
         with forked_torch_seed(init_seed):  # network init from the run's seed only
-            self.model = ActorCritic(self.groups, self.env.state_dim, t.hidden, t.log_std_init,
-                                     t.log_std_init_phase)
+            self.model = ActorCritic(
+                self.groups, self.env.state_dim, t.hidden, t.log_std_init, t.log_std_init_phase
+            )
         if t.lam_init == "los":
             self._start_at_los_lambdas()
         self.model.to(self.device)
@@ -159,12 +177,14 @@ class Trainer:
         # in joint mode the critic's input is the agent's observation (the paper's state), unless
         # the actor does not see the rates or lambdas (agents.actor_rates / actor_lambdas: false)
         self.joint = self.env.task.critic_reads_actor_obs
-        self.state_norm = (self.obs_norm["joint"] if self.joint
-                           else RunningMeanStd((self.env.state_dim,), self.device))
+        self.state_norm = (
+            self.obs_norm["joint"] if self.joint else RunningMeanStd((self.env.state_dim,), self.device)
+        )
         self.value_norm = RunningMeanStd((), self.device)
         self.gen = generator(policy_seed, self.device)
-        self.storage = RolloutStorage(self.groups, t.rollout_slots, t.num_envs,
-                                      self.env.state_dim, self.device)
+        self.storage = RolloutStorage(
+            self.groups, t.rollout_slots, t.num_envs, self.env.state_dim, self.device
+        )
         self.loss_options, self.update_options = loss_options(t), update_options(t)
 
         # -- counters and the current observations -------------------------------------------------
@@ -190,7 +210,7 @@ class Trainer:
             u = g.pre_action(lam.cpu())  # [P]
             mean = torch.zeros(g.cont_dim)
             # joint: the P lambdas of the one agent; power: one lambda per agent, shared policy
-            mean[g.num_angles:] = u if g.num_bounded == len(u) else u.mean()
+            mean[g.num_angles :] = u if g.num_bounded == len(u) else u.mean()
             actor.init_mean(mean)
 
     # ===========================================================================================
@@ -204,8 +224,7 @@ class Trainer:
     def _observe(self, obs: dict[str, torch.Tensor], state: torch.Tensor, update: bool = True) -> None:
         """Standardise newly arrived observations ``[N, A, D]`` and state ``[N, S]`` (updating the
         statistics unless ``update`` is false) into ``self.obs`` and ``self.state``."""
-        self.obs = {name: self._normalize(self.obs_norm[name], obs[name], update)
-                    for name in self.groups}
+        self.obs = {name: self._normalize(self.obs_norm[name], obs[name], update) for name in self.groups}
         if self.joint:  # the same values: standardise once
             self.state = self.obs["joint"][:, 0]
         else:
@@ -261,8 +280,7 @@ class Trainer:
                     g.logp_cont_old[t] = logp
                     if self.loss_options.continuous_ratios == "split":  # the angles' own ratio
                         a = actor.spec.num_angles
-                        g.logp_angles_old[t] = gaussian_log_prob(u[..., :a], mean[..., :a],
-                                                                 actor.log_std[:a])
+                        g.logp_angles_old[t] = gaussian_log_prob(u[..., :a], mean[..., :a], actor.log_std[:a])
                     cont = actor.spec.to_bounds(u)
                 actions[name] = GroupAction(move, cont)
             st.state[t] = self.state
@@ -290,14 +308,26 @@ class Trainer:
         t, st = self.cfg.train, self.storage
         T_hat, n = slots, num_envs  # T^ slots of the segment (L is the area's side elsewhere)
         values = st.value[:T_hat, :n]
-        adv, ret = advantages(st.reward[:T_hat, :n], values, st.truncated[:T_hat, :n],
-                              st.final_value[:T_hat, :n], st.last_value[:n], t.gamma,
-                              1.0 if t.advantage == "nstep" else t.gae_lambda)
+        adv, ret = advantages(
+            st.reward[:T_hat, :n],
+            values,
+            st.truncated[:T_hat, :n],
+            st.final_value[:T_hat, :n],
+            st.last_value[:n],
+            t.gamma,
+            1.0 if t.advantage == "nstep" else t.gae_lambda,
+        )
         adv_moves = None
         if t.gae_lambda_moves is not None:  # the moves' own advantages (train.gae_lambda_moves)
-            adv_moves = advantages(st.reward[:T_hat, :n], values, st.truncated[:T_hat, :n],
-                                   st.final_value[:T_hat, :n], st.last_value[:n], t.gamma,
-                                   t.gae_lambda_moves)[0]
+            adv_moves = advantages(
+                st.reward[:T_hat, :n],
+                values,
+                st.truncated[:T_hat, :n],
+                st.final_value[:T_hat, :n],
+                st.last_value[:n],
+                t.gamma,
+                t.gae_lambda_moves,
+            )[0]
         explained_var = 1.0 - float((ret - values).var() / ret.var().clamp(min=ADV_EPS))
         if t.norm_value:
             self.value_norm.update(ret)
@@ -310,8 +340,15 @@ class Trainer:
                 adv_moves = _standardize(adv_moves)
             own_adv = {name: _standardize(a) for name, a in own_adv.items()}
         batch = st.batch(T_hat, n, adv, ret, adv_moves, own_adv)
-        row = ppo_update(self.model, self.optimizer, self.flat_params, batch, self.loss_options,
-                         self.update_options, self.gen)
+        row = ppo_update(
+            self.model,
+            self.optimizer,
+            self.flat_params,
+            batch,
+            self.loss_options,
+            self.update_options,
+            self.gen,
+        )
         self.updates_done += 1
         self.env_steps += T_hat * n
         row["explained_variance"] = explained_var
@@ -329,8 +366,14 @@ class Trainer:
         updates = open(self.out_dir / UPDATES_NAME, "a", newline="")
         metric_writer = csv.DictWriter(metrics, self.metric_columns())
         update_writer = csv.DictWriter(updates, UPDATE_COLUMNS)
-        bar = tqdm(total=t.episodes, initial=self.episodes_done, unit="ep", disable=not self.progress,
-                   dynamic_ncols=True, desc="train")
+        bar = tqdm(
+            total=t.episodes,
+            initial=self.episodes_done,
+            unit="ep",
+            disable=not self.progress,
+            dynamic_ncols=True,
+            desc="train",
+        )
         T = cfg.scenario.slots
         start, start_steps = time.perf_counter(), self.env_steps
         try:
@@ -353,9 +396,13 @@ class Trainer:
                             cb.on_episode(dict(row))
                 diag = self.update(slots, used)
                 wall = self.wall_before + time.perf_counter() - start
-                diag.update(update=self.updates_done, episodes=self.episodes_done,
-                            env_steps=self.env_steps, wall_s=round(wall, 3),
-                            steps_per_s=used * slots / (time.perf_counter() - tic))
+                diag.update(
+                    update=self.updates_done,
+                    episodes=self.episodes_done,
+                    env_steps=self.env_steps,
+                    wall_s=round(wall, 3),
+                    steps_per_s=used * slots / (time.perf_counter() - tic),
+                )
                 update_writer.writerow(diag)
                 for cb in self.callbacks:
                     if hasattr(cb, "on_update_row"):
@@ -369,9 +416,11 @@ class Trainer:
                         self.save(self.out_dir / CHECKPOINT_NAME, wall)
                     sps = (self.env_steps - start_steps) / (time.perf_counter() - start)
                     bar.update(len(finished))
-                    bar.set_postfix(reward=f"{np.mean([r['reward'] for r in finished]):.0f}",
-                                    sum_rate=f"{np.mean([r['sum_rate'] for r in finished]):.2f}",
-                                    steps_s=f"{sps:.0f}")
+                    bar.set_postfix(
+                        reward=f"{np.mean([r['reward'] for r in finished]):.0f}",
+                        sum_rate=f"{np.mean([r['sum_rate'] for r in finished]):.2f}",
+                        steps_s=f"{sps:.0f}",
+                    )
                 for cb in self.callbacks:
                     if hasattr(cb, "on_update"):
                         cb.on_update(self)
@@ -394,9 +443,11 @@ class Trainer:
 
     def metric_columns(self) -> list[str]:
         """Columns of metrics.csv."""
-        return (["episode", "env_steps", "reward", "sum_rate"]
-                + [f"rate_{u}" for u in self.user_names]
-                + ["qos_violations", "safety_violations", "wall_s"])
+        return (
+            ["episode", "env_steps", "reward", "sum_rate"]
+            + [f"rate_{u}" for u in self.user_names]
+            + ["qos_violations", "safety_violations", "wall_s"]
+        )
 
     def summary(self, session_s: float) -> dict:
         """summary.json: counters, wall time (all sessions of a resumed run), end-to-end
@@ -431,8 +482,10 @@ class Trainer:
         norm = self.cfg.train.norm_obs
         return {
             "config": config_to_dict(self.cfg),
-            "model": {"actors": {n: a.state_dict() for n, a in self.model.actors.items()},
-                      "critic": self.model.critic.state_dict()},
+            "model": {
+                "actors": {n: a.state_dict() for n, a in self.model.actors.items()},
+                "critic": self.model.critic.state_dict(),
+            },
             "optimizer": self.optimizer.state_dict(),
             "normalizers": {
                 "obs": {n: s.state_dict() for n, s in self.obs_norm.items()} if norm else None,
@@ -440,8 +493,11 @@ class Trainer:
                 "value": self.value_norm.state_dict(),
             },
             "rng": {"policy": self.gen.get_state(), **self.env.state_dict()},
-            "progress": {"episodes": self.episodes_done, "updates": self.updates_done,
-                         "env_steps": self.env_steps},
+            "progress": {
+                "episodes": self.episodes_done,
+                "updates": self.updates_done,
+                "env_steps": self.env_steps,
+            },
         }
 
     def save(self, path: Path, wall_s: float) -> None:
@@ -484,8 +540,10 @@ class Trainer:
         ckpt = out / CHECKPOINT_NAME
         existing = [n for n in (CHECKPOINT_NAME, METRICS_NAME) if (out / n).exists()]
         if existing and not resume:
-            raise UserError(f"run folder {str(out)!r} already holds a run ({existing[0]}); "
-                            "pass --resume to continue it or choose another --out")
+            raise UserError(
+                f"run folder {str(out)!r} already holds a run ({existing[0]}); "
+                "pass --resume to continue it or choose another --out"
+            )
         out.mkdir(parents=True, exist_ok=True)
         if resume and ckpt.is_file():
             self.load(ckpt)
@@ -521,15 +579,18 @@ def _check_same_config(stored: dict, cfg: Config, path: Path) -> None:
             if a[section][key] != b[section][key]:
                 raise CheckpointError(
                     f"--resume: {section}.{key} is {b[section][key]!r} but the run in "
-                    f"{str(path.parent)!r} used {a[section][key]!r}; resume with the run's config")
+                    f"{str(path.parent)!r} used {a[section][key]!r}; resume with the run's config"
+                )
 
 
 def _truncate_csv(path: Path, columns: list[str], rows: int, ckpt: Path | None) -> None:
     """Rewrite ``path`` atomically with the header and its first ``rows`` complete rows."""
     kept = read_rows(path)[:rows]
     if len(kept) < rows:
-        raise CheckpointError(f"{str(path)!r} holds {len(kept)} rows but checkpoint "
-                              f"{str(ckpt)!r} covers {rows}; the run folder is damaged")
+        raise CheckpointError(
+            f"{str(path)!r} holds {len(kept)} rows but checkpoint "
+            f"{str(ckpt)!r} covers {rows}; the run folder is damaged"
+        )
     write_rows(path, columns, kept)
 
 
@@ -538,9 +599,14 @@ def _truncate_csv(path: Path, columns: list[str], rows: int, ckpt: Path | None) 
 # ===============================================================================================
 
 
-def train(cfg: Config, out_dir: str | Path, resume: bool = False,
-          device: str | torch.device | None = None, progress: bool = True,
-          callbacks: Sequence = ()) -> dict:
+def train(
+    cfg: Config,
+    out_dir: str | Path,
+    resume: bool = False,
+    device: str | torch.device | None = None,
+    progress: bool = True,
+    callbacks: Sequence = (),
+) -> dict:
     """Train MO-PPO on ``cfg`` into the run folder ``out_dir``; returns the summary.
 
     Args:
@@ -574,8 +640,7 @@ def train(cfg: Config, out_dir: str | Path, resume: bool = False,
         trainer.close()  # also when the folder is busy (run() closes it itself otherwise)
 
 
-def training_throughput(cfg: Config, env_steps: int = 25 * 250,
-                        device: str | torch.device = "cpu") -> dict:
+def training_throughput(cfg: Config, env_steps: int = 25 * 250, device: str | torch.device = "cpu") -> dict:
     """End-to-end training speed (rollout, updates, logging, checkpoints) with ``cfg``'s
     hyperparameters, over at least ``env_steps`` environment steps in a temporary folder.
 
@@ -592,5 +657,11 @@ def training_throughput(cfg: Config, env_steps: int = 25 * 250,
         summary = train(run_cfg, Path(tmp) / "run", device=device, progress=False)
         wall = time.perf_counter() - tic
     steps = summary["env_steps"]
-    return {"train_env_steps_per_s": steps / wall, "env_steps": steps, "wall_s": wall,
-            "episodes": episodes, "num_envs": N, "updates": summary["updates"]}
+    return {
+        "train_env_steps_per_s": steps / wall,
+        "env_steps": steps,
+        "wall_s": wall,
+        "episodes": episodes,
+        "num_envs": N,
+        "updates": summary["updates"],
+    }

@@ -109,9 +109,8 @@ def _tiny_batch(groups, B=9, seed=0):
     for name, spec in groups.items():
         A = spec.num_agents
         obs = torch.randn(B, A, spec.obs_dim, generator=g)
-        prior = (2.0 * torch.randn(B, A, spec.num_heads, 5, generator=g)
-                 if spec.prior_logits else None)
-        prior_mean = (torch.randn(B, A, spec.cont_dim, generator=g) if spec.prior_means else None)
+        prior = 2.0 * torch.randn(B, A, spec.num_heads, 5, generator=g) if spec.prior_logits else None
+        prior_mean = torch.randn(B, A, spec.cont_dim, generator=g) if spec.prior_means else None
         with torch.no_grad():
             logits, mean = model.actors[name](obs, prior, prior_mean)
         move = torch.randint(0, 5, (B, A, spec.num_heads), generator=g)
@@ -119,22 +118,37 @@ def _tiny_batch(groups, B=9, seed=0):
         lp_d = categorical_log_prob(logits, move) + 0.2 * torch.randn(B, A, generator=g)
         lp_c = gaussian_log_prob(u, mean, model.actors[name].log_std.detach())
         lp_c = lp_c + 0.2 * torch.randn(B, A, generator=g)
-        per_group[name] = GroupBatch(obs, move, u, lp_d, lp_c, F.one_hot(move, 5).float(),
-                                     prior=prior, prior_mean=prior_mean)
-    mb = Batch(torch.randn(B, 5, generator=g), torch.randn(B, generator=g),
-               torch.randn(B, generator=g), per_group)
+        per_group[name] = GroupBatch(
+            obs, move, u, lp_d, lp_c, F.one_hot(move, 5).float(), prior=prior, prior_mean=prior_mean
+        )
+    mb = Batch(
+        torch.randn(B, 5, generator=g), torch.randn(B, generator=g), torch.randn(B, generator=g), per_group
+    )
     return model, mb
 
 
 def _spec(name, agents, obs_dim, moves, n_phase, n_lam, prior=False, prior_mean=False):
-    return GroupSpec(name, tuple(f"{name}_{i}" for i in range(agents)), obs_dim, moves, 5,
-                     n_phase, n_lam, 0.5, 1.0, prior_logits=prior, prior_means=prior_mean)
+    return GroupSpec(
+        name,
+        tuple(f"{name}_{i}" for i in range(agents)),
+        obs_dim,
+        moves,
+        5,
+        n_phase,
+        n_lam,
+        0.5,
+        1.0,
+        prior_logits=prior,
+        prior_means=prior_mean,
+    )
 
 
 JOINT = {"joint": _spec("joint", 1, 6, 2, 4, 2)}
 PER_ENTITY = {"uav": _spec("uav", 3, 7, 1, 4, 0), "power": _spec("power", 2, 4, 0, 0, 1)}
-PRIOR = {"uav": _spec("uav", 3, 7, 1, 4, 0, prior=True),
-         "power": _spec("power", 2, 4, 0, 0, 1, prior_mean=True)}
+PRIOR = {
+    "uav": _spec("uav", 3, 7, 1, 4, 0, prior=True),
+    "power": _spec("power", 2, 4, 0, 0, 1, prior_mean=True),
+}
 """per entity with prior logits on the moves and prior means of the lambdas (agents.mask_illegal_moves,
 agents.lam_prior)"""
 
@@ -251,12 +265,12 @@ def test_gae_equals_its_definition_as_a_discounted_sum_of_td_errors():
     T, gamma, lam = 6, 0.9, 0.7
     rewards, values = torch.randn(T, 3, generator=g), torch.randn(T, 3, generator=g)
     last = torch.randn(3, generator=g)
-    adv, ret = advantages(rewards, values, torch.zeros(T, 3, dtype=torch.bool), torch.zeros(T, 3),
-                          last, gamma, lam)
+    adv, ret = advantages(
+        rewards, values, torch.zeros(T, 3, dtype=torch.bool), torch.zeros(T, 3), last, gamma, lam
+    )
     v_next = torch.cat([values[1:], last.unsqueeze(0)])
     delta = rewards + gamma * v_next - values
-    expected = torch.stack([sum((gamma * lam) ** k * delta[t + k] for k in range(T - t))
-                            for t in range(T)])
+    expected = torch.stack([sum((gamma * lam) ** k * delta[t + k] for k in range(T - t)) for t in range(T)])
     assert torch.allclose(adv, expected, atol=1e-5)
     assert torch.allclose(ret, adv + values)
 
@@ -285,12 +299,18 @@ def test_running_mean_std_matches_numpy_over_batches():
 
 def test_packed_minibatch_equals_direct_indexing():
     g = torch.Generator().manual_seed(0)
-    groups = {"a": GroupBatch(torch.randn(10, 2, 3, generator=g),
-                              torch.randint(0, 5, (10, 2, 1), generator=g),
-                              torch.zeros(10, 2, 0), torch.randn(10, 2, generator=g),
-                              torch.randn(10, 2, generator=g))}
-    batch = Batch(torch.randn(10, 4, generator=g), torch.randn(10, generator=g),
-                  torch.randn(10, generator=g), groups)
+    groups = {
+        "a": GroupBatch(
+            torch.randn(10, 2, 3, generator=g),
+            torch.randint(0, 5, (10, 2, 1), generator=g),
+            torch.zeros(10, 2, 0),
+            torch.randn(10, 2, generator=g),
+            torch.randn(10, 2, generator=g),
+        )
+    }
+    batch = Batch(
+        torch.randn(10, 4, generator=g), torch.randn(10, generator=g), torch.randn(10, generator=g), groups
+    )
     packed = PackedBatch(batch)
     perm = torch.tensor([7, 0, 3, 9, 1, 2, 8, 4, 6, 5])
     minibatches = list(packed.minibatches(perm, 4))
@@ -322,16 +342,21 @@ def test_split_continuous_ratios_clip_angles_and_bounded_values_apart():
     lp_a = gaussian_log_prob(u[..., :4], mean[..., :4], log_std[:4])
     lp_b = gaussian_log_prob(u[..., 4:], mean[..., 4:], log_std[4:])
     # the old policy: the angles' log-prob higher by 0.5, the bounded value's lower by 0.5
-    group = GroupBatch(obs, torch.zeros(B, 1, 0, dtype=torch.long), u, torch.zeros(B, 1),
-                       lp_a + 0.5 + lp_b - 0.5, logp_angles_old=lp_a + 0.5)
+    group = GroupBatch(
+        obs,
+        torch.zeros(B, 1, 0, dtype=torch.long),
+        u,
+        torch.zeros(B, 1),
+        lp_a + 0.5 + lp_b - 0.5,
+        logp_angles_old=lp_a + 0.5,
+    )
     batch = Batch(torch.randn(B, 3, generator=gen), torch.ones(B), torch.zeros(B), {"g": group})
     joint = moppo_loss(model, batch, loss_options())[1]
     split = moppo_loss(model, batch, loss_options(continuous_ratios="split"))[1]
     assert float(joint["clipfrac_continuous"]) == 0.0
     assert float(split["clipfrac_continuous"]) == 1.0
     adv = torch.ones(B, 1)
-    want = (clipped_surrogate(lp_a, lp_a + 0.5, adv, 0.1)[0]
-            + clipped_surrogate(lp_b, lp_b - 0.5, adv, 0.1)[0])
+    want = clipped_surrogate(lp_a, lp_a + 0.5, adv, 0.1)[0] + clipped_surrogate(lp_b, lp_b - 0.5, adv, 0.1)[0]
     torch.testing.assert_close(split["pg_loss_continuous"], want)
 
 
@@ -360,8 +385,9 @@ def test_pre_action_inverts_the_bounded_map(bounded_map):
     spec = GroupSpec(**{**_spec("g", 1, 3, 0, 2, 2).__dict__, "bounded_map": bounded_map})
     lam = torch.tensor([0.501, 0.505, 0.75, 0.93, 0.999], dtype=torch.float64)
     u = spec.pre_action(lam)
-    back = spec.to_bounds(torch.cat([torch.zeros(5, 2, dtype=torch.float64),
-                                     torch.stack([u, u], -1)], -1))[:, 2]
+    back = spec.to_bounds(torch.cat([torch.zeros(5, 2, dtype=torch.float64), torch.stack([u, u], -1)], -1))[
+        :, 2
+    ]
     torch.testing.assert_close(back, lam)
 
 

@@ -21,17 +21,28 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def test_importing_the_algorithm_loads_no_simulator_env_physics_or_scenario():
-    code = ("import sys, marl_aris.algo, marl_aris.algo.update, marl_aris.algo.advantages, "
-            "marl_aris.algo.normalizers\n"
-            "bad = sorted(m for m in sys.modules if m.startswith(('marl_aris.sim', 'marl_aris.envs', "
-            "'marl_aris.physics', 'marl_aris.scenario', 'marl_aris.cli', 'marl_aris.config')))\n"
-            "print(','.join(bad))")
+    code = (
+        "import sys, marl_aris.algo, marl_aris.algo.update, marl_aris.algo.advantages, "
+        "marl_aris.algo.normalizers\n"
+        "bad = sorted(m for m in sys.modules if m.startswith(('marl_aris.sim', 'marl_aris.envs', "
+        "'marl_aris.physics', 'marl_aris.scenario', 'marl_aris.cli', 'marl_aris.config')))\n"
+        "print(','.join(bad))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "", out.stdout
 
 
-TOY = GroupSpec("bandit", ("a0", "a1"), obs_dim=3, num_heads=1, num_choices=3, num_angles=0,
-                num_bounded=1, low=-2.0, high=2.0)
+TOY = GroupSpec(
+    "bandit",
+    ("a0", "a1"),
+    obs_dim=3,
+    num_heads=1,
+    num_choices=3,
+    num_angles=0,
+    num_bounded=1,
+    low=-2.0,
+    high=2.0,
+)
 """two agents, each sees a context x in R^3, picks one of 3 arms and a value y in (-2, 2)"""
 
 
@@ -91,8 +102,15 @@ def test_fused_and_autograd_updates_agree_on_the_toy_task():
             batch, _ = _toy_rollout(model.float(), gen, 64)
             model.double()
             batch = batch.map(lambda v: v.double() if v.is_floating_point() else v)
-            ppo_update(model, opt, flat, batch, loss_options(clip_coef=0.2, ent_coef=0.01),
-                       update_options(epochs=2, minibatch_size=32, gradient=gradient), gen)
+            ppo_update(
+                model,
+                opt,
+                flat,
+                batch,
+                loss_options(clip_coef=0.2, ent_coef=0.01),
+                update_options(epochs=2, minibatch_size=32, gradient=gradient),
+                gen,
+            )
         params.append(flat.detach().clone())
     torch.testing.assert_close(params[0], params[1], atol=1e-9, rtol=1e-7)
 

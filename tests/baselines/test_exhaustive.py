@@ -55,9 +55,14 @@ def test_dp_walks_to_the_best_cell_and_stays_around_walls():
 
 @pytest.fixture
 def small_cfg():
-    return load_config("configs/paper.yaml", {
-        "baseline.grid_m": 10.0, "baseline.mc_samples": 8, "scenario.slots": 30,
-    })
+    return load_config(
+        "configs/paper.yaml",
+        {
+            "baseline.grid_m": 10.0,
+            "baseline.mc_samples": 8,
+            "scenario.slots": 30,
+        },
+    )
 
 
 def test_plan_path_is_legal_and_consistent(small_cfg, tmp_path, monkeypatch):
@@ -102,9 +107,17 @@ def test_multi_uav_plan_is_per_uav_coordinate_descent(tmp_path, monkeypatch, cap
     from marl_aris.scenario.build import build_layout
 
     monkeypatch.setenv("MARL_ARIS_CACHE", str(tmp_path))
-    cfg = load_config(None, {"scenario.layout": "line", "scenario.num_cells": 2,
-                             "scenario.num_uavs": 2, "scenario.slots": 12,
-                             "baseline.grid_m": 10.0, "baseline.mc_samples": 4})
+    cfg = load_config(
+        None,
+        {
+            "scenario.layout": "line",
+            "scenario.num_cells": 2,
+            "scenario.num_uavs": 2,
+            "scenario.slots": 12,
+            "baseline.grid_m": 10.0,
+            "baseline.mc_samples": 4,
+        },
+    )
     p = plan(cfg)
     assert isinstance(p, MultiUavPlan) and len(p.plans) == 2 and p.path.shape == (12, 2, 2)
     torch.testing.assert_close(p.hover_xy, p.path[-1])
@@ -113,13 +126,18 @@ def test_multi_uav_plan_is_per_uav_coordinate_descent(tmp_path, monkeypatch, cap
         moves, value = best_path(one.reward_map, uav_grid(cfg, layout, m).start_ij, 12)
         assert torch.equal(moves, one.moves) and value == one.expected_return
     # the last UAV's map was computed with the other hovering where its final path ends
-    again = uav_reward_maps(load_config(cfg, {"agents.phase_mode": "learned",
-                                              "agents.trajectory": "learned"}),
-                            layout, 0, p.hover_xy, [1])[0]
+    again = uav_reward_maps(
+        load_config(cfg, {"agents.phase_mode": "learned", "agents.trajectory": "learned"}),
+        layout,
+        0,
+        p.hover_xy,
+        [1],
+    )[0]
     torch.testing.assert_close(again.reward_map, p.plans[1].reward_map)
     # cached: read back whole, a damaged file recomputed
-    digest = plan_digest(load_config(cfg, {"agents.phase_mode": "learned",
-                                           "agents.trajectory": "learned"}), layout, 0)
+    digest = plan_digest(
+        load_config(cfg, {"agents.phase_mode": "learned", "agents.trajectory": "learned"}), layout, 0
+    )
     file = cache_path(digest)
     assert file.exists()
     assert torch.equal(plan(cfg).path, p.path)
@@ -146,8 +164,10 @@ def test_coarse_map_is_interpolated_at_the_true_coordinates():
     inside_x, inside_y = xs.abs() <= 70.0, (ys >= cy[0]) & (ys <= cy[-1])
     expect = xs.view(1, -1) + 2.0 * ys.view(-1, 1)
     assert torch.allclose(fine[inside_y][:, inside_x], expect[inside_y][:, inside_x])
-    assert torch.allclose(fine[:, xs > 70.0], 70.0 + 2.0 * ys.clamp(cy[0], cy[-1]).view(-1, 1)
-                          .expand(-1, int((xs > 70.0).sum())))
+    assert torch.allclose(
+        fine[:, xs > 70.0],
+        70.0 + 2.0 * ys.clamp(cy[0], cy[-1]).view(-1, 1).expand(-1, int((xs > 70.0).sum())),
+    )
 
 
 def test_with_moving_users_it_is_the_per_slot_best_move(small_cfg, tmp_path, monkeypatch):
@@ -159,8 +179,7 @@ def test_with_moving_users_it_is_the_per_slot_best_move(small_cfg, tmp_path, mon
     from marl_aris.sim.simulator import BatchedSimulator
 
     monkeypatch.setenv("MARL_ARIS_CACHE", str(tmp_path))
-    cfg = load_config(small_cfg, {"scenario.user_mobility": "random_walk",
-                                  "scenario.user_speed_mps": 1.0})
+    cfg = load_config(small_cfg, {"scenario.user_mobility": "random_walk", "scenario.user_speed_mps": 1.0})
     policy = ExhaustivePolicy()
     ex = run_episodes(cfg, policy, 16, seed=5)
     assert policy.variant == "per-slot best move"

@@ -39,8 +39,9 @@ def test_cached_lambdas_equal_the_uncached_search(cfg, tmp_path, monkeypatch):
     from marl_aris.scenario.build import build_layout
 
     lam = los.search_lambdas(cfg)
-    direct = los._search(load_config(cfg, {"channel.csi_nmse_db": None}), build_layout(cfg.scenario),
-                         None, "cpu")
+    direct = los._search(
+        load_config(cfg, {"channel.csi_nmse_db": None}), build_layout(cfg.scenario), None, "cpu"
+    )
     assert torch.equal(lam, direct)
 
 

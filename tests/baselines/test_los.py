@@ -40,8 +40,9 @@ def test_los_cophase_aligns_every_element_of_a_one_bs_pure_los_path():
     d_br, d_ru = torch.full((N, 1, 1), 40.0, dtype=F64), torch.full((N, 1, 2), 60.0, dtype=F64)
     members, mask = torch.zeros(1, 1, dtype=torch.long), torch.ones(1, 1, dtype=torch.bool)
     edge_user = torch.tensor([1])
-    theta = los_cophase(sin_br, d_br, sin_ru, d_ru, K, 2.2, members, mask, edge_user,
-                        torch.zeros(N, 1, dtype=torch.long))
+    theta = los_cophase(
+        sin_br, d_br, sin_ru, d_ru, K, 2.2, members, mask, edge_user, torch.zeros(N, 1, dtype=torch.long)
+    )
     terms = steering_vector(sin_br[:, 0, 0], K) * steering_vector(sin_ru[:, 0, 1], K)
     total = (terms * reflection(theta[:, 0])).sum(-1).abs()
     torch.testing.assert_close(total, torch.full((N,), float(K), dtype=F64))
@@ -108,8 +109,9 @@ def test_lambda_search_runs_on_episodes_of_its_own_stream():
     for s in range(4):
         eval_seeds = np.random.SeedSequence(s).generate_state(2)  # as run_episodes, one batch
         assert search_seed(s) not in set(int(x) for x in eval_seeds)
-    cfg = load_config(PAPER, {"scenario.slots": 20, "baseline.los_search_episodes": 2,
-                              "baseline.lam_grid_step": 0.01})
+    cfg = load_config(
+        PAPER, {"scenario.slots": 20, "baseline.los_search_episodes": 2, "baseline.lam_grid_step": 0.01}
+    )
     policy = LosPolicy()
     lams = []
     for seed in (0, 123):
@@ -117,8 +119,9 @@ def test_lambda_search_runs_on_episodes_of_its_own_stream():
         policy.reset(sim, seed)
         lams.append(policy.lam[0].clone())
     torch.testing.assert_close(lams[0], lams[1])
-    others = {tuple(search_lambdas(load_config(cfg, {"baseline.los_search_seed": s})).tolist())
-              for s in range(2, 8)}
+    others = {
+        tuple(search_lambdas(load_config(cfg, {"baseline.los_search_seed": s})).tolist()) for s in range(2, 8)
+    }
     assert len(others) > 1  # different search episodes, different (noisy) optima
 
 
@@ -159,12 +162,20 @@ def test_moves_toward_takes_the_nearest_legal_move_and_hovers_when_none_is_neare
     obstacle = torch.tensor([[[1.5, 0.0]]])
     assert moves_toward(pos[:1], target[:1], 1.0, 10.0, obstacle, 1.0, 5.0).tolist() == [[HOVER]]
     # the area's edge and another UAV's position block as in apply_moves
-    edge = moves_toward(torch.tensor([[[10.0, 0.0]]]), torch.tensor([[[12.0, 0.0]]]), 1.0, 10.0,
-                        torch.zeros(1, 0, 2), 1.0, 5.0)
+    edge = moves_toward(
+        torch.tensor([[[10.0, 0.0]]]),
+        torch.tensor([[[12.0, 0.0]]]),
+        1.0,
+        10.0,
+        torch.zeros(1, 0, 2),
+        1.0,
+        5.0,
+    )
     assert edge.tolist() == [[HOVER]]
     two = torch.tensor([[[0.0, 0.0], [4.0, 0.0]]])
-    toward_other = moves_toward(two, torch.tensor([[[9.0, 0.0], [4.0, 0.0]]]), 1.0, 10.0,
-                                torch.zeros(1, 0, 2), 1.0, 3.5)
+    toward_other = moves_toward(
+        two, torch.tensor([[[9.0, 0.0], [4.0, 0.0]]]), 1.0, 10.0, torch.zeros(1, 0, 2), 1.0, 3.5
+    )
     assert toward_other.tolist() == [[HOVER, HOVER]]  # (1, 0) would be 3 m from the other UAV
 
 
@@ -182,7 +193,7 @@ def test_edge_users_path_reaches_distinct_edge_users_without_violations(config):
     cfg = load_config(config, {"baseline.los_path": "edge_users", "scenario.slots": 120})
     sim = BatchedSimulator(cfg, 1, prefetch=False)
     targets = sim.edge_targets()
-    edge_xy = sim.user_xy[0, sim.I:]
+    edge_xy = sim.user_xy[0, sim.I :]
     hits = [int((edge_xy - targets[0, m]).norm(dim=-1).argmin()) for m in range(sim.M)]
     assert len(set(hits)) == sim.M  # one edge user per UAV
     flagged = 0
@@ -198,9 +209,12 @@ def test_los_edge_users_path_beats_hover_at_hex8():
     """Flying to the edge users is worth reward at scale (the UAVs start 50-63 m from them)."""
     over = {"baseline.los_search_episodes": 4, "system.cophase_targets": 1}
     hover = run_episodes(load_config("configs/hex8_uav3.yaml", over), LosPolicy(), 4, seed=5)
-    fly = run_episodes(load_config("configs/hex8_uav3.yaml",
-                                   {**over, "baseline.los_path": "edge_users"}), LosPolicy(), 4,
-                       seed=5)
+    fly = run_episodes(
+        load_config("configs/hex8_uav3.yaml", {**over, "baseline.los_path": "edge_users"}),
+        LosPolicy(),
+        4,
+        seed=5,
+    )
     assert fly.reward.mean() > 1.015 * hover.reward.mean()
 
 
@@ -246,9 +260,12 @@ def test_closed_form_superposes_csi_cophasing_toward_the_two_nearest_edge_users(
     cfg = load_config("configs/hex16_uav4.yaml", {"scenario.slots": 5})
     sim = BatchedSimulator(cfg, 2, seed=0, prefetch=False)
     sim.reset(seed=0)
-    ch = sim.draw_channels(sim.uav_xy, torch.randn(sim.num_envs, sim.noise.width,
-                                                   generator=torch.Generator().manual_seed(1),
-                                                   dtype=sim.cdtype))
+    ch = sim.draw_channels(
+        sim.uav_xy,
+        torch.randn(
+            sim.num_envs, sim.noise.width, generator=torch.Generator().manual_seed(1), dtype=sim.cdtype
+        ),
+    )
     args = (ch.g_br, ch.scale_br, ch.g_ru, ch.scale_ru, sim.members, sim.member_mask, sim.edge_user)
     nearest = sim.target_cluster(sim.uav_xy)
     torch.testing.assert_close(cophase(*args, nearest.unsqueeze(-1)), cophase(*args, nearest))

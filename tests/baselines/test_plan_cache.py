@@ -15,8 +15,7 @@ from marl_aris.cli import main
 from marl_aris.config import load_config
 from marl_aris.scenario.build import build_layout
 
-SMALL = {"baseline.grid_m": 15.0, "baseline.mc_samples": 4, "scenario.slots": 30,
-         "scenario.ris_elements": 4}
+SMALL = {"baseline.grid_m": 15.0, "baseline.mc_samples": 4, "scenario.slots": 30, "scenario.ris_elements": 4}
 """a plan of a few seconds"""
 
 
@@ -52,9 +51,10 @@ def _file(cfg) -> object:
 
 
 def _equal(a, b) -> bool:
-    return all(torch.equal(getattr(a, k), getattr(b, k)) for k in ("xs", "ys", "reward_map",
-                                                                 "moves", "path")) \
+    return (
+        all(torch.equal(getattr(a, k), getattr(b, k)) for k in ("xs", "ys", "reward_map", "moves", "path"))
         and a.expected_return == b.expected_return
+    )
 
 
 def _tamper_all_left(data):  # moves and path altered consistently: only the DP check sees it
@@ -62,7 +62,7 @@ def _tamper_all_left(data):  # moves and path altered consistently: only the DP 
     start_ij = (int(torch.argmin((p["ys"] - 35.0).abs())), int(torch.argmin(p["xs"].abs())))
     p["moves"] = torch.zeros_like(p["moves"])  # 0 = left
     p["path"] = exhaustive._path(p["xs"], p["ys"], start_ij, p["moves"], 1.0)
-    p["expected_return"] = float(p["reward_map"][start_ij[0], start_ij[1] - 30:start_ij[1]].sum())
+    p["expected_return"] = float(p["reward_map"][start_ij[0], start_ij[1] - 30 : start_ij[1]].sum())
 
 
 def _moves_out_of_range(data):
@@ -117,10 +117,21 @@ def _missing_entry(data):
     del data["plan"]["path"]
 
 
-@pytest.mark.parametrize("tamper", [_tamper_all_left, _moves_out_of_range, _moves_as_floats,
-                                    _nan_map, _map_changed_without_checksum, _stale_digest,
-                                    _wrong_format, _missing_entry, _forged_consistently,
-                                    _moved_under_another_digest])
+@pytest.mark.parametrize(
+    "tamper",
+    [
+        _tamper_all_left,
+        _moves_out_of_range,
+        _moves_as_floats,
+        _nan_map,
+        _map_changed_without_checksum,
+        _stale_digest,
+        _wrong_format,
+        _missing_entry,
+        _forged_consistently,
+        _moved_under_another_digest,
+    ],
+)
 def test_a_planted_cache_file_is_recomputed_never_used(cfg, cache, computed, caplog, tamper):
     reference = computed[0]
     path = _file(cfg)
@@ -174,8 +185,7 @@ def test_a_cache_that_cannot_be_written_means_no_cache(cfg, tmp_path, monkeypatc
     assert str(blocker) in caplog.text
 
 
-def test_a_damaged_file_in_a_read_only_cache_is_not_used(cfg, cache, computed, monkeypatch,
-                                                        caplog):
+def test_a_damaged_file_in_a_read_only_cache_is_not_used(cfg, cache, computed, monkeypatch, caplog):
     reference = computed[0]
     path = _file(cfg)
     data = torch.load(path, weights_only=True)
@@ -196,6 +206,19 @@ def test_evaluate_exhaustive_with_an_unwritable_cache_runs_uncached(tmp_path, mo
     blocker.write_text("")
     monkeypatch.setenv("MARL_ARIS_CACHE", str(blocker / "cache"))
     overrides = [x for k, v in SMALL.items() for x in ("--set", f"{k}={v}")]
-    assert main(["evaluate", "configs/paper.yaml", "--policy", "exhaustive", "--episodes", "2",
-                 *overrides, "--json"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "configs/paper.yaml",
+                "--policy",
+                "exhaustive",
+                "--episodes",
+                "2",
+                *overrides,
+                "--json",
+            ]
+        )
+        == 0
+    )
     assert '"policy": "exhaustive"' in capsys.readouterr().out

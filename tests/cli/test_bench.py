@@ -12,12 +12,18 @@ from marl_aris.cli import main
 def test_bench_quick_json_has_the_spec_keys(capsys):
     assert main(["bench", "--quick", "--json", "--num-envs", "32"]) == 0
     result = json.loads(capsys.readouterr().out)
-    for key in ("pettingzoo_env_steps_per_s", "batched_env_steps_per_s",
-                "train_env_steps_per_s", "vector_env_steps_per_s", "noise_bound_env_steps_per_s"):
+    for key in (
+        "pettingzoo_env_steps_per_s",
+        "batched_env_steps_per_s",
+        "train_env_steps_per_s",
+        "vector_env_steps_per_s",
+        "noise_bound_env_steps_per_s",
+    ):
         assert result[key] > 0, key
     assert result["batched_num_envs"] == 32
     assert result["batched_over_pettingzoo"] == pytest.approx(
-        result["batched_env_steps_per_s"] / result["pettingzoo_env_steps_per_s"])
+        result["batched_env_steps_per_s"] / result["pettingzoo_env_steps_per_s"]
+    )
     assert result["agents_mode"] == "joint" and result["ris_elements"] == 120  # the paper config
     assert result["torch_threads"] == 1
     assert result["train"]["num_envs"] == 2 and result["train"]["env_steps"] == 2 * 250
@@ -43,13 +49,33 @@ def test_single_env_floor_benchmark_splits_a_step(mode):
     from pathlib import Path
 
     script = Path(__file__).resolve().parents[2] / "benchmarks" / "single_env_floor.py"
-    proc = subprocess.run([sys.executable, str(script), "--steps", "40", "--json",
-                           "--set", f"agents.mode={mode}", "--set", "scenario.ris_elements=8"],
-                          capture_output=True, text=True, timeout=300, check=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            str(script),
+            "--steps",
+            "40",
+            "--json",
+            "--set",
+            f"agents.mode={mode}",
+            "--set",
+            "scenario.ris_elements=8",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+    )
     r = json.loads(proc.stdout)
     assert r["agents_mode"] == mode
-    for key in ("actions_us", "simulator_us", "observations_us", "infos_us",
-                "torch_us_per_call", "numpy_us_per_call"):
+    for key in (
+        "actions_us",
+        "simulator_us",
+        "observations_us",
+        "infos_us",
+        "torch_us_per_call",
+        "numpy_us_per_call",
+    ):
         assert r[key] > 0, key
     assert r["pettingzoo_steps_per_s"] == pytest.approx(1e6 / r["pettingzoo_us_per_step"])
     # a slot makes dozens of operator calls from Python (moves, channels, rates, observations)

@@ -17,8 +17,19 @@ from marl_aris.cli import sweep as sweep_cli
 from marl_aris.cli.common import check_out_dir, check_out_file
 
 PAPER = str(Path(__file__).resolve().parents[2] / "configs" / "paper.yaml")
-TB = ["--no-progress", "--set", "train.episodes=2", "--set", "train.num_envs=2",
-      "--set", "scenario.slots=5", "--set", "train.rollout_slots=5", "--device", "cpu"]
+TB = [
+    "--no-progress",
+    "--set",
+    "train.episodes=2",
+    "--set",
+    "train.num_envs=2",
+    "--set",
+    "scenario.slots=5",
+    "--set",
+    "train.rollout_slots=5",
+    "--device",
+    "cpu",
+]
 """a tiny training budget (never reached: the input is rejected first)"""
 EVAL = ["--policy", "closed_form", "--episodes", "1", "--device", "cpu", "--set", "scenario.slots=3"]
 
@@ -89,8 +100,12 @@ def rejects_in(capsys, tmp_path: Path, argv: list[str], *words: str) -> None:
 def out_dirs(tmp_path: Path) -> list[tuple[str, str]]:
     """Bad output folders and a word of their message."""
     afile = tmp_path / "afile"
-    return [(str(afile), "is a file, not a folder"), (str(afile / "sub"), "which is a file"),
-            ("/dev/null", "is a file, not a folder"), ("", "--out is empty")]
+    return [
+        (str(afile), "is a file, not a folder"),
+        (str(afile / "sub"), "which is a file"),
+        ("/dev/null", "is a file, not a folder"),
+        ("", "--out is empty"),
+    ]
 
 
 def test_train_bad_out(tmp_path, afile, capsys):
@@ -112,18 +127,26 @@ def test_reproduce_bad_out(tmp_path, afile, capsys, target):
 def test_record_bad_out(tmp_path, afile, capsys):
     (tmp_path / "dir.rrd").mkdir()
     (tmp_path / "many_ep001.rrd").mkdir()
-    for out, episodes, word in [(afile / "x.rrd", "1", "which is a file"),
-                                (tmp_path / "dir.rrd", "1", "dir.rrd' is a folder, not a file"),
-                                (tmp_path / "many.rrd", "2", "many_ep001.rrd' is a folder")]:
-        rejects_in(capsys, tmp_path, ["record", PAPER, *EVAL, "--episodes", episodes, "--out",
-                                      str(out)], word)
+    for out, episodes, word in [
+        (afile / "x.rrd", "1", "which is a file"),
+        (tmp_path / "dir.rrd", "1", "dir.rrd' is a folder, not a file"),
+        (tmp_path / "many.rrd", "2", "many_ep001.rrd' is a folder"),
+    ]:
+        rejects_in(
+            capsys, tmp_path, ["record", PAPER, *EVAL, "--episodes", episodes, "--out", str(out)], word
+        )
 
 
 @PROC
-@pytest.mark.parametrize("argv", [["train", PAPER, *TB, "--out", "/proc/marl_aris_x"],
-                                  ["sweep", PAPER, "--out", "/proc/marl_aris_x"],
-                                  ["reproduce", "paper", "--quick", "--out", "/proc/marl_aris_x"],
-                                  ["record", PAPER, *EVAL, "--out", "/proc/marl_aris_x.rrd"]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["train", PAPER, *TB, "--out", "/proc/marl_aris_x"],
+        ["sweep", PAPER, "--out", "/proc/marl_aris_x"],
+        ["reproduce", "paper", "--quick", "--out", "/proc/marl_aris_x"],
+        ["record", PAPER, *EVAL, "--out", "/proc/marl_aris_x.rrd"],
+    ],
+)
 def test_unwritable_out(capsys, argv):
     rejects(capsys, argv, "/proc/marl_aris_x", "cannot write in '/proc'")
     assert not Path("/proc/marl_aris_x").exists()
@@ -140,8 +163,9 @@ def test_escaping_oserror_is_one_line(tmp_path, capsys, monkeypatch):
         raise PermissionError(13, "Permission denied", "/some/file")
 
     monkeypatch.setattr(marl_aris.train.trainer, "train", fail)
-    rejects(capsys, ["train", PAPER, *TB, "--out", str(tmp_path / "run")],
-            "error: /some/file: Permission denied")
+    rejects(
+        capsys, ["train", PAPER, *TB, "--out", str(tmp_path / "run")], "error: /some/file: Permission denied"
+    )
 
 
 # --- 3: --resume -----------------------------------------------------------------------------------
@@ -149,14 +173,19 @@ def test_escaping_oserror_is_one_line(tmp_path, capsys, monkeypatch):
 
 def test_resume_missing_folder(tmp_path, capsys):
     out = tmp_path / "does_not_exist"
-    rejects_in(capsys, tmp_path, ["train", PAPER, *TB, "--out", str(out), "--resume"],
-               f"--resume: nothing to resume, '{out}' does not exist")
+    rejects_in(
+        capsys,
+        tmp_path,
+        ["train", PAPER, *TB, "--out", str(out), "--resume"],
+        f"--resume: nothing to resume, '{out}' does not exist",
+    )
 
 
 def test_resume_existing_folder_still_trains(tmp_path, monkeypatch):
     calls = []
-    monkeypatch.setattr(marl_aris.train.trainer, "train",
-                        lambda cfg, out, resume, **kw: calls.append((out, resume)) or {})
+    monkeypatch.setattr(
+        marl_aris.train.trainer, "train", lambda cfg, out, resume, **kw: calls.append((out, resume)) or {}
+    )
     assert main(["train", PAPER, *TB, "--out", str(tmp_path), "--resume"]) == 0
     assert calls == [(tmp_path, True)]
 
@@ -164,31 +193,50 @@ def test_resume_existing_folder_still_trains(tmp_path, monkeypatch):
 # --- 4, 5: workers and per-job resources ---------------------------------------------------------
 
 
-@pytest.mark.parametrize("extra, word", [(["--workers", "0"], "--workers must be >= 1, got 0"),
-                                         (["--workers", "-1"], "--workers must be >= 1, got -1"),
-                                         (["--backend", "ray", "--workers", "2"],
-                                          "--workers is for --backend local")])
+@pytest.mark.parametrize(
+    "extra, word",
+    [
+        (["--workers", "0"], "--workers must be >= 1, got 0"),
+        (["--workers", "-1"], "--workers must be >= 1, got -1"),
+        (["--backend", "ray", "--workers", "2"], "--workers is for --backend local"),
+    ],
+)
 def test_reproduce_bad_workers(tmp_path, capsys, extra, word):
     (tmp_path / "summary.md").write_text("earlier results")
-    rejects_in(capsys, tmp_path, ["reproduce", "paper", "--quick", "--out", str(tmp_path), *extra],
-               word)
+    rejects_in(capsys, tmp_path, ["reproduce", "paper", "--quick", "--out", str(tmp_path), *extra], word)
 
 
-@pytest.mark.parametrize("extra, word", [(["--cpus-per-job", "nan"], "--cpus-per-job"),
-                                         (["--cpus-per-job", "inf"], "--cpus-per-job"),
-                                         (["--cpus-per-job", "0"], "--cpus-per-job"),
-                                         (["--gpus-per-job", "nan"], "--gpus-per-job"),
-                                         (["--gpus-per-job", "-1"], "--gpus-per-job")])
+@pytest.mark.parametrize(
+    "extra, word",
+    [
+        (["--cpus-per-job", "nan"], "--cpus-per-job"),
+        (["--cpus-per-job", "inf"], "--cpus-per-job"),
+        (["--cpus-per-job", "0"], "--cpus-per-job"),
+        (["--gpus-per-job", "nan"], "--gpus-per-job"),
+        (["--gpus-per-job", "-1"], "--gpus-per-job"),
+    ],
+)
 def test_sweep_bad_resources(tmp_path, capsys, extra, word):
-    rejects_in(capsys, tmp_path, ["sweep", PAPER, "--out", str(tmp_path / "s"), *extra],
-               word, "must be a finite number")
+    rejects_in(
+        capsys,
+        tmp_path,
+        ["sweep", PAPER, "--out", str(tmp_path / "s"), *extra],
+        word,
+        "must be a finite number",
+    )
 
 
 # --- 6, 7: seeds and MARL_ARIS_THREADS -------------------------------------------------------------
 
 
-@pytest.mark.parametrize("argv", [["evaluate", PAPER, *EVAL], ["record", PAPER, *EVAL, "--out", "x.rrd"],
-                                  ["train", PAPER, *TB, "--out", "run"]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["evaluate", PAPER, *EVAL],
+        ["record", PAPER, *EVAL, "--out", "x.rrd"],
+        ["train", PAPER, *TB, "--out", "run"],
+    ],
+)
 def test_negative_seed(tmp_path, capsys, argv):
     argv = [str(tmp_path / a) if a in ("x.rrd", "run") else a for a in argv]
     rejects_in(capsys, tmp_path, [*argv, "--seed", "-1"], "--seed: must be >= 0, got -1")

@@ -23,8 +23,16 @@ from reference_model import LAYOUT_A, layout_overrides
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = str(ROOT / "configs" / "paper.yaml")
-QUICK = ["--episodes", "2", "--set", "scenario.slots=10", "--set", "scenario.ris_elements=4",
-         "--device", "cpu"]
+QUICK = [
+    "--episodes",
+    "2",
+    "--set",
+    "scenario.slots=10",
+    "--set",
+    "scenario.ris_elements=4",
+    "--device",
+    "cpu",
+]
 
 
 def explicit_sets(**changes) -> list[str]:
@@ -37,40 +45,69 @@ def explicit_sets(**changes) -> list[str]:
 
 # name -> (argv after `evaluate`, text the single error line must contain)
 BAD = {
-    "misspelt_key": ([PAPER, "--policy", "hover_random_ps", "--set", "scenario.ris_elemnts=8"],
-                     ["scenario.ris_elemnts", "scenario.ris_elements"]),
-    "unknown_key_in_yaml": (["{tmp}/unknown.yaml", "--policy", "hover_random_ps"],
-                            ["system.acess", "system.access"]),
-    "wrong_type": ([PAPER, "--policy", "hover_random_ps", "--set", "scenario.num_cells=two"],
-                   ["scenario.num_cells"]),
-    "k_below_one": ([PAPER, "--policy", "hover_random_ps", "--set", "scenario.ris_elements=0"],
-                    ["scenario.ris_elements"]),
-    "tx_power_nan": ([PAPER, "--policy", "hover_random_ps", "--set", "channel.tx_power_dbm=.nan"],
-                     ["channel.tx_power_dbm"]),
-    "lam_out_of_range": ([PAPER, "--policy", "hover_random_ps", "--set", "baseline.lam=1.2"],
-                         ["baseline.lam", "(0.5, 1)"]),
-    "position_outside_area": ([PAPER, "--policy", "hover_random_ps",
-                               *explicit_sets(uav_start=[[0.0, 80.0]])],
-                              ["scenario.uav_start"]),
-    "uav_start_in_forbidden_disk": ([PAPER, "--policy", "hover_random_ps",
-                                     *explicit_sets(uav_start=[[-5.0, 10.0]])],
-                                    ["scenario.uav_start", "forbidden"]),
-    "edge_user_inside_cell": ([PAPER, "--policy", "hover_random_ps",
-                               *explicit_sets(edge_users=[[30.0, 30.0]])],
-                              ["scenario.edge_users"]),
-    "missing_config_file": (["{tmp}/does_not_exist.yaml", "--policy", "hover_random_ps"],
-                            ["does_not_exist.yaml"]),
+    "misspelt_key": (
+        [PAPER, "--policy", "hover_random_ps", "--set", "scenario.ris_elemnts=8"],
+        ["scenario.ris_elemnts", "scenario.ris_elements"],
+    ),
+    "unknown_key_in_yaml": (
+        ["{tmp}/unknown.yaml", "--policy", "hover_random_ps"],
+        ["system.acess", "system.access"],
+    ),
+    "wrong_type": (
+        [PAPER, "--policy", "hover_random_ps", "--set", "scenario.num_cells=two"],
+        ["scenario.num_cells"],
+    ),
+    "k_below_one": (
+        [PAPER, "--policy", "hover_random_ps", "--set", "scenario.ris_elements=0"],
+        ["scenario.ris_elements"],
+    ),
+    "tx_power_nan": (
+        [PAPER, "--policy", "hover_random_ps", "--set", "channel.tx_power_dbm=.nan"],
+        ["channel.tx_power_dbm"],
+    ),
+    "lam_out_of_range": (
+        [PAPER, "--policy", "hover_random_ps", "--set", "baseline.lam=1.2"],
+        ["baseline.lam", "(0.5, 1)"],
+    ),
+    "position_outside_area": (
+        [PAPER, "--policy", "hover_random_ps", *explicit_sets(uav_start=[[0.0, 80.0]])],
+        ["scenario.uav_start"],
+    ),
+    "uav_start_in_forbidden_disk": (
+        [PAPER, "--policy", "hover_random_ps", *explicit_sets(uav_start=[[-5.0, 10.0]])],
+        ["scenario.uav_start", "forbidden"],
+    ),
+    "edge_user_inside_cell": (
+        [PAPER, "--policy", "hover_random_ps", *explicit_sets(edge_users=[[30.0, 30.0]])],
+        ["scenario.edge_users"],
+    ),
+    "missing_config_file": (
+        ["{tmp}/does_not_exist.yaml", "--policy", "hover_random_ps"],
+        ["does_not_exist.yaml"],
+    ),
     "invalid_yaml": (["{tmp}/broken.yaml", "--policy", "hover_random_ps"], ["broken.yaml", "YAML"]),
     "unknown_policy": ([PAPER, "--policy", "best"], ["--policy", "best"]),
-    "tx_power_overflowing": ([PAPER, "--policy", "closed_form", "--set", "channel.tx_power_dbm=5000"],
-                             ["channel.tx_power_dbm", "[-100, 100]"]),
-    "grid_cluster_out_of_range": ([PAPER, "--policy", "closed_form", "--set", "scenario.layout=line",
-                                   "--set", "scenario.num_cells=4", "--set", "scenario.clusters=[[0,9]]"],
-                                  ["scenario.clusters[0]", "BS 9"]),
+    "tx_power_overflowing": (
+        [PAPER, "--policy", "closed_form", "--set", "channel.tx_power_dbm=5000"],
+        ["channel.tx_power_dbm", "[-100, 100]"],
+    ),
+    "grid_cluster_out_of_range": (
+        [
+            PAPER,
+            "--policy",
+            "closed_form",
+            "--set",
+            "scenario.layout=line",
+            "--set",
+            "scenario.num_cells=4",
+            "--set",
+            "scenario.clusters=[[0,9]]",
+        ],
+        ["scenario.clusters[0]", "BS 9"],
+    ),
 }
 FRESH = {"missing_config_file"}  # bad inputs that also run in a fresh interpreter
-GOOD = [PAPER, "--policy", "hover_random_ps", "--json", "--seed", "1", *QUICK,
-        *explicit_sets()]
+GOOD = [PAPER, "--policy", "hover_random_ps", "--json", "--seed", "1", *QUICK, *explicit_sets()]
 
 
 FORK_RUNNER = textwrap.dedent("""
@@ -122,8 +159,15 @@ def runs(tmp_path_factory):
     fresh["good"] = GOOD
 
     def start(argv):
-        return subprocess.Popen([sys.executable, *argv], cwd=tmp, env=env, stdin=subprocess.PIPE,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        return subprocess.Popen(
+            [sys.executable, *argv],
+            cwd=tmp,
+            env=env,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
 
     procs = {name: start(["-m", "marl_aris", "evaluate", *argv]) for name, argv in fresh.items()}
     out = {}
@@ -143,8 +187,15 @@ def test_good_input_prints_spec_json(runs):
     code, stdout, stderr = runs["good"]
     assert code == 0, stderr
     summary = json.loads(stdout)
-    for key in ("policy", "episodes", "mean_reward", "mean_sum_rate", "mean_rates",
-                "qos_violation_rate", "safety_violations"):
+    for key in (
+        "policy",
+        "episodes",
+        "mean_reward",
+        "mean_sum_rate",
+        "mean_rates",
+        "qos_violation_rate",
+        "safety_violations",
+    ):
         assert key in summary
     assert summary["policy"] == "hover_random_ps" and summary["episodes"] == 2
     assert list(summary["mean_rates"]) == ["c0", "c1", "f0"]
@@ -166,15 +217,16 @@ def test_bad_input_exits_2_with_one_line(runs, name):
     assert stdout == ""
 
 
-@pytest.mark.parametrize("layout", [["--set", "scenario.clusters=[]"],
-                                    ["--set", "scenario.layout=line", "--set", "scenario.num_cells=1"]])
+@pytest.mark.parametrize(
+    "layout",
+    [["--set", "scenario.clusters=[]"], ["--set", "scenario.layout=line", "--set", "scenario.num_cells=1"]],
+)
 @pytest.mark.parametrize("policy", ["closed_form", "exhaustive", "no_ris", "los"])
 def test_csi_baselines_run_on_a_layout_without_clusters(layout, policy, capsys):
     """No CoMP cluster, no edge user: the lambda search has nothing to choose (it used to index
     an empty cluster table)."""
     from marl_aris.cli import main
 
-    argv = ["evaluate", PAPER, "--policy", policy, "--json", "--set", "baseline.grid_m=10", *QUICK,
-            *layout]
+    argv = ["evaluate", PAPER, "--policy", policy, "--json", "--set", "baseline.grid_m=10", *QUICK, *layout]
     assert main(argv) == 0, capsys.readouterr().err
     assert json.loads(capsys.readouterr().out)["mean_sum_rate"] > 0

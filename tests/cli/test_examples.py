@@ -8,15 +8,19 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 
 def run(script: str, *args: str) -> str:
-    done = subprocess.run([sys.executable, str(EXAMPLES / script), *args], capture_output=True,
-                          text=True, timeout=300)
+    done = subprocess.run(
+        [sys.executable, str(EXAMPLES / script), *args], capture_output=True, text=True, timeout=300
+    )
     assert done.returncode == 0, done.stderr[-2000:]
     return done.stdout
 
 
 def test_every_example_is_covered_here():
     assert sorted(p.name for p in EXAMPLES.glob("*.py")) == [
-        "pettingzoo_random.py", "record_episode.py", "train_and_compare.py"]
+        "pettingzoo_random.py",
+        "record_episode.py",
+        "train_and_compare.py",
+    ]
 
 
 def test_pettingzoo_random(tmp_path):
@@ -26,8 +30,19 @@ def test_pettingzoo_random(tmp_path):
 
 
 def test_train_and_compare(tmp_path):
-    out = run("train_and_compare.py", "--episodes", "2", "--out", str(tmp_path / "run"),
-              "--eval-episodes", "2", "--set", "scenario.slots=5", "--set", "train.num_envs=2")
+    out = run(
+        "train_and_compare.py",
+        "--episodes",
+        "2",
+        "--out",
+        str(tmp_path / "run"),
+        "--eval-episodes",
+        "2",
+        "--set",
+        "scenario.slots=5",
+        "--set",
+        "train.num_envs=2",
+    )
     assert (tmp_path / "run" / "checkpoint.pt").is_file()
     for label in ("MO-PPO (trained)", "random", "hover, random phases", "closed form", "no RIS"):
         assert label in out

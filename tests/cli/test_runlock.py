@@ -28,15 +28,27 @@ from marl_aris.runlock import LOCK_NAME, RunFolderBusy, hold_run_folder
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "configs" / "paper.yaml"
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
-TINY = {"scenario.ris_elements": 4, "scenario.slots": 20, "train.rollout_slots": 10,
-        "train.num_envs": 2, "train.episodes": 8, "train.epochs": 1, "train.minibatch_size": 16}
+TINY = {
+    "scenario.ris_elements": 4,
+    "scenario.slots": 20,
+    "train.rollout_slots": 10,
+    "train.num_envs": 2,
+    "train.episodes": 8,
+    "train.epochs": 1,
+    "train.minibatch_size": 16,
+}
 """four rounds of two 20-slot episodes"""
 TIMEOUT_S = 120
 
 
 def _python(code: str, *args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-c", textwrap.dedent(code), *args], env=ENV,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-c", textwrap.dedent(code), *args],
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _wait_for(path: Path, proc: subprocess.Popen) -> None:
@@ -84,16 +96,23 @@ def test_a_second_process_is_refused_naming_the_folder_and_the_holders_pid(tmp_p
 
 def test_the_lock_is_reentrant_in_one_process_and_released_after_the_outer_block(tmp_path):
     folder = tmp_path / "run"
-    probe = "import sys\nfrom marl_aris.runlock import hold_run_folder\n" \
-            "with hold_run_folder(sys.argv[1]): pass\n"
+    probe = (
+        "import sys\nfrom marl_aris.runlock import hold_run_folder\nwith hold_run_folder(sys.argv[1]): pass\n"
+    )
     with hold_run_folder(folder):
-        with hold_run_folder(folder / "." ):  # the same folder by another name
+        with hold_run_folder(folder / "."):  # the same folder by another name
             pass
-        busy = subprocess.run([sys.executable, "-c", probe, str(folder)], env=ENV,
-                              capture_output=True, text=True, timeout=TIMEOUT_S)
+        busy = subprocess.run(
+            [sys.executable, "-c", probe, str(folder)],
+            env=ENV,
+            capture_output=True,
+            text=True,
+            timeout=TIMEOUT_S,
+        )
         assert busy.returncode == 1 and "RunFolderBusy" in busy.stderr  # still held
-    free = subprocess.run([sys.executable, "-c", probe, str(folder)], env=ENV,
-                          capture_output=True, text=True, timeout=TIMEOUT_S)
+    free = subprocess.run(
+        [sys.executable, "-c", probe, str(folder)], env=ENV, capture_output=True, text=True, timeout=TIMEOUT_S
+    )
     assert free.returncode == 0, free.stderr
 
 
@@ -102,8 +121,12 @@ def test_the_holder_removes_temporary_files_of_dead_writers_only(tmp_path):
     (folder / "rollouts").mkdir(parents=True)
     (folder / "other").mkdir()
     (folder / "other" / LOCK_NAME).touch()  # another run folder inside: its holder's business
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
-                          capture_output=True, text=True, timeout=TIMEOUT_S)
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
     dead_pid = int(dead.stdout)
     planted = {
         folder / f".metrics.csv.{dead_pid}.abc123.tmp": False,  # a killed writer's
@@ -181,8 +204,7 @@ def test_train_resume_beside_a_running_train_is_refused_and_nothing_is_lost(tmp_
         _wait_for(waiting, first)  # the first run is half-way, with a checkpoint
         before = sorted(p.name for p in run.iterdir())
         rows_before = (run / "metrics.csv").read_bytes()
-        code = main(["train", str(config), "--out", str(run), "--resume", "--no-progress",
-                     "--device", "cpu"])
+        code = main(["train", str(config), "--out", str(run), "--resume", "--no-progress", "--device", "cpu"])
         err = capsys.readouterr().err
         assert code == 2
         assert err.count("\n") == 1 and str(run) in err and f"pid {first.pid} " in err, err
@@ -198,8 +220,9 @@ def test_train_resume_beside_a_running_train_is_refused_and_nothing_is_lost(tmp_
     assert episodes == list(range(1, TINY["train.episodes"] + 1))
     assert json.loads((run / "summary.json").read_text())["episodes"] == TINY["train.episodes"]
     # the folder is intact: a later --resume of the finished run is accepted and changes nothing
-    assert main(["train", str(config), "--out", str(run), "--resume", "--no-progress",
-                 "--device", "cpu"]) == 0
+    assert (
+        main(["train", str(config), "--out", str(run), "--resume", "--no-progress", "--device", "cpu"]) == 0
+    )
     with open(run / "metrics.csv", newline="") as fh:
         assert [int(r["episode"]) for r in csv.DictReader(fh)] == episodes
 
@@ -230,8 +253,9 @@ def test_kill_9_of_a_holder_never_blocks_the_next_train(tmp_path):
         first.communicate(timeout=TIMEOUT_S)
     finally:
         _stop(first)
-    assert main(["train", str(config), "--out", str(run), "--resume", "--no-progress",
-                 "--device", "cpu"]) == 0
+    assert (
+        main(["train", str(config), "--out", str(run), "--resume", "--no-progress", "--device", "cpu"]) == 0
+    )
     assert not list(run.rglob("*.tmp"))
 
 
@@ -248,10 +272,13 @@ def test_a_folder_the_lock_created_is_removed_when_the_run_wrote_nothing(tmp_pat
     assert (tmp_path / "existing").is_dir()  # the user's folder stays
 
 
-@pytest.mark.parametrize("argv", [
-    ["sweep", str(PAPER), "--grid", "channel.tx_power_dbm=10,20"],
-    ["reproduce", "paper", "--quick"],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["sweep", str(PAPER), "--grid", "channel.tx_power_dbm=10,20"],
+        ["reproduce", "paper", "--quick"],
+    ],
+)
 def test_sweep_and_reproduce_refuse_a_busy_output_folder_before_any_work(tmp_path, capsys, argv):
     folder, ready = tmp_path / "out", tmp_path / "ready"
     holder = _python(HOLD, str(folder), str(ready))
@@ -272,8 +299,11 @@ def test_a_lock_file_planted_as_a_link_or_fifo_is_refused_and_its_target_untouch
     run = tmp_path / "run"
     run.mkdir()
     lock = run / LOCK_NAME
-    {"symlink": lambda: lock.symlink_to(victim), "hardlink": lambda: os.link(victim, lock),
-     "fifo": lambda: os.mkfifo(lock)}[plant]()
+    {
+        "symlink": lambda: lock.symlink_to(victim),
+        "hardlink": lambda: os.link(victim, lock),
+        "fifo": lambda: os.mkfifo(lock),
+    }[plant]()
     with pytest.raises(UserError, match="not a lock file; remove it") as info:
         with hold_run_folder(run):
             pass

@@ -43,10 +43,16 @@ def test_defaults_are_the_papers_setup():
     assert c.edge_direct_blocked is True and c.phase_bits is None
     assert (y.access, y.ris, y.enforce_sic, y.interference_via_ris) == ("noma", True, False, False)
     assert (y.rate_min_center_bps_hz, y.rate_min_edge_bps_hz, y.k_viol) == (0.5, 0.2, 7.0)
-    assert (cfg.agents.mode, cfg.agents.phase_mode, cfg.agents.trajectory) == ("joint", "learned",
-                                                                               "learned")
+    assert (cfg.agents.mode, cfg.agents.phase_mode, cfg.agents.trajectory) == ("joint", "learned", "learned")
     assert (t.episodes, t.lr, t.clip_coef, t.gamma, t.epochs, t.minibatch_size, t.hidden) == (
-        750, 2.75e-4, 0.1, 0.98, 20, 128, 64)
+        750,
+        2.75e-4,
+        0.1,
+        0.98,
+        20,
+        128,
+        64,
+    )
     assert 0.5 < cfg.baseline.lam < 1.0
 
 
@@ -60,8 +66,16 @@ def test_overrides_dict_and_strings():
     cfg = load_config(PAPER, {"channel.tx_power_dbm": 10, "scenario.ris_elements": 8})
     assert cfg.channel.tx_power_dbm == 10.0 and isinstance(cfg.channel.tx_power_dbm, float)
     assert cfg.scenario.ris_elements == 8
-    cfg = load_config(PAPER, ["scenario.obstacles=[[10,20],[30,-5]]", "system.access=oma",
-                              "system.ris=false", "channel.phase_bits=3", "train.lr=1e-3"])
+    cfg = load_config(
+        PAPER,
+        [
+            "scenario.obstacles=[[10,20],[30,-5]]",
+            "system.access=oma",
+            "system.ris=false",
+            "channel.phase_bits=3",
+            "train.lr=1e-3",
+        ],
+    )
     assert cfg.scenario.obstacles == [[10.0, 20.0], [30.0, -5.0]]
     assert cfg.system.access == "oma" and cfg.system.ris is False
     assert cfg.channel.phase_bits == 3 and cfg.train.lr == pytest.approx(1e-3)
@@ -76,8 +90,10 @@ def test_config_object_is_copied_not_shared():
 
 
 def test_save_and_reload_round_trip(tmp_path):
-    cfg = load_config(PAPER, {"scenario.layout": "explicit", "scenario.bs_positions": [[0, 0], [40, 0]],
-                              "channel.phase_bits": 2})
+    cfg = load_config(
+        PAPER,
+        {"scenario.layout": "explicit", "scenario.bs_positions": [[0, 0], [40, 0]], "channel.phase_bits": 2},
+    )
     path = tmp_path / "config.yaml"
     save_config(cfg, path)
     again = load_config(path)
@@ -127,23 +143,46 @@ def test_unknown_section_and_unknown_key_in_yaml(tmp_path):
     assert "scenario.slotz" in msg and "scenario.slots" in msg
 
 
-@pytest.mark.parametrize("key, value", [
-    ("scenario.num_cells", "two"), ("scenario.num_cells", 2.5), ("scenario.num_cells", True),
-    ("scenario.ris_elements", [1]), ("system.ris", "yes"), ("system.access", "fdma"),
-    ("agents.phase_mode", "optimal"), ("channel.tx_power_dbm", "high"),
-    ("scenario.bs_positions", [[0, "a"]]), ("scenario.obstacles", 5), ("scenario", 5),
-])
+@pytest.mark.parametrize(
+    "key, value",
+    [
+        ("scenario.num_cells", "two"),
+        ("scenario.num_cells", 2.5),
+        ("scenario.num_cells", True),
+        ("scenario.ris_elements", [1]),
+        ("system.ris", "yes"),
+        ("system.access", "fdma"),
+        ("agents.phase_mode", "optimal"),
+        ("channel.tx_power_dbm", "high"),
+        ("scenario.bs_positions", [[0, "a"]]),
+        ("scenario.obstacles", 5),
+        ("scenario", 5),
+    ],
+)
 def test_wrong_type_names_key(key, value):
     assert key in config_error(PAPER, {key: value})
 
 
-@pytest.mark.parametrize("key, value", [
-    ("scenario.ris_elements", 0), ("scenario.ris_elements", -3), ("scenario.num_cells", 0),
-    ("scenario.num_uavs", 0), ("scenario.slots", 0), ("scenario.step_m", 0.0),
-    ("baseline.lam", 1.2), ("baseline.lam", 0.5), ("baseline.lam", 1.0), ("baseline.lam", 0.3),
-    ("system.initial_lam", 1.0), ("channel.phase_bits", 0), ("train.gamma", 1.5),
-    ("channel.bandwidth_hz", -1.0), ("scenario.forbidden_radius_m", -1.0),
-])
+@pytest.mark.parametrize(
+    "key, value",
+    [
+        ("scenario.ris_elements", 0),
+        ("scenario.ris_elements", -3),
+        ("scenario.num_cells", 0),
+        ("scenario.num_uavs", 0),
+        ("scenario.slots", 0),
+        ("scenario.step_m", 0.0),
+        ("baseline.lam", 1.2),
+        ("baseline.lam", 0.5),
+        ("baseline.lam", 1.0),
+        ("baseline.lam", 0.3),
+        ("system.initial_lam", 1.0),
+        ("channel.phase_bits", 0),
+        ("train.gamma", 1.5),
+        ("channel.bandwidth_hz", -1.0),
+        ("scenario.forbidden_radius_m", -1.0),
+    ],
+)
 def test_out_of_range_names_key(key, value):
     msg = config_error(PAPER, {key: value})
     assert key in msg and repr(value) in msg
@@ -225,16 +264,23 @@ def test_extends_merges_a_chain_relative_to_each_file(tmp_path):
     assert (cfg.train.seed, cfg.train.lr) == (5, 0.001)
 
 
-@pytest.mark.parametrize("files, message", [
-    ({"a.yaml": "extends: a.yaml\n"}, "extends makes a cycle (a.yaml -> a.yaml)"),
-    ({"a.yaml": "extends: b.yaml\n", "b.yaml": "extends: a.yaml\n"},
-     "extends makes a cycle (a.yaml -> b.yaml -> a.yaml)"),
-    ({"a.yaml": "extends: nope.yaml\n"}, "extends 'nope.yaml' does not exist"),
-    ({"a.yaml": "extends: [b.yaml]\n"}, "extends must name a config file"),
-    ({"a.yaml": "extends: b.yaml\n", "b.yaml": "scenario: [1, 2\n"}, "b.yaml' is not valid YAML"),
-    ({"a.yaml": "extends: b.yaml\n", "b.yaml": "scenario: {nope: 1}\n"},
-     "unknown config key 'scenario.nope'"),
-])
+@pytest.mark.parametrize(
+    "files, message",
+    [
+        ({"a.yaml": "extends: a.yaml\n"}, "extends makes a cycle (a.yaml -> a.yaml)"),
+        (
+            {"a.yaml": "extends: b.yaml\n", "b.yaml": "extends: a.yaml\n"},
+            "extends makes a cycle (a.yaml -> b.yaml -> a.yaml)",
+        ),
+        ({"a.yaml": "extends: nope.yaml\n"}, "extends 'nope.yaml' does not exist"),
+        ({"a.yaml": "extends: [b.yaml]\n"}, "extends must name a config file"),
+        ({"a.yaml": "extends: b.yaml\n", "b.yaml": "scenario: [1, 2\n"}, "b.yaml' is not valid YAML"),
+        (
+            {"a.yaml": "extends: b.yaml\n", "b.yaml": "scenario: {nope: 1}\n"},
+            "unknown config key 'scenario.nope'",
+        ),
+    ],
+)
 def test_a_bad_extends_chain_is_a_one_line_error(tmp_path, files, message):
     for name, text in files.items():
         _write(tmp_path / name, text)
@@ -268,18 +314,35 @@ def test_the_config_command_prints_the_resolved_config(tmp_path, capsys):
     assert "extends makes a cycle" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("key, value", [
-    ("channel.tx_power_dbm", 5000.0), ("channel.tx_power_dbm", -1e308), ("channel.kappa_db", 1e308),
-    ("channel.rho0_db", 1e308), ("channel.noise_psd_dbm_hz", 1e308), ("channel.bandwidth_hz", 1e300),
-    ("channel.alpha_ris", 1e308), ("scenario.bs_height_m", 1e308), ("scenario.step_m", 1e308),
-    ("scenario.area_m", 1e308), ("baseline.grid_m", 1e6), ("system.k_viol", 1e308),
-    ("baseline.lam_grid_step", 1e-300), ("train.log_std_init", 1e10), ("train.seed", -1),
-    ("scenario.layout_seed", -1),
-    # each of these gave a traceback in training (NaN weights or probabilities, float32 overflow)
-    ("train.log_std_init_phase", 50.0), ("train.log_std_init_phase", -50.0), ("train.lr", 50.0),
-    ("train.lr", 4e38), ("train.vf_coef", 4e38), ("train.ent_coef", 1e300),
-    ("train.adam_eps", 1e-300),
-])
+@pytest.mark.parametrize(
+    "key, value",
+    [
+        ("channel.tx_power_dbm", 5000.0),
+        ("channel.tx_power_dbm", -1e308),
+        ("channel.kappa_db", 1e308),
+        ("channel.rho0_db", 1e308),
+        ("channel.noise_psd_dbm_hz", 1e308),
+        ("channel.bandwidth_hz", 1e300),
+        ("channel.alpha_ris", 1e308),
+        ("scenario.bs_height_m", 1e308),
+        ("scenario.step_m", 1e308),
+        ("scenario.area_m", 1e308),
+        ("baseline.grid_m", 1e6),
+        ("system.k_viol", 1e308),
+        ("baseline.lam_grid_step", 1e-300),
+        ("train.log_std_init", 1e10),
+        ("train.seed", -1),
+        ("scenario.layout_seed", -1),
+        # each of these gave a traceback in training (NaN weights or probabilities, float32 overflow)
+        ("train.log_std_init_phase", 50.0),
+        ("train.log_std_init_phase", -50.0),
+        ("train.lr", 50.0),
+        ("train.lr", 4e38),
+        ("train.vf_coef", 4e38),
+        ("train.ent_coef", 1e300),
+        ("train.adam_eps", 1e-300),
+    ],
+)
 def test_finite_values_that_would_overflow_the_physics_name_key(key, value):
     """Finite but extreme values are rejected up front (they used to overflow 10**(x/10), 1/rho
     or a squared distance deep in the simulator, or NaN the Gaussian policy)."""
@@ -306,13 +369,15 @@ def test_the_extreme_allowed_values_still_give_finite_rates():
 
     from marl_aris.sim.simulator import BatchedSimulator
 
-    for over in ({"channel.tx_power_dbm": 100.0, "channel.rho0_db": 50.0},
-                 {"channel.tx_power_dbm": -100.0, "channel.rho0_db": -200.0,
-                  "channel.alpha_ris": 10.0}):
+    for over in (
+        {"channel.tx_power_dbm": 100.0, "channel.rho0_db": 50.0},
+        {"channel.tx_power_dbm": -100.0, "channel.rho0_db": -200.0, "channel.alpha_ris": 10.0},
+    ):
         sim = BatchedSimulator(load_config(PAPER, {**over, "scenario.ris_elements": 4}), 2, seed=0)
         try:
-            out = sim.step(Action(sim.hover(), torch.zeros(2, sim.M, sim.K),
-                                  0.6 * sim.clustered.expand(2, -1)))
+            out = sim.step(
+                Action(sim.hover(), torch.zeros(2, sim.M, sim.K), 0.6 * sim.clustered.expand(2, -1))
+            )
             assert torch.isfinite(out.rates).all() and torch.isfinite(out.reward).all(), over
         finally:
             sim.close()
@@ -332,11 +397,14 @@ def test_a_key_given_twice_in_a_yaml_file_is_an_error(tmp_path):
     assert "'ris_elements' appears twice" in config_error(f)
 
 
-@pytest.mark.parametrize("over, says", [
-    ({"scenario.bs_height_m": 0.0}, "scenario.bs_height_m: must be >= 1 m"),
-    ({"scenario.uav_height_m": 0.5}, "scenario.uav_height_m: must be >= 1 m"),
-    ({"scenario.uav_height_m": 25.0}, "must differ from scenario.bs_height_m = 25 m"),
-])
+@pytest.mark.parametrize(
+    "over, says",
+    [
+        ({"scenario.bs_height_m": 0.0}, "scenario.bs_height_m: must be >= 1 m"),
+        ({"scenario.uav_height_m": 0.5}, "scenario.uav_height_m: must be >= 1 m"),
+        ({"scenario.uav_height_m": 25.0}, "must differ from scenario.bs_height_m = 25 m"),
+    ],
+)
 def test_heights_keep_every_link_beyond_the_reference_distance(over, says):
     """A user under a BS at height 0, or an ARIS at BS height overhead it, would sit at distance
     0, where the path gain rho_0 d^-alpha is infinite."""
@@ -352,8 +420,14 @@ def test_numpy_scalars_count_as_numbers():
     """A sweep over ``np.arange`` values hands numpy scalars to the config."""
     import numpy as np
 
-    cfg = load_config(None, {"scenario.slots": np.int64(7), "channel.tx_power_dbm": np.float32(10),
-                             "system.ris": np.bool_(False)})
+    cfg = load_config(
+        None,
+        {
+            "scenario.slots": np.int64(7),
+            "channel.tx_power_dbm": np.float32(10),
+            "system.ris": np.bool_(False),
+        },
+    )
     assert (cfg.scenario.slots, cfg.channel.tx_power_dbm, cfg.system.ris) == (7, 10.0, False)
     assert type(cfg.scenario.slots) is int and type(cfg.system.ris) is bool
     assert "scenario.num_cells" in config_error(None, {"scenario.num_cells": np.float64(2.5)})
@@ -367,8 +441,17 @@ def test_the_python_api_takes_device_auto():
     env.close()
 
 
-@pytest.mark.parametrize("key", ["scenario.num_cells", "scenario.num_uavs", "scenario.ris_elements",
-                                 "scenario.num_obstacles", "train.num_envs", "baseline.mc_samples"])
+@pytest.mark.parametrize(
+    "key",
+    [
+        "scenario.num_cells",
+        "scenario.num_uavs",
+        "scenario.ris_elements",
+        "scenario.num_obstacles",
+        "train.num_envs",
+        "baseline.mc_samples",
+    ],
+)
 def test_sizes_that_cannot_be_allocated_are_rejected_up_front(key):
     """K = 1e8 used to exhaust memory, O = 1e8 to hang drawing obstacles."""
     assert key in config_error(PAPER, {key: 10**8}) and "<= " in config_error(PAPER, {key: 10**8})
@@ -385,11 +468,13 @@ def test_yaml_merge_keys_still_work_and_an_explicit_key_overrides_a_merged_one(t
 
 def test_a_float_key_given_a_hundreds_of_digits_integer_is_not_finite():
     assert "channel.tx_power_dbm: must be a finite number" in config_error(
-        PAPER, ["channel.tx_power_dbm=1" + "0" * 400])
+        PAPER, ["channel.tx_power_dbm=1" + "0" * 400]
+    )
 
 
-@pytest.mark.parametrize("key", ["scenario.slots", "train.rollout_slots", "train.hidden",
-                                 "train.minibatch_size"])
+@pytest.mark.parametrize(
+    "key", ["scenario.slots", "train.rollout_slots", "train.hidden", "train.minibatch_size"]
+)
 def test_training_sizes_are_capped_too(key):
     assert key in config_error(PAPER, {key: 10**12})
 

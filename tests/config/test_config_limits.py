@@ -84,8 +84,11 @@ def test_an_oversized_config_file_or_set_value_is_refused(tmp_path):
 def test_expanding_set_and_grid_values_are_refused():
     value = "[" + ", ".join(["&a [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]"] + ["*a"] * 30) + "]"
     assert parse_overrides([f"scenario.obstacles={value}"])  # small once expanded: accepted
-    laugh = "[" + ", ".join([f"&a{i} [" + ", ".join([f"*a{i - 1}" if i else "1"] * 9) + "]"
-                             for i in range(9)]) + "]"
+    laugh = (
+        "["
+        + ", ".join([f"&a{i} [" + ", ".join([f"*a{i - 1}" if i else "1"] * 9) + "]" for i in range(9)])
+        + "]"
+    )
     with pytest.raises(ConfigError, match="--set scenario.obstacles is refused"):
         parse_overrides([f"scenario.obstacles={laugh}"])
     from marl_aris.sweep import parse_grid
@@ -111,8 +114,7 @@ def test_error_messages_quote_a_short_excerpt_of_large_values(tmp_path):
 
 def test_anchors_and_merge_keys_within_the_limits_still_work(tmp_path):
     path = tmp_path / "anchors.yaml"
-    path.write_text("scenario: &s\n  slots: 7\n  ris_elements: 4\n"
-                    "train:\n  episodes: 3\n")
+    path.write_text("scenario: &s\n  slots: 7\n  ris_elements: 4\ntrain:\n  episodes: 3\n")
     assert load_config(path).scenario.slots == 7
     path.write_text("base: &b {slots: 7}\n")  # unknown top-level key: still refused as before
     with pytest.raises(ConfigError, match="unknown config key 'base'"):
@@ -130,6 +132,15 @@ def test_memory_error_while_loading_is_a_one_line_config_error(tmp_path, monkeyp
 
 @pytest.mark.parametrize("key, value", [("train.log_std_init_phase", "50"), ("train.lr", "100")])
 def test_extreme_finite_values_are_one_line_errors_on_the_command_line(tmp_path, capsys, key, value):
-    err = error_line(capsys, "train", "configs/default.yaml", "--out", str(tmp_path / "run"),
-                     "--set", f"{key}={value}", "--set", "train.episodes=1")
+    err = error_line(
+        capsys,
+        "train",
+        "configs/default.yaml",
+        "--out",
+        str(tmp_path / "run"),
+        "--set",
+        f"{key}={value}",
+        "--set",
+        "train.episodes=1",
+    )
     assert key in err and not (tmp_path / "run").exists()

@@ -51,8 +51,9 @@ def test_layout_rng_pairs_the_noise_seed_with_the_layout_seed():
 
 def test_torch_generators_and_the_forked_global_seed():
     g = seeding.generator(3)
-    torch.testing.assert_close(torch.rand(4, generator=g),
-                               torch.rand(4, generator=torch.Generator().manual_seed(3)))
+    torch.testing.assert_close(
+        torch.rand(4, generator=g), torch.rand(4, generator=torch.Generator().manual_seed(3))
+    )
     before = torch.random.get_rng_state()
     with seeding.forked_torch_seed(11):
         inside = torch.rand(2)

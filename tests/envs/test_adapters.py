@@ -23,18 +23,23 @@ from marl_aris.wrappers import FlatActions, FlatCodec, FlatParallelActions, Flat
 ROOT = Path(__file__).resolve().parents[2]
 SHORT = {"scenario.slots": 6}
 PER_ENTITY = {**SHORT, "agents.mode": "per_entity"}
-DEVICES = ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(),
-                                                                reason="no CUDA device"))]
+DEVICES = [
+    "cpu",
+    pytest.param("cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")),
+]
 
 
 def test_import_marl_aris_loads_no_optional_library():
-    code = ("import sys, marl_aris; bad = [m for m in ('torchrl', 'tensordict', 'benchmarl', "
-            "'stable_baselines3', 'ray') if m in sys.modules]; assert not bad, bad")
+    code = (
+        "import sys, marl_aris; bad = [m for m in ('torchrl', 'tensordict', 'benchmarl', "
+        "'stable_baselines3', 'ray') if m in sys.modules]; assert not bad, bad"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
-@pytest.mark.parametrize("x,choice", [(0.0, 0), (0.999, 0), (1.0, 1), (4.5, 4), (5.0, 4),
-                                      (-0.01, -1), (5.01, -1), (math.nan, -1)])
+@pytest.mark.parametrize(
+    "x,choice", [(0.0, 0), (0.999, 0), (1.0, 1), (4.5, 4), (5.0, 4), (-0.01, -1), (5.01, -1), (math.nan, -1)]
+)
 def test_continuous_encoding_of_a_choice(x, choice):
     assert int(choice_from_continuous(torch.tensor([x]), 5)[0]) == choice
 
@@ -45,15 +50,21 @@ def test_continuous_encoding_of_a_choice(x, choice):
 
 needs_torchrl = pytest.mark.skipif(
     __import__("importlib").util.find_spec("torchrl") is None,
-    reason="torchrl is not installed (pip install -e '.[torchrl]')")
+    reason="torchrl is not installed (pip install -e '.[torchrl]')",
+)
 
 
 @needs_torchrl
 @pytest.mark.parametrize("device", DEVICES)
-@pytest.mark.parametrize("overrides,groups", [(PER_ENTITY, {"power": 2, "uav": 1}), (SHORT, {"joint": 1}),
-                                              ({**PER_ENTITY, "system.access": "oma"}, {"uav": 1}),
-                                              ({**PER_ENTITY, "scenario.user_mobility": "random_walk"},
-                                               {"power": 2, "uav": 1})])
+@pytest.mark.parametrize(
+    "overrides,groups",
+    [
+        (PER_ENTITY, {"power": 2, "uav": 1}),
+        (SHORT, {"joint": 1}),
+        ({**PER_ENTITY, "system.access": "oma"}, {"uav": 1}),
+        ({**PER_ENTITY, "scenario.user_mobility": "random_walk"}, {"power": 2, "uav": 1}),
+    ],
+)
 def test_torchrl_env_passes_check_env_specs(overrides, groups, device):
     from torchrl.envs.utils import check_env_specs
 
@@ -104,11 +115,15 @@ def test_torchrl_env_refuses_other_dtypes_nan_and_sizes_in_one_line():
     env = ArisTorchRLEnv(overrides=PER_ENTITY, num_envs=2)
     td = env.reset()
     for change, says in [
-        (lambda a: a.to(torch.complex64), "agent group 'power': actions must be real floating-point "
-                                          "numbers, got dtype torch.complex64"),
+        (
+            lambda a: a.to(torch.complex64),
+            "agent group 'power': actions must be real floating-point numbers, got dtype torch.complex64",
+        ),
         (lambda a: a > 0, "got dtype torch.bool"),
-        (lambda a: a.index_fill(0, torch.tensor([1]), float("nan")),
-         "agent group 'power': power_0 (env 1) action entry 0 is nan, outside its bounds [0.5, 1]"),
+        (
+            lambda a: a.index_fill(0, torch.tensor([1]), float("nan")),
+            "agent group 'power': power_0 (env 1) action entry 0 is nan, outside its bounds [0.5, 1]",
+        ),
     ]:
         act = env.action_spec.rand()
         act["power", "action"] = change(act["power", "action"])
@@ -143,7 +158,8 @@ def test_torchrl_env_rejects_actions_outside_the_spec_and_resets_by_mask():
 
 needs_benchmarl = pytest.mark.skipif(
     __import__("importlib").util.find_spec("benchmarl") is None,
-    reason="benchmarl is not installed (pip install -e '.[benchmarl]')")
+    reason="benchmarl is not installed (pip install -e '.[benchmarl]')",
+)
 
 
 @needs_benchmarl
@@ -186,9 +202,11 @@ def test_benchmarl_task_file_goes_through_the_capped_reader(tmp_path):
     from marl_aris.benchmarl import MarlArisTask
 
     bomb = tmp_path / "bomb.yaml"
-    bomb.write_text("a: &a [x, x, x, x, x, x, x, x, x, x]\n"
-                    + "".join(f"{c}: &{c} [{', '.join(['*' + p] * 10)}]\n"
-                              for p, c in zip("abcdefgh", "bcdefghi")) + "overrides: {}\n")
+    bomb.write_text(
+        "a: &a [x, x, x, x, x, x, x, x, x, x]\n"
+        + "".join(f"{c}: &{c} [{', '.join(['*' + p] * 10)}]\n" for p, c in zip("abcdefgh", "bcdefghi"))
+        + "overrides: {}\n"
+    )
     with pytest.raises(ConfigError, match="refused"):
         MarlArisTask.PAPER.get_from_yaml(str(bomb))
     good = tmp_path / "task.yaml"
@@ -206,19 +224,36 @@ def test_benchmarl_command_line_finds_the_tasks(tmp_path):
 
     with initialize_config_module("benchmarl.conf", version_base=None):
         for name in ("marl_aris/hex8_uav3", "marl_aris/hex16_uav4"):
-            cfg = compose("config", overrides=["algorithm=mappo", f"task={name}",
-                                               "+task.overrides.scenario.slots=5"])
+            cfg = compose(
+                "config", overrides=["algorithm=mappo", f"task={name}", "+task.overrides.scenario.slots=5"]
+            )
             task = load_task_config_from_hydra(cfg.task, name)
             assert task.cfg.scenario.slots == 5 and task.cfg.scenario.layout == "hex"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     done = subprocess.run(
-        [sys.executable, "-m", "benchmarl.run", "algorithm=mappo", "task=marl_aris/paper",
-         "experiment.max_n_frames=32", "experiment.on_policy_collected_frames_per_batch=32",
-         "experiment.on_policy_n_envs_per_worker=2", "experiment.on_policy_n_minibatch_iters=1",
-         "experiment.on_policy_minibatch_size=16", "experiment.loggers=[]",
-         "experiment.evaluation=False", "experiment.render=False", f"hydra.run.dir={tmp_path}",
-         "+task.overrides.scenario.slots=16"], cwd=tmp_path, env=env, capture_output=True,
-        text=True, timeout=600)
+        [
+            sys.executable,
+            "-m",
+            "benchmarl.run",
+            "algorithm=mappo",
+            "task=marl_aris/paper",
+            "experiment.max_n_frames=32",
+            "experiment.on_policy_collected_frames_per_batch=32",
+            "experiment.on_policy_n_envs_per_worker=2",
+            "experiment.on_policy_n_minibatch_iters=1",
+            "experiment.on_policy_minibatch_size=16",
+            "experiment.loggers=[]",
+            "experiment.evaluation=False",
+            "experiment.render=False",
+            f"hydra.run.dir={tmp_path}",
+            "+task.overrides.scenario.slots=16",
+        ],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stderr[-2000:]
     assert "Task: marl_aris/paper" in done.stdout
     assert list(tmp_path.glob("mappo_paper_mlp__*"))  # BenchMARL's run folder, in hydra's
@@ -240,10 +275,14 @@ def test_benchmarl_algorithms_run(algorithm, tmp_path):
     cfg.on_policy_n_minibatch_iters, cfg.off_policy_n_optimizer_steps = 1, 2
     cfg.off_policy_train_batch_size = 16
     cfg.loggers, cfg.evaluation, cfg.render, cfg.save_folder = [], False, False, str(tmp_path)
-    exp = Experiment(task=MarlArisTask.PAPER.get_task(config={"overrides": SHORT}),
-                     algorithm_config=getattr(benchmarl.algorithms, algorithm).get_from_yaml(),
-                     model_config=MlpConfig.get_from_yaml(), critic_model_config=MlpConfig.get_from_yaml(),
-                     seed=0, config=cfg)
+    exp = Experiment(
+        task=MarlArisTask.PAPER.get_task(config={"overrides": SHORT}),
+        algorithm_config=getattr(benchmarl.algorithms, algorithm).get_from_yaml(),
+        model_config=MlpConfig.get_from_yaml(),
+        critic_model_config=MlpConfig.get_from_yaml(),
+        seed=0,
+        config=cfg,
+    )
     exp.run()
     assert exp.total_frames == 64
 
@@ -254,8 +293,9 @@ def test_benchmarl_algorithms_run(algorithm, tmp_path):
 
 
 def test_flat_codec_round_trip_and_bounds():
-    env = marl_aris.gym_env(overrides={**SHORT, "scenario.num_uavs": 2, "scenario.layout": "hex",
-                                       "scenario.num_cells": 4})
+    env = marl_aris.gym_env(
+        overrides={**SHORT, "scenario.num_uavs": 2, "scenario.layout": "hex", "scenario.num_cells": 4}
+    )
     codec = FlatCodec(env.action_space)
     assert codec.space.shape == (2 + 2 * 120 + len(env.sim.layout.clustered_bs),)
     assert (codec.space.low == -1).all() and (codec.space.high == 1).all()
@@ -282,14 +322,20 @@ def test_flat_actions_outside_the_box_are_refused_not_clipped():
         env.step(x)
 
 
-@pytest.mark.parametrize("make, says", [
-    (lambda x: x.astype(np.complex64), "must be real numbers (float or int), got dtype complex64"),
-    (lambda x: x > 0, "got dtype bool"),
-    (lambda x: np.array([*x[:-1], "a"], dtype=object), "got dtype object"),
-    (lambda x: np.concatenate([[np.nan], x[1:]]), "entry 0 (move) is nan, outside the flat bound [-1, 1]"),
-    (lambda x: np.concatenate([[1.5], x[1:]]), "entry 0 (move) is 1.5, outside the flat bound [-1, 1]"),
-    (lambda x: np.concatenate([x[:1], [-3.0], x[2:]]), "entry 1 (phase) is -3.0, outside"),
-])
+@pytest.mark.parametrize(
+    "make, says",
+    [
+        (lambda x: x.astype(np.complex64), "must be real numbers (float or int), got dtype complex64"),
+        (lambda x: x > 0, "got dtype bool"),
+        (lambda x: np.array([*x[:-1], "a"], dtype=object), "got dtype object"),
+        (
+            lambda x: np.concatenate([[np.nan], x[1:]]),
+            "entry 0 (move) is nan, outside the flat bound [-1, 1]",
+        ),
+        (lambda x: np.concatenate([[1.5], x[1:]]), "entry 0 (move) is 1.5, outside the flat bound [-1, 1]"),
+        (lambda x: np.concatenate([x[:1], [-3.0], x[2:]]), "entry 1 (phase) is -3.0, outside"),
+    ],
+)
 def test_flat_actions_refuse_other_dtypes_nan_and_values_outside_the_bound(make, says):
     env = FlatActions(marl_aris.gym_env(overrides=SHORT))
     env.reset(seed=0)
@@ -396,8 +442,14 @@ def test_live_view_streams_every_slot(tmp_path):
     env.reset()  # a second episode: its own recording and file
     env.close()
     chunks = list(RrdReader(str(out)).stream())
-    slots = sorted({int(v) for chunk in chunks if "slot" in chunk.timeline_names
-                    for v in chunk.to_record_batch().column("slot").to_pylist()})
+    slots = sorted(
+        {
+            int(v)
+            for chunk in chunks
+            if "slot" in chunk.timeline_names
+            for v in chunk.to_record_batch().column("slot").to_pylist()
+        }
+    )
     assert slots == [0, 1, 2, 3, 4]  # every slot of the episode, streamed as it happened
     assert {"/world/uav/0", "/world/uav/0/trail", "/metrics/reward"} <= {str(c.entity_path) for c in chunks}
     assert (tmp_path / "live_ep1.rrd").exists()

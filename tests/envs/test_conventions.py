@@ -69,8 +69,9 @@ def test_gymnasium_vector_wrappers_compose():
     from gymnasium.wrappers.vector import NormalizeObservation, RecordEpisodeStatistics, TransformObservation
 
     base = FlatVectorEnv(overrides=SHORT, num_envs=3, seed=0)
-    envs = RecordEpisodeStatistics(TransformObservation(NormalizeObservation(base), lambda o: o * 2.0,
-                                                        base.observation_space))
+    envs = RecordEpisodeStatistics(
+        TransformObservation(NormalizeObservation(base), lambda o: o * 2.0, base.observation_space)
+    )
     obs, _ = envs.reset(seed=0)
     for _ in range(7):  # two episodes and the autoreset steps
         obs, _, _, truncated, infos = envs.step(envs.action_space.sample())
@@ -84,12 +85,18 @@ def test_make_vec_returns_the_flat_vector_env_and_max_episode_steps_caps_t():
 
     spec = gym.spec(marl_aris.GYM_ID)
     assert spec.max_episode_steps == marl_aris.MAX_EPISODE_STEPS == ScenarioConfig.slots == 250
-    envs = gym.make_vec(marl_aris.GYM_ID, 4, vectorization_mode="vector_entry_point",
-                        overrides={"scenario.slots": 6})
+    envs = gym.make_vec(
+        marl_aris.GYM_ID, 4, vectorization_mode="vector_entry_point", overrides={"scenario.slots": 6}
+    )
     assert isinstance(envs.unwrapped, FlatVectorEnv) and envs.num_envs == 4
     assert envs.unwrapped.cfg.scenario.slots == 6  # the spec's 250 is a cap, as TimeLimit
-    capped = gym.make_vec(marl_aris.GYM_ID, 2, vectorization_mode="vector_entry_point",
-                          overrides={"scenario.slots": 6}, max_episode_steps=2)
+    capped = gym.make_vec(
+        marl_aris.GYM_ID,
+        2,
+        vectorization_mode="vector_entry_point",
+        overrides={"scenario.slots": 6},
+        max_episode_steps=2,
+    )
     assert capped.unwrapped.cfg.scenario.slots == 2
     single = gym.make(marl_aris.GYM_ID, overrides={"scenario.slots": 6})
     assert single.spec.max_episode_steps == 250
@@ -180,8 +187,13 @@ def test_headless_native_play_says_to_use_web(tmp_path):
     rec.log("p", rr.Points3D([[0.0, 0.0, 0.0]]))
     rec.flush()
     rec.disconnect()
-    r = subprocess.run([sys.executable, "-m", "marl_aris", "play", str(rrd)], capture_output=True,
-                       text=True, env=env, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "marl_aris", "play", str(rrd)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
     assert r.returncode == 2 and "--web" in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
 
@@ -193,16 +205,21 @@ def test_a_signal_to_play_stops_the_viewer_it_started(tmp_path, sig):
     its child running."""
     fake = tmp_path / "rerun"
     pidfile = tmp_path / "child.pid"
-    fake.write_text(f"#!{sys.executable}\nimport os, time\n"
-                    f"open({str(pidfile)!r}, 'w').write(str(os.getpid()))\ntime.sleep(300)\n")
+    fake.write_text(
+        f"#!{sys.executable}\nimport os, time\n"
+        f"open({str(pidfile)!r}, 'w').write(str(os.getpid()))\ntime.sleep(300)\n"
+    )
     fake.chmod(0o755)
     rrd = tmp_path / "x.rrd"
-    code = ("import sys, marl_aris.cli.record as r; r.rerun_executable = lambda: sys.argv[1]; "
-            "r._check_readable = lambda p: None; from marl_aris.cli import main; "
-            "sys.exit(main(['play', sys.argv[2], '--web']))")
+    code = (
+        "import sys, marl_aris.cli.record as r; r.rerun_executable = lambda: sys.argv[1]; "
+        "r._check_readable = lambda p: None; from marl_aris.cli import main; "
+        "sys.exit(main(['play', sys.argv[2], '--web']))"
+    )
     rrd.write_bytes(b"")
-    proc = subprocess.Popen([sys.executable, "-c", code, str(fake), str(rrd)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, str(fake), str(rrd)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
     deadline = time.monotonic() + 60
     while not pidfile.exists() or not pidfile.read_text():
         assert time.monotonic() < deadline and proc.poll() is None, proc.stderr.read()

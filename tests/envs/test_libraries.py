@@ -37,8 +37,11 @@ def test_every_library_of_the_issue_has_a_snippet():
         assert name in sections
 
 
-@pytest.mark.parametrize("section,need,code", SNIPPETS,
-                         ids=[f"{i}-{s.split(':')[0].split()[0]}" for i, (s, _, _) in enumerate(SNIPPETS)])
+@pytest.mark.parametrize(
+    "section,need,code",
+    SNIPPETS,
+    ids=[f"{i}-{s.split(':')[0].split()[0]}" for i, (s, _, _) in enumerate(SNIPPETS)],
+)
 def test_snippet_runs(section, need, code, monkeypatch, tmp_path):
     try:
         found = importlib.util.find_spec(need) is not None
@@ -61,8 +64,9 @@ def test_no_extra_requires_a_package_that_pins_its_own_torch():
     import tomllib
 
     extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]
-    names = {e: [re.split(r"[<>=!~\[; ]", r, maxsplit=1)[0].lower() for r in reqs]
-             for e, reqs in extras.items()}
+    names = {
+        e: [re.split(r"[<>=!~\[; ]", r, maxsplit=1)[0].lower() for r in reqs] for e, reqs in extras.items()
+    }
     for extra, reqs in names.items():
         assert not {"torch", "torchvision", "benchmarl"} & set(reqs), (extra, reqs)
     assert {"tensorboard", "wandb", "benchmarl", "torchrl"} <= set(extras)

@@ -42,16 +42,20 @@ def random_actions(env, rng: np.random.Generator) -> dict:
         if agent == "joint":
             M = env.sim.M
             move = int(rng.integers(5)) if M == 1 else rng.integers(5, size=M)
-            out[agent] = {"move": move, "phase": rng.uniform(-4, 4, space["phase"].shape),
-                          "power": rng.uniform(0.5, 1.0, space["power"].shape)}
+            out[agent] = {
+                "move": move,
+                "phase": rng.uniform(-4, 4, space["phase"].shape),
+                "power": rng.uniform(0.5, 1.0, space["power"].shape),
+            }
         else:
             out[agent] = {"move": int(rng.integers(5)), "phase": rng.uniform(-4, 4, K)}
     return out
 
 
 def _joint(move=4, phase=None, power=(0.8, 0.8), K=16) -> dict:
-    return {"joint": {"move": move, "phase": np.zeros(K) if phase is None else phase,
-                      "power": np.asarray(power)}}
+    return {
+        "joint": {"move": move, "phase": np.zeros(K) if phase is None else phase, "power": np.asarray(power)}
+    }
 
 
 def rollout(env, seed: int, steps: int, action_seed: int = 0):
@@ -117,8 +121,9 @@ def test_joint_mode_agent_and_spaces_are_the_papers():
     act = env.action_space("joint")
     assert act["move"].n == 5
     assert act["phase"].shape == (120,)
-    np.testing.assert_allclose([act["phase"].low.min(), act["phase"].high.max()],
-                               [-math.pi, math.pi], rtol=1e-6)
+    np.testing.assert_allclose(
+        [act["phase"].low.min(), act["phase"].high.max()], [-math.pi, math.pi], rtol=1e-6
+    )
     assert act["power"].shape == (2,)
     np.testing.assert_array_equal(act["power"].low, 0.5)
     np.testing.assert_array_equal(act["power"].high, 1.0)
@@ -159,16 +164,22 @@ def test_per_entity_observation_size_does_not_depend_on_the_layout():
     assert big.state_space.shape == (22,)
     obs, _ = big.reset(seed=0)
     assert {a: o.shape for a, o in obs.items()} == {
-        **{f"power_{i}": (15,) for i in range(4)}, "uav_0": (40,), "uav_1": (40,)}
+        **{f"power_{i}": (15,) for i in range(4)},
+        "uav_0": (40,),
+        "uav_1": (40,),
+    }
 
 
-@pytest.mark.parametrize("overrides", [
-    {"agents.mode": "joint"},
-    {"agents.mode": "per_entity"},
-    {**SCALE_OUT, "agents.mode": "per_entity"},
-    {**SCALE_OUT, "agents.mode": "per_entity", "agents.agent_id_features": True},
-    {"agents.mode": "per_entity", "system.access": "oma", "scenario.step_m": 5.0},
-])
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {"agents.mode": "joint"},
+        {"agents.mode": "per_entity"},
+        {**SCALE_OUT, "agents.mode": "per_entity"},
+        {**SCALE_OUT, "agents.mode": "per_entity", "agents.agent_id_features": True},
+        {"agents.mode": "per_entity", "system.access": "oma", "scenario.step_m": 5.0},
+    ],
+)
 def test_observations_and_state_stay_inside_their_spaces(overrides):
     # 5 m steps for 40 slots reach the walls and obstacles: clearances and offsets at their limits
     env = make({**overrides, "scenario.slots": 40, "scenario.step_m": 5.0})
@@ -265,8 +276,7 @@ def test_joint_observation_is_the_papers_state_element_by_element():
     zeta = sum(info["qos_violation"].values())
     assert info["sum_rate"] == pytest.approx(sum(rates), rel=1e-6)
     assert rew["joint"] == pytest.approx(sum(rates) * (1 - zeta / 3), rel=1e-5)
-    assert info["qos_violation"] == {u: r <= (0.2 if u == "f0" else 0.5)
-                                     for u, r in info["rates"].items()}
+    assert info["qos_violation"] == {u: r <= (0.2 if u == "f0" else 0.5) for u, r in info["rates"].items()}
     assert info["safety_violation"] == {"uav_0": False}
     assert set(info["sic_ok"]) == {"f0"} and info["t"] == 1
     assert info["lambdas"] == pytest.approx({"power_0": 0.6, "power_1": 0.9})
@@ -317,19 +327,22 @@ def test_truncation_after_T_slots_without_termination():
 # ---------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("action, message", [
-    (_joint(phase=np.full(16, np.nan)), "agent 'joint': NaN in 'phase'"),
-    (_joint(phase=np.full(16, np.inf)), "agent 'joint': an infinite value in 'phase'"),
-    (_joint(power=(0.8, np.nan)), "agent 'joint': NaN in 'power'"),
-    (_joint(power=(0.8, 0.4)), r"agent 'joint': 'power' must lie in \[0.5, 1\]"),
-    (_joint(power=(0.8, 1.2)), r"agent 'joint': 'power' must lie in \[0.5, 1\]"),
-    (_joint(move=5), "agent 'joint': 'move' must be an integer in 0..4"),
-    (_joint(move=float("nan")), "agent 'joint': NaN in 'move'"),
-    (_joint(phase=np.zeros(15)), r"agent 'joint': 'phase' needs shape \(16,\), got \(15,\)"),
-    ({"joint": [0, 1]}, "agent 'joint': the action must be a dict"),
-    ({"joint": {"move": 0, "phase": np.zeros(16)}}, "agent 'joint': the action misses power"),
-    ({}, "missing agents"),
-])
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        (_joint(phase=np.full(16, np.nan)), "agent 'joint': NaN in 'phase'"),
+        (_joint(phase=np.full(16, np.inf)), "agent 'joint': an infinite value in 'phase'"),
+        (_joint(power=(0.8, np.nan)), "agent 'joint': NaN in 'power'"),
+        (_joint(power=(0.8, 0.4)), r"agent 'joint': 'power' must lie in \[0.5, 1\]"),
+        (_joint(power=(0.8, 1.2)), r"agent 'joint': 'power' must lie in \[0.5, 1\]"),
+        (_joint(move=5), "agent 'joint': 'move' must be an integer in 0..4"),
+        (_joint(move=float("nan")), "agent 'joint': NaN in 'move'"),
+        (_joint(phase=np.zeros(15)), r"agent 'joint': 'phase' needs shape \(16,\), got \(15,\)"),
+        ({"joint": [0, 1]}, "agent 'joint': the action must be a dict"),
+        ({"joint": {"move": 0, "phase": np.zeros(16)}}, "agent 'joint': the action misses power"),
+        ({}, "missing agents"),
+    ],
+)
 def test_bad_joint_actions_raise_value_errors_naming_the_agent(action, message):
     env = make()
     env.reset(seed=0)
@@ -340,8 +353,11 @@ def test_bad_joint_actions_raise_value_errors_naming_the_agent(action, message):
 def test_bad_per_entity_actions_name_the_agent():
     env = make({"agents.mode": "per_entity"})
     env.reset(seed=0)
-    good = {"power_0": np.array([0.7]), "power_1": np.array([0.7]),
-            "uav_0": {"move": 4, "phase": np.zeros(16)}}
+    good = {
+        "power_0": np.array([0.7]),
+        "power_1": np.array([0.7]),
+        "uav_0": {"move": 4, "phase": np.zeros(16)},
+    }
     for agent, bad, message in [
         ("power_1", np.array([np.nan]), "agent 'power_1': NaN in the power split"),
         ("power_0", np.array([0.45]), r"agent 'power_0': the power split must lie in \[0.5, 1\]"),
@@ -399,18 +415,19 @@ def test_supersuit_vector_wrappers_on_the_joint_env():
     """The joint env (one agent: a homogeneous agent set) goes through supersuit's vector
     wrappers, autoreset and terminal observations included."""
     env = make()
-    venv = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), 2, num_cpus=0,
-                                 base_class="gymnasium")
+    venv = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), 2, num_cpus=0, base_class="gymnasium")
     obs, _ = venv.reset(seed=0)
     assert obs.shape == (2, 9) and venv.num_envs == 2
-    action = {"move": np.array([1, 4]), "phase": np.zeros((2, 16), np.float32),
-              "power": np.full((2, 2), 0.8, np.float32)}
+    action = {
+        "move": np.array([1, 4]),
+        "phase": np.zeros((2, 16), np.float32),
+        "power": np.full((2, 2), 0.8, np.float32),
+    }
     for _ in range(10):
         obs, rew, term, trunc, infos = venv.step(action)
         assert obs.shape == (2, 9) and rew.shape == (2,) and not term.any()
     assert trunc.all() and "terminal_observation" in infos[0]
-    np.testing.assert_allclose(infos[0]["terminal_observation"][:2], [10 / 75, 35 / 75],
-                               rtol=1e-6)
+    np.testing.assert_allclose(infos[0]["terminal_observation"][:2], [10 / 75, 35 / 75], rtol=1e-6)
     np.testing.assert_allclose(obs[:, :2], [[0, 35 / 75]] * 2, rtol=1e-6)  # reset after T
     # the two copies were seeded 0 and 1 by concat_vec_envs: different fading
     assert rew[0] != rew[1]
@@ -438,13 +455,16 @@ def test_reset_seeds_must_be_non_negative_64_bit_integers(seed):
         make().reset(seed=seed)
 
 
-@pytest.mark.parametrize("action, message", [
-    (_joint(phase=np.zeros((4, 4))), r"'phase' needs shape \(16,\), got \(4, 4\)"),
-    (_joint(power=[[0.7], [0.7]]), r"'power' needs shape \(2,\), got \(2, 1\)"),
-    (_joint(phase=np.ones(16) * 1j), "'phase' must be real numbers of shape \\(16,\\), got complex"),
-    (_joint(phase=[[0, 1], [2]]), "agent 'joint': 'phase' must be real numbers of shape"),
-    (_joint(move=2.0), r"'move' must be an integer in 0..4 .*got 2.0"),
-])
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        (_joint(phase=np.zeros((4, 4))), r"'phase' needs shape \(16,\), got \(4, 4\)"),
+        (_joint(power=[[0.7], [0.7]]), r"'power' needs shape \(2,\), got \(2, 1\)"),
+        (_joint(phase=np.ones(16) * 1j), "'phase' must be real numbers of shape \\(16,\\), got complex"),
+        (_joint(phase=[[0, 1], [2]]), "agent 'joint': 'phase' must be real numbers of shape"),
+        (_joint(move=2.0), r"'move' must be an integer in 0..4 .*got 2.0"),
+    ],
+)
 def test_actions_must_have_their_space_shape_and_real_numbers(action, message):
     env = make()
     env.reset(seed=0)
@@ -469,8 +489,14 @@ def test_per_entity_actions_mix_scalars_and_arrays_and_name_the_agent_at_fault()
     env = make({**SCALE_OUT, "agents.mode": "per_entity"})
     env.reset(seed=0)
     K = env.sim.K
-    good = {"power_0": 0.7, "power_1": np.array([0.7]), "power_2": [0.6], "power_3": np.float32(0.9),
-            "uav_0": {"move": 1, "phase": np.zeros(K)}, "uav_1": {"move": np.int64(2), "phase": np.zeros(K)}}
+    good = {
+        "power_0": 0.7,
+        "power_1": np.array([0.7]),
+        "power_2": [0.6],
+        "power_3": np.float32(0.9),
+        "uav_0": {"move": 1, "phase": np.zeros(K)},
+        "uav_1": {"move": np.int64(2), "phase": np.zeros(K)},
+    }
     env.step(good)  # a plain number, a (1,) array and a list all stand for Box(1)
     for agent, bad, message in [
         ("power_2", np.array([0.3]), r"agent 'power_2': the power split must lie in \[0.5, 1\]"),
@@ -482,8 +508,9 @@ def test_per_entity_actions_mix_scalars_and_arrays_and_name_the_agent_at_fault()
             env.step({**good, agent: bad})
 
 
-@pytest.mark.parametrize("over", [{"scenario.clusters": []},
-                                  {"scenario.layout": "line", "scenario.num_cells": 1}])
+@pytest.mark.parametrize(
+    "over", [{"scenario.clusters": []}, {"scenario.layout": "line", "scenario.num_cells": 1}]
+)
 @pytest.mark.parametrize("mode", ["joint", "per_entity"])
 def test_a_layout_without_clusters_has_no_power_agents_and_steps(over, mode):
     env = make({**over, "agents.mode": mode})
@@ -504,10 +531,14 @@ BAD_JOINT = [
     (_joint(power=(True, 0.7)), None),  # a bool inside a tuple: read as 1.0, a valid lambda
     (_joint(power=np.array([True, True])), "'power' must be real numbers .*got booleans"),
     (_joint(phase=np.zeros(16, dtype=bool)), "'phase' must be real numbers .*got booleans"),
-    (_joint(phase=np.ma.masked_array(np.zeros(16), mask=[True] + [False] * 15)),
-     "'phase' is a numpy masked array"),
-    ({"joint": {**_joint()["joint"], "power": np.ma.masked_array([0.7, 0.7])}},
-     "'power' is a numpy masked array"),
+    (
+        _joint(phase=np.ma.masked_array(np.zeros(16), mask=[True] + [False] * 15)),
+        "'phase' is a numpy masked array",
+    ),
+    (
+        {"joint": {**_joint()["joint"], "power": np.ma.masked_array([0.7, 0.7])}},
+        "'power' is a numpy masked array",
+    ),
     ({"joint": {**_joint()["joint"], "speed": 3}}, "unknown action keys 'speed'"),
 ]
 
@@ -529,8 +560,11 @@ def test_per_entity_booleans_and_extra_keys_name_the_agent():
     for agent, bad, message in [
         ("power_1", True, "agent 'power_1': the power split must be real numbers .*got booleans"),
         ("uav_0", {"move": True, "phase": np.zeros(16)}, "agent 'uav_0': 'move' .*got booleans"),
-        ("uav_0", {"move": 4, "phase": np.zeros(16), "power": 0.7},
-         "agent 'uav_0': unknown action keys 'power'"),
+        (
+            "uav_0",
+            {"move": 4, "phase": np.zeros(16), "power": 0.7},
+            "agent 'uav_0': unknown action keys 'power'",
+        ),
     ]:
         with pytest.raises(ValueError, match=message):
             env.step({**good, agent: bad})

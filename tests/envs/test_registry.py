@@ -66,8 +66,16 @@ def test_nothing_outside_the_cli_imports_it():
 
 def test_run_folder_file_names_are_written_once():
     """Every run-folder file name appears as a string literal only in marl_aris/run_dir.py."""
-    names = {run_dir.CONFIG_NAME, run_dir.METRICS_NAME, run_dir.UPDATES_NAME, run_dir.CHECKPOINT_NAME,
-             run_dir.SUMMARY_NAME, run_dir.JOB_INFO_NAME, run_dir.ERROR_NAME, run_dir.TRAINING_RRD_NAME}
+    names = {
+        run_dir.CONFIG_NAME,
+        run_dir.METRICS_NAME,
+        run_dir.UPDATES_NAME,
+        run_dir.CHECKPOINT_NAME,
+        run_dir.SUMMARY_NAME,
+        run_dir.JOB_INFO_NAME,
+        run_dir.ERROR_NAME,
+        run_dir.TRAINING_RRD_NAME,
+    }
     found = []
     for path in [*(ROOT / "marl_aris").rglob("*.py"), *(ROOT / "baselines").rglob("*.py")]:
         if path.name == "run_dir.py":

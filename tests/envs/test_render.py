@@ -38,8 +38,9 @@ def _colour_count(frame: np.ndarray, color) -> int:
 
 def test_canvas_maps_metres_to_pixels_and_draws_where_told():
     c = Canvas(area_m=100.0, size_px=120, margin_px=10)  # 1 px per metre
-    np.testing.assert_allclose(c.to_px(np.array([[-50.0, 50.0], [50.0, -50.0], [0.0, 0.0]])),
-                               [[10, 10], [110, 110], [60, 60]])
+    np.testing.assert_allclose(
+        c.to_px(np.array([[-50.0, 50.0], [50.0, -50.0], [0.0, 0.0]])), [[10, 10], [110, 110], [60, 60]]
+    )
     c.points(np.array([[60.0, 60.0]]), (255, 0, 0), radius_px=2)
     assert _colour_count(c.image, (255, 0, 0)) == 21  # the disc of radius 2: d^2 <= r^2 + r
     c.segments(np.array([[0.0, 5.0]]), np.array([[119.0, 5.0]]), (0, 255, 0))
@@ -55,8 +56,15 @@ def test_rgb_array_frame_shows_the_scene_uavs_trails_and_links():
     first = env.render()
     S = style.FRAME_SIZE_PX
     assert first.shape == (S, S, 3) and first.dtype == np.uint8
-    for color in (style.BS_COLOR, style.CENTER_USER_COLOR, style.EDGE_USER_COLOR, style.CELL_COLOR,
-                  style.OBSTACLE_COLOR, style.FORBIDDEN_COLOR, style.UAV_COLOR):
+    for color in (
+        style.BS_COLOR,
+        style.CENTER_USER_COLOR,
+        style.EDGE_USER_COLOR,
+        style.CELL_COLOR,
+        style.OBSTACLE_COLOR,
+        style.FORBIDDEN_COLOR,
+        style.UAV_COLOR,
+    ):
         assert _colour_count(first, color) > 0, color
     assert _colour_count(first, style.TRAIL_COLOR) == 0  # no slot yet: no trail, no links
     right = {"move": 1, "phase": np.zeros(120, np.float32), "power": np.full(2, 0.75, np.float32)}
@@ -64,8 +72,12 @@ def test_rgb_array_frame_shows_the_scene_uavs_trails_and_links():
         env.step(right)
     frame = env.render()
     assert frame is not first and _colour_count(frame, style.TRAIL_COLOR) > 0
-    link_colors = {tuple(c) for c in style.rate_colors(np.array(list(env.unwrapped._env.info(
-        env.unwrapped._env.last)["rates"].values())))}
+    link_colors = {
+        tuple(c)
+        for c in style.rate_colors(
+            np.array(list(env.unwrapped._env.info(env.unwrapped._env.last)["rates"].values()))
+        )
+    }
     assert all(_colour_count(frame, c) > 0 for c in link_colors)  # every link in its rate's colour
     bar = frame[-1]  # progress bar 3/4 of the way
     filled = np.all(bar == np.asarray(style.BS_COLOR, np.uint8), axis=-1)
@@ -73,8 +85,7 @@ def test_rgb_array_frame_shows_the_scene_uavs_trails_and_links():
 
 
 def test_rgb_array_in_the_parallel_and_torchrl_envs():
-    penv = marl_aris.parallel_env(overrides={**SHORT, "agents.mode": "per_entity"},
-                                  render_mode="rgb_array")
+    penv = marl_aris.parallel_env(overrides={**SHORT, "agents.mode": "per_entity"}, render_mode="rgb_array")
     penv.reset(seed=0)
     penv.step({a: penv.action_space(a).sample() for a in penv.agents})
     assert penv.render().shape == (style.FRAME_SIZE_PX, style.FRAME_SIZE_PX, 3)
@@ -94,8 +105,12 @@ def test_record_video_writes_an_episode(tmp_path):
     pytest.importorskip("moviepy")
     from gymnasium.wrappers import RecordVideo
 
-    env = RecordVideo(gym.make(marl_aris.GYM_ID, overrides=SHORT, render_mode="rgb_array"),
-                      str(tmp_path / "videos"), episode_trigger=lambda e: True, disable_logger=True)
+    env = RecordVideo(
+        gym.make(marl_aris.GYM_ID, overrides=SHORT, render_mode="rgb_array"),
+        str(tmp_path / "videos"),
+        episode_trigger=lambda e: True,
+        disable_logger=True,
+    )
     env.reset(seed=0)
     done = False
     while not done:
@@ -180,8 +195,10 @@ def test_spawn_viewer_binds_localhost(monkeypatch):
         assert not viewer.has_display()
 
 
-@pytest.mark.skipif(__import__("importlib").util.find_spec("benchmarl") is None,
-                    reason="benchmarl is not installed (pip install -e '.[benchmarl]')")
+@pytest.mark.skipif(
+    __import__("importlib").util.find_spec("benchmarl") is None,
+    reason="benchmarl is not installed (pip install -e '.[benchmarl]')",
+)
 def test_benchmarl_evaluation_renders_video_frames(tmp_path, monkeypatch):
     """BenchMARL's evaluation calls ``render(mode="rgb_array")`` every slot and stacks the frames
     into its video tensor; with no logger nothing is written (torchvision, which its csv logger
@@ -211,10 +228,14 @@ def test_benchmarl_evaluation_renders_video_frames(tmp_path, monkeypatch):
     cfg.on_policy_n_envs_per_worker, cfg.on_policy_n_minibatch_iters = 4, 1
     cfg.evaluation, cfg.render, cfg.evaluation_interval, cfg.evaluation_episodes = True, True, 32, 1
     cfg.loggers, cfg.save_folder, cfg.checkpoint_at_end = [], str(tmp_path), False
-    Experiment(task=MarlArisTask.PAPER.get_task(config={"overrides": SHORT}),
-               algorithm_config=benchmarl.algorithms.IppoConfig.get_from_yaml(),
-               model_config=MlpConfig.get_from_yaml(), critic_model_config=MlpConfig.get_from_yaml(),
-               seed=0, config=cfg).run()
+    Experiment(
+        task=MarlArisTask.PAPER.get_task(config={"overrides": SHORT}),
+        algorithm_config=benchmarl.algorithms.IppoConfig.get_from_yaml(),
+        model_config=MlpConfig.get_from_yaml(),
+        critic_model_config=MlpConfig.get_from_yaml(),
+        seed=0,
+        config=cfg,
+    ).run()
     frames = videos[0]
     assert len(frames) >= 3 and all(f.shape == (style.FRAME_SIZE_PX,) * 2 + (3,) for f in frames)  # T - 1
     assert np.stack(frames).dtype == np.uint8  # what BenchMARL turns into its [1, T, 3, H, W] video

@@ -23,8 +23,7 @@ def random_group_actions(venv: VectorEnv, gen: torch.Generator) -> dict[str, Gro
     out = {}
     for name, spec in venv.groups.items():
         A = spec.num_agents
-        move = (torch.randint(0, 5, (N, A, spec.num_heads), generator=gen)
-                if spec.num_heads else None)
+        move = torch.randint(0, 5, (N, A, spec.num_heads), generator=gen) if spec.num_heads else None
         u = torch.rand(N, A, spec.cont_dim, generator=gen, dtype=venv.sim.dtype)
         low, high = spec.bounds(venv.sim.dtype, venv.device)
         cont = low + (high - low) * u if spec.cont_dim else None
@@ -40,19 +39,29 @@ def to_agent_actions(venv: VectorEnv, actions: dict[str, GroupAction], j: int) -
         move = act.discrete[j, 0].numpy()
         shape = (s.K,) if s.M == 1 else (s.M, s.K)  # joint_action_space's phase shape
         phase = act.cont[j, 0, :n_phase].numpy().reshape(shape) if n_phase else np.zeros(shape)
-        return {"joint": {"move": int(move[0]) if s.M == 1 else move, "phase": phase,
-                          "power": act.cont[j, 0, n_phase:].numpy()}}
+        return {
+            "joint": {
+                "move": int(move[0]) if s.M == 1 else move,
+                "phase": phase,
+                "power": act.cont[j, 0, n_phase:].numpy(),
+            }
+        }
     uav, power = actions["uav"], actions["power"]
-    out = {name: {"move": int(uav.discrete[j, m, 0]), "phase": uav.cont[j, m].numpy()}
-           for m, name in enumerate(venv.groups["uav"].agents)}
+    out = {
+        name: {"move": int(uav.discrete[j, m, 0]), "phase": uav.cont[j, m].numpy()}
+        for m, name in enumerate(venv.groups["uav"].agents)
+    }
     out.update({name: power.cont[j, p].numpy() for p, name in enumerate(venv.groups["power"].agents)})
     return out
 
 
 def group_rows(venv: VectorEnv, obs: dict[str, torch.Tensor], j: int) -> dict[str, np.ndarray]:
     """Environment j's observations, by agent name."""
-    return {agent: obs[name][j, a].numpy() for name, spec in venv.groups.items()
-            for a, agent in enumerate(spec.agents)}
+    return {
+        agent: obs[name][j, a].numpy()
+        for name, spec in venv.groups.items()
+        for a, agent in enumerate(spec.agents)
+    }
 
 
 def assert_obs_equal(vec_obs: dict[str, np.ndarray], env_obs: dict[str, np.ndarray]) -> None:
@@ -68,12 +77,15 @@ def assert_obs_equal(vec_obs: dict[str, np.ndarray], env_obs: dict[str, np.ndarr
 # ---------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("overrides", [
-    {"agents.mode": "joint"},
-    {"agents.mode": "per_entity"},
-    {**SCALE_OUT, "agents.mode": "per_entity"},
-    {**SCALE_OUT, "agents.mode": "joint", "agents.phase_mode": "random"},
-])
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {"agents.mode": "joint"},
+        {"agents.mode": "per_entity"},
+        {**SCALE_OUT, "agents.mode": "per_entity"},
+        {**SCALE_OUT, "agents.mode": "joint", "agents.phase_mode": "random"},
+    ],
+)
 def test_vector_env_equals_n_single_envs_with_the_same_seeds(overrides):
     """Environment j of a per-env-RNG batch seeded s is the single env reset with seed s + j,
     through two truncations and the auto-resets that follow them."""
@@ -94,14 +106,16 @@ def test_vector_env_equals_n_single_envs_with_the_same_seeds(overrides):
             obs_j, rew_j, _, trunc_j, info_j = env.step(to_agent_actions(venv, actions, j))
             assert float(step.reward[j]) == pytest.approx(next(iter(rew_j.values())), rel=1e-5)
             assert bool(step.truncated[j]) == all(trunc_j.values())
-            np.testing.assert_allclose(step.out.rates[j].numpy(),
-                                       list(next(iter(info_j.values()))["rates"].values()),
-                                       rtol=1e-5, atol=1e-6)
+            np.testing.assert_allclose(
+                step.out.rates[j].numpy(),
+                list(next(iter(info_j.values()))["rates"].values()),
+                rtol=1e-5,
+                atol=1e-6,
+            )
             if step.truncated[j]:
                 # final observations and state for bootstrapping, then the new episode's
                 assert_obs_equal(group_rows(venv, step.final_obs, j), obs_j)
-                np.testing.assert_allclose(step.final_state[j].numpy(), env.state(), rtol=1e-5,
-                                           atol=1e-6)
+                np.testing.assert_allclose(step.final_state[j].numpy(), env.state(), rtol=1e-5, atol=1e-6)
                 obs_j, _ = env.reset()
             assert_obs_equal(group_rows(venv, step.obs, j), obs_j)
             np.testing.assert_allclose(step.state[j].numpy(), env.state(), rtol=1e-5, atol=1e-6)
@@ -132,18 +146,37 @@ def test_group_specs_of_the_paper_and_of_the_variants():
 
     joint = groups({})["joint"]
     assert (joint.agents, joint.obs_dim, joint.num_heads, joint.cont_dim, joint.num_angles) == (
-        ("joint",), 9, 1, 122, 120)
+        ("joint",),
+        9,
+        1,
+        122,
+        120,
+    )
     low, _ = joint.bounds(torch.float64, torch.device("cpu"))
-    torch.testing.assert_close(low[[0, 119, 120, 121]],
-                               torch.tensor([-math.pi, -math.pi, 0.5, 0.5], dtype=torch.float64))
+    torch.testing.assert_close(
+        low[[0, 119, 120, 121]], torch.tensor([-math.pi, -math.pi, 0.5, 0.5], dtype=torch.float64)
+    )
     per = groups({"agents.mode": "per_entity"})
     assert (per["uav"].agents, per["uav"].obs_dim, per["uav"].num_heads, per["uav"].cont_dim) == (
-        ("uav_0",), 40, 1, 120)
+        ("uav_0",),
+        40,
+        1,
+        120,
+    )
     assert (per["power"].agents, per["power"].obs_dim, per["power"].cont_dim) == (
-        ("power_0", "power_1"), 15, 1)
+        ("power_0", "power_1"),
+        15,
+        1,
+    )
     # variants drop the parts they do not use
-    hover = groups({"agents.mode": "per_entity", "agents.trajectory": "hover",
-                    "agents.phase_mode": "closed_form", "system.access": "oma"})
+    hover = groups(
+        {
+            "agents.mode": "per_entity",
+            "agents.trajectory": "hover",
+            "agents.phase_mode": "closed_form",
+            "system.access": "oma",
+        }
+    )
     assert hover["uav"].num_heads == 0 and hover["uav"].cont_dim == 0 and not hover["uav"].learns
     assert hover["power"].cont_dim == 0
     assert groups({"system.ris": False})["joint"].cont_dim == 2
@@ -171,8 +204,7 @@ def test_tensors_in_and_out_and_truncation_keeps_final_observations():
     assert torch.all(final_uav[..., 2] == 1.0)
     torch.testing.assert_close(step.final_state[:, -7:], step.out.rates)
     # observations of the new episodes: UAVs back at the start, t = 0, no rates yet
-    torch.testing.assert_close(step.obs["uav"][..., :2] * 75.0,
-                               venv.sim.uav_start_xy, rtol=1e-5, atol=1e-4)
+    torch.testing.assert_close(step.obs["uav"][..., :2] * 75.0, venv.sim.uav_start_xy, rtol=1e-5, atol=1e-4)
     assert torch.all(step.obs["uav"][..., 2] == 0.0) and torch.all(step.state[:, -7:] == 0)
     # one metrics row per finished episode, with the episode's summed reward
     assert [row["episode"] for row in step.episodes] == [1, 2, 3, 4]
@@ -188,10 +220,17 @@ def test_nan_actions_name_the_group():
         venv.step(actions)
 
 
-@pytest.mark.parametrize("part, index, value", [
-    ("cont", 5, math.inf), ("cont", 16, 1.7), ("cont", 17, 0.2), ("cont", 3, -4.0), ("discrete", 0, 7),
-    ("discrete", 0, -1),
-])
+@pytest.mark.parametrize(
+    "part, index, value",
+    [
+        ("cont", 5, math.inf),
+        ("cont", 16, 1.7),
+        ("cont", 17, 0.2),
+        ("cont", 3, -4.0),
+        ("discrete", 0, 7),
+        ("discrete", 0, -1),
+    ],
+)
 def test_actions_outside_their_bounds_name_the_group_before_the_slot(part, index, value):
     """An infinite phase or a lambda of 1.7 used to give NaN rewards, a lambda of 0.2 to be
     applied, a move of 7 to raise an IndexError inside the simulator."""
@@ -205,9 +244,18 @@ def test_actions_outside_their_bounds_name_the_group_before_the_slot(part, index
     assert venv.sim.t.tolist() == [0, 0]  # nothing was applied
 
 
-@pytest.mark.parametrize("extra", [
-    {}, {"scenario.user_mobility": "random_walk", "scenario.user_speed_mps": 2.0,
-         "channel.csi_nmse_db": -10.0, "agents.phase_mode": "closed_form"}])
+@pytest.mark.parametrize(
+    "extra",
+    [
+        {},
+        {
+            "scenario.user_mobility": "random_walk",
+            "scenario.user_speed_mps": 2.0,
+            "channel.csi_nmse_db": -10.0,
+            "agents.phase_mode": "closed_form",
+        },
+    ],
+)
 @pytest.mark.parametrize("resample", [False, True])
 def test_state_dict_at_an_episode_boundary_resumes_the_same_episodes(resample, extra):
     """The trainer's resume goes through VectorEnv.state_dict / load_state_dict only: a fresh env

@@ -33,21 +33,24 @@ def blocked(p0, p1, boxes=BOX) -> bool:
     return bool(segments_blocked(t(p0), t(p1), boxes)[0, 0])
 
 
-@pytest.mark.parametrize("p0, p1, expect", [
-    ((-20, 0, 1), (20, 0, 1), True),        # through the walls at 1 m
-    ((-20, 0, 30), (20, 0, 30), False),     # over the roof
-    ((-20, 0, 0), (20, 0, 40), True),       # rising through the box
-    ((-20, 0, 10), (20, 0, 30), True),      # enters a wall below the roof, leaves through it
-    ((-20, 8, 1), (20, 8, 1), False),       # beside it
-    ((-20, 5, 1), (20, 5, 1), False),       # grazing a wall is not blocked
-    ((-20, -20, 0), (20, 20, 50), True),    # diagonal through the centre
-    ((-30, 0, 0), (-6, 0, 50), False),      # ends before the wall
-    ((0, 0, 50), (0, 0, 25), False),        # vertical, above the roof
-    ((0, 0, 50), (0, 0, 10), True),         # vertical, down into the roof
-    ((7, 0, 50), (7, 0, 0), False),         # vertical, beside the wall
-    ((-20, 0, 20), (20, 0, 20), False),     # level with the roof (grazing)
-    ((10, -20, 0), (-30, 40, 40), True),    # oblique, crosses the box low
-])
+@pytest.mark.parametrize(
+    "p0, p1, expect",
+    [
+        ((-20, 0, 1), (20, 0, 1), True),  # through the walls at 1 m
+        ((-20, 0, 30), (20, 0, 30), False),  # over the roof
+        ((-20, 0, 0), (20, 0, 40), True),  # rising through the box
+        ((-20, 0, 10), (20, 0, 30), True),  # enters a wall below the roof, leaves through it
+        ((-20, 8, 1), (20, 8, 1), False),  # beside it
+        ((-20, 5, 1), (20, 5, 1), False),  # grazing a wall is not blocked
+        ((-20, -20, 0), (20, 20, 50), True),  # diagonal through the centre
+        ((-30, 0, 0), (-6, 0, 50), False),  # ends before the wall
+        ((0, 0, 50), (0, 0, 25), False),  # vertical, above the roof
+        ((0, 0, 50), (0, 0, 10), True),  # vertical, down into the roof
+        ((7, 0, 50), (7, 0, 0), False),  # vertical, beside the wall
+        ((-20, 0, 20), (20, 0, 20), False),  # level with the roof (grazing)
+        ((10, -20, 0), (-30, 40, 40), True),  # oblique, crosses the box low
+    ],
+)
 def test_segment_against_one_box(p0, p1, expect):
     assert blocked(p0, p1) is expect
     assert blocked(p1, p0) is expect  # the test is symmetric
@@ -98,8 +101,7 @@ def test_city_keeps_users_and_sites_clear_and_leaves_the_other_draws_alone():
     for seed in range(5):
         c = load_config(cfg, {"scenario.layout_seed": seed})
         lay = build_layout(c.scenario)
-        ref = build_layout(load_config("configs/default.yaml",
-                                       {"scenario.layout_seed": seed}).scenario)
+        ref = build_layout(load_config("configs/default.yaml", {"scenario.layout_seed": seed}).scenario)
         np.testing.assert_array_equal(lay.user_xy, ref.user_xy)
         np.testing.assert_array_equal(lay.obstacles_xy, ref.obstacles_xy)
         sites = np.concatenate([lay.user_xy, lay.bs_xy])
@@ -117,8 +119,7 @@ def test_given_buildings_are_checked():
     with pytest.raises(ConfigError, match="UAV start"):
         build_layout(load_config(None, {**URBAN, "scenario.buildings": [[0, 40, 4, 4, 60]]}).scenario)
     with pytest.raises(ConfigError, match="channel.nlos_excess_db"):
-        load_config(None, {**URBAN, "scenario.buildings": [[20, 0, 4, 4, 10]],
-                           "channel.blockage": True})
+        load_config(None, {**URBAN, "scenario.buildings": [[20, 0, 4, 4, 10]], "channel.blockage": True})
 
 
 WALL = [20.0, -2.5, 6.0, 6.0, 40.0]
@@ -126,8 +127,9 @@ WALL = [20.0, -2.5, 6.0, 6.0, 40.0]
 
 
 def test_a_building_blocks_the_hop_behind_it():
-    cfg = load_config(None, {**URBAN, "scenario.buildings": [WALL], "scenario.city": "urban",
-                             "channel.blockage": True})
+    cfg = load_config(
+        None, {**URBAN, "scenario.buildings": [WALL], "scenario.city": "urban", "channel.blockage": True}
+    )
     sim = BatchedSimulator(cfg, 2, seed=0)
     out = sim.step(Action(sim.hover(), torch.zeros(2, 1, 8), torch.full((2, 2), 0.7)))
     ch = out.channels
@@ -135,7 +137,7 @@ def test_a_building_blocks_the_hop_behind_it():
     assert not ch.blocked_br.any()
     # the blocked hop's scale: sqrt(eta rho0 d^-alpha), eta = 20 dB for urban
     d = math.dist((0, 35, 50), (40, -40, 0))
-    want = math.sqrt(1e-3 * d ** -2.2 * 10 ** (-20 / 10))
+    want = math.sqrt(1e-3 * d**-2.2 * 10 ** (-20 / 10))
     assert ch.scale_ru[0, 0, 2].item() == pytest.approx(want, rel=1e-5)
 
 
@@ -143,31 +145,53 @@ def test_blocked_hop_is_rayleigh_with_the_nlos_loss():
     """E h = 0 on the blocked hop (no line-of-sight mean), E|h_k|^2 = rho0 d^-alpha eta; the
     clear hop keeps eq. 2's mean sqrt(beta kappa / (1 + kappa)) a(w)."""
     n = 20_000
-    cfg = load_config(None, {**URBAN, "scenario.buildings": [WALL], "channel.blockage": True,
-                             "channel.nlos_excess_db": 10.0, "channel.dtype": "complex128"})
+    cfg = load_config(
+        None,
+        {
+            **URBAN,
+            "scenario.buildings": [WALL],
+            "channel.blockage": True,
+            "channel.nlos_excess_db": 10.0,
+            "channel.dtype": "complex128",
+        },
+    )
     sim = BatchedSimulator(cfg, n, seed=1)
-    ch = sim.step(Action(sim.hover(), torch.zeros(n, 1, 8, dtype=torch.float64),
-                  torch.full((n, 2), 0.7))).channels
+    ch = sim.step(
+        Action(sim.hover(), torch.zeros(n, 1, 8, dtype=torch.float64), torch.full((n, 2), 0.7))
+    ).channels
     h = ch.g_ru * ch.scale_ru.unsqueeze(-1)  # [n, M, U, K]
-    beta = 1e-3 * torch.tensor([math.dist((0, 35, 50), p) for p in
-                                [(-40, -20, 0), (30, 50, 0), (40, -40, 0)]],
-                               dtype=torch.float64) ** -2.2
+    beta = (
+        1e-3
+        * torch.tensor(
+            [math.dist((0, 35, 50), p) for p in [(-40, -20, 0), (30, 50, 0), (40, -40, 0)]],
+            dtype=torch.float64,
+        )
+        ** -2.2
+    )
     power = h.abs().square().mean(0)[0].mean(-1)  # [U]
     assert power[2].item() == pytest.approx(0.1 * beta[2].item(), rel=0.03)
     assert power[0].item() == pytest.approx(beta[0].item(), rel=0.03)
     mean = h.mean(0)[0]  # [U, K]
     assert mean[2].abs().max() < 4 * math.sqrt(0.1 * beta[2] / n)
-    kappa = 10 ** 0.3
-    sin_w = (ch.link_geometry[0][0, 0, sim.I:])
+    kappa = 10**0.3
+    sin_w = ch.link_geometry[0][0, 0, sim.I :]
     los = math.sqrt(kappa / (1 + kappa)) * beta.sqrt().unsqueeze(-1) * steering_vector(sin_w, 8)
     assert (mean[0] - los[0]).abs().max() < 4 * math.sqrt(beta[0] / n)
 
 
 def test_imperfect_csi_and_moving_users_work_with_blockage():
-    cfg = load_config(None, {**URBAN, "scenario.buildings": [WALL], "channel.blockage": True,
-                             "scenario.city": "urban", "channel.csi_nmse_db": -10.0,
-                             "scenario.user_mobility": "random_walk",
-                             "scenario.user_speed_mps": 3.0})
+    cfg = load_config(
+        None,
+        {
+            **URBAN,
+            "scenario.buildings": [WALL],
+            "channel.blockage": True,
+            "scenario.city": "urban",
+            "channel.csi_nmse_db": -10.0,
+            "scenario.user_mobility": "random_walk",
+            "scenario.user_speed_mps": 3.0,
+        },
+    )
     sim = BatchedSimulator(cfg, 3, seed=2)
     seen = []
     for _ in range(15):
@@ -176,8 +200,7 @@ def test_imperfect_csi_and_moving_users_work_with_blockage():
         assert est is not None and torch.equal(est.blocked_ru, out.channels.blocked_ru)
         assert torch.isfinite(out.rates).all()
         # re-tested at the users' current positions every slot
-        torch.testing.assert_close(out.channels.blocked_ru,
-                                   sim.blocked_hops(out.uav_xy)[..., sim.I:])
+        torch.testing.assert_close(out.channels.blocked_ru, sim.blocked_hops(out.uav_xy)[..., sim.I :])
         seen.append(out.channels.blocked_ru[..., 2])
         # a walking user never enters a footprint
         assert (footprint_clearance2(out.user_xy, sim.boxes) > 0).all()
@@ -186,9 +209,10 @@ def test_imperfect_csi_and_moving_users_work_with_blockage():
 
 def test_moves_into_a_tall_building_are_cancelled_and_flagged():
     tall = [0.0, 25.0, 6.0, 6.0, 80.0]  # footprint y in [22, 28]; d_min = 10 m: y >= 38 is clear
-    cfg = load_config(None, {**URBAN, "scenario.buildings": [tall],
-                             "scenario.uav_start": [[0, 38.5]],
-                             "scenario.obstacles": []})
+    cfg = load_config(
+        None,
+        {**URBAN, "scenario.buildings": [tall], "scenario.uav_start": [[0, 38.5]], "scenario.obstacles": []},
+    )
     sim = BatchedSimulator(cfg, 1, seed=0)
     down = torch.tensor([[2]])
     out = sim.step(Action(down, torch.zeros(1, 1, 8), torch.full((1, 2), 0.7)))
@@ -216,10 +240,15 @@ def test_no_blockage_draws_what_no_city_draws():
 
 
 def test_resampled_cities_differ_per_environment_and_fit_the_capacity():
-    cfg = load_config("configs/hex8_uav3.yaml", {"scenario.city": "urban",
-                                                 "channel.blockage": True,
-                                                 "scenario.resample_layout": True,
-                                                 "scenario.ris_elements": 8})
+    cfg = load_config(
+        "configs/hex8_uav3.yaml",
+        {
+            "scenario.city": "urban",
+            "channel.blockage": True,
+            "scenario.resample_layout": True,
+            "scenario.ris_elements": 8,
+        },
+    )
     sim = BatchedSimulator(cfg, 3, seed=0, per_env_rng=True)
     real = sim.boxes[..., 5] > 0
     assert real.sum(1).min() > 10 and not torch.equal(sim.boxes[0], sim.boxes[1])
@@ -229,19 +258,26 @@ def test_resampled_cities_differ_per_environment_and_fit_the_capacity():
 
 def test_a_city_too_large_is_a_config_error():
     with pytest.raises(ConfigError, match="scenario.city 'suburban' over a 20000 m area"):
-        build_layout(load_config("configs/default.yaml", {"scenario.city": "suburban",
-                                                          "scenario.area_m": 20000.0}).scenario)
+        build_layout(
+            load_config(
+                "configs/default.yaml", {"scenario.city": "suburban", "scenario.area_m": 20000.0}
+            ).scenario
+        )
 
 
-@pytest.mark.parametrize("urban, base", [("configs/urban.yaml", "configs/default.yaml"),
-                                         ("configs/urban_hex8_uav3.yaml", "configs/hex8_uav3.yaml")])
+@pytest.mark.parametrize(
+    "urban, base",
+    [
+        ("configs/urban.yaml", "configs/default.yaml"),
+        ("configs/urban_hex8_uav3.yaml", "configs/hex8_uav3.yaml"),
+    ],
+)
 def test_urban_configs_are_their_base_in_an_urban_city(urban, base):
     from marl_aris.config.loader import config_to_dict
 
     got, want = config_to_dict(load_config(urban)), config_to_dict(load_config(base))
     diff = {f"{s}.{k}": v for s in got for k, v in got[s].items() if want[s][k] != v}
-    assert diff == {"scenario.city": "urban", "scenario.resample_layout": True,
-                    "channel.blockage": True}
+    assert diff == {"scenario.city": "urban", "scenario.resample_layout": True, "channel.blockage": True}
 
 
 def test_buildings_far_beyond_any_cell_are_refused():
@@ -258,7 +294,6 @@ def test_top_down_frames_draw_the_footprints():
     renderer = FrameRenderer(sim)
     renderer.reset()
     image = renderer.frame()
-    for (x, y, *_), color in [(WALL, style.BUILDING_COLOR),
-                              ([-50.0, 60.0], style.NO_FLY_BUILDING_COLOR)]:
+    for (x, y, *_), color in [(WALL, style.BUILDING_COLOR), ([-50.0, 60.0], style.NO_FLY_BUILDING_COLOR)]:
         col, row = np.rint(renderer._canvas.to_px(np.array([x + 1.5, y - 1.5]))).astype(int)
         assert tuple(image[row, col]) == color

@@ -66,8 +66,12 @@ def test_cascaded_channel_gives_the_reflected_channel_and_its_power():
     target = sim.target_cluster(ch.uav_xy)
     torch.testing.assert_close(
         cophase_cascaded(edge_cascaded(c, sim.members, sim.edge_user), sim.member_mask, target),
-        cophase(ch.g_br, ch.scale_br, ch.g_ru, ch.scale_ru, sim.members, sim.member_mask,
-                sim.edge_user, target), rtol=0, atol=1e-4)
+        cophase(
+            ch.g_br, ch.scale_br, ch.g_ru, ch.scale_ru, sim.members, sim.member_mask, sim.edge_user, target
+        ),
+        rtol=0,
+        atol=1e-4,
+    )
     # E|c|^2 = beta_br beta_mu: the Monte Carlo mean over many slots
     big = make({"scenario.ris_elements": 4, "channel.kappa_db": 0.0}, n=4000)
     chb = big.advance(big.hover())
@@ -86,8 +90,10 @@ def test_the_simulator_estimate_has_the_configured_nmse():
     err = (c - math.sqrt(1 - e) * c_hat).abs().square() / power
     assert err.mean().item() == pytest.approx(e, rel=0.05)
     open_ = sim._direct_open.expand_as(ch.h_direct)
-    d_err = ((ch.h_direct - math.sqrt(1 - e) * ch.estimate.h_direct).abs().square()
-             / sim._direct_scale.square().clamp_min(1e-30))[open_]
+    d_err = (
+        (ch.h_direct - math.sqrt(1 - e) * ch.estimate.h_direct).abs().square()
+        / sim._direct_scale.square().clamp_min(1e-30)
+    )[open_]
     assert d_err.mean().item() == pytest.approx(e, rel=0.05)
     assert ch.csi() is ch.estimate and ch.estimate.csi() is ch.estimate
 
@@ -175,8 +181,9 @@ def test_per_env_csi_stream_env_j_equals_single_env_seeded_seed_plus_j():
     over = {"channel.csi_nmse_db": -10.0}
     batch = make(over, n=3, seed=7, per_env_rng=True)
     single = make(over, n=1, seed=9, per_env_rng=True)
-    assert torch.equal(batch.advance(batch.hover()).estimate.cascaded[2],
-                       single.advance(single.hover()).estimate.cascaded[0])
+    assert torch.equal(
+        batch.advance(batch.hover()).estimate.cascaded[2], single.advance(single.hover()).estimate.cascaded[0]
+    )
 
 
 def test_bad_nmse_is_a_config_error():

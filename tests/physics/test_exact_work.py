@@ -37,14 +37,14 @@ def slot():
 
 
 def _legacy_gains(sim, ch, theta):
-    H = ch.h_direct + legacy.reflected_channel(ch.g_br, ch.scale_br, ch.g_ru, ch.scale_ru,
-                                               reflection(theta))
+    H = ch.h_direct + legacy.reflected_channel(ch.g_br, ch.scale_br, ch.g_ru, ch.scale_ru, reflection(theta))
     return H.abs().square(), ch.h_direct.abs().square()
 
 
 def _phasors_close(a, b, atol):
-    torch.testing.assert_close(torch.polar(torch.ones_like(a), a),
-                               torch.polar(torch.ones_like(b), b), atol=atol, rtol=0)
+    torch.testing.assert_close(
+        torch.polar(torch.ones_like(a), a), torch.polar(torch.ones_like(b), b), atol=atol, rtol=0
+    )
 
 
 def test_reflected_blocks_the_rates_read_equal_the_dense_ris_sum(slot):
@@ -52,13 +52,18 @@ def test_reflected_blocks_the_rates_read_equal_the_dense_ris_sum(slot):
     gain, gain_int = sim.gains(ch, theta)
     ref, ref_int = _legacy_gains(sim, ch, theta)
     I = sim.I
-    torch.testing.assert_close(torch.diagonal(gain[..., :I], dim1=-2, dim2=-1),
-                               torch.diagonal(ref[..., :I], dim1=-2, dim2=-1), rtol=1e-4, atol=0)
+    torch.testing.assert_close(
+        torch.diagonal(gain[..., :I], dim1=-2, dim2=-1),
+        torch.diagonal(ref[..., :I], dim1=-2, dim2=-1),
+        rtol=1e-4,
+        atol=0,
+    )
     torch.testing.assert_close(gain[..., I:], ref[..., I:], rtol=1e-4, atol=1e-30)
     torch.testing.assert_close(gain_int, ref_int, rtol=1e-6, atol=0)
     # with interference via the RIS every block is the dense sum
-    via = BatchedSimulator(load_config(HEX16, {"system.interference_via_ris": True}), 4, seed=7,
-                           prefetch=False)
+    via = BatchedSimulator(
+        load_config(HEX16, {"system.interference_via_ris": True}), 4, seed=7, prefetch=False
+    )
     g_via, g_via_int = via.gains(ch, theta)
     torch.testing.assert_close(g_via, ref, rtol=1e-4, atol=1e-30)
     assert g_via_int is g_via
@@ -75,8 +80,7 @@ def test_gathered_sinrs_and_rates_equal_the_dense_masks(slot, enforce_sic):
     for a, b in zip(got, ref):
         torch.testing.assert_close(a, b, rtol=1e-5, atol=0)
     rates, ok = noma_rates(gain, gain_int, lam, sim.membership, sim.inv_rho, enforce_sic)
-    ref_rates, ref_ok = legacy.noma_rates(gain, gain_int, lam, sim.membership, sim.inv_rho,
-                                          enforce_sic)
+    ref_rates, ref_ok = legacy.noma_rates(gain, gain_int, lam, sim.membership, sim.inv_rho, enforce_sic)
     torch.testing.assert_close(rates, ref_rates, rtol=1e-5, atol=1e-7)
     assert torch.equal(ok, ref_ok)
 
@@ -85,20 +89,34 @@ def test_gathered_sinrs_and_rates_equal_the_dense_masks(slot, enforce_sic):
 def test_gathered_cophasing_equals_the_dense_gram_matrices(slot, targets):
     sim, ch, _ = slot
     target = sim.phase_targets(ch.uav_xy, targets)
-    ref = legacy.cophase(ch.g_br, ch.scale_br, ch.g_ru, ch.scale_ru, sim.members,
-                         sim.member_mask, sim.edge_user, target)
+    ref = legacy.cophase(
+        ch.g_br, ch.scale_br, ch.g_ru, ch.scale_ru, sim.members, sim.member_mask, sim.edge_user, target
+    )
     _phasors_close(sim.cophase(ch, targets), ref, atol=1e-4)
     # from the cascaded channels (an estimate's path)
-    c = edge_cascaded(cascaded_channel(ch.g_br, ch.scale_br, ch.g_ru, ch.scale_ru), sim.members,
-                      sim.edge_user)
-    _phasors_close(cophase_cascaded(c, sim.member_mask, target),
-                   legacy.cophase_cascaded(c, sim.member_mask, target), atol=1e-4)
+    c = edge_cascaded(
+        cascaded_channel(ch.g_br, ch.scale_br, ch.g_ru, ch.scale_ru), sim.members, sim.edge_user
+    )
+    _phasors_close(
+        cophase_cascaded(c, sim.member_mask, target),
+        legacy.cophase_cascaded(c, sim.member_mask, target),
+        atol=1e-4,
+    )
     # line of sight, from the positions
     sin_w, d = ch.link_geometry
     I = sim.I
-    ref_los = legacy.los_cophase(sin_w[..., :I].transpose(1, 2), d[..., :I].transpose(1, 2),
-                                 sin_w[..., I:], d[..., I:], sim.K, sim.cfg.channel.alpha_ris,
-                                 sim.members, sim.member_mask, sim.edge_user, target)
+    ref_los = legacy.los_cophase(
+        sin_w[..., :I].transpose(1, 2),
+        d[..., :I].transpose(1, 2),
+        sin_w[..., I:],
+        d[..., I:],
+        sim.K,
+        sim.cfg.channel.alpha_ris,
+        sim.members,
+        sim.member_mask,
+        sim.edge_user,
+        target,
+    )
     _phasors_close(sim.los_phases(ch.uav_xy, ch.link_geometry, targets), ref_los, atol=1e-4)
 
 
@@ -114,5 +132,6 @@ def test_lambda_search_finds_the_dense_searchs_lambdas(slot):
     g, gi = torch.cat([r[0] for r in rows]), torch.cat([r[1] for r in rows])
     assert torch.equal(new.best_constant(g, gi), old.best_constant(g, gi))
     cand = torch.randint(1, new.J, (6, sim.F, new.slots), generator=torch.Generator().manual_seed(2))
-    torch.testing.assert_close(new.mean_objective(g, gi, cand), old._mean_objective(g, gi, cand),
-                               rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(
+        new.mean_objective(g, gi, cand), old._mean_objective(g, gi, cand), rtol=1e-5, atol=1e-6
+    )

@@ -38,17 +38,19 @@ def test_units_of_paper_table():
     assert db_to_linear(3.0) == pytest.approx(1.99526, rel=1e-5)
     # sigma^2 = -174 dBm/Hz + 10 log10(10 MHz) = -104 dBm; rho = 20 dBm - (-104 dBm) = 124 dB
     assert noise_power_dbm(-174.0, 10e6) == pytest.approx(-104.0)
-    assert transmit_snr(20.0, -104.0) == pytest.approx(10 ** 12.4, rel=1e-12)
+    assert transmit_snr(20.0, -104.0) == pytest.approx(10**12.4, rel=1e-12)
 
 
 def test_path_gain_closed_form():
     d = torch.tensor([1.0, 10.0, 100.0], dtype=F64)
     torch.testing.assert_close(path_gain(d, 2.0, 1e-3), torch.tensor([1e-3, 1e-5, 1e-7], dtype=F64))
-    torch.testing.assert_close(path_gain(torch.tensor([10.0], dtype=F64), 3.5, 1e-3),
-                               torch.tensor([1e-3 / 10 ** 3.5], dtype=F64))
+    torch.testing.assert_close(
+        path_gain(torch.tensor([10.0], dtype=F64), 3.5, 1e-3), torch.tensor([1e-3 / 10**3.5], dtype=F64)
+    )
     alpha = torch.tensor([3.0, 3.5], dtype=F64)
-    torch.testing.assert_close(path_gain(torch.tensor([2.0, 2.0], dtype=F64), alpha, 1.0),
-                               torch.tensor([1 / 8, 2 ** -3.5], dtype=F64))
+    torch.testing.assert_close(
+        path_gain(torch.tensor([2.0, 2.0], dtype=F64), alpha, 1.0), torch.tensor([1 / 8, 2**-3.5], dtype=F64)
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -63,13 +65,17 @@ def test_steering_vector_hand_values():
     two = steering_vector(torch.tensor(0.5, dtype=F64), 2)
     torch.testing.assert_close(two, torch.tensor([1, 1j], dtype=torch.complex128))
     # endfire sin w = 1: alternating signs; sin w = -1/2, K = 4: [1, -j, -1, j]
-    torch.testing.assert_close(steering_vector(torch.tensor(1.0, dtype=F64), 4),
-                               torch.tensor([1, -1, 1, -1], dtype=torch.complex128))
-    torch.testing.assert_close(steering_vector(torch.tensor(-0.5, dtype=F64), 4),
-                               torch.tensor([1, -1j, -1, 1j], dtype=torch.complex128))
+    torch.testing.assert_close(
+        steering_vector(torch.tensor(1.0, dtype=F64), 4), torch.tensor([1, -1, 1, -1], dtype=torch.complex128)
+    )
+    torch.testing.assert_close(
+        steering_vector(torch.tensor(-0.5, dtype=F64), 4),
+        torch.tensor([1, -1j, -1, 1j], dtype=torch.complex128),
+    )
     # broadside sin w = 0: all ones
-    torch.testing.assert_close(steering_vector(torch.tensor(0.0, dtype=F64), 6),
-                               torch.ones(6, dtype=torch.complex128))
+    torch.testing.assert_close(
+        steering_vector(torch.tensor(0.0, dtype=F64), 6), torch.ones(6, dtype=torch.complex128)
+    )
 
 
 @pytest.mark.parametrize("K", [1, 2, 3, 4, 5, 7, 12, 13, 64, 120, 121, 127])
@@ -110,16 +116,16 @@ def test_rician_channel_without_scatter_is_los_vector():
     beta, kappa, K = torch.tensor([4.0], dtype=F64), 3.0, 3
     g = torch.zeros(1, K, dtype=torch.complex128)
     h = rician_channel(beta, torch.tensor([0.5], dtype=F64), kappa, g)
-    torch.testing.assert_close(h, math.sqrt(4 * 3 / 4) * torch.tensor([[1, 1j, -1]],
-                                                                      dtype=torch.complex128))
+    torch.testing.assert_close(h, math.sqrt(4 * 3 / 4) * torch.tensor([[1, 1j, -1]], dtype=torch.complex128))
     assert g.abs().sum() == 0  # rician_channel does not touch its input
     # in-place variant plus scale gives the same channel
     g2 = torch.full((1, K), 1 - 2j, dtype=torch.complex128)
     h2 = rician_channel(beta, torch.tensor([0.5], dtype=F64), kappa, g2)
     expected = math.sqrt(4 / 4) * (math.sqrt(3) * torch.tensor([1, 1j, -1]) + (1 - 2j))
     torch.testing.assert_close(h2[0], expected.to(torch.complex128))
-    scaled = rician_scale(beta, kappa).unsqueeze(-1) * rician_normalized_(g2, torch.tensor([0.5],
-                                                                          dtype=F64), kappa)
+    scaled = rician_scale(beta, kappa).unsqueeze(-1) * rician_normalized_(
+        g2, torch.tensor([0.5], dtype=F64), kappa
+    )
     torch.testing.assert_close(scaled, h2)
 
 
@@ -150,8 +156,12 @@ def test_rician_statistics_mean_gain_and_k_factor():
 
 
 def _sim(layout: dict, n: int, K: int, **extra) -> BatchedSimulator:
-    overrides = {**layout_overrides(layout), "scenario.ris_elements": K,
-                 "channel.dtype": "complex128", **extra}
+    overrides = {
+        **layout_overrides(layout),
+        "scenario.ris_elements": K,
+        "channel.dtype": "complex128",
+        **extra,
+    }
     return BatchedSimulator(load_config(None, overrides), num_envs=n, seed=7, prefetch=False)
 
 

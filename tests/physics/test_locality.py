@@ -16,8 +16,7 @@ HEX8 = "configs/hex8_uav3.yaml"
 
 
 def _slot(radius, via_ris=False):
-    cfg = load_config(HEX8, {"system.interference_radius_m": radius,
-                             "system.interference_via_ris": via_ris})
+    cfg = load_config(HEX8, {"system.interference_radius_m": radius, "system.interference_via_ris": via_ris})
     sim = BatchedSimulator(cfg, 3, seed=2, prefetch=False)
     theta = torch.rand(3, sim.M, sim.K, generator=torch.Generator().manual_seed(0)) * 6
     out = sim.step(Action(sim.hover(), theta, torch.full((3, sim.I), 0.8)))

@@ -20,8 +20,7 @@ LEFT, RIGHT, DOWN, UP = 0, 1, 2, 3
 NO_OBSTACLES = torch.zeros(1, 0, 2)
 
 
-def move(pos, action, obstacles=NO_OBSTACLES, step=1.0, half=75.0, d_min=10.0, sep=5.0,
-         dtype=torch.float32):
+def move(pos, action, obstacles=NO_OBSTACLES, step=1.0, half=75.0, d_min=10.0, sep=5.0, dtype=torch.float32):
     """One UAV set in one environment: ``pos`` [[x, y], ...], ``action`` [a, ...]."""
     p = torch.tensor([pos], dtype=dtype)
     a = torch.tensor([action], dtype=torch.long)
@@ -38,9 +37,16 @@ def test_move_table_is_papers_left_right_down_up_hover():
     assert HOVER == 4
 
 
-@pytest.mark.parametrize("action, expected", [(LEFT, [9.0, -3.0]), (RIGHT, [11.0, -3.0]),
-                                              (DOWN, [10.0, -4.0]), (UP, [10.0, -2.0]),
-                                              (HOVER, [10.0, -3.0])])
+@pytest.mark.parametrize(
+    "action, expected",
+    [
+        (LEFT, [9.0, -3.0]),
+        (RIGHT, [11.0, -3.0]),
+        (DOWN, [10.0, -4.0]),
+        (UP, [10.0, -2.0]),
+        (HOVER, [10.0, -3.0]),
+    ],
+)
 def test_free_moves(action, expected):
     assert move([[10.0, -3.0]], [action]) == ([expected], [False])
 
@@ -49,17 +55,25 @@ def test_step_m_scales_the_move():
     assert move([[0.0, 0.0]], [UP], step=2.5) == ([[0.0, 2.5]], [False])
 
 
-@pytest.mark.parametrize("start, action", [([74.0, 0.0], RIGHT), ([-74.0, 5.0], LEFT),
-                                           ([3.0, 74.0], UP), ([3.0, -74.0], DOWN)])
+@pytest.mark.parametrize(
+    "start, action", [([74.0, 0.0], RIGHT), ([-74.0, 5.0], LEFT), ([3.0, 74.0], UP), ([3.0, -74.0], DOWN)]
+)
 def test_move_onto_area_boundary_is_legal(start, action):
     new, flag = move([start], [action])
     assert flag == [False]
     assert max(abs(v) for v in new[0]) == 75.0
 
 
-@pytest.mark.parametrize("start, action", [([75.0, 0.0], RIGHT), ([-75.0, 5.0], LEFT),
-                                           ([3.0, 75.0], UP), ([3.0, -75.0], DOWN),
-                                           ([74.5, 75.0], RIGHT)])
+@pytest.mark.parametrize(
+    "start, action",
+    [
+        ([75.0, 0.0], RIGHT),
+        ([-75.0, 5.0], LEFT),
+        ([3.0, 75.0], UP),
+        ([3.0, -75.0], DOWN),
+        ([74.5, 75.0], RIGHT),
+    ],
+)
 def test_move_out_of_area_is_cancelled_and_flagged(start, action):
     assert move([start], [action]) == ([start], [True])
 
@@ -113,27 +127,27 @@ def test_leaving_forbidden_disk_is_still_checked_at_the_new_position():
 
 
 def test_two_uavs_move_to_exactly_separation_is_legal():
-    assert move([[0.0, 0.0], [6.0, 0.0]], [RIGHT, HOVER]) == ([[1.0, 0.0], [6.0, 0.0]],
-                                                              [False, False])
+    assert move([[0.0, 0.0], [6.0, 0.0]], [RIGHT, HOVER]) == ([[1.0, 0.0], [6.0, 0.0]], [False, False])
 
 
 def test_two_uavs_move_closer_than_separation_is_cancelled():
-    assert move([[0.0, 0.0], [5.0, 0.0]], [RIGHT, HOVER]) == ([[0.0, 0.0], [5.0, 0.0]],
-                                                              [True, False])
+    assert move([[0.0, 0.0], [5.0, 0.0]], [RIGHT, HOVER]) == ([[0.0, 0.0], [5.0, 0.0]], [True, False])
 
 
 def test_two_uavs_moving_toward_each_other():
     # 7 m apart, both close in: proposals 5 m apart -> legal
-    assert move([[0.0, 0.0], [7.0, 0.0]], [RIGHT, LEFT]) == ([[1.0, 0.0], [6.0, 0.0]],
-                                                             [False, False])
+    assert move([[0.0, 0.0], [7.0, 0.0]], [RIGHT, LEFT]) == ([[1.0, 0.0], [6.0, 0.0]], [False, False])
     # 6 m apart: proposals 4 m apart -> both cancelled
-    assert move([[0.0, 0.0], [6.0, 0.0]], [RIGHT, LEFT]) == ([[0.0, 0.0], [6.0, 0.0]],
-                                                             [True, True])
+    assert move([[0.0, 0.0], [6.0, 0.0]], [RIGHT, LEFT]) == ([[0.0, 0.0], [6.0, 0.0]], [True, True])
 
 
 def test_separation_rule_does_not_depend_on_uav_order():
-    cases = [([[0.0, 0.0], [6.0, 0.0]], [RIGHT, LEFT]), ([[0.0, 0.0], [5.0, 0.0]], [RIGHT, HOVER]),
-             ([[0.0, 0.0], [0.0, 6.0]], [UP, RIGHT]), ([[0.0, 0.0], [7.0, 0.0]], [RIGHT, RIGHT])]
+    cases = [
+        ([[0.0, 0.0], [6.0, 0.0]], [RIGHT, LEFT]),
+        ([[0.0, 0.0], [5.0, 0.0]], [RIGHT, HOVER]),
+        ([[0.0, 0.0], [0.0, 6.0]], [UP, RIGHT]),
+        ([[0.0, 0.0], [7.0, 0.0]], [RIGHT, RIGHT]),
+    ]
     for pos, act in cases:
         new, flag = move(pos, act)
         new_r, flag_r = move(pos[::-1], act[::-1])
@@ -142,8 +156,7 @@ def test_separation_rule_does_not_depend_on_uav_order():
 
 def test_following_uav_keeps_separation():
     # leader moves away, follower moves into the gap: 5 m from the leader's current position -> ok
-    assert move([[0.0, 0.0], [6.0, 0.0]], [RIGHT, RIGHT]) == ([[1.0, 0.0], [7.0, 0.0]],
-                                                              [False, False])
+    assert move([[0.0, 0.0], [6.0, 0.0]], [RIGHT, RIGHT]) == ([[1.0, 0.0], [7.0, 0.0]], [False, False])
 
 
 def test_batched_environments_are_independent():
@@ -162,8 +175,9 @@ def test_batched_environments_are_independent():
 
 def test_simulator_cancels_flags_and_penalises_a_move_into_forbidden_disk():
     # LAYOUT_A obstacle at (-10, 10); put the UAV 10 m east of it and move left
-    cfg = load_config(None, {**layout_overrides(LAYOUT_A), "scenario.uav_start": [[0.0, 10.0]],
-                             "scenario.ris_elements": 4})
+    cfg = load_config(
+        None, {**layout_overrides(LAYOUT_A), "scenario.uav_start": [[0.0, 10.0]], "scenario.ris_elements": 4}
+    )
     sim = BatchedSimulator(cfg, num_envs=2, seed=0, prefetch=False)
     theta = torch.zeros(2, 1, 4)
     lam = torch.full((2, 2), 0.8)
@@ -178,8 +192,14 @@ def test_simulator_cancels_flags_and_penalises_a_move_into_forbidden_disk():
 
 
 def test_simulator_two_uavs_separation_and_trajectory_hover():
-    cfg = load_config(None, {**layout_overrides(LAYOUT_C), "scenario.ris_elements": 2,
-                             "scenario.uav_start": [[0.0, 30.0], [5.0, 30.0]]})
+    cfg = load_config(
+        None,
+        {
+            **layout_overrides(LAYOUT_C),
+            "scenario.ris_elements": 2,
+            "scenario.uav_start": [[0.0, 30.0], [5.0, 30.0]],
+        },
+    )
     sim = BatchedSimulator(cfg, num_envs=1, seed=0, prefetch=False)
     out = sim.step(Action(torch.tensor([[RIGHT, LEFT]]), torch.zeros(1, 2, 2), torch.full((1, 3), 0.8)))
     assert out.safety_violation.tolist() == [[True, True]]

@@ -32,8 +32,9 @@ def cluster_objective(gain, gain_int, lam, clusters, inv_rho, f):
         zeta.append(r <= RATE_MIN_C)
     u = I + f
     num = sum(lam[i] * gain[i, u] for i in S)
-    den = (sum((1 - lam[i]) * gain[i, u] for i in S)
-           + sum(gain[j, u] for j in range(I) if j not in S) + inv_rho)
+    den = (
+        sum((1 - lam[i]) * gain[i, u] for i in S) + sum(gain[j, u] for j in range(I) if j not in S) + inv_rho
+    )
     r = np.log2(1 + num / den)
     rates.append(r)
     zeta.append(r <= RATE_MIN_F)
@@ -97,8 +98,7 @@ def two_cell_grid_rates(gain, gain_int, inv_rho, grid):
     l0, l1 = np.meshgrid(grid, grid, indexing="ij")
     g_c0 = (1 - l0) * gain[0, 0] / (gain_int[1, 0] + inv_rho)
     g_c1 = (1 - l1) * gain[1, 1] / (gain_int[0, 1] + inv_rho)
-    g_f = (l0 * gain[0, 2] + l1 * gain[1, 2]) / ((1 - l0) * gain[0, 2] + (1 - l1) * gain[1, 2]
-                                                   + inv_rho)
+    g_f = (l0 * gain[0, 2] + l1 * gain[1, 2]) / ((1 - l0) * gain[0, 2] + (1 - l1) * gain[1, 2] + inv_rho)
     return np.log2(1 + np.stack([g_c0, g_c1, g_f], -1))
 
 

@@ -34,17 +34,17 @@ def membership(clusters: list[list[int]], I: int) -> torch.Tensor:
 
 # effective gains |H_iu|^2, columns c0, c1, f. Row i = BS i. The cross entries of the effective
 # channel (H_1c0, H_0c1) are large on purpose: eq. 8 uses the *direct* interference links only.
-GAIN_2 = [[4.0, 50.0, 1.0],
-          [100.0, 2.0, 3.0]]
-GAIN_INT_2 = [[9.9, 0.25, 7.7],  # |h_0c1|^2 = 0.25 (the entries at c0 and f are never used)
-              [0.5, 9.9, 7.7]]   # |h_1c0|^2 = 0.5
+GAIN_2 = [[4.0, 50.0, 1.0], [100.0, 2.0, 3.0]]
+GAIN_INT_2 = [
+    [9.9, 0.25, 7.7],  # |h_0c1|^2 = 0.25 (the entries at c0 and f are never used)
+    [0.5, 9.9, 7.7],
+]  # |h_1c0|^2 = 0.5
 LAM_2 = [0.7, 0.9]
 INV_RHO = 0.1
 
 
 def test_two_cell_sinrs_equal_paper_eqs_5_7_8_by_hand():
-    gamma, gamma_sic, sic_ok = noma_sinr(t(GAIN_2), t(GAIN_INT_2), t(LAM_2), membership([[0, 1]], 2),
-                                         INV_RHO)
+    gamma, gamma_sic, sic_ok = noma_sinr(t(GAIN_2), t(GAIN_INT_2), t(LAM_2), membership([[0, 1]], 2), INV_RHO)
     # eq. 5: (l0 |H0f|^2 + l1 |H1f|^2) / ((1-l0)|H0f|^2 + (1-l1)|H1f|^2 + 1/rho)
     gamma_f = (0.7 * 1.0 + 0.9 * 3.0) / (0.3 * 1.0 + 0.1 * 3.0 + 0.1)  # = 3.4 / 0.7
     # eq. 8: (1-l_i)|H_ici|^2 / (|h_i'ci|^2 + 1/rho)
@@ -68,8 +68,9 @@ def test_two_cell_rates_are_log2_one_plus_sinr_eq_9():
 
 
 def test_enforce_sic_caps_edge_rate_by_worst_centre_sic_sinr():
-    rates, _ = noma_rates(t(GAIN_2), t(GAIN_INT_2), t(LAM_2), membership([[0, 1]], 2), INV_RHO,
-                          enforce_sic=True)
+    rates, _ = noma_rates(
+        t(GAIN_2), t(GAIN_INT_2), t(LAM_2), membership([[0, 1]], 2), INV_RHO, enforce_sic=True
+    )
     # R_f = log2(1 + min(gamma_f, gamma_c0->f, gamma_c1->f)) = log2(1 + min(34/7, 14/9, 36/11))
     expected = [math.log2(3.0), math.log2(1 + 4 / 7), math.log2(1 + 14 / 9)]
     torch.testing.assert_close(rates, t(expected))
@@ -79,8 +80,7 @@ def test_sic_ok_true_when_centre_users_decode_edge_signal():
     # strong centre users, weak edge user: gamma_ci->f is large at both
     gain = [[10.0, 0.0, 0.2], [0.0, 20.0, 0.1]]
     gain_int = [[0.0, 0.1, 0.0], [0.1, 0.0, 0.0]]
-    gamma, gamma_sic, sic_ok = noma_sinr(t(gain), t(gain_int), t([0.8, 0.8]),
-                                         membership([[0, 1]], 2), 0.01)
+    gamma, gamma_sic, sic_ok = noma_sinr(t(gain), t(gain_int), t([0.8, 0.8]), membership([[0, 1]], 2), 0.01)
     gamma_f = (0.8 * 0.2 + 0.8 * 0.1) / (0.2 * 0.2 + 0.2 * 0.1 + 0.01)  # 0.24 / 0.07
     sic_c0 = 0.8 * 10 / (0.2 * 10 + 0.1 + 0.01)
     sic_c1 = 0.8 * 20 / (0.2 * 20 + 0.1 + 0.01)
@@ -127,12 +127,8 @@ def test_general_formula_reduces_to_paper_two_cell_equations_on_random_gains():
 
 # I = 3, cluster S = {0, 2} serves f0; BS 1 is outside every cluster
 #          c0    c1    c2    f0
-GAIN_3 = [[4.0, 0.0, 0.0, 1.0],
-          [0.0, 2.0, 0.0, 0.6],
-          [0.0, 0.0, 5.0, 2.0]]
-GAIN_INT_3 = [[0.0, 0.1, 0.05, 0.0],
-              [0.5, 0.0, 0.15, 0.0],
-              [0.2, 0.3, 0.0, 0.0]]
+GAIN_3 = [[4.0, 0.0, 0.0, 1.0], [0.0, 2.0, 0.0, 0.6], [0.0, 0.0, 5.0, 2.0]]
+GAIN_INT_3 = [[0.0, 0.1, 0.05, 0.0], [0.5, 0.0, 0.15, 0.0], [0.2, 0.3, 0.0, 0.0]]
 
 
 def test_three_cells_cluster_0_2_and_unclustered_bs_by_hand():
@@ -163,8 +159,11 @@ def reference_sinr(gain, gain_int, lam, clusters, inv_rho):
     for f, S in enumerate(clusters):
         u = I + f
         num = sum(lam[i] * gain[i][u] for i in S)
-        den = (sum((1 - lam[i]) * gain[i][u] for i in S)
-               + sum(gain[j][u] for j in range(I) if j not in S) + inv_rho)
+        den = (
+            sum((1 - lam[i]) * gain[i][u] for i in S)
+            + sum(gain[j][u] for j in range(I) if j not in S)
+            + inv_rho
+        )
         out.append(num / den)
     return out
 
@@ -178,8 +177,7 @@ def test_five_cells_three_clusters_against_user_by_user_loops():
     lam = 0.5 + 0.5 * torch.rand(6, I, generator=gen, dtype=F64)
     gamma, _, _ = noma_sinr(gain, gain_int, lam, membership(clusters, I), 0.2)
     for n in range(6):
-        expected = reference_sinr(gain[n].tolist(), gain_int[n].tolist(), lam[n].tolist(), clusters,
-                                  0.2)
+        expected = reference_sinr(gain[n].tolist(), gain_int[n].tolist(), lam[n].tolist(), clusters, 0.2)
         torch.testing.assert_close(gamma[n], t(expected))
 
 

@@ -40,26 +40,60 @@ EPISODES, SLOTS = 256, 160  # 40960 i.i.d. slots per setting (hover: fading is i
 
 # (name, layout, overrides, reference kwargs, reference slots)
 SETTINGS = [
-    ("A-10dBm-K32-oma", LAYOUT_A, {"channel.tx_power_dbm": 10.0, "scenario.ris_elements": 32,
-                                   "system.access": "oma"},
-     dict(tx_power_dbm=10.0, K=32, access="oma"), 80000),
-    ("A-30dBm-K16-noma-lam0.6", LAYOUT_A, {"channel.tx_power_dbm": 30.0, "scenario.ris_elements": 16,
-                                           "baseline.lam": 0.6},
-     dict(tx_power_dbm=30.0, K=16, lam=0.6), 80000),
-    ("B-0dBm-K64-noma", LAYOUT_B, {"channel.tx_power_dbm": 0.0, "scenario.ris_elements": 64},
-     dict(tx_power_dbm=0.0, K=64), 60000),
-    ("B-20dBm-K8-oma", LAYOUT_B, {"channel.tx_power_dbm": 20.0, "scenario.ris_elements": 8,
-                                  "system.access": "oma"},
-     dict(tx_power_dbm=20.0, K=8, access="oma"), 80000),
-    ("B-20dBm-noRIS-open-edge", LAYOUT_B, {"system.ris": False, "channel.edge_direct_blocked": False,
-                                           "scenario.ris_elements": 8},
-     dict(ris=False, edge_blocked=False, K=8), 80000),
-    ("C-20dBm-K16-noma-M2-I3", LAYOUT_C, {"channel.tx_power_dbm": 20.0, "scenario.ris_elements": 16},
-     dict(tx_power_dbm=20.0, K=16), 60000),
-    ("C-30dBm-K16-oma-open-edge", LAYOUT_C, {"channel.tx_power_dbm": 30.0, "scenario.ris_elements": 16,
-                                             "system.access": "oma",
-                                             "channel.edge_direct_blocked": False},
-     dict(tx_power_dbm=30.0, K=16, access="oma", edge_blocked=False), 60000),
+    (
+        "A-10dBm-K32-oma",
+        LAYOUT_A,
+        {"channel.tx_power_dbm": 10.0, "scenario.ris_elements": 32, "system.access": "oma"},
+        dict(tx_power_dbm=10.0, K=32, access="oma"),
+        80000,
+    ),
+    (
+        "A-30dBm-K16-noma-lam0.6",
+        LAYOUT_A,
+        {"channel.tx_power_dbm": 30.0, "scenario.ris_elements": 16, "baseline.lam": 0.6},
+        dict(tx_power_dbm=30.0, K=16, lam=0.6),
+        80000,
+    ),
+    (
+        "B-0dBm-K64-noma",
+        LAYOUT_B,
+        {"channel.tx_power_dbm": 0.0, "scenario.ris_elements": 64},
+        dict(tx_power_dbm=0.0, K=64),
+        60000,
+    ),
+    (
+        "B-20dBm-K8-oma",
+        LAYOUT_B,
+        {"channel.tx_power_dbm": 20.0, "scenario.ris_elements": 8, "system.access": "oma"},
+        dict(tx_power_dbm=20.0, K=8, access="oma"),
+        80000,
+    ),
+    (
+        "B-20dBm-noRIS-open-edge",
+        LAYOUT_B,
+        {"system.ris": False, "channel.edge_direct_blocked": False, "scenario.ris_elements": 8},
+        dict(ris=False, edge_blocked=False, K=8),
+        80000,
+    ),
+    (
+        "C-20dBm-K16-noma-M2-I3",
+        LAYOUT_C,
+        {"channel.tx_power_dbm": 20.0, "scenario.ris_elements": 16},
+        dict(tx_power_dbm=20.0, K=16),
+        60000,
+    ),
+    (
+        "C-30dBm-K16-oma-open-edge",
+        LAYOUT_C,
+        {
+            "channel.tx_power_dbm": 30.0,
+            "scenario.ris_elements": 16,
+            "system.access": "oma",
+            "channel.edge_direct_blocked": False,
+        },
+        dict(tx_power_dbm=30.0, K=16, access="oma", edge_blocked=False),
+        60000,
+    ),
 ]
 
 
@@ -74,8 +108,10 @@ def compare(sim_episode_rates: np.ndarray, ref_slot_rates: np.ndarray, names: li
     se_ref = ref_slot_rates.std(0, ddof=1) / math.sqrt(len(ref_slot_rates))
     rel_se = np.sqrt(se_sim**2 + se_ref**2) / ref_mean
     rel_err = sim_mean / ref_mean - 1
-    report = ", ".join(f"{u}: sim {s:.4f} ref {r:.4f} ({e:+.2%} +- {se:.2%})" for u, s, r, e, se in
-                       zip(names, sim_mean, ref_mean, rel_err, rel_se))
+    report = ", ".join(
+        f"{u}: sim {s:.4f} ref {r:.4f} ({e:+.2%} +- {se:.2%})"
+        for u, s, r, e, se in zip(names, sim_mean, ref_mean, rel_err, rel_se)
+    )
     assert np.all(rel_se < MAX_SE), f"{what}: sample too small: {report}"
     assert np.all(np.abs(rel_err) < TOLERANCE), f"{what}: {report}"
 
@@ -84,8 +120,7 @@ def config_overrides(layout: dict, extra: dict) -> dict:
     return {**layout_overrides(layout), "scenario.slots": SLOTS, **extra}
 
 
-@pytest.mark.parametrize("name, layout, extra, ref_kwargs, ref_slots", SETTINGS,
-                         ids=[s[0] for s in SETTINGS])
+@pytest.mark.parametrize("name, layout, extra, ref_kwargs, ref_slots", SETTINGS, ids=[s[0] for s in SETTINGS])
 def test_hover_random_ps_mean_rates_match_reference(name, layout, extra, ref_kwargs, ref_slots):
     cfg = load_config(ROOT / "configs" / "paper.yaml", config_overrides(layout, extra))
     stats = run_episodes(cfg, HoverRandomPhasePolicy(), EPISODES, seed=11)
@@ -100,10 +135,28 @@ def test_cli_evaluate_matches_reference_at_paper_settings():
         sets += ["--set", f"{key}={json.dumps(value)}"]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.run(
-        [sys.executable, "-m", "marl_aris", "evaluate", str(ROOT / "configs" / "paper.yaml"),
-         "--policy", "hover_random_ps", "--episodes", str(EPISODES), "--seed", "3", "--json",
-         "--device", "cpu", *sets],
-        capture_output=True, text=True, timeout=120, cwd=ROOT, env=env,
+        [
+            sys.executable,
+            "-m",
+            "marl_aris",
+            "evaluate",
+            str(ROOT / "configs" / "paper.yaml"),
+            "--policy",
+            "hover_random_ps",
+            "--episodes",
+            str(EPISODES),
+            "--seed",
+            "3",
+            "--json",
+            "--device",
+            "cpu",
+            *sets,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+        env=env,
     )
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)

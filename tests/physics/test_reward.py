@@ -20,18 +20,24 @@ def r(x):
 def test_qos_indicator_is_less_or_equal():
     # R_u = R_u^min counts as a violation (eq. 12 uses <=)
     rates = r([[0.5, 0.50001, 0.2], [0.49, 3.0, 0.19], [1.0, 1.0, 1.0]])
-    assert qos_violations(rates, RATE_MIN).tolist() == [[True, False, True], [True, False, True],
-                                                        [False, False, False]]
+    assert qos_violations(rates, RATE_MIN).tolist() == [
+        [True, False, True],
+        [True, False, True],
+        [False, False, False],
+    ]
 
 
-@pytest.mark.parametrize("rates, xi, expected", [
-    ([1.0, 2.0, 0.3], [False], 3.3),                      # no violation: the sum rate
-    ([1.0, 0.5, 0.3], [False], 1.8 * (1 - 1 / 3)),        # c1 at its limit: 1.2
-    ([0.4, 0.5, 0.3], [False], 1.2 * (1 - 2 / 3)),        # two violations: 0.4
-    ([0.1, 0.2, 0.1], [False], 0.0),                      # every user violated
-    ([1.0, 2.0, 0.3], [True], 3.3 - 7.0),                 # safety penalty K_viol = 7
-    ([1.0, 0.5, 0.3], [True], 1.2 - 7.0),
-])
+@pytest.mark.parametrize(
+    "rates, xi, expected",
+    [
+        ([1.0, 2.0, 0.3], [False], 3.3),  # no violation: the sum rate
+        ([1.0, 0.5, 0.3], [False], 1.8 * (1 - 1 / 3)),  # c1 at its limit: 1.2
+        ([0.4, 0.5, 0.3], [False], 1.2 * (1 - 2 / 3)),  # two violations: 0.4
+        ([0.1, 0.2, 0.1], [False], 0.0),  # every user violated
+        ([1.0, 2.0, 0.3], [True], 3.3 - 7.0),  # safety penalty K_viol = 7
+        ([1.0, 0.5, 0.3], [True], 1.2 - 7.0),
+    ],
+)
 def test_reward_eq12_by_hand(rates, xi, expected):
     value, zeta = reward(r(rates), RATE_MIN, torch.tensor(xi), 7.0)
     assert value.item() == pytest.approx(expected, rel=1e-12, abs=1e-12)

@@ -65,8 +65,9 @@ def test_reflected_channel_hand_built_k2():
     g_br = torch.tensor([1, 1j], dtype=C128).view(1, 1, 1, 2)
     g_ru = torch.tensor([2, 1 - 1j], dtype=C128).view(1, 1, 1, 2)
     s = torch.tensor([1, -1], dtype=C128).view(1, 1, 2)
-    out = reflected_channel(g_br, torch.tensor([[[0.5]]], dtype=F64), g_ru,
-                            torch.tensor([[[3.0]]], dtype=F64), s)
+    out = reflected_channel(
+        g_br, torch.tensor([[[0.5]]], dtype=F64), g_ru, torch.tensor([[[3.0]]], dtype=F64), s
+    )
     torch.testing.assert_close(out, torch.tensor([[[1.5 - 1.5j]]], dtype=C128))
 
 
@@ -117,8 +118,9 @@ def test_cophase_single_bs_is_exact_coherent_sum():
     scale_br = torch.full((N, 1, 1), 1e-3, dtype=F64)
     scale_ru = torch.full((N, 1, 2), 2e-3, dtype=F64)
     members, mask = _one_cluster_args(1)
-    theta = cophase(g_br, scale_br, g_ru, scale_ru, members, mask, torch.tensor([1]),
-                    torch.zeros(N, 1, dtype=torch.long))
+    theta = cophase(
+        g_br, scale_br, g_ru, scale_ru, members, mask, torch.tensor([1]), torch.zeros(N, 1, dtype=torch.long)
+    )
     assert theta.shape == (N, 1, K)
     assert torch.all(theta >= -PI) and torch.all(theta <= PI)
     H = reflected_channel(g_br, scale_br, g_ru, scale_ru, reflection(theta))[:, 0, 1]
@@ -134,16 +136,17 @@ def test_cophase_two_bs_cluster_beats_random_phases_and_single_bs_steering():
     scale_br = torch.ones(N, 2, 1, dtype=F64)
     scale_ru = torch.ones(N, 1, 3, dtype=F64)
     members, mask = _one_cluster_args(2)
-    theta = cophase(g_br, scale_br, g_ru, scale_ru, members, mask, torch.tensor([2]),
-                    torch.zeros(N, 1, dtype=torch.long))
+    theta = cophase(
+        g_br, scale_br, g_ru, scale_ru, members, mask, torch.tensor([2]), torch.zeros(N, 1, dtype=torch.long)
+    )
 
     def jt_signal(th):  # non-coherent JT objective sum_{i in S} |H_if|^2
-        return (reflected_channel(g_br, scale_br, g_ru, scale_ru, reflection(th))[:, :, 2].abs()
-                ** 2).sum(-1)
+        return (reflected_channel(g_br, scale_br, g_ru, scale_ru, reflection(th))[:, :, 2].abs() ** 2).sum(-1)
 
     best = jt_signal(theta)
-    rand = torch.stack([jt_signal(torch.rand(N, 1, K, generator=gen, dtype=F64) * 2 * PI - PI)
-                        for _ in range(200)])
+    rand = torch.stack(
+        [jt_signal(torch.rand(N, 1, K, generator=gen, dtype=F64) * 2 * PI - PI) for _ in range(200)]
+    )
     assert torch.all(best >= rand.max(0).values)
     # at least as good as co-phasing for either BS alone (the projection of a principal
     # eigenvector is not always optimal; allow 5 %)
@@ -161,8 +164,16 @@ def test_cophase_identical_bs_channels_is_exact():
     g_ru = torch.randn(N, 1, 2, K, generator=gen, dtype=C128)
     ones = torch.ones(N, 2, 1, dtype=F64)
     members, mask = _one_cluster_args(2)
-    theta = cophase(g_br, ones, g_ru, torch.ones(N, 1, 2, dtype=F64), members, mask,
-                    torch.tensor([1]), torch.zeros(N, 1, dtype=torch.long))
+    theta = cophase(
+        g_br,
+        ones,
+        g_ru,
+        torch.ones(N, 1, 2, dtype=F64),
+        members,
+        mask,
+        torch.tensor([1]),
+        torch.zeros(N, 1, dtype=torch.long),
+    )
     H = reflected_channel(g_br, ones, g_ru, torch.ones(N, 1, 2, dtype=F64), reflection(theta))
     coherent = (base[:, 0, 0].abs() * g_ru[:, 0, 1].abs()).sum(-1)
     torch.testing.assert_close(H[:, 0, 1].abs(), coherent)

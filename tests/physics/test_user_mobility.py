@@ -79,7 +79,7 @@ def test_users_walk_at_their_speed_and_stay_in_their_regions(base):
     # the centre user of cell i stays inside cell i, edge users outside every cell
     d = (xs[:, :, : sim.I] - sim.bs_xy).norm(dim=-1)
     assert (d <= r + 1e-4).all()
-    de = (xs[:, :, sim.I:].unsqueeze(3) - sim.bs_xy.unsqueeze(2)).norm(dim=-1)
+    de = (xs[:, :, sim.I :].unsqueeze(3) - sim.bs_xy.unsqueeze(2)).norm(dim=-1)
     assert (de > r - 1e-4).all()
     # a random walk: displacement after T slots ~ sqrt(T) steps, not T steps
     assert (xs[-1] - xs[0]).norm(dim=-1).mean() < 0.5 * 60 * 2.0
@@ -112,11 +112,12 @@ def test_per_env_walk_env_j_equals_single_env_seeded_seed_plus_j():
 def test_channels_follow_the_users():
     sim = make(WALK)
     walk(sim, 10)
-    d = ((sim.bs_xy.unsqueeze(2) - sim.user_xy.unsqueeze(1)).square().sum(-1)
-         + sim.layout.bs_height_m ** 2).sqrt()
+    d = (
+        (sim.bs_xy.unsqueeze(2) - sim.user_xy.unsqueeze(1)).square().sum(-1) + sim.layout.bs_height_m**2
+    ).sqrt()
     expected = (sim.rho0 * d.pow(-sim._alpha_direct)).sqrt() * sim._direct_open
     torch.testing.assert_close(sim._direct_scale, expected)
-    assert torch.equal(sim._far_xy[:, sim.I:], sim.user_xy)
+    assert torch.equal(sim._far_xy[:, sim.I :], sim.user_xy)
     out = sim.step(Action(sim.hover(), torch.zeros(sim.num_envs, 1, sim.K), torch.full((4, 2), 0.7)))
     # the ARIS -> user scales are those of the users' new positions
     uav = torch.cat([out.uav_xy[..., :], torch.full((4, 1, 1), sim.cfg.scenario.uav_height_m)], -1)

@@ -92,6 +92,7 @@ class Captured:
             self.lam.append(out.lam[0].numpy().copy())
             self.xi.append(out.safety_violation[0].numpy().copy())
             recorder(sim, out, first)
+
         return both
 
 
@@ -112,17 +113,27 @@ def recorded(tmp_path_factory, paper_cfg):
 
 
 SCENE = {
-    "/world/area": "LineStrips3D", "/world/bs": "Points3D", "/world/bs/masts": "LineStrips3D",
-    "/world/cells": "LineStrips3D", "/world/users/center": "Points3D",
-    "/world/users/edge": "Points3D", "/world/obstacles": "Cylinders3D",
+    "/world/area": "LineStrips3D",
+    "/world/bs": "Points3D",
+    "/world/bs/masts": "LineStrips3D",
+    "/world/cells": "LineStrips3D",
+    "/world/users/center": "Points3D",
+    "/world/users/edge": "Points3D",
+    "/world/obstacles": "Cylinders3D",
     "/world/obstacles/forbidden": "LineStrips3D",
 }
 TEMPORAL = {
-    "/world/uav/0": "Points3D", "/world/uav/0/trail": "LineStrips3D",
-    "/world/uav/0/links": "LineStrips3D", "/phases/uav_0": "BarChart",
-    "/metrics/rates": "Scalars", "/metrics/sum_rate": "Scalars", "/metrics/reward": "Scalars",
-    "/metrics/lambda": "Scalars", "/metrics/qos_violation": "Scalars",
-    "/metrics/safety_violation": "Scalars", "/metrics/sic_ok": "Scalars",
+    "/world/uav/0": "Points3D",
+    "/world/uav/0/trail": "LineStrips3D",
+    "/world/uav/0/links": "LineStrips3D",
+    "/phases/uav_0": "BarChart",
+    "/metrics/rates": "Scalars",
+    "/metrics/sum_rate": "Scalars",
+    "/metrics/reward": "Scalars",
+    "/metrics/lambda": "Scalars",
+    "/metrics/qos_violation": "Scalars",
+    "/metrics/safety_violation": "Scalars",
+    "/metrics/sic_ok": "Scalars",
 }
 
 
@@ -270,9 +281,16 @@ def test_rrd_verify_passes(recorded, tmp_path):
 
 
 def test_scale_out_layout_several_episodes(tmp_path):
-    cfg = load_config(PAPER, {"scenario.layout": "line", "scenario.num_cells": 4,
-                              "scenario.num_uavs": 2, "scenario.ris_elements": 8,
-                              "scenario.slots": 5})
+    cfg = load_config(
+        PAPER,
+        {
+            "scenario.layout": "line",
+            "scenario.num_cells": 4,
+            "scenario.num_uavs": 2,
+            "scenario.ris_elements": 8,
+            "scenario.slots": 5,
+        },
+    )
     files = episode_files(tmp_path / "line.rrd", 3, "line", "random", 0, cfg)
     theta = []
 
@@ -297,7 +315,13 @@ def test_scale_out_layout_several_episodes(tmp_path):
         assert [len(row) for row in links] == [8] * 5
         assert static_value(path, "/world/bs", "Points3D:labels") == ["BS0", "BS1", "BS2", "BS3"]
         assert static_value(path, "/metrics/rates", "SeriesLines:names") == [
-            "c0", "c1", "c2", "c3", "f0", "f1"]
+            "c0",
+            "c1",
+            "c2",
+            "c3",
+            "f0",
+            "f1",
+        ]
         props = [ch for ch in chunks(path) if ch.entity_path == "/__properties"]
         name = props[0].to_record_batch().column("RecordingInfo:name").to_pylist()[0]
         assert name == [f"line/random/episode_{e:03d}"]
@@ -421,9 +445,11 @@ def test_resampled_layouts_each_file_its_own_geometry(tmp_path, paper_cfg):
 def test_recording_ids_differ_between_scenarios_and_episode_counts(paper_cfg, tmp_path):
     """The viewer merges recordings of one id: the same episode recorded twice merges, a
     different scenario (a --set override) or episode count (episode 0 depends on it) does not."""
+
     def ids(episodes, cfg, seed=0):
-        return [f.recording_id for f in episode_files(tmp_path / "x.rrd", episodes, "paper",
-                                                      "random", seed, cfg)]
+        return [
+            f.recording_id for f in episode_files(tmp_path / "x.rrd", episodes, "paper", "random", seed, cfg)
+        ]
 
     other = load_config(paper_cfg, {"scenario.layout": "hex", "scenario.num_cells": 8})
     assert ids(1, paper_cfg) == ids(1, load_config(paper_cfg))  # same episode: same id
@@ -432,10 +458,13 @@ def test_recording_ids_differ_between_scenarios_and_episode_counts(paper_cfg, tm
     assert len(set(ids(3, paper_cfg))) == 3
 
 
-@pytest.mark.parametrize("over, absent", [
-    ({"system.ris": False}, ["/world/uav/0/links", "/phases/uav_0"]),
-    ({"system.access": "oma"}, ["/metrics/lambda"]),
-])
+@pytest.mark.parametrize(
+    "over, absent",
+    [
+        ({"system.ris": False}, ["/world/uav/0/links", "/phases/uav_0"]),
+        ({"system.access": "oma"}, ["/metrics/lambda"]),
+    ],
+)
 def test_no_ris_draws_no_reflected_links_and_oma_logs_no_lambda(tmp_path, paper_cfg, over, absent):
     """What a variant does not use is not shown as if it were in effect."""
     cfg = load_config(paper_cfg, {**over, "scenario.slots": 3})
@@ -451,8 +480,9 @@ def test_no_ris_draws_no_reflected_links_and_oma_logs_no_lambda(tmp_path, paper_
 def test_moving_users_are_recorded_with_trails(tmp_path):
     """With ``scenario.user_mobility`` the users are points on the slot timeline with trails from
     their start, and the links end at the users' positions of the slot."""
-    cfg = load_config(PAPER, {"scenario.slots": T, "scenario.user_mobility": "random_walk",
-                              "scenario.user_speed_mps": 3.0})
+    cfg = load_config(
+        PAPER, {"scenario.slots": T, "scenario.user_mobility": "random_walk", "scenario.user_speed_mps": 3.0}
+    )
     out = tmp_path / "walk.rrd"
     recorder = EpisodeRecorder(episode_files(out, 1, "walk", "closed_form", 0, cfg))
     users = []
@@ -478,7 +508,8 @@ def test_moving_users_are_recorded_with_trails(tmp_path):
     np.testing.assert_allclose(np.array(links[-1])[:, 2], users[-1, [0, 2, 1, 2]], atol=1e-4)
     kinds = archetypes(out)
     assert "/world/users/center" in kinds and not any(
-        ch.is_static for ch in chunks(out) if ch.entity_path == "/world/users/center")
+        ch.is_static for ch in chunks(out) if ch.entity_path == "/world/users/center"
+    )
 
 
 def test_live_view_trails_moving_users(tmp_path):
@@ -487,9 +518,12 @@ def test_live_view_trails_moving_users(tmp_path):
     import marl_aris
 
     out = tmp_path / "live.rrd"
-    env = marl_aris.parallel_env(PAPER, {"scenario.slots": T, "scenario.user_mobility": "random_walk",
-                                         "scenario.user_speed_mps": 3.0},
-                                 render_mode="human", viewer=str(out))
+    env = marl_aris.parallel_env(
+        PAPER,
+        {"scenario.slots": T, "scenario.user_mobility": "random_walk", "scenario.user_speed_mps": 3.0},
+        render_mode="human",
+        viewer=str(out),
+    )
     env.reset(seed=2)
     users = []
     while env.agents:
@@ -503,20 +537,28 @@ def test_live_view_trails_moving_users(tmp_path):
         assert len(trail) == T
         for s, (strip,) in enumerate(trail):
             assert len(strip) == s + 2
-            np.testing.assert_allclose(np.array(strip[1:]), users[:s + 1, u], atol=1e-4)
+            np.testing.assert_allclose(np.array(strip[1:]), users[: s + 1, u], atol=1e-4)
 
 
 # ---------------------------------------------------------------------------------------------
 # cities: buildings as boxes, blocked hops per slot (channel.blockage)
 # ---------------------------------------------------------------------------------------------
 
-CITY = {"scenario.layout": "explicit", "scenario.num_cells": 2, "scenario.num_uavs": 1,
-        "scenario.bs_positions": [[-35.0, -35.0], [35.0, 35.0]],
-        "scenario.center_users": [[-40.0, -20.0], [30.0, 50.0]],
-        "scenario.edge_users": [[40.0, -40.0]], "scenario.obstacles": [],
-        "scenario.uav_start": [[0.0, 35.0]], "scenario.city": "urban", "channel.blockage": True,
-        "scenario.buildings": [[20.0, -2.5, 6.0, 6.0, 40.0], [-50.0, 60.0, 8.0, 8.0, 70.0]],
-        "scenario.ris_elements": 8, "scenario.slots": T}
+CITY = {
+    "scenario.layout": "explicit",
+    "scenario.num_cells": 2,
+    "scenario.num_uavs": 1,
+    "scenario.bs_positions": [[-35.0, -35.0], [35.0, 35.0]],
+    "scenario.center_users": [[-40.0, -20.0], [30.0, 50.0]],
+    "scenario.edge_users": [[40.0, -40.0]],
+    "scenario.obstacles": [],
+    "scenario.uav_start": [[0.0, 35.0]],
+    "scenario.city": "urban",
+    "channel.blockage": True,
+    "scenario.buildings": [[20.0, -2.5, 6.0, 6.0, 40.0], [-50.0, 60.0, 8.0, 8.0, 70.0]],
+    "scenario.ris_elements": 8,
+    "scenario.slots": T,
+}
 """a 40 m building between the UAV start and edge user f0, and a 70 m one (no-fly)"""
 
 
@@ -535,10 +577,15 @@ def test_buildings_and_blocked_hops_are_recorded(tmp_path):
     steps = []
 
     def hook(sim, step, first):
-        steps.append({"uav": step.uav_xy[0, 0].numpy().copy(), "bs": sim.bs_xy[0].numpy().copy(),
-                      "users": step.user_xy[0].numpy().copy(),
-                      "br": step.blocked_br[0].numpy().copy(),
-                      "ru": step.blocked_ru[0].numpy().copy()})
+        steps.append(
+            {
+                "uav": step.uav_xy[0, 0].numpy().copy(),
+                "bs": sim.bs_xy[0].numpy().copy(),
+                "users": step.user_xy[0].numpy().copy(),
+                "br": step.blocked_br[0].numpy().copy(),
+                "ru": step.blocked_ru[0].numpy().copy(),
+            }
+        )
         recorder(sim, step, first)
 
     run_episodes(cfg, RandomPolicy(), 1, seed=3, hook=hook)
@@ -552,8 +599,7 @@ def test_buildings_and_blocked_hops_are_recorded(tmp_path):
     slots, strips = column(out, "/world/uav/0/blocked", "LineStrips3D:strips")
     assert list(slots) == list(range(T))
     for s, row in zip(slots, strips):
-        np.testing.assert_allclose(np.array(row).reshape(-1, 2, 3), _blocked_hops(steps[s]),
-                                   atol=1e-4)
+        np.testing.assert_allclose(np.array(row).reshape(-1, 2, 3), _blocked_hops(steps[s]), atol=1e-4)
 
 
 def test_no_blockage_records_no_blocked_hops(tmp_path):

@@ -50,8 +50,18 @@ def test_record_paper_closed_form(tmp_path, capsys):
 
 def test_record_several_episodes(tmp_path):
     out = tmp_path / "sub" / "ep.rrd"
-    argv = ["record", PAPER, "--policy", "hover_random_ps", "--out", str(out), "--episodes", "2",
-            "--set", "scenario.slots=4"]
+    argv = [
+        "record",
+        PAPER,
+        "--policy",
+        "hover_random_ps",
+        "--out",
+        str(out),
+        "--episodes",
+        "2",
+        "--set",
+        "scenario.slots=4",
+    ]
     assert main(argv) == 0
     files = sorted((tmp_path / "sub").iterdir())
     assert [f.name for f in files] == ["ep_ep000.rrd", "ep_ep001.rrd"]
@@ -63,12 +73,15 @@ def test_record_several_episodes(tmp_path):
     assert names == ["paper/hover_random_ps/episode_000", "paper/hover_random_ps/episode_001"]
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--out", "x.txt"], "must end in .rrd"),
-    (["--out", "x.rrd", "--episodes", "0"], "--episodes must be >= 1"),
-    (["--out", "x.rrd", "--policy", "nope"], "is not known"),
-    (["--out", "x.rrd", "--set", "scenario.slotz=3"], "slotz"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--out", "x.txt"], "must end in .rrd"),
+        (["--out", "x.rrd", "--episodes", "0"], "--episodes must be >= 1"),
+        (["--out", "x.rrd", "--policy", "nope"], "is not known"),
+        (["--out", "x.rrd", "--set", "scenario.slotz=3"], "slotz"),
+    ],
+)
 def test_record_bad_input(tmp_path, capsys, argv, message):
     argv = [a.replace("x.", str(tmp_path / "x.")) for a in argv]
     policy = [] if "--policy" in argv else ["--policy", "random"]
@@ -79,8 +92,10 @@ def test_record_bad_input(tmp_path, capsys, argv, message):
 
 
 def test_record_missing_source(tmp_path, capsys):
-    assert main(["record", str(tmp_path / "none.yaml"), "--policy", "random", "--out",
-                 str(tmp_path / "x.rrd")]) == 2
+    assert (
+        main(["record", str(tmp_path / "none.yaml"), "--policy", "random", "--out", str(tmp_path / "x.rrd")])
+        == 2
+    )
     assert "does not exist" in capsys.readouterr().err
 
 
@@ -92,8 +107,25 @@ def test_play_missing_file(tmp_path, capsys):
 
 
 def tiny_recording(path: Path) -> Path:
-    assert main(["record", str(PAPER), "--policy", "random", "--out", str(path), "--set",
-                 "scenario.slots=2", "--set", "scenario.ris_elements=4", "--device", "cpu"]) == 0
+    assert (
+        main(
+            [
+                "record",
+                str(PAPER),
+                "--policy",
+                "random",
+                "--out",
+                str(path),
+                "--set",
+                "scenario.slots=2",
+                "--set",
+                "scenario.ris_elements=4",
+                "--device",
+                "cpu",
+            ]
+        )
+        == 0
+    )
     return path
 
 
@@ -115,8 +147,17 @@ def test_play_commands(tmp_path, monkeypatch):
     assert Path(native[0]).name == "rerun"
     assert native[1:] == ["--bind", "127.0.0.1", "--port", "9876", "--", str(rrd.resolve())]
     web = record_cli.viewer_command(rrd, web=True, web_port=9191, grpc_port=9877)
-    assert web[1:] == ["--serve-web", "--web-viewer-port", "9191", "--bind", "127.0.0.1",
-                       "--port", "9877", "--", str(rrd.resolve())]
+    assert web[1:] == [
+        "--serve-web",
+        "--web-viewer-port",
+        "9191",
+        "--bind",
+        "127.0.0.1",
+        "--port",
+        "9877",
+        "--",
+        str(rrd.resolve()),
+    ]
     txt = tmp_path / "a.txt"
     txt.write_text("")
     with pytest.raises(UserError, match="not a .rrd"):
@@ -163,12 +204,19 @@ def test_play_binds_localhost_and_reads_no_file_name_as_an_option(tmp_path, name
     before = victim.read_bytes()
     (tmp_path / name).write_bytes(before)
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    env.update(PYTHONPATH=str(ROOT), XDG_CONFIG_HOME=str(tmp_path / "xdg"),
-               XDG_DATA_HOME=str(tmp_path / "xdg"))
+    env.update(
+        PYTHONPATH=str(ROOT), XDG_CONFIG_HOME=str(tmp_path / "xdg"), XDG_DATA_HOME=str(tmp_path / "xdg")
+    )
     base = [sys.executable, "-m", "marl_aris", "play", f"./{name}"]
-    proc = subprocess.Popen([*base, "--grpc-port", str(_free_port())], cwd=tmp_path, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        [*base, "--grpc-port", str(_free_port())],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
     try:
         native_out, _ = proc.communicate(timeout=60)
     finally:  # a viewer that did not fail (a display after all) is stopped with its session
@@ -176,9 +224,15 @@ def test_play_binds_localhost_and_reads_no_file_name_as_an_option(tmp_path, name
             os.killpg(proc.pid, signal.SIGKILL)
             native_out, _ = proc.communicate(timeout=60)
     web_port = _free_port()
-    proc = subprocess.Popen([*base, "--web", "--grpc-port", str(_free_port()), "--web-port",
-                             str(web_port)], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        [*base, "--web", "--grpc-port", str(_free_port()), "--web-port", str(web_port)],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
     try:
         deadline = time.monotonic() + 60
         import socket
@@ -199,4 +253,3 @@ def test_play_binds_localhost_and_reads_no_file_name_as_an_option(tmp_path, name
     assert "0.0.0.0" not in web_out and "Usage:" not in web_out, web_out
     assert "no display" in native_out and "--web" in native_out and len(native_out.splitlines()) == 1
     assert victim.read_bytes() == before  # nothing was saved over it
-

@@ -21,14 +21,33 @@ PAPER = str(ROOT / "configs" / "paper.yaml")
 def _compare(a: Path, b: Path, tmp: Path) -> int:
     env = dict(os.environ, XDG_CONFIG_HOME=str(tmp / "xdg"), XDG_DATA_HOME=str(tmp / "xdg"))
     exe = Path(sys.executable).with_name("rerun")
-    return subprocess.run([str(exe), "rrd", "compare", str(a), str(b)], env=env,
-                          capture_output=True, timeout=60).returncode
+    return subprocess.run(
+        [str(exe), "rrd", "compare", str(a), str(b)], env=env, capture_output=True, timeout=60
+    ).returncode
 
 
 def _record(path: Path, seed: int) -> Path:
-    assert main(["record", PAPER, "--policy", "closed_form", "--out", str(path), "--seed",
-                 str(seed), "--set", "scenario.slots=5", "--set", "scenario.ris_elements=4",
-                 "--device", "cpu"]) == 0
+    assert (
+        main(
+            [
+                "record",
+                PAPER,
+                "--policy",
+                "closed_form",
+                "--out",
+                str(path),
+                "--seed",
+                str(seed),
+                "--set",
+                "scenario.slots=5",
+                "--set",
+                "scenario.ris_elements=4",
+                "--device",
+                "cpu",
+            ]
+        )
+        == 0
+    )
     return path
 
 

@@ -24,8 +24,12 @@ USERS = ["c0", "c1", "f0"]
 
 def metrics_row(episode: int) -> dict:
     """A metrics.csv row as the trainer writes it (docs/design.md, "At the command line")."""
-    row = {"episode": episode, "env_steps": 250 * episode, "reward": 10.0 * episode,
-           "sum_rate": 1.0 + episode}
+    row = {
+        "episode": episode,
+        "env_steps": 250 * episode,
+        "reward": 10.0 * episode,
+        "sum_rate": 1.0 + episode,
+    }
     row.update({f"rate_{u}": episode + 0.1 * j for j, u in enumerate(USERS)})
     row.update(qos_violations=episode % 3, safety_violations=episode % 2, wall_s=0.5 * episode)
     return row
@@ -174,16 +178,16 @@ def test_real_trainer_with_both_callbacks(tmp_path, tiny_cfg):
     train = pytest.importorskip("marl_aris.train.trainer").train
     # one environment, so the two episodes finish in two updates (batched episodes finish together
     # and get one recording per update that crosses a multiple of every)
-    cfg = load_config(tiny_cfg, {"train.episodes": 2, "train.epochs": 1, "train.device": "cpu",
-                                 "train.num_envs": 1})
+    cfg = load_config(
+        tiny_cfg, {"train.episodes": 2, "train.epochs": 1, "train.device": "cpu", "train.num_envs": 1}
+    )
     run = tmp_path / "run"
     callbacks = [TrainingLogger(run, min_interval_s=0.0), RolloutRecorder(cfg, run, every=1)]
     train(cfg, run, progress=False, callbacks=callbacks)
     episodes, _ = series(run / "training.rrd", "/training/reward")
     with open(run / "metrics.csv", newline="") as fh:
         assert episodes == [int(r["episode"]) for r in csv.DictReader(fh)] == [1, 2]
-    assert sorted(p.name for p in (run / "rollouts").iterdir()) == [
-        "episode_00001.rrd", "episode_00002.rrd"]
+    assert sorted(p.name for p in (run / "rollouts").iterdir()) == ["episode_00001.rrd", "episode_00002.rrd"]
 
 
 def test_train_cli_rerun_and_record_every(tmp_path, capsys):
@@ -192,10 +196,36 @@ def test_train_cli_rerun_and_record_every(tmp_path, capsys):
     from marl_aris.cli import main
 
     run = tmp_path / "run"
-    tiny = ["--set", "train.episodes=2", "--set", "scenario.slots=8", "--set",
-            "scenario.ris_elements=8", "--set", "train.epochs=1", "--set", "train.num_envs=1"]
-    assert main(["train", str(PAPER), "--out", str(run), *tiny, "--rerun", "--record-every", "1",
-                 "--no-progress", "--device", "cpu"]) == 0
+    tiny = [
+        "--set",
+        "train.episodes=2",
+        "--set",
+        "scenario.slots=8",
+        "--set",
+        "scenario.ris_elements=8",
+        "--set",
+        "train.epochs=1",
+        "--set",
+        "train.num_envs=1",
+    ]
+    assert (
+        main(
+            [
+                "train",
+                str(PAPER),
+                "--out",
+                str(run),
+                *tiny,
+                "--rerun",
+                "--record-every",
+                "1",
+                "--no-progress",
+                "--device",
+                "cpu",
+            ]
+        )
+        == 0
+    )
     episodes, reward = series(run / "training.rrd", "/training/reward")
     with open(run / "metrics.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
@@ -203,8 +233,7 @@ def test_train_cli_rerun_and_record_every(tmp_path, capsys):
     np.testing.assert_allclose(np.array(reward)[:, 0], [float(r["reward"]) for r in rows])
     rollouts = sorted((run / "rollouts").iterdir())
     assert [p.name for p in rollouts] == ["episode_00001.rrd", "episode_00002.rrd"]
-    slots = {ch.entity_path: ch.num_rows for ch in RrdReader(rollouts[-1]).stream()
-             if not ch.is_static}
+    slots = {ch.entity_path: ch.num_rows for ch in RrdReader(rollouts[-1]).stream() if not ch.is_static}
     assert slots["/phases/uav_0"] == 8
 
     out = tmp_path / "trained.rrd"
@@ -239,5 +268,4 @@ def test_rollout_recorder_records_once_per_update_that_crosses_a_multiple(tmp_pa
     for done in (25, 50, 55, 60):
         trainer.episodes_done = done
         rec.on_update(trainer)
-    assert [p.name for p in rec.written] == ["episode_00025.rrd", "episode_00050.rrd",
-                                             "episode_00060.rrd"]
+    assert [p.name for p in rec.written] == ["episode_00025.rrd", "episode_00050.rrd", "episode_00060.rrd"]

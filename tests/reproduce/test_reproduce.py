@@ -33,10 +33,18 @@ CONFIG = "configs/paper.yaml"
 
 def tiny_budget(**changes) -> Budget:
     """A budget that runs in seconds: 1 seed, 2 training episodes, a 15 m exhaustive grid."""
-    base = Budget(name="tiny", seeds=1, train_episodes=2, eval_episodes=2,
-                  tx_powers_dbm=(0.0, 20.0), trained_tx_powers_dbm=(),
-                  ris_elements=(30, 120), trained_ris_elements=(),
-                  exhaustive_grid_m=15.0, exhaustive_mc_samples=2)
+    base = Budget(
+        name="tiny",
+        seeds=1,
+        train_episodes=2,
+        eval_episodes=2,
+        tx_powers_dbm=(0.0, 20.0),
+        trained_tx_powers_dbm=(),
+        ris_elements=(30, 120),
+        trained_ris_elements=(),
+        exhaustive_grid_m=15.0,
+        exhaustive_mc_samples=2,
+    )
     return dataclasses.replace(base, **changes)
 
 
@@ -68,8 +76,10 @@ def test_cells_are_unique_and_trained_only_where_the_budget_says(budget):
     assert ("exhaustive", PAPER_POINT) in cells
     for method, point in cells:
         if METHODS[method].trained and point != PAPER_POINT:
-            assert (point.tx_power_dbm in budget.trained_tx_powers_dbm
-                    or point.ris_elements in budget.trained_ris_elements)
+            assert (
+                point.tx_power_dbm in budget.trained_tx_powers_dbm
+                or point.ris_elements in budget.trained_ris_elements
+            )
     # every baseline runs at every point of both figures
     for p in budget.fig3_points() + budget.fig4_points():
         for m in ("exhaustive", "closed_form", "no_ris"):
@@ -159,9 +169,11 @@ def test_ablation_with_csi_phases_and_best_lambda_of_a_hover_policy_is_closed_fo
 
 def test_line_of_sight_phases_lie_between_random_and_csi_phases(short_cfg):
     rewards = {}
-    for name, policy in [("random", HoverRandomPhasePolicy()),
-                         ("los", Ablated(HoverRandomPhasePolicy(), "los", "policy")),
-                         ("csi", Ablated(HoverRandomPhasePolicy(), "csi", "policy"))]:
+    for name, policy in [
+        ("random", HoverRandomPhasePolicy()),
+        ("los", Ablated(HoverRandomPhasePolicy(), "los", "policy")),
+        ("csi", Ablated(HoverRandomPhasePolicy(), "csi", "policy")),
+    ]:
         rewards[name] = run_episodes(short_cfg, policy, 8, seed=2).sum_rate.mean()
     assert rewards["random"] < rewards["los"] < rewards["csi"]
 
@@ -180,8 +192,14 @@ def test_los_phases_are_the_csi_phases_without_scattering():
 
 def _cell(method, point, sum_rates, rewards=None):
     rewards = rewards or [100.0 * s for s in sum_rates]
-    return Cell(method, point, [{"mean_sum_rate": s, "mean_reward": r, "settings": {"seed": i}}
-                                for i, (s, r) in enumerate(zip(sum_rates, rewards))])
+    return Cell(
+        method,
+        point,
+        [
+            {"mean_sum_rate": s, "mean_reward": r, "settings": {"seed": i}}
+            for i, (s, r) in enumerate(zip(sum_rates, rewards))
+        ],
+    )
 
 
 def test_cell_statistics_use_the_student_t_interval():
@@ -194,7 +212,7 @@ def test_cell_statistics_use_the_student_t_interval():
 
 def test_smoothed_is_a_trailing_mean():
     x = np.arange(10.0)
-    assert smoothed(x, 3) == pytest.approx([np.mean(x[max(0, i - 2):i + 1]) for i in range(10)])
+    assert smoothed(x, 3) == pytest.approx([np.mean(x[max(0, i - 2) : i + 1]) for i in range(10)])
 
 
 def test_convergence_episode_finds_the_plateau():
@@ -239,8 +257,15 @@ def test_findings_say_when_the_data_contradict_the_paper():
     ris = next(f for c, f in found.items() if "no-RIS" in c)
     assert ris.holds is False and "closed_form@pt20_k120" in ris.detail
     assert next(f for c, f in found.items() if "near-optimal" in c).holds is False
-    text = summary_markdown(cells, budget, list(found.values()), {}, None, [],
-                            {"finished": "now", "wall_s": 1.0, "trained": 0, "skipped": 0, "failed": 0})
+    text = summary_markdown(
+        cells,
+        budget,
+        list(found.values()),
+        {},
+        None,
+        [],
+        {"finished": "now", "wall_s": 1.0, "trained": 0, "skipped": 0, "failed": 0},
+    )
     assert "**does not hold**: MO-PPO > H-PPO" in text
     assert "| MO-PPO / exhaustive |" in text
 
@@ -289,23 +314,28 @@ def test_reproduce_paper_end_to_end_and_resume(tmp_path, monkeypatch):
 
 
 def test_cli_rejects_a_missing_config(tmp_path, capsys):
-    assert main(["reproduce", "paper", "--config", str(tmp_path / "nope.yaml"),
-                 "--out", str(tmp_path / "out")]) == 2
+    assert (
+        main(["reproduce", "paper", "--config", str(tmp_path / "nope.yaml"), "--out", str(tmp_path / "out")])
+        == 2
+    )
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "nope.yaml" in err
     assert not (tmp_path / "out").exists()
 
 
 def test_cli_rejects_a_misspelt_override(tmp_path, capsys):
-    assert main(["reproduce", "paper", "--set", "channel.tx_power_dmb=10",
-                 "--out", str(tmp_path / "out")]) == 2
+    assert (
+        main(["reproduce", "paper", "--set", "channel.tx_power_dmb=10", "--out", str(tmp_path / "out")]) == 2
+    )
     assert "tx_power_dbm" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
 
 
 def test_cli_names_every_target_without_loading_the_training_stack():
-    code = ("import sys, marl_aris.cli as c; c.build_parser(); "
-            "assert 'torch' not in sys.modules, 'the CLI parser imported torch'")
+    code = (
+        "import sys, marl_aris.cli as c; c.build_parser(); "
+        "assert 'torch' not in sys.modules, 'the CLI parser imported torch'"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
     from marl_aris.cli.reproduce import TARGET_NAMES
     from marl_aris.reproduce import TARGETS
@@ -322,8 +352,23 @@ def test_reproduce_paper_over_layouts(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("MARL_ARIS_CACHE", str(tmp_path / "cache"))
     monkeypatch.setitem(TARGET_BUDGETS["paper"], "quick", tiny_budget())
     out = tmp_path / "out"
-    rc = main(["reproduce", "paper", "--quick", "--layouts", "2", "--out", str(out), "--device",
-               "cpu", "--set", "scenario.slots=20", "--set", "scenario.layout_seed=3"])
+    rc = main(
+        [
+            "reproduce",
+            "paper",
+            "--quick",
+            "--layouts",
+            "2",
+            "--out",
+            str(out),
+            "--device",
+            "cpu",
+            "--set",
+            "scenario.slots=20",
+            "--set",
+            "scenario.layout_seed=3",
+        ]
+    )
     assert rc == 0 and "layouts.md" in capsys.readouterr().out
     assert (out / "layout3" / "summary.md").is_file() and (out / "layout4" / "summary.md").is_file()
     with open(out / "layouts.csv", newline="") as fh:
@@ -332,8 +377,13 @@ def test_reproduce_paper_over_layouts(tmp_path, monkeypatch, capsys):
     assert {r["layout_seed"] for r in rows} == {"3", "4"}
     # each layout's own reproduction holds the same numbers
     one = json.loads((out / "layout4" / "points" / "closed_form" / "pt20_k120" / "seed0.json").read_text())
-    assert any(r["method"] == "closed_form" and r["layout_seed"] == "4" and r["tx_power_dbm"] == "20.0"
-               and float(r["reward"]) == one["mean_reward"] for r in rows)
+    assert any(
+        r["method"] == "closed_form"
+        and r["layout_seed"] == "4"
+        and r["tx_power_dbm"] == "20.0"
+        and float(r["reward"]) == one["mean_reward"]
+        for r in rows
+    )
     md = (out / "layouts.md").read_text()
     assert "of 2 layouts" in md and "| Closed form (hover) | 20 | 120 | 2 |" in md
     for target, n in (("paper", "0"), ("scale", "2")):
@@ -348,8 +398,10 @@ def test_layout_findings_are_counted():
     from marl_aris.reproduce.paper import Report
     from marl_aris.reproduce.tables import Finding
 
-    reports = {s: Report(Path("."), [Finding("a", h, ""), Finding("b", None, "")], [], 0.0)
-               for s, h in ((0, True), (1, False), (2, True))}
+    reports = {
+        s: Report(Path("."), [Finding("a", h, ""), Finding("b", None, "")], [], 0.0)
+        for s, h in ((0, True), (1, False), (2, True))
+    }
     a, b = count_findings(reports, [0, 1, 2])
     assert (a.holds, a.detail) == (False, "holds on 2 of 3 layouts; not on layout seed 1")
     assert b.holds is None and "not measured" in b.detail

@@ -52,8 +52,9 @@ def test_quick_study_files_and_shape(tmp_path):
     assert len(rows) == 4 * 16 and {r["links"] for r in rows} == {"300"}
     assert (tmp_path / PNG_NAME).stat().st_size > 10_000
     assert "| 47.5 |" in (tmp_path / SUMMARY_NAME).read_text()
-    frac = np.array([[float(r["los_fraction"]) for r in rows if r["environment"] == e]
-                     for e in S_CURVES])  # [4, 16]
+    frac = np.array(
+        [[float(r["los_fraction"]) for r in rows if r["environment"] == e] for e in S_CURVES]
+    )  # [4, 16]
     assert (np.diff(frac, axis=1) >= 0).all()  # rises with elevation
     assert (np.diff(frac, axis=0) <= 0).all()  # falls from suburban to high-rise
     checked = {f.claim: f.holds for f in report.findings if f.holds is not None}

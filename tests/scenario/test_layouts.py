@@ -35,7 +35,12 @@ def test_paper_layout_fixed_positions_and_cluster():
     np.testing.assert_array_equal(lay.uav_start_xy, [[0.0, 35.0]])
     assert lay.clusters == ((0, 1),)
     assert (lay.num_cells, lay.num_edge_users, lay.num_users, lay.num_obstacles, lay.num_uavs) == (
-        2, 1, 3, 2, 1)
+        2,
+        1,
+        3,
+        2,
+        1,
+    )
     assert lay.user_names == ["c0", "c1", "f0"]
     np.testing.assert_array_equal(lay.membership, [[True, True]])
     assert (lay.area_m, lay.cell_radius_m, lay.forbidden_radius_m) == (150.0, 30.0, 10.0)
@@ -73,8 +78,13 @@ def test_centre_users_are_area_uniform_in_their_disk():
 
 
 def test_paper_layout_given_lists_replace_draws():
-    lay = layout_of({"scenario.edge_users": [[60.0, -60.0]], "scenario.obstacles": [[0.0, 0.0]],
-                     "scenario.center_users": [[-30.0, -30.0], [30.0, 30.0]]})
+    lay = layout_of(
+        {
+            "scenario.edge_users": [[60.0, -60.0]],
+            "scenario.obstacles": [[0.0, 0.0]],
+            "scenario.center_users": [[-30.0, -30.0], [30.0, 30.0]],
+        }
+    )
     np.testing.assert_array_equal(lay.edge_xy, [[60.0, -60.0]])
     np.testing.assert_array_equal(lay.obstacles_xy, [[0.0, 0.0]])
     np.testing.assert_array_equal(lay.center_xy, [[-30.0, -30.0], [30.0, 30.0]])
@@ -188,13 +198,16 @@ def test_too_many_edge_users_for_default_pairing():
 
 
 @pytest.mark.parametrize("layout", ["line", "hex"])
-@pytest.mark.parametrize("clusters, says", [([[0, 9]], "names BS 9"), ([[]], "is empty"),
-                                            ([[0, 1], [1, 2]], "BS 1 is in clusters 0 and 1")])
+@pytest.mark.parametrize(
+    "clusters, says",
+    [([[0, 9]], "names BS 9"), ([[]], "is empty"), ([[0, 1], [1, 2]], "BS 1 is in clusters 0 and 1")],
+)
 def test_grid_layouts_check_given_clusters_before_placing_edge_users(layout, clusters, says):
     import warnings
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the edge users used to be placed from a bad cluster
-        msg = layout_error({"scenario.layout": layout, "scenario.num_cells": 4,
-                            "scenario.clusters": clusters})
+        msg = layout_error(
+            {"scenario.layout": layout, "scenario.num_cells": 4, "scenario.clusters": clusters}
+        )
     assert msg.startswith("scenario.clusters") and says in msg

@@ -46,13 +46,28 @@ from marl_aris.train.trainer import train
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "configs" / "paper.yaml"
 HEX8, HEX16, LINE4 = (ROOT / "configs" / f"{n}.yaml" for n in ("hex8_uav3", "hex16_uav4", "line4_uav2"))
-TINY_TRAIN = {"scenario.ris_elements": 4, "scenario.slots": 20, "train.rollout_slots": 10,
-              "train.num_envs": 2, "train.episodes": 2, "train.epochs": 1,
-              "train.minibatch_size": 16}
+TINY_TRAIN = {
+    "scenario.ris_elements": 4,
+    "scenario.slots": 20,
+    "train.rollout_slots": 10,
+    "train.num_envs": 2,
+    "train.episodes": 2,
+    "train.epochs": 1,
+    "train.minibatch_size": 16,
+}
 """one round of two 20-slot episodes, two updates"""
-TO_HEX16 = ["--set", "scenario.layout=hex", "--set", "scenario.num_cells=16", "--set",
-            "scenario.num_uavs=4", "--set", "scenario.num_obstacles=12", "--set",
-            "agents.mode=per_entity"]
+TO_HEX16 = [
+    "--set",
+    "scenario.layout=hex",
+    "--set",
+    "scenario.num_cells=16",
+    "--set",
+    "scenario.num_uavs=4",
+    "--set",
+    "scenario.num_obstacles=12",
+    "--set",
+    "agents.mode=per_entity",
+]
 """``--set`` arguments that put any run's config at configs/hex16_uav4.yaml's size"""
 
 
@@ -77,13 +92,22 @@ def test_scale_configs_are_the_paper_config_at_their_size(path, point):
 
 
 def test_line_config_is_the_paper_config_on_a_line():
-    over = {"scenario.layout": "line", "scenario.num_cells": 4, "scenario.num_uavs": 2,
-            "scenario.num_obstacles": 7, "agents.mode": "per_entity", **LEARNER, **SCALE_LEARNER}
+    over = {
+        "scenario.layout": "line",
+        "scenario.num_cells": 4,
+        "scenario.num_uavs": 2,
+        "scenario.num_obstacles": 7,
+        "agents.mode": "per_entity",
+        **LEARNER,
+        **SCALE_LEARNER,
+    }
     assert config_to_dict(load_config(LINE4)) == config_to_dict(load_config(PAPER, over))
 
 
-@pytest.mark.parametrize("path,cells,uavs,clusters,area", [
-    (HEX8, 8, 3, 4, 360.0), (HEX16, 16, 4, 8, 360.0), (LINE4, 4, 2, 2, 290.0)])
+@pytest.mark.parametrize(
+    "path,cells,uavs,clusters,area",
+    [(HEX8, 8, 3, 4, 360.0), (HEX16, 16, 4, 8, 360.0), (LINE4, 4, 2, 2, 290.0)],
+)
 def test_scale_configs_give_the_layouts_they_document(path, cells, uavs, clusters, area):
     lay = build_layout(load_config(path).scenario)
     assert (lay.num_cells, lay.num_uavs, lay.num_edge_users, lay.area_m) == (cells, uavs, clusters, area)
@@ -124,15 +148,26 @@ def test_layout_invariants_at_the_config_sizes(path, layout_seed):
 def test_line_layout_with_the_papers_positions_is_the_paper_scenario():
     paper_cfg = load_config(PAPER, {"scenario.ris_elements": 8, "scenario.slots": 10})
     paper = build_layout(paper_cfg.scenario)
-    line_cfg = load_config(paper_cfg, {
-        "scenario.layout": "line", "scenario.isd_m": math.hypot(70.0, 70.0),
-        "scenario.bs_positions": paper.bs_xy.tolist(), "scenario.uav_start": [[0.0, 35.0]],
-        "scenario.center_users": paper.center_xy.tolist(),
-        "scenario.edge_users": paper.edge_xy.tolist(), "scenario.obstacles": paper.obstacles_xy.tolist()})
+    line_cfg = load_config(
+        paper_cfg,
+        {
+            "scenario.layout": "line",
+            "scenario.isd_m": math.hypot(70.0, 70.0),
+            "scenario.bs_positions": paper.bs_xy.tolist(),
+            "scenario.uav_start": [[0.0, 35.0]],
+            "scenario.center_users": paper.center_xy.tolist(),
+            "scenario.edge_users": paper.edge_xy.tolist(),
+            "scenario.obstacles": paper.obstacles_xy.tolist(),
+        },
+    )
     line = build_layout(line_cfg.scenario)
     assert line.area_m == paper.area_m == 150.0 and line.clusters == paper.clusters == ((0, 1),)
-    for a, b in ((line.user_xy, paper.user_xy), (line.obstacles_xy, paper.obstacles_xy),
-                 (line.uav_start_xy, paper.uav_start_xy), (line.bs_xy, paper.bs_xy)):
+    for a, b in (
+        (line.user_xy, paper.user_xy),
+        (line.obstacles_xy, paper.obstacles_xy),
+        (line.uav_start_xy, paper.uav_start_xy),
+        (line.bs_xy, paper.bs_xy),
+    ):
         assert np.array_equal(a, b)
     sims = [BatchedSimulator(c, 4, seed=3) for c in (paper_cfg, line_cfg)]
     g = torch.Generator().manual_seed(0)
@@ -185,8 +220,10 @@ def test_uavs_keep_their_separation_over_whole_episodes(path, separation_m):
         # cancellations the separation rule explains: too near another UAV's current or proposed
         # position
         self_inf = torch.diag_embed(torch.full((6, sim.M), math.inf, dtype=sim.dtype))
-        near = [((proposed.unsqueeze(2) - p.unsqueeze(1)).norm(dim=-1) + self_inf).amin(-1)
-                < separation_m for p in (before, proposed)]
+        near = [
+            ((proposed.unsqueeze(2) - p.unsqueeze(1)).norm(dim=-1) + self_inf).amin(-1) < separation_m
+            for p in (before, proposed)
+        ]
         separation_cancels += int((v & (near[0] | near[1])).sum())
     assert separation_cancels > 0  # the rule was exercised, not only never needed
     sim.close()
@@ -204,8 +241,12 @@ def test_interference_via_ris_at_scale_matches_the_equations():
         cfg = load_config(HEX8, {**over, "system.interference_via_ris": via})
         sim = BatchedSimulator(cfg, 5, seed=2)
         lam = np.linspace(0.55, 0.95, sim.I)
-        theta = torch.rand(5, sim.M, sim.K, generator=torch.Generator().manual_seed(3),
-                           dtype=torch.float64) * 2 * math.pi - math.pi
+        theta = (
+            torch.rand(5, sim.M, sim.K, generator=torch.Generator().manual_seed(3), dtype=torch.float64)
+            * 2
+            * math.pi
+            - math.pi
+        )
         out = sim.step(Action(sim.hover(), theta, torch.tensor(np.tile(lam, (5, 1)))))
         np.testing.assert_allclose(out.rates.numpy(), recompute(sim, out, lam, via), rtol=1e-9)
         outs[via] = out
@@ -214,8 +255,9 @@ def test_interference_via_ris_at_scale_matches_the_equations():
     # rounding: without it the RIS sum contracts the edge users' block alone), every centre
     # user's does (its interferers now reach it through three ARIS as well)
     I = 8
-    np.testing.assert_allclose(outs[False].rates[:, I:].numpy(), outs[True].rates[:, I:].numpy(),
-                               rtol=1e-12, atol=0)
+    np.testing.assert_allclose(
+        outs[False].rates[:, I:].numpy(), outs[True].rates[:, I:].numpy(), rtol=1e-12, atol=0
+    )
     assert torch.all(outs[False].rates[:, :I] != outs[True].rates[:, :I])
 
 
@@ -231,8 +273,10 @@ def test_parallel_env_api_at_hex16_uav4():
     clustered = [f"power_{i}" for i in range(16)]
     assert env.possible_agents == clustered + [f"uav_{m}" for m in range(4)]
     obs, _ = env.reset(seed=0)
-    assert {a: o.shape for a, o in obs.items()} == {**{a: (15,) for a in clustered},
-                                                    **{f"uav_{m}": (40,) for m in range(4)}}
+    assert {a: o.shape for a, o in obs.items()} == {
+        **{a: (15,) for a in clustered},
+        **{f"uav_{m}": (40,) for m in range(4)},
+    }
     assert env.state().shape == (2 * 4 + 4 * 12 + 16 + 24,)
     obs, rewards, term, trunc, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
     # power_credit: served -- each power agent its own BS's part, the UAV agents the team reward
@@ -269,10 +313,19 @@ def hex8_run(tmp_path_factory):
 
 def test_a_paper_size_checkpoint_evaluates_at_hex16_uav4(tmp_path, capsys):
     run = tmp_path / "paper_pe"
-    train(load_config(PAPER, {**TINY_TRAIN, "agents.mode": "per_entity"}), run, device="cpu",
-          progress=False)
-    rc = main(["evaluate", str(run / CHECKPOINT_NAME), "--policy", "checkpoint", "--episodes", "2",
-               "--json", *TO_HEX16])
+    train(load_config(PAPER, {**TINY_TRAIN, "agents.mode": "per_entity"}), run, device="cpu", progress=False)
+    rc = main(
+        [
+            "evaluate",
+            str(run / CHECKPOINT_NAME),
+            "--policy",
+            "checkpoint",
+            "--episodes",
+            "2",
+            "--json",
+            *TO_HEX16,
+        ]
+    )
     out = json.loads(capsys.readouterr().out)
     assert rc == 0 and out["episodes"] == 2
     assert set(out["mean_rates"]) == {f"c{i}" for i in range(16)} | {f"f{f}" for f in range(8)}
@@ -295,19 +348,35 @@ def test_a_hex8_checkpoint_acts_for_every_agent_at_hex16(hex8_run, capsys):
         sim.step(a)
     sim.close()
     # the same through the CLI, with the users the 16-cell layout implies
-    rc = main(["evaluate", str(hex8_run), "--policy", "checkpoint", "--episodes", "2", "--json",
-               "--set", "scenario.num_cells=16", "--set", "scenario.num_uavs=4"])
+    rc = main(
+        [
+            "evaluate",
+            str(hex8_run),
+            "--policy",
+            "checkpoint",
+            "--episodes",
+            "2",
+            "--json",
+            "--set",
+            "scenario.num_cells=16",
+            "--set",
+            "scenario.num_uavs=4",
+        ]
+    )
     out = json.loads(capsys.readouterr().out)
     assert rc == 0 and len(out["mean_rates"]) == 24
 
 
 def test_agent_id_features_tie_a_checkpoint_to_its_size(tmp_path, capsys):
     run = tmp_path / "ids"
-    train(load_config(HEX8, {**TINY_TRAIN, "agents.agent_id_features": True}), run, device="cpu",
-          progress=False)
+    train(
+        load_config(HEX8, {**TINY_TRAIN, "agents.agent_id_features": True}), run, device="cpu", progress=False
+    )
     with pytest.raises(CheckpointError, match="does not fit"):
-        CheckpointPolicy(run / CHECKPOINT_NAME, load_config(run / "config.yaml", {
-            "scenario.num_cells": 16, "scenario.num_uavs": 4}))
+        CheckpointPolicy(
+            run / CHECKPOINT_NAME,
+            load_config(run / "config.yaml", {"scenario.num_cells": 16, "scenario.num_uavs": 4}),
+        )
     rc = main(["evaluate", str(run), "--policy", "checkpoint", "--episodes", "1", *TO_HEX16])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "does not fit" in err
@@ -328,30 +397,58 @@ def test_budgets_train_the_transfer_sizes():
     assert ScalePoint(4, 2).overrides(load_config(PAPER))["scenario.num_obstacles"] == 4
 
 
-TINY_SCALE = ScaleBudget("tiny", seeds=1, train_episodes=2, eval_episodes=2,
-                         points=(ScalePoint(2, 1), ScalePoint(4, 2)),
-                         trained=(ScalePoint(2, 1), ScalePoint(4, 2)))
+TINY_SCALE = ScaleBudget(
+    "tiny",
+    seeds=1,
+    train_episodes=2,
+    eval_episodes=2,
+    points=(ScalePoint(2, 1), ScalePoint(4, 2)),
+    trained=(ScalePoint(2, 1), ScalePoint(4, 2)),
+)
 """two small sizes, both trained for two episodes, each checkpoint also at the other size"""
 
 
 def test_reproduce_scale_end_to_end_and_resumable(tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(TARGET_BUDGETS["scale"], "quick", TINY_SCALE)
     out = tmp_path / "scale"
-    rc = main(["reproduce", "scale", "--quick", "--out", str(out), "--device", "cpu",
-               "--set", "scenario.slots=10", "--set", "scenario.ris_elements=4"])
+    rc = main(
+        [
+            "reproduce",
+            "scale",
+            "--quick",
+            "--out",
+            str(out),
+            "--device",
+            "cpu",
+            "--set",
+            "scenario.slots=10",
+            "--set",
+            "scenario.ris_elements=4",
+        ]
+    )
     assert rc == 0 and "scale.md" in capsys.readouterr().out
     with open(out / "scale.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert tuple(rows[0]) == CSV_COLUMNS
     got = {(r["method"], r["num_cells"], r["num_uavs"], r["trained_num_cells"]) for r in rows}
-    assert got == {("closed_form", "2", "1", ""), ("no_ris", "2", "1", ""),
-                   ("closed_form", "4", "2", ""), ("no_ris", "4", "2", ""),
-                   ("los", "2", "1", ""), ("los", "4", "2", ""),
-                   ("los_edge_users", "2", "1", ""), ("los_edge_users", "4", "2", ""),
-                   ("los_superposed", "2", "1", ""), ("los_superposed", "4", "2", ""),
-                   ("closed_form_superposed", "2", "1", ""), ("closed_form_superposed", "4", "2", ""),
-                   ("mo_ppo", "2", "1", "2"), ("mo_ppo", "4", "2", "4"),
-                   ("mo_ppo_zero_shot", "4", "2", "2"), ("mo_ppo_zero_shot", "2", "1", "4")}
+    assert got == {
+        ("closed_form", "2", "1", ""),
+        ("no_ris", "2", "1", ""),
+        ("closed_form", "4", "2", ""),
+        ("no_ris", "4", "2", ""),
+        ("los", "2", "1", ""),
+        ("los", "4", "2", ""),
+        ("los_edge_users", "2", "1", ""),
+        ("los_edge_users", "4", "2", ""),
+        ("los_superposed", "2", "1", ""),
+        ("los_superposed", "4", "2", ""),
+        ("closed_form_superposed", "2", "1", ""),
+        ("closed_form_superposed", "4", "2", ""),
+        ("mo_ppo", "2", "1", "2"),
+        ("mo_ppo", "4", "2", "4"),
+        ("mo_ppo_zero_shot", "4", "2", "2"),
+        ("mo_ppo_zero_shot", "2", "1", "4"),
+    }
     for r in rows:
         users = int(r["num_users"])
         assert users == (3 if r["num_cells"] == "2" else 6)
@@ -362,9 +459,12 @@ def test_reproduce_scale_end_to_end_and_resumable(tmp_path, monkeypatch, capsys)
     assert "Zero-shot transfer: trained at I = 2, M = 1, evaluated at I = 4, M = 2" in md
     # a second call recomputes nothing: no evaluation, no training
     monkeypatch.setattr(protocol, "run_episodes", lambda *a, **k: pytest.fail("re-evaluated"))
-    report = reproduce_scale(out, TINY_SCALE, load_config(PAPER, {"scenario.slots": 10,
-                                                                  "scenario.ris_elements": 4}),
-                             torch.device("cpu"))
+    report = reproduce_scale(
+        out,
+        TINY_SCALE,
+        load_config(PAPER, {"scenario.slots": 10, "scenario.ris_elements": 4}),
+        torch.device("cpu"),
+    )
     assert not report.failed and (out / "scale.md").read_text().count("|") == md.count("|")
 
 
@@ -374,9 +474,20 @@ def test_reproduce_scale_end_to_end_and_resumable(tmp_path, monkeypatch, capsys)
 
 
 def test_scaling_benchmark_quick_writes_rows_and_exponents(tmp_path):
-    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "scaling.py"), "--quick",
-                           "--json", "--out", str(tmp_path)], capture_output=True, text=True,
-                          timeout=300, check=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "benchmarks" / "scaling.py"),
+            "--quick",
+            "--json",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+    )
     result = json.loads(proc.stdout)
     assert {r["sweep"] for r in result["rows"]} == {"I", "M", "K", "joint"}
     for r in result["rows"]:

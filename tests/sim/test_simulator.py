@@ -35,8 +35,9 @@ def run(sim: BatchedSimulator, slots: int, start: int = 0):
     outs = []
     for s in range(start, start + slots):
         out = sim.step(actions(sim, s))
-        outs.append((out.rates.clone(), out.reward.clone(), out.uav_xy.clone(),
-                     out.channels.h_direct.clone()))
+        outs.append(
+            (out.rates.clone(), out.reward.clone(), out.uav_xy.clone(), out.channels.h_direct.clone())
+        )
     return outs
 
 
@@ -288,10 +289,15 @@ def recompute(sim, out, lam, via_ris=False, access="noma"):
     return np.stack(rates, -1)
 
 
-@pytest.mark.parametrize("over", [
-    {}, {"system.access": "oma"}, {"system.interference_via_ris": True},
-    {"channel.tx_power_dbm": 0.0, "scenario.ris_elements": 6},
-])
+@pytest.mark.parametrize(
+    "over",
+    [
+        {},
+        {"system.access": "oma"},
+        {"system.interference_via_ris": True},
+        {"channel.tx_power_dbm": 0.0, "scenario.ris_elements": 6},
+    ],
+)
 @pytest.mark.parametrize("base", [LAYOUT_A, LAYOUT_C])
 def test_slot_rates_recomputed_from_csi(base, over):
     over = {"channel.dtype": "complex128", **over}
@@ -299,8 +305,9 @@ def test_slot_rates_recomputed_from_csi(base, over):
     lam = [0.6, 0.9, 0.7][: sim.I]
     _, theta, _ = actions(sim, 0)
     out = sim.step(Action(sim.hover(), theta, torch.tensor([lam] * 5, dtype=torch.float64)))
-    expected = recompute(sim, out, lam, over.get("system.interference_via_ris", False),
-                         over.get("system.access", "noma"))
+    expected = recompute(
+        sim, out, lam, over.get("system.interference_via_ris", False), over.get("system.access", "noma")
+    )
     np.testing.assert_allclose(out.rates.numpy(), expected, rtol=1e-9)
     zeta = expected <= np.array([0.5] * sim.I + [0.2] * sim.F)
     reward = expected.sum(-1) * (1 - zeta.mean(-1))
@@ -310,8 +317,7 @@ def test_slot_rates_recomputed_from_csi(base, over):
 
 def test_enforce_sic_caps_the_edge_rate():
     # co-phased 64 elements make the edge user strong enough that SIC fails in some slots
-    over = {"channel.dtype": "complex128", "agents.phase_mode": "closed_form",
-            "scenario.ris_elements": 64}
+    over = {"channel.dtype": "complex128", "agents.phase_mode": "closed_form", "scenario.ris_elements": 64}
     free = make(over, n=200, seed=3, prefetch=False)
     capped = make({**over, "system.enforce_sic": True}, n=200, seed=3, prefetch=False)
     lam = torch.full((200, 2), 0.55, dtype=torch.float64)
@@ -331,8 +337,9 @@ def test_enforce_sic_caps_the_edge_rate():
 
 def paper_sim(resample: bool, seed=0, n=2, per_env=False):
     over = {"scenario.ris_elements": 4, "scenario.slots": 10, "scenario.resample_layout": resample}
-    return BatchedSimulator(load_config(None, over), num_envs=n, seed=seed, prefetch=False,
-                            per_env_rng=per_env)
+    return BatchedSimulator(
+        load_config(None, over), num_envs=n, seed=seed, prefetch=False, per_env_rng=per_env
+    )
 
 
 def test_fixed_layout_is_kept_across_episodes():

@@ -32,8 +32,7 @@ def fake_job(job) -> dict:
         fh.write("call\n")
     pt = job.config.channel.tx_power_dbm
     save_config(job.config, job.run_dir / "config.yaml")
-    summary = {"final": {"reward": pt + job.seed, "sum_rate": 2.0 * pt}, "episodes": 2,
-               "policy": "fake"}
+    summary = {"final": {"reward": pt + job.seed, "sum_rate": 2.0 * pt}, "episodes": 2, "policy": "fake"}
     (job.run_dir / SUMMARY_NAME).write_text(json.dumps(summary))
     return summary
 
@@ -60,19 +59,26 @@ def calls(job) -> int:
 
 
 def test_parse_grid_splits_outside_brackets():
-    grid = parse_grid(["channel.tx_power_dbm=10,20.5", "scenario.uav_start=[[0,35]],[[20,35]]",
-                       "system.access=noma, oma"])
-    assert grid == {PT: [10, 20.5], "scenario.uav_start": [[[0, 35]], [[20, 35]]],
-                    "system.access": ["noma", "oma"]}
+    grid = parse_grid(
+        ["channel.tx_power_dbm=10,20.5", "scenario.uav_start=[[0,35]],[[20,35]]", "system.access=noma, oma"]
+    )
+    assert grid == {
+        PT: [10, 20.5],
+        "scenario.uav_start": [[[0, 35]], [[20, 35]]],
+        "system.access": ["noma", "oma"],
+    }
 
 
-@pytest.mark.parametrize("item, message", [
-    ("channel.tx_power_dbm", "expected key=v1,v2"),
-    ("=1,2", "expected key=v1,v2"),
-    ("channel.tx_power_dbm=", "expected key=v1,v2"),
-    ("channel.tx_power_dbm=10,,20", "empty value"),
-    ("scenario.uav_start=[[0,35],[1,2]", "unbalanced"),
-])
+@pytest.mark.parametrize(
+    "item, message",
+    [
+        ("channel.tx_power_dbm", "expected key=v1,v2"),
+        ("=1,2", "expected key=v1,v2"),
+        ("channel.tx_power_dbm=", "expected key=v1,v2"),
+        ("channel.tx_power_dbm=10,,20", "empty value"),
+        ("scenario.uav_start=[[0,35],[1,2]", "unbalanced"),
+    ],
+)
 def test_parse_grid_rejects_malformed(item, message):
     with pytest.raises(UserError, match=message):
         parse_grid([item])
@@ -84,11 +90,20 @@ def test_parse_grid_rejects_repeated_key():
 
 
 def test_make_jobs_product_names_and_seeds(tmp_path):
-    jobs = make_jobs("configs/paper.yaml", {PT: [10, 20], "scenario.ris_elements": [60]}, 2,
-                     tmp_path, overrides={"train.seed": 5})
+    jobs = make_jobs(
+        "configs/paper.yaml",
+        {PT: [10, 20], "scenario.ris_elements": [60]},
+        2,
+        tmp_path,
+        overrides={"train.seed": 5},
+    )
     names = [j.name for j in jobs]
-    assert names == ["tx_power_dbm=10__ris_elements=60__seed5", "tx_power_dbm=10__ris_elements=60__seed6",
-                     "tx_power_dbm=20__ris_elements=60__seed5", "tx_power_dbm=20__ris_elements=60__seed6"]
+    assert names == [
+        "tx_power_dbm=10__ris_elements=60__seed5",
+        "tx_power_dbm=10__ris_elements=60__seed6",
+        "tx_power_dbm=20__ris_elements=60__seed5",
+        "tx_power_dbm=20__ris_elements=60__seed6",
+    ]
     assert [j.seed for j in jobs] == [5, 6, 5, 6]
     assert jobs[2].config.channel.tx_power_dbm == 20.0 and jobs[2].config.scenario.ris_elements == 60
     assert jobs[0].params == {PT: 10.0, "scenario.ris_elements": 60}  # canonical types
@@ -108,12 +123,15 @@ def test_job_name_is_safe_and_distinct_for_lists():
     assert both == "x.lam=0.6__y.lam=0.7__seed1"
 
 
-@pytest.mark.parametrize("grid, message", [
-    ({"scenario.ris_elementz": [60]}, "did you mean 'scenario.ris_elements'"),
-    ({"scenario.ris_elements": [60, 0]}, "scenario.ris_elements: must be > 0"),
-    ({"train.seed": [1, 2]}, "--seeds"),
-    ({PT: []}, "no values"),
-])
+@pytest.mark.parametrize(
+    "grid, message",
+    [
+        ({"scenario.ris_elementz": [60]}, "did you mean 'scenario.ris_elements'"),
+        ({"scenario.ris_elements": [60, 0]}, "scenario.ris_elements: must be > 0"),
+        ({"train.seed": [1, 2]}, "--seeds"),
+        ({PT: []}, "no values"),
+    ],
+)
 def test_make_jobs_rejects_bad_grids(tmp_path, grid, message):
     with pytest.raises(UserError, match=message):
         make_jobs("configs/paper.yaml", grid, 1, tmp_path)
@@ -166,8 +184,9 @@ def test_a_dying_job_process_fails_alone(tmp_path):
     jobs = make_jobs("configs/paper.yaml", {PT: [13, 10]}, 1, tmp_path)
     res = run_jobs(jobs, "local", max_workers=2, job_fn=crash_job)
     assert [r.status for r in res] == ["failed", "done"]
-    assert res[0].error == ("worker lost: ChildProcessError: the job's process ended with exit "
-                            "code 3 before returning a result")
+    assert res[0].error == (
+        "worker lost: ChildProcessError: the job's process ended with exit code 3 before returning a result"
+    )
     assert res[1].summary["final"]["reward"] == 10.0
 
 
@@ -196,14 +215,17 @@ def test_t_quantiles_and_interval():
 # ---------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("extra, message", [
-    (["--grid", "channel.tx_power_dbm"], "--grid 'channel.tx_power_dbm': expected key=v1,v2"),
-    (["--grid", "channel.tx_powr_dbm=10,20"], "did you mean 'channel.tx_power_dbm'"),
-    (["--grid", "scenario.ris_elements=60,-1"], "scenario.ris_elements: must be > 0"),
-    (["--seeds", "0"], "--seeds must be >= 1"),
-    (["--address", "127.0.0.1:6379"], "--address is for --backend ray"),
-    (["--workers", "0"], "--workers must be >= 1"),
-])
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--grid", "channel.tx_power_dbm"], "--grid 'channel.tx_power_dbm': expected key=v1,v2"),
+        (["--grid", "channel.tx_powr_dbm=10,20"], "did you mean 'channel.tx_power_dbm'"),
+        (["--grid", "scenario.ris_elements=60,-1"], "scenario.ris_elements: must be > 0"),
+        (["--seeds", "0"], "--seeds must be >= 1"),
+        (["--address", "127.0.0.1:6379"], "--address is for --backend ray"),
+        (["--workers", "0"], "--workers must be >= 1"),
+    ],
+)
 def test_cli_bad_input_is_one_line_exit_2(tmp_path, capsys, extra, message):
     out = tmp_path / "sweep"
     code = main(["sweep", "configs/paper.yaml", "--out", str(out), *extra])
@@ -215,8 +237,9 @@ def test_cli_bad_input_is_one_line_exit_2(tmp_path, capsys, extra, message):
 def test_cli_unreachable_ray_address_fails_fast(tmp_path, capsys):
     pytest.importorskip("ray", reason="Ray is not installed (pip install '.[ray]')")
     out = tmp_path / "sweep"
-    code = main(["sweep", "configs/paper.yaml", "--backend", "ray", "--address", "127.0.0.1:1",
-                 "--out", str(out)])
+    code = main(
+        ["sweep", "configs/paper.yaml", "--backend", "ray", "--address", "127.0.0.1:1", "--out", str(out)]
+    )
     err = capsys.readouterr().err
     assert code == 2 and "--address 127.0.0.1:1: no Ray cluster answers there" in err
     assert not out.exists()
@@ -234,19 +257,45 @@ def test_ctrl_c_ends_a_running_sweep_with_one_line_and_resumable_runs(tmp_path):
 
     root = Path(__file__).resolve().parents[2]
     out = tmp_path / "sweep"
-    cmd = [sys.executable, "-m", "marl_aris", "sweep", str(root / "configs" / "paper.yaml"),
-           "--out", str(out), "--workers", "2", "--grid", "channel.tx_power_dbm=10,20",
-           "--set", "train.episodes=2000", "--set", "train.num_envs=2", "--set", "scenario.slots=20", "--set",
-           "train.rollout_slots=10", "--set", "scenario.ris_elements=4"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "marl_aris",
+        "sweep",
+        str(root / "configs" / "paper.yaml"),
+        "--out",
+        str(out),
+        "--workers",
+        "2",
+        "--grid",
+        "channel.tx_power_dbm=10,20",
+        "--set",
+        "train.episodes=2000",
+        "--set",
+        "train.num_envs=2",
+        "--set",
+        "scenario.slots=20",
+        "--set",
+        "train.rollout_slots=10",
+        "--set",
+        "scenario.ris_elements=4",
+    ]
     env = {**os.environ, "PYTHONPATH": str(root)}
+
     def own_group_with_ctrl_c():  # in the child, before exec
         os.setsid()
         # a shell without job control starts background commands with SIGINT ignored, and
         # an ignored disposition survives exec: restore the terminal's default
         signal.signal(signal.SIGINT, signal.SIG_DFL)
 
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=own_group_with_ctrl_c, env=env)
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=own_group_with_ctrl_c,
+        env=env,
+    )
     try:
         deadline = time.monotonic() + 120
         while len(list(out.glob("runs/*/checkpoint.pt"))) < 2:  # both jobs are training
@@ -268,8 +317,9 @@ def test_layouts_repeat_every_point_and_seed_and_aggregate_over_them(tmp_path):
     from marl_aris.sweep.aggregate import aggregate_table, results_table
     from marl_aris.sweep.jobs import JobResult
 
-    jobs = make_jobs("configs/paper.yaml", {PT: [10, 20]}, 2, tmp_path,
-                     overrides={"scenario.layout_seed": 4}, layouts=3)
+    jobs = make_jobs(
+        "configs/paper.yaml", {PT: [10, 20]}, 2, tmp_path, overrides={"scenario.layout_seed": 4}, layouts=3
+    )
     assert len(jobs) == 2 * 2 * 3
     assert jobs[0].name == "tx_power_dbm=10__seed0__layout4" and jobs[2].name.endswith("__layout6")
     assert [j.config.scenario.layout_seed for j in jobs[:3]] == [4, 5, 6]

@@ -45,25 +45,53 @@ def _busy(out: Path) -> list[Path]:
 
 
 def _job_pids(out: Path) -> list[int]:
-    return [int(p.read_text().split()[0]) for p in sorted(out.glob(f"runs/*/{LOCK_NAME}"))
-            if p.read_text().strip()]
+    return [
+        int(p.read_text().split()[0])
+        for p in sorted(out.glob(f"runs/*/{LOCK_NAME}"))
+        if p.read_text().strip()
+    ]
 
 
-SWEEP = ["--grid", "channel.tx_power_dbm=10,20", "--set", "train.episodes=100000", "--set",
-         "train.num_envs=2", "--set", "scenario.slots=20", "--set", "train.rollout_slots=10",
-         "--set", "scenario.ris_elements=4"]
+SWEEP = [
+    "--grid",
+    "channel.tx_power_dbm=10,20",
+    "--set",
+    "train.episodes=100000",
+    "--set",
+    "train.num_envs=2",
+    "--set",
+    "scenario.slots=20",
+    "--set",
+    "train.rollout_slots=10",
+    "--set",
+    "scenario.ris_elements=4",
+]
 """two jobs that would train for hours"""
 
 
 def _kill_sweep_then_check_jobs(out: Path, backend: list[str], jobs_expected: int) -> None:
     """Start a sweep in its own session, SIGKILL it once every job is training, and check that
     every job process ends within a minute; kills whatever is left (the session included)."""
-    cmd = [sys.executable, "-m", "marl_aris", "sweep", str(ROOT / "configs" / "paper.yaml"),
-           "--out", str(out), *backend, *SWEEP]
+    cmd = [
+        sys.executable,
+        "-m",
+        "marl_aris",
+        "sweep",
+        str(ROOT / "configs" / "paper.yaml"),
+        "--out",
+        str(out),
+        *backend,
+        *SWEEP,
+    ]
     log = out.parent / "sweep.log"
     with open(log, "w") as fh:
-        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True,
-                                env={**os.environ, "PYTHONPATH": str(ROOT)})
+        proc = subprocess.Popen(
+            cmd,
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            env={**os.environ, "PYTHONPATH": str(ROOT)},
+        )
     jobs: list[int] = []
     try:
         deadline = time.monotonic() + TIMEOUT_S
@@ -130,8 +158,13 @@ def test_a_job_ends_when_its_parent_is_killed(mode):
     """The job side alone: a parent (standing in for the sweep) killed with SIGKILL ends its
     child, by the kernel's parent-death signal or by the thread that watches the parent."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    middle = subprocess.Popen([sys.executable, "-c", MIDDLE, CHILD, mode], env=env,
-                              stdout=subprocess.PIPE, text=True, start_new_session=True)
+    middle = subprocess.Popen(
+        [sys.executable, "-c", MIDDLE, CHILD, mode],
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     child = None
     try:
         child = int(middle.stdout.readline())  # the child armed its signal, then printed
@@ -150,10 +183,16 @@ def test_a_job_ends_when_its_parent_is_killed(mode):
 
 
 def test_a_job_whose_parent_is_already_gone_ends_at_once():
-    code = ("import signal\nfrom marl_aris.sweep import local\n"
-            "signal.signal(signal.SIGTERM, local._exit_on_term)\n"
-            "local._die_with_parent(-1)\n"  # not its parent: as if the sweep died before
-            "import time; time.sleep(60)\n")
-    done = subprocess.run([sys.executable, "-c", code], env={**os.environ, "PYTHONPATH": str(ROOT)},
-                          capture_output=True, timeout=TIMEOUT_S)
+    code = (
+        "import signal\nfrom marl_aris.sweep import local\n"
+        "signal.signal(signal.SIGTERM, local._exit_on_term)\n"
+        "local._die_with_parent(-1)\n"  # not its parent: as if the sweep died before
+        "import time; time.sleep(60)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        capture_output=True,
+        timeout=TIMEOUT_S,
+    )
     assert done.returncode == 128 + signal.SIGTERM

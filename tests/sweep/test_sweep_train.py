@@ -11,11 +11,27 @@ import pytest
 
 from marl_aris.cli import main
 
-TINY = ["--set", "train.episodes=2", "--set", "scenario.slots=10", "--set", "train.num_envs=2",
-        "--set", "train.epochs=1", "--device", "cpu", "--cpus-per-job", "1"]
+TINY = [
+    "--set",
+    "train.episodes=2",
+    "--set",
+    "scenario.slots=10",
+    "--set",
+    "train.num_envs=2",
+    "--set",
+    "train.epochs=1",
+    "--device",
+    "cpu",
+    "--cpus-per-job",
+    "1",
+]
 GRID = ["--grid", "channel.tx_power_dbm=10,20"]
-NAMES = ["tx_power_dbm=10__seed0", "tx_power_dbm=10__seed1", "tx_power_dbm=20__seed0",
-         "tx_power_dbm=20__seed1"]
+NAMES = [
+    "tx_power_dbm=10__seed0",
+    "tx_power_dbm=10__seed1",
+    "tx_power_dbm=20__seed0",
+    "tx_power_dbm=20__seed1",
+]
 
 
 def read_csv(path) -> list[dict]:
@@ -65,15 +81,21 @@ def test_local_sweep_failing_job_then_resume(tmp_path, capsys):
     for r in agg:
         assert float(r["sum_rate_last_tenth_ci95"]) >= 0.0
         assert float(r["reward_last_tenth_mean"]) == pytest.approx(
-            sum(float(x["reward_last_tenth"]) for x in rows
-                if x["channel.tx_power_dbm"] == r["channel.tx_power_dbm"]) / 2)
+            sum(
+                float(x["reward_last_tenth"])
+                for x in rows
+                if x["channel.tx_power_dbm"] == r["channel.tx_power_dbm"]
+            )
+            / 2
+        )
 
 
 def test_ray_sweep_two_points_two_seeds(tmp_path, capsys):
     ray = pytest.importorskip("ray", reason="Ray is not installed (pip install '.[ray]')")
     out = tmp_path / "sweep"
-    code = main(["sweep", "configs/paper.yaml", *GRID, "--seeds", "2", "--backend", "ray",
-                 "--out", str(out), *TINY])
+    code = main(
+        ["sweep", "configs/paper.yaml", *GRID, "--seeds", "2", "--backend", "ray", "--out", str(out), *TINY]
+    )
     text = capsys.readouterr().out
     assert code == 0, text
     assert "started a local Ray instance" in text and "backend ray" in text

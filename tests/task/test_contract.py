@@ -54,8 +54,9 @@ def test_sim_action_scatters_lambdas_into_bs_order_and_drops_inactive_parts():
     a = c.sim_action(move, theta, lam, 1, torch.device("cpu"))
     assert isinstance(a, Action) and a.move is move and a.theta is theta
     torch.testing.assert_close(a.lam, torch.tensor([[0.6, 0.7, 0.8, 0.9, 0.0]]))
-    off = _contract({**SCALE_OUT, "agents.trajectory": "hover", "agents.phase_mode": "random",
-                     "system.access": "oma"})
+    off = _contract(
+        {**SCALE_OUT, "agents.trajectory": "hover", "agents.phase_mode": "random", "system.access": "oma"}
+    )
     b = off.sim_action(move, theta, torch.tensor([[0.6, 0.7]]), 1, torch.device("cpu"))
     assert b.move.tolist() == [[HOVER, HOVER]] and b.theta is None and b.lam is None
 
@@ -67,8 +68,9 @@ def test_group_specs_follow_the_config_switches():
     linear = _contract({"agents.mode": "per_entity", "agents.phase_param": "linear"})
     assert linear.groups["uav"].num_angles == 2 and linear.groups["power"].num_bounded == 1
     assert set(linear.learning_groups) == {"uav", "power"}
-    nothing = _contract({"agents.trajectory": "hover", "agents.phase_mode": "closed_form",
-                         "system.access": "oma"})
+    nothing = _contract(
+        {"agents.trajectory": "hover", "agents.phase_mode": "closed_form", "system.access": "oma"}
+    )
     assert nothing.learning_groups == {}
 
 

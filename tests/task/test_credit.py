@@ -72,8 +72,9 @@ def test_the_continuous_surrogate_reads_the_agents_own_advantages_in_both_gradie
     opts = loss_options()
     plain = moppo_loss(model, mb, opts)[1]
     B, A = mb.groups["power"].obs.shape[:2]
-    same = replace(mb, groups={**mb.groups, "power": replace(mb.groups["power"],
-                                                             adv=mb.adv[:, None].expand(B, A))})
+    same = replace(
+        mb, groups={**mb.groups, "power": replace(mb.groups["power"], adv=mb.adv[:, None].expand(B, A))}
+    )
     for k, v in moppo_loss(model, same, opts)[1].items():
         torch.testing.assert_close(v, plain[k])  # the team advantage per agent: nothing changes
     own_adv = torch.randn(B, A, generator=torch.Generator().manual_seed(3), dtype=torch.float64)
@@ -90,8 +91,13 @@ def test_the_continuous_surrogate_reads_the_agents_own_advantages_in_both_gradie
 
 
 def test_training_credits_each_power_agent_with_its_own_bs_reward(tmp_path):
-    over = {**SMALL, "train.rollout_slots": 5, "train.num_envs": 2, "train.episodes": 2,
-            "train.lam_init": "none"}
+    over = {
+        **SMALL,
+        "train.rollout_slots": 5,
+        "train.num_envs": 2,
+        "train.episodes": 2,
+        "train.lam_init": "none",
+    }
     trainer = Trainer(load_config(HEX8, over), tmp_path / "run", progress=False)
     try:
         assert sorted(trainer.storage.own_reward) == ["power"]

@@ -42,13 +42,12 @@ def _actions(task: Task, N: int, gen: torch.Generator) -> dict[str, GroupAction]
     out = {}
     for name, g in task.learning_groups.items():
         A = g.num_agents
-        move = torch.randint(0, g.num_choices, (N, A, g.num_heads), generator=gen) \
-            if g.num_heads else None
+        move = torch.randint(0, g.num_choices, (N, A, g.num_heads), generator=gen) if g.num_heads else None
         cont = None
         if g.cont_dim:
             low, high = g.bounds(torch.float32, torch.device("cpu"))
             cont = low + (high - low) * torch.rand(N, A, g.cont_dim, generator=gen)
-            cont[..., :g.num_angles] = cont[..., :g.num_angles].clamp(max=np.float32(np.pi) * 0.999)
+            cont[..., : g.num_angles] = cont[..., : g.num_angles].clamp(max=np.float32(np.pi) * 0.999)
         out[name] = GroupAction(move, cont)
     return out
 
@@ -58,14 +57,18 @@ def _agent_actions(task: Task, actions: dict[str, GroupAction]) -> dict:
     c, M, out = task.contract, task.sim.M, {}
     if "joint" in task.groups:
         g, a = task.groups["joint"], actions["joint"]
-        phase = a.cont[0, 0, :g.num_angles].numpy().reshape(M, -1)
-        out["joint"] = {"move": a.discrete[0, 0].numpy() if M > 1 else int(a.discrete[0, 0, 0]),
-                        "phase": phase[0] if M == 1 else phase,
-                        "power": a.cont[0, 0, g.num_angles:].numpy()}
+        phase = a.cont[0, 0, : g.num_angles].numpy().reshape(M, -1)
+        out["joint"] = {
+            "move": a.discrete[0, 0].numpy() if M > 1 else int(a.discrete[0, 0, 0]),
+            "phase": phase[0] if M == 1 else phase,
+            "power": a.cont[0, 0, g.num_angles :].numpy(),
+        }
         return out
     for m, agent in enumerate(c.uav_agents):
-        out[agent] = {"move": int(actions["uav"].discrete[0, m, 0]),
-                      "phase": actions["uav"].cont[0, m].numpy()}
+        out[agent] = {
+            "move": int(actions["uav"].discrete[0, m, 0]),
+            "phase": actions["uav"].cont[0, m].numpy(),
+        }
     for p, agent in enumerate(c.power_agents):
         out[agent] = actions["power"].cont[0, p].numpy()
     return out
@@ -87,8 +90,10 @@ def _with_actions(td, task: Task, actions: dict[str, GroupAction]):
 def _team_or_own(venv: VectorEnv, step) -> dict[str, torch.Tensor]:
     """group -> ``[N, A]`` the VectorEnv's reward of every agent: its own where its group has
     one, else the team reward."""
-    return {name: step.agent_rewards.get(name, step.reward.unsqueeze(1).expand(-1, g.num_agents))
-            for name, g in venv.task.learning_groups.items()}
+    return {
+        name: step.agent_rewards.get(name, step.reward.unsqueeze(1).expand(-1, g.num_agents))
+        for name, g in venv.task.learning_groups.items()
+    }
 
 
 @pytest.mark.parametrize("case", sorted(CASES))

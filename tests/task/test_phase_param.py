@@ -63,17 +63,24 @@ def test_los_residual_zero_is_line_of_sight_co_phasing_after_the_move():
     """agents.phase_param: los_residual -- residual 0 applies the LOS co-phasing of the position
     the ARIS moved to in this slot (joint and per_entity), a residual adds to it."""
     for mode, group in (("joint", "joint"), ("per_entity", "uav")):
-        cfg = load_config("configs/paper.yaml", {"agents.mode": mode, "scenario.slots": 10,
-                                                 "agents.phase_param": "los_residual"})
+        cfg = load_config(
+            "configs/paper.yaml",
+            {"agents.mode": mode, "scenario.slots": 10, "agents.phase_param": "los_residual"},
+        )
         env = VectorEnv(cfg, 2)
         env.reset(seed=0)
         g = env.groups[group]
         assert g.num_angles == env.sim.K
         K = env.sim.K
         for residual in (0.0, 0.4):
-            acts = {n: GroupAction(torch.zeros(2, s.num_agents, s.num_heads, dtype=torch.long),
-                                   torch.full((2, s.num_agents, s.cont_dim), 0.75))
-                    for n, s in env.groups.items() if s.learns}
+            acts = {
+                n: GroupAction(
+                    torch.zeros(2, s.num_agents, s.num_heads, dtype=torch.long),
+                    torch.full((2, s.num_agents, s.cont_dim), 0.75),
+                )
+                for n, s in env.groups.items()
+                if s.learns
+            }
             acts[group].cont[..., :K] = residual
             acts[group].discrete[...] = 0  # left: the phases must follow the new position
             st = env.step(acts)
@@ -86,13 +93,20 @@ def test_los_residual_zero_is_line_of_sight_co_phasing_after_the_move():
 def test_actor_rates_off_hides_the_last_rates_from_the_actors_only():
     for mode in ("joint", "per_entity"):
         over = {"agents.mode": mode, "scenario.slots": 10}
-        envs = [VectorEnv(load_config("configs/paper.yaml", {**over, "agents.actor_rates": flag}), 2)
-                for flag in (True, False)]
+        envs = [
+            VectorEnv(load_config("configs/paper.yaml", {**over, "agents.actor_rates": flag}), 2)
+            for flag in (True, False)
+        ]
         for env in envs:
             env.reset(seed=0)
-            acts = {n: GroupAction(torch.full((2, s.num_agents, s.num_heads), 4),
-                                   torch.full((2, s.num_agents, s.cont_dim), 0.75))
-                    for n, s in env.groups.items() if s.learns}
+            acts = {
+                n: GroupAction(
+                    torch.full((2, s.num_agents, s.num_heads), 4),
+                    torch.full((2, s.num_agents, s.cont_dim), 0.75),
+                )
+                for n, s in env.groups.items()
+                if s.learns
+            }
             st = env.step(acts)
         seen, hidden = (env.observations() for env in envs)
         torch.testing.assert_close(envs[0].state(), envs[1].state())  # the critic keeps them
@@ -111,14 +125,16 @@ def test_actor_lambdas_off_hides_the_applied_lambdas_from_the_actors_only():
 
     for mode in ("joint", "per_entity"):
         over = {"agents.mode": mode, "scenario.slots": 10}
-        envs = [VectorEnv(load_config("configs/paper.yaml", {**over, "agents.actor_lambdas": flag}), 2)
-                for flag in (True, False)]
+        envs = [
+            VectorEnv(load_config("configs/paper.yaml", {**over, "agents.actor_lambdas": flag}), 2)
+            for flag in (True, False)
+        ]
         for env in envs:
             env.reset(seed=0)
             acts = {}
             for n, s in env.groups.items():
                 cont = torch.zeros(2, s.num_agents, s.cont_dim)
-                cont[..., s.num_angles:] = 0.9  # every lambda 0.9
+                cont[..., s.num_angles :] = 0.9  # every lambda 0.9
                 acts[n] = GroupAction(torch.full((2, s.num_agents, s.num_heads), 4), cont)
             env.step(acts)
         seen, hidden = (env.observations() for env in envs)
@@ -136,14 +152,23 @@ def test_los_residual_starts_at_the_superposed_co_phasing_with_cophase_targets()
     """system.cophase_targets: 2 -- residual 0 applies the superposed co-phasing toward each
     ARIS's two nearest edge users (the los baseline's under the same key), not the nearest's."""
 
-    over = {"scenario.slots": 5, "scenario.ris_elements": 8, "system.cophase_targets": 2,
-            "baseline.los_search_episodes": 2}
+    over = {
+        "scenario.slots": 5,
+        "scenario.ris_elements": 8,
+        "system.cophase_targets": 2,
+        "baseline.los_search_episodes": 2,
+    }
     cfg = load_config("configs/hex8_uav3.yaml", over)
     env = VectorEnv(cfg, 2)
     env.reset(seed=0)
-    acts = {n: GroupAction(torch.full((2, s.num_agents, s.num_heads), 4, dtype=torch.long),
-                           torch.full((2, s.num_agents, s.cont_dim), 0.75))
-            for n, s in env.groups.items() if s.learns}
+    acts = {
+        n: GroupAction(
+            torch.full((2, s.num_agents, s.num_heads), 4, dtype=torch.long),
+            torch.full((2, s.num_agents, s.cont_dim), 0.75),
+        )
+        for n, s in env.groups.items()
+        if s.learns
+    }
     acts["uav"].cont.zero_()
     st = env.step(acts)
     two = env.sim.los_phases(st.out.uav_xy, targets=2)

@@ -26,8 +26,7 @@ MASK = {"agents.mask_illegal_moves": True, "scenario.ris_elements": 4, "scenario
 
 
 def test_only_the_moves_of_a_config_with_a_prior_get_prior_logits():
-    for over, expected in ((NO_MASK, False), (MASK, True),
-                           ({**MASK, "agents.trajectory": "hover"}, False)):
+    for over, expected in ((NO_MASK, False), (MASK, True), ({**MASK, "agents.trajectory": "hover"}, False)):
         sim = BatchedSimulator(load_config(HEX8, over), 1)
         groups = Task(sim.cfg, sim).contract.groups
         assert groups["uav"].prior_logits is expected and not groups["power"].prior_logits
@@ -37,8 +36,14 @@ def test_only_the_moves_of_a_config_with_a_prior_get_prior_logits():
 
 
 def test_the_rollout_stores_the_prior_the_moves_were_sampled_with(tmp_path):
-    over = {**MASK, "train.rollout_slots": 5, "train.num_envs": 2, "train.episodes": 2,
-            "train.lam_init": "none", "agents.lam_prior": "none"}
+    over = {
+        **MASK,
+        "train.rollout_slots": 5,
+        "train.num_envs": 2,
+        "train.episodes": 2,
+        "train.lam_init": "none",
+        "agents.lam_prior": "none",
+    }
     trainer = Trainer(load_config(HEX8, over), tmp_path / "run", progress=False)
     try:
         slots, _ = trainer.collect()
@@ -55,8 +60,16 @@ def test_the_rollout_stores_the_prior_the_moves_were_sampled_with(tmp_path):
 def test_an_untrained_policy_with_the_lambda_prior_acts_the_los_constants_per_bs(mode, group):
     """agents.lam_prior: los: each lambda's mean starts at the los baseline's constant for its
     own BS, also where one policy is shared by every power agent."""
-    cfg = load_config(PAPER, {"agents.mode": mode, "agents.lam_prior": "los", "scenario.slots": 20,
-                              "baseline.los_search_episodes": 2, "scenario.ris_elements": 4})
+    cfg = load_config(
+        PAPER,
+        {
+            "agents.mode": mode,
+            "agents.lam_prior": "los",
+            "scenario.slots": 20,
+            "baseline.los_search_episodes": 2,
+            "scenario.ris_elements": 4,
+        },
+    )
     sim = BatchedSimulator(cfg, 2, seed=0)
     sim.reset(seed=0)
     groups = Task(sim.cfg, sim).contract.learning_groups
@@ -65,9 +78,8 @@ def test_an_untrained_policy_with_the_lambda_prior_acts_the_los_constants_per_bs
     assert lam[0] != lam[1]  # the paper's two BSs have different optima (0.505 and about 0.9)
     mean = Task(sim.cfg, sim).prior_means()[group]  # [N, A, C]
     spec = groups[group]
-    torch.testing.assert_close(spec.to_bounds(mean)[..., spec.num_angles:].reshape(2, -1),
-                               lam.expand(2, -1))
-    assert (mean[..., :spec.num_angles] == 0).all()
+    torch.testing.assert_close(spec.to_bounds(mean)[..., spec.num_angles :].reshape(2, -1), lam.expand(2, -1))
+    assert (mean[..., : spec.num_angles] == 0).all()
     policy = NetworkPolicy(ActorCritic(groups, 10, 8, 0.0).actors, None)
     policy.reset(sim, 0)
     torch.testing.assert_close(policy.act(sim).lam, lam.expand(2, -1).to(sim.dtype), atol=0.01, rtol=0)
@@ -89,6 +101,13 @@ def test_mask_illegal_moves_masks_the_moves_that_would_be_cancelled():
     for m in range(5):
         move = torch.full((2, sim.M), 4, dtype=torch.long)
         move[0, 0] = m
-        _, violated = apply_moves(sim.uav_xy, move, cfg.scenario.step_m, half, sim.obstacles_xy,
-                                  cfg.scenario.forbidden_radius_m, cfg.scenario.uav_separation_m)
+        _, violated = apply_moves(
+            sim.uav_xy,
+            move,
+            cfg.scenario.step_m,
+            half,
+            sim.obstacles_xy,
+            cfg.scenario.forbidden_radius_m,
+            cfg.scenario.uav_separation_m,
+        )
         assert bool(violated[0, 0]) == (not bool(ok[0, 0, m]))

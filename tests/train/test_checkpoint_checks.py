@@ -19,8 +19,15 @@ from marl_aris.train.checkpoint import load_checkpoint
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "configs" / "paper.yaml"
-TINY = {"scenario.ris_elements": 4, "scenario.slots": 20, "train.rollout_slots": 10,
-        "train.num_envs": 2, "train.episodes": 4, "train.epochs": 1, "train.minibatch_size": 16}
+TINY = {
+    "scenario.ris_elements": 4,
+    "scenario.slots": 20,
+    "train.rollout_slots": 10,
+    "train.num_envs": 2,
+    "train.episodes": 4,
+    "train.epochs": 1,
+    "train.minibatch_size": 16,
+}
 
 
 def _tiny_yaml(folder: Path) -> Path:
@@ -37,8 +44,7 @@ def _tiny_yaml(folder: Path) -> Path:
 def trained(tmp_path_factory):
     folder = tmp_path_factory.mktemp("trained")
     config = _tiny_yaml(folder)
-    assert main(["train", str(config), "--out", str(folder / "run"), "--no-progress",
-                 "--device", "cpu"]) == 0
+    assert main(["train", str(config), "--out", str(folder / "run"), "--no-progress", "--device", "cpu"]) == 0
     return config, folder / "run"
 
 
@@ -114,10 +120,22 @@ def _negative_count(data):
     return "normalizers.obs.joint.count is -3.0; it must be a number > 0"
 
 
-@pytest.mark.parametrize("damage", [_nan_weight, _complex_weight, _inf_in_optimizer,
-                                    _negative_episodes, _too_many_episodes, _float_updates,
-                                    _nan_wall_time, _alias_bomb_in_config, _self_containing_config,
-                                    _negative_variance, _negative_count])
+@pytest.mark.parametrize(
+    "damage",
+    [
+        _nan_weight,
+        _complex_weight,
+        _inf_in_optimizer,
+        _negative_episodes,
+        _too_many_episodes,
+        _float_updates,
+        _nan_wall_time,
+        _alias_bomb_in_config,
+        _self_containing_config,
+        _negative_variance,
+        _negative_count,
+    ],
+)
 def test_a_damaged_checkpoint_is_refused_by_name(trained, tmp_path, capsys, damage):
     config, run = trained
     data = torch.load(run / CHECKPOINT_NAME, weights_only=True)
@@ -131,8 +149,10 @@ def test_a_damaged_checkpoint_is_refused_by_name(trained, tmp_path, capsys, dama
         load_checkpoint(copy / CHECKPOINT_NAME)
     assert says in str(err.value) and str(copy / CHECKPOINT_NAME) in str(err.value)
     capsys.readouterr()
-    for argv in (["evaluate", str(copy), "--policy", "checkpoint", "--episodes", "1"],
-                 ["train", str(config), "--out", str(copy), "--resume", "--no-progress"]):
+    for argv in (
+        ["evaluate", str(copy), "--policy", "checkpoint", "--episodes", "1"],
+        ["train", str(config), "--out", str(copy), "--resume", "--no-progress"],
+    ):
         assert main(argv) == 2
         err_line = capsys.readouterr().err
         assert err_line.count("\n") == 1 and says in err_line, err_line
@@ -142,9 +162,11 @@ def test_a_damaged_checkpoint_is_refused_by_name(trained, tmp_path, capsys, dama
 def test_a_dangling_symlink_as_out_names_the_link_and_its_target(tmp_path, capsys):
     link = tmp_path / "out"
     link.symlink_to(tmp_path / "gone" / "run")
-    for argv in (["train", str(PAPER), "--out", str(link)],
-                 ["train", str(PAPER), "--out", str(link / "sub")],
-                 ["record", str(PAPER), "--policy", "random", "--out", str(link) + ".rrd"]):
+    for argv in (
+        ["train", str(PAPER), "--out", str(link)],
+        ["train", str(PAPER), "--out", str(link / "sub")],
+        ["record", str(PAPER), "--policy", "random", "--out", str(link) + ".rrd"],
+    ):
         if argv[0] == "record":
             Path(argv[-1]).symlink_to(tmp_path / "gone.rrd")
         assert main(argv) == 2

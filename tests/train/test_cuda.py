@@ -35,8 +35,9 @@ def gpu_check():
 
 
 @needs_cuda
-@pytest.mark.parametrize("case", ["paper_c64_learned", "paper_c128_closed_form_lambda_search",
-                                  "hex6_2aris_random_phases_3bit"])
+@pytest.mark.parametrize(
+    "case", ["paper_c64_learned", "paper_c128_closed_form_lambda_search", "hex6_2aris_random_phases_3bit"]
+)
 def test_simulator_on_cuda_matches_cpu(gpu_check, case):
     overrides, lam_mode = gpu_check.CASES[case]
     r = gpu_check.compare_case(case, overrides, lam_mode, CUDA, num_envs=32, slots=20)
@@ -51,8 +52,14 @@ def test_trainer_tensors_stay_on_cuda(gpu_check):
 
 @needs_cuda
 def test_sweep_job_trains_on_cuda(tmp_path):
-    jobs = make_jobs("configs/paper.yaml", {"channel.tx_power_dbm": [10]}, 1, tmp_path, device="cuda",
-                     overrides={"train.episodes": 2, "scenario.slots": 10, "train.num_envs": 2})
+    jobs = make_jobs(
+        "configs/paper.yaml",
+        {"channel.tx_power_dbm": [10]},
+        1,
+        tmp_path,
+        device="cuda",
+        overrides={"train.episodes": 2, "scenario.slots": 10, "train.num_envs": 2},
+    )
     (res,) = run_jobs(jobs, "local")
     assert res.status == "done", res.error
     assert json.loads((res.job.run_dir / "summary.json").read_text())["device"].startswith("cuda")
@@ -60,8 +67,20 @@ def test_sweep_job_trains_on_cuda(tmp_path):
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks the error shown where there is no GPU")
 def test_device_cuda_without_gpu_is_one_line_error(tmp_path, capsys):
-    code = main(["sweep", "configs/paper.yaml", "--device", "cuda", "--out", str(tmp_path / "s"),
-                 "--set", "train.episodes=2", "--set", "scenario.slots=10"])
+    code = main(
+        [
+            "sweep",
+            "configs/paper.yaml",
+            "--device",
+            "cuda",
+            "--out",
+            str(tmp_path / "s"),
+            "--set",
+            "train.episodes=2",
+            "--set",
+            "scenario.slots=10",
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 2 and len(err.strip().splitlines()) == 1
     assert "--device cuda: no GPU on this machine" in err

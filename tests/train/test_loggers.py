@@ -21,12 +21,20 @@ from marl_aris.train.trainer import train
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "configs" / "paper.yaml"
-TINY = {"scenario.ris_elements": 4, "scenario.slots": 10, "train.rollout_slots": 5,
-        "train.num_envs": 2, "train.episodes": 4, "train.epochs": 1, "train.minibatch_size": 10}
+TINY = {
+    "scenario.ris_elements": 4,
+    "scenario.slots": 10,
+    "train.rollout_slots": 5,
+    "train.num_envs": 2,
+    "train.episodes": 4,
+    "train.epochs": 1,
+    "train.minibatch_size": 10,
+}
 """two rounds of two 10-slot episodes, two updates per round"""
 needs_tensorboard = pytest.mark.skipif(
     __import__("importlib").util.find_spec("tensorboard") is None,
-    reason="tensorboard is not installed (pip install -e '.[tensorboard]')")
+    reason="tensorboard is not installed (pip install -e '.[tensorboard]')",
+)
 
 
 def read_csv(path: Path) -> list[dict]:
@@ -45,19 +53,37 @@ def scalars(run: Path) -> dict[str, list[tuple[int, float]]]:
 @needs_tensorboard
 def test_train_logger_tensorboard_writes_the_csv_rows_as_event_files(tmp_path, capsys):
     run = tmp_path / "run"
-    argv = ["train", str(PAPER), "--out", str(run), "--no-progress", "--logger", "tensorboard",
-            *[a for k, v in TINY.items() for a in ("--set", f"{k}={v}")]]
+    argv = [
+        "train",
+        str(PAPER),
+        "--out",
+        str(run),
+        "--no-progress",
+        "--logger",
+        "tensorboard",
+        *[a for k, v in TINY.items() for a in ("--set", f"{k}={v}")],
+    ]
     assert main(argv) == 0
     curves = scalars(run)
     metrics, updates = read_csv(run / "metrics.csv"), read_csv(run / "updates.csv")
     for column in ("reward", "sum_rate", "qos_violations", "safety_violations"):
-        assert [(s, pytest.approx(v, rel=1e-5)) for s, v in curves[f"metrics/{column}"]] == \
-            [(int(r["env_steps"]), float(r[column])) for r in metrics]
-    for column in ("pg_loss_discrete", "pg_loss_continuous", "approx_kl_discrete",
-                   "approx_kl_continuous", "clipfrac_discrete", "clipfrac_continuous", "value_loss",
-                   "explained_variance", "grad_norm"):
-        assert [(s, pytest.approx(v, rel=1e-5, abs=1e-7)) for s, v in curves[f"updates/{column}"]] \
-            == [(int(r["env_steps"]), float(r[column])) for r in updates]
+        assert [(s, pytest.approx(v, rel=1e-5)) for s, v in curves[f"metrics/{column}"]] == [
+            (int(r["env_steps"]), float(r[column])) for r in metrics
+        ]
+    for column in (
+        "pg_loss_discrete",
+        "pg_loss_continuous",
+        "approx_kl_discrete",
+        "approx_kl_continuous",
+        "clipfrac_discrete",
+        "clipfrac_continuous",
+        "value_loss",
+        "explained_variance",
+        "grad_norm",
+    ):
+        assert [(s, pytest.approx(v, rel=1e-5, abs=1e-7)) for s, v in curves[f"updates/{column}"]] == [
+            (int(r["env_steps"]), float(r[column])) for r in updates
+        ]
     assert "metrics/episode" not in curves and "updates/update" not in curves  # counters
 
 
@@ -74,8 +100,9 @@ def test_a_resumed_run_continues_the_curves_from_its_checkpoint(tmp_path):
     cfg = load_config(PAPER, TINY)
     run = tmp_path / "run"
     with pytest.raises(Crash):
-        train(cfg, run, progress=False, callbacks=[*build_loggers(["tensorboard"], cfg, run),
-                                                   CrashAtUpdate()])
+        train(
+            cfg, run, progress=False, callbacks=[*build_loggers(["tensorboard"], cfg, run), CrashAtUpdate()]
+        )
     train(cfg, run, resume=True, progress=False, callbacks=build_loggers(["tensorboard"], cfg, run))
     steps = [s for s, _ in scalars(run)["updates/value_loss"]]
     assert steps == [int(r["env_steps"]) for r in read_csv(run / "updates.csv")]  # no duplicate
@@ -117,11 +144,27 @@ def test_logger_choices_and_a_missing_library_are_one_line_errors(tmp_path, monk
     import importlib.util
 
     real = importlib.util.find_spec
-    monkeypatch.setattr(importlib.util, "find_spec",
-                        lambda name, *a: None if name in ("tensorboard", "wandb") else real(name, *a))
+    monkeypatch.setattr(
+        importlib.util,
+        "find_spec",
+        lambda name, *a: None if name in ("tensorboard", "wandb") else real(name, *a),
+    )
     assert default_loggers() == ["csv"]
-    assert main(["train", str(PAPER), "--out", str(tmp_path / "run"), "--logger", "wandb",
-                 "--set", "train.episodes=1"]) == 2
+    assert (
+        main(
+            [
+                "train",
+                str(PAPER),
+                "--out",
+                str(tmp_path / "run"),
+                "--logger",
+                "wandb",
+                "--set",
+                "train.episodes=1",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err.strip()
     assert "--logger wandb needs the wandb package" in err and len(err.splitlines()) == 1
     assert not (tmp_path / "run").exists()
@@ -139,13 +182,31 @@ class Terminal(io.StringIO):
         return True
 
 
-@pytest.mark.parametrize("argv, bar", [
-    (["evaluate", str(PAPER), "--policy", "random", "--episodes", "3",
-      "--set", "scenario.slots=4"], "evaluate: 100%"),
-    (["bench", "--quick", "--num-envs", "8", "--set", "scenario.slots=4"], "bench: 100%"),
-    (["sweep", str(PAPER), "--workers", "1", "--set", "train.episodes=1",
-      "--set", "scenario.slots=4", "--set", "scenario.ris_elements=4"], "sweep: 100%"),
-])
+@pytest.mark.parametrize(
+    "argv, bar",
+    [
+        (
+            ["evaluate", str(PAPER), "--policy", "random", "--episodes", "3", "--set", "scenario.slots=4"],
+            "evaluate: 100%",
+        ),
+        (["bench", "--quick", "--num-envs", "8", "--set", "scenario.slots=4"], "bench: 100%"),
+        (
+            [
+                "sweep",
+                str(PAPER),
+                "--workers",
+                "1",
+                "--set",
+                "train.episodes=1",
+                "--set",
+                "scenario.slots=4",
+                "--set",
+                "scenario.ris_elements=4",
+            ],
+            "sweep: 100%",
+        ),
+    ],
+)
 def test_progress_bars_on_a_terminal_and_no_progress(argv, bar, tmp_path, monkeypatch, capsys):
     if argv[0] == "sweep":  # the second call finds the job finished: its bar, no training
         argv = [*argv, "--out", str(tmp_path / "sweep")]

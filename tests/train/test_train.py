@@ -33,8 +33,13 @@ ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "configs" / "paper.yaml"
 
 TINY = {
-    "scenario.ris_elements": 4, "scenario.slots": 20, "train.rollout_slots": 10,
-    "train.num_envs": 4, "train.episodes": 12, "train.epochs": 2, "train.minibatch_size": 16,
+    "scenario.ris_elements": 4,
+    "scenario.slots": 20,
+    "train.rollout_slots": 10,
+    "train.num_envs": 4,
+    "train.episodes": 12,
+    "train.epochs": 2,
+    "train.minibatch_size": 16,
 }
 """three rounds of four 20-slot episodes, two updates per round"""
 
@@ -83,17 +88,36 @@ def test_train_writes_config_metrics_updates_checkpoint_and_summary(tmp_path):
 
     summary = train(cfg, tmp_path, device="cpu", progress=False, callbacks=[Rows()])
     metrics = read_csv(tmp_path / "metrics.csv")
-    assert list(metrics[0]) == ["episode", "env_steps", "reward", "sum_rate", "rate_c0", "rate_c1",
-                                "rate_f0", "qos_violations", "safety_violations", "wall_s"]
+    assert list(metrics[0]) == [
+        "episode",
+        "env_steps",
+        "reward",
+        "sum_rate",
+        "rate_c0",
+        "rate_c1",
+        "rate_f0",
+        "qos_violations",
+        "safety_violations",
+        "wall_s",
+    ]
     assert [int(r["episode"]) for r in metrics] == list(range(1, 13))
     assert [int(r["env_steps"]) for r in metrics] == [20 * e for e in range(1, 13)]
     assert len(rows_seen) == 12 and float(rows_seen[-1]["reward"]) == pytest.approx(
-        float(metrics[-1]["reward"]))
+        float(metrics[-1]["reward"])
+    )
     updates = read_csv(tmp_path / "updates.csv")
     assert len(updates) == 6 == summary["updates"]  # 12 episodes x 20 slots / (4 envs x 10 slots)
-    for key in ("approx_kl_discrete", "approx_kl_continuous", "clipfrac_discrete",
-                "clipfrac_continuous", "entropy_discrete", "entropy_continuous", "value_loss",
-                "explained_variance", "grad_norm"):
+    for key in (
+        "approx_kl_discrete",
+        "approx_kl_continuous",
+        "clipfrac_discrete",
+        "clipfrac_continuous",
+        "entropy_discrete",
+        "entropy_continuous",
+        "value_loss",
+        "explained_variance",
+        "grad_norm",
+    ):
         assert all(float(u[key]) == float(u[key]) for u in updates), key  # no NaN
     assert float(updates[0]["entropy_discrete"]) > 0
     assert config_to_dict(load_config(tmp_path / "config.yaml")) == config_to_dict(cfg)
@@ -119,8 +143,7 @@ def test_rollouts_end_with_the_episode_when_rollout_slots_does_not_divide_it(tmp
     cfg = tiny(**{"scenario.slots": 25, "train.episodes": 8})  # rollouts of 10, 10 and 5 slots
     summary = train(cfg, tmp_path, device="cpu", progress=False)
     assert summary["updates"] == 2 * 3 and summary["env_steps"] == 8 * 25
-    assert [int(u["env_steps"]) for u in read_csv(tmp_path / "updates.csv")] == [
-        40, 80, 100, 140, 180, 200]
+    assert [int(u["env_steps"]) for u in read_csv(tmp_path / "updates.csv")] == [40, 80, 100, 140, 180, 200]
     assert len(read_csv(tmp_path / "metrics.csv")) == 8
 
 
@@ -129,9 +152,11 @@ def test_rollouts_end_with_the_episode_when_rollout_slots_does_not_divide_it(tmp
 # ---------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("overrides", [{}, {"scenario.resample_layout": True,
-                                            "train.checkpoint_every": 2}],
-                         ids=["default", "resample_layout-checkpoint_every_2"])
+@pytest.mark.parametrize(
+    "overrides",
+    [{}, {"scenario.resample_layout": True, "train.checkpoint_every": 2}],
+    ids=["default", "resample_layout-checkpoint_every_2"],
+)
 def test_a_run_resumed_after_a_crash_writes_the_rows_of_an_uninterrupted_run(tmp_path, overrides):
     cfg = tiny(**overrides)
     train(cfg, tmp_path / "whole", device="cpu", progress=False)
@@ -162,7 +187,8 @@ def test_resume_without_a_checkpoint_starts_over(tmp_path):
     train(tiny(), tmp_path / "ref", device="cpu", progress=False)
     train(tiny(), tmp_path, resume=True, device="cpu", progress=False)
     assert without(read_csv(tmp_path / "metrics.csv"), "wall_s") == without(
-        read_csv(tmp_path / "ref" / "metrics.csv"), "wall_s")
+        read_csv(tmp_path / "ref" / "metrics.csv"), "wall_s"
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -198,8 +224,18 @@ def test_a_checkpoint_that_does_not_fit_the_config_is_a_one_line_error(tmp_path,
         CheckpointPolicy(ckpt, tiny(**{"scenario.ris_elements": 8}))
     with pytest.raises(CheckpointError, match="groups"):
         CheckpointPolicy(ckpt, tiny(**{"agents.mode": "per_entity"}))
-    rc = main(["evaluate", str(tmp_path), "--policy", "checkpoint", "--episodes", "1",
-               "--set", "scenario.ris_elements=8"])
+    rc = main(
+        [
+            "evaluate",
+            str(tmp_path),
+            "--policy",
+            "checkpoint",
+            "--episodes",
+            "1",
+            "--set",
+            "scenario.ris_elements=8",
+        ]
+    )
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "does not fit" in err
     bad = tmp_path / "corrupt.pt"
@@ -215,8 +251,9 @@ def test_evaluate_a_run_dir_and_a_checkpoint_with_the_checkpoint_policy(tmp_path
     train(tiny(), tmp_path, device="cpu", progress=False)
     outputs = []
     for source in (tmp_path, tmp_path / CHECKPOINT_NAME):
-        rc = main(["evaluate", str(source), "--policy", "checkpoint", "--episodes", "2", "--seed",
-                   "7", "--json"])
+        rc = main(
+            ["evaluate", str(source), "--policy", "checkpoint", "--episodes", "2", "--seed", "7", "--json"]
+        )
         assert rc == 0
         outputs.append(json.loads(capsys.readouterr().out))
     assert outputs[0] == outputs[1]
@@ -228,10 +265,14 @@ def test_evaluate_a_run_dir_and_a_checkpoint_with_the_checkpoint_policy(tmp_path
 # ---------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("layout", [
-    {},
-    {"scenario.layout": "line", "scenario.num_cells": 4, "scenario.num_uavs": 2},
-], ids=["I2-M1", "line-I4-M2"])
+@pytest.mark.parametrize(
+    "layout",
+    [
+        {},
+        {"scenario.layout": "line", "scenario.num_cells": 4, "scenario.num_uavs": 2},
+    ],
+    ids=["I2-M1", "line-I4-M2"],
+)
 def test_multi_agent_training_updates_every_actor_and_the_shared_critic(tmp_path, layout):
     cfg = tiny(**{"agents.mode": "per_entity", "train.episodes": 4, **layout})
     trainer = Trainer(cfg, tmp_path, device="cpu", progress=False)
@@ -267,16 +308,17 @@ def _tiny_yaml(tmp_path: Path, **extra) -> Path:
 def test_train_command_writes_a_run_and_resume_of_a_finished_run_changes_nothing(tmp_path, capsys):
     config = _tiny_yaml(tmp_path)
     out = tmp_path / "run"
-    assert main(["train", str(config), "--out", str(out), "--seed", "3", "--device", "cpu",
-                 "--no-progress"]) == 0
+    assert (
+        main(["train", str(config), "--out", str(out), "--seed", "3", "--device", "cpu", "--no-progress"])
+        == 0
+    )
     summary = json.loads(capsys.readouterr().out)
     assert summary["episodes"] == 12 and summary["seed"] == 3
     assert load_config(out / "config.yaml").train.seed == 3
     rows = read_csv(out / "metrics.csv")
     assert main(["train", str(config), "--out", str(out), "--seed", "3", "--no-progress"]) == 2
     assert "--resume" in capsys.readouterr().err
-    assert main(["train", str(config), "--out", str(out), "--seed", "3", "--resume",
-                 "--no-progress"]) == 0
+    assert main(["train", str(config), "--out", str(out), "--seed", "3", "--resume", "--no-progress"]) == 0
     assert read_csv(out / "metrics.csv") == rows
     assert main(["train", str(config), "--out", str(out), "--set", "train.bogus=1"]) == 2
 
@@ -284,14 +326,13 @@ def test_train_command_writes_a_run_and_resume_of_a_finished_run_changes_nothing
 def test_kill_9_during_training_then_resume_gives_the_uninterrupted_rows(tmp_path):
     config = _tiny_yaml(tmp_path, **{"train.episodes": 40})
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "marl_aris", "train", str(config), "--device", "cpu",
-           "--no-progress"]
-    ref = subprocess.run([*cmd, "--out", str(tmp_path / "ref")], env=env, capture_output=True,
-                         timeout=300)
+    cmd = [sys.executable, "-m", "marl_aris", "train", str(config), "--device", "cpu", "--no-progress"]
+    ref = subprocess.run([*cmd, "--out", str(tmp_path / "ref")], env=env, capture_output=True, timeout=300)
     assert ref.returncode == 0, ref.stderr.decode()
     out = tmp_path / "killed"
-    proc = subprocess.Popen([*cmd, "--out", str(out)], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [*cmd, "--out", str(out)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and proc.poll() is None:
         if (out / CHECKPOINT_NAME).exists() and len(read_csv(out / "updates.csv")) >= 7:
@@ -299,10 +340,12 @@ def test_kill_9_during_training_then_resume_gives_the_uninterrupted_rows(tmp_pat
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=30)
-    assert main(["train", str(config), "--out", str(out), "--resume", "--device", "cpu",
-                 "--no-progress"]) == 0
+    assert (
+        main(["train", str(config), "--out", str(out), "--resume", "--device", "cpu", "--no-progress"]) == 0
+    )
     assert without(read_csv(out / "metrics.csv"), "wall_s") == without(
-        read_csv(tmp_path / "ref" / "metrics.csv"), "wall_s")
+        read_csv(tmp_path / "ref" / "metrics.csv"), "wall_s"
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -318,17 +361,26 @@ def test_training_throughput_reports_end_to_end_steps_per_second():
 def test_a_short_training_run_beats_the_untrained_and_the_random_policy(tmp_path):
     """Few episodes on a small array: the policy learns at least the power split, which
     decides most of the reward (paper Fig. 2: the QoS-constrained sum rate)."""
-    cfg = load_config(PAPER, {"scenario.ris_elements": 8, "scenario.slots": 50,
-                              "train.episodes": 200, "train.num_envs": 20,
-                              "train.rollout_slots": 10, "train.lr": 1e-3})
+    cfg = load_config(
+        PAPER,
+        {
+            "scenario.ris_elements": 8,
+            "scenario.slots": 50,
+            "train.episodes": 200,
+            "train.num_envs": 20,
+            "train.rollout_slots": 10,
+            "train.lr": 1e-3,
+        },
+    )
     fresh = Trainer(cfg, tmp_path / "untrained", device="cpu", progress=False)
     untrained = fresh.policy()
     fresh.close()
     train(cfg, tmp_path / "run", device="cpu", progress=False)
     trained = CheckpointPolicy(tmp_path / "run" / CHECKPOINT_NAME, cfg)
-    score = {name: run_episodes(cfg, p, 16, seed=123).reward.mean()
-             for name, p in (("untrained", untrained), ("trained", trained),
-                             ("random", RandomPolicy()))}
+    score = {
+        name: run_episodes(cfg, p, 16, seed=123).reward.mean()
+        for name, p in (("untrained", untrained), ("trained", trained), ("random", RandomPolicy()))
+    }
     assert score["trained"] > 1.03 * score["untrained"], score
     assert score["trained"] > 1.03 * score["random"], score
 
@@ -344,23 +396,33 @@ def test_paper_training_learns_and_beats_random_and_hover_random_phases(tmp_path
     assert len(rows) == 750 and summary["env_steps"] == 750 * 250
     assert summary["reward_last_tenth"] > 1.03 * summary["reward_first_tenth"]
     trained = CheckpointPolicy(tmp_path / CHECKPOINT_NAME, cfg)
-    score = {name: run_episodes(cfg, p, 20, seed=123).reward.mean()
-             for name, p in (("trained", trained), ("random", RandomPolicy()),
-                             ("hover_random_ps", HoverRandomPhasePolicy()))}
+    score = {
+        name: run_episodes(cfg, p, 20, seed=123).reward.mean()
+        for name, p in (
+            ("trained", trained),
+            ("random", RandomPolicy()),
+            ("hover_random_ps", HoverRandomPhasePolicy()),
+        )
+    }
     assert score["trained"] > 1.05 * score["random"], score
     assert score["trained"] > score["hover_random_ps"], score
 
 
-@pytest.mark.parametrize("damage, says", [
-    (lambda d: d.pop("config"), "has no config"),
-    (lambda d: d.update(config=5), "config is of type int"),
-    (lambda d: d.update(config="hello"), "config is of type str"),
-    (lambda d: d.pop("model"), "has no model"),
-    (lambda d: d["model"].pop("actors"), "has no model.actors"),
-    (lambda d: d.pop("normalizers"), "has no normalizers"),
-    (lambda d: d["model"]["actors"]["joint"].update({"log_std": "x"}),
-     "actors.joint.log_std is of type str, not a tensor"),
-])
+@pytest.mark.parametrize(
+    "damage, says",
+    [
+        (lambda d: d.pop("config"), "has no config"),
+        (lambda d: d.update(config=5), "config is of type int"),
+        (lambda d: d.update(config="hello"), "config is of type str"),
+        (lambda d: d.pop("model"), "has no model"),
+        (lambda d: d["model"].pop("actors"), "has no model.actors"),
+        (lambda d: d.pop("normalizers"), "has no normalizers"),
+        (
+            lambda d: d["model"]["actors"]["joint"].update({"log_std": "x"}),
+            "actors.joint.log_std is of type str, not a tensor",
+        ),
+    ],
+)
 def test_a_damaged_checkpoint_is_named_in_one_line(tmp_path, capsys, damage, says):
     """A checkpoint with the format tag but missing or mistyped parts (hand-made or damaged)."""
     from marl_aris.train.checkpoint import load_checkpoint, save_checkpoint
@@ -398,15 +460,21 @@ def test_lam_init_los_starts_the_lambdas_at_the_los_search(tmp_path, mode, lam_p
     phase means stay at 0."""
     from marl_aris.task.los import search_lambdas
 
-    cfg = tiny(**{"train.lam_init": "los", "agents.mode": mode, "agents.lam_param": lam_param,
-                  "baseline.los_search_episodes": 2})
+    cfg = tiny(
+        **{
+            "train.lam_init": "los",
+            "agents.mode": mode,
+            "agents.lam_param": lam_param,
+            "baseline.los_search_episodes": 2,
+        }
+    )
     lam = search_lambdas(cfg)[[0, 1]].float()  # the paper's two clustered BSs
     assert not torch.allclose(lam, torch.full_like(lam, 0.75))
     trainer = Trainer(cfg, tmp_path, device="cpu", progress=False)
     try:
         group = "joint" if mode == "joint" else "power"
         actor = trainer.model.actors[group]
-        bias = actor.net.layers[-1].bias.detach()[actor.num_heads * actor.num_choices:]
+        bias = actor.net.layers[-1].bias.detach()[actor.num_heads * actor.num_choices :]
         start = actor.spec.to_bounds(bias)
         a = actor.spec.num_angles
         want = lam if mode == "joint" else actor.spec.to_bounds(actor.spec.pre_action(lam).mean()[None])
@@ -420,8 +488,11 @@ def test_per_head_advantages_and_kl_early_stopping_train_and_are_off_by_default(
     """train.gae_lambda_moves and train.target_kl change the updates; their defaults (null)
     are the plain loss and schedule."""
     runs = {}
-    for name, extra in (("plain", {}), ("moves", {"train.gae_lambda_moves": 0.95}),
-                        ("kl", {"train.target_kl": 1e-9})):
+    for name, extra in (
+        ("plain", {}),
+        ("moves", {"train.gae_lambda_moves": 0.95}),
+        ("kl", {"train.target_kl": 1e-9}),
+    ):
         cfg = tiny(**{"train.advantage": "gae", "train.gae_lambda": 0.0, "train.episodes": 4, **extra})
         train(cfg, tmp_path / name, device="cpu", progress=False)
         runs[name] = without(read_csv(tmp_path / name / "updates.csv"), "wall_s", "steps_per_s")
