@@ -184,12 +184,17 @@ def test_play_commands(tmp_path, monkeypatch):
     assert ran == [record_cli.viewer_command(rrd, web=True)]
 
 
-def _free_port() -> int:
+def _free_ports(n: int) -> list[int]:
+    """``n`` distinct free ports on 127.0.0.1 (held together while drawn, so two draws cannot
+    return the same port)."""
+    import contextlib
     import socket
 
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
+    with contextlib.ExitStack() as stack:
+        socks = [stack.enter_context(socket.socket()) for _ in range(n)]
+        for sock in socks:
+            sock.bind(("127.0.0.1", 0))
+        return [sock.getsockname()[1] for sock in socks]
 
 
 @pytest.mark.parametrize("name", ["-h.rrd", "--save=victim.rrd"])
@@ -209,7 +214,7 @@ def test_play_binds_localhost_and_reads_no_file_name_as_an_option(tmp_path, name
     )
     base = [sys.executable, "-m", "marl_aris", "play", f"./{name}"]
     proc = subprocess.Popen(
-        [*base, "--grpc-port", str(_free_port())],
+        [*base, "--grpc-port", str(_free_ports(1)[0])],
         cwd=tmp_path,
         env=env,
         stdout=subprocess.PIPE,
@@ -223,9 +228,9 @@ def test_play_binds_localhost_and_reads_no_file_name_as_an_option(tmp_path, name
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             native_out, _ = proc.communicate(timeout=60)
-    web_port = _free_port()
+    grpc_port, web_port = _free_ports(2)
     proc = subprocess.Popen(
-        [*base, "--web", "--grpc-port", str(_free_port()), "--web-port", str(web_port)],
+        [*base, "--web", "--grpc-port", str(grpc_port), "--web-port", str(web_port)],
         cwd=tmp_path,
         env=env,
         stdout=subprocess.PIPE,
