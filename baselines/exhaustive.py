@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from marl_aris.cache import cache_root
+from marl_aris.cache import DamagedEntry, cache_root, expect, load_entry
 from marl_aris.config import Config, config_to_dict, load_config
 from marl_aris.errors import UserError
 from marl_aris.io import atomic_write_bytes
@@ -309,10 +309,6 @@ CACHE_KEY_CHARS = 20
 """hex digits of the digest in a cache file's name (the whole digest is stored inside)"""
 
 
-class DamagedPlan(Exception):
-    """A cache file that cannot be used; the message says why."""
-
-
 def _checksum(key: str, body: dict) -> str:
     """SHA-256 keyed by ``key`` (the cache format and the plan's digest, what it was computed
     from; with several UAVs also the UAV's index), over every entry of the plan (name, dtype,
@@ -330,16 +326,11 @@ def _checksum(key: str, body: dict) -> str:
     return h.hexdigest()
 
 
-def _expect(ok: bool, what: str) -> None:
-    if not ok:
-        raise DamagedPlan(what)
-
-
 def _tensor(data: dict, key: str, dtype: torch.dtype, shape: tuple[int, ...]) -> torch.Tensor:
     value = data.get(key)
-    _expect(isinstance(value, torch.Tensor), f"{key} is not a tensor")
-    _expect(value.dtype == dtype, f"{key} is {value.dtype}, not {dtype}")
-    _expect(tuple(value.shape) == shape, f"{key} has shape {list(value.shape)}, not {list(shape)}")
+    expect(isinstance(value, torch.Tensor), f"{key} is not a tensor")
+    expect(value.dtype == dtype, f"{key} is {value.dtype}, not {dtype}")
+    expect(tuple(value.shape) == shape, f"{key} has shape {list(value.shape)}, not {list(shape)}")
     return value
 
 
@@ -363,9 +354,9 @@ def load_cached_plan(
     milliseconds next to the map's Monte Carlo); path and expected return follow from them.
 
     Raises:
-        DamagedPlan: the first check that fails.
+        DamagedEntry: the first check that fails.
     """
-    data = _load(path, CACHE_FORMAT, digest)
+    data = load_entry(path, CACHE_FORMAT, digest)
     return _check_plan(
         data.get("plan"),
         data.get("checksum"),
@@ -376,41 +367,30 @@ def load_cached_plan(
     )
 
 
-def _load(path: Path, fmt: str, digest: str) -> dict:
-    """The dict of a cache file of format ``fmt`` computed from ``digest``."""
-    try:
-        data = torch.load(path, weights_only=True)
-    except Exception as exc:  # torch raises many types (and long messages) for a damaged file
-        raise DamagedPlan(f"unreadable as a torch file: {type(exc).__name__}") from None
-    _expect(isinstance(data, dict) and data.get("format") == fmt, "not a plan of this release")
-    _expect(data.get("digest") == digest, "computed from another layout, config or code version")
-    return data
-
-
 def _check_plan(body, checksum, key: str, grid: UavGrid, T: int, step_m: float) -> ExhaustivePlan:
     """One UAV's plan entries checked as :func:`load_cached_plan` says, on its grid, against its
     checksum keyed by ``key`` (:func:`_checksum`)."""
     xs, ys, legal, start_ij = grid.xs, grid.ys, grid.legal, grid.start_ij
-    _expect(isinstance(body, dict) and set(body) == PLAN_KEYS, "incomplete")
+    expect(isinstance(body, dict) and set(body) == PLAN_KEYS, "incomplete")
     Gy, Gx = len(ys), len(xs)
-    _expect(torch.equal(_tensor(body, "xs", torch.float64, (Gx,)), xs), "xs is not the layout's grid")
-    _expect(torch.equal(_tensor(body, "ys", torch.float64, (Gy,)), ys), "ys is not the layout's grid")
+    expect(torch.equal(_tensor(body, "xs", torch.float64, (Gx,)), xs), "xs is not the layout's grid")
+    expect(torch.equal(_tensor(body, "ys", torch.float64, (Gy,)), ys), "ys is not the layout's grid")
     r = _tensor(body, "reward_map", torch.float64, (Gy, Gx))
-    _expect(
+    expect(
         bool(torch.isfinite(r[legal]).all()) and bool((r[~legal] == -math.inf).all()),
         "reward_map is not finite exactly on the legal cells",
     )
-    _expect(checksum == _checksum(key, body), "the plan does not match its checksum")
+    expect(checksum == _checksum(key, body), "the plan does not match its checksum")
     moves = _tensor(body, "moves", torch.int64, (T,))
-    _expect(bool(((moves >= 0) & (moves < len(MOVES))).all()), f"moves outside 0..{len(MOVES) - 1}")
+    expect(bool(((moves >= 0) & (moves < len(MOVES))).all()), f"moves outside 0..{len(MOVES) - 1}")
     best, ret = best_path(r, start_ij, T)
-    _expect(torch.equal(moves, best), "moves are not the best path on the reward map")
-    _expect(
+    expect(torch.equal(moves, best), "moves are not the best path on the reward map")
+    expect(
         torch.equal(_tensor(body, "path", torch.float64, (T, 2)), _path(xs, ys, start_ij, moves, step_m)),
         "path does not follow the moves",
     )
     value = body["expected_return"]
-    _expect(
+    expect(
         isinstance(value, float) and math.isfinite(value) and value == ret,
         "expected_return is not the map's sum along the path",
     )
@@ -485,7 +465,7 @@ def plan(
                 return load_cached_multi_plan(path, digest, grids, T, step)
             g = grids[0]
             return load_cached_plan(path, digest, g.xs, g.ys, g.legal, g.start_ij, T, step)
-        except DamagedPlan as exc:
+        except DamagedEntry as exc:
             log.warning("exhaustive search: ignoring the cached plan %s (%s); recomputing it", path, exc)
     if len(grids) > 1:
         result = coordinate_descent(cfg, layout, seed, device)
@@ -586,12 +566,12 @@ def load_cached_multi_plan(
     end.
 
     Raises:
-        DamagedPlan: the first check that fails.
+        DamagedEntry: the first check that fails.
     """
-    data = _load(path, MULTI_CACHE_FORMAT, digest)
+    data = load_entry(path, MULTI_CACHE_FORMAT, digest)
     bodies, sums = data.get("plans"), data.get("checksums")
     M = len(grids)
-    _expect(
+    expect(
         isinstance(bodies, list) and isinstance(sums, list) and len(bodies) == len(sums) == M,
         f"not one plan per UAV ({M})",
     )
@@ -600,11 +580,11 @@ def load_cached_multi_plan(
         for m, (b, c, g) in enumerate(zip(bodies, sums, grids))
     ]
     hover = _tensor(data, "hover_xy", torch.float64, (M, 2))
-    _expect(
+    expect(
         torch.equal(hover, torch.stack([p.path[-1] for p in plans])), "hover_xy is not where the paths end"
     )
     rounds = data.get("rounds")
-    _expect(isinstance(rounds, int) and 1 <= rounds <= MULTI_UAV_ROUNDS, "rounds out of range")
+    expect(isinstance(rounds, int) and 1 <= rounds <= MULTI_UAV_ROUNDS, "rounds out of range")
     return MultiUavPlan(plans, hover, rounds)
 
 
