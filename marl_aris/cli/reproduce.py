@@ -8,7 +8,11 @@ to -5 dB and users walk at up to a few m/s, at the paper size and at hex 8/3; fi
 :mod:`marl_aris.reproduce.robustness`; ``--quick`` under 15 minutes on 2 cores), or the city check
 (``urban``: the LoS probability of straight UAV -> ground links in drawn ITU-R P.1410 cities by
 elevation, beside the Al-Hourani S-curves; files ``los_probability.csv``,
-``los_probability.png``, ``urban.md``, see :mod:`marl_aris.reproduce.urban`; trains nothing).
+``los_probability.png``, ``urban.md``, see :mod:`marl_aris.reproduce.urban`; trains nothing), or
+the learner in the city (``urban_learner``: the learner trained at the paper point and at hex-8/3
+in urban cities, evaluated on held-out cities beside ``los``, ``los_map``, ``exhaustive`` and
+``closed_form``, and zero-shot at hex-16/4; files ``urban_learner.csv``, ``urban_learner.md``, see
+:mod:`marl_aris.reproduce.urban_learner`).
 
 ``paper`` writes into DIR (default ``results/paper``, or ``results/paper_quick`` with ``--quick``):
 ``fig2_reward.csv``, ``fig3_rate_vs_pt.csv``, ``fig4_rate_vs_k.csv``, ``fig5_trajectory.csv``,
@@ -39,7 +43,7 @@ from marl_aris.runlock import hold_run_folder
 
 REPO_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "paper.yaml"
 """the paper config of a source checkout, the default ``--config``"""
-TARGET_NAMES = ("paper", "scale", "robustness", "urban")
+TARGET_NAMES = ("paper", "scale", "robustness", "urban", "urban_learner")
 """the targets of :data:`marl_aris.reproduce.TARGETS` (imported when a target runs, so that
 ``marl-aris --help`` does not load the training stack)"""
 DEFAULT_OUT = Path("results")
@@ -55,7 +59,7 @@ def register(sub) -> None:
         choices=TARGET_NAMES,
         help="what to reproduce: paper = Figs. 2-5, scale = the scale-out study, "
         "robustness = imperfect CSI and moving users, urban = LoS probability "
-        "of drawn cities vs the standard's curves",
+        "of drawn cities vs the standard's curves, urban_learner = the learner in cities",
     )
     p.add_argument(
         "--out", default=None, help="output folder (default results/<target>, results/<target>_quick)"

@@ -190,8 +190,11 @@ class AgentsConfig:
     mode: Literal["joint", "per_entity"] = "joint"
     """``joint``: one agent, the paper's state and action; ``per_entity``: agents ``power_<i>``
     and ``uav_<m>`` with local observations"""
-    phase_mode: Literal["learned", "random", "closed_form"] = "learned"
-    """RIS phases from the agent, drawn uniformly each slot, or CSI-aware co-phasing"""
+    phase_mode: Literal["learned", "random", "closed_form", "los"] = "learned"
+    """RIS phases from the agent, drawn uniformly each slot, CSI-aware co-phasing, or ``los``:
+    line-of-sight co-phasing of the positions after the move (no CSI; what ``phase_param:
+    los_residual`` gives with residual 0), so that a learner decides only the moves and the
+    lambdas"""
     trajectory: Literal["learned", "hover"] = "learned"
     """``hover`` keeps every UAV at its start (the H-PPO baseline)"""
     phase_param: Literal["elementwise", "linear", "los_residual"] = "elementwise"

@@ -35,7 +35,7 @@ class ArisCompNomaEnv(gymnasium.Env):
     lambda_i of each clustered BS (P = 2 in the paper). Finite phases are wrapped into
     [-pi, pi); NaN, a lambda outside [0.5, 1], a move outside 0..4, a boolean or numpy masked
     array in any part or an unknown key raise ``ValueError`` (the ParallelEnv's codec).
-    ``trajectory: hover`` ignores the moves, ``phase_mode: random | closed_form`` and
+    ``trajectory: hover`` ignores the moves, ``phase_mode: random | closed_form | los`` and
     ``ris: false`` the phases, ``access: oma`` the lambdas. The phase values are those of
     ``agents.phase_param`` (absolute phases by default; see the ParallelEnv).
 

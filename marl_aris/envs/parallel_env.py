@@ -55,7 +55,7 @@ class ArisCompNomaParallelEnv(ParallelEnv):
     outside 0..4, a NaN anywhere, a wrong shape, a boolean (``move=True``) or numpy masked
     array in any part, or an unknown key in a dict action raises ``ValueError`` naming the agent.
     Variants ignore parts of the (always complete, always checked) action: ``trajectory: hover``
-    the moves, ``phase_mode: random | closed_form`` and ``ris: false`` the phases,
+    the moves, ``phase_mode: random | closed_form | los`` and ``ris: false`` the phases,
     ``access: oma`` the lambdas.
 
     ## Observation Space

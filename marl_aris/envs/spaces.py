@@ -7,7 +7,7 @@ integers are rounded up to the next float32 so that float32 observations compute
 edge of A stay inside.
 
 Action spaces always hold every part of the paper's action; variants that do not use a part
-(``trajectory: hover``, ``phase_mode`` random / closed_form, ``ris: false``, ``access: oma``)
+(``trajectory: hover``, ``phase_mode`` random / closed_form / los, ``ris: false``, ``access: oma``)
 ignore it, exactly as the training vector env does, but every part is still checked.
 """
 

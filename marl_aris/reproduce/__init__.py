@@ -5,7 +5,8 @@ Targets (:data:`TARGETS`): ``paper``, the paper's Figs. 2-5 (:mod:`marl_aris.rep
 (:mod:`marl_aris.reproduce.scale`, its own budgets); ``robustness``, the learned policy vs
 CSI-based optimisation as CSI degrades and users move (:mod:`marl_aris.reproduce.robustness`);
 ``urban``, the LoS probability of drawn cities against the standard's curves
-(:mod:`marl_aris.reproduce.urban`).
+(:mod:`marl_aris.reproduce.urban`); ``urban_learner``, the learner trained in cities against
+references that see the buildings, the CSI or nothing (:mod:`marl_aris.reproduce.urban_learner`).
 What runs is in :mod:`marl_aris.reproduce.points` (methods, sweep points, the ``full`` and
 ``quick`` budgets); training goes through :mod:`marl_aris.sweep`, evaluation results are stored
 one file per method, point and seed (:mod:`marl_aris.reproduce.results`), so a second call
@@ -23,12 +24,16 @@ from marl_aris.reproduce.scale import reproduce_scale
 from marl_aris.reproduce.urban import BUDGETS as URBAN_BUDGETS
 from marl_aris.reproduce.urban import SUMMARY_NAME as URBAN_SUMMARY_NAME
 from marl_aris.reproduce.urban import reproduce_urban
+from marl_aris.reproduce.urban_learner import BUDGETS as URBAN_LEARNER_BUDGETS
+from marl_aris.reproduce.urban_learner import SUMMARY_NAME as URBAN_LEARNER_SUMMARY_NAME
+from marl_aris.reproduce.urban_learner import reproduce_urban_learner
 
 TARGETS = {
     "paper": reproduce_paper,
     "scale": reproduce_scale,
     "robustness": reproduce_robustness,
     "urban": reproduce_urban,
+    "urban_learner": reproduce_urban_learner,
 }
 """reproduction target name -> ``fn(out, budget, base, device, backend, workers) -> Report``"""
 TARGET_BUDGETS = {
@@ -36,6 +41,7 @@ TARGET_BUDGETS = {
     "scale": SCALE_BUDGETS,
     "robustness": ROBUSTNESS_BUDGETS,
     "urban": URBAN_BUDGETS,
+    "urban_learner": URBAN_LEARNER_BUDGETS,
 }
 """reproduction target name -> its budgets by name (``full``, ``quick``)"""
 TARGET_SUMMARIES = {
@@ -43,6 +49,7 @@ TARGET_SUMMARIES = {
     "scale": SCALE_SUMMARY_NAME,
     "robustness": ROBUSTNESS_SUMMARY_NAME,
     "urban": URBAN_SUMMARY_NAME,
+    "urban_learner": URBAN_LEARNER_SUMMARY_NAME,
 }
 """reproduction target name -> the markdown file it writes"""
 
@@ -56,10 +63,12 @@ __all__ = [
     "TARGET_BUDGETS",
     "TARGET_SUMMARIES",
     "URBAN_BUDGETS",
+    "URBAN_LEARNER_BUDGETS",
     "Budget",
     "Report",
     "reproduce_paper",
     "reproduce_robustness",
     "reproduce_scale",
     "reproduce_urban",
+    "reproduce_urban_learner",
 ]

@@ -182,7 +182,8 @@ class BatchedSimulator:
         """whether the UAVs move (``agents.trajectory: learned``); else every move is hover"""
         self.phase_mode = cfg.agents.phase_mode
         """the phase rule (``agents.phase_mode``): ``learned`` (the action's phases), ``random``
-        (uniform each slot) or ``closed_form`` (CSI co-phasing)"""
+        (uniform each slot), ``closed_form`` (CSI co-phasing) or ``los`` (line-of-sight
+        co-phasing, :meth:`los_phases`)"""
 
         ch, sy = cfg.channel, cfg.system
         self.kappa = db_to_linear(ch.kappa_db)
@@ -420,7 +421,7 @@ class BatchedSimulator:
                 user input), residuals on line-of-sight co-phasing
                 (:class:`~marl_aris.sim.action.LosResidual`), or a function of the slot's
                 :class:`SlotChannels` returning them (CSI-aware policies, e.g. :meth:`cophase`;
-                ignored with ``phase_mode`` random or closed_form); ``lam [N, I]`` float lambdas
+                ignored with ``phase_mode`` random, closed_form or los); ``lam [N, I]`` float lambdas
                 in (0.5, 1) (entries of unclustered BSs are ignored), or a function
                 ``(gain, gain_int) -> lam`` of the slot's channel gains (e.g.
                 :attr:`lambda_search`), or None (the last lambdas).
@@ -648,6 +649,8 @@ class BatchedSimulator:
             theta = channels.uniform_phase
         elif mode == "closed_form":
             theta = self.cophase(channels.csi(), self.cfg.system.cophase_targets)
+        elif mode == "los":
+            theta = self.los_phases(channels.uav_xy, channels.link_geometry, self.cfg.system.cophase_targets)
         elif isinstance(theta, LosResidual):
             theta = wrap_phase(
                 self.los_phases(channels.uav_xy, channels.link_geometry, self.cfg.system.cophase_targets)

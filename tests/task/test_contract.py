@@ -98,3 +98,19 @@ def test_to_bounds_is_generic_over_any_interval():
     low, high = spec.bounds(torch.float64, torch.device("cpu"))
     np.testing.assert_allclose(low.numpy(), [-math.pi, -3.0, -3.0])
     np.testing.assert_allclose(high.numpy(), [math.pi, 5.0, 5.0])
+
+
+def test_los_phase_mode_leaves_the_learner_moves_and_lambdas_and_cophases_like_residual_zero():
+    from marl_aris.sim.action import LosResidual
+    from marl_aris.sim.simulator import BatchedSimulator
+
+    c = _contract({"agents.phase_mode": "los"})
+    g = c.groups["joint"]
+    assert (g.num_heads, g.num_angles, g.num_bounded) == (1, 0, 2) and not c.phases
+    over = {"scenario.ris_elements": 8, "scenario.city": "urban", "channel.blockage": True}
+    outs = []
+    for mode, theta in (("los", None), ("learned", LosResidual(torch.zeros(2, 1, 8)))):
+        sim = BatchedSimulator(load_config(None, {**over, "agents.phase_mode": mode}), 2, seed=3)
+        outs.append(sim.step(Action(torch.tensor([[0], [3]]), theta, torch.full((2, 2), 0.8))))
+    torch.testing.assert_close(outs[0].theta, outs[1].theta)
+    torch.testing.assert_close(outs[0].reward, outs[1].reward)
