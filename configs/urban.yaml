@@ -11,3 +11,6 @@ scenario:
   city: urban                # urban: ITU-R P.1410 (0.3, 500, 15) buildings, none on a user or BS
 channel:
   blockage: true             # urban: buildings block the BS -> ARIS and ARIS -> user hops
+agents:
+  obs_buildings: 8           # urban: each UAV sees its 8 nearest buildings (in the 44.7 m grid: every footprint within ~50 m)
+  state_city_grid: 16        # urban: the critic's state holds the city as 16 x 16 cells of mean building height

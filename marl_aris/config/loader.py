@@ -24,7 +24,7 @@ from typing import Any, Literal, Union
 import numpy as np
 import yaml
 
-from marl_aris.config.schema import BUILDING_FIELDS, Config
+from marl_aris.config.schema import BUILDING_FIELDS, MAX_CITY_GRID, Config
 from marl_aris.errors import ConfigError
 from marl_aris.io import atomic_write_text
 
@@ -533,10 +533,18 @@ def validate(cfg: Config) -> None:
         ("agents.obs_obstacles", a.obs_obstacles),
         ("agents.obs_uavs", a.obs_uavs),
         ("agents.obs_bs", a.obs_bs),
+        ("agents.obs_buildings", a.obs_buildings),
+        ("agents.state_city_grid", a.state_city_grid),
         ("baseline.los_search_seed", b.los_search_seed),
     ]
     for key, value in nonneg:
         _require(value >= 0, key, ">= 0", value)
+    _require(
+        a.state_city_grid <= MAX_CITY_GRID,
+        "agents.state_city_grid",
+        f"at most {MAX_CITY_GRID} (a G x G grid, G^2 state values)",
+        a.state_city_grid,
+    )
     for key, value in [("baseline.lam", b.lam), ("system.initial_lam", y.initial_lam)]:
         _require(0.5 < value < 1.0, key, "inside (0.5, 1)", value)
     _require(b.lam_grid_step < 0.5, "baseline.lam_grid_step", "< 0.5", b.lam_grid_step)

@@ -183,6 +183,10 @@ class SystemConfig:
     edge users)"""
 
 
+MAX_CITY_GRID = 64
+"""largest ``agents.state_city_grid`` (4,096 state values; a 150 m area in 2.3 m cells)"""
+
+
 @dataclass
 class AgentsConfig:
     """Who acts, and which variant of the problem they face (docs/design.md, "The task")."""
@@ -211,6 +215,18 @@ class AgentsConfig:
     """per-entity observations: nearest UAVs seen by each agent (other UAVs for a UAV agent)"""
     obs_bs: int = 2
     """per-entity observations: nearest BSs seen by each UAV agent"""
+    obs_buildings: int = 0
+    """nearest buildings seen by each UAV (every UAV agent, and per UAV in the joint agent's
+    observation and the critic's state), nearest footprint first: centre offset, footprint,
+    height above the flight altitude and a present flag per building
+    (:func:`~marl_aris.task.buildings.nearest_buildings`); slots beyond the city's buildings
+    (all of them with ``scenario.city: none``) are zeros with present 0. 0: none (the
+    observations without a city, value for value)"""
+    state_city_grid: int = 0
+    """G, the critic's state (and the joint agent's observation) holds the whole city as a
+    G x G grid over the area of the tallest building height per cell
+    (:func:`~marl_aris.task.buildings.city_grid`): G^2 values whatever the area and the number
+    of buildings. 0: none; at most :data:`MAX_CITY_GRID`"""
     lam_param: Literal["sigmoid", "fold"] = "sigmoid"
     """how a trained policy's unbounded pre-action u becomes lambda in (0.5, 1): ``sigmoid``,
     ``0.5 + 0.5 sigmoid(u)``, or ``fold``, a triangle wave with slope 1/8 everywhere that reaches

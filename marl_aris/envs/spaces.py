@@ -26,6 +26,7 @@ from marl_aris.sim.action import Action
 from marl_aris.sim.observations import LOCAL_SCALE_M, LocalSizes, joint_state_dim
 from marl_aris.sim.simulator import BatchedSimulator
 from marl_aris.task import Task
+from marl_aris.task.buildings import building_limits, city_dims, city_grid
 
 INF = np.float32(np.inf)
 
@@ -44,9 +45,39 @@ def _box(low: list[float], high: list[float]) -> spaces.Box:
 # ---------------------------------------------------------------------------------------------
 
 
+CORNER_ROUNDING = 1e-6
+"""relative slack of the building bounds: a footprint's side and centre are read back from its
+corners as the simulator stores them (float32: a relative rounding of 6e-8 each)"""
+
+
+def _height_bounds(sim: BatchedSimulator, height_m: float) -> tuple[float, float]:
+    """Bounds of a height seen as ``(h - H_R) / s`` for ``h`` in [0, ``height_m``] (and the 0
+    of padding)."""
+    s, H = LOCAL_SCALE_M, sim.cfg.scenario.uav_height_m
+    top = INF if math.isinf(height_m) else max(_up((height_m - H) / s), np.float32(0.0))
+    return -_up(H / s), top
+
+
+def building_bounds(sim: BatchedSimulator) -> tuple[list[float], list[float]]:
+    """``(low, high)`` of one building of :func:`~marl_aris.task.buildings.nearest_buildings`
+    (:data:`~marl_aris.task.buildings.BUILDING_FEATURES` values): a footprint centre lies within
+    ``reach`` of the origin per axis and a UAV within L/2, so ``dx, dy`` lie in
+    [-(L/2 + reach)/s, (L/2 + reach)/s]; sides in [0, side/s]; heights ``(h - H_R)/s`` in
+    [-H_R/s, (h_max - H_R)/s] (unbounded above for a drawn city;
+    :func:`~marl_aris.task.buildings.building_limits`), each widened by
+    :data:`CORNER_ROUNDING`; present 0 or 1. Padding (zeros) lies inside."""
+    reach, side, height = building_limits(sim)
+    s, L = LOCAL_SCALE_M, sim.layout.area_m
+    tol = CORNER_ROUNDING * (L / 2.0 + reach + side)  # metres
+    off, size = _up((L / 2.0 + reach + tol) / s), _up((side + tol) / s)
+    h_lo, h_hi = _height_bounds(sim, height + tol)
+    return [-off, -off, 0.0, 0.0, h_lo, 0.0], [off, off, size, size, h_hi, 1.0]
+
+
 def joint_state_space(sim: BatchedSimulator) -> spaces.Box:
-    """Box of :func:`~marl_aris.sim.observations.joint_state` (the paper's state); its index
-    table with the bounds is the ``joint`` Observation Space of
+    """Box of :func:`~marl_aris.task.observations.joint_view` (the paper's state, with
+    ``agents.obs_buildings`` every UAV's nearest buildings, with ``agents.state_city_grid`` the
+    city grid); its index table with the bounds is the ``joint`` Observation Space of
     :class:`~marl_aris.envs.parallel_env.ArisCompNomaParallelEnv`."""
     M, O, I, U = sim.M, sim.O, sim.I, sim.U
     low = [-1.0] * (2 * M) + [0.0] * (M * O) + [0.0] * I + [0.0] * U
@@ -54,7 +85,17 @@ def joint_state_space(sim: BatchedSimulator) -> spaces.Box:
     if sim.mobile:  # user positions / (L/2)
         low += [-1.0] * (2 * U)
         high += [1.0] * (2 * U)
-    assert len(low) == joint_state_dim(M, O, I, U, sim.mobile)
+    a = sim.cfg.agents
+    if a.obs_buildings:
+        b_low, b_high = building_bounds(sim)
+        low += b_low * (M * a.obs_buildings)
+        high += b_high * (M * a.obs_buildings)
+    G = a.state_city_grid
+    if G:  # built volume per cell area / s: unbounded for drawn cities, else the layout's own
+        top = INF if math.isinf(building_limits(sim)[2]) else _up(float(city_grid(sim, G)[0].max()))
+        low += [0.0] * G**2
+        high += [top] * G**2
+    assert len(low) == joint_state_dim(M, O, I, U, sim.mobile) + city_dims(sim.cfg, M)[1]
     return _box(low, high)
 
 
@@ -64,7 +105,8 @@ def uav_observation_space(sim: BatchedSimulator, sizes: LocalSizes, id_features:
     Offsets between two points of A are at most L per axis, so ``dx, dy`` (divided by
     ``LOCAL_SCALE_M`` = s) lie in [-L/s, L/s]; a clearance ``(d - d_min) / s`` lies in
     [-d_min/s, sqrt(2) L/s] (moves never enter a forbidden disk, so it is >= 0 up to rounding).
-    ``present`` and ``is_edge`` flags are 0 or 1. ``id_features`` one-hot entries follow.
+    ``present`` and ``is_edge`` flags are 0 or 1. With ``agents.obs_buildings`` the nearest
+    buildings follow (:func:`building_bounds`), then ``id_features`` one-hot entries.
     """
     s, L = LOCAL_SCALE_M, sim.layout.area_m
     off = _up(L / s)
@@ -79,9 +121,14 @@ def uav_observation_space(sim: BatchedSimulator, sizes: LocalSizes, id_features:
     high += [off, off, 1.0, 1.0] * sizes.bs
     low += [-off, -off, 0.0] * sizes.uavs
     high += [off, off, 1.0] * sizes.uavs
+    k = sim.cfg.agents.obs_buildings
+    if k:
+        b_low, b_high = building_bounds(sim)
+        low += b_low * k
+        high += b_high * k
     low += [0.0] * id_features
     high += [1.0] * id_features
-    assert len(low) == sizes.uav_dim + id_features
+    assert len(low) == sizes.uav_dim + city_dims(sim.cfg, sim.M)[0] + id_features
     return _box(low, high)
 
 

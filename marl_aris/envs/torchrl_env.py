@@ -102,9 +102,14 @@ class ArisTorchRLEnv(EnvBase):
             raise ValueError(
                 f"num_envs must be an integer in 1..{top:,} (as train.num_envs), got {num_envs!r}"
             )
-        sim = BatchedSimulator(cfg, num_envs, device, seed=cfg.train.seed if seed is None else seed)
+        seed = cfg.train.seed if seed is None else seed
+        sim = BatchedSimulator(cfg, num_envs, device, seed=seed)
         super().__init__(device=sim.device, batch_size=torch.Size([num_envs]))
         self.cfg, self.sim, self.num_envs = cfg, sim, num_envs
+        self._next_seed: int | None = seed
+        """the seed of the next full reset (the constructor's, or :meth:`set_seed`'s): the
+        first episode is the simulator's first, as the VectorEnv's (with
+        ``resample_layout`` its layout too), not the one after"""
         self.task = Task(cfg, sim)
         self.contract = self.task.contract
         self.groups = {name: g for name, g in self.contract.learning_groups.items() if g.num_agents}
@@ -208,7 +213,8 @@ class ArisTorchRLEnv(EnvBase):
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         mask = None if tensordict is None else tensordict.get("_reset", None)
         if mask is None or bool(mask.all()):
-            self.sim.reset()
+            self.sim.reset(seed=self._next_seed)
+            self._next_seed = None
         else:
             ids = torch.nonzero(mask.reshape(self.num_envs)).flatten().tolist()
             if ids:
@@ -292,10 +298,10 @@ class ArisTorchRLEnv(EnvBase):
         return None
 
     def _set_seed(self, seed: int | None) -> None:
-        """Reseed the noise stream (and the layout stream with ``resample_layout``) from the
-        next reset on; the episodes then start from ``seed`` as ``sim.reset(seed=seed)``."""
+        """Reseed the noise stream (and the layout stream with ``resample_layout``) at the next
+        full reset; the episodes then start from ``seed`` as ``sim.reset(seed=seed)``."""
         if seed is not None:
-            self.sim.reset(seed=int(seed))
+            self._next_seed = int(seed)
 
     def close(self, *, raise_if_closed: bool = True) -> None:
         self.sim.close()

@@ -40,6 +40,7 @@ from marl_aris.physics.ris import wrap_phase
 from marl_aris.sim.action import Action, LosResidual, PhaseArg
 from marl_aris.sim.observations import LocalSizes, joint_state_dim
 from marl_aris.spec import GroupAction, GroupSpec
+from marl_aris.task.buildings import city_dims
 
 if TYPE_CHECKING:  # types only
     from marl_aris.config import Config
@@ -137,12 +138,15 @@ class AgentContract:
         means = lams and a.lam_prior != "none"  # prior means (agents.lam_prior)
         bounded = partial(GroupSpec, low=LAM_LOW, high=LAM_HIGH, bounded_map=a.lam_param)
         if a.mode == "joint":
-            dim = joint_state_dim(
-                M,
-                layout.num_obstacles,
-                layout.num_cells,
-                layout.num_users,
-                cfg.scenario.user_mobility != "none",
+            dim = (
+                joint_state_dim(
+                    M,
+                    layout.num_obstacles,
+                    layout.num_cells,
+                    layout.num_users,
+                    cfg.scenario.user_mobility != "none",
+                )
+                + city_dims(cfg, M)[1]
             )
             groups = {
                 "joint": bounded(
@@ -163,7 +167,7 @@ class AgentContract:
                 "uav": bounded(
                     "uav",
                     tuple(f"uav_{m}" for m in range(M)),
-                    sizes.uav_dim + (M if ids else 0),
+                    sizes.uav_dim + city_dims(cfg, M)[0] + (M if ids else 0),
                     1 if moves else 0,
                     NUM_MOVES,
                     per_ris,

@@ -14,10 +14,11 @@ from typing import TYPE_CHECKING
 import torch
 
 from marl_aris.sim.action import Action
-from marl_aris.sim.observations import joint_state, joint_state_dim
+from marl_aris.sim.observations import joint_state_dim
 from marl_aris.spec import GroupAction, GroupSpec
+from marl_aris.task.buildings import city_dims, city_grid
 from marl_aris.task.contract import AgentContract
-from marl_aris.task.observations import observations, prior_logits, prior_means
+from marl_aris.task.observations import joint_view, observations, prior_logits, prior_means
 
 if TYPE_CHECKING:
     from marl_aris.config import Config
@@ -42,7 +43,7 @@ class Task:
         self.cfg, self.sim = cfg, sim
         self.contract = AgentContract.from_config(cfg, sim.layout)
         self.groups = self.contract.groups
-        self.state_dim = joint_state_dim(sim.M, sim.O, sim.I, sim.U, sim.mobile)
+        self.state_dim = joint_state_dim(sim.M, sim.O, sim.I, sim.U, sim.mobile) + city_dims(cfg, sim.M)[1]
         self._own_rewards = [n for n, g in self.groups.items() if g.own_rewards]
         self._clustered = torch.tensor(self.contract.clustered_bs, dtype=torch.long, device=sim.device)
         self._prior_means: dict[str, torch.Tensor] | None = None
@@ -56,14 +57,22 @@ class Task:
 
     def observations(self) -> dict[str, torch.Tensor]:
         """group -> ``[N, A, obs_dim]`` observations of the current state
-        (:func:`~marl_aris.task.observations.observations`: the actor-input switches applied)."""
-        return observations(self.sim, self.groups)
+        (:func:`~marl_aris.task.observations.observations`: the actor-input switches applied,
+        the city seen as ``agents.obs_buildings`` and ``agents.state_city_grid`` say)."""
+        return observations(self.sim, self.groups, self.city_grid())
 
     def state(self) -> torch.Tensor:
         """``[N, S]`` global state for a centralised critic, the paper's state generalised
-        (:func:`~marl_aris.sim.observations.joint_state`; it keeps the rates and lambdas that
-        the actor-input switches hide)."""
-        return joint_state(self.sim)
+        (:func:`~marl_aris.task.observations.joint_view`: the paper's state, every UAV's
+        nearest buildings, the city grid; it keeps the rates and lambdas that the actor-input
+        switches hide)."""
+        return joint_view(self.sim, self.city_grid())
+
+    def city_grid(self) -> torch.Tensor | None:
+        """``[N, G^2]`` the city grid of ``agents.state_city_grid`` = G
+        (:func:`~marl_aris.task.buildings.city_grid`), or None with G = 0."""
+        G = self.cfg.agents.state_city_grid
+        return city_grid(self.sim, G) if G else None
 
     @property
     def critic_reads_actor_obs(self) -> bool:

@@ -277,7 +277,13 @@ def test_urban_configs_are_their_base_in_an_urban_city(urban, base):
 
     got, want = config_to_dict(load_config(urban)), config_to_dict(load_config(base))
     diff = {f"{s}.{k}": v for s in got for k, v in got[s].items() if want[s][k] != v}
-    assert diff == {"scenario.city": "urban", "scenario.resample_layout": True, "channel.blockage": True}
+    assert diff == {
+        "scenario.city": "urban",
+        "scenario.resample_layout": True,
+        "channel.blockage": True,
+        "agents.obs_buildings": 8,
+        "agents.state_city_grid": 16,
+    }
 
 
 def test_buildings_far_beyond_any_cell_are_refused():

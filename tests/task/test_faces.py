@@ -28,6 +28,9 @@ CASES = {
     "hex8_uav3": ("hex8_uav3.yaml", {}),  # as shipped: power_credit served, priors, los_residual
     "hex8_uav3_team": ("hex8_uav3.yaml", {"agents.power_credit": "team"}),
     "paper": ("paper.yaml", {}),
+    # in a city the UAV agents see their nearest buildings and the state holds the city grid
+    "urban_hex8_uav3": ("urban_hex8_uav3.yaml", {}),
+    "urban": ("urban.yaml", {"agents.actor_rates": True}),  # the paper's actor inputs: gym obs = state
 }
 SEED, STEPS = 7, 3
 
@@ -99,6 +102,8 @@ def _team_or_own(venv: VectorEnv, step) -> dict[str, torch.Tensor]:
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_one_env_the_parallel_env_vector_env_and_torchrl_env_agree(case):
     cfg = _cfg(case)
+    if case.startswith("urban"):  # the city views are on (configs/urban*.yaml)
+        assert cfg.agents.obs_buildings and cfg.agents.state_city_grid
     venv = VectorEnv(cfg, 1, seed=SEED)
     penv = marl_aris.parallel_env(cfg)
     tenv = ArisTorchRLEnv(cfg, num_envs=1, seed=SEED)
@@ -138,7 +143,7 @@ def test_one_env_the_parallel_env_vector_env_and_torchrl_env_agree(case):
                 r = rewards[name][0].tolist()
                 assert [prew[agent] for agent in g.agents] == pytest.approx(r, rel=1e-6, abs=1e-6)
                 torch.testing.assert_close(td[name, "reward"][..., 0], rewards[name].float())
-            if case.startswith("hex8") and case != "hex8_uav3_team":
+            if "hex8" in case and case != "hex8_uav3_team":
                 assert "power" in step.agent_rewards  # the served credit reaches every face
     finally:
         venv.close()
@@ -146,7 +151,7 @@ def test_one_env_the_parallel_env_vector_env_and_torchrl_env_agree(case):
         tenv.close()
 
 
-@pytest.mark.parametrize("case", ["hex8_uav3", "paper"])
+@pytest.mark.parametrize("case", ["hex8_uav3", "paper", "urban_hex8_uav3"])
 def test_several_envs_the_vector_env_and_torchrl_env_agree_env_for_env(case):
     cfg = _cfg(case)
     N = 3
@@ -171,8 +176,9 @@ def test_several_envs_the_vector_env_and_torchrl_env_agree_env_for_env(case):
         tenv.close()
 
 
-def test_the_gym_env_is_the_joint_task_of_the_paper():
-    cfg = _cfg("paper")
+@pytest.mark.parametrize("case", ["paper", "urban"])
+def test_the_gym_env_is_the_joint_task_of_the_paper(case):
+    cfg = _cfg(case)
     venv = VectorEnv(cfg, 1, seed=SEED)
     genv = marl_aris.gym_env(cfg)
     gen = torch.Generator().manual_seed(2)
