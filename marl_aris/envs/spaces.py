@@ -26,7 +26,7 @@ from marl_aris.sim.action import Action
 from marl_aris.sim.observations import LOCAL_SCALE_M, LocalSizes, joint_state_dim
 from marl_aris.sim.simulator import BatchedSimulator
 from marl_aris.task import Task
-from marl_aris.task.buildings import building_limits, city_dims, city_grid
+from marl_aris.task.buildings import CityView, building_limits, city_dims
 
 INF = np.float32(np.inf)
 
@@ -92,7 +92,7 @@ def joint_state_space(sim: BatchedSimulator) -> spaces.Box:
         high += b_high * (M * a.obs_buildings)
     G = a.state_city_grid
     if G:  # built volume per cell area / s: unbounded for drawn cities, else the layout's own
-        top = INF if math.isinf(building_limits(sim)[2]) else _up(float(city_grid(sim, G)[0].max()))
+        top = INF if math.isinf(building_limits(sim)[2]) else _up(float(CityView(sim).grid()[0].max()))
         low += [0.0] * G**2
         high += [top] * G**2
     assert len(low) == joint_state_dim(M, O, I, U, sim.mobile) + city_dims(sim.cfg, M)[1]

@@ -23,11 +23,11 @@ from marl_aris.sim.observations import (
     uav_observations,
 )
 from marl_aris.spec import GroupSpec
-from marl_aris.task.buildings import nearest_buildings
 from marl_aris.task.los import search_lambdas
 
 if TYPE_CHECKING:
     from marl_aris.sim.simulator import BatchedSimulator
+    from marl_aris.task.buildings import CityView
 
 
 ACTOR_LAMBDA = 0.75
@@ -36,7 +36,7 @@ ACTOR_LAMBDA = 0.75
 
 def joint_view(
     sim: BatchedSimulator,
-    grid: torch.Tensor | None,
+    city: CityView,
     rates: torch.Tensor | None = None,
     lam: torch.Tensor | None = None,
 ) -> torch.Tensor:
@@ -45,36 +45,38 @@ def joint_view(
     :func:`~marl_aris.sim.observations.joint_state` (the paper's state; ``rates`` and ``lam``
     replace the last slot's as there), then with ``agents.obs_buildings`` = n_b > 0 every UAV's
     nearest buildings (:func:`~marl_aris.task.buildings.nearest_buildings`, UAV by UAV, M n_b
-    6 values), then the city grid ``grid [N, G^2]`` when given
-    (:func:`~marl_aris.task.buildings.city_grid`, ``agents.state_city_grid``)."""
+    6 values), then with ``agents.state_city_grid`` = G > 0 the city grid
+    (:func:`~marl_aris.task.buildings.city_grid`, G^2 values); ``city`` is the simulator's
+    :class:`~marl_aris.task.buildings.CityView`."""
     x = joint_state(sim, rates, lam)
-    k = sim.cfg.agents.obs_buildings
-    if not k and grid is None:
+    nearest, grid = city.nearest(), city.grid()
+    if nearest is None and grid is None:
         return x
-    parts = [x] if not k else [x, nearest_buildings(sim, k).flatten(1)]
+    parts = [x] if nearest is None else [x, nearest.flatten(1)]
     return torch.cat(parts if grid is None else [*parts, grid], -1)
 
 
 def observations(
-    sim: BatchedSimulator, groups: dict[str, GroupSpec], grid: torch.Tensor | None = None
+    sim: BatchedSimulator, groups: dict[str, GroupSpec], city: CityView
 ) -> dict[str, torch.Tensor]:
     """group -> ``[N, A, obs_dim]`` observations of ``sim``'s current state (``groups`` of its
-    contract); with ``agents.actor_rates: false`` the last slot's rates read as 0, with
+    contract, ``city`` its :class:`~marl_aris.task.buildings.CityView`); with
+    ``agents.actor_rates: false`` the last slot's rates read as 0, with
     ``agents.actor_lambdas: false`` the last slot's lambdas as 0.75 (the critic's
-    :func:`joint_view` keeps both). The joint agent reads :func:`joint_view` (with the city
-    grid ``grid [N, G^2]`` when given); a UAV agent its local view
-    (:func:`~marl_aris.sim.observations.uav_observations`) followed, with
+    :func:`joint_view` keeps both). The joint agent reads :func:`joint_view`; a UAV agent its
+    local view (:func:`~marl_aris.sim.observations.uav_observations`) followed, with
     ``agents.obs_buildings`` = n_b > 0, by its n_b nearest buildings
     (:func:`~marl_aris.task.buildings.nearest_buildings`, 6 n_b values)."""
     a = sim.cfg.agents
     rates = None if a.actor_rates else torch.zeros_like(sim.rates)
     lam = None if a.actor_lambdas else torch.full_like(sim.lam, ACTOR_LAMBDA)
     if "joint" in groups:
-        return {"joint": joint_view(sim, grid, rates, lam).unsqueeze(1)}
+        return {"joint": joint_view(sim, city, rates, lam).unsqueeze(1)}
     sizes = LocalSizes.from_config(sim.cfg.agents)
     uav = uav_observations(sim, sizes, rates, lam)
-    if a.obs_buildings:
-        uav = torch.cat([uav, nearest_buildings(sim, a.obs_buildings).flatten(2)], -1)
+    nearest = city.nearest()
+    if nearest is not None:
+        uav = torch.cat([uav, nearest.flatten(2)], -1)
     obs = {"uav": uav, "power": power_observations(sim, sizes, rates, lam)}
     if sim.cfg.agents.agent_id_features:
         for name, x in obs.items():

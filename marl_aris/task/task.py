@@ -16,7 +16,7 @@ import torch
 from marl_aris.sim.action import Action
 from marl_aris.sim.observations import joint_state_dim
 from marl_aris.spec import GroupAction, GroupSpec
-from marl_aris.task.buildings import city_dims, city_grid
+from marl_aris.task.buildings import CityView, city_dims
 from marl_aris.task.contract import AgentContract
 from marl_aris.task.observations import joint_view, observations, prior_logits, prior_means
 
@@ -37,6 +37,8 @@ class Task:
             simulator's layout (agent groups, action parts, the codec).
         groups: group name -> :class:`~marl_aris.spec.GroupSpec`, every group of the mode.
         state_dim: S, length of :meth:`state`.
+        city: the :class:`~marl_aris.task.buildings.CityView` of the simulator (what the agents
+            see of its buildings: ``agents.obs_buildings``, ``agents.state_city_grid``).
     """
 
     def __init__(self, cfg: Config, sim: BatchedSimulator):
@@ -44,6 +46,7 @@ class Task:
         self.contract = AgentContract.from_config(cfg, sim.layout)
         self.groups = self.contract.groups
         self.state_dim = joint_state_dim(sim.M, sim.O, sim.I, sim.U, sim.mobile) + city_dims(cfg, sim.M)[1]
+        self.city = CityView(sim)
         self._own_rewards = [n for n, g in self.groups.items() if g.own_rewards]
         self._clustered = torch.tensor(self.contract.clustered_bs, dtype=torch.long, device=sim.device)
         self._prior_means: dict[str, torch.Tensor] | None = None
@@ -59,20 +62,14 @@ class Task:
         """group -> ``[N, A, obs_dim]`` observations of the current state
         (:func:`~marl_aris.task.observations.observations`: the actor-input switches applied,
         the city seen as ``agents.obs_buildings`` and ``agents.state_city_grid`` say)."""
-        return observations(self.sim, self.groups, self.city_grid())
+        return observations(self.sim, self.groups, self.city)
 
     def state(self) -> torch.Tensor:
         """``[N, S]`` global state for a centralised critic, the paper's state generalised
         (:func:`~marl_aris.task.observations.joint_view`: the paper's state, every UAV's
         nearest buildings, the city grid; it keeps the rates and lambdas that the actor-input
         switches hide)."""
-        return joint_view(self.sim, self.city_grid())
-
-    def city_grid(self) -> torch.Tensor | None:
-        """``[N, G^2]`` the city grid of ``agents.state_city_grid`` = G
-        (:func:`~marl_aris.task.buildings.city_grid`), or None with G = 0."""
-        G = self.cfg.agents.state_city_grid
-        return city_grid(self.sim, G) if G else None
+        return joint_view(self.sim, self.city)
 
     @property
     def critic_reads_actor_obs(self) -> bool:

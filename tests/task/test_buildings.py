@@ -16,7 +16,7 @@ from marl_aris.sim import BatchedSimulator
 from marl_aris.sim.observations import LocalSizes, joint_state, uav_observations
 from marl_aris.spec import GroupAction
 from marl_aris.task import Task
-from marl_aris.task.buildings import city_grid, nearest_buildings
+from marl_aris.task.buildings import CityView
 
 FAST = {"scenario.slots": 4, "scenario.ris_elements": 8, "baseline.los_search_episodes": 2}
 S, H = 75.0, 50.0  # LOCAL_SCALE_M and the paper's flight altitude H_R, metres
@@ -53,7 +53,7 @@ EXPECTED = np.array([_seen(b, (0.0, 35.0)) for b in (C, A, B, D, E)] + [[0.0] * 
 def test_each_uav_agent_sees_its_nearest_buildings_nearest_footprint_first():
     cfg = load_config("configs/paper.yaml", {**FAST, **CITY, "agents.obs_buildings": 6})
     sim = BatchedSimulator(cfg, 1, seed=0)
-    np.testing.assert_allclose(nearest_buildings(sim, 6)[0, 0].numpy(), EXPECTED, atol=1e-6)
+    np.testing.assert_allclose(CityView(sim).nearest()[0, 0].numpy(), EXPECTED, atol=1e-6)
     # the joint agent reads them after the paper's 9 values
     task = Task(cfg, sim)
     obs = task.observations()["joint"][0, 0]
@@ -87,7 +87,7 @@ def test_the_city_grid_holds_the_built_volume_per_cell_by_hand():
     want[3 * 1 + 1] = 8 * 20 * 60 / cell
     want[3 * 2 + 1] = (10 * 6 * 30 + 4 * 4 * 12 + 2 * 2 * 5) / cell
     want[3 * 0 + 1] = want[3 * 0 + 2] = 5 * 10 * 40 / cell
-    np.testing.assert_allclose(city_grid(sim, 3)[0].numpy(), want / S, atol=1e-6)
+    np.testing.assert_allclose(CityView(sim).grid()[0].numpy(), want / S, atol=1e-6)
     task = Task(cfg, sim)
     assert task.state_dim == 9 + 9
     np.testing.assert_allclose(task.state()[0, 9:].numpy(), want / S, atol=1e-6)
@@ -148,8 +148,8 @@ def test_drawn_cities_agree_with_a_brute_force_reading_env_for_env():
     a plain numpy reading of each env's own boxes, and they change with the city."""
     cfg = load_config("configs/urban_hex8_uav3.yaml", FAST)
     sim = BatchedSimulator(cfg, 3, seed=5)
-    k = cfg.agents.obs_buildings
-    first = nearest_buildings(sim, k).numpy()
+    k, view = cfg.agents.obs_buildings, CityView(sim)
+    first = view.nearest().numpy()
     for n in range(3):
         boxes = sim.boxes[n].numpy()
         real = boxes[boxes[:, 3] > boxes[:, 0]]
@@ -171,7 +171,16 @@ def test_drawn_cities_agree_with_a_brute_force_reading_env_for_env():
             assert (first[n, m, :, 5] == 1).all()
     assert not np.array_equal(first[0], first[1])  # every env its own city
     sim.reset(seed=6)
-    assert not np.array_equal(nearest_buildings(sim, k).numpy(), first)  # and every episode
+    assert not np.array_equal(view.nearest().numpy(), first)  # and every episode (seen anew)
+    # the kept views follow the moves and the new city: equal to views built afresh
+    task = Task(cfg, sim)
+    for seed in (7, 8):
+        for _ in range(3):
+            sim.step(task.decode({n: _random(g, 3) for n, g in task.learning_groups.items()}))
+            fresh = CityView(sim)
+            torch.testing.assert_close(view.nearest(), fresh.nearest(), rtol=0, atol=0)
+            torch.testing.assert_close(view.grid(), fresh.grid(), rtol=0, atol=0)
+        sim.reset(seed=seed)
 
 
 def _urban_envs():
