@@ -40,7 +40,9 @@ class ArisCompNomaEnv(gymnasium.Env):
     ``agents.phase_param`` (absolute phases by default; see the ParallelEnv).
 
     ## Observation Space
-    The paper's state, float32, 9 values for the paper's setup: the ``joint`` observation of
+    The paper's state, float32, 9 values for the paper's setup (in a city with
+    ``agents.obs_buildings`` / ``agents.state_city_grid`` the UAV's nearest buildings and the
+    city grid follow): the ``joint`` observation of
     :class:`~marl_aris.envs.parallel_env.ArisCompNomaParallelEnv`, whose docstring has the
     table of indices and bounds.
 

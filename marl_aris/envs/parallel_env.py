@@ -74,11 +74,16 @@ class ArisCompNomaParallelEnv(ParallelEnv):
 
     Before the first slot the rates are 0 and the lambdas ``system.initial_lam``. With moving
     users (``scenario.user_mobility``) 2U values follow: every user's x_u/(L/2), y_u/(L/2) in
-    [-1, 1]; the local views below always hold the users' current offsets.
+    [-1, 1]; the local views below always hold the users' current offsets. Then, with
+    ``agents.obs_buildings`` = n_k > 0, every UAV's n_k nearest buildings (6 values each, as in
+    the ``uav_<m>`` table below; UAV by UAV), and with ``agents.state_city_grid`` = G > 0 the
+    city as G x G cells over the area, row-major from the south-west corner, each the built
+    volume over the cell per unit of its area divided by s = 75 m (its mean building height;
+    0 over open ground, [0, inf)): :mod:`marl_aris.task.buildings`.
 
-    ``uav_<m>`` (``3 + 4 n_o + 5 n_u + 4 n_b + 3 n_v`` values with ``n_o, n_u, n_b, n_v`` =
-    ``agents.obs_obstacles, obs_users, obs_bs, obs_uavs``; 40 by default), offsets divided by
-    s = 75 m:
+    ``uav_<m>`` (``3 + 4 n_o + 5 n_u + 4 n_b + 3 n_v + 6 n_k`` values with ``n_o, n_u, n_b,
+    n_v, n_k`` = ``agents.obs_obstacles, obs_users, obs_bs, obs_uavs, obs_buildings``; 40 by
+    default, 88 in ``configs/urban*.yaml``), offsets divided by s = 75 m:
 
     ====================  ==============================================  =========  =========
     block                 observation                                     min        max
@@ -88,7 +93,12 @@ class ArisCompNomaParallelEnv(ParallelEnv):
     5 per user            dx, dy, last rate (bps/Hz), is-edge, present    -L/s / 0   L/s / inf
     4 per BS              dx, dy, last lambda, present                    -L/s / 0   L/s / 1
     3 per other UAV       dx, dy, present                                 -L/s       L/s
+    6 per building        centre dx, dy, width, depth, (h - H_R)/s,       -R'/s      R'/s
+                          present (nearest footprint first)
     ====================  ==============================================  =========  =========
+
+    (R' = L/2 + the farthest a footprint centre can lie from the origin; sides in [0, the
+    largest side / s], heights in [-H_R/s, inf) for a drawn city.)
 
     ``power_<i>`` (``9 + 3 n_v`` values; 15 by default): own lambda, the mean lambda of the rest
     of its cluster, last R_ci and R_f (bps/Hz, [0, inf)), offsets BS -> own centre user

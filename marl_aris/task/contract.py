@@ -15,7 +15,8 @@ parts a config uses (``trajectory``, ``phase_mode`` / ``ris``, ``access``); the 
 Agent groups (agents of a group share one policy):
 
 * ``agents.mode: joint`` -- group ``joint``, one agent (the paper's): M moves, M P_phase phase
-  parameters, then one lambda per clustered BS (BS order); observation the paper's state.
+  parameters, then one lambda per clustered BS (BS order); observation the paper's state (with
+  the city views of :mod:`marl_aris.task.buildings` when the config turns them on).
 * ``agents.mode: per_entity`` -- group ``uav`` (``uav_<m>``: one move and P_phase phase
   parameters each) and group ``power`` (``power_<i>`` of every clustered BS i: one lambda each).
 
