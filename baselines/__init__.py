@@ -7,6 +7,7 @@ Each is a :class:`marl_aris.policies.Policy`, usable by ``marl-aris evaluate --p
 from baselines.closed_form import ClosedFormPolicy
 from baselines.exhaustive import ExhaustivePolicy
 from baselines.los import LosPolicy
+from baselines.los_map import LosMapPolicy
 from baselines.no_ris import NoRisPolicy
 from baselines.simple import HoverRandomPhasePolicy, RandomPolicy
 
@@ -14,6 +15,7 @@ __all__ = [
     "ClosedFormPolicy",
     "ExhaustivePolicy",
     "HoverRandomPhasePolicy",
+    "LosMapPolicy",
     "LosPolicy",
     "NoRisPolicy",
     "RandomPolicy",

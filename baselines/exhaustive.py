@@ -53,6 +53,7 @@ from marl_aris.cache import DamagedEntry, cache_root, expect, load_entry
 from marl_aris.config import Config, config_to_dict, load_config
 from marl_aris.errors import UserError
 from marl_aris.io import atomic_write_bytes
+from marl_aris.physics.blockage import boxes_from_buildings, footprint_clearance2
 from marl_aris.physics.mobility import MOVES, apply_moves
 from marl_aris.policies import Action, Policy
 from marl_aris.scenario.build import build_layout
@@ -97,6 +98,27 @@ def _axis(start: float, half: float, step: float) -> torch.Tensor:
     return start + step * torch.arange(lo, hi + 1, dtype=torch.float64)
 
 
+PHASE_RULES = ("csi", "los_map")
+"""how the ARIS co-phase in a reward map's cells: ``csi``, CSI-aware co-phasing toward the
+nearest edge user (exhaustive search); ``los_map``, line-of-sight co-phasing of the unblocked
+paths only, toward ``system.cophase_targets`` edge users, from positions and buildings (the
+``los_map`` baseline, :meth:`~marl_aris.sim.BatchedSimulator.los_phases`)"""
+
+
+def map_phases(sim: BatchedSimulator, rule: str):
+    """The phase argument of a slot (:meth:`~marl_aris.sim.BatchedSimulator.finish`) under the
+    map rule ``rule`` (:data:`PHASE_RULES`)."""
+    if rule == "csi":
+        return sim.cophase
+    J = sim.cfg.system.cophase_targets
+
+    def los_map(channels):  # the hops' LoS states follow from the buildings, never from CSI
+        blocked = None if channels.blocked_br is None else (channels.blocked_br, channels.blocked_ru)
+        return sim.los_phases(channels.uav_xy, channels.link_geometry, J, blocked)
+
+    return los_map
+
+
 def reward_map(
     cfg: Config,
     xs: torch.Tensor,
@@ -105,27 +127,46 @@ def reward_map(
     device: torch.device | str = "cpu",
     uav: int = 0,
     others_xy: torch.Tensor | None = None,
+    layout: Layout | None = None,
+    phases: str = "csi",
+    lam: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Monte Carlo expected per-slot reward ``[Gy, Gx]`` of ARIS ``uav`` hovering at every grid
-    cell (CSI-aware co-phasing, coarse-to-fine lambda search), the other ARIS hovering at
-    ``others_xy`` ``[M, 2]`` metres (row ``uav`` ignored; None: M = 1). One map per UAV is what
-    the multi-UAV plan's coordinate descent optimises (:func:`uav_reward_maps`)."""
+    cell, the other ARIS hovering at ``others_xy`` ``[M, 2]`` metres (row ``uav`` ignored; None:
+    M = 1). One map per UAV is what the multi-UAV plan's coordinate descent optimises
+    (:func:`uav_reward_maps`). With ``channel.blockage`` every draw tests the hops against the
+    layout's buildings, so the map holds the city's blockage.
+
+    Args:
+        layout: the layout (its city) to map; None: ``cfg``'s.
+        phases: the co-phasing in every cell (:data:`PHASE_RULES`): ``csi`` (exhaustive
+            search) or ``los_map``.
+        lam: ``[I]`` constant lambdas; None: the coarse-to-fine lambda search of every draw
+            (NOMA).
+    """
     mc = cfg.baseline.mc_samples
     gx, gy = torch.meshgrid(xs, ys, indexing="xy")
     cells = torch.stack([gx.flatten(), gy.flatten()], -1)  # [C, 2]
     per_chunk = max(ROWS_PER_CHUNK // mc, 1)
-    sim = BatchedSimulator(cfg, per_chunk * mc, device, seed=seed, prefetch=False)
+    if layout is not None and cfg.scenario.resample_layout:  # this layout, not a resampled one
+        cfg = load_config(cfg, {"scenario.resample_layout": False})
+    sim = BatchedSimulator(cfg, per_chunk * mc, device, seed=seed, prefetch=False, layout=layout)
     # common random numbers: every cell sees the same mc fading draws, so the map's
     # differences between cells come from geometry, not from sampling noise
     gen = generator(seed, sim.device)
     draws = torch.randn(mc, sim.noise.width, dtype=sim.cdtype, device=sim.device, generator=gen)
-    use_search = cfg.system.access == "noma"
-    if others_xy is None:
-        others_xy = torch.zeros(sim.M, 2, dtype=torch.float64)
-    fixed = others_xy.to(sim.dtype).to(sim.device)
 
     def fast_search(gain, gain_int):  # coarse-to-fine: ~99.9% of the grid optimum, ~40x cheaper
         return sim.lambda_search(gain, gain_int, exact=False)
+
+    theta = map_phases(sim, phases)
+    if lam is not None:
+        lam = lam.to(sim.dtype).to(sim.device).expand(sim.num_envs, -1)
+    elif cfg.system.access == "noma":
+        lam = fast_search
+    if others_xy is None:
+        others_xy = torch.zeros(sim.M, 2, dtype=torch.float64)
+    fixed = others_xy.to(sim.dtype).to(sim.device)
 
     total = torch.empty(len(cells), dtype=torch.float64)
     for start in range(0, len(cells), per_chunk):
@@ -137,7 +178,7 @@ def reward_map(
         uav_xy = fixed.expand(sim.num_envs, -1, -1).clone()
         uav_xy[:, uav] = at
         channels = sim.draw_channels(uav_xy, draws.repeat(per_chunk, 1))
-        out = sim.finish(channels, sim.cophase, fast_search if use_search else None)
+        out = sim.finish(channels, theta, lam)
         total[start : start + n] = out.reward[: n * mc].view(n, mc).double().mean(1).cpu()
     sim.close()
     return total.view(len(ys), len(xs))
@@ -150,11 +191,14 @@ def uav_reward_maps(
     uav_xy: torch.Tensor,
     uavs: list[int],
     device: torch.device | str = "cpu",
+    phases: str = "csi",
+    lam: torch.Tensor | None = None,
 ) -> list[UavGrid]:
     """The per-UAV reward maps on the move grid: for each UAV m of ``uavs``, the expected
-    per-slot reward (:func:`reward_map`) of m hovering in each cell of its move grid (anchored at
-    its start, :func:`uav_grid`) with every other UAV hovering at ``uav_xy [M, 2]`` metres; -inf
-    on illegal cells. The Monte Carlo runs on a ``baseline.grid_m`` grid (at least
+    per-slot reward (:func:`reward_map` of ``layout``'s city, co-phasing ``phases``, lambdas
+    ``lam``) of m hovering in each cell of its move grid (anchored at its start,
+    :func:`uav_grid`) with every other UAV hovering at ``uav_xy [M, 2]`` metres; -inf on illegal
+    cells. The Monte Carlo runs on a ``baseline.grid_m`` grid (at least
     :data:`MULTI_UAV_GRID_M` when M > 1) interpolated bilinearly onto the move grid."""
     M = layout.num_uavs
     g = cfg.baseline.grid_m if M == 1 else max(cfg.baseline.grid_m, MULTI_UAV_GRID_M)
@@ -164,10 +208,11 @@ def uav_reward_maps(
         start = layout.uav_start_xy[m]
         half, step = layout.area_m / 2.0, cfg.scenario.step_m
         if abs(g - step) < 1e-9:
-            r = reward_map(cfg, grid.xs, grid.ys, seed, device, m, uav_xy)
+            r = reward_map(cfg, grid.xs, grid.ys, seed, device, m, uav_xy, layout, phases, lam)
         else:
             cx, cy = _axis(start[0], half, g), _axis(start[1], half, g)
-            r = bilinear(reward_map(cfg, cx, cy, seed, device, m, uav_xy), cx, cy, grid.xs, grid.ys)
+            coarse = reward_map(cfg, cx, cy, seed, device, m, uav_xy, layout, phases, lam)
+            r = bilinear(coarse, cx, cy, grid.xs, grid.ys)
         grids.append(
             dataclasses.replace(
                 grid, reward_map=torch.where(grid.legal, r, torch.tensor(float("-inf"), dtype=r.dtype))
@@ -220,12 +265,21 @@ def bilinear(
 
 
 def legal_mask(cfg: Config, layout, xs: torch.Tensor, ys: torch.Tensor) -> torch.Tensor:
-    """``[Gy, Gx]`` bool: inside A and outside every forbidden disk."""
+    """``[Gy, Gx]`` bool: inside A, outside every forbidden disk and at least d_min from the
+    footprint of every building at or above the UAV altitude (the cells a move may reach,
+    :func:`~marl_aris.physics.mobility.apply_moves`)."""
     gx, gy = torch.meshgrid(xs, ys, indexing="xy")
     half = layout.area_m / 2.0
+    d_min = cfg.scenario.forbidden_radius_m
     ok = (gx.abs() <= half + 1e-9) & (gy.abs() <= half + 1e-9)
     for ox, oy in layout.obstacles_xy:
-        ok &= (gx - ox) ** 2 + (gy - oy) ** 2 >= cfg.scenario.forbidden_radius_m**2
+        ok &= (gx - ox) ** 2 + (gy - oy) ** 2 >= d_min**2
+    tall = layout.buildings[layout.buildings[:, 4] >= layout.uav_height_m]
+    if len(tall):
+        boxes = boxes_from_buildings(torch.as_tensor(tall, dtype=torch.float64))
+        cells = torch.stack([gx.flatten(), gy.flatten()], -1)
+        clear = (footprint_clearance2(cells[None], boxes[None])[0] >= d_min**2).all(-1)
+        ok &= clear.view(ok.shape)
     return ok
 
 
@@ -286,10 +340,13 @@ PLAN_SOURCES = ("physics", "scenario", "sim")
 """sub-packages of marl_aris whose code a plan depends on (with this module)"""
 
 
-def plan_digest(cfg: Config, layout: Layout, seed: int) -> str:
+def plan_digest(
+    cfg: Config, layout: Layout, seed: int, phases: str = "csi", lam: torch.Tensor | None = None
+) -> str:
     """SHA-256 of what a plan is computed from: the layout's positions, the config sections that
     decide the reward (``scenario``, ``channel``, ``system``; ``baseline`` grid, samples and
-    lambda grid), the Monte Carlo seed, :data:`CACHE_VERSION` and the code version."""
+    lambda grid), the Monte Carlo seed, the map's co-phasing and constant lambdas (``los_map``),
+    :data:`CACHE_VERSION` and the code version."""
     d = config_to_dict(cfg)
     inputs = {k: d[k] for k in ("scenario", "channel", "system")}
     inputs["baseline"] = {k: d["baseline"][k] for k in ("lam_grid_step", "grid_m", "mc_samples")}
@@ -297,6 +354,8 @@ def plan_digest(cfg: Config, layout: Layout, seed: int) -> str:
         k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in dataclasses.asdict(layout).items()
     }
     inputs.update(seed=seed, version=CACHE_VERSION, code=_code_version())
+    if phases != "csi" or lam is not None:
+        inputs.update(phases=phases, lam=None if lam is None else lam.double().cpu().tolist())
     return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
 
 
@@ -443,20 +502,29 @@ def _store(path: Path, digest: str, result: ExhaustivePlan | MultiUavPlan) -> No
 
 
 def plan(
-    cfg: Config, seed: int = 0, device: torch.device | str = "cpu", cache: bool = True
+    cfg: Config,
+    seed: int = 0,
+    device: torch.device | str = "cpu",
+    cache: bool = True,
+    layout: Layout | None = None,
+    phases: str = "csi",
+    lam: torch.Tensor | None = None,
 ) -> ExhaustivePlan | MultiUavPlan:
-    """Compute (or load from the cache) the exhaustive-search plan for ``cfg``'s layout (with
-    M > 1 UAVs the approximate :class:`MultiUavPlan`).
+    """Compute (or load from the cache) the exhaustive-search plan for ``cfg``'s layout, or
+    for ``layout`` (one environment's, with ``resample_layout``), with M > 1 UAVs the
+    approximate :class:`MultiUavPlan`; its maps co-phase by ``phases`` with lambdas ``lam``
+    (:func:`reward_map`: exhaustive search's CSI rule by default, the ``los_map`` baseline's
+    otherwise).
 
     A cache file is used only when :func:`load_cached_plan` accepts it; a stale or damaged one
     is recomputed and replaced (one warning line on stderr says why), and a cache folder that
     cannot be written leaves the plan uncached."""
-    if cfg.scenario.resample_layout:
+    if layout is None and cfg.scenario.resample_layout:
         raise UserError("exhaustive search needs a fixed layout (scenario.resample_layout: false)")
     cfg = load_config(cfg, {"agents.phase_mode": "learned", "agents.trajectory": "learned"})
-    layout = build_layout(cfg.scenario)
+    layout = build_layout(cfg.scenario) if layout is None else layout
     step, T = cfg.scenario.step_m, cfg.scenario.slots
-    digest = plan_digest(cfg, layout, seed)
+    digest = plan_digest(cfg, layout, seed, phases, lam)
     path = cache_path(digest)
     grids = [uav_grid(cfg, layout, m) for m in range(layout.num_uavs)]
     if cache and path.exists():
@@ -468,10 +536,10 @@ def plan(
         except DamagedEntry as exc:
             log.warning("exhaustive search: ignoring the cached plan %s (%s); recomputing it", path, exc)
     if len(grids) > 1:
-        result = coordinate_descent(cfg, layout, seed, device)
+        result = coordinate_descent(cfg, layout, seed, device, phases, lam)
     else:
         start_xy = torch.as_tensor(layout.uav_start_xy, dtype=torch.float64)
-        g = uav_reward_maps(cfg, layout, seed, start_xy, [0], device)[0]
+        g = uav_reward_maps(cfg, layout, seed, start_xy, [0], device, phases, lam)[0]
         moves, ret = best_path(g.reward_map, g.start_ij, T)
         result = ExhaustivePlan(
             g.xs, g.ys, g.reward_map, moves, _path(g.xs, g.ys, g.start_ij, moves, step), ret
@@ -527,7 +595,12 @@ class MultiUavPlan:
 
 
 def coordinate_descent(
-    cfg: Config, layout: Layout, seed: int, device: torch.device | str = "cpu"
+    cfg: Config,
+    layout: Layout,
+    seed: int,
+    device: torch.device | str = "cpu",
+    phases: str = "csi",
+    lam: torch.Tensor | None = None,
 ) -> MultiUavPlan:
     """Per-UAV coordinate descent over the per-UAV reward maps (approximate, M > 1).
 
@@ -537,6 +610,7 @@ def coordinate_descent(
     repeat until no path changes (at most :data:`MULTI_UAV_ROUNDS`). The others' transit and
     the separation between UAVs are not modelled by the maps (the policy flies toward each
     planned position with legal moves), so this is an approximate reference, not an optimum.
+    ``phases`` and ``lam``: the maps' co-phasing and lambdas (:func:`reward_map`).
     """
     M, T, step = layout.num_uavs, cfg.scenario.slots, cfg.scenario.step_m
     hover = torch.as_tensor(layout.uav_start_xy, dtype=torch.float64).clone()
@@ -545,14 +619,15 @@ def coordinate_descent(
     for rounds in range(1, MULTI_UAV_ROUNDS + 1):
         changed = False
         for m in range(M):
-            g = uav_reward_maps(cfg, layout, seed, hover, [m], device)[0]
+            g = uav_reward_maps(cfg, layout, seed, hover, [m], device, phases, lam)[0]
             moves, ret = best_path(g.reward_map, g.start_ij, T)
             changed |= plans[m] is None or not torch.equal(plans[m].moves, moves)
             plans[m] = ExhaustivePlan(
                 g.xs, g.ys, g.reward_map, moves, _path(g.xs, g.ys, g.start_ij, moves, step), ret
             )
             hover[m] = plans[m].path[-1]
-            log.info("exhaustive search (M = %d): round %d, UAV %d: expected return %.1f", M, rounds, m, ret)
+            what = "exhaustive search" if phases == "csi" else phases
+            log.info("%s (M = %d): round %d, UAV %d: expected return %.1f", what, M, rounds, m, ret)
         if not changed:
             break
     return MultiUavPlan(plans, hover, rounds)
@@ -645,6 +720,17 @@ class GreedyPlanner:
         return reward.argmax(-1, keepdim=True)
 
 
+def env_plans(
+    sim: BatchedSimulator, seed: int, phases: str = "csi", lam: torch.Tensor | None = None
+) -> list[ExhaustivePlan | MultiUavPlan]:
+    """The plans of ``sim``'s episodes (:func:`plan`, each cached): one for a fixed layout; with
+    ``scenario.resample_layout`` one per environment, on the city that environment drew at its
+    last reset (:attr:`~marl_aris.sim.BatchedSimulator.env_layouts`)."""
+    if not sim.cfg.scenario.resample_layout:
+        return [plan(sim.cfg, seed, sim.device, phases=phases, lam=lam)]
+    return [plan(sim.cfg, seed, sim.device, layout=lay, phases=phases, lam=lam) for lay in sim.env_layouts]
+
+
 class ExhaustivePolicy(Policy):
     """Follow the exhaustive-search path; CSI-aware co-phasing and best lambda every slot (with
     moving users the per-slot best move, :class:`GreedyPlanner`)."""
@@ -673,13 +759,14 @@ class ExhaustivePolicy(Policy):
             self.greedy = GreedyPlanner(sim, self.plan_seed)
             self.variant = MOBILE_LABEL
             return
-        self.plan = plan(sim.cfg, self.plan_seed, sim.device)
-        self.multi = isinstance(self.plan, MultiUavPlan)
+        self.plans = env_plans(sim, self.plan_seed)
+        self.plan = self.plans[0]  # a fixed layout's plan (the first environment's when resampled)
+        self.multi = sim.M > 1
         self.variant = MULTI_LABEL if self.multi else None
-        if self.multi:
-            self.path = self.plan.path.to(sim.dtype).to(sim.device)  # [T, M, 2]
-        else:
-            self.moves = self.plan.moves.to(sim.device)
+        if self.multi:  # [T, P, M, 2], P = 1 plan or one per environment
+            self.path = torch.stack([p.path for p in self.plans], 1).to(sim.dtype).to(sim.device)
+        else:  # [T, P]
+            self.moves = torch.stack([p.moves for p in self.plans], 1).to(sim.device)
 
     def act(self, sim: BatchedSimulator) -> Action:
         lam = sim.lambda_search if sim.cfg.system.access == "noma" else None
@@ -689,5 +776,5 @@ class ExhaustivePolicy(Policy):
         if self.multi:  # toward each planned position (a cancelled move is caught up)
             target = self.path[t].expand(sim.num_envs, -1, -1)
             return Action(sim.moves_toward(target), sim.cophase, lam)
-        move = self.moves[t].expand(sim.num_envs, 1)
+        move = self.moves[t].view(-1, 1).expand(sim.num_envs, 1)
         return Action(move.contiguous(), sim.cophase, lam)

@@ -23,6 +23,7 @@ POLICIES: dict[str, str] = {
     "closed_form": "baselines.closed_form:ClosedFormPolicy",
     "exhaustive": "baselines.exhaustive:ExhaustivePolicy",
     "los": "baselines.los:LosPolicy",
+    "los_map": "baselines.los_map:LosMapPolicy",
     "no_ris": "baselines.no_ris:NoRisPolicy",
 }
 """policy name -> ``module:Class``; ``checkpoint`` is built from a checkpoint file, the others

@@ -251,6 +251,7 @@ def los_cophase(
     member_mask: torch.Tensor,
     edge_user: torch.Tensor,
     target: torch.Tensor,
+    clear: tuple[torch.Tensor, torch.Tensor] | None = None,
 ) -> torch.Tensor:
     """Co-phasing of the line-of-sight cascaded paths, from positions only (no CSI).
 
@@ -276,9 +277,14 @@ def los_cophase(
         members, member_mask, edge_user: the clusters, as in :func:`cophase`.
         target: ``[N, M]`` long, the cluster each ARIS serves (:func:`cophase`), or ``[N, M, J]``,
             the J clusters each ARIS serves.
+        clear: ``(clear_br [N, I, M], clear_ru [N, M, U])`` bool, the hops in line of sight
+            (not blocked by a building, :mod:`marl_aris.physics.blockage`): only the cascaded
+            paths whose two hops are both clear are co-phased (a blocked hop has no
+            line-of-sight part to co-phase, so it is left out of the problem); None: every
+            path (free space).
 
     Returns:
-        ``[N, M, K]`` float, phases in [-pi, pi).
+        ``[N, M, K]`` float, phases in [-pi, pi) (0 for a pair without a clear path).
     """
     pairs = _pairs(target)
     N = target.shape[0]
@@ -290,7 +296,11 @@ def los_cophase(
     f = edge_user[pairs.cluster]  # [N, P]
     n, m = n[..., 0], m[..., 0]
     h_rf = steering_vector(sin_ru[n, m, f], K) * d_ru[n, m, f].pow(half).unsqueeze(-1)
-    return cophase_members(h_br * h_rf.unsqueeze(2), member_mask[pairs.cluster], target)
+    mask = member_mask[pairs.cluster]  # [N, P, S]
+    if clear is not None:
+        clear_br, clear_ru = clear
+        mask = mask & clear_br[n.unsqueeze(-1), bs, m.unsqueeze(-1)] & clear_ru[n, m, f].unsqueeze(-1)
+    return cophase_members(h_br * h_rf.unsqueeze(2), mask, target)
 
 
 def superpose_phases(theta: torch.Tensor) -> torch.Tensor:

@@ -265,6 +265,9 @@ class BatchedSimulator:
         eta_db = ch.nlos_excess_db if ch.nlos_excess_db is not None else NLOS_EXCESS_DB.get(sc.city, 0.0)
         self.nlos_loss = db_to_linear(-eta_db)
         """eta_NLoS as a linear power factor <= 1 (``channel.nlos_excess_db`` or the city's)"""
+        self.env_layouts: list[Layout] = [lay] * N
+        """the layout of every environment (with ``resample_layout`` redrawn at each reset; for
+        planners that need one environment's city, e.g. ``los_map``)"""
         self._write_layout(lay, slice(None))
 
         # state
@@ -383,7 +386,8 @@ class BatchedSimulator:
         if resample:
             for j in ids:
                 rng = self._layout_rngs[j if self.per_env_rng else 0]
-                self._write_layout(build_layout(self.cfg.scenario, rng), [j])  # keep the env dim
+                self.env_layouts[j] = build_layout(self.cfg.scenario, rng)
+                self._write_layout(self.env_layouts[j], [j])  # keep the env dim
         rows = (torch.as_tensor(ids, device=self.device),)
         # out of place: the tensors handed out in earlier StepOutputs keep their values
         zero = torch.zeros((), dtype=self.dtype, device=self.device)
@@ -820,22 +824,51 @@ class BatchedSimulator:
             target,
         )
 
+    def open_targets(
+        self, uav_xy: torch.Tensor, targets: int, blocked_br: torch.Tensor, blocked_ru: torch.Tensor
+    ) -> torch.Tensor:
+        """The co-phasing targets of :meth:`los_phases` in a city: the J = min(``targets``, F)
+        nearest edge users of each ARIS that it reaches by at least one clear cascaded path
+        (its hop to the edge user and the hop from one of the cluster's BSs both unblocked,
+        ``blocked_br [N, I, M]``, ``blocked_ru [N, M, U]``); where fewer than J are reachable
+        the nearest reachable one fills the rest (its phase front counted again), where none is
+        the nearest edge users (:meth:`phase_targets`). ``[N, M]`` long for ``targets`` = 1,
+        else ``[N, M, J]``."""
+        J = min(targets, self.F)
+        d2 = self._edge_distance2(uav_xy)  # [N, M, F]
+        bs_clear = (~blocked_br).transpose(1, 2).to(self.dtype)  # [N, M, I]
+        reach = (bs_clear @ self.membership.T.to(self.dtype) > 0) & ~blocked_ru[..., self.I :]
+        far, idx = d2.masked_fill(~reach, math.inf).topk(J, -1, largest=False)
+        idx = torch.where(torch.isinf(far), idx[..., :1], idx)
+        idx = torch.where(torch.isinf(far[..., :1]), d2.topk(J, -1, largest=False).indices, idx)
+        return idx[..., 0] if targets == 1 else idx
+
     def los_phases(
         self,
         uav_xy: torch.Tensor,
         link_geometry: tuple[torch.Tensor, torch.Tensor] | None = None,
         targets: int = 1,
+        blocked: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """Line-of-sight co-phasing of every ARIS at ``uav_xy [N, M, 2]`` toward its nearest edge
         user's cluster, from the known positions only (:func:`~marl_aris.physics.ris.los_cophase`,
         no CSI), ``[N, M, K]``; with ``targets`` J > 1 the superposed co-phasing toward its J
         nearest edge users' clusters (:meth:`target_clusters`). ``link_geometry`` is
         :attr:`SlotChannels.link_geometry` of a slot at ``uav_xy`` (computed here when not
-        given)."""
+        given). ``blocked``: the slot's ``(blocked_br [N, I, M], blocked_ru [N, M, U])``, known
+        from the buildings and the positions (:meth:`blocked_hops`; no CSI): only the cascaded
+        paths whose two hops are both clear are co-phased, toward the nearest edge users reached
+        by one (:meth:`open_targets`; the ``los_map`` baseline); None: free space, every path
+        (the blind ``los``)."""
         if not self.use_ris or self.F == 0:
             return torch.zeros(self.num_envs, self.M, self.K, dtype=self.dtype, device=self.device)
         sin_w, d = link_geometry or ris_link_geometry(uav_xy, self._far_xy, self._far_dz2)
         I = self.I
+        if blocked is not None:
+            target = self.open_targets(uav_xy, targets, *blocked)
+            clear = (~blocked[0], ~blocked[1])
+        else:
+            target, clear = self.phase_targets(uav_xy, targets), None
         return los_cophase(
             sin_w[..., :I].transpose(1, 2),
             d[..., :I].transpose(1, 2),
@@ -846,7 +879,8 @@ class BatchedSimulator:
             self.members,
             self.member_mask,
             self.edge_user,
-            self.phase_targets(uav_xy, targets),
+            target,
+            clear,
         )
 
     def rng_state(self) -> dict:
