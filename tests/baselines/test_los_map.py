@@ -187,6 +187,7 @@ def test_several_uavs_plan_in_turn():
         "configs/line4_uav2.yaml",
         {
             **SMALL,
+            "baseline.grid_m": 10.0,
             "baseline.mc_samples": 2,
             "scenario.slots": 15,
             "scenario.city": "urban",
@@ -197,3 +198,8 @@ def test_several_uavs_plan_in_turn():
     stats = run_episodes(cfg, policy, 1, seed=3)
     assert policy.path.shape == (15, 1, 2, 2)
     assert policy.plans[0].rounds >= 1 and math.isfinite(float(stats.reward[0]))
+    for p in policy.plans[0].plans:  # each UAV's path through legal cells of its own map
+        ix = torch.searchsorted(p.xs, p.path[:, 0].contiguous())
+        iy = torch.searchsorted(p.ys, p.path[:, 1].contiguous())
+        assert torch.isfinite(p.reward_map[iy, ix]).all()
+        assert float(p.reward_map[iy, ix].sum()) == pytest.approx(p.expected_return)
