@@ -58,3 +58,24 @@ SCALE_LEARNER: dict[str, object] = {
 """config key -> value of the marl_aris learner at scale (the multi-UAV configs
 ``configs/hex8_uav3.yaml``, ``configs/hex16_uav4.yaml``, ``configs/line4_uav2.yaml`` and
 ``reproduce scale``'s points), on top of :data:`LEARNER`"""
+
+URBAN_LEARNER: dict[str, object] = {
+    # in a city the phases are the simulator's line-of-sight co-phasing of the position after the
+    # move, not learned: with the buildings observed (agents.obs_buildings, state_city_grid) the
+    # 120 phase residuals of los_residual drift by about 0.6 rad per element and update (approx.
+    # KL 460-2,400 per update against 4-29 without the city views: the move head's gradients
+    # move the shared trunk, and a clipped ratio over 122 values holds nothing back), so the
+    # learner loses the coherent phases it started with; no phase a policy without CSI picks
+    # does better in expectation than co-phasing the line of sight (a blocked hop has none to
+    # co-phase). The learner decides the moves and the lambdas (docs/urban.md)
+    "agents.phase_mode": "los",
+    # where the UAV flies is the lever in a city (blind `los` along the edge-user path earns
+    # +613 over hovering at the paper point, 55% -> 14% of edge hops blocked): a move's effect
+    # lasts, so the moves' own GAE(0.95) advantage, as at scale
+    "train.gae_lambda_moves": 0.95,
+    # the moves that would be cancelled are masked: with the city views and no mask the paper
+    # point's deterministic policy pushed against the area's edge 43 times per episode (K_viol each)
+    "agents.mask_illegal_moves": True,
+}
+"""config key -> value of the marl_aris learner in a city (``configs/urban.yaml``,
+``configs/urban_hex8_uav3.yaml``), on top of :data:`LEARNER` (and :data:`SCALE_LEARNER`)"""

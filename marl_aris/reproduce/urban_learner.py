@@ -58,7 +58,7 @@ import numpy as np
 import torch
 
 from marl_aris.config import Config, load_config
-from marl_aris.config.learner import LEARNER
+from marl_aris.config.learner import LEARNER, URBAN_LEARNER
 from marl_aris.io import atomic_write_text
 from marl_aris.policies import Policy
 from marl_aris.registry import make_baseline
@@ -81,11 +81,14 @@ URBAN: dict[str, object] = {
     "scenario.city": "urban",
     "scenario.resample_layout": True,
     "channel.blockage": True,
+    "agents.obs_buildings": 8,
+    "agents.state_city_grid": 16,
 }
-"""the keys that put a shipped config in the city (``configs/urban.yaml`` over
-``configs/default.yaml``, ``configs/urban_hex8_uav3.yaml`` over ``configs/hex8_uav3.yaml``; a test
-keeps them equal): ITU-R P.1410 urban buildings, blockage of the RIS hops, a new city every
-episode"""
+"""the keys that put a shipped config in the city and let its agents see it (``configs/urban.yaml``
+over ``configs/default.yaml``, ``configs/urban_hex8_uav3.yaml`` over ``configs/hex8_uav3.yaml``,
+with :data:`~marl_aris.config.learner.URBAN_LEARNER`; a test keeps them equal): ITU-R P.1410
+urban buildings, blockage of the RIS hops, a new city every episode, each UAV's 8 nearest
+buildings in its observation and the city as a 16 x 16 grid in the critic's state"""
 LEARNED = "mo_ppo"
 """the trained method"""
 BASELINES = ("los", "los_map", "exhaustive", "closed_form")
@@ -95,7 +98,7 @@ REFERENCE = "los_map"
 BLIND = "los"
 """the blind reference the learner's gap is measured from"""
 SEES = {
-    LEARNED: "its observations (positions; the nearest buildings with `agents.obs_buildings`)",
+    LEARNED: "positions and its 8 nearest buildings (the critic: the city grid); LOS phases",
     "los": "positions only (assumes free space)",
     "los_map": "positions and the buildings",
     "exhaustive": "positions, buildings and CSI",
@@ -145,7 +148,7 @@ class UrbanPoint:
     def overrides(self, base: Config) -> dict:
         """Config overrides that put ``base`` (the paper config) at this point."""
         size = dict(LEARNER) if self.size is None else self.size.overrides(base)
-        return {**size, **URBAN}
+        return {**size, **URBAN, **URBAN_LEARNER}
 
 
 PAPER_URBAN = UrbanPoint("paper_urban", "configs/urban.yaml", None)
@@ -156,22 +159,31 @@ POINTS = {p.key: p for p in (PAPER_URBAN, HEX8_URBAN, HEX16_URBAN)}
 
 
 @dataclass(frozen=True)
+class Training:
+    """The learner's training runs at one point."""
+
+    point: UrbanPoint
+    seeds: int
+    """training seeds 0..seeds-1"""
+    episodes: int
+    """``train.episodes`` of each run"""
+
+
+@dataclass(frozen=True)
 class UrbanBudget:
     """How much ``reproduce urban_learner`` runs."""
 
     name: str
     """``full`` or ``quick``"""
     seeds: int
-    """training seeds per trained point (evaluation seed :func:`~marl_aris.seeding.eval_seed` of
-    each; the baselines use the same seeds)"""
-    train_episodes: int
-    """``train.episodes`` of every training run"""
+    """evaluation seeds of the baselines, :func:`~marl_aris.seeding.eval_seed` of 0..seeds-1 (a
+    learner trained with seed s is evaluated on eval_seed(s): the same episodes)"""
     eval_episodes: int
     """evaluation episodes per method, point and seed"""
     points: tuple[UrbanPoint, ...]
     """where every method is evaluated"""
-    trained: tuple[UrbanPoint, ...]
-    """where the learner is trained"""
+    trained: tuple[Training, ...]
+    """where, with how many seeds and for how long the learner is trained"""
     transfers: tuple[tuple[UrbanPoint, UrbanPoint], ...] = ()
     """(trained at, evaluated at): zero-shot evaluations of a checkpoint at another point"""
     baselines: tuple[str, ...] = BASELINES
@@ -183,22 +195,21 @@ class UrbanBudget:
 FULL = UrbanBudget(
     name="full",
     seeds=3,
-    train_episodes=750,
-    eval_episodes=20,
+    eval_episodes=10,
     points=(PAPER_URBAN, HEX8_URBAN, HEX16_URBAN),
-    trained=(PAPER_URBAN, HEX8_URBAN),
+    trained=(Training(PAPER_URBAN, 3, 300), Training(HEX8_URBAN, 1, 150)),
     transfers=((HEX8_URBAN, HEX16_URBAN),),
 )
-"""the paper's N = 750 training episodes, 3 seeds at both trained points (3 runs of about 3 min and
-3 of about 10 min on one unshared core), 20 held-out cities per seed, the hex-8/3 checkpoints
-zero-shot at hex-16/4"""
+"""what docs/urban.md reports, sized for a 2-core machine shared with other jobs: 3 seeds of 300
+training episodes at the paper point (the quick budget of ``reproduce paper``; the paper's N is
+750), one seed of 150 at hex-8/3, 10 held-out cities per seed, the hex-8/3 checkpoint zero-shot
+at hex-16/4"""
 QUICK = UrbanBudget(
     name="quick",
     seeds=1,
-    train_episodes=20,
     eval_episodes=2,
     points=(PAPER_URBAN,),
-    trained=(PAPER_URBAN,),
+    trained=(Training(PAPER_URBAN, 1, 20),),
     baselines=("los", "los_map", "closed_form"),
 )
 """a smoke run of every step (about a minute): one seed at the paper point, 20 training
@@ -212,17 +223,10 @@ BUDGETS = {b.name: b for b in (FULL, QUICK)}
 # ---------------------------------------------------------------------------------------------
 
 
-def point_config(base: Config, point: UrbanPoint, budget: UrbanBudget, seed: int = 0) -> Config:
-    """The config of a point: training run ``seed``'s, and (seed 0) what the baselines run on."""
-    return load_config(
-        base,
-        {
-            **point.overrides(base),
-            **budget.overrides,
-            "train.episodes": budget.train_episodes,
-            "train.seed": seed,
-        },
-    )
+def point_config(base: Config, point: UrbanPoint, budget: UrbanBudget, train: dict | None = None) -> Config:
+    """The config of a point (what the baselines and the checkpoints act on), with a training
+    run's ``train.*`` keys where given."""
+    return load_config(base, {**point.overrides(base), **budget.overrides, **(train or {})})
 
 
 def run_dir(out: Path, point: UrbanPoint, seed: int) -> Path:
@@ -232,17 +236,17 @@ def run_dir(out: Path, point: UrbanPoint, seed: int) -> Path:
 
 def training_jobs(base: Config, budget: UrbanBudget, out: Path, device: str) -> list[TrainJob]:
     """One training run per trained point and seed, largest first (they take longest)."""
-    order = sorted(budget.trained, key=lambda p: 0 if p.size is None else -p.size.num_cells)
+    order = sorted(budget.trained, key=lambda t: 0 if t.point.size is None else -t.point.size.num_cells)
     return [
         TrainJob(
-            f"{LEARNED}_{p.key}_seed{s}",
-            point_config(base, p, budget, s),
-            run_dir(out, p, s),
-            {"method": LEARNED, "point": p.key},
+            f"{LEARNED}_{t.point.key}_seed{s}",
+            point_config(base, t.point, budget, {"train.episodes": t.episodes, "train.seed": s}),
+            run_dir(out, t.point, s),
+            {"method": LEARNED, "point": t.point.key},
             device,
         )
-        for p in order
-        for s in range(budget.seeds)
+        for t in order
+        for s in range(t.seeds)
     ]
 
 
@@ -299,6 +303,7 @@ def evaluate(
         training run has not finished.
     """
     source = (trained_at or point) if method == LEARNED else None
+    training = next((t for t in budget.trained if t.point == source), None)
     settings = {
         "format": RESULT_FORMAT,
         "method": method,
@@ -307,7 +312,7 @@ def evaluate(
         "seed": seed,
         "eval_seed": eval_seed(seed),
         "eval_episodes": budget.eval_episodes,
-        "train_episodes": budget.train_episodes if source else None,
+        "train_episodes": training.episodes if training else None,
         "overrides": budget.overrides,
     }
 
@@ -386,15 +391,16 @@ def collect(base: Config, budget: UrbanBudget, out: Path, device: torch.device, 
     """Evaluate (or load) the baselines (``trained=False``) or the checkpoints, at their own
     points and zero-shot."""
     wanted: list[tuple[str, UrbanPoint, UrbanPoint | None]]
+    seeds = {t.point: t.seeds for t in budget.trained}
     if trained:
-        wanted = [(LEARNED, p, p) for p in budget.trained]
+        wanted = [(LEARNED, t.point, t.point) for t in budget.trained]
         wanted += [(LEARNED, b, a) for a, b in budget.transfers]
     else:
         wanted = [(m, p, None) for p in budget.points for m in budget.baselines]
     rows: Rows = {}
     for method, point, source in wanted:
         row = rows.setdefault((method, point.key, source.key if source else None), Row(method, point, source))
-        for seed in range(budget.seeds):
+        for seed in range(budget.seeds if source is None else seeds[source]):
             res = evaluate(base, method, point, seed, budget, out, device, source)
             if res is None:
                 row.missing += 1
@@ -485,7 +491,7 @@ def findings(rows: Rows, budget: UrbanBudget) -> list[Finding]:
     """The goals: the learner's share of the ``los`` -> ``los_map`` gap at the paper size, and
     the learner at or above ``los_map`` at the multi-UAV points (paired by episode)."""
     out = []
-    for p in budget.trained:
+    for p in (t.point for t in budget.trained):
         learner = rows.get((LEARNED, p.key, p.key))
         if p.size is None:
             claim = f"the learner closes >= {GAP_GOAL:.0%} of the gap from `los` to `los_map` at `{p.key}`"
@@ -515,7 +521,9 @@ def summary_markdown(
         "",
         f"Run: {info['finished']}, {info['wall_s'] / 60:.1f} min in this call ({info['trained']} "
         f"training runs trained now, {info['skipped']} found finished, {info['failed']} failed). "
-        f"Training: {budget.train_episodes} episodes per run, a new city every episode. "
+        "Training: "
+        + ", ".join(f"{t.seeds} x {t.episodes} episodes at `{t.point.key}`" for t in budget.trained)
+        + ", a new city every episode. "
         f"Evaluation: {budget.eval_episodes} held-out cities per seed (evaluation seed 1000 + s).",
         "",
         "Episode reward: mean ± Student-t 95% CI over seeds (each seed the mean of its episodes). "
@@ -533,7 +541,7 @@ def summary_markdown(
         "| point | runs | wall time per run [min] | training reward, first / last tenth |",
         "|---|---|---|---|",
     ]
-    for p in budget.trained:
+    for p in (t.point for t in budget.trained):
         runs = training.get(p.key, [])
         if not runs:
             lines.append(f"| `{p.key}` | 0 | — | — |")
@@ -581,15 +589,15 @@ def reproduce_urban_learner(
     tic = time.perf_counter()
     rows = collect(base, budget, out, device, trained=False)
     jobs = training_jobs(base, budget, out, device.type)
-    log.info("%d training runs (%d episodes each)", len(jobs), budget.train_episodes)
+    log.info("%d training runs", len(jobs))
     results = train_all(jobs, backend, workers)
     rows.update(collect(base, budget, out, device, trained=True))
     write_results_csv(out, rows)
     found = findings(rows, budget)
     info, failed = run_info(results, tic)
     training = {
-        p.key: [s for s in (read_summary(run_dir(out, p, k)) for k in range(budget.seeds)) if s is not None]
-        for p in budget.trained
+        t.point.key: [s for s in (read_summary(run_dir(out, t.point, k)) for k in range(t.seeds)) if s]
+        for t in budget.trained
     }
     atomic_write_text(out / SUMMARY_NAME, summary_markdown(rows, budget, found, training, info))
     return Report(out, found, failed, info["wall_s"])

@@ -273,9 +273,12 @@ def test_a_city_too_large_is_a_config_error():
     ],
 )
 def test_urban_configs_are_their_base_in_an_urban_city(urban, base):
+    from marl_aris.config.learner import URBAN_LEARNER
     from marl_aris.config.loader import config_to_dict
 
     got, want = config_to_dict(load_config(urban)), config_to_dict(load_config(base))
+    # the urban learner's keys that differ from the base's (the multi-UAV base has some already)
+    learner = {k: v for k, v in URBAN_LEARNER.items() if want[k.split(".")[0]][k.split(".")[1]] != v}
     diff = {f"{s}.{k}": v for s in got for k, v in got[s].items() if want[s][k] != v}
     assert diff == {
         "scenario.city": "urban",
@@ -283,6 +286,7 @@ def test_urban_configs_are_their_base_in_an_urban_city(urban, base):
         "channel.blockage": True,
         "agents.obs_buildings": 8,
         "agents.state_city_grid": 16,
+        **learner,
     }
 
 

@@ -12,6 +12,7 @@ import torch
 
 from marl_aris.cli import main
 from marl_aris.config import config_to_dict, load_config
+from marl_aris.config.learner import URBAN_LEARNER
 from marl_aris.reproduce import TARGET_BUDGETS, TARGETS, protocol
 from marl_aris.reproduce import urban_learner as ul
 from marl_aris.reproduce.urban_learner import (
@@ -20,6 +21,7 @@ from marl_aris.reproduce.urban_learner import (
     HEX16_URBAN,
     PAPER_URBAN,
     Row,
+    Training,
     UrbanBudget,
     paired,
     reproduce_urban_learner,
@@ -46,10 +48,11 @@ def test_the_points_are_the_shipped_urban_configs(path, point):
 def test_the_zero_shot_point_is_hex16_in_the_city():
     paper = load_config(PAPER)
     got = config_to_dict(load_config(paper, HEX16_URBAN.overrides(paper)))
-    want = config_to_dict(load_config(ROOT / "configs" / "hex16_uav4.yaml", dict(ul.URBAN)))
+    want = config_to_dict(load_config(ROOT / "configs" / "hex16_uav4.yaml", {**ul.URBAN, **URBAN_LEARNER}))
     assert got == want
     assert TARGETS["urban_learner"] is reproduce_urban_learner
     assert ul.FULL.seeds == 3 and (HEX8_URBAN, HEX16_URBAN) in ul.FULL.transfers
+    assert {t.point for t in ul.FULL.trained} == {PAPER_URBAN, HEX8_URBAN}
 
 
 def test_paired_differences_use_the_common_seeds_episode_by_episode():
@@ -65,10 +68,9 @@ def test_paired_differences_use_the_common_seeds_episode_by_episode():
 TINY = UrbanBudget(
     "tiny",
     seeds=1,
-    train_episodes=2,
     eval_episodes=2,
     points=(PAPER_URBAN,),
-    trained=(PAPER_URBAN,),
+    trained=(Training(PAPER_URBAN, 1, 2),),
     baselines=("los", "los_map", "closed_form"),
 )
 """the paper point in the city, two training episodes, two held-out cities"""
@@ -106,6 +108,7 @@ def test_reproduce_urban_learner_end_to_end_and_resumable(tmp_path, monkeypatch,
     # the learner was trained in cities: its run's config is the point's
     run_cfg = load_config(out / "runs" / "mo_ppo" / "paper_urban" / "seed0" / "config.yaml")
     assert run_cfg.scenario.city == "urban" and run_cfg.scenario.resample_layout and run_cfg.channel.blockage
+    assert (run_cfg.agents.obs_buildings, run_cfg.agents.phase_mode, run_cfg.train.episodes) == (8, "los", 2)
     # a second call recomputes nothing: no evaluation, no training
     monkeypatch.setattr(protocol, "run_episodes", lambda *a, **k: pytest.fail("re-evaluated"))
     report = reproduce_urban_learner(out, TINY, load_config(PAPER, TINY_SET), torch.device("cpu"))
