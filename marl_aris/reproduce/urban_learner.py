@@ -93,6 +93,8 @@ LEARNED = "mo_ppo"
 """the trained method"""
 BASELINES = ("los", "los_map", "exhaustive", "closed_form")
 """the references, as ``marl-aris evaluate --policy NAME`` runs them on the point's config"""
+PLANNERS = ("los_map", "exhaustive")
+"""the references that plan on a reward map of each city (:attr:`UrbanBudget.plan`)"""
 REFERENCE = "los_map"
 """the reference every difference is paired against: the best no-CSI planner that knows the map"""
 BLIND = "los"
@@ -188,22 +190,27 @@ class UrbanBudget:
     """(trained at, evaluated at): zero-shot evaluations of a checkpoint at another point"""
     baselines: tuple[str, ...] = BASELINES
     """the references evaluated at every point"""
+    plan: dict = field(default_factory=dict)
+    """config overrides of the planning references (``los_map``, ``exhaustive``): their reward
+    maps' grid and Monte Carlo draws (``baseline.grid_m``, ``baseline.mc_samples``)"""
     overrides: dict = field(default_factory=dict)
     """config overrides on every point (tests shorten the episodes with them)"""
 
 
+PLANS = {"baseline.grid_m": 5.0, "baseline.mc_samples": 16}
+"""the planners' maps on a 5 m grid of 16 fading draws, interpolated onto the 1 m move grid (as
+``reproduce paper --quick``'s exhaustive search): a map per held-out city is their cost"""
 FULL = UrbanBudget(
     name="full",
     seeds=3,
-    eval_episodes=10,
-    points=(PAPER_URBAN, HEX8_URBAN, HEX16_URBAN),
+    eval_episodes=5,
+    points=(PAPER_URBAN, HEX8_URBAN),
     trained=(Training(PAPER_URBAN, 3, 300), Training(HEX8_URBAN, 1, 150)),
-    transfers=((HEX8_URBAN, HEX16_URBAN),),
+    plan=PLANS,
 )
 """what docs/urban.md reports, sized for a 2-core machine shared with other jobs: 3 seeds of 300
 training episodes at the paper point (the quick budget of ``reproduce paper``; the paper's N is
-750), one seed of 150 at hex-8/3, 10 held-out cities per seed, the hex-8/3 checkpoint zero-shot
-at hex-16/4"""
+750), one seed of 150 at hex-8/3, 5 held-out cities per seed"""
 QUICK = UrbanBudget(
     name="quick",
     seeds=1,
@@ -314,6 +321,7 @@ def evaluate(
         "eval_episodes": budget.eval_episodes,
         "train_episodes": training.episodes if training else None,
         "overrides": budget.overrides,
+        "plan": budget.plan if method in PLANNERS else None,
     }
 
     def compute() -> dict | None:
@@ -325,6 +333,8 @@ def evaluate(
             policy: Policy = trained[1]
         else:
             policy = make_baseline(method, seed)
+            if method in PLANNERS:
+                cfg = load_config(cfg, budget.plan)
         tic = time.perf_counter()
         rec = CityRecorder(budget.eval_episodes)
         stats, summary = evaluate_policy(cfg, policy, method, seed, budget.eval_episodes, device, rec)

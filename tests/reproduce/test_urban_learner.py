@@ -51,7 +51,7 @@ def test_the_zero_shot_point_is_hex16_in_the_city():
     want = config_to_dict(load_config(ROOT / "configs" / "hex16_uav4.yaml", {**ul.URBAN, **URBAN_LEARNER}))
     assert got == want
     assert TARGETS["urban_learner"] is reproduce_urban_learner
-    assert ul.FULL.seeds == 3 and (HEX8_URBAN, HEX16_URBAN) in ul.FULL.transfers
+    assert ul.FULL.seeds == 3
     assert {t.point for t in ul.FULL.trained} == {PAPER_URBAN, HEX8_URBAN}
 
 
