@@ -178,8 +178,9 @@ class UrbanBudget:
     name: str
     """``full`` or ``quick``"""
     seeds: int
-    """evaluation seeds of the baselines, :func:`~marl_aris.seeding.eval_seed` of 0..seeds-1 (a
-    learner trained with seed s is evaluated on eval_seed(s): the same episodes)"""
+    """evaluation seeds of the baselines, :func:`~marl_aris.seeding.eval_seed` of 0..seeds-1,
+    at a trained point those of its training seeds (a learner trained with seed s is evaluated
+    on eval_seed(s): the same episodes)"""
     eval_episodes: int
     """evaluation episodes per method, point and seed"""
     points: tuple[UrbanPoint, ...]
@@ -190,6 +191,15 @@ class UrbanBudget:
     """(trained at, evaluated at): zero-shot evaluations of a checkpoint at another point"""
     baselines: tuple[str, ...] = BASELINES
     """the references evaluated at every point"""
+    point_episodes: dict[str, int] = field(default_factory=dict)
+    """point key -> its evaluation episodes per seed where they differ from ``eval_episodes``"""
+    point_baselines: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    """point key -> its references where they differ from ``baselines``"""
+
+    def episodes(self, point: UrbanPoint) -> int:
+        """Evaluation episodes per method and seed at ``point``."""
+        return self.point_episodes.get(point.key, self.eval_episodes)
+
     plan: dict = field(default_factory=dict)
     """config overrides of the planning references (``los_map``, ``exhaustive``): their reward
     maps' grid and Monte Carlo draws (``baseline.grid_m``, ``baseline.mc_samples``)"""
@@ -207,10 +217,14 @@ FULL = UrbanBudget(
     points=(PAPER_URBAN, HEX8_URBAN),
     trained=(Training(PAPER_URBAN, 3, 300), Training(HEX8_URBAN, 1, 150)),
     plan=PLANS,
+    point_episodes={HEX8_URBAN.key: 2},
+    point_baselines={HEX8_URBAN.key: ("los", "los_map", "closed_form")},
 )
 """what docs/urban.md reports, sized for a 2-core machine shared with other jobs: 3 seeds of 300
 training episodes at the paper point (the quick budget of ``reproduce paper``; the paper's N is
-750), one seed of 150 at hex-8/3, 5 held-out cities per seed"""
+750), one seed of 150 at hex-8/3, 5 held-out cities per seed at the paper point and 2 at hex-8/3,
+where ``los_map`` costs about 6 min per city (6 maps of about a minute) and exhaustive search
+is left out"""
 QUICK = UrbanBudget(
     name="quick",
     seeds=1,
@@ -318,7 +332,7 @@ def evaluate(
         "trained_at": source.key if source else None,
         "seed": seed,
         "eval_seed": eval_seed(seed),
-        "eval_episodes": budget.eval_episodes,
+        "eval_episodes": budget.episodes(point),
         "train_episodes": training.episodes if training else None,
         "overrides": budget.overrides,
         "plan": budget.plan if method in PLANNERS else None,
@@ -336,8 +350,8 @@ def evaluate(
             if method in PLANNERS:
                 cfg = load_config(cfg, budget.plan)
         tic = time.perf_counter()
-        rec = CityRecorder(budget.eval_episodes)
-        stats, summary = evaluate_policy(cfg, policy, method, seed, budget.eval_episodes, device, rec)
+        rec = CityRecorder(budget.episodes(point))
+        stats, summary = evaluate_policy(cfg, policy, method, seed, budget.episodes(point), device, rec)
         log.info(
             "%s at %s%s seed %d: reward %.1f (%.1f s)",
             method,
@@ -406,11 +420,13 @@ def collect(base: Config, budget: UrbanBudget, out: Path, device: torch.device, 
         wanted = [(LEARNED, t.point, t.point) for t in budget.trained]
         wanted += [(LEARNED, b, a) for a, b in budget.transfers]
     else:
-        wanted = [(m, p, None) for p in budget.points for m in budget.baselines]
+        wanted = [
+            (m, p, None) for p in budget.points for m in budget.point_baselines.get(p.key, budget.baselines)
+        ]
     rows: Rows = {}
     for method, point, source in wanted:
         row = rows.setdefault((method, point.key, source.key if source else None), Row(method, point, source))
-        for seed in range(budget.seeds if source is None else seeds[source]):
+        for seed in range(seeds.get(source or point, budget.seeds)):
             res = evaluate(base, method, point, seed, budget, out, device, source)
             if res is None:
                 row.missing += 1
@@ -491,7 +507,7 @@ def point_table(rows: Rows, point: UrbanPoint, budget: UrbanBudget) -> list[str]
         blocked = f"{row.stat('blocked_bs')[0]:.1%} / {row.stat('blocked_edge')[0]:.1%}"
         lines.append(
             f"| {label(row)} | {SEES[row.method]} | {fmt(*row.stat('mean_reward'), 1)} | {d} | "
-            f"{len(row.results)} x {budget.eval_episodes} | {row.stat('qos_violation_rate')[0]:.1%} | "
+            f"{len(row.results)} x {budget.episodes(point)} | {row.stat('qos_violation_rate')[0]:.1%} | "
             f"{blocked} | {row.stat('moved_m')[0]:.1f} |"
         )
     return lines + [""]
@@ -534,7 +550,9 @@ def summary_markdown(
         "Training: "
         + ", ".join(f"{t.seeds} x {t.episodes} episodes at `{t.point.key}`" for t in budget.trained)
         + ", a new city every episode. "
-        f"Evaluation: {budget.eval_episodes} held-out cities per seed (evaluation seed 1000 + s).",
+        f"Evaluation: {budget.eval_episodes} held-out cities per seed (evaluation seed 1000 + s)"
+        + "".join(f", {n} at `{k}`" for k, n in budget.point_episodes.items())
+        + ".",
         "",
         "Episode reward: mean ± Student-t 95% CI over seeds (each seed the mean of its episodes). "
         f"Minus `{REFERENCE}`: the difference on the same episodes (city and fading), mean ± "
