@@ -26,6 +26,14 @@ per-UAV reward maps (:func:`coordinate_descent`, :func:`uav_reward_maps`), each 
 with the others hovering where their current paths end, on a Monte Carlo grid of at least
 :data:`MULTI_UAV_GRID_M`; the policy flies every UAV toward its planned position each slot.
 
+**Cities** (``scenario.city``, ``scenario.buildings``): with ``channel.blockage`` every Monte
+Carlo draw of the map tests the hops against the layout's buildings (a blocked hop Rayleigh with
+the NLoS loss), so the plan holds the city's blockage; the legal cells exclude the footprints
+(plus d_min) of the buildings at or above the UAV altitude. With ``scenario.resample_layout``
+every environment plans on the city it drew at its reset (:func:`env_plans`, each plan cached).
+The same maps, with line-of-sight co-phasing of the unblocked paths and constant lambdas
+(:data:`PHASE_RULES`), plan the ``los_map`` baseline (``baselines/los_map.py``).
+
 **Moving users** (``scenario.user_mobility``): no path can be planned for users whose walk is
 random, so exhaustive search becomes a *per-slot best move* (labelled so in every report): each
 slot, the move of the five whose position has the highest expected reward, estimated as in the
@@ -108,6 +116,8 @@ paths only, toward ``system.cophase_targets`` edge users, from positions and bui
 def map_phases(sim: BatchedSimulator, rule: str):
     """The phase argument of a slot (:meth:`~marl_aris.sim.BatchedSimulator.finish`) under the
     map rule ``rule`` (:data:`PHASE_RULES`)."""
+    if rule not in PHASE_RULES:
+        raise ValueError(f"map phase rule {rule!r} is not one of {PHASE_RULES}")
     if rule == "csi":
         return sim.cophase
     J = sim.cfg.system.cophase_targets
