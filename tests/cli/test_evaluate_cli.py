@@ -221,7 +221,7 @@ def test_bad_input_exits_2_with_one_line(runs, name):
     "layout",
     [["--set", "scenario.clusters=[]"], ["--set", "scenario.layout=line", "--set", "scenario.num_cells=1"]],
 )
-@pytest.mark.parametrize("policy", ["closed_form", "exhaustive", "no_ris", "los"])
+@pytest.mark.parametrize("policy", ["closed_form", "exhaustive", "no_ris", "los", "los_map"])
 def test_csi_baselines_run_on_a_layout_without_clusters(layout, policy, capsys):
     """No CoMP cluster, no edge user: the lambda search has nothing to choose (it used to index
     an empty cluster table)."""
