@@ -7,8 +7,9 @@ here changes every number):
    (:func:`split`): a training run's ``train.seed`` into the environment noise, the policy's
    sampling (and the minibatch shuffles) and the network initialisation (:func:`train_seeds`);
    an evaluation seed into a simulator seed and a policy seed per batch of episodes
-   (:func:`evaluation_seeds`); a list of seeds stands for one seed through the same sequence
-   (:func:`combined_seed`).
+   (:func:`evaluation_seeds`); a run's environment and policy seeds into the noise and sampling
+   seeds of each of its rollout shards (``train.rollout_workers``, :func:`shard_seeds`); a list
+   of seeds stands for one seed through the same sequence (:func:`combined_seed`).
 2. **Name** a stream that must not be any other (:func:`stream_seed`): the child of a seed with
    its own spawn key from :data:`STREAMS` -- a simulator's CSI-error and user-heading streams
    (from the simulator's seed: imperfect CSI or moving users never shift the fading draws), and
@@ -67,6 +68,14 @@ def train_seeds(seed: int) -> tuple[int, int, int]:
     """The seeds of a training run's environment noise, policy sampling and network init."""
     env, policy, init = split(seed, 3)
     return env, policy, init
+
+
+def shard_seeds(env_seed: int, policy_seed: int, shards: int) -> list[tuple[int, int]]:
+    """``(noise seed, sampling seed)`` of each of the ``shards`` rollout shards of a training run
+    (``train.rollout_workers``): shard w's are child w of the run's environment seed and child w
+    of its policy seed (rule 1), so shard w draws the same whichever process steps it."""
+    noise, sampling = split(env_seed, shards), split(policy_seed, shards)
+    return list(zip(noise, sampling, strict=True))
 
 
 def evaluation_seeds(seed: int, batches: int) -> list[tuple[int, int]]:

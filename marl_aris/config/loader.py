@@ -623,6 +623,13 @@ def validate(cfg: Config) -> None:
             "in [0, 1] or null",
             t.gae_lambda_moves,
         )
+    _require(t.rollout_workers >= 0, "train.rollout_workers", ">= 0", t.rollout_workers)
+    _require(
+        t.rollout_workers <= t.num_envs,
+        "train.rollout_workers",
+        f"at most train.num_envs ({t.num_envs}): every worker steps at least one environment",
+        t.rollout_workers,
+    )
     if t.target_kl is not None:
         _require(t.target_kl > 0.0, "train.target_kl", "positive or null", t.target_kl)
     for key in ("alpha_direct", "alpha_interference", "alpha_ris", "alpha_edge_direct"):

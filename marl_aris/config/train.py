@@ -100,4 +100,11 @@ class TrainConfig:
     seed: int = 0
     """seed of the run (environment noise, layout resampling, network initialisation)"""
     device: Literal["auto", "cpu", "cuda"] = "auto"
-    """torch device of simulator and networks (auto: cuda when available)"""
+    """torch device of simulator and networks (auto: cuda when available; with
+    ``rollout_workers`` the learner's, the workers' environments stay on the CPU)"""
+    rollout_workers: int = 0
+    """W, processes that step the ``num_envs`` environments: 0 steps them in the trainer's own
+    process; W >= 1 splits them into W shards of consecutive environments (the first
+    ``num_envs mod W`` one larger), each on a Ray actor with its own noise and sampling streams,
+    all collected every update (:mod:`marl_aris.train.workers`; ``marl-aris train --ray-address``
+    joins a running cluster). Different W draw different streams: a run resumes with its own"""

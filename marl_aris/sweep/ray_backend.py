@@ -1,51 +1,31 @@
 """The ``ray`` backend: each job a Ray task with the job's CPUs and GPUs as its resources.
 
 ``pip install 'marl-aris[ray]'``. Without an address a local Ray instance is started for the
-sweep and shut down after it; with one (``auto``, ``host:6379``, ``ray://host:10001``) the jobs
-go to that cluster, whose workers need ``marl_aris`` installed and must see the run folders. Ray
-places the tasks (a GPU task gets its own ``CUDA_VISIBLE_DEVICES``) and each task runs in a fresh
-worker process (``max_calls=1``), so a job's CUDA memory is released when it ends.
+sweep and shut down after it (:mod:`marl_aris.ray_cluster`); with one (``auto``, ``host:6379``,
+``ray://host:10001``) the jobs go to that cluster, whose workers need ``marl_aris`` installed and
+must see the run folders. Ray places the tasks (a GPU task gets its own ``CUDA_VISIBLE_DEVICES``)
+and each task runs in a fresh worker process (``max_calls=1``), so a job's CUDA memory is released
+when it ends.
 """
 
 from __future__ import annotations
 
 import logging
-import os
-import socket
 from collections.abc import Callable
 from concurrent.futures import Future
 
-from marl_aris.errors import UserError
+from marl_aris.ray_cluster import connect, is_local, ray_module
 from marl_aris.sweep.backend import JobResources
 
 log = logging.getLogger("marl_aris.sweep")
 
 
+NEEDS_RAY = ("--backend ray", "or use --backend local")
+"""what needs Ray and what to do instead, in the message when it is not installed"""
+
+
 def _ray():
-    try:
-        import ray
-    except ImportError:
-        raise UserError(
-            "--backend ray needs Ray: pip install 'marl-aris[ray]' (or use --backend local)"
-        ) from None
-    return ray
-
-
-PROBE_TIMEOUT_S = 5.0
-"""seconds to wait for a cluster address to accept a connection (Ray itself retries for minutes)"""
-
-
-def _probe(address: str) -> None:
-    """Fail fast when ``host:port`` (or ``ray://host:port``) accepts no connection."""
-    hostport = address.removeprefix("ray://")
-    host, sep, port = hostport.rpartition(":")
-    if address == "auto" or not sep or not port.isdigit():
-        return  # "auto" and bare names: Ray resolves them and fails quickly itself
-    try:
-        socket.create_connection((host, int(port)), timeout=PROBE_TIMEOUT_S).close()
-    except OSError as exc:
-        reason = exc.strerror or str(exc) or type(exc).__name__
-        raise UserError(f"--address {address}: no Ray cluster answers there ({reason})") from None
+    return ray_module(*NEEDS_RAY)
 
 
 class RayBackend:
@@ -66,20 +46,7 @@ class RayBackend:
 
     def connect(self) -> None:
         """Join the Ray instance this process is connected to, or start / join one."""
-        ray = _ray()
-        if ray.is_initialized():
-            return
-        kwargs: dict = {"address": self.address}
-        if self.address is None:
-            kwargs["include_dashboard"] = False
-        else:
-            _probe(self.address)
-        try:
-            ray.init(**kwargs)
-        except ConnectionError as exc:
-            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            raise UserError(f"--address {self.address}: cannot reach a Ray cluster ({first})") from None
-        self._started = True
+        self._started = connect(self.address, "--address", *NEEDS_RAY)
 
     def gpus(self) -> float:
         """GPUs of the cluster."""
@@ -114,7 +81,7 @@ class RayBackend:
 
     def _local(self) -> bool:
         """Whether this backend started the Ray instance itself, on this machine."""
-        return self._started and self.address is None and "RAY_ADDRESS" not in os.environ
+        return is_local(self._started, self.address)
 
     def submit(self, fn: Callable, *args) -> Future:
         """Run ``fn(*args)`` as a Ray task."""

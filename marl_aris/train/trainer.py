@@ -72,15 +72,8 @@ import torch
 from tqdm import tqdm
 
 from marl_aris.algo.advantages import advantages, own_advantages
-from marl_aris.algo.distributions import (
-    categorical_log_prob,
-    gaussian_log_prob,
-    sample_categorical,
-    sample_gaussian,
-)
 from marl_aris.algo.losses import TERMS
-from marl_aris.algo.networks import ActorCritic, flatten_parameters
-from marl_aris.algo.normalizers import RunningMeanStd
+from marl_aris.algo.networks import flatten_parameters
 from marl_aris.algo.storage import RolloutStorage
 from marl_aris.algo.update import ppo_update
 from marl_aris.config import Config, config_to_dict, load_config, save_config
@@ -100,11 +93,19 @@ from marl_aris.run_dir import (
 )
 from marl_aris.runlock import hold_run_folder
 from marl_aris.seeding import forked_torch_seed, generator, train_seeds
-from marl_aris.spec import GroupAction
 from marl_aris.task.los import search_lambdas
 from marl_aris.train.checkpoint import load_checkpoint, load_state_matching, save_checkpoint
 from marl_aris.train.options import loss_options, update_options
 from marl_aris.train.policy import NetworkPolicy
+from marl_aris.train.rollout import RolloutLoop
+from marl_aris.train.workers import (
+    EnvInfo,
+    RolloutWorkers,
+    WorkerDied,
+    new_model,
+    new_normalizers,
+    value_function,
+)
 
 ADV_EPS = 1e-8
 """added to the advantage standard deviation (CleanRL)"""
@@ -131,6 +132,10 @@ class Trainer:
         device: torch device (None: ``cfg.train.device``).
         callbacks: objects with the optional methods of :func:`train`'s ``callbacks``.
         progress: show a progress bar.
+        ray_address: the Ray cluster the rollout workers join (``train.rollout_workers`` >= 1;
+            None: the Ray instance this process is connected to, or a local one).
+        rollout_backend: ``ray``, the shards on Ray actors, or ``inline``, the same shards
+            stepped one after another in this process (:mod:`marl_aris.train.workers`).
 
     Attributes:
         episodes_done: training episodes finished and logged.
@@ -146,6 +151,8 @@ class Trainer:
         device: str | torch.device | None = None,
         callbacks: Sequence = (),
         progress: bool = True,
+        ray_address: str | None = None,
+        rollout_backend: str = "ray",
     ):
         t = cfg.train
         self.cfg, self.out_dir = cfg, Path(out_dir)
@@ -155,45 +162,62 @@ class Trainer:
         self.env_seed, policy_seed, init_seed = train_seeds(t.seed)
 
         # -- environments, networks, optimiser, normalisers -------------------------------------
-        self.env = VectorEnv(cfg, t.num_envs, self.device, seed=self.env_seed)
-        self.groups = self.env.contract.learning_groups
+        # train.rollout_workers: 0 steps one VectorEnv here; W >= 1, W shards in workers
+        self.env: VectorEnv | None = None
+        self.workers: RolloutWorkers | None = None
+        if t.rollout_workers:
+            inline = rollout_backend == "inline"
+            self.workers = RolloutWorkers(cfg, self.env_seed, policy_seed, ray_address, inline)
+            self.info = self.workers.info
+        else:
+            self.env = VectorEnv(cfg, t.num_envs, self.device, seed=self.env_seed)
+            self.info = EnvInfo.of(self.env)
+        self.contract, self.state_dim = self.info.contract, self.info.state_dim
+        self.groups = self.contract.learning_groups
         if not self.groups:
-            self.env.close()
+            self.close()
             raise UserError(
                 "nothing to learn: agents.trajectory is hover, phases are not learned "
                 "(agents.phase_mode / system.ris) and there is no lambda (system.access)"
             )
         with forked_torch_seed(init_seed):  # network init from the run's seed only
-            self.model = ActorCritic(
-                self.groups, self.env.state_dim, t.hidden, t.log_std_init, t.log_std_init_phase
-            )
+            self.model = new_model(cfg, self.groups, self.state_dim)
         if t.lam_init == "los":
             self._start_at_los_lambdas()
         self.model.to(self.device)
         self.flat_params = flatten_parameters(self.model)  # one tensor for Adam and clipping
         fused = {"fused": True} if self.device.type in ("cpu", "cuda") else {}
         self.optimizer = torch.optim.Adam([self.flat_params], lr=t.lr, eps=t.adam_eps, **fused)
-        self.obs_norm = {n: RunningMeanStd((g.obs_dim,), self.device) for n, g in self.groups.items()}
         # in joint mode the critic's input is the agent's observation (the paper's state), unless
         # the actor does not see the rates or lambdas (agents.actor_rates / actor_lambdas: false)
-        self.joint = self.env.task.critic_reads_actor_obs
-        self.state_norm = (
-            self.obs_norm["joint"] if self.joint else RunningMeanStd((self.env.state_dim,), self.device)
+        self.joint = self.info.joint
+        self.obs_norm, self.state_norm, self.value_norm = new_normalizers(
+            self.groups, self.state_dim, self.joint, self.device
         )
-        self.value_norm = RunningMeanStd((), self.device)
         self.gen = generator(policy_seed, self.device)
-        self.storage = RolloutStorage(
-            self.groups, t.rollout_slots, t.num_envs, self.env.state_dim, self.device
-        )
+        self.storage = RolloutStorage(self.groups, t.rollout_slots, t.num_envs, self.state_dim, self.device)
         self.loss_options, self.update_options = loss_options(t), update_options(t)
+        # the in-process rollout; with workers it only merges their observations' statistics
+        self.loop = RolloutLoop(
+            self.env,
+            self.model.actors,
+            self.obs_norm,
+            self.state_norm,
+            self.joint,
+            t.norm_obs,
+            self.gen,
+            self.loss_options.continuous_ratios == "split",
+            value_function(self.model, self.value_norm, t.norm_value),
+        )
 
         # -- counters and the current observations -------------------------------------------------
         self.episodes_done = 0
         self.updates_done = 0
         self.env_steps = 0
         self.wall_before = 0.0  # training wall time of earlier sessions (resume)
-        self.user_names = self.env.user_names
-        self._observe(*self.env.reset(seed=self.env_seed))
+        self.checkpointed = None  # episodes the last checkpoint written or loaded covers
+        self.user_names = self.info.user_names
+        self.loop.observe(*(self.workers.reset() if self.workers else self.env.reset(seed=self.env_seed)))
 
     def _start_at_los_lambdas(self) -> None:
         """``train.lam_init: los``: start every group's lambda means at the ``los`` baseline's
@@ -203,7 +227,7 @@ class Trainer:
         actors = [a for a in self.model.actors.values() if a.spec.num_bounded and not a.spec.prior_means]
         if not actors:
             return
-        clustered = list(self.env.contract.clustered_bs)
+        clustered = list(self.contract.clustered_bs)
         lam = search_lambdas(self.cfg, device=self.device)[clustered].float()  # [P], BS order
         for actor in actors:
             g = actor.spec
@@ -221,28 +245,6 @@ class Trainer:
         """The current actors as a deterministic :class:`~marl_aris.policies.Policy` (a copy)."""
         return NetworkPolicy(self.model.actors, self.obs_norm if self.cfg.train.norm_obs else None)
 
-    def _observe(self, obs: dict[str, torch.Tensor], state: torch.Tensor, update: bool = True) -> None:
-        """Standardise newly arrived observations ``[N, A, D]`` and state ``[N, S]`` (updating the
-        statistics unless ``update`` is false) into ``self.obs`` and ``self.state``."""
-        self.obs = {name: self._normalize(self.obs_norm[name], obs[name], update) for name in self.groups}
-        if self.joint:  # the same values: standardise once
-            self.state = self.obs["joint"][:, 0]
-        else:
-            self.state = self._normalize(self.state_norm, state, update)
-
-    def _normalize(self, norm: RunningMeanStd, x: torch.Tensor, update: bool) -> torch.Tensor:
-        x = x.float()
-        if not self.cfg.train.norm_obs:
-            return x
-        if update:
-            norm.update(x)
-        return norm.normalize(x)
-
-    def _value(self, state: torch.Tensor) -> torch.Tensor:
-        """V(s) in reward units from a normalised state ``[..., S]``."""
-        v = self.model.critic(state)
-        return self.value_norm.denormalize(v) if self.cfg.train.norm_value else v
-
     # ===========================================================================================
     # 1. rollout
     # ===========================================================================================
@@ -250,52 +252,23 @@ class Trainer:
     @torch.no_grad()
     def collect(self) -> tuple[int, list[dict]]:
         """T^ slots (or the rest of the episodes) in each of the N environments with the
-        stochastic policies; fills the storage and returns the number of slots and the metric
-        dicts of the episodes that ended (environment order)."""
-        st, T = self.storage, self.cfg.scenario.slots
-        slots = min(self.cfg.train.rollout_slots, T - self.env.slot)
-        finished: list[dict] = []
-        for t in range(slots):
-            actions = {}
-            priors = self.env.prior_logits()  # the groups with prior logits (agents.mask_illegal_moves)
-            prior_means = self.env.prior_means()  # ... and prior means (agents.lam_prior)
-            for name, actor in self.model.actors.items():
-                obs = self.obs[name]  # [N, A, D], normalised
-                prior, prior_mean = priors.get(name), prior_means.get(name)
-                logits, mean = actor(obs, prior, prior_mean)
-                g = st.groups[name]
-                g.obs[t] = obs
-                if prior is not None:
-                    g.prior[t] = prior
-                if prior_mean is not None:
-                    g.prior_mean[t] = prior_mean
-                move = cont = None
-                if actor.num_heads:
-                    move = sample_categorical(logits, self.gen)  # [N, A, H]
-                    g.discrete[t] = move
-                    g.logp_discrete_old[t] = categorical_log_prob(logits, move)
-                if actor.cont_dim:
-                    u, logp = sample_gaussian(mean, actor.log_std, self.gen)  # [N, A, C]
-                    g.u[t] = u
-                    g.logp_cont_old[t] = logp
-                    if self.loss_options.continuous_ratios == "split":  # the angles' own ratio
-                        a = actor.spec.num_angles
-                        g.logp_angles_old[t] = gaussian_log_prob(u[..., :a], mean[..., :a], actor.log_std[:a])
-                    cont = actor.spec.to_bounds(u)
-                actions[name] = GroupAction(move, cont)
-            st.state[t] = self.state
-            st.value[t] = self._value(self.state)
-            step = self.env.step(actions)
-            st.reward[t] = step.reward
-            for name, r in step.agent_rewards.items():  # groups with own_rewards
-                st.own_reward[name][t] = r
-            st.truncated[t] = step.truncated
-            if step.final_state is not None:  # truncation: bootstrap from the final state
-                final = self._normalize(self.state_norm, step.final_state, update=False)
-                st.final_value[t] = self._value(final)
-                finished += step.episodes
-            self._observe(step.obs, step.state)
-        st.last_value.copy_(self._value(self.state))
+        stochastic policies (:class:`~marl_aris.train.rollout.RolloutLoop`, in this process or
+        in the rollout workers); fills the storage and returns the number of slots and the
+        metric dicts of the episodes that ended (environment order)."""
+        T = self.cfg.scenario.slots
+        if self.workers is None:
+            slots = min(self.cfg.train.rollout_slots, T - self.env.slot)
+            return slots, self.loop.run(self.storage, slots)
+        slots = min(self.cfg.train.rollout_slots, T - self.workers.slot)
+        norms = {
+            "obs": {n: _cpu(s.state_dict()) for n, s in self.obs_norm.items()},
+            "state": None if self.joint else _cpu(self.state_norm.state_dict()),
+            "value": _cpu(self.value_norm.state_dict()),
+        }
+        params = self.flat_params.detach().cpu()
+        finished, arrived = self.workers.collect(self.storage, slots, params, norms)
+        for obs, state in arrived:  # all N environments of a slot at once, as in this process
+            self.loop.observe({n: o.to(self.device) for n, o in obs.items()}, state.to(self.device))
         return slots, finished
 
     # ===========================================================================================
@@ -383,7 +356,10 @@ class Trainer:
             while self.episodes_done < t.episodes:
                 tic = time.perf_counter()
                 used = min(t.num_envs, t.episodes - self.episodes_done)  # fixed within a round
-                slots, finished = self.collect()
+                try:
+                    slots, finished = self.collect()
+                except WorkerDied as exc:
+                    raise WorkerDied(f"{exc}; the run stopped: {self._resume_hint()}") from None
                 finished = finished[:used]
                 for row in finished:  # a round of episodes ended: one metrics row each
                     self.episodes_done += 1
@@ -438,8 +414,11 @@ class Trainer:
         return summary
 
     def close(self) -> None:
-        """Release the environments (:meth:`run` does it when it ends)."""
-        self.env.close()
+        """Release the environments or the rollout workers (:meth:`run` does it when it ends)."""
+        if self.env is not None:
+            self.env.close()
+        if self.workers is not None:
+            self.workers.close()
 
     def metric_columns(self) -> list[str]:
         """Columns of metrics.csv."""
@@ -492,7 +471,7 @@ class Trainer:
                 "state": self.state_norm.state_dict(),
                 "value": self.value_norm.state_dict(),
             },
-            "rng": {"policy": self.gen.get_state(), **self.env.state_dict()},
+            "rng": {"policy": self.gen.get_state(), **self._env_rng()},
             "progress": {
                 "episodes": self.episodes_done,
                 "updates": self.updates_done,
@@ -500,10 +479,18 @@ class Trainer:
             },
         }
 
+    def _env_rng(self) -> dict:
+        """The environments' streams: the VectorEnv's state dict, or ``shards``, each rollout
+        shard's (:meth:`~marl_aris.train.workers.Shard.state_dict`)."""
+        if self.workers is not None:
+            return {"shards": self.workers.state_dict()}
+        return self.env.state_dict()
+
     def save(self, path: Path, wall_s: float) -> None:
         data = self.state_dict()
         data["progress"]["wall_s"] = wall_s
         save_checkpoint(path, data)
+        self.checkpointed = self.episodes_done
 
     def load(self, path: Path) -> None:
         """Restore a checkpoint of this config (CheckpointError when it does not fit)."""
@@ -529,10 +516,22 @@ class Trainer:
             self.wall_before = float(progress["wall_s"])
             # the environments were reset right after the checkpointed round: replay that
             # reset, whose observations the statistics already hold
-            obs, state = self.env.load_state_dict(rng)
+            if self.workers is not None:
+                self.workers.load_state_dict(rng["shards"])  # they standardise at each rollout
+            else:
+                self.loop.observe(*self.env.load_state_dict(rng), update=False)
         except (KeyError, ValueError, RuntimeError, TypeError, AttributeError) as exc:
             raise CheckpointError(f"checkpoint {str(path)!r} cannot be resumed: {exc}") from None
-        self._observe(obs, state, update=False)
+        self.checkpointed = self.episodes_done
+
+    def _resume_hint(self) -> str:
+        """Where ``--resume`` continues this run from."""
+        if self.checkpointed is None:
+            return f"it has no checkpoint yet, --resume in {str(self.out_dir)!r} starts it afresh"
+        return (
+            f"--resume in {str(self.out_dir)!r} continues it from its checkpoint "
+            f"after episode {self.checkpointed}"
+        )
 
     def _prepare_run_dir(self, resume: bool) -> None:
         """Write config.yaml and the CSV headers, or cut the CSVs back to the checkpoint."""
@@ -558,6 +557,11 @@ class Trainer:
 # ===============================================================================================
 # helpers
 # ===============================================================================================
+
+
+def _cpu(state: dict) -> dict:
+    """A normaliser's state dict with its tensors on the CPU (what crosses to the workers)."""
+    return {k: v.cpu() if isinstance(v, torch.Tensor) else v for k, v in state.items()}
 
 
 def _standardize(adv: torch.Tensor) -> torch.Tensor:
