@@ -4,6 +4,8 @@ Writes ``config.yaml`` (resolved), ``metrics.csv`` (a row per episode), ``update
 PPO update), ``checkpoint.pt`` (atomic) and ``summary.json`` into ``--out``, with a progress bar;
 the same curves to TensorBoard (the default when it is installed) or W&B with ``--logger``.
 ``--resume`` continues an interrupted run from its last complete checkpoint.
+With ``train.rollout_workers: W`` (W >= 1) the environments are stepped by W Ray actors, on a
+local Ray instance or, with ``--ray-address``, on a running cluster.
 """
 
 from __future__ import annotations
@@ -64,6 +66,13 @@ def register(sub) -> None:
         help="every N training episodes, record one evaluation episode of the current "
         "policy to RUN/rollouts/episode_<k>.rrd",
     )
+    p.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDR",
+        help="Ray cluster the rollout workers join (auto, host:port, ray://host:10001; "
+        "train.rollout_workers >= 1); default: start a local Ray instance",
+    )
     add_set_argument(p)
     add_device_argument(p)
     p.set_defaults(func=run)
@@ -91,6 +100,8 @@ def run(args: argparse.Namespace) -> int:
     if not Path(args.config).is_file() or Path(args.config).suffix not in (".yaml", ".yml"):
         raise UserError(f"CONFIG {args.config!r} must be an existing .yaml file")
     cfg = load_config(args.config, overrides)
+    if args.ray_address is not None and not cfg.train.rollout_workers:
+        raise UserError("--ray-address is for train.rollout_workers >= 1 (--set train.rollout_workers=W)")
     default = RUNS_DIR / f"{Path(args.config).stem}-seed{cfg.train.seed}"
     out = str(default) if args.out is None else args.out
     if args.resume and not Path(out).exists():
@@ -107,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
             device=device,
             progress=not args.no_progress,
             callbacks=build_callbacks(args, cfg, out),
+            ray_address=args.ray_address,
         )
     except OSError as exc:
         if exc.filename is not None:

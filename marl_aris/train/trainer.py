@@ -610,6 +610,7 @@ def train(
     device: str | torch.device | None = None,
     progress: bool = True,
     callbacks: Sequence = (),
+    ray_address: str | None = None,
 ) -> dict:
     """Train MO-PPO on ``cfg`` into the run folder ``out_dir``; returns the summary.
 
@@ -623,6 +624,8 @@ def train(
             checkpoint loaded), ``on_episode(row)`` (after each metrics.csv row),
             ``on_update_row(row)`` (after each updates.csv row), ``on_update(trainer)`` (after
             each update; see :class:`Trainer`) and ``close()`` (:mod:`marl_aris.train.loggers`).
+        ray_address: the Ray cluster the rollout workers join (``train.rollout_workers`` >= 1;
+            None: the instance this process is connected to, or a local one started for the run).
 
     On the CPU, run it with one torch intra-op thread (:func:`marl_aris.device.resolve_device`,
     as every ``marl-aris`` command does): the networks are small and a second thread only adds
@@ -635,8 +638,10 @@ def train(
         UserError: ``out_dir`` holds a run and ``resume`` is false.
         RunFolderBusy: another process is running in ``out_dir``.
         CheckpointError: the checkpoint is corrupt or belongs to another config.
+        WorkerDied: a rollout worker's process is gone (the run folder resumes from its last
+            checkpoint).
     """
-    trainer = Trainer(cfg, out_dir, device, callbacks, progress)
+    trainer = Trainer(cfg, out_dir, device, callbacks, progress, ray_address)
     try:
         with hold_run_folder(out_dir):
             return trainer.run(resume)

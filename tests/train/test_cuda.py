@@ -65,6 +65,38 @@ def test_sweep_job_trains_on_cuda(tmp_path):
     assert json.loads((res.job.run_dir / "summary.json").read_text())["device"].startswith("cuda")
 
 
+@needs_cuda
+def test_rollout_workers_feed_a_learner_on_cuda(tmp_path):
+    """train.rollout_workers: the learner on the GPU, the shards' environments on the CPU (inline
+    here: the Ray actors run the same shards and exchange the same CPU tensors)."""
+    from marl_aris.config import load_config
+    from marl_aris.train.trainer import Trainer
+
+    overrides = {
+        "scenario.ris_elements": 4,
+        "scenario.slots": 20,
+        "train.rollout_slots": 10,
+        "train.num_envs": 3,
+        "train.episodes": 3,
+        "train.epochs": 2,
+        "train.rollout_workers": 2,
+        "train.device": "cuda",
+    }
+    trainer = Trainer(
+        load_config("configs/paper.yaml", overrides),
+        tmp_path / "run",
+        progress=False,
+        rollout_backend="inline",
+    )
+    shards = list(trainer.workers._shards)
+    assert len(shards) == 2
+    summary = trainer.run()
+    assert all(s.env.device.type == "cpu" for s in shards)
+    assert summary["episodes"] == 3 and summary["device"].startswith("cuda")
+    assert trainer.flat_params.device.type == "cuda" and trainer.storage.reward.device.type == "cuda"
+    assert trainer.obs_norm["joint"].mean.device.type == "cuda"
+
+
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks the error shown where there is no GPU")
 def test_device_cuda_without_gpu_is_one_line_error(tmp_path, capsys):
     code = main(
