@@ -11,6 +11,8 @@ One iteration (read :meth:`Trainer.run` top to bottom):
    and the log-probabilities of what was sampled are stored. The centralised critic evaluates V on the
    global state (in joint mode the paper's state). Episodes end by truncation after T slots; the
    environments reset themselves and V of the final state is kept for bootstrapping.
+   The loop is :class:`~marl_aris.train.rollout.RolloutLoop`; with ``train.rollout_workers: W``
+   it runs on W shards of the environments in Ray actors (:mod:`marl_aris.train.workers`).
 2. **Advantages** -- eq. 14, the n-step return to the end of the segment (or GAE), bootstrapped at
    the segment's end and at truncation (:mod:`marl_aris.algo.advantages`), then standardised.
 3. **Update** -- E = ``train.epochs`` passes over the N T^ transitions in minibatches of B; per
@@ -66,6 +68,7 @@ import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import torch
@@ -152,7 +155,7 @@ class Trainer:
         callbacks: Sequence = (),
         progress: bool = True,
         ray_address: str | None = None,
-        rollout_backend: str = "ray",
+        rollout_backend: Literal["ray", "inline"] = "ray",
     ):
         t = cfg.train
         self.cfg, self.out_dir = cfg, Path(out_dir)
