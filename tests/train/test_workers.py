@@ -1,6 +1,7 @@
 """Rollout workers (``train.rollout_workers``): W shards on Ray actors give the rows of the same
 shards stepped in this process; a dead worker stops the run with one line and a checkpoint that
-resumes to the uninterrupted rows; bad worker counts and addresses are one-line errors."""
+resumes to the uninterrupted rows (slow: ``-m slow``); bad worker counts and addresses are
+one-line errors."""
 
 from __future__ import annotations
 
@@ -138,6 +139,7 @@ class KillWorker:
             ray.kill(trainer.workers._shards[1])
 
 
+@pytest.mark.slow  # three more runs and two more pairs of worker processes: about 20-50 s
 def test_a_dead_worker_stops_the_run_and_its_checkpoint_resumes_exactly(tmp_path, ray_instance):
     cfg = tiny(**{"train.episodes": 15})
     run(cfg, tmp_path / "reference", "inline")
