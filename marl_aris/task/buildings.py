@@ -182,8 +182,9 @@ class CityView:
 def building_limits(sim: BatchedSimulator) -> tuple[float, float, float]:
     """``(reach, side, height)`` in metres: bounds of what :func:`nearest_buildings` can see in
     ``sim`` over every layout it can draw: the largest ``|x|`` or ``|y|`` of a footprint centre,
-    the largest footprint side and the tallest building (``inf`` for a drawn city: Rayleigh
-    heights are unbounded). The observation spaces are built from them."""
+    the largest footprint side and the tallest building (``inf`` for a city redrawn every
+    episode, ``resample_layout``: Rayleigh heights are unbounded; else those of the layout's
+    buildings). The observation spaces are built from them."""
     sc = sim.cfg.scenario
     b = sim.layout.buildings  # [B, 5]
     reach = float(abs(b[:, :2]).max()) if len(b) else 0.0
