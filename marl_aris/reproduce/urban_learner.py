@@ -533,7 +533,7 @@ def findings(rows: Rows, budget: UrbanBudget) -> list[Finding]:
                 out.append(Finding(claim, None, "not run"))
                 continue
             d, ci, n = paired(learner, rows.get((REFERENCE, p.key, None)))
-            holds = None if n == 0 else d + (0.0 if math.isnan(ci) else ci) >= 0.0
+            holds = None if n == 0 else d >= 0.0
             out.append(Finding(claim, holds, f"{fmt(d, ci, 1)} over {n} paired episodes"))
     return out
 

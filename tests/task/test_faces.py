@@ -57,10 +57,11 @@ def _actions(task: Task, N: int, gen: torch.Generator) -> dict[str, GroupAction]
 
 def _agent_actions(task: Task, actions: dict[str, GroupAction]) -> dict:
     """Environment 0 of group actions -> the ParallelEnv's ``{agent: action}``."""
-    c, M, out = task.contract, task.sim.M, {}
+    c, M, K, out = task.contract, task.sim.M, task.sim.K, {}
+    unused = np.zeros((M, K), np.float32)  # the env always takes K phases; phase_mode los ignores them
     if "joint" in task.groups:
         g, a = task.groups["joint"], actions["joint"]
-        phase = a.cont[0, 0, : g.num_angles].numpy().reshape(M, -1)
+        phase = a.cont[0, 0, : g.num_angles].numpy().reshape(M, -1) if g.num_angles else unused
         out["joint"] = {
             "move": a.discrete[0, 0].numpy() if M > 1 else int(a.discrete[0, 0, 0]),
             "phase": phase[0] if M == 1 else phase,
@@ -70,7 +71,7 @@ def _agent_actions(task: Task, actions: dict[str, GroupAction]) -> dict:
     for m, agent in enumerate(c.uav_agents):
         out[agent] = {
             "move": int(actions["uav"].discrete[0, m, 0]),
-            "phase": actions["uav"].cont[0, m].numpy(),
+            "phase": actions["uav"].cont[0, m].numpy() if actions["uav"].cont is not None else unused[m],
         }
     for p, agent in enumerate(c.power_agents):
         out[agent] = actions["power"].cont[0, p].numpy()
