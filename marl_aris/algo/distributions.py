@@ -66,6 +66,13 @@ def gaussian_log_prob(u: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor
     return -0.5 * z.square().sum(-1) - log_std.sum() - LOG_SQRT_2PI * u.shape[-1]
 
 
+def gaussian_log_prob_values(u: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
+    """The terms of ``log pi_c(u|s)``, one per value: u, mean ``[..., C]``, log_std ``[C]`` ->
+    ``[..., C]`` (their sum is :func:`gaussian_log_prob`)."""
+    z = (u - mean) * torch.exp(-log_std)
+    return -0.5 * z.square() - log_std - LOG_SQRT_2PI
+
+
 def gaussian_entropy(log_std: torch.Tensor) -> torch.Tensor:
     """Entropy of pi_c, ``sum_c (log sigma_c + 1/2 + log sqrt(2 pi))`` nats (a scalar)."""
     return log_std.sum() + (0.5 + LOG_SQRT_2PI) * log_std.numel()

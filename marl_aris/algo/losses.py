@@ -33,7 +33,7 @@ in eager PyTorch the cost of a step is the number of tensor operations, so the g
 respect to the networks' *outputs* is written out below and backpropagated through the MLPs by
 :meth:`~marl_aris.algo.networks.MLP.backward`, without autograd. It serves only the plain loss:
 :func:`fused_supports` is true only when every field of :class:`LossOptions` is either one it
-implements (:data:`FUSED_OPTIONS`) or has the plain value in :data:`PLAIN_OPTIONS`, so a new
+implements (:data:`FUSED_OPTIONS`) or has a value it implements in :data:`PLAIN_OPTIONS`, so a new
 option falls back to autograd by itself, and ``tests/algo/test_algo.py`` holds the fused gradient
 equal to autograd of :func:`moppo_loss` (a change of the formula there that the fused path does
 not follow fails that test). With ``n = B A``,
@@ -47,10 +47,16 @@ range) and ``m = 0`` where the clipped, constant term is::
     d log pi_c / d log sigma = ((u - mu) / sigma)^2 - 1,    d H_c / d log sigma = 1
     d (1/2 E[(V - G)^2]) / d V = (V - G) / B
 
+With ``continuous_ratios: per_value`` the continuous lines hold per value c, with r_c, m_c and
+``d(-L^CLIP)/d log pi_c = -m_c r_c A / n`` (the C surrogates are summed).
+
 Diagnostics, as CleanRL names them (``docs/rl-algorithms/ppo.md``): ``approx_kl`` is the
 low-variance estimator ``E[(r - 1) - log r]`` of KL(pi_old || pi)
 (http://joschu.net/blog/kl-approx.html) and ``clipfrac`` the fraction of samples whose ratio
-lies outside [1 - eps, 1 + eps].
+lies outside [1 - eps, 1 + eps]. With ``continuous_ratios: per_value`` the continuous
+``approx_kl`` is the sum of the values' estimates (the KL of a diagonal Gaussian is the sum of its
+values' KLs, so it stays comparable with the joint one's) and ``clipfrac`` the fraction of
+(sample, value) ratios outside the range.
 """
 
 from __future__ import annotations
@@ -64,6 +70,7 @@ from marl_aris.algo.distributions import (
     categorical_log_prob_entropy,
     gaussian_entropy,
     gaussian_log_prob,
+    gaussian_log_prob_values,
 )
 from marl_aris.algo.networks import ActorCritic
 from marl_aris.algo.storage import Batch
@@ -96,21 +103,26 @@ class LossOptions:
     continuous_ratios: str
     """``joint``: one ratio over all C continuous values of a group (eq. 15); ``split``: the
     angles and the bounded values of a group each have their own ratio and clipped surrogate
-    (summed), so that a few bounded values are not drowned by many angles in one ratio"""
+    (summed), so that a few bounded values are not drowned by many angles in one ratio;
+    ``per_value``: every value has its own ratio ``r_c = pi_c(u_c|s) / pi_c_old(u_c|s)`` (the
+    Gaussian is diagonal, so the joint ratio is their product) and clipped surrogate, summed
+    over the C values, so that the clip bounds each value's step (one ratio over C values
+    leaves the clip range after a step of about eps / sqrt(C) standard deviations per value,
+    and then passes no gradient and limits nothing); at ``r_c = 1`` its gradient is the
+    joint one's"""
 
 
 FUSED_OPTIONS = frozenset({"clip_coef", "vf_coef", "ent_coef"})
 """the :class:`LossOptions` fields :func:`moppo_backward` implements at any value"""
-PLAIN_OPTIONS: dict[str, object] = {"continuous_ratios": "joint"}
-"""field -> the one value of it that :func:`moppo_backward` implements (the plain loss); a field
-in neither this nor :data:`FUSED_OPTIONS` (a new option) means autograd"""
+PLAIN_OPTIONS: dict[str, frozenset] = {"continuous_ratios": frozenset({"joint", "per_value"})}
+"""field -> the values of it that :func:`moppo_backward` implements; a field in neither this nor
+:data:`FUSED_OPTIONS` (a new option) means autograd"""
 
 
 def fused_supports(opts: LossOptions) -> bool:
     """Whether :func:`moppo_backward` computes the gradient of :func:`moppo_loss` with ``opts``."""
     return all(
-        f.name in FUSED_OPTIONS
-        or (f.name in PLAIN_OPTIONS and getattr(opts, f.name) == PLAIN_OPTIONS[f.name])
+        f.name in FUSED_OPTIONS or getattr(opts, f.name) in PLAIN_OPTIONS.get(f.name, ())
         for f in fields(opts)
     )
 
@@ -159,22 +171,27 @@ def moppo_loss(
         policies = []
         if actor.num_heads:
             logp, ent = categorical_log_prob_entropy(logits, g.discrete)
-            policies.append(("discrete", logp, g.logp_discrete_old, ent.mean(), adv_d))
+            policies.append(("discrete", logp, g.logp_discrete_old, ent.mean(), adv_d, 1))
         if actor.cont_dim:
             ent = gaussian_entropy(actor.log_std)
             a, C = actor.spec.num_angles, actor.cont_dim
             adv_c = adv if g.adv is None else g.adv  # [B, 1] team, or [B, A] the agents' own
-            if opts.continuous_ratios == "split" and 0 < a < C:
-                assert g.logp_angles_old is not None, "split ratios need logp_angles_old"
-                old_bounded = g.logp_cont_old - g.logp_angles_old
-                for sl, logp_old in ((slice(0, a), g.logp_angles_old), (slice(a, C), old_bounded)):
+            if opts.continuous_ratios == "per_value":
+                assert g.logp_values_old is not None, "per-value ratios need logp_values_old"
+                logp = gaussian_log_prob_values(g.u, mean, actor.log_std)  # [B, A, C]
+                policies.append(("continuous", logp, g.logp_values_old, ent, adv_c.unsqueeze(-1), C))
+            elif opts.continuous_ratios == "split" and 0 < a < C:
+                assert g.logp_values_old is not None, "split ratios need logp_values_old"
+                for sl in (slice(0, a), slice(a, C)):
                     logp = gaussian_log_prob(g.u[..., sl], mean[..., sl], actor.log_std[sl])
-                    policies.append(("continuous", logp, logp_old, ent / 2, adv_c))
+                    logp_old = g.logp_values_old[..., sl].sum(-1)
+                    policies.append(("continuous", logp, logp_old, ent / 2, adv_c, 1))
             else:
                 logp = gaussian_log_prob(g.u, mean, actor.log_std)
-                policies.append(("continuous", logp, g.logp_cont_old, ent, adv_c))
-        for kind, logp, logp_old, ent, a_t in policies:
+                policies.append(("continuous", logp, g.logp_cont_old, ent, adv_c, 1))
+        for kind, logp, logp_old, ent, a_t, n in policies:
             pg, kl, cf = clipped_surrogate(logp, logp_old, a_t, opts.clip_coef)
+            pg, kl = n * pg, n * kl  # per_value: summed over the C ratios, clipfrac their mean
             for key, value in (("pg_loss", pg), ("approx_kl", kl), ("clipfrac", cf), ("entropy", ent)):
                 parts[f"{key}_{kind}"].append(value)
     parts["value_loss"].append(0.5 * (model.critic(mb.state) - mb.ret).square().mean())
@@ -248,9 +265,13 @@ def moppo_backward(model: ActorCritic, mb: Batch, opts: LossOptions) -> None:
             mean = out[..., k:] if g.prior_mean is None else out[..., k:] + g.prior_mean
             z = (g.u - mean).mul_(inv_std)  # [B, A, C]
             z2 = z.square()
-            logp = z2.sum(-1).mul_(-0.5).sub_(log_std.sum() + LOG_SQRT_2PI * C)
             adv_c = adv if g.adv is None else g.adv  # [B, 1] team, or [B, A] the agents' own
-            gc = _surrogate_grad(logp, g.logp_cont_old, adv_c, clip_coef).unsqueeze_(-1)
+            if opts.continuous_ratios == "per_value":  # a ratio per value, summed over the C
+                logp = z2.mul(-0.5).sub_(log_std + LOG_SQRT_2PI)  # [B, A, C]
+                gc = _surrogate_grad(logp, g.logp_values_old, adv_c.unsqueeze(-1), clip_coef).mul_(C)
+            else:
+                logp = z2.sum(-1).mul_(-0.5).sub_(log_std.sum() + LOG_SQRT_2PI * C)
+                gc = _surrogate_grad(logp, g.logp_cont_old, adv_c, clip_coef).unsqueeze_(-1)
             torch.mul(z.mul_(inv_std), gc, out=grad_out[..., k:])
             torch.sub(z2.sub_(1.0).mul_(gc).sum((0, 1)), ent_coef, out=log_std.grad)
         net.backward(acts, grad_out.view(B * A, -1))

@@ -13,8 +13,9 @@ field                    shape per sample   meaning
 ``u``                    ``[A, C]``         sampled Gaussian pre-actions (before the map to bounds)
 ``logp_discrete_old``    ``[A]``            log pi_d_old of the sampled choices
 ``logp_cont_old``        ``[A]``            log pi_c_old of u
-``logp_angles_old``      ``[A]``            the part of it of the angles (the first ``num_angles``
-                                            values of u; the bounded values have the rest)
+``logp_values_old``      ``[A, C]``         its terms, one per value of u (they sum to
+                                            ``logp_cont_old``; filled where the continuous
+                                            policy has more than one ratio)
 ``prior``                ``[A, H, n]``      the environment's prior logits of the discrete
                                             decisions (groups with ``prior_logits``; else None)
 ``prior_mean``           ``[A, C]``         its prior means of the pre-actions (groups with
@@ -62,7 +63,7 @@ class GroupBatch:
     logp_discrete_old: torch.Tensor
     logp_cont_old: torch.Tensor
     onehot: torch.Tensor | None = None
-    logp_angles_old: torch.Tensor | None = None
+    logp_values_old: torch.Tensor | None = None
     prior: torch.Tensor | None = None
     prior_mean: torch.Tensor | None = None
     adv: torch.Tensor | None = None
@@ -137,7 +138,7 @@ class RolloutStorage:
                 u=torch.zeros(T, N, g.num_agents, g.cont_dim, **f),
                 logp_discrete_old=torch.zeros(T, N, g.num_agents, **f),
                 logp_cont_old=torch.zeros(T, N, g.num_agents, **f),
-                logp_angles_old=torch.zeros(T, N, g.num_agents, **f),
+                logp_values_old=torch.zeros(T, N, g.num_agents, g.cont_dim, **f),
                 prior=(
                     torch.zeros(T, N, g.num_agents, g.num_heads, g.num_choices, **f)
                     if g.prior_logits and g.num_heads

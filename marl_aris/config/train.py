@@ -56,12 +56,14 @@ class TrainConfig:
     the continuous policy's (null): e.g. 0.95 for the moves, whose effect lasts, beside
     ``advantage: gae, gae_lambda: 0`` for the phases and lambdas, whose effect is one slot's.
     The critic's target stays that of ``advantage`` / ``gae_lambda``"""
-    continuous_ratios: Literal["joint", "split"] = "joint"
+    continuous_ratios: Literal["joint", "split", "per_value"] = "joint"
     """importance ratios of the continuous policy: ``joint``, one over all its values (the
-    paper's eq. 15), or ``split``, one for the phase values and one for the lambdas of a group,
+    paper's eq. 15); ``split``, one for the phase values and one for the lambdas of a group,
     each with its own clipped surrogate (joint mode: 2 lambdas no longer share one ratio with
-    M K phases; per-entity groups hold only one kind, so nothing changes there). Not in the
-    fused gradient: ``split`` uses autograd"""
+    M K phases; per-entity groups hold only one kind, so nothing changes there); or
+    ``per_value``, one ratio and clipped surrogate per value (each phase and each lambda), so
+    that the clip bounds the step of every value (:class:`marl_aris.algo.losses.LossOptions`).
+    Not in the fused gradient: ``split`` and ``per_value`` use autograd"""
     vf_coef: float = 0.5
     """c_v, weight of the value loss in the single Adam objective (CleanRL)"""
     ent_coef: float = 0.0

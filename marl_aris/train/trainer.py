@@ -74,7 +74,7 @@ from tqdm import tqdm
 from marl_aris.algo.advantages import advantages, own_advantages
 from marl_aris.algo.distributions import (
     categorical_log_prob,
-    gaussian_log_prob,
+    gaussian_log_prob_values,
     sample_categorical,
     sample_gaussian,
 )
@@ -278,9 +278,8 @@ class Trainer:
                     u, logp = sample_gaussian(mean, actor.log_std, self.gen)  # [N, A, C]
                     g.u[t] = u
                     g.logp_cont_old[t] = logp
-                    if self.loss_options.continuous_ratios == "split":  # the angles' own ratio
-                        a = actor.spec.num_angles
-                        g.logp_angles_old[t] = gaussian_log_prob(u[..., :a], mean[..., :a], actor.log_std[:a])
+                    if self.loss_options.continuous_ratios != "joint":  # a ratio per part or value
+                        g.logp_values_old[t] = gaussian_log_prob_values(u, mean, actor.log_std)
                     cont = actor.spec.to_bounds(u)
                 actions[name] = GroupAction(move, cont)
             st.state[t] = self.state

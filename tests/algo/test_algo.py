@@ -17,6 +17,7 @@ from marl_aris.algo.distributions import (
     categorical_log_prob_entropy,
     gaussian_entropy,
     gaussian_log_prob,
+    gaussian_log_prob_values,
     sample_categorical,
     sample_gaussian,
 )
@@ -116,10 +117,18 @@ def _tiny_batch(groups, B=9, seed=0):
         move = torch.randint(0, 5, (B, A, spec.num_heads), generator=g)
         u = mean + torch.randn(B, A, spec.cont_dim, generator=g)
         lp_d = categorical_log_prob(logits, move) + 0.2 * torch.randn(B, A, generator=g)
-        lp_c = gaussian_log_prob(u, mean, model.actors[name].log_std.detach())
-        lp_c = lp_c + 0.2 * torch.randn(B, A, generator=g)
+        lp_v = gaussian_log_prob_values(u, mean, model.actors[name].log_std.detach())
+        lp_v = lp_v + 0.2 * torch.randn(B, A, spec.cont_dim, generator=g)  # some ratios clipped
         per_group[name] = GroupBatch(
-            obs, move, u, lp_d, lp_c, F.one_hot(move, 5).float(), prior=prior, prior_mean=prior_mean
+            obs,
+            move,
+            u,
+            lp_d,
+            lp_v.sum(-1),
+            F.one_hot(move, 5).float(),
+            logp_values_old=lp_v,
+            prior=prior,
+            prior_mean=prior_mean,
         )
     mb = Batch(
         torch.randn(B, 5, generator=g), torch.randn(B, generator=g), torch.randn(B, generator=g), per_group
@@ -180,12 +189,13 @@ def test_discrete_and_continuous_objectives_are_separate_not_one_joint_ratio():
 
 @pytest.mark.parametrize("groups", [JOINT, PER_ENTITY, PRIOR], ids=["joint", "per_entity", "prior"])
 @pytest.mark.parametrize("ent_coef", [0.0, 0.05])
-def test_closed_form_gradient_equals_autograd_of_the_loss(groups, ent_coef):
+@pytest.mark.parametrize("ratios", ["joint", "per_value"])
+def test_closed_form_gradient_equals_autograd_of_the_loss(groups, ent_coef, ratios):
     model, mb = _tiny_batch(groups)
     model.double()
     mb = mb.map(lambda v: v.double() if v.is_floating_point() else v)
     flat = flatten_parameters(model)
-    opts = loss_options(vf_coef=0.5, ent_coef=ent_coef)
+    opts = loss_options(vf_coef=0.5, ent_coef=ent_coef, continuous_ratios=ratios)
     assert fused_supports(opts)
     moppo_backward(model, mb, opts)
     manual = flat.grad.clone()
@@ -341,14 +351,15 @@ def test_split_continuous_ratios_clip_angles_and_bounded_values_apart():
     log_std = model.actors["g"].log_std.detach()
     lp_a = gaussian_log_prob(u[..., :4], mean[..., :4], log_std[:4])
     lp_b = gaussian_log_prob(u[..., 4:], mean[..., 4:], log_std[4:])
-    # the old policy: the angles' log-prob higher by 0.5, the bounded value's lower by 0.5
+    # the old policy: the angles' log-prob higher by 0.5 (0.125 each), the bounded value's lower by 0.5
+    shift = torch.tensor([0.125, 0.125, 0.125, 0.125, -0.5])
     group = GroupBatch(
         obs,
         torch.zeros(B, 1, 0, dtype=torch.long),
         u,
         torch.zeros(B, 1),
         lp_a + 0.5 + lp_b - 0.5,
-        logp_angles_old=lp_a + 0.5,
+        logp_values_old=gaussian_log_prob_values(u, mean, log_std) + shift,
     )
     batch = Batch(torch.randn(B, 3, generator=gen), torch.ones(B), torch.zeros(B), {"g": group})
     joint = moppo_loss(model, batch, loss_options())[1]
@@ -358,6 +369,49 @@ def test_split_continuous_ratios_clip_angles_and_bounded_values_apart():
     adv = torch.ones(B, 1)
     want = clipped_surrogate(lp_a, lp_a + 0.5, adv, 0.1)[0] + clipped_surrogate(lp_b, lp_b - 0.5, adv, 0.1)[0]
     torch.testing.assert_close(split["pg_loss_continuous"], want)
+
+
+def test_per_value_ratios_clip_each_value_on_its_own():
+    """continuous_ratios: per_value -- every continuous value has its own ratio and clipped
+    surrogate (summed over the values): per-value ratios e^0.2 and e^-0.2 are all clipped while
+    their product, the joint ratio 1, is not; the summed approx_kl is the sum of the values';
+    at ratio 1 the per-value loss has the joint loss's gradient (its value is C times -A)."""
+    spec = GroupSpec("g", ("a0",), 3, 0, 5, 4, 1, 0.5, 1.0)
+    model = ActorCritic({"g": spec}, 3, 8, 0.0)
+    gen = torch.Generator().manual_seed(0)
+    B = 16
+    obs = torch.randn(B, 1, 3, generator=gen)
+    with torch.no_grad():
+        mean = model.actors["g"](obs)[1]
+    u = mean + torch.randn(B, 1, 5, generator=gen)
+    log_std = model.actors["g"].log_std.detach()
+    lp = gaussian_log_prob_values(u, mean, log_std)  # [B, 1, 5]
+    torch.testing.assert_close(lp.sum(-1), gaussian_log_prob(u, mean, log_std))
+    shift = torch.tensor([0.2, -0.2, 0.2, -0.2, 0.0])  # the values' old log-densities; sum 0
+    none = torch.zeros(B, 1, 0, dtype=torch.long)
+    group = GroupBatch(obs, none, u, torch.zeros(B, 1), lp.sum(-1), logp_values_old=lp + shift)
+    batch = Batch(torch.randn(B, 3, generator=gen), torch.ones(B), torch.zeros(B), {"g": group})
+    with torch.no_grad():
+        joint = moppo_loss(model, batch, loss_options())[1]
+        per_value = moppo_loss(model, batch, loss_options(continuous_ratios="per_value"))[1]
+    assert float(joint["clipfrac_continuous"]) == 0.0
+    assert float(per_value["clipfrac_continuous"]) == pytest.approx(0.8)  # 4 of the 5 values
+    kl = 2 * ((math.exp(-0.2) - 1 + 0.2) + (math.exp(0.2) - 1 - 0.2))
+    assert float(per_value["approx_kl_continuous"]) == pytest.approx(kl, rel=1e-5)
+    # clip(e^-0.2) A = 0.9 (A = 1, ratio below 1 - eps: the unclipped e^-0.2 is the min) ...
+    want = -(2 * math.exp(-0.2) + 2 * (1 + 0.1) + 1.0)
+    assert float(per_value["pg_loss_continuous"]) == pytest.approx(want, rel=1e-5)
+    # at ratio 1 the sum of the per-value surrogates has the joint one's gradient
+    at_one = replace(batch, groups={"g": replace(group, logp_values_old=lp)})
+    grads = []
+    for ratios in ("joint", "per_value"):
+        model.zero_grad()
+        loss, terms = moppo_loss(model, at_one, loss_options(continuous_ratios=ratios))
+        loss.backward()
+        grads.append(torch.cat([p.grad.flatten() for p in model.actors["g"].parameters()]))
+        want = -1.0 if ratios == "joint" else -5.0  # -A, and -A summed over the 5 values
+        assert float(terms["pg_loss_continuous"].detach()) == pytest.approx(want, rel=1e-6)
+    torch.testing.assert_close(grads[0], grads[1])
 
 
 def test_fold_map_reaches_the_bounds_with_full_slope_and_stays_inside():

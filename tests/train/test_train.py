@@ -500,3 +500,23 @@ def test_per_head_advantages_and_kl_early_stopping_train_and_are_off_by_default(
     assert runs["kl"][0]["approx_kl_continuous"] != runs["plain"][0]["approx_kl_continuous"]
     defaults = TrainConfig()
     assert defaults.gae_lambda_moves is None and defaults.target_kl is None and defaults.lam_init == "none"
+
+
+def test_per_value_ratios_train_in_both_gradient_paths(tmp_path):
+    """train.continuous_ratios: per_value -- the trainer stores each value's old log-density,
+    the clip then bounds every value's step (a lower clip fraction than one ratio over the
+    phases and lambdas), and the fused gradient trains the same networks as autograd."""
+    rows = {}
+    for name, extra in (
+        ("joint", {}),
+        ("per_value", {"train.continuous_ratios": "per_value"}),
+        ("per_value_fused", {"train.continuous_ratios": "per_value", "train.gradient": "fused"}),
+    ):
+        cfg = tiny(**{"train.advantage": "gae", "train.gae_lambda": 0.0, "train.episodes": 4, **extra})
+        train(cfg, tmp_path / name, device="cpu", progress=False)
+        rows[name] = read_csv(tmp_path / name / "updates.csv")
+    for a, b in zip(rows["per_value"], rows["per_value_fused"]):
+        for key in ("pg_loss_continuous", "approx_kl_continuous", "value_loss", "log_std_mean"):
+            assert float(a[key]) == pytest.approx(float(b[key]), rel=1e-3, abs=1e-6), key
+    clip = {n: float(r[-1]["clipfrac_continuous"]) for n, r in rows.items()}
+    assert clip["per_value"] < clip["joint"], clip
