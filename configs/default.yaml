@@ -12,3 +12,4 @@ train:
   gae_lambda: 0.0            # a slot's phases and lambdas change only that slot's reward
   log_std_init_phase: -2.3   # phases explore 0.1 rad around LOS co-phasing (paper: 1 rad, log_std_init)
   lam_init: los              # lambda means start at the los baseline's searched constants (paper: 0.75)
+  target_kl: 0.02            # KL early stopping: the update ends after the epoch whose KL exceeds 0.02 nats (paper: all 20)

@@ -19,3 +19,4 @@ agents:
 train:
   gae_lambda_moves: 0.95     # learner at scale: the moves' own GAE(0.95) advantage (a move's effect lasts)
   log_std_init: -1.0         # learner at scale: the lambdas' initial log sigma (the phases keep -2.3)
+  target_kl: null            # learner at scale: all 20 epochs per update, as measured (KL early stopping not measured here yet)

@@ -30,6 +30,12 @@ LEARNER: dict[str, object] = {
     # 0.65 under 1 rad of phase noise), so lambdas learned under incoherent phases are wrong
     # for the deterministic policy
     "train.log_std_init_phase": -2.3,
+    # KL early stopping: one ratio over 120 phases of sigma 0.1 and 2 lambdas leaves the clip
+    # range after one Adam step (clip fraction 0.97), so the clip limited nothing and, over 20
+    # epochs an update, the lambdas drifted from los's constants (seed 72 ended 21 below los,
+    # 19 of it the lambdas'); the update now ends after the epoch whose KL exceeds 0.02 nats
+    # (docs/learner.md, "No drift below los")
+    "train.target_kl": 0.02,
 }
 """config key -> value of the marl_aris learner, on top of the paper's MO-PPO"""
 
@@ -54,6 +60,9 @@ SCALE_LEARNER: dict[str, object] = {
     # the moves that would be cancelled are masked (a deterministic policy otherwise can keep
     # pushing against the area's edge: K_viol per slot)
     "agents.mask_illegal_moves": True,
+    # the learner at scale was measured with all E epochs per update; KL early stopping
+    # (LEARNER) is not measured there yet
+    "train.target_kl": None,
 }
 """config key -> value of the marl_aris learner at scale (the multi-UAV configs
 ``configs/hex8_uav3.yaml``, ``configs/hex16_uav4.yaml``, ``configs/line4_uav2.yaml`` and

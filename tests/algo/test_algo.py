@@ -500,6 +500,30 @@ def test_target_kl_stops_the_epochs_once_the_policy_has_moved_that_far():
     assert not torch.equal(full, one)
 
 
+@pytest.mark.parametrize(
+    "target_kl,epochs_run", [(None, 5), (1e-12, 1), (1e9, 5)], ids=["none", "tiny", "huge"]
+)
+def test_target_kl_counts_the_adam_steps_an_update_takes(target_kl, epochs_run):
+    """E = 5 epochs of 16 samples in minibatches of 8 (2 Adam steps an epoch): no target_kl, or
+    one never reached, runs all 10 steps; a tiny one stops after the first epoch's 2 (the
+    default learner's 0.02 nats is exceeded after its first epoch: docs/learner.md)."""
+    from marl_aris.algo.update import ppo_update
+
+    class Counting(torch.optim.Adam):
+        steps = 0
+
+        def step(self, closure=None):
+            Counting.steps += 1
+            return super().step(closure)
+
+    torch.manual_seed(0)
+    model, mb = _tiny_batch(JOINT, B=16)
+    flat = flatten_parameters(model)
+    opts = update_options(epochs=5, minibatch_size=8, target_kl=target_kl)
+    ppo_update(model, Counting([flat], lr=1e-2), flat, mb, loss_options(), opts, torch.Generator())
+    assert Counting.steps == 2 * epochs_run
+
+
 def test_the_algorithms_options_have_no_defaults_of_their_own():
     """Defaults live once: every field of the loss's and the update's options is the ``train.*``
     key of its name, taken from :class:`TrainConfig` (no second table of defaults in ``algo/``);
