@@ -11,3 +11,5 @@ scenario:
   city: urban                # urban: ITU-R P.1410 (0.3, 500, 15) buildings, none on a user or BS
 channel:
   blockage: true             # urban: buildings block the BS -> ARIS and ARIS -> user hops
+train:
+  target_kl: null            # urban: all 20 epochs per update (default.yaml's KL early stopping leaves the moves untrained: docs/learner.md)

@@ -266,18 +266,21 @@ def test_a_city_too_large_is_a_config_error():
 
 
 @pytest.mark.parametrize(
-    "urban, base",
+    "urban, base, learner",
     [
-        ("configs/urban.yaml", "configs/default.yaml"),
-        ("configs/urban_hex8_uav3.yaml", "configs/hex8_uav3.yaml"),
+        # the paper-size urban learner runs all epochs (default.yaml's KL early stopping leaves
+        # the moves untrained, and in a city the path is what it has to learn: docs/learner.md)
+        ("configs/urban.yaml", "configs/default.yaml", {"train.target_kl": None}),
+        ("configs/urban_hex8_uav3.yaml", "configs/hex8_uav3.yaml", {}),
     ],
 )
-def test_urban_configs_are_their_base_in_an_urban_city(urban, base):
+def test_urban_configs_are_their_base_in_an_urban_city(urban, base, learner):
     from marl_aris.config.loader import config_to_dict
 
     got, want = config_to_dict(load_config(urban)), config_to_dict(load_config(base))
     diff = {f"{s}.{k}": v for s in got for k, v in got[s].items() if want[s][k] != v}
-    assert diff == {"scenario.city": "urban", "scenario.resample_layout": True, "channel.blockage": True}
+    city = {"scenario.city": "urban", "scenario.resample_layout": True, "channel.blockage": True}
+    assert diff == {**city, **learner}
 
 
 def test_buildings_far_beyond_any_cell_are_refused():
