@@ -279,7 +279,13 @@ def test_urban_configs_are_their_base_in_an_urban_city(urban, base, learner):
 
     got, want = config_to_dict(load_config(urban)), config_to_dict(load_config(base))
     diff = {f"{s}.{k}": v for s in got for k, v in got[s].items() if want[s][k] != v}
-    city = {"scenario.city": "urban", "scenario.resample_layout": True, "channel.blockage": True}
+    city = {
+        "scenario.city": "urban",
+        "scenario.resample_layout": True,
+        "channel.blockage": True,
+        "agents.obs_buildings": 8,
+        "agents.state_city_grid": 16,
+    }
     assert diff == {**city, **learner}
 
 
