@@ -14,3 +14,5 @@ channel:
 agents:
   obs_buildings: 8           # urban: each UAV sees its 8 nearest buildings (in the 44.7 m grid: every footprint within ~50 m)
   state_city_grid: 16        # urban: the critic's state holds the city as 16 x 16 cells of mean building height
+train:
+  target_kl: null            # urban: all 20 epochs per update (default.yaml's KL early stopping leaves the moves untrained: docs/learner.md)

@@ -16,7 +16,7 @@ import torch
 
 from marl_aris.algo.distributions import (
     categorical_log_prob,
-    gaussian_log_prob,
+    gaussian_log_prob_values,
     sample_categorical,
     sample_gaussian,
 )
@@ -43,8 +43,8 @@ class RolloutLoop:
         joint: the critic's state is the joint agent's observation (standardised once).
         norm_obs: standardise (``train.norm_obs``); else the inputs are the raw values.
         gen: the torch generator the actions are sampled from.
-        split_angles: also store the angles' own log-probabilities
-            (``train.continuous_ratios: split``).
+        value_logps: also store each continuous value's own log-density (``logp_values_old``:
+            ``train.continuous_ratios`` ``split`` or ``per_value``, more than one ratio).
         value: V in reward units of a standardised state ``[..., S]`` (the critic and the value
             normaliser).
 
@@ -62,12 +62,12 @@ class RolloutLoop:
         joint: bool,
         norm_obs: bool,
         gen: torch.Generator,
-        split_angles: bool,
+        value_logps: bool,
         value: Callable[[torch.Tensor], torch.Tensor],
     ):
         self.env, self.actors = env, actors
         self.obs_norm, self.state_norm, self.joint, self.norm_obs = obs_norm, state_norm, joint, norm_obs
-        self.gen, self.split_angles, self.value = gen, split_angles, value
+        self.gen, self.value_logps, self.value = gen, value_logps, value
         self.obs: dict[str, torch.Tensor] = {}
         self.state = torch.empty(0)
         self.raw: Observations = ({}, torch.empty(0))
@@ -122,9 +122,8 @@ class RolloutLoop:
                     u, logp = sample_gaussian(mean, actor.log_std, self.gen)  # [N, A, C]
                     g.u[t] = u
                     g.logp_cont_old[t] = logp
-                    if self.split_angles:  # the angles' own ratio
-                        a = actor.spec.num_angles
-                        g.logp_angles_old[t] = gaussian_log_prob(u[..., :a], mean[..., :a], actor.log_std[:a])
+                    if self.value_logps:  # a ratio per part or per value
+                        g.logp_values_old[t] = gaussian_log_prob_values(u, mean, actor.log_std)
                     cont = actor.spec.to_bounds(u)
                 actions[name] = GroupAction(move, cont)
             st.state[t] = self.state

@@ -209,7 +209,7 @@ class Trainer:
             self.joint,
             t.norm_obs,
             self.gen,
-            self.loss_options.continuous_ratios == "split",
+            self.loss_options.continuous_ratios != "joint",
             value_function(self.model, self.value_norm, t.norm_value),
         )
 
