@@ -68,27 +68,104 @@ def reflected_channel(
     return torch.bmm(_bs_operand(g_br, scale_br, s), _user_operand(g_ru, scale_ru).mT)
 
 
+class NearPairs(NamedTuple):
+    """The (BS, user) pairs whose reflected channel a cut-off interference radius keeps, in
+    groups of nearby users that share one list of BSs (so that each group is one small matrix
+    product, and the work grows with the number of users, not with I times it).
+
+    Attributes:
+        users: ``[P, G]`` long, the users of each of P groups (indices among U), padded with 0.
+        user_valid: ``[P, G]`` bool, True for real users.
+        bss: ``[P, Q]`` long, the BSs of each group: every BS within the radius of one of its
+            users (in one environment or another), padded with other BSs, distinct per group.
+    """
+
+    users: torch.Tensor
+    user_valid: torch.Tensor
+    bss: torch.Tensor
+
+
+def near_pairs(keep: torch.Tensor, users: torch.Tensor, group: int) -> NearPairs:
+    """The :class:`NearPairs` of the links ``keep`` ``[N, I, U]`` bool, for the users ``users``
+    ``[V]`` long taken ``group`` at a time in the given order (e.g. along a space-filling curve,
+    so that a group's users are near one another)."""
+    V = users.shape[0]
+    P = max(-(-V // group), 1)
+    padded = torch.zeros(P * group, dtype=torch.long, device=keep.device)
+    valid = torch.zeros(P * group, dtype=torch.bool, device=keep.device)
+    padded[:V], valid[:V] = users, True
+    padded, valid = padded.view(P, group), valid.view(P, group)
+    hit = keep.any(0)[:, padded] & valid  # [I, P, G]: BS i near a user of group p somewhere
+    hit = hit.any(-1).T  # [P, I]
+    Q = max(int(hit.sum(1).max()), 1)
+    # the near BSs first, in index order (a stable sort of the flags): distinct per group
+    bss = torch.sort((~hit).to(torch.uint8), dim=1, stable=True).indices[:, :Q]
+    return NearPairs(padded, valid, bss.contiguous())
+
+
 def reflected_rate_blocks(
     g_br: torch.Tensor,
     scale_br: torch.Tensor,
     g_ru: torch.Tensor,
     scale_ru: torch.Tensor,
     s: torch.Tensor,
+    near: NearPairs | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """The blocks of :func:`reflected_channel` the rates read when the centre users'
     interference comes over the direct links only: every BS to its own centre user (user
     u = i) and every BS to every edge user (u >= I), in O((I + F) M K) per environment instead
-    of O(I U M K). Arguments as :func:`reflected_channel` (users: the I centre users first).
+    of O(I U M K); with ``near`` (edge users only) the listed pairs of the edge block alone,
+    O((I + F Q) M K). Arguments as :func:`reflected_channel` (users: the I centre users first).
 
     Returns:
         ``[N, I]`` complex, the reflected channel of BS i to centre user c_i, and ``[N, I, F]``
-        complex, of BS i to edge user f (F = U - I).
+        complex, of BS i to edge user f (F = U - I), or with ``near`` ``[N, P, Q, G]``, of BS
+        ``near.bss[p, q]`` to user ``near.users[p, g]`` (:func:`reflected_near`).
     """
     I = g_br.shape[1]
     A = _bs_operand(g_br, scale_br, s)  # [N, I, M K]
     B = _user_operand(g_ru, scale_ru)  # [N, U, M K]
     own = (A * B.narrow(1, 0, I)).sum(-1)
+    if near is not None:
+        return own, _listed_pairs(A, B, near)
     return own, torch.bmm(A, B.narrow(1, I, B.shape[1] - I).mT)
+
+
+def reflected_near(
+    g_br: torch.Tensor,
+    scale_br: torch.Tensor,
+    g_ru: torch.Tensor,
+    scale_ru: torch.Tensor,
+    s: torch.Tensor,
+    near: NearPairs,
+) -> torch.Tensor:
+    """The entries of :func:`reflected_channel` of the :class:`NearPairs` ``near`` only:
+    ``[N, P, Q, G]`` complex, ``sum_m h_mu^T Theta_m h_im`` at ``i = near.bss[p, q]``,
+    ``u = near.users[p, g]`` (0 at padded users), in O(P Q G M K) per environment instead of
+    O(I U M K): one ``[Q, M K] x [M K, G]`` product per group. Arguments as
+    :func:`reflected_channel`."""
+    return _listed_pairs(_bs_operand(g_br, scale_br, s), _user_operand(g_ru, scale_ru), near)
+
+
+def add_near(H: torch.Tensor, values: torch.Tensor, near: NearPairs) -> None:
+    """``H[n, bss[p, q], users[p, g]] += values[n, p, q, g]`` in place, for ``H`` ``[N, I, U]``
+    contiguous (the padded users' values are 0)."""
+    N, I, U = H.shape
+    lin = (near.bss.unsqueeze(-1) * U + near.users.unsqueeze(1)).flatten()  # [P Q G]
+    H.view(N, I * U).index_add_(1, lin, values.reshape(N, -1))
+
+
+def _listed_pairs(A: torch.Tensor, B: torch.Tensor, near: NearPairs) -> torch.Tensor:
+    """``[N, P, Q, G]``: ``A[n, bss[p, q]] . B[n, users[p, g]]`` over (m, k), from the operands
+    ``A [N, I, M K]`` and ``B [N, U, M K]``: each group's BS rows and user rows gathered (row
+    copies), then one batched matrix product."""
+    N, I, MK = A.shape
+    P, Q = near.bss.shape
+    G = near.users.shape[1]
+    A_near = A.index_select(1, near.bss.flatten()).view(N * P, Q, MK)
+    B_near = B.index_select(1, near.users.flatten()).view(N * P, G, MK)
+    out = torch.bmm(A_near, B_near.mT).view(N, P, Q, G)
+    return out.masked_fill_(~near.user_valid.unsqueeze(1), 0.0)
 
 
 def _bs_operand(g_br: torch.Tensor, scale_br: torch.Tensor, s: torch.Tensor) -> torch.Tensor:

@@ -64,12 +64,16 @@ from marl_aris.physics.rates import cluster_weights, noma_rates, oma_rates
 from marl_aris.physics.reward import reward as eq12_reward
 from marl_aris.physics.reward import user_shares
 from marl_aris.physics.ris import (
+    NearPairs,
+    add_near,
     cophase,
     cophase_cascaded,
     edge_cascaded,
     los_cophase,
+    near_pairs,
     quantize_phase,
     reflected_channel,
+    reflected_near,
     reflected_rate_blocks,
     reflection,
     wrap_phase,
@@ -131,15 +135,36 @@ about a core's L2 cache; at hex-16/4 the sum costs ~2x more per environment at N
 than at N = 16-64 (measured on the 2-core development machine)"""
 
 
+NEAR_GROUP = 8
+"""users per group of :meth:`BatchedSimulator.locality`: one ``[Q, M K] x [M K, 8]`` product
+per group; at I = 128, M K = 480, radius 2 inter-site distances, 8 users per group took 263 us
+per environment against 349 us with 4 and 551 us for the full ``[I, M K] x [M K, F]`` product
+(one thread, the development machine)"""
+
+
+def z_order(xy: np.ndarray) -> np.ndarray:
+    """``[V]`` the order of the points ``xy`` ``[V, 2]`` along a Z-order (Morton) curve over their
+    bounding box (16 bits per axis): consecutive points are mostly near one another."""
+    lo, span = xy.min(0), np.ptp(xy, 0).clip(min=1e-9)
+    q = ((xy - lo) / span * 65535).astype(np.uint64)
+    code = np.zeros(len(xy), dtype=np.uint64)
+    for bit in range(16):
+        for axis in range(2):
+            code |= ((q[:, axis] >> np.uint64(bit)) & np.uint64(1)) << np.uint64(2 * bit + axis)
+    return np.argsort(code, kind="stable")
+
+
 AUX_STREAMS = ("csi", "users")
 """names of the auxiliary streams in :meth:`BatchedSimulator.rng_state` (present only when the
 config uses them: imperfect CSI, moving users)"""
 
 
 def _abs2(z: torch.Tensor) -> torch.Tensor:
-    """``|z|^2 = re^2 + im^2`` of a complex tensor (as ``z.real.square() + z.imag.square()``,
-    in fewer ops)."""
-    return torch.view_as_real(z).square().sum(-1)
+    """``|z|^2 = re^2 + im^2`` of a complex tensor: one square of the real view, then one add of
+    its two planes (bit-identical to ``.square().sum(-1)`` over the pair, which is about 4x
+    slower: a reduction over an inner dimension of 2; measured on ``[8, 256, 384]``, one thread)."""
+    sq = torch.view_as_real(z).square()
+    return sq[..., 0] + sq[..., 1]
 
 
 class BatchedSimulator:
@@ -265,6 +290,13 @@ class BatchedSimulator:
         eta_db = ch.nlos_excess_db if ch.nlos_excess_db is not None else NLOS_EXCESS_DB.get(sc.city, 0.0)
         self.nlos_loss = db_to_linear(-eta_db)
         """eta_NLoS as a linear power factor <= 1 (``channel.nlos_excess_db`` or the city's)"""
+        self.radius_m = sy.interference_radius_m
+        """``system.interference_radius_m`` (None: the exact model)"""
+        self._locality_cache: tuple[torch.Tensor, NearPairs] | None = None
+        """:meth:`locality` at the current positions (None: to be recomputed)"""
+        self._user_order = torch.as_tensor(z_order(lay.user_xy), device=dev)
+        """``[U]`` long, the users along a Z-order curve of the layout's positions (nearby
+        users next to one another: the groups of :meth:`locality`)"""
         self._write_layout(lay, slice(None))
 
         # state
@@ -346,6 +378,7 @@ class BatchedSimulator:
         scale = (self.rho0 * d.pow(-self._alpha_direct)).sqrt() * self._direct_open
         self._direct_scale[rows] = scale
         self._far_xy[rows] = torch.cat([self.bs_xy[rows], self.user_xy[rows]], -2)
+        self._locality_cache = None
 
     def place_users(self, user_xy: torch.Tensor) -> None:
         """Put the users at ``user_xy [N, U, 2]`` metres and refresh the channel geometry (for
@@ -601,10 +634,14 @@ class BatchedSimulator:
         centre user's own BS and at the edge users, so only those blocks get the reflected part
         (:func:`~marl_aris.physics.ris.reflected_rate_blocks`): the other entries of the centre
         users' columns of ``|H|^2`` are the direct gains there (equal to ``|G|^2``). With
-        ``system.interference_radius_m`` the links of :meth:`beyond_radius` are 0 in both.
+        ``system.interference_radius_m`` the links of :meth:`beyond_radius` are 0 in both, and
+        the reflected part is computed only for the Q BSs within the radius of each user
+        (:meth:`locality`, :func:`~marl_aris.physics.ris.reflected_near`): the RIS sum costs
+        O(U Q M K) per environment instead of O(I U M K).
         """
         h = channels.h_direct
         via_ris = self.cfg.system.interference_via_ris
+        local = self.locality() if self.radius_m is not None else None
         if self.use_ris and channels.cascaded is not None:  # an estimate
             H = h + reflected_from_cascaded(channels.cascaded, reflection(theta))
         elif self.use_ris:
@@ -612,24 +649,30 @@ class BatchedSimulator:
             s = reflection(theta)
             step = self._ris_chunk
             for a in range(0, self.num_envs, step):  # chunks of envs whose operands stay in cache
+                n = min(step, self.num_envs - a)
                 hops = [
-                    x.narrow(0, a, min(step, self.num_envs - a))
+                    x.narrow(0, a, n)
                     for x in (channels.g_br, channels.scale_br, channels.g_ru, channels.scale_ru, s)
                 ]
-                Hc = H.narrow(0, a, hops[0].shape[0])
-                if via_ris:
+                Hc = H.narrow(0, a, n)
+                if via_ris and local is None:
                     Hc.add_(reflected_channel(*hops))
+                elif via_ris:  # each user's BSs within the radius only
+                    add_near(Hc, reflected_near(*hops, local[1]), local[1])
                 else:  # only the blocks the rates read (see the docstring)
-                    own, edge = reflected_rate_blocks(*hops)
-                    Hc.narrow(2, self.I, self.F).add_(edge)
+                    near = None if local is None else local[1]
+                    own, edge = reflected_rate_blocks(*hops, near)
+                    if near is None:
+                        Hc.narrow(2, self.I, self.F).add_(edge)
+                    else:
+                        add_near(Hc, edge, near)
                     Hc.narrow(2, 0, self.I).diagonal(dim1=1, dim2=2).add_(own)
         else:
             H = h
         gain = _abs2(H)
         gain_int = gain if via_ris else _abs2(h)
-        radius = self.cfg.system.interference_radius_m
-        if radius is not None:  # opt-in locality: far BSs do not interfere
-            far = self.beyond_radius(radius)
+        if local is not None:  # opt-in locality: far BSs do not interfere
+            far = local[0]
             gain = gain.masked_fill(far, 0.0)
             gain_int = gain if via_ris else gain_int.masked_fill(far, 0.0)
         return gain, gain_int
@@ -640,6 +683,27 @@ class BatchedSimulator:
         ``system.interference_radius_m`` drops."""
         d2 = (self.bs_xy.unsqueeze(2) - self.user_xy.unsqueeze(1)).square().sum(-1)
         return (d2 > radius_m * radius_m) & ~self.served
+
+    def locality(self) -> tuple[torch.Tensor, NearPairs]:
+        """The links ``system.interference_radius_m`` keeps, at the current positions
+        (recomputed when the users or the layout move, else cached).
+
+        Returns:
+            ``far`` ``[N, I, U]`` bool (:meth:`beyond_radius`), and the :class:`NearPairs` of
+            the other links whose reflected part the rates read: of every user with
+            ``interference_via_ris``, else of the edge users (the centre users read only their
+            own BS's, :func:`~marl_aris.physics.ris.reflected_rate_blocks`), in groups of
+            :data:`NEAR_GROUP` users along :attr:`_user_order`. A group's BS list holds every
+            BS near one of its users; the far links it also lists get their gain zeroed with
+            ``far``.
+        """
+        if self._locality_cache is None:
+            far = self.beyond_radius(self.radius_m)
+            users = self._user_order
+            if not self.cfg.system.interference_via_ris:
+                users = users[users >= self.I]
+            self._locality_cache = (far, near_pairs(~far, users, NEAR_GROUP))
+        return self._locality_cache
 
     def phases(self, channels: SlotChannels, theta: PhaseArg) -> torch.Tensor:
         """Step 3: the phases of the slot, ``[N, M, K]``, after ``phase_mode`` and quantisation."""
