@@ -1,298 +1,416 @@
-"""How the per-slot cost grows with the number of cells I, aerial RIS M and RIS elements K.
+"""How the cost of a slot, the memory and the start-up grow with I, M, K and N: the scaling table.
 
-Two costs, each measured on one torch thread (the CLI's setting on the CPU) on the ``hex``
-layout in ``per_entity`` mode, every other key the paper's (``configs/paper.yaml``) except the
-obstacles, fixed at the paper's O = 2 so that only I, M and K change:
+Every figure is CPU time of one process on one torch thread (``time.process_time``, so that a
+shared machine inflates it less than wall time), the fastest of ``--repeats`` timings, and every
+job (one size, one of simulator / VectorEnv / training) runs in a subprocess of its own, whose
+peak resident memory (``resource.getrusage``) is the job's memory. Sizes are the scale-out
+family ``configs/hex8_uav3.yaml`` (the learner at scale: hex layout, per-entity agents, two
+co-phasing targets, the LOS priors) with ``scenario.num_cells`` I, ``scenario.num_uavs`` M,
+``scenario.ris_elements`` K overridden:
 
-* ``sim_us_per_env_slot`` -- :meth:`BatchedSimulator.step` for N environments at once (default
-  N = 1024; random moves, phases and lambdas drawn beforehand), divided by N. The noise is drawn in
-  line (no prefetch thread), so the figure is the whole work of a slot on one core.
-* ``train_us_per_env_step`` -- one MO-PPO iteration of the trainer (``Trainer.collect``: the
-  rollout of ``train.num_envs`` x ``train.rollout_slots`` env-steps with actor sampling, the
-  centralised critic and storage; ``Trainer.update``: E epochs of minibatch Adam steps on both
-  clipped objectives and the value loss), divided by the env-steps it learns from; split into
-  ``rollout_us_per_env_step`` and ``update_us_per_env_step``.
+* ``sim_us`` -- :meth:`BatchedSimulator.step` per env-slot (N environments, random moves,
+  phases and lambdas drawn beforehand, the noise drawn in line); ``mem_per_env_mb`` its peak
+  memory above the process's after import and set-up of one environment, per environment;
+* ``vector_us`` -- :meth:`VectorEnv.step` per env-slot with random in-bounds actions (the
+  line-of-sight co-phasing of ``los_residual``, observations, state and episode metrics on top
+  of the simulator); ``startup_s`` / ``startup_cached_s`` -- CPU seconds of ``VectorEnv(cfg, N)``
+  with an empty cache folder (the LOS lambda search of the priors) and again with the folder it
+  filled (:mod:`marl_aris.cache`);
+* ``train_us`` -- one MO-PPO iteration of :class:`~marl_aris.train.trainer.Trainer` (collect
+  ``train.num_envs`` x ``train.rollout_slots`` env-steps, then the update), per env-step;
+  ``train_startup_s`` -- CPU seconds of ``Trainer(cfg)`` with the lambda cache filled.
 
-Each figure is the fastest of ``--repeats`` timings (timeit's rule: the others only add
-interference from other processes). Sweeps: I alone, M alone, K alone, and all three together
-(:data:`SWEEPS`). For each sweep and cost the script fits the exponent ``b`` of
-``cost ~ (I M K)^b`` (least squares on the logarithms): ``b <= 1`` means the cost grows no faster
-than linearly in I M K.
+Tables (each measured in one run, one after the other): ``scale`` (hex-8/3 to hex-64/16, the
+exact model, every job), ``radius`` (the same sizes with ``system.interference_radius_m`` = 2
+inter-site distances; the priors' search shortened to one episode there, its start-up is not
+reported), ``I`` (M = 4), ``M`` (I = 16), ``K`` and ``N`` (hex-16/4; simulator only). For each
+table the exponent ``b`` of ``cost ~ x^b`` is fitted by least squares on the logarithms, x the
+table's variable (I M for ``scale`` and ``radius``, also I for ``radius``).
+
+``--largest`` then tries each job at growing sizes (hex-64/16, hex-128/32, hex-256/64,
+hex-512/128) under an address-space limit of ``--mem-gb`` (default 23) until one fails or runs
+past ``--largest-timeout`` seconds: the largest config each job runs on the machine.
 
 Usage::
 
-    python benchmarks/scaling.py [--num-envs 1024] [--repeats 3] [--steps 5] [--out DIR] [--json]
-    python benchmarks/scaling.py --quick --json     # seconds: a smoke test, not for figures
+    python benchmarks/scaling.py [--out DIR] [--json]        # about 10 min on 2 cores
+    python benchmarks/scaling.py --full --largest --out DIR  # hex-128/32 in the tables too; long
+    python benchmarks/scaling.py --quick --json              # seconds: a smoke test, not for figures
 
-``--out DIR`` writes ``scaling.json``, ``scaling.csv`` and ``scaling.md`` (atomically).
+``--out DIR`` writes ``scaling.json`` and ``scaling.md`` (atomically).
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
-import math
+import os
+import resource
+import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
-
-from marl_aris.config import Config, load_config
-from marl_aris.io import atomic_write_text
-from marl_aris.sim.action import Action
-from marl_aris.sim.simulator import BatchedSimulator
-from marl_aris.train.trainer import Trainer
 
 ROOT = Path(__file__).resolve().parents[1]
-PAPER_CONFIG = ROOT / "configs" / "paper.yaml"
+BASE_CONFIG = ROOT / "configs" / "hex8_uav3.yaml"
+ISD_M = 70.0
+"""inter-site distance of the hex layouts (``scenario.isd_m`` of the scale-out configs), metres"""
+RADIUS_M = 2 * ISD_M
+"""``system.interference_radius_m`` of the ``radius`` table: 2 inter-site distances"""
 
-Size = tuple[int, int, int]
-"""(I, M, K)"""
-SWEEPS: dict[str, tuple[Size, ...]] = {
-    "I": tuple((i, 2, 120) for i in (2, 4, 8, 16, 32)),
-    "M": tuple((8, m, 120) for m in (1, 2, 4, 8)),
-    "K": tuple((8, 2, k) for k in (30, 60, 120, 240, 480)),
-    "joint": ((2, 1, 30), (4, 2, 60), (8, 4, 120), (12, 6, 180)),
+SCALE = ((8, 3), (16, 4), (32, 8), (64, 16))
+"""(I, M) of the ``scale`` and ``radius`` tables (``--full`` adds (128, 32))"""
+TABLES: dict[str, dict] = {
+    "scale": {"sizes": [(i, m, 120, 0) for i, m in SCALE], "jobs": ("sim", "vector", "train")},
+    "radius": {"sizes": [(i, m, 120, 0) for i, m in SCALE], "jobs": ("sim", "vector"), "radius": True},
+    "I": {"sizes": [(i, 4, 120, 0) for i in (16, 32, 64, 128)], "jobs": ("sim",)},
+    "M": {"sizes": [(16, m, 120, 0) for m in (1, 2, 4, 8)], "jobs": ("sim",)},
+    "K": {"sizes": [(16, 4, k, 0) for k in (30, 60, 120, 240)], "jobs": ("sim",)},
+    "N": {"sizes": [(16, 4, 120, n) for n in (16, 64, 256, 1024)], "jobs": ("sim",)},
 }
-"""sizes per sweep: one factor at a time around (I, M, K) = (8, 2, 120), then all three together"""
-QUICK_SWEEPS: dict[str, tuple[Size, ...]] = {
-    "I": ((2, 1, 8), (4, 1, 8)),
-    "M": ((4, 1, 8), (4, 2, 8)),
-    "K": ((4, 1, 8), (4, 1, 16)),
-    "joint": ((2, 1, 8), (4, 2, 16)),
+"""per table: the sizes (I, M, K, N; N = 0: :func:`default_envs`) and the jobs measured"""
+QUICK_TABLES: dict[str, dict] = {
+    "scale": {"sizes": [(2, 1, 8, 4), (4, 2, 8, 4)], "jobs": ("sim", "vector", "train")},
+    "radius": {"sizes": [(2, 1, 8, 4), (4, 2, 8, 4)], "jobs": ("sim", "vector"), "radius": True},
+    "N": {"sizes": [(4, 2, 8, 2), (4, 2, 8, 8)], "jobs": ("sim",)},
 }
-"""a few tiny sizes for ``--quick``"""
-QUICK_TRAIN = {"train.num_envs": 2, "train.rollout_slots": 2, "train.epochs": 1}
-"""``--quick`` training schedule (the paper's otherwise)"""
-NUM_OBSTACLES = 2
-"""O of every size: the paper's, so that only I, M and K change"""
+"""``--quick``: tiny sizes, a smoke test of every code path"""
+LARGEST = ((64, 16), (128, 32), (256, 64), (512, 128))
+"""(I, M) tried by ``--largest``, in order"""
 
 
-@dataclass
-class Row:
-    """One size of one sweep (microseconds)."""
-
-    sweep: str
-    num_cells: int
-    num_uavs: int
-    ris_elements: int
-    num_users: int
-    imk: int
-    sim_us_per_env_slot: float
-    rollout_us_per_env_step: float
-    update_us_per_env_step: float
-    train_us_per_env_step: float
+def default_envs(I: int) -> int:
+    """N of a size when its table does not fix it: 64 up to 16 cells, 16 above (the per
+    env-slot cost is flat from N = 16 to 64 at hex-16/4)."""
+    return 64 if I <= 16 else 16
 
 
-def size_config(size: Size, overrides: dict | None = None) -> Config:
-    """The paper config on the hex layout at (I, M, K), per-entity agents."""
-    I, M, K = size
-    return load_config(
-        PAPER_CONFIG,
-        {
-            "scenario.layout": "hex",
-            "scenario.num_cells": I,
-            "scenario.num_uavs": M,
-            "scenario.ris_elements": K,
-            "scenario.num_obstacles": NUM_OBSTACLES,
-            "agents.mode": "per_entity",
-            **(overrides or {}),
-        },
-    )
+def size_overrides(I: int, M: int, K: int, radius: bool, quick: bool) -> dict:
+    """The config overrides of a size."""
+    over = {"scenario.num_cells": I, "scenario.num_uavs": M, "scenario.ris_elements": K}
+    if radius:
+        over |= {"system.interference_radius_m": RADIUS_M, "baseline.los_search_episodes": 1}
+    if quick:
+        over |= {
+            "scenario.slots": 8,
+            "baseline.los_search_episodes": 1,
+            "train.num_envs": 2,
+            "train.rollout_slots": 2,
+            "train.epochs": 1,
+            "train.minibatch_size": 4,
+            "scenario.num_obstacles": 1,
+        }
+    return over
 
 
-def best_of(repeats: int, fn) -> float:
-    """The smallest of ``repeats`` wall-clock timings of ``fn()`` in seconds."""
-    best = math.inf
+# -------------------------------------------------------------------------------------------
+# one job, in a subprocess
+# -------------------------------------------------------------------------------------------
+
+
+def _rss_mb() -> float:
+    """Peak resident memory of this process so far, MB (Linux reports KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _cpu_best(repeats: int, fn) -> float:
+    """The smallest CPU time (s) of ``repeats`` calls of ``fn`` (after one warm-up call)."""
+    fn()
+    best = float("inf")
     for _ in range(repeats):
-        tic = time.perf_counter()
+        tic = time.process_time()
         fn()
-        best = min(best, time.perf_counter() - tic)
+        best = min(best, time.process_time() - tic)
     return best
 
 
-def sim_cost(cfg: Config, num_envs: int, steps: int, repeats: int) -> tuple[float, int]:
-    """``(seconds per env-slot, U)`` of the batched simulator."""
-    sim = BatchedSimulator(cfg, num_envs, seed=0, prefetch=False)
+def job(kind: str, overrides: dict, num_envs: int, steps: int, repeats: int, cache: str) -> dict:
+    """Measure one job (``sim``, ``vector`` or ``train``) of one size in this process."""
+    os.environ["MARL_ARIS_CACHE"] = cache
+    import torch
+
+    torch.set_num_threads(1)
+    from marl_aris.config import load_config
+    from marl_aris.envs.vector import VectorEnv
+    from marl_aris.physics.mobility import NUM_MOVES
+    from marl_aris.physics.power import LAM_HIGH, LAM_LOW
+    from marl_aris.sim.action import Action
+    from marl_aris.sim.simulator import BatchedSimulator
+    from marl_aris.spec import GroupAction
+    from marl_aris.train.trainer import Trainer
+
+    cfg = load_config(BASE_CONFIG, overrides)
     gen = torch.Generator().manual_seed(0)
-    N, M, K, I = num_envs, sim.M, sim.K, sim.I
-    moves = torch.randint(0, 5, (steps, N, M), generator=gen)
-    theta = (torch.rand(N, M, K, generator=gen, dtype=sim.dtype) * 2 - 1) * torch.pi
-    lam = 0.5 + 0.5 * torch.rand(N, I, generator=gen, dtype=sim.dtype)
+    out: dict = {}
+    if kind == "sim":
+        BatchedSimulator(cfg, 1, seed=0, prefetch=False).close()  # set-up memory of one env
+        base_mb = _rss_mb()
+        N = num_envs
+        sim = BatchedSimulator(cfg, N, seed=0, prefetch=False)
+        moves = torch.randint(0, NUM_MOVES, (steps, N, sim.M), generator=gen)
+        theta = (torch.rand(N, sim.M, sim.K, generator=gen) * 2 - 1) * torch.pi
+        lam = LAM_LOW + (LAM_HIGH - LAM_LOW) * torch.rand(N, sim.I, generator=gen)
 
-    def loop() -> None:
-        for s in range(steps):
-            if bool(sim.step(Action(moves[s], theta, lam)).truncated[0]):
-                sim.reset()
+        def loop() -> None:
+            for s in range(steps):
+                if bool(sim.step(Action(moves[s], theta, lam)).truncated[0]):
+                    sim.reset()
 
-    sim.step(Action(moves[0], theta, lam))  # warm-up
-    per_slot = best_of(repeats, loop) / steps
-    users = sim.U
-    sim.close()
-    return per_slot / N, users
+        out["sim_us"] = _cpu_best(repeats, loop) / (steps * N) * 1e6
+        out["mem_per_env_mb"] = max(_rss_mb() - base_mb, 0.0) / N
+        out["users"] = sim.U
+        sim.close()
+    elif kind == "vector":
+        tic = time.process_time()
+        venv = VectorEnv(cfg, num_envs, seed=0)
+        out["startup_s"] = time.process_time() - tic
+        venv.close()
+        tic = time.process_time()
+        venv = VectorEnv(cfg, num_envs, seed=0)
+        out["startup_cached_s"] = time.process_time() - tic
+        venv.reset(seed=0)
+        actions = {}
+        for name, spec in venv.groups.items():
+            shape = (num_envs, spec.num_agents)
+            move = (
+                torch.randint(0, spec.num_choices, (*shape, spec.num_heads), generator=gen)
+                if spec.num_heads
+                else None
+            )
+            u = torch.rand(*shape, spec.cont_dim, generator=gen, dtype=venv.sim.dtype)
+            low, high = spec.bounds(venv.sim.dtype, venv.device)
+            actions[name] = GroupAction(move, low + (high - low) * u)
+
+        def loop() -> None:
+            for _ in range(steps):
+                venv.step(actions)
+
+        out["vector_us"] = _cpu_best(repeats, loop) / (steps * num_envs) * 1e6
+        venv.close()
+    else:
+        with tempfile.TemporaryDirectory(prefix="marl-aris-scaling-") as tmp:
+            tic = time.process_time()
+            trainer = Trainer(cfg, tmp, progress=False)
+            out["train_startup_s"] = time.process_time() - tic
+            n, slots = cfg.train.num_envs, cfg.train.rollout_slots
+
+            def iteration() -> None:
+                collected, _ = trainer.collect()
+                trainer.update(collected, n)
+
+            try:
+                out["train_us"] = _cpu_best(repeats, iteration) / (n * slots) * 1e6
+            finally:
+                trainer.close()
+    out["peak_rss_mb"] = _rss_mb()
+    return out
 
 
-def train_cost(cfg: Config, repeats: int) -> tuple[float, float]:
-    """``(rollout, update)`` seconds per env-step of one MO-PPO iteration."""
-    with tempfile.TemporaryDirectory(prefix="marl-aris-scaling-") as tmp:
-        trainer = Trainer(cfg, tmp, progress=False)
-        try:
-            slots, _ = trainer.collect()  # warm-up
-            trainer.update(slots, cfg.train.num_envs)
-            rollout = best_of(repeats, trainer.collect)
-            n = cfg.train.num_envs
-            update = best_of(repeats, lambda: trainer.update(cfg.train.rollout_slots, n))
-        finally:
-            trainer.close()
-    steps = cfg.train.num_envs * cfg.train.rollout_slots
-    return rollout / steps, update / steps
+def run_job(
+    kind: str,
+    overrides: dict,
+    num_envs: int,
+    steps: int,
+    repeats: int,
+    cache: str,
+    mem_gb: float | None = None,
+    timeout: float | None = None,
+) -> dict:
+    """:func:`job` in a fresh subprocess (its own peak memory; an address-space limit of
+    ``mem_gb`` GiB if given); ``{"error": ...}`` when it fails or runs past ``timeout`` s."""
+    spec = json.dumps([kind, overrides, num_envs, steps, repeats, cache])
+    cmd = [sys.executable, __file__, "--job", spec]
+    if mem_gb is not None:
+        cmd += ["--mem-gb", str(mem_gb)]
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=ROOT)
+    except subprocess.TimeoutExpired:
+        return {"error": f"past {timeout:.0f} s"}
+    if proc.returncode != 0:
+        tail = (proc.stderr.strip().splitlines() or ["?"])[-1]
+        return {"error": f"exit {proc.returncode}: {tail[:200]}"}
+    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def exponent(rows: list[Row], key: str) -> float:
-    """Least-squares slope of log(cost) against log(I M K)."""
-    x = np.log([r.imk for r in rows])
-    y = np.log([getattr(r, key) for r in rows])
-    return float(np.polyfit(x, y, 1)[0])
+# -------------------------------------------------------------------------------------------
+# tables
+# -------------------------------------------------------------------------------------------
 
 
-COSTS = ("sim_us_per_env_slot", "train_us_per_env_step", "rollout_us_per_env_step", "update_us_per_env_step")
-"""the measured costs, each fitted per sweep"""
+def fit(x: list[float], y: list[float]) -> float | None:
+    """Least-squares slope of log y against log x (None with fewer than 2 points)."""
+    pts = [(a, b) for a, b in zip(x, y) if b is not None and b > 0]
+    if len(pts) < 2 or len({a for a, _ in pts}) < 2:
+        return None
+    xs, ys = np.log([a for a, _ in pts]), np.log([b for _, b in pts])
+    return float(np.polyfit(xs, ys, 1)[0])
 
 
-def run(num_envs: int, steps: int, repeats: int, quick: bool) -> dict:
-    """Every sweep; returns rows, exponents and the settings."""
-    sweeps = QUICK_SWEEPS if quick else SWEEPS
-    train_over = QUICK_TRAIN if quick else {}
-    rows: list[Row] = []
+def run(tables: dict, steps: int, repeats: int, quick: bool) -> dict:
+    """Every table; returns rows, exponents and the settings."""
     tic = time.perf_counter()
-    for name, sizes in sweeps.items():
-        for size in sizes:
-            cfg = size_config(size, train_over)
-            sim_s, users = sim_cost(cfg, num_envs, steps, repeats)
-            roll_s, upd_s = train_cost(cfg, repeats)
-            I, M, K = size
-            rows.append(
-                Row(
-                    name,
-                    I,
-                    M,
-                    K,
-                    users,
-                    I * M * K,
-                    1e6 * sim_s,
-                    1e6 * roll_s,
-                    1e6 * upd_s,
-                    1e6 * (roll_s + upd_s),
+    rows: list[dict] = []
+    with tempfile.TemporaryDirectory(prefix="marl-aris-scaling-cache-") as root:
+        for name, table in tables.items():
+            radius = table.get("radius", False)
+            for I, M, K, N in table["sizes"]:
+                N = N or (4 if quick else default_envs(I))
+                over = size_overrides(I, M, K, radius, quick)
+                row = {"table": name, "I": I, "M": M, "K": K, "N": N, "radius_m": RADIUS_M if radius else None}
+                cache = tempfile.mkdtemp(dir=root)  # empty: the first VectorEnv searches
+                for kind in table["jobs"]:
+                    res = run_job(kind, over, N, steps, repeats, cache)
+                    row |= {f"{kind}_{k}" if k in ("peak_rss_mb", "error") else k: v for k, v in res.items()}
+                rows.append(row)
+                print(
+                    f"{name:>6} I={I:<3} M={M:<3} K={K:<3} N={N:<4} "
+                    + " ".join(f"{k}={v:.4g}" for k, v in row.items() if isinstance(v, float)),
+                    file=sys.stderr,
+                    flush=True,
                 )
-            )
-            print(
-                f"{name:>5} I={I:<3} M={M:<2} K={K:<4} sim {rows[-1].sim_us_per_env_slot:9.2f} "
-                f"us/env-slot, train {rows[-1].train_us_per_env_step:9.1f} us/env-step",
-                file=sys.stderr,
-                flush=True,
-            )
-    fits = {
-        name: {key: exponent([r for r in rows if r.sweep == name], key) for key in COSTS} for name in sweeps
-    }
-    t = load_config(PAPER_CONFIG).train if not quick else size_config((2, 1, 8), train_over).train
+    fits: dict = {}
+    for name, table in tables.items():
+        rs = [r for r in rows if r["table"] == name]
+        var = {"scale": "IM", "radius": "IM", "I": "I", "M": "M", "K": "K", "N": "N"}[name]
+        x = [r["I"] * r["M"] if var == "IM" else r[var] for r in rs]
+        fits[name] = {"x": "I M" if var == "IM" else var}
+        for key in ("sim_us", "vector_us", "train_us", "mem_per_env_mb", "startup_s"):
+            if any(key in r for r in rs):
+                fits[name][key] = fit(x, [r.get(key) for r in rs])
+        if name == "radius":
+            fits["radius_vs_I"] = {
+                "x": "I",
+                **{k: fit([r["I"] for r in rs], [r.get(k) for r in rs]) for k in ("sim_us", "vector_us")},
+            }
     return {
-        "rows": [asdict(r) for r in rows],
+        "rows": rows,
         "exponents": fits,
-        "num_envs": num_envs,
         "steps": steps,
         "repeats": repeats,
         "quick": quick,
-        "train": {
-            "num_envs": t.num_envs,
-            "rollout_slots": t.rollout_slots,
-            "epochs": t.epochs,
-            "minibatch_size": t.minibatch_size,
-        },
-        "torch_threads": torch.get_num_threads(),
-        "torch": torch.__version__,
+        "radius_m": RADIUS_M,
+        "cpus": os.cpu_count(),
+        "load_average": os.getloadavg(),
         "wall_s": time.perf_counter() - tic,
     }
 
 
+def largest(mem_gb: float, timeout: float, steps: int, quick: bool) -> list[dict]:
+    """Each job at the sizes of :data:`LARGEST` under ``mem_gb`` GiB until one fails."""
+    out = []
+    sizes = ((4, 2), (8, 3)) if quick else LARGEST
+    with tempfile.TemporaryDirectory(prefix="marl-aris-largest-") as cache:
+        for kind in ("sim", "vector", "train"):
+            for I, M in sizes:
+                N = 4 if quick else default_envs(I)
+                over = size_overrides(I, M, 120 if not quick else 8, False, quick)
+                res = run_job(kind, over, N, steps, 1, cache, mem_gb=mem_gb, timeout=timeout)
+                out.append({"job": kind, "I": I, "M": M, "N": N, **res})
+                print(f"largest {kind} I={I} M={M}: {res}", file=sys.stderr, flush=True)
+                if "error" in res:
+                    break
+    return out
+
+
+def _f(v, fmt: str) -> str:
+    return "" if v is None else (format(v, fmt) if isinstance(v, (int, float)) else str(v))
+
+
 def markdown(result: dict) -> str:
-    """The table of every size and the fitted exponents."""
+    """The tables and their fitted exponents."""
+    cols = [
+        ("sim_us", "simulator [us/env-slot]", ".0f"),
+        ("vector_us", "VectorEnv [us/env-slot]", ".0f"),
+        ("train_us", "training [us/env-step]", ".0f"),
+        ("mem_per_env_mb", "memory [MB/env]", ".2f"),
+        ("startup_s", "start-up [CPU s]", ".1f"),
+        ("startup_cached_s", "cached [CPU s]", ".2f"),
+        ("train_startup_s", "Trainer start-up, cached [CPU s]", ".2f"),
+        ("sim_peak_rss_mb", "sim peak [MB]", ".0f"),
+        ("vector_peak_rss_mb", "VectorEnv peak [MB]", ".0f"),
+        ("train_peak_rss_mb", "train peak [MB]", ".0f"),
+    ]
     lines = [
-        f"Per-slot cost vs I, M, K (hex layout, per-entity agents, O = {NUM_OBSTACLES}; "
-        f"simulator: N = {result['num_envs']} environments, noise in line; training: "
-        f"{result['train']['num_envs']} envs x {result['train']['rollout_slots']} slots per "
-        f"iteration, {result['train']['epochs']} epochs, minibatch "
-        f"{result['train']['minibatch_size']}; {result['torch_threads']} torch thread, best "
-        f"of {result['repeats']})",
-        "",
-        "| sweep | I | M | K | users | I M K | simulator [us / env-slot] | rollout "
-        "[us / env-step] | update [us / env-step] | training [us / env-step] |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        f"One run: {result['cpus']} CPUs, load average at the end "
+        f"{', '.join(f'{x:.1f}' for x in result['load_average'])}; one torch thread, CPU time, "
+        f"best of {result['repeats']} x {result['steps']} slots; {result['wall_s'] / 60:.1f} min.",
     ]
-    for r in result["rows"]:
-        lines.append(
-            f"| {r['sweep']} | {r['num_cells']} | {r['num_uavs']} | {r['ris_elements']} | "
-            f"{r['num_users']} | {r['imk']} | {r['sim_us_per_env_slot']:.2f} | "
-            f"{r['rollout_us_per_env_step']:.1f} | {r['update_us_per_env_step']:.1f} | "
-            f"{r['train_us_per_env_step']:.1f} |"
-        )
-    lines += [
-        "",
-        "Exponent b of cost ~ (I M K)^b per sweep (least squares on the logarithms):",
-        "",
-        "| sweep | simulator | training | rollout | update |",
-        "|---|---|---|---|---|",
-    ]
-    for name, fit in result["exponents"].items():
-        lines.append(
-            f"| {name} | {fit['sim_us_per_env_slot']:.2f} | "
-            f"{fit['train_us_per_env_step']:.2f} | {fit['rollout_us_per_env_step']:.2f} | "
-            f"{fit['update_us_per_env_step']:.2f} |"
-        )
+    for name in dict.fromkeys(r["table"] for r in result["rows"]):
+        rs = [r for r in result["rows"] if r["table"] == name]
+        used = [c for c in cols if any(r.get(c[0]) is not None for r in rs)]
+        errors = [c for c in ("sim_error", "vector_error", "train_error") if any(c in r for r in rs)]
+        lines += ["", f"**{name}**", ""]
+        head = ["I", "M", "K", "N"] + [c[1] for c in used] + errors
+        lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for r in rs:
+            cells = [str(r[k]) for k in ("I", "M", "K", "N")] + [_f(r.get(c[0]), c[2]) for c in used]
+            cells += [str(r.get(e, "")) for e in errors]
+            lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "Exponent b of cost ~ x^b (least squares on the logarithms):", ""]
+    keys = ("sim_us", "vector_us", "train_us", "mem_per_env_mb", "startup_s")
+    lines += ["| table | x | " + " | ".join(keys) + " |", "|" + "---|" * (len(keys) + 2)]
+    for name, f in result["exponents"].items():
+        lines.append(f"| {name} | {f['x']} | " + " | ".join(_f(f.get(k), ".2f") for k in keys) + " |")
+    if result.get("largest"):
+        lines += ["", f"Largest size per job under {result['mem_gb']:g} GiB:", ""]
+        lines += ["| job | I | M | N | peak [MB] | result |", "|---|---|---|---|---|---|"]
+        for r in result["largest"]:
+            peak = r.get("peak_rss_mb")
+            lines.append(
+                f"| {r['job']} | {r['I']} | {r['M']} | {r['N']} | {_f(peak, '.0f')} | {r.get('error', 'ran')} |"
+            )
     return "\n".join(lines) + "\n"
-
-
-def write(out: Path, result: dict) -> None:
-    """``scaling.json``, ``scaling.csv``, ``scaling.md`` in ``out``."""
-    atomic_write_text(out / "scaling.json", json.dumps(result, indent=2) + "\n")
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, list(result["rows"][0]), lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(result["rows"])
-    atomic_write_text(out / "scaling.csv", buf.getvalue())
-    atomic_write_text(out / "scaling.md", markdown(result))
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--num-envs", type=int, default=None, help="N of the simulator (default 1024, quick 16)")
-    p.add_argument("--steps", type=int, default=None, help="slots per simulator timing (default 5)")
-    p.add_argument(
-        "--repeats", type=int, default=None, help="timings per figure, the best is kept (default 3, quick 1)"
-    )
-    p.add_argument("--quick", action="store_true", help="tiny sizes and schedule: a smoke test")
-    p.add_argument("--out", type=Path, default=None, help="write scaling.{json,csv,md} here")
-    p.add_argument("--json", action="store_true", help="print JSON instead of the markdown table")
-    args = p.parse_args(argv)
-    for name in ("num_envs", "steps", "repeats"):
-        value = getattr(args, name)
+    p.add_argument("--steps", type=int, default=None, help="slots per timing (default 5, quick 2)")
+    p.add_argument("--repeats", type=int, default=None, help="timings per figure, best kept (default 3)")
+    p.add_argument("--tables", default=None, help="comma-separated tables to run (default: all)")
+    p.add_argument("--full", action="store_true", help="add hex-128/32 to the scale and radius tables")
+    p.add_argument("--largest", action="store_true", help="find the largest size per job (long)")
+    p.add_argument("--mem-gb", type=float, default=23.0, help="memory limit of --largest, GiB")
+    p.add_argument("--largest-timeout", type=float, default=1800.0, help="seconds per --largest job")
+    p.add_argument("--quick", action="store_true", help="tiny sizes: a smoke test")
+    p.add_argument("--out", type=Path, default=None, help="write scaling.{json,md} here")
+    p.add_argument("--json", action="store_true", help="print JSON instead of the markdown tables")
+    p.add_argument("--job", default=None, help=argparse.SUPPRESS)
+    a = p.parse_args(argv)
+    if a.job is not None:  # a subprocess of run_job
+        if a.mem_gb:
+            limit = int(a.mem_gb * 2**30)
+            resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+        print(json.dumps(job(*json.loads(a.job))))
+        return 0
+    for name in ("steps", "repeats"):
+        value = getattr(a, name)
         if value is not None and value < 1:
-            p.error(f"--{name.replace('_', '-')} must be >= 1, got {value}")
-    torch.set_num_threads(1)
-    result = run(
-        args.num_envs or (16 if args.quick else 1024),
-        args.steps or (2 if args.quick else 5),
-        args.repeats or (1 if args.quick else 3),
-        args.quick,
-    )
-    if args.out is not None:
-        write(args.out, result)
-    print(json.dumps(result, indent=2) if args.json else markdown(result))
+            p.error(f"--{name} must be >= 1, got {value}")
+    tables = {k: dict(v) for k, v in (QUICK_TABLES if a.quick else TABLES).items()}
+    if a.full and not a.quick:
+        for name in ("scale", "radius"):
+            tables[name]["sizes"] = tables[name]["sizes"] + [(128, 32, 120, 0)]
+    if a.tables:
+        wanted = a.tables.split(",")
+        unknown = [t for t in wanted if t not in tables]
+        if unknown:
+            p.error(f"unknown table(s) {', '.join(unknown)}; known: {', '.join(tables)}")
+        tables = {k: tables[k] for k in wanted}
+    steps = a.steps or (2 if a.quick else 5)
+    result = run(tables, steps, a.repeats or (1 if a.quick else 3), a.quick)
+    if a.largest:
+        result["largest"] = largest(a.mem_gb, a.largest_timeout, steps, a.quick)
+        result["mem_gb"] = a.mem_gb
+    if a.out is not None:
+        from marl_aris.io import atomic_write_text
+
+        atomic_write_text(a.out / "scaling.json", json.dumps(result, indent=2) + "\n")
+        atomic_write_text(a.out / "scaling.md", markdown(result))
+    print(json.dumps(result, indent=2) if a.json else markdown(result))
     return 0
 
 

@@ -38,6 +38,9 @@ class ClusterWeights(NamedTuple):
         members: ``[F, S]`` long, the BSs of each cluster in index order, padded with 0
             (S = the largest cluster).
         member_mask: ``[F, S]`` bool, True for real members.
+        member_users: ``[F, S]`` long, the user index ``I + f`` of cluster f's edge user in
+            every slot of its row (with :attr:`members`, the ``[i, u]`` index of each member's
+            gain at its edge user).
     """
 
     member: torch.Tensor
@@ -46,6 +49,7 @@ class ClusterWeights(NamedTuple):
     not_member: torch.Tensor
     members: torch.Tensor
     member_mask: torch.Tensor
+    member_users: torch.Tensor
 
 
 def cluster_weights(membership: torch.Tensor, dtype: torch.dtype) -> ClusterWeights:
@@ -56,8 +60,16 @@ def cluster_weights(membership: torch.Tensor, dtype: torch.dtype) -> ClusterWeig
     # the members first, in index order (a stable sort of the non-members' flags)
     order = torch.sort((~membership).to(torch.uint8), dim=1, stable=True).indices[:, :S]
     mask = torch.arange(S, device=membership.device) < count.unsqueeze(1)
+    F, I = membership.shape
+    users = (I + torch.arange(F, device=membership.device)).unsqueeze(1).expand(F, S).contiguous()
     return ClusterWeights(
-        member, membership.any(0).to(dtype), 1.0 - member, ~(member > 0), torch.where(mask, order, 0), mask
+        member,
+        membership.any(0).to(dtype),
+        1.0 - member,
+        ~(member > 0),
+        torch.where(mask, order, 0),
+        mask,
+        users,
     )
 
 
@@ -120,8 +132,9 @@ def _centre_terms(gain: torch.Tensor, gain_int: torch.Tensor, num_cells: int):
 
 
 def per_member(x: torch.Tensor, members: torch.Tensor) -> torch.Tensor:
-    """``[..., I]`` -> ``[..., F, S]``: the entries of every cluster's members."""
-    return x.index_select(-1, members.flatten()).unflatten(-1, members.shape)
+    """``[..., I]`` -> ``[..., F, S]``: the entries of every cluster's members (one indexing
+    call: a single-environment step is bound by the number of calls)."""
+    return x[..., members]
 
 
 def noma_terms(
@@ -148,9 +161,7 @@ def noma_terms(
     if weights is None:
         weights = cluster_weights(membership, gain.dtype)
     g_edge = gain[..., num_cells:]  # [..., I, F]
-    F = g_edge.shape[-1]
-    f = torch.arange(F, device=gain.device).unsqueeze(-1).expand_as(weights.members)
-    g_members = g_edge[..., weights.members, f] * weights.member_mask  # [..., F, S]
+    g_members = gain[..., weights.members, weights.member_users] * weights.member_mask  # [..., F, S]
     noise_other = (g_edge * weights.outside).sum(-2) + inv_rho
     return NomaTerms(own, interference + inv_rho, g_members, noise_other, weights, inv_rho)
 

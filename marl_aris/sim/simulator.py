@@ -159,11 +159,19 @@ AUX_STREAMS = ("csi", "users")
 config uses them: imperfect CSI, moving users)"""
 
 
+ABS2_SPLIT_MIN = 4096
+"""entries of a complex tensor from which :func:`_abs2` adds the two squared planes rather than
+reducing over them (2 calls more, 4x faster on ``[8, 256, 384]``; below, the calls dominate)"""
+
+
 def _abs2(z: torch.Tensor) -> torch.Tensor:
     """``|z|^2 = re^2 + im^2`` of a complex tensor: one square of the real view, then one add of
-    its two planes (bit-identical to ``.square().sum(-1)`` over the pair, which is about 4x
-    slower: a reduction over an inner dimension of 2; measured on ``[8, 256, 384]``, one thread)."""
+    its two planes from :data:`ABS2_SPLIT_MIN` entries (bit-identical to ``.square().sum(-1)``
+    over the pair, which is about 4x slower there: a reduction over an inner dimension of 2;
+    measured on ``[8, 256, 384]``, one thread)."""
     sq = torch.view_as_real(z).square()
+    if z.numel() < ABS2_SPLIT_MIN:  # fewer calls (a small step is bound by its calls)
+        return sq.sum(-1)
     return sq[..., 0] + sq[..., 1]
 
 
@@ -648,13 +656,13 @@ class BatchedSimulator:
             H = h.clone()
             s = reflection(theta)
             step = self._ris_chunk
+            parts = (channels.g_br, channels.scale_br, channels.g_ru, channels.scale_ru, s)
             for a in range(0, self.num_envs, step):  # chunks of envs whose operands stay in cache
                 n = min(step, self.num_envs - a)
-                hops = [
-                    x.narrow(0, a, n)
-                    for x in (channels.g_br, channels.scale_br, channels.g_ru, channels.scale_ru, s)
-                ]
-                Hc = H.narrow(0, a, n)
+                if n == self.num_envs:  # one chunk: no views (a small step is bound by its calls)
+                    hops, Hc = list(parts), H
+                else:
+                    hops, Hc = [x.narrow(0, a, n) for x in parts], H.narrow(0, a, n)
                 if via_ris and local is None:
                     Hc.add_(reflected_channel(*hops))
                 elif via_ris:  # each user's BSs within the radius only

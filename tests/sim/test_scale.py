@@ -474,26 +474,33 @@ def test_reproduce_scale_end_to_end_and_resumable(tmp_path, monkeypatch, capsys)
 
 
 def test_scaling_benchmark_quick_writes_rows_and_exponents(tmp_path):
+    """The scaling benchmark's smoke run: every job of the ``scale`` table in its own
+    subprocess, the fitted exponents, the files (no figure is checked: benchmarks, not timed
+    tests)."""
     proc = subprocess.run(
         [
             sys.executable,
             str(ROOT / "benchmarks" / "scaling.py"),
             "--quick",
+            "--tables",
+            "scale",
             "--json",
             "--out",
             str(tmp_path),
         ],
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=600,
         check=True,
     )
     result = json.loads(proc.stdout)
-    assert {r["sweep"] for r in result["rows"]} == {"I", "M", "K", "joint"}
+    assert [(r["I"], r["M"]) for r in result["rows"]] == [(2, 1), (4, 2)]
     for r in result["rows"]:
-        assert r["imk"] == r["num_cells"] * r["num_uavs"] * r["ris_elements"]
-        assert r["sim_us_per_env_slot"] > 0 and r["train_us_per_env_step"] > 0
-    for fit in result["exponents"].values():
-        assert all(math.isfinite(v) for v in fit.values())
+        assert not any(k.endswith("_error") for k in r), r
+        for key in ("sim_us", "vector_us", "train_us", "startup_s", "startup_cached_s", "mem_per_env_mb"):
+            assert r[key] >= 0, key
+        assert r["sim_peak_rss_mb"] > 0 and r["train_peak_rss_mb"] > 0
+    fit = result["exponents"]["scale"]
+    assert fit["x"] == "I M" and all(math.isfinite(fit[k]) for k in ("sim_us", "vector_us", "train_us"))
     assert json.loads((tmp_path / "scaling.json").read_text())["rows"] == result["rows"]
-    assert (tmp_path / "scaling.md").read_text().startswith("Per-slot cost")
+    assert "**scale**" in (tmp_path / "scaling.md").read_text()
