@@ -260,7 +260,8 @@ def run(tables: dict, steps: int, repeats: int, quick: bool) -> dict:
             for I, M, K, N in table["sizes"]:
                 N = N or (4 if quick else default_envs(I))
                 over = size_overrides(I, M, K, radius, quick)
-                row = {"table": name, "I": I, "M": M, "K": K, "N": N, "radius_m": RADIUS_M if radius else None}
+                row = {"table": name, "I": I, "M": M, "K": K, "N": N}
+                row["radius_m"] = RADIUS_M if radius else None
                 cache = tempfile.mkdtemp(dir=root)  # empty: the first VectorEnv searches
                 for kind in table["jobs"]:
                     res = run_job(kind, over, N, steps, repeats, cache)
@@ -273,7 +274,7 @@ def run(tables: dict, steps: int, repeats: int, quick: bool) -> dict:
                     flush=True,
                 )
     fits: dict = {}
-    for name, table in tables.items():
+    for name in tables:
         rs = [r for r in rows if r["table"] == name]
         var = {"scale": "IM", "radius": "IM", "I": "I", "M": "M", "K": "K", "N": "N"}[name]
         x = [r["I"] * r["M"] if var == "IM" else r[var] for r in rs]
@@ -359,10 +360,8 @@ def markdown(result: dict) -> str:
         lines += ["", f"Largest size per job under {result['mem_gb']:g} GiB:", ""]
         lines += ["| job | I | M | N | peak [MB] | result |", "|---|---|---|---|---|---|"]
         for r in result["largest"]:
-            peak = r.get("peak_rss_mb")
-            lines.append(
-                f"| {r['job']} | {r['I']} | {r['M']} | {r['N']} | {_f(peak, '.0f')} | {r.get('error', 'ran')} |"
-            )
+            peak, outcome = _f(r.get("peak_rss_mb"), ".0f"), r.get("error", "ran")
+            lines.append(f"| {r['job']} | {r['I']} | {r['M']} | {r['N']} | {peak} | {outcome} |")
     return "\n".join(lines) + "\n"
 
 
