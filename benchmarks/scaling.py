@@ -22,8 +22,9 @@ co-phasing targets, the LOS priors) with ``scenario.num_cells`` I, ``scenario.nu
 
 Tables (each measured in one run, one after the other): ``scale`` (hex-8/3 to hex-64/16, the
 exact model, every job), ``radius`` (the same sizes with ``system.interference_radius_m`` = 2
-inter-site distances; the priors' search shortened to one episode there, its start-up is not
-reported), ``I`` (M = 4), ``M`` (I = 16), ``K`` and ``N`` (hex-16/4; simulator only). For each
+inter-site distances; the priors' search shortened to one episode there, so its start-up is not
+the config's), ``I`` and ``radius_I`` (M = 4, exact and with the radius), ``M`` (I = 16), ``K``
+and ``N`` (hex-16/4; simulator only). For each
 table the exponent ``b`` of ``cost ~ x^b`` is fitted by least squares on the logarithms, x the
 table's variable (I M for ``scale`` and ``radius``, also I for ``radius``).
 
@@ -67,6 +68,7 @@ TABLES: dict[str, dict] = {
     "scale": {"sizes": [(i, m, 120, 0) for i, m in SCALE], "jobs": ("sim", "vector", "train")},
     "radius": {"sizes": [(i, m, 120, 0) for i, m in SCALE], "jobs": ("sim", "vector"), "radius": True},
     "I": {"sizes": [(i, 4, 120, 0) for i in (16, 32, 64, 128)], "jobs": ("sim",)},
+    "radius_I": {"sizes": [(i, 4, 120, 0) for i in (16, 32, 64, 128)], "jobs": ("sim",), "radius": True},
     "M": {"sizes": [(16, m, 120, 0) for m in (1, 2, 4, 8)], "jobs": ("sim",)},
     "K": {"sizes": [(16, 4, k, 0) for k in (30, 60, 120, 240)], "jobs": ("sim",)},
     "N": {"sizes": [(16, 4, 120, n) for n in (16, 64, 256, 1024)], "jobs": ("sim",)},
@@ -276,7 +278,7 @@ def run(tables: dict, steps: int, repeats: int, quick: bool) -> dict:
     fits: dict = {}
     for name in tables:
         rs = [r for r in rows if r["table"] == name]
-        var = {"scale": "IM", "radius": "IM", "I": "I", "M": "M", "K": "K", "N": "N"}[name]
+        var = {"scale": "IM", "radius": "IM", "radius_I": "I", "I": "I", "M": "M", "K": "K", "N": "N"}[name]
         x = [r["I"] * r["M"] if var == "IM" else r[var] for r in rs]
         fits[name] = {"x": "I M" if var == "IM" else var}
         for key in ("sim_us", "vector_us", "train_us", "mem_per_env_mb", "startup_s"):
