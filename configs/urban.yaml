@@ -18,3 +18,4 @@ agents:
   mask_illegal_moves: true   # urban learner: moves that would be cancelled are masked (URBAN_LEARNER)
 train:
   gae_lambda_moves: 0.95     # urban learner: the moves' own GAE(0.95) advantage, a move's effect lasts (URBAN_LEARNER)
+  target_kl: null            # urban: all 20 epochs per update (default.yaml's KL early stopping leaves the moves untrained: docs/learner.md)

@@ -197,7 +197,7 @@ class Shard:
             self.info.joint,
             t.norm_obs,
             self.gen,
-            t.continuous_ratios == "split",
+            t.continuous_ratios != "joint",
             value_function(self.model, self.value_norm, t.norm_value),
         )
         cpu = torch.device("cpu")

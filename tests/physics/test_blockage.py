@@ -277,7 +277,9 @@ def test_urban_configs_are_their_base_in_an_urban_city(urban, base):
     from marl_aris.config.loader import config_to_dict
 
     got, want = config_to_dict(load_config(urban)), config_to_dict(load_config(base))
-    # the urban learner's keys that differ from the base's (the multi-UAV base has some already)
+    # the urban learner's keys that differ from the base's (the multi-UAV base has some already;
+    # the paper-size one runs all epochs, default.yaml's KL early stopping leaves the moves
+    # untrained, and in a city the path is what it has to learn: docs/learner.md)
     learner = {k: v for k, v in URBAN_LEARNER.items() if want[k.split(".")[0]][k.split(".")[1]] != v}
     diff = {f"{s}.{k}": v for s in got for k, v in got[s].items() if want[s][k] != v}
     assert diff == {
