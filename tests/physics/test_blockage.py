@@ -266,27 +266,30 @@ def test_a_city_too_large_is_a_config_error():
 
 
 @pytest.mark.parametrize(
-    "urban, base, learner",
+    "urban, base",
     [
-        # the paper-size urban learner runs all epochs (default.yaml's KL early stopping leaves
-        # the moves untrained, and in a city the path is what it has to learn: docs/learner.md)
-        ("configs/urban.yaml", "configs/default.yaml", {"train.target_kl": None}),
-        ("configs/urban_hex8_uav3.yaml", "configs/hex8_uav3.yaml", {}),
+        ("configs/urban.yaml", "configs/default.yaml"),
+        ("configs/urban_hex8_uav3.yaml", "configs/hex8_uav3.yaml"),
     ],
 )
-def test_urban_configs_are_their_base_in_an_urban_city(urban, base, learner):
+def test_urban_configs_are_their_base_in_an_urban_city(urban, base):
+    from marl_aris.config.learner import URBAN_LEARNER
     from marl_aris.config.loader import config_to_dict
 
     got, want = config_to_dict(load_config(urban)), config_to_dict(load_config(base))
+    # the urban learner's keys that differ from the base's (the multi-UAV base has some already;
+    # the paper-size one runs all epochs, default.yaml's KL early stopping leaves the moves
+    # untrained, and in a city the path is what it has to learn: docs/learner.md)
+    learner = {k: v for k, v in URBAN_LEARNER.items() if want[k.split(".")[0]][k.split(".")[1]] != v}
     diff = {f"{s}.{k}": v for s in got for k, v in got[s].items() if want[s][k] != v}
-    city = {
+    assert diff == {
         "scenario.city": "urban",
         "scenario.resample_layout": True,
         "channel.blockage": True,
         "agents.obs_buildings": 8,
         "agents.state_city_grid": 16,
+        **learner,
     }
-    assert diff == {**city, **learner}
 
 
 def test_buildings_far_beyond_any_cell_are_refused():
