@@ -141,7 +141,7 @@ def job(kind: str, overrides: dict, num_envs: int, steps: int, repeats: int, cac
     from marl_aris.physics.power import LAM_HIGH, LAM_LOW
     from marl_aris.sim.action import Action
     from marl_aris.sim.simulator import BatchedSimulator
-    from marl_aris.spec import GroupAction
+    from marl_aris.spec import uniform_action
     from marl_aris.train.trainer import Trainer
 
     cfg = load_config(BASE_CONFIG, overrides)
@@ -174,17 +174,9 @@ def job(kind: str, overrides: dict, num_envs: int, steps: int, repeats: int, cac
         venv = VectorEnv(cfg, num_envs, seed=0)
         out["startup_cached_s"] = time.process_time() - tic
         venv.reset(seed=0)
-        actions = {}
-        for name, spec in venv.groups.items():
-            shape = (num_envs, spec.num_agents)
-            move = (
-                torch.randint(0, spec.num_choices, (*shape, spec.num_heads), generator=gen)
-                if spec.num_heads
-                else None
-            )
-            u = torch.rand(*shape, spec.cont_dim, generator=gen, dtype=venv.sim.dtype)
-            low, high = spec.bounds(venv.sim.dtype, venv.device)
-            actions[name] = GroupAction(move, low + (high - low) * u)
+        actions = {
+            name: uniform_action(spec, num_envs, gen, venv.sim.dtype) for name, spec in venv.groups.items()
+        }
 
         def loop() -> None:
             for _ in range(steps):

@@ -62,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     from marl_aris.physics.power import LAM_HIGH, LAM_LOW
     from marl_aris.sim.action import Action
     from marl_aris.sim.simulator import BatchedSimulator
-    from marl_aris.spec import GroupAction
+    from marl_aris.spec import uniform_action
 
     overrides = {k: yaml.safe_load(v) for k, v in (s.split("=", 1) for s in a.set)}
     cfg = load_config(a.config, overrides or None)
@@ -96,17 +96,7 @@ def main(argv: list[str] | None = None) -> int:
             venv = VectorEnv(cfg, N, seed=0)
             result["startup_cached_s"] = time.perf_counter() - tic
     venv.reset(seed=0)
-    actions = {}
-    for name, spec in venv.groups.items():
-        shape = (N, spec.num_agents)
-        move = (
-            torch.randint(0, spec.num_choices, (*shape, spec.num_heads), generator=gen)
-            if spec.num_heads
-            else None
-        )
-        u = torch.rand(*shape, spec.cont_dim, generator=gen, dtype=venv.sim.dtype)
-        low, high = spec.bounds(venv.sim.dtype, venv.device)
-        actions[name] = GroupAction(move, low + (high - low) * u)
+    actions = {name: uniform_action(spec, N, gen, venv.sim.dtype) for name, spec in venv.groups.items()}
 
     def venv_loop() -> None:
         for _ in range(a.steps):

@@ -32,7 +32,7 @@ from marl_aris.seeding import env_seeds, generator
 from marl_aris.sim.action import Action
 from marl_aris.sim.noise import NoiseStream
 from marl_aris.sim.simulator import BatchedSimulator
-from marl_aris.spec import GroupAction
+from marl_aris.spec import uniform_action
 
 ACTION_POOL = 64
 """random actions drawn before timing and cycled through"""
@@ -107,17 +107,10 @@ def vector_env_steps_per_s(
     venv = VectorEnv(cfg, num_envs, device, seed=seed)
     venv.reset(seed=seed)
     gen = generator(seed, venv.device)
-    actions = {}
-    for name, spec in venv.groups.items():
-        shape = (num_envs, spec.num_agents)
-        move = (
-            torch.randint(0, spec.num_choices, (*shape, spec.num_heads), generator=gen, device=venv.device)
-            if spec.num_heads
-            else None
-        )
-        u = torch.rand(*shape, spec.cont_dim, generator=gen, dtype=venv.sim.dtype, device=venv.device)
-        low, high = spec.bounds(venv.sim.dtype, venv.device)
-        actions[name] = GroupAction(move, low + (high - low) * u)
+    actions = {
+        name: uniform_action(spec, num_envs, gen, venv.sim.dtype, venv.device)
+        for name, spec in venv.groups.items()
+    }
     for _ in range(3):
         venv.step(actions)
     _sync(venv.device)

@@ -166,6 +166,28 @@ class GroupAction:
     cont: torch.Tensor | None = None
 
 
+def uniform_action(
+    spec: GroupSpec,
+    num_envs: int,
+    gen: torch.Generator,
+    dtype: torch.dtype = torch.float32,
+    device: torch.device | str = "cpu",
+) -> GroupAction:
+    """A uniformly random action of every agent of ``spec`` in each of ``num_envs`` environments
+    (benchmarks and smoke runs): each discrete decision uniform over its choices, each continuous
+    value uniform over ``[low, high)`` of :meth:`GroupSpec.bounds`; drawn from ``gen``, which
+    must live on ``device``."""
+    shape = (num_envs, spec.num_agents)
+    move = (
+        torch.randint(0, spec.num_choices, (*shape, spec.num_heads), generator=gen, device=device)
+        if spec.num_heads
+        else None
+    )
+    u = torch.rand(*shape, spec.cont_dim, generator=gen, dtype=dtype, device=device)
+    low, high = spec.bounds(dtype, torch.device(device))
+    return GroupAction(move, low + (high - low) * u)
+
+
 def choice_from_continuous(x: torch.Tensor, num_choices: int) -> torch.Tensor:
     """The continuous encoding of a discrete decision: ``x`` in ``[0, num_choices]`` -> choice
     ``min(floor(x), num_choices - 1)`` (long, same shape), so each choice owns an interval of width

@@ -61,7 +61,7 @@ from marl_aris.reproduce.paper import Report  # noqa: E402
 from marl_aris.reproduce.points import METHODS  # noqa: E402
 from marl_aris.reproduce.protocol import cached, evaluate_policy, trained_policy  # noqa: E402
 from marl_aris.reproduce.results import POINTS_DIR  # noqa: E402
-from marl_aris.reproduce.tables import Cell, Finding, fmt  # noqa: E402
+from marl_aris.reproduce.tables import Cell, Finding, finding_lines, fmt  # noqa: E402
 from marl_aris.run_dir import read_summary  # noqa: E402
 from marl_aris.scenario.build import build_layout  # noqa: E402
 from marl_aris.seeding import eval_seed  # noqa: E402
@@ -591,8 +591,7 @@ def summary_markdown(
             f"| {sps:,.0f} | {first:,.0f} / {last:,.0f} |"
         )
     lines += ["", "## Findings", ""]
-    mark = {True: "holds", False: "does not hold", None: "not measured"}
-    lines += [f"- **{mark[f.holds]}**: {f.claim} — {f.detail}" for f in found]
+    lines += finding_lines(found)
     return "\n".join(lines) + "\n"
 
 

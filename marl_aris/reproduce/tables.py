@@ -116,6 +116,13 @@ class Finding:
     """the numbers behind the verdict"""
 
 
+def finding_lines(found: list[Finding]) -> list[str]:
+    """The findings as Markdown bullets, each led by its verdict (holds / does not hold / not
+    measured)."""
+    mark = {True: "holds", False: "does not hold", None: "not measured"}
+    return [f"- **{mark[f.holds]}**: {f.claim} — {f.detail}" for f in found]
+
+
 def _rises(cells: Cells, method: str, points: list[Point], label) -> Finding:
     claim = f"{METHODS[method].label}: sum rate rises with {label}"
     have = [p for p in points if (method, p) in cells and cells[(method, p)].results]
@@ -407,6 +414,5 @@ def summary_markdown(
     lines += ["", "## Where MO-PPO loses against exhaustive search (Fig. 2 point)", ""]
     lines += diagnosis_table(cells, diagnoses)
     lines += ["", "## The paper's findings on these data", ""]
-    mark = {True: "holds", False: "does not hold", None: "not measured"}
-    lines += [f"- **{mark[f.holds]}**: {f.claim} — {f.detail}" for f in found]
+    lines += finding_lines(found)
     return "\n".join(lines) + "\n"

@@ -68,7 +68,7 @@ from marl_aris.reproduce.paper import Report
 from marl_aris.reproduce.protocol import cached, evaluate_policy, trained_policy
 from marl_aris.reproduce.results import POINTS_DIR
 from marl_aris.reproduce.scale import ScalePoint
-from marl_aris.reproduce.tables import Finding, fmt
+from marl_aris.reproduce.tables import Finding, finding_lines, fmt
 from marl_aris.run_dir import read_summary
 from marl_aris.seeding import eval_seed
 from marl_aris.sim.simulator import BatchedSimulator, StepOutput
@@ -582,8 +582,7 @@ def summary_markdown(
             f"{first:,.0f} / {last:,.0f} |"
         )
     lines += ["", "## Findings", ""]
-    mark = {True: "holds", False: "does not hold", None: "not measured"}
-    lines += [f"- **{mark[f.holds]}**: {f.claim} — {f.detail}" for f in found]
+    lines += finding_lines(found)
     return "\n".join(lines) + "\n"
 
 

@@ -14,7 +14,7 @@ from marl_aris.algo.losses import moppo_loss
 from marl_aris.algo.networks import ActorCritic, flatten_parameters
 from marl_aris.algo.storage import Batch, GroupBatch
 from marl_aris.algo.update import ppo_update, uses_fused
-from marl_aris.spec import GroupSpec
+from marl_aris.spec import GroupSpec, uniform_action
 from marl_aris.train.options import loss_options, update_options
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -135,3 +135,17 @@ def test_a_new_loss_term_falls_back_to_autograd_without_touching_the_fused_path(
     before = flat.detach().clone()
     row = ppo_update(model, opt, flat, batch, loss_options(clip_coef=0.2), upd, gen, loss_fn=with_penalty)
     assert "penalty" in row and not torch.equal(before, flat.detach())
+
+
+def test_uniform_action_draws_every_part_inside_its_bounds_and_repeats_with_its_seed():
+    spec = GroupSpec("g", ("a0", "a1", "a2"), 4, 2, 5, 3, 2, low=0.2, high=0.8)
+    draw = [uniform_action(spec, 400, torch.Generator().manual_seed(7)) for _ in range(2)]
+    a = draw[0]
+    assert a.discrete.shape == (400, 3, 2) and a.cont.shape == (400, 3, 5)
+    assert set(a.discrete.unique().tolist()) == set(range(5))  # every choice, none outside
+    angles, bounded = a.cont[..., :3], a.cont[..., 3:]
+    assert angles.abs().max() <= torch.pi and angles.min() < -3.0 and angles.max() > 3.0
+    assert bounded.min() >= 0.2 and bounded.max() < 0.8 and abs(bounded.mean().item() - 0.5) < 0.02
+    assert torch.equal(a.discrete, draw[1].discrete) and torch.equal(a.cont, draw[1].cont)
+    none = uniform_action(GroupSpec("p", ("b",), 1, 0, 1, 0, 1), 2, torch.Generator().manual_seed(0))
+    assert none.discrete is None and none.cont.shape == (2, 1, 1)
