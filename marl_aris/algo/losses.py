@@ -268,6 +268,7 @@ def moppo_backward(model: ActorCritic, mb: Batch, opts: LossOptions) -> None:
             adv_c = adv if g.adv is None else g.adv  # [B, 1] team, or [B, A] the agents' own
             if opts.continuous_ratios == "per_value":  # a ratio per value, summed over the C
                 logp = z2.mul(-0.5).sub_(log_std + LOG_SQRT_2PI)  # [B, A, C]
+                assert g.logp_values_old is not None, "per_value ratios need the values' old log-densities"
                 gc = _surrogate_grad(logp, g.logp_values_old, adv_c.unsqueeze(-1), clip_coef).mul_(C)
             else:
                 logp = z2.sum(-1).mul_(-0.5).sub_(log_std.sum() + LOG_SQRT_2PI * C)
