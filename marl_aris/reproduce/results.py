@@ -43,9 +43,12 @@ RESULT_FORMAT = 1
 recomputed rather than reused"""
 
 
-def result_path(out: Path, method: str, point: Point, seed: int) -> Path:
-    """Where the result of one cell and seed is stored."""
-    return out / POINTS_DIR / method / point.key / f"seed{seed}.json"
+def result_path(out: Path, method: str, point, seed: int, trained_at=None) -> Path:
+    """Where the result of one cell and seed is stored: ``points/METHOD/POINT/seedS.json``, or
+    ``from_TRAINED_seedS.json`` beside it for a policy trained at another point (zero-shot).
+    ``point`` and ``trained_at`` are any study's points (they have a ``key``)."""
+    name = f"seed{seed}.json" if trained_at in (None, point) else f"from_{trained_at.key}_seed{seed}.json"
+    return out / POINTS_DIR / method / point.key / name
 
 
 class TrajectoryRecorder:

@@ -60,7 +60,7 @@ from marl_aris.reproduce.jobs import run_dir, run_info, train_all  # noqa: E402
 from marl_aris.reproduce.paper import Report  # noqa: E402
 from marl_aris.reproduce.points import METHODS  # noqa: E402
 from marl_aris.reproduce.protocol import cached, evaluate_policy, trained_policy  # noqa: E402
-from marl_aris.reproduce.results import POINTS_DIR  # noqa: E402
+from marl_aris.reproduce.results import result_path  # noqa: E402
 from marl_aris.reproduce.tables import Cell, Finding, finding_lines, fmt  # noqa: E402
 from marl_aris.run_dir import read_summary  # noqa: E402
 from marl_aris.scenario.build import build_layout  # noqa: E402
@@ -252,14 +252,6 @@ def training_jobs(base: Config, budget: ScaleBudget, out: Path, device: str) -> 
         for p in order
         for s in range(budget.seeds)
     ]
-
-
-def result_path(
-    out: Path, method: str, point: ScalePoint, seed: int, trained_at: ScalePoint | None = None
-) -> Path:
-    """Where one evaluation is stored (a zero-shot one names where it was trained)."""
-    name = f"seed{seed}.json" if trained_at is None else f"from_{trained_at.key}_seed{seed}.json"
-    return out / POINTS_DIR / method / point.key / name
 
 
 def evaluate(

@@ -66,7 +66,7 @@ from marl_aris.reproduce.figures import write_csv
 from marl_aris.reproduce.jobs import run_info, train_all
 from marl_aris.reproduce.paper import Report
 from marl_aris.reproduce.protocol import cached, evaluate_policy, trained_policy
-from marl_aris.reproduce.results import POINTS_DIR
+from marl_aris.reproduce.results import result_path
 from marl_aris.reproduce.scale import ScalePoint
 from marl_aris.reproduce.tables import Finding, finding_lines, fmt
 from marl_aris.run_dir import read_summary
@@ -292,14 +292,6 @@ class CityRecorder:
             self.blocked_edge[rows] += edge.double().mean((1, 2)).cpu().numpy() / sim.T
         moved = (out.uav_xy - sim.uav_start_xy).norm(dim=-1).double().mean(-1)
         self.moved_m[rows] = moved.cpu().numpy()
-
-
-def result_path(
-    out: Path, method: str, point: UrbanPoint, seed: int, trained_at: UrbanPoint | None = None
-) -> Path:
-    """Where one evaluation is stored (a zero-shot one names where it was trained)."""
-    name = f"seed{seed}.json" if trained_at in (None, point) else f"from_{trained_at.key}_seed{seed}.json"
-    return out / POINTS_DIR / method / point.key / name
 
 
 def evaluate(
