@@ -43,8 +43,8 @@ class RolloutLoop:
         joint: the critic's state is the joint agent's observation (standardised once).
         norm_obs: standardise (``train.norm_obs``); else the inputs are the raw values.
         gen: the torch generator the actions are sampled from.
-        value_logps: also store each continuous value's own log-density (``logp_values_old``:
-            ``train.continuous_ratios`` ``split`` or ``per_value``, more than one ratio).
+        continuous_ratios: ``train.continuous_ratios``; other than ``joint`` (more than one
+            ratio), each continuous value's own log-density is stored too (``logp_values_old``).
         value: V in reward units of a standardised state ``[..., S]`` (the critic and the value
             normaliser).
 
@@ -62,12 +62,14 @@ class RolloutLoop:
         joint: bool,
         norm_obs: bool,
         gen: torch.Generator,
-        value_logps: bool,
+        continuous_ratios: str,
         value: Callable[[torch.Tensor], torch.Tensor],
     ):
         self.env, self.actors = env, actors
         self.obs_norm, self.state_norm, self.joint, self.norm_obs = obs_norm, state_norm, joint, norm_obs
-        self.gen, self.value_logps, self.value = gen, value_logps, value
+        self.gen, self.value = gen, value
+        self.value_logps = continuous_ratios != "joint"
+        """store each continuous value's log-density (a ratio per part or per value)"""
         self.obs: dict[str, torch.Tensor] = {}
         self.state = torch.empty(0)
         self.raw: Observations = ({}, torch.empty(0))

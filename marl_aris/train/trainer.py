@@ -209,7 +209,7 @@ class Trainer:
             self.joint,
             t.norm_obs,
             self.gen,
-            self.loss_options.continuous_ratios != "joint",
+            self.loss_options.continuous_ratios,
             value_function(self.model, self.value_norm, t.norm_value),
         )
 

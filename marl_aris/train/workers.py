@@ -197,7 +197,7 @@ class Shard:
             self.info.joint,
             t.norm_obs,
             self.gen,
-            t.continuous_ratios != "joint",
+            t.continuous_ratios,
             value_function(self.model, self.value_norm, t.norm_value),
         )
         cpu = torch.device("cpu")
