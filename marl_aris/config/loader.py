@@ -535,6 +535,7 @@ def validate(cfg: Config) -> None:
         ("agents.obs_bs", a.obs_bs),
         ("agents.obs_buildings", a.obs_buildings),
         ("agents.state_city_grid", a.state_city_grid),
+        ("agents.move_prior_logit", a.move_prior_logit),
         ("baseline.los_search_seed", b.los_search_seed),
     ]
     for key, value in nonneg:
@@ -711,6 +712,10 @@ them; near 1e38 the float32 loss overflows and the gradients become NaN"""
 MIN_ADAM_EPS = 1e-30
 """smallest train.adam_eps: float32 holds normal numbers down to 1.2e-38, and an eps that rounds
 to 0 gives 0/0 = NaN for a weight whose gradient is 0 (1e-300 did)"""
+MAX_PRIOR_LOGIT = 100.0
+"""largest agents.move_prior_logit, in nats: e^-100 = 4e-44 leaves the other moves below float32's
+smallest normal number (1.2e-38), so larger priors change nothing (4e38 overflows to inf and the
+move probabilities become NaN)"""
 
 
 def _validate_magnitudes(cfg: Config) -> None:
@@ -795,5 +800,11 @@ def _validate_magnitudes(cfg: Config) -> None:
     _require(t.adam_eps >= MIN_ADAM_EPS, "train.adam_eps", f">= {MIN_ADAM_EPS:g}", t.adam_eps)
     for key, value in [("train.vf_coef", t.vf_coef), ("train.ent_coef", t.ent_coef)]:
         _require(value <= MAX_LOSS_COEF, key, f"in [0, {MAX_LOSS_COEF:g}]", value)
+    _require(
+        cfg.agents.move_prior_logit <= MAX_PRIOR_LOGIT,
+        "agents.move_prior_logit",
+        f"in [0, {MAX_PRIOR_LOGIT:g}] nats",
+        cfg.agents.move_prior_logit,
+    )
     for key, value in [("train.seed", t.seed), ("scenario.layout_seed", s.layout_seed)]:
         _require(value >= 0, key, "an integer >= 0", value)

@@ -246,12 +246,25 @@ class AgentsConfig:
     The centralised critic's state keeps them. Training-side only, as ``phase_param``"""
     agent_id_features: bool = False
     """append a one-hot agent index to per-entity observations (breaks size transfer if on)"""
+    move_prior: Literal["none", "edge_users", "hover"] = "none"
+    """prior logits added to the learned move logits of every UAV (the actor learns a residual
+    on them, :class:`~marl_aris.spec.GroupSpec` ``prior_logits``): ``none``; ``edge_users``,
+    ``move_prior_logit`` on the greedy legal unit move toward the UAV's assigned edge user
+    (:meth:`~marl_aris.sim.BatchedSimulator.edge_targets`, from the positions only, no CSI), so
+    that an untrained policy flies the ``los`` baseline's ``edge_users`` path; or ``hover``, that
+    logit on hovering, so that it starts as ``los``'s default path and moves only where the
+    moves' advantage says it pays. Training-side only, as ``phase_param``"""
+    move_prior_logit: float = 2.0
+    """``move_prior``: the logit (nats) added to the prior move, in [0, 100]; 2 gives it
+    probability e^2 / (e^2 + 4) = 0.65 under a uniform learned part (the other four moves 0.09
+    each)"""
     mask_illegal_moves: bool = False
     """the moves that would be cancelled (leaving the area, entering a forbidden disk, closer
     than the separation to another UAV's current position:
     :func:`~marl_aris.physics.mobility.legal_moves`) get prior logit
-    :data:`~marl_aris.task.observations.MASK_LOGIT` (an action mask, the actor adds it to its
-    own move logits: :class:`~marl_aris.spec.GroupSpec` ``prior_logits``),
+    :data:`~marl_aris.task.observations.MASK_LOGIT` (an action mask, with or without
+    ``move_prior``: the actor adds it to its own move logits, :class:`~marl_aris.spec.GroupSpec`
+    ``prior_logits``),
     so that a deterministic policy cannot keep pushing against the area's edge. Training-side
     only, as ``phase_param``"""
     lam_prior: Literal["none", "los"] = "none"

@@ -135,7 +135,7 @@ class AgentContract:
         clustered = tuple(int(i) for i in layout.clustered_bs)
         P = len(clustered)
         per_ris = PHASE_PARAMS[a.phase_param].size(K) if phases else 0
-        logits = moves and a.mask_illegal_moves  # prior logits: the move mask
+        logits = moves and (a.move_prior != "none" or a.mask_illegal_moves)  # prior logits
         means = lams and a.lam_prior != "none"  # prior means (agents.lam_prior)
         bounded = partial(GroupSpec, low=LAM_LOW, high=LAM_HIGH, bounded_map=a.lam_param)
         if a.mode == "joint":

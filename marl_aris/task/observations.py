@@ -4,7 +4,7 @@ The views themselves (the joint state, the local views) are built by
 :mod:`marl_aris.sim.observations`; here the task decides which the actors read (the actor-input
 switches ``agents.actor_rates`` / ``agents.actor_lambdas``, the agent-id features), adds what
 the agents see of the city (:mod:`marl_aris.task.buildings`: ``agents.obs_buildings``,
-``agents.state_city_grid``) and the priors of the config (the move mask
+``agents.state_city_grid``) and the priors of the config (``agents.move_prior``, the move mask
 ``agents.mask_illegal_moves``, ``agents.lam_prior``). Every face reads them through
 :class:`~marl_aris.task.Task`.
 """
@@ -14,8 +14,9 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import torch
+import torch.nn.functional as F
 
-from marl_aris.physics.mobility import NUM_MOVES
+from marl_aris.physics.mobility import HOVER, NUM_MOVES
 from marl_aris.sim.observations import (
     LocalSizes,
     joint_state,
@@ -93,15 +94,26 @@ beside a legal move, finite so that log-probabilities and entropies stay finite"
 
 def prior_logits(sim: BatchedSimulator, groups: dict[str, GroupSpec]) -> dict[str, torch.Tensor]:
     """group -> ``[N, A, H, n]`` float32 prior logits of the moves, for the groups whose spec has
-    ``prior_logits`` (none else): ``agents.mask_illegal_moves``, :data:`MASK_LOGIT` on the moves
-    that would be cancelled (:meth:`~marl_aris.sim.BatchedSimulator.legal_moves`) and 0 on the
-    others. In joint mode the M heads of the one agent, per entity the one head of each UAV
-    agent."""
+    ``prior_logits`` (none else), the sum of: ``agents.move_prior: edge_users``,
+    ``agents.move_prior_logit`` on each UAV's greedy legal unit move toward the edge user
+    assigned to it (:meth:`~marl_aris.sim.BatchedSimulator.edge_targets`,
+    :meth:`~marl_aris.sim.BatchedSimulator.moves_toward`: the ``los`` baseline's ``edge_users``
+    path, from the positions only), or ``hover``, that logit on hovering (``los``'s default
+    path), 0 on the other moves; ``agents.mask_illegal_moves``, :data:`MASK_LOGIT` on the moves
+    that would be cancelled (:meth:`~marl_aris.sim.BatchedSimulator.legal_moves`). In joint mode
+    the M heads of the one agent, per entity the one head of each UAV agent."""
     names = [name for name, g in groups.items() if g.prior_logits]
     if not names:
         return {}
+    a = sim.cfg.agents
     prior = torch.zeros(sim.num_envs, sim.M, NUM_MOVES, device=sim.device)  # [N, M, n]
-    prior.masked_fill_(~sim.legal_moves(), MASK_LOGIT)
+    if a.move_prior == "edge_users":
+        move = sim.moves_toward(sim.edge_targets())  # [N, M]
+        prior += F.one_hot(move, NUM_MOVES).float().mul_(a.move_prior_logit)
+    elif a.move_prior == "hover":
+        prior[..., HOVER] += a.move_prior_logit
+    if a.mask_illegal_moves:
+        prior.masked_fill_(~sim.legal_moves(), MASK_LOGIT)
     return {name: prior.unsqueeze(1) if name == "joint" else prior.unsqueeze(2) for name in names}
 
 

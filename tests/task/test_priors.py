@@ -1,4 +1,4 @@
-"""agents.mask_illegal_moves and agents.lam_prior: prior logits on the moves
+"""agents.move_prior, agents.mask_illegal_moves and agents.lam_prior: prior logits on the moves
 and prior means of the lambdas, handed to the actors by the environment."""
 
 from pathlib import Path
@@ -9,7 +9,7 @@ import torch
 from marl_aris.algo.networks import ActorCritic
 from marl_aris.config import load_config
 from marl_aris.errors import ConfigError
-from marl_aris.physics.mobility import apply_moves
+from marl_aris.physics.mobility import HOVER, NUM_MOVES, apply_moves
 from marl_aris.sim.simulator import BatchedSimulator
 from marl_aris.task import Task
 from marl_aris.task.los import search_lambdas
@@ -23,6 +23,7 @@ NO_MASK = {"agents.mask_illegal_moves": False}
 """the hex-8/3 config masks illegal moves (SCALE_LEARNER): these tests switch the mask on where
 they test it"""
 MASK = {"agents.mask_illegal_moves": True, "scenario.ris_elements": 4, "scenario.slots": 20}
+PRIOR = {"agents.move_prior": "edge_users", "agents.move_prior_logit": 3.0, **MASK}
 
 
 def test_only_the_moves_of_a_config_with_a_prior_get_prior_logits():
@@ -31,8 +32,56 @@ def test_only_the_moves_of_a_config_with_a_prior_get_prior_logits():
         groups = Task(sim.cfg, sim).contract.groups
         assert groups["uav"].prior_logits is expected and not groups["power"].prior_logits
         assert sorted(prior_logits(sim, groups)) == (["uav"] if expected else [])
-    with pytest.raises(ConfigError, match="agents.move_prior"):  # retired (docs/learner.md)
-        load_config(HEX8, {"agents.move_prior": "hover"})
+    sim = BatchedSimulator(load_config(HEX8, {**PRIOR, **NO_MASK}), 1)
+    assert Task(sim.cfg, sim).contract.groups["uav"].prior_logits  # the move prior alone
+    for bad in (-1.0, 101.0):
+        with pytest.raises(ConfigError, match="agents.move_prior_logit"):
+            load_config(HEX8, {"agents.move_prior_logit": bad})
+
+
+def test_edge_users_prior_is_the_logit_on_the_move_toward_the_assigned_edge_user():
+    sim = BatchedSimulator(load_config(HEX8, {**PRIOR, **NO_MASK}), 3, seed=0)
+    sim.reset(seed=0)
+    prior = prior_logits(sim, Task(sim.cfg, sim).contract.groups)["uav"]  # [N, M, 1, 5]
+    assert prior.shape == (3, 3, 1, NUM_MOVES)
+    toward = sim.moves_toward(sim.edge_targets())  # [N, M]
+    assert torch.equal(prior[..., 0, :].argmax(-1), toward)
+    assert torch.equal(prior.sum(-1), torch.full((3, 3, 1), 3.0))
+    # the UAVs start tens of metres from their edge users: the prior moves them, not hover
+    assert (toward != HOVER).all()
+
+
+def test_an_untrained_policy_with_the_prior_flies_the_edge_users_path():
+    """The network's own logits start near 0 (output gain 0.01): its deterministic moves are the
+    prior's, the los baseline's edge_users path, slot after slot."""
+    sim = BatchedSimulator(load_config(HEX8, PRIOR), 2, seed=0)
+    sim.reset(seed=0)
+    groups = Task(sim.cfg, sim).contract.learning_groups
+    policy = NetworkPolicy(ActorCritic(groups, 10, 8, 0.0).actors, None)
+    policy.reset(sim, 0)
+    start = sim.uav_xy.clone()
+    for _ in range(10):
+        expected = sim.moves_toward(sim.edge_targets())
+        action = policy.act(sim)
+        assert torch.equal(action.move, expected)
+        sim.step(action)
+    target = sim.edge_targets()
+    assert ((sim.uav_xy - target).norm(dim=-1) < (start - target).norm(dim=-1)).all()
+
+
+def test_hover_prior_puts_its_logit_on_hovering_and_the_mask_still_applies():
+    over = {**PRIOR, **NO_MASK, "agents.move_prior": "hover"}
+    sim = BatchedSimulator(load_config(HEX8, over), 2, seed=0)
+    sim.reset(seed=0)
+    prior = prior_logits(sim, Task(sim.cfg, sim).contract.groups)["uav"][..., 0, :]  # [N, M, 5]
+    expected = torch.zeros_like(prior)
+    expected[..., HOVER] = 3.0
+    assert torch.equal(prior, expected)
+    sim = BatchedSimulator(load_config(HEX8, {**over, "agents.mask_illegal_moves": True}), 2, seed=0)
+    sim.reset(seed=0)
+    sim.uav_xy[:, 0] = sim.half_area_m  # a corner: two moves leave the area
+    prior = prior_logits(sim, Task(sim.cfg, sim).contract.groups)["uav"][..., 0, :]
+    assert (prior[:, 0] == MASK_LOGIT).sum(-1).eq(2).all() and (prior[..., HOVER] == 3.0).all()
 
 
 def test_the_rollout_stores_the_prior_the_moves_were_sampled_with(tmp_path):
