@@ -92,3 +92,18 @@ URBAN_LEARNER: dict[str, object] = {
 }
 """config key -> value of the marl_aris learner in a city (``configs/urban.yaml``,
 ``configs/urban_hex8_uav3.yaml``), on top of :data:`LEARNER` (and :data:`SCALE_LEARNER`)"""
+
+URBAN_PAPER_LEARNER: dict[str, object] = {
+    # the moves start on the edge-user path: prior logits (agents.move_prior_logit, 2 nats) on the
+    # greedy legal move toward the UAV's assigned edge user, on which the learner learns a residual
+    # (toward the clear spots its building views show). Without it the moves explored per slot do
+    # not find the path that pays in a city (300 episodes closed 16% of the gap from `los` to
+    # `los_map`), while the blind `los` along that path (the prior's own policy) earns +613 over
+    # hovering on 20 held-out cities (edge hops blocked 55% -> 14%: a hop that leaves its user
+    # steeply clears the buildings around it). Not at hex-8/3: there the same path ties hovering in
+    # the city (-40 +- 233 on 20 held-out cities, paired), so the prior would hand the learner
+    # nothing (docs/urban.md)
+    "agents.move_prior": "edge_users",
+}
+"""config key -> value of the marl_aris learner in a city at the paper point (``configs/urban.yaml``),
+on top of :data:`URBAN_LEARNER`"""

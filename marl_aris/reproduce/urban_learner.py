@@ -58,10 +58,10 @@ import numpy as np
 import torch
 
 from marl_aris.config import Config, load_config
-from marl_aris.config.learner import LEARNER, URBAN_LEARNER
+from marl_aris.config.learner import LEARNER, URBAN_LEARNER, URBAN_PAPER_LEARNER
 from marl_aris.io import atomic_write_text
 from marl_aris.policies import Policy
-from marl_aris.registry import make_baseline
+from marl_aris.registry import make_baseline, policy_class
 from marl_aris.reproduce.figures import write_csv
 from marl_aris.reproduce.jobs import run_info, train_all
 from marl_aris.reproduce.paper import Report
@@ -91,8 +91,14 @@ urban buildings, blockage of the RIS hops, a new city every episode, each UAV's 
 buildings in its observation and the city as a 16 x 16 grid in the critic's state"""
 LEARNED = "mo_ppo"
 """the trained method"""
-BASELINES = ("los", "los_map", "exhaustive", "closed_form")
-"""the references, as ``marl-aris evaluate --policy NAME`` runs them on the point's config"""
+EDGE_PATH = "los_edge_users"
+"""blind ``los`` along the edge-user path (``marl-aris evaluate --policy los --set
+baseline.los_path=edge_users``): each UAV flies to its assigned edge user and hovers above it. It
+sees what ``los`` sees, and it is the policy of ``agents.move_prior: edge_users`` (an untrained
+learner's deterministic moves), so a learner with that prior stands beside it"""
+BASELINES = ("los", EDGE_PATH, "los_map", "exhaustive", "closed_form")
+"""the references, as ``marl-aris evaluate --policy NAME`` runs them on the point's config
+(:data:`EDGE_PATH`: ``los`` with its edge-user path)"""
 PLANNERS = ("los_map", "exhaustive")
 """the references that plan on a reward map of each city (:attr:`UrbanBudget.plan`)"""
 REFERENCE = "los_map"
@@ -102,6 +108,7 @@ BLIND = "los"
 SEES = {
     LEARNED: "positions and its 8 nearest buildings (the critic: the city grid); LOS phases",
     "los": "positions only (assumes free space)",
+    EDGE_PATH: "positions only (assumes free space)",
     "los_map": "positions and the buildings",
     "exhaustive": "positions, buildings and CSI",
     "closed_form": "CSI (hovers)",
@@ -110,6 +117,7 @@ SEES = {
 LABELS = {
     LEARNED: "MO-PPO (marl_aris learner)",
     "los": "`los` (hover, LOS co-phasing)",
+    EDGE_PATH: "`los` along the edge-user path (`baseline.los_path: edge_users`, blind)",
     "los_map": "`los_map` (map-aware plan, LOS co-phasing of clear paths)",
     "exhaustive": "`exhaustive` (M > 1: per-UAV coordinate descent, approximate)",
     "closed_form": "`closed_form` (hover, CSI co-phasing)",
@@ -149,8 +157,9 @@ class UrbanPoint:
 
     def overrides(self, base: Config) -> dict:
         """Config overrides that put ``base`` (the paper config) at this point."""
-        size = dict(LEARNER) if self.size is None else self.size.overrides(base)
-        return {**size, **URBAN, **URBAN_LEARNER}
+        if self.size is None:
+            return {**LEARNER, **URBAN, **URBAN_LEARNER, **URBAN_PAPER_LEARNER}
+        return {**self.size.overrides(base), **URBAN, **URBAN_LEARNER}
 
 
 PAPER_URBAN = UrbanPoint("paper_urban", "configs/urban.yaml", None)
@@ -180,7 +189,8 @@ class UrbanBudget:
     seeds: int
     """evaluation seeds of the baselines, :func:`~marl_aris.seeding.eval_seed` of 0..seeds-1,
     at a trained point those of its training seeds (a learner trained with seed s is evaluated
-    on eval_seed(s): the same episodes)"""
+    on eval_seed(s): the same episodes), at a zero-shot point those of the checkpoints evaluated
+    there"""
     eval_episodes: int
     """evaluation episodes per method, point and seed"""
     points: tuple[UrbanPoint, ...]
@@ -214,11 +224,15 @@ FULL = UrbanBudget(
     name="full",
     seeds=3,
     eval_episodes=5,
-    points=(PAPER_URBAN, HEX8_URBAN),
-    trained=(Training(PAPER_URBAN, 3, 300), Training(HEX8_URBAN, 1, 150)),
+    points=(PAPER_URBAN, HEX8_URBAN, HEX16_URBAN),
+    trained=(Training(PAPER_URBAN, 3, 150), Training(HEX8_URBAN, 1, 150)),
+    transfers=((HEX8_URBAN, HEX16_URBAN),),
     plan=PLANS,
-    point_episodes={HEX8_URBAN.key: 2},
-    point_baselines={HEX8_URBAN.key: ("los", "los_map", "closed_form")},
+    point_episodes={HEX8_URBAN.key: 2, HEX16_URBAN.key: 2},
+    point_baselines={
+        HEX8_URBAN.key: ("los", EDGE_PATH, "los_map", "closed_form"),
+        HEX16_URBAN.key: ("los", EDGE_PATH, "los_map", "closed_form"),
+    },
 )
 """what docs/urban.md reports, sized for a 2-core machine shared with other jobs: 3 seeds of 300
 training episodes at the paper point (the quick budget of ``reproduce paper``; the paper's N is
@@ -231,7 +245,7 @@ QUICK = UrbanBudget(
     eval_episodes=2,
     points=(PAPER_URBAN,),
     trained=(Training(PAPER_URBAN, 1, 20),),
-    baselines=("los", "los_map", "closed_form"),
+    baselines=("los", EDGE_PATH, "los_map", "closed_form"),
 )
 """a smoke run of every step (about a minute): one seed at the paper point, 20 training
 episodes, 2 evaluation cities, without exhaustive search (its plan is the slow part)"""
@@ -294,6 +308,14 @@ class CityRecorder:
         self.moved_m[rows] = moved.cpu().numpy()
 
 
+def baseline_policy(method: str, seed: int) -> Policy:
+    """The reference ``method`` for evaluation seed ``seed``: :func:`~marl_aris.registry.make_baseline`,
+    :data:`EDGE_PATH` the ``los`` policy along its edge-user path."""
+    if method == EDGE_PATH:
+        return policy_class("los")(path="edge_users")
+    return make_baseline(method, seed)
+
+
 def evaluate(
     base: Config,
     method: str,
@@ -338,7 +360,7 @@ def evaluate(
                 return None
             policy: Policy = trained[1]
         else:
-            policy = make_baseline(method, seed)
+            policy = baseline_policy(method, seed)
             if method in PLANNERS:
                 cfg = load_config(cfg, budget.plan)
         tic = time.perf_counter()
@@ -407,7 +429,8 @@ def collect(base: Config, budget: UrbanBudget, out: Path, device: torch.device, 
     """Evaluate (or load) the baselines (``trained=False``) or the checkpoints, at their own
     points and zero-shot."""
     wanted: list[tuple[str, UrbanPoint, UrbanPoint | None]]
-    seeds = {t.point: t.seeds for t in budget.trained}
+    seeds = {b: next(t.seeds for t in budget.trained if t.point == a) for a, b in budget.transfers}
+    seeds.update({t.point: t.seeds for t in budget.trained})  # a point's own training seeds first
     if trained:
         wanted = [(LEARNED, t.point, t.point) for t in budget.trained]
         wanted += [(LEARNED, b, a) for a, b in budget.transfers]
@@ -507,10 +530,23 @@ def point_table(rows: Rows, point: UrbanPoint, budget: UrbanBudget) -> list[str]
 
 def findings(rows: Rows, budget: UrbanBudget) -> list[Finding]:
     """The goals: the learner's share of the ``los`` -> ``los_map`` gap at the paper size, and
-    the learner at or above ``los_map`` at the multi-UAV points (paired by episode)."""
+    the learner at or above ``los_map`` at the multi-UAV points (paired by episode); at every
+    trained point where :data:`EDGE_PATH` ran, the learner at or above it (the policy of the
+    ``edge_users`` move prior, blind: the strongest reference that sees no more than the
+    learner)."""
     out = []
     for p in (t.point for t in budget.trained):
         learner = rows.get((LEARNED, p.key, p.key))
+        edge = rows.get((EDGE_PATH, p.key, None))
+        if learner is not None and edge is not None:
+            d, ci, n = paired(learner, edge)
+            out.append(
+                Finding(
+                    f"the learner is at or above `{EDGE_PATH}` (its move prior's policy) at `{p.key}`",
+                    None if n == 0 else d >= 0.0,
+                    f"{fmt(d, ci, 1)} over {n} paired episodes",
+                )
+            )
         if p.size is None:
             claim = f"the learner closes >= {GAP_GOAL:.0%} of the gap from `los` to `los_map` at `{p.key}`"
             if learner is None:

@@ -45,6 +45,13 @@ def test_the_points_are_the_shipped_urban_configs(path, point):
     )
 
 
+def test_the_edge_user_move_prior_is_the_paper_points_alone():
+    paper = load_config(PAPER)
+    got = {p: load_config(paper, p.overrides(paper)).agents.move_prior for p in (PAPER_URBAN, HEX8_URBAN, HEX16_URBAN)}
+    assert got == {PAPER_URBAN: "edge_users", HEX8_URBAN: "none", HEX16_URBAN: "none"}
+    assert ul.EDGE_PATH in ul.FULL.baselines and ul.EDGE_PATH in ul.QUICK.baselines
+
+
 def test_the_zero_shot_point_is_hex16_in_the_city():
     paper = load_config(PAPER)
     got = config_to_dict(load_config(paper, HEX16_URBAN.overrides(paper)))
@@ -71,7 +78,7 @@ TINY = UrbanBudget(
     eval_episodes=2,
     points=(PAPER_URBAN,),
     trained=(Training(PAPER_URBAN, 1, 2),),
-    baselines=("los", "los_map", "closed_form"),
+    baselines=("los", ul.EDGE_PATH, "los_map", "closed_form"),
 )
 """the paper point in the city, two training episodes, two held-out cities"""
 TINY_SET = {
@@ -97,11 +104,13 @@ def test_reproduce_urban_learner_end_to_end_and_resumable(tmp_path, monkeypatch,
     with open(out / "urban_learner.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert tuple(rows[0]) == CSV_COLUMNS
-    assert {r["method"] for r in rows} == {"mo_ppo", "los", "los_map", "closed_form"}
+    assert {r["method"] for r in rows} == {"mo_ppo", "los", "los_edge_users", "los_map", "closed_form"}
     for r in rows:
         assert 0.0 <= float(r["blocked_bs"]) <= 1.0 and 0.0 <= float(r["blocked_edge"]) <= 1.0
     by = {r["method"]: r for r in rows}
     assert float(by["los"]["moved_m"]) == 0.0  # los hovers
+    assert float(by["los_edge_users"]["moved_m"]) > 0.0  # ... and along its edge-user path it flies
+    assert "at or above `los_edge_users` (its move prior's policy)" in printed
     md = (out / "urban_learner.md").read_text()
     assert "### `paper_urban`" in md and "minus `los_map`, paired" in md
     assert (out / "runs" / "mo_ppo" / "paper_urban" / "seed0" / "summary.json").is_file()
@@ -109,6 +118,7 @@ def test_reproduce_urban_learner_end_to_end_and_resumable(tmp_path, monkeypatch,
     run_cfg = load_config(out / "runs" / "mo_ppo" / "paper_urban" / "seed0" / "config.yaml")
     assert run_cfg.scenario.city == "urban" and run_cfg.scenario.resample_layout and run_cfg.channel.blockage
     assert (run_cfg.agents.obs_buildings, run_cfg.agents.phase_mode, run_cfg.train.episodes) == (8, "los", 2)
+    assert run_cfg.agents.move_prior == "edge_users"  # the paper point's learner starts on the edge-user path
     # a second call recomputes nothing: no evaluation, no training
     monkeypatch.setattr(protocol, "run_episodes", lambda *a, **k: pytest.fail("re-evaluated"))
     report = reproduce_urban_learner(out, TINY, load_config(PAPER, TINY_SET), torch.device("cpu"))
