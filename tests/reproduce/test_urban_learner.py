@@ -47,7 +47,10 @@ def test_the_points_are_the_shipped_urban_configs(path, point):
 
 def test_the_edge_user_move_prior_is_the_paper_points_alone():
     paper = load_config(PAPER)
-    got = {p: load_config(paper, p.overrides(paper)).agents.move_prior for p in (PAPER_URBAN, HEX8_URBAN, HEX16_URBAN)}
+    got = {
+        p: load_config(paper, p.overrides(paper)).agents.move_prior
+        for p in (PAPER_URBAN, HEX8_URBAN, HEX16_URBAN)
+    }
     assert got == {PAPER_URBAN: "edge_users", HEX8_URBAN: "none", HEX16_URBAN: "none"}
     assert ul.EDGE_PATH in ul.FULL.baselines and ul.EDGE_PATH in ul.QUICK.baselines
 
