@@ -16,6 +16,7 @@ agents:
   state_city_grid: 16        # urban: the critic's state holds the city as 16 x 16 cells of mean building height
   phase_mode: los            # urban learner: LOS co-phasing by the simulator, the learner decides moves and lambdas (URBAN_LEARNER)
   move_prior: edge_users     # urban learner: the moves start on los's edge-user path (+613 over hovering in the city, blind), a residual learned on it (URBAN_PAPER_LEARNER; not at hex-8/3, where it ties hovering)
+  move_prior_logit: 6.0      # urban learner: 6 nats on the prior move; at 2 or 4 the learned residual drifts below the prior path (URBAN_PAPER_LEARNER)
   mask_illegal_moves: true   # urban learner: moves that would be cancelled are masked (URBAN_LEARNER)
 train:
   gae_lambda_moves: 0.95     # urban learner: the moves' own GAE(0.95) advantage, a move's effect lasts (URBAN_LEARNER)

@@ -104,6 +104,12 @@ URBAN_PAPER_LEARNER: dict[str, object] = {
     # the city (-40 +- 233 on 20 held-out cities, paired), so the prior would hand the learner
     # nothing (docs/urban.md)
     "agents.move_prior": "edge_users",
+    # 6 nats (the prior move's probability 0.99 of the 5 moves at the start), not the default 2: on
+    # validation cities (evaluation seeds 2000 + s, 3 seeds x 10 cities, paired) the learner's
+    # residual drifts below its prior's policy at 2 nats (-326 +- 191 after 150 episodes; KL
+    # early stopping the same) and at 4 (-120 +- 133; -318 +- 196 after 450 episodes), and stays
+    # on it at 6 (-11 +- 18): in 150 episodes the move policy learns no refinement that pays
+    "agents.move_prior_logit": 6.0,
 }
 """config key -> value of the marl_aris learner in a city at the paper point (``configs/urban.yaml``),
 on top of :data:`URBAN_LEARNER`"""

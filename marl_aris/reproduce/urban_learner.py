@@ -13,10 +13,13 @@ ITU-R P.1410 ``urban`` city whose buildings block the RIS hops, a new city every
   evaluated only: the hex-8/3 checkpoint acts there unchanged (zero-shot; its observations have a
   fixed size).
 
-Methods (:data:`METHODS`): ``mo_ppo``, the package's learner trained at the point (or, zero-shot,
-at ``trained_at``) and evaluated from its checkpoint (deterministic actions); the baselines are
-what ``marl-aris evaluate --policy NAME`` runs on the point's config (:func:`~marl_aris.registry.
-make_baseline` of the seed). :data:`SEES` says what each one knows.
+Methods: ``mo_ppo`` (:data:`LEARNED`), the package's learner trained at the point (or, zero-shot,
+at ``trained_at``) and evaluated from its checkpoint (deterministic actions); the baselines
+(:data:`BASELINES`) are what ``marl-aris evaluate --policy NAME`` runs on the point's config
+(:func:`~marl_aris.registry.make_baseline` of the seed), ``los_edge_users`` the ``los`` policy
+along its edge-user path (``--policy los --set baseline.los_path=edge_users``: blind, and the
+policy of the paper point's move prior, ``agents.move_prior: edge_users``). :data:`SEES` says
+what each one knows.
 
 Held-out cities: training seed s draws the layouts of its training episodes from its
 environments' noise seeds (:func:`~marl_aris.seeding.train_seeds`), evaluation runs on evaluation

@@ -121,7 +121,8 @@ def test_reproduce_urban_learner_end_to_end_and_resumable(tmp_path, monkeypatch,
     run_cfg = load_config(out / "runs" / "mo_ppo" / "paper_urban" / "seed0" / "config.yaml")
     assert run_cfg.scenario.city == "urban" and run_cfg.scenario.resample_layout and run_cfg.channel.blockage
     assert (run_cfg.agents.obs_buildings, run_cfg.agents.phase_mode, run_cfg.train.episodes) == (8, "los", 2)
-    assert run_cfg.agents.move_prior == "edge_users"  # the paper point's learner starts on the edge-user path
+    # the paper point's learner starts on the edge-user path
+    assert (run_cfg.agents.move_prior, run_cfg.agents.move_prior_logit) == ("edge_users", 6.0)
     # a second call recomputes nothing: no evaluation, no training
     monkeypatch.setattr(protocol, "run_episodes", lambda *a, **k: pytest.fail("re-evaluated"))
     report = reproduce_urban_learner(out, TINY, load_config(PAPER, TINY_SET), torch.device("cpu"))
