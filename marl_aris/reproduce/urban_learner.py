@@ -237,11 +237,12 @@ FULL = UrbanBudget(
         HEX16_URBAN.key: ("los", EDGE_PATH, "los_map", "closed_form"),
     },
 )
-"""what docs/urban.md reports, sized for a 2-core machine shared with other jobs: 3 seeds of 300
-training episodes at the paper point (the quick budget of ``reproduce paper``; the paper's N is
-750), one seed of 150 at hex-8/3, 5 held-out cities per seed at the paper point and 2 at hex-8/3,
-where ``los_map`` costs about 6 min per city (6 maps of about a minute) and exhaustive search
-is left out"""
+"""what docs/urban.md reports, sized for a 2-core machine shared with other jobs: 3 seeds of 150
+training episodes at the paper point (its learner starts on the edge-user path, and more episodes
+only drift it further below that path: docs/urban.md; the paper's N is 750), one seed of 150 at
+hex-8/3, 5 held-out cities per seed at the paper point and 2 at hex-8/3 and hex-16/4 (the hex-8/3
+checkpoint zero-shot), where ``los_map`` costs about 8 min per city at hex-8/3 (6 maps) and
+about 14 at hex-16/4 (8 maps), and exhaustive search is left out"""
 QUICK = UrbanBudget(
     name="quick",
     seeds=1,
