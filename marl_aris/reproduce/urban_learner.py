@@ -546,7 +546,7 @@ def findings(rows: Rows, budget: UrbanBudget) -> list[Finding]:
             d, ci, n = paired(learner, edge)
             out.append(
                 Finding(
-                    f"the learner is at or above `{EDGE_PATH}` (its move prior's policy) at `{p.key}`",
+                    f"the learner is at or above the blind `{EDGE_PATH}` at `{p.key}`",
                     None if n == 0 else d >= 0.0,
                     f"{fmt(d, ci, 1)} over {n} paired episodes",
                 )

@@ -113,7 +113,7 @@ def test_reproduce_urban_learner_end_to_end_and_resumable(tmp_path, monkeypatch,
     by = {r["method"]: r for r in rows}
     assert float(by["los"]["moved_m"]) == 0.0  # los hovers
     assert float(by["los_edge_users"]["moved_m"]) > 0.0  # ... and along its edge-user path it flies
-    assert "at or above `los_edge_users` (its move prior's policy)" in printed
+    assert "at or above the blind `los_edge_users`" in printed
     md = (out / "urban_learner.md").read_text()
     assert "### `paper_urban`" in md and "minus `los_map`, paired" in md
     assert (out / "runs" / "mo_ppo" / "paper_urban" / "seed0" / "summary.json").is_file()
