@@ -108,7 +108,8 @@ URBAN_PAPER_LEARNER: dict[str, object] = {
     # validation cities (evaluation seeds 2000 + s, 3 seeds x 10 cities, paired) the learner's
     # residual drifts below its prior's policy at 2 nats (-326 +- 191 after 150 episodes; KL
     # early stopping the same) and at 4 (-120 +- 133; -318 +- 196 after 450 episodes), and stays
-    # on it at 6 (-11 +- 18): in 150 episodes the move policy learns no refinement that pays
+    # on it at 6 (-11 +- 18; after 750 episodes -223 +- 178): the move policy learns no refinement
+    # that pays, so the study trains 150
     "agents.move_prior_logit": 6.0,
 }
 """config key -> value of the marl_aris learner in a city at the paper point (``configs/urban.yaml``),
