@@ -16,7 +16,9 @@ agents:
   mask_illegal_moves: true   # learner at scale: moves that would be cancelled get prior logit -20 (an action mask)
   lam_prior: los             # learner at scale: each lambda a residual on los's constant for its own BS
   power_credit: served       # learner at scale: each power agent's lambda credited with its own BS's users' reward
+  move_prior: none           # learner at scale: no move prior (default.yaml's hover prior is not measured here)
+  move_prior_logit: 2.0      # learner at scale: the key's default
 train:
   gae_lambda_moves: 0.95     # learner at scale: the moves' own GAE(0.95) advantage (a move's effect lasts)
-  log_std_init: -1.0         # learner at scale: the lambdas' initial log sigma (the phases keep -2.3)
+  gamma: 0.98                # learner at scale: the paper's discount (default.yaml's 0.01 is not measured here)
   target_kl: null            # learner at scale: all 20 epochs per update, as measured (KL early stopping not measured here yet)

@@ -36,6 +36,27 @@ LEARNER: dict[str, object] = {
     # 19 of it the lambdas'); the update now ends after the epoch whose KL exceeds 0.02 nats
     # (docs/learner.md, "No drift below los")
     "train.target_kl": 0.02,
+    # the moves learn a residual on hovering (los's path), 4 nats on the hover move: with the
+    # early stop the move policy hardly trains (approx. KL below 1e-4 per update), so without a
+    # prior its near-uniform moves' argmax left los's hover point (fresh seeds 91, 93: -2.4 and
+    # -5.1 below los from the path alone); with 2 nats a few states still crossed the margin
+    # (seed 112: 3 moves an episode, -2.8) (docs/learner.md, "No drift below los")
+    "agents.move_prior": "hover",
+    "agents.move_prior_logit": 4.0,
+    # the lambdas explore sigma 0.37 on the pre-action instead of 1 (the phases keep 0.1 rad),
+    # as at scale: the sigmoid's optimum sits near its boundary (at the paper point alone it
+    # did not stop the drift below: seed 113 still -27)
+    "train.log_std_init": -1.0,
+    # gamma 0.01 instead of the paper's 0.98: with the one-step advantage
+    # r_t + gamma V(s_{t+1}) - V(s_t) the critic's next state holds the slot's own lambdas and
+    # rates, so gamma V(s_{t+1}) (about 50 slots' worth of value at 0.98) credits a slot's
+    # action with what the critic reads into them, not only with its reward: BS1's lambda
+    # moved off los's 0.945 to 0.913-0.987 on seeds 111-114 (seed 113: 27 below los), further
+    # with larger minibatches or per-value clipping (a biased gradient followed more
+    # faithfully). At 0.01 it stays within 0.002 and the learner ends at los on seeds 111-113.
+    # Fading is white across slots: only a move changes later slots, and the hover prior
+    # holds the moves at the paper point (docs/learner.md, "No drift below los")
+    "train.gamma": 0.01,
 }
 """config key -> value of the marl_aris learner, on top of the paper's MO-PPO"""
 
@@ -53,16 +74,21 @@ SCALE_LEARNER: dict[str, object] = {
     # below R_f^min)
     "system.cophase_targets": 2,
     # each BS's lambda is a residual on its own `los` constant (a power policy shared by 16 BSs
-    # otherwise starts every BS at their mean), with narrower lambda exploration (sigma 0.37 on
-    # the pre-action instead of 1: the sigmoid's optimum sits near its boundary)
+    # otherwise starts every BS at their mean), with LEARNER's narrower lambda exploration (sigma
+    # 0.37 on the pre-action: the sigmoid's optimum sits near its boundary)
     "agents.lam_prior": "los",
-    "train.log_std_init": -1.0,
     # the moves that would be cancelled are masked (a deterministic policy otherwise can keep
     # pushing against the area's edge: K_viol per slot)
     "agents.mask_illegal_moves": True,
-    # the learner at scale was measured with all E epochs per update; KL early stopping
-    # (LEARNER) is not measured there yet
+    # the learner at scale was measured with all E epochs per update, no move prior and the
+    # paper's gamma; KL early stopping, the hover prior and gamma 0.01 (LEARNER) are not
+    # measured there (in free space the 2-nat hover prior scored below the learner:
+    # docs/learner.md, ablation table)
     "train.target_kl": None,
+    "agents.move_prior": "none",
+    "agents.move_prior_logit": 2.0,
+    # the moves' GAE(0.95) needs the paper's discount: a move's effect lasts every later slot
+    "train.gamma": 0.98,
 }
 """config key -> value of the marl_aris learner at scale (the multi-UAV configs
 ``configs/hex8_uav3.yaml``, ``configs/hex16_uav4.yaml``, ``configs/line4_uav2.yaml`` and

@@ -498,7 +498,8 @@ def test_default_yaml_is_the_paper_with_the_marl_aris_learner():
 
 def test_the_drift_keys_validate():
     """train.target_kl is a positive number or null; train.continuous_ratios one of its three
-    names; the default learner stops its updates at 0.02 nats, the scale configs run all epochs."""
+    names; the default learner stops its updates at 0.02 nats and learns its moves on a hover
+    prior, the scale configs run all epochs without a move prior (not measured there)."""
     assert "train.target_kl: must be positive or null, got 0.0" in config_error(PAPER, {"train.target_kl": 0})
     assert "expected a number or null" in config_error(PAPER, {"train.target_kl": "small"})
     msg = config_error(PAPER, {"train.continuous_ratios": "per_dim"})
@@ -506,3 +507,5 @@ def test_the_drift_keys_validate():
     assert load_config(PAPER, {"train.continuous_ratios": "per_value"}).train.continuous_ratios == "per_value"
     assert load_config(PAPER.parent / "default.yaml").train.target_kl == 0.02
     assert load_config(PAPER.parent / "hex8_uav3.yaml").train.target_kl is None
+    assert load_config(PAPER.parent / "default.yaml").agents.move_prior == "hover"
+    assert load_config(PAPER.parent / "hex8_uav3.yaml").agents.move_prior == "none"

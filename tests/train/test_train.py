@@ -484,6 +484,37 @@ def test_lam_init_los_starts_the_lambdas_at_the_los_search(tmp_path, mode, lam_p
         trainer.close()
 
 
+@pytest.mark.parametrize("prior", ["hover", "none"])
+def test_the_default_learner_starts_as_los_in_every_part(tmp_path, prior):
+    """configs/default.yaml before its first update is the los baseline: it hovers (the hover
+    prior's 4 nats over the network's near-zero move logits), co-phases the line of sight (phase
+    residuals near 0) and applies los's searched constant lambdas (lam_init: los), so the
+    rewards of the same episodes agree. Without the prior the argmax of the near-zero logits
+    leaves the hover point (docs/learner.md, "No drift below los")."""
+    from baselines.los import LosPolicy
+
+    over: dict[str, object] = {**TINY, "baseline.los_search_episodes": 2}
+    if prior == "none":  # the default's other keys kept
+        over["agents.move_prior"] = "none"
+    cfg = load_config(ROOT / "configs" / "default.yaml", over)
+    trainer = Trainer(cfg, tmp_path, device="cpu", progress=False)
+    try:
+        policy = trainer.policy()
+    finally:
+        trainer.close()
+    xy: dict[str, list[torch.Tensor]] = {"learner": [], "los": []}  # [N, M, 2] after each slot
+
+    def runs(name, pol):
+        hook = lambda sim, out, first: xy[name].append(sim.uav_xy.clone())  # noqa: E731
+        return run_episodes(cfg, pol, 3, seed=7, hook=hook).reward
+
+    got, want = runs("learner", policy), runs("los", LosPolicy())
+    same_path = all(torch.equal(a, b) for a, b in zip(xy["learner"], xy["los"], strict=True))
+    assert same_path == (prior == "hover")
+    if prior == "hover":
+        assert abs(got - want).max() < 1e-3 * abs(want).min()
+
+
 def test_per_head_advantages_and_kl_early_stopping_train_and_are_off_by_default(tmp_path):
     """train.gae_lambda_moves and train.target_kl change the updates; their defaults (null)
     are the plain loss and schedule."""
