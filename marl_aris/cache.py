@@ -109,7 +109,13 @@ def store_entry(path: Path, data: dict, what: str) -> None:
 
 LAMBDA_FORMAT = "marl_aris.los_lambdas.v1"
 """``format`` entry of a lambda cache file: ``{"format", "digest", "lam"}``"""
-LAMBDA_BASELINE_KEYS = ("lam_grid_step", "los_search_episodes", "los_search_seed", "los_path")
+LAMBDA_BASELINE_KEYS = (
+    "lam_grid_step",
+    "los_search_episodes",
+    "los_search_cells_slots",
+    "los_search_seed",
+    "los_path",
+)
 """the ``baseline`` keys the lambda search reads (its co-phasing targets,
 ``system.cophase_targets``, are in the ``system`` section)"""
 

@@ -548,6 +548,13 @@ def validate(cfg: Config) -> None:
     for key, value in [("baseline.lam", b.lam), ("system.initial_lam", y.initial_lam)]:
         _require(0.5 < value < 1.0, key, "inside (0.5, 1)", value)
     _require(b.lam_grid_step < 0.5, "baseline.lam_grid_step", "< 0.5", b.lam_grid_step)
+    if b.los_search_cells_slots is not None:
+        _require(
+            b.los_search_cells_slots > 0,
+            "baseline.los_search_cells_slots",
+            "> 0 or null",
+            b.los_search_cells_slots,
+        )
     if a.power_credit != "team":  # a joint agent has no power agents of its own to credit
         _require(
             a.mode == "per_entity",

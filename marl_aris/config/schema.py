@@ -287,6 +287,15 @@ class BaselineConfig:
     cells: common random numbers)"""
     los_search_episodes: int = 16
     """``los``: episodes simulated to choose its constant lambdas (:mod:`marl_aris.task.los`)"""
+    los_search_cells_slots: int | None = 64_000
+    """``los``: budget of the search in cell-slots (episodes x ``scenario.slots`` x
+    ``scenario.num_cells``): with I cells and T slots it simulates
+    ``min(los_search_episodes, max(1, los_search_cells_slots // (I T)))`` episodes
+    (:func:`~marl_aris.task.los.search_episodes`), so that its cost stops growing with the
+    number of cells times the cost of a slot (I M K); null: always ``los_search_episodes``. The
+    default, 16 episodes of 250 slots at 16 cells, leaves every config up to hex-16/4 (the paper
+    config, hex-8/3) at 16 episodes and gives hex-32/8 8, hex-64/16 4, hex-128/32 2; the
+    constants' change against 16 episodes is measured in docs/performance.md"""
     los_search_seed: int = 1
     """``los``: seed of those episodes (a stream of its own: never an evaluation's episodes)"""
     los_path: Literal["hover", "edge_users"] = "hover"

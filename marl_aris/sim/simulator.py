@@ -293,6 +293,9 @@ class BatchedSimulator:
         sc = cfg.scenario
         dz_far = [sc.uav_height_m - sc.bs_height_m] * self.I + [sc.uav_height_m] * self.U
         self._far_dz2 = torch.tensor(dz_far, dtype=self.dtype, device=dev).square()
+        self._hop_cache: tuple[torch.Tensor, ...] | None = None
+        """the last slot's ARIS positions and their :meth:`hop_links` (cleared when the far ends
+        move)"""
         # heights of the two ends of every hop, for the blockage test: ARIS, then BSs and users
         self.blockage = ch.blockage and self.use_ris
         self._far_z = torch.tensor([sc.bs_height_m] * self.I + [0.0] * self.U, dtype=self.dtype, device=dev)
@@ -391,6 +394,7 @@ class BatchedSimulator:
         self._direct_scale[rows] = scale
         self._far_xy[rows] = torch.cat([self.bs_xy[rows], self.user_xy[rows]], -2)
         self._locality_cache = None
+        self._hop_cache = None
 
     def place_users(self, user_xy: torch.Tensor) -> None:
         """Put the users at ``user_xy [N, U, 2]`` metres and refresh the channel geometry (for
@@ -504,6 +508,22 @@ class BatchedSimulator:
         )
         return self.draw_channels(self.uav_xy)
 
+    def hop_links(self, uav_xy: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Geometry of both hops of every ARIS at ``uav_xy [N, M, 2]``, far ends BSs then users:
+        ``sin_w``, ``d`` ``[N, M, I + U]`` (:func:`~marl_aris.physics.fading.ris_link_geometry`)
+        and the steering vectors ``a(w)`` ``[N, M, I + U, K]`` complex (eq. 2's line-of-sight
+        part). While neither the ARIS nor the far ends move (hovering UAVs and static users: the
+        LOS lambda search, ``los``, ``trajectory: hover``) the last slot's are returned, the same
+        numbers; callers only read them."""
+        cached = self._hop_cache
+        if cached is not None and torch.equal(cached[0], uav_xy):
+            return cached[1], cached[2], cached[3]
+        self._hop_cache = None  # release the old vectors before the new ones are built
+        sin_w, d = ris_link_geometry(uav_xy, self._far_xy, self._far_dz2)
+        a = steering_vector(sin_w, self.K)
+        self._hop_cache = (uav_xy.clone(), sin_w, d, a)
+        return sin_w, d, a
+
     def draw_channels(self, uav_xy: torch.Tensor, normal: torch.Tensor | None = None) -> SlotChannels:
         """One slot's channels with the ARIS at ``uav_xy`` ``[N, M, 2]``.
 
@@ -521,10 +541,8 @@ class BatchedSimulator:
         h_direct = normal.narrow(1, 0, I * U).view(N, I, U) * self._direct_scale
         if not self.use_ris:
             return self._with_estimate(SlotChannels(uav_xy, h_direct, None, None, None, None))
-        # both hops of every ARIS at once: far ends = BSs then users, [N, M, I + U]
-        sin_w, d = ris_link_geometry(uav_xy, self._far_xy, self._far_dz2)  # [N, M, I + U]
+        sin_w, d, a = self.hop_links(uav_xy)
         # g <- sqrt(kappa) a(w) + g (eq. 2, as rician_normalized_), sin w = dx / d_3D
-        a = steering_vector(sin_w, K)  # [N, M, I + U, K]
         g_br = normal.narrow(1, I * U, I * M * K).view(N, I, M, K)
         g_ru = normal.narrow(1, I * U + I * M * K, M * U * K).view(N, M, U, K)
         blocked = self.blocked_hops(uav_xy) if self.blockage else None  # [N, M, I + U]

@@ -15,9 +15,10 @@ channels, so the search needs no second pass. Its result depends only on the lay
 and the path, so it is computed once and cached on disk (:func:`marl_aris.cache.cached_lambdas`,
 validated, keyed by a digest of layout, config, path and code, written atomically): a training
 run (its priors and lambda initialisation), its evaluations and ``los`` share it. Its cost is
-fixed by the config: ``los_search_episodes`` x T simulator env-slots (with ``resample_layout``
-over that many sampled layouts, still once per config, never per episode) and the constant
-search over those rows, whose memory is O(I) numbers per row
+fixed by the config: :func:`search_episodes` x T simulator env-slots (``los_search_episodes``,
+fewer where I T times that exceeds the budget ``baseline.los_search_cells_slots``; with
+``resample_layout`` over that many sampled layouts, still once per config, never per episode)
+and the constant search over those rows, whose memory is O(I) numbers per row
 (:meth:`~marl_aris.physics.power.LambdaSearch.best_constant_of`) plus chunks of at most
 :data:`~marl_aris.physics.power.ELEMENT_BUDGET` numbers per temporary.
 """
@@ -42,6 +43,23 @@ from marl_aris.sim.simulator import BatchedSimulator, SlotChannels
 def search_seed(los_search_seed: int) -> int:
     """The noise seed of the lambda search's simulator, from ``baseline.los_search_seed``."""
     return stream_seed(los_search_seed, SEARCH_STREAM)
+
+
+def search_episodes(cfg: Config, num_cells: int) -> int:
+    """Episodes the search simulates on a layout of ``num_cells`` BSs (I):
+    ``baseline.los_search_episodes``, capped by the budget ``baseline.los_search_cells_slots``
+    of episodes x T x I (at least one episode).
+
+    A slot's cost grows as I M K, so a fixed number of episodes makes the search grow as
+    I^2 on the scale-out family (M with I); with the budget it grows as M K. The default budget
+    binds only above 16 cells of 250 slots (the paper config and hex-8/3 keep their 16
+    episodes); fewer episodes make each BS's constant noisier, by less than the spread between
+    two 16-episode seeds at hex-32/8 and hex-64/16 (docs/performance.md).
+    """
+    b = cfg.baseline
+    if b.los_search_cells_slots is None:
+        return b.los_search_episodes
+    return min(b.los_search_episodes, max(1, b.los_search_cells_slots // (num_cells * cfg.scenario.slots)))
 
 
 def los_moves(sim: BatchedSimulator, moves: torch.Tensor | None) -> torch.Tensor:
@@ -96,12 +114,17 @@ def search_lambdas(
 def _search(
     cfg: Config, layout: Layout, moves: torch.Tensor | None, device: torch.device | str
 ) -> torch.Tensor:
-    """:func:`search_lambdas` without the cache: ``los_search_episodes`` episodes of ``T``
+    """:func:`search_lambdas` without the cache: :func:`search_episodes` episodes of ``T``
     slots; the search keeps each slot's lambda-independent terms (O(I) numbers per environment
     and slot, :meth:`~marl_aris.physics.power.LambdaSearch.terms`), not its gains."""
     b = cfg.baseline
     sim = BatchedSimulator(
-        cfg, b.los_search_episodes, device, seed=search_seed(b.los_search_seed), prefetch=False, layout=layout
+        cfg,
+        search_episodes(cfg, len(layout.bs_xy)),
+        device,
+        seed=search_seed(b.los_search_seed),
+        prefetch=False,
+        layout=layout,
     )
     terms: list[NomaTerms] = []
 

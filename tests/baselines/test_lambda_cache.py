@@ -79,3 +79,45 @@ def test_check_lambdas_accepts_the_grid_only():
         with pytest.raises(DamagedEntry):
             check_lambdas(torch.tensor(bad), clustered, 0.005, torch.float32)
     assert lambda_path("ab" * 32).name == "ab" * 10 + ".pt"
+
+
+@pytest.mark.parametrize(
+    ("config", "over", "episodes"),
+    [
+        ("configs/paper.yaml", {}, 16),  # I = 2, T = 250: far under the budget
+        ("configs/hex8_uav3.yaml", {}, 16),
+        ("configs/hex16_uav4.yaml", {}, 16),  # 16 x 250 x 16 = 64,000: the budget exactly
+        ("configs/hex8_uav3.yaml", {"scenario.num_cells": 32, "scenario.num_uavs": 8}, 8),
+        ("configs/hex8_uav3.yaml", {"scenario.num_cells": 64, "scenario.num_uavs": 16}, 4),
+        ("configs/hex8_uav3.yaml", {"scenario.num_cells": 128, "scenario.num_uavs": 32}, 2),
+        ("configs/hex8_uav3.yaml", {"scenario.num_cells": 512, "scenario.num_uavs": 128}, 1),  # at least one
+        ("configs/hex8_uav3.yaml", {"scenario.num_cells": 64, "scenario.slots": 50}, 16),  # shorter episodes
+        ("configs/hex8_uav3.yaml", {"scenario.num_cells": 64, "baseline.los_search_cells_slots": None}, 16),
+        ("configs/hex8_uav3.yaml", {"baseline.los_search_episodes": 3}, 3),  # a cap, never more
+    ],
+)
+def test_the_search_budget_caps_its_episodes_by_cells_times_slots(config, over, episodes):
+    cfg = load_config(config, over)
+    assert los.search_episodes(cfg, cfg.scenario.num_cells) == episodes
+
+
+def test_a_binding_budget_searches_what_that_many_episodes_search(cfg, tmp_path, monkeypatch):
+    """The budget sets the episodes and nothing else: 2 x 6 slots x 2 cells of budget in a
+    config asking for 5 episodes searches exactly what 2 episodes without a budget do; it is
+    part of the cache key."""
+    monkeypatch.setenv("MARL_ARIS_CACHE", str(tmp_path))
+    capped = load_config(
+        cfg, {"baseline.los_search_episodes": 5, "baseline.los_search_cells_slots": 2 * 6 * 2 + 1}
+    )
+    free = load_config(cfg, {"baseline.los_search_episodes": 2, "baseline.los_search_cells_slots": None})
+    assert los.search_episodes(capped, 2) == 2
+    assert torch.equal(los.search_lambdas(capped), los.search_lambdas(free))
+    assert len(_files(tmp_path)) == 2  # two configs, two entries
+
+
+@pytest.mark.parametrize("value", [0, -5])
+def test_a_budget_below_one_cell_slot_is_refused(value):
+    from marl_aris.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="los_search_cells_slots"):
+        load_config("configs/paper.yaml", {"baseline.los_search_cells_slots": value})

@@ -386,3 +386,34 @@ def test_hover_gives_start_position_and_no_violation_over_episode():
         out = sim.step(Action(torch.full((2, 1), HOVER), *actions(sim, 0)[1:]))
         assert not out.safety_violation.any()
     assert out.uav_xy[:, 0].tolist() == [[0.0, 35.0]] * 2
+
+
+def test_hovering_slots_reuse_the_hop_geometry_until_something_moves():
+    """:meth:`hop_links` returns the last slot's geometry and steering vectors while the ARIS
+    and the far ends stay put, and fresh ones once a UAV or a user moves: always equal to a
+    recomputation at the current positions, and the hovering slots' rates equal an uncached
+    simulator's."""
+    from marl_aris.physics.fading import ris_link_geometry, steering_vector
+
+    def fresh(sim):
+        sin_w, d = ris_link_geometry(sim.uav_xy, sim._far_xy, sim._far_dz2)
+        return sin_w, d, steering_vector(sin_w, sim.K)
+
+    sim, ref = make(), make()
+    hover = torch.full((sim.num_envs, sim.M), HOVER)
+    first = sim.hop_links(sim.uav_xy)
+    for s in range(3):
+        a = actions(sim, s)
+        out = sim.step(Action(hover, a.theta, a.lam))
+        ref._hop_cache = None  # the reference recomputes every slot
+        expect = ref.step(Action(hover, a.theta, a.lam))
+        assert torch.equal(out.rates, expect.rates)
+    assert sim.hop_links(sim.uav_xy)[2] is first[2]  # reused, not rebuilt
+    before = sim.uav_xy.clone()
+    sim.step(actions(sim, 3))  # the UAVs move
+    assert not torch.equal(sim.uav_xy, before)
+    for got, want in zip(sim.hop_links(sim.uav_xy), fresh(sim)):
+        assert torch.equal(got, want)
+    sim.place_users(sim.user_xy + 3.0)  # the users move
+    for got, want in zip(sim.hop_links(sim.uav_xy), fresh(sim)):
+        assert torch.equal(got, want)
