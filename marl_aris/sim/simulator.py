@@ -140,6 +140,13 @@ NEAR_GROUP = 8
 per group; at I = 128, M K = 480, radius 2 inter-site distances, 8 users per group took 263 us
 per environment against 349 us with 4 and 551 us for the full ``[I, M K] x [M K, F]`` product
 (one thread, the development machine)"""
+NEAR_MAX_FRACTION = 0.5
+"""the grouped RIS sum of :meth:`BatchedSimulator.locality` is used only where its listed
+(BS, user) pairs are at most this fraction of the dense block's (I x the users it covers),
+else the dense product (the far links' gains are zeroed by the same mask either way): at
+hex-64/16 with a radius of 2 inter-site distances the lists hold 0.64 of the pairs and the
+grouped sum cost 0.18-0.20 CPU-s against 0.135 for the dense one over 80 env-slots (row copies
+and a product of 2/3 the size); at I = 128 (0.35) 263 against 551 us per environment"""
 
 
 def z_order(xy: np.ndarray) -> np.ndarray:
@@ -668,7 +675,8 @@ class BatchedSimulator:
         ``system.interference_radius_m`` the links of :meth:`beyond_radius` are 0 in both, and
         the reflected part is computed only for the Q BSs within the radius of each user
         (:meth:`locality`, :func:`~marl_aris.physics.ris.reflected_near`): the RIS sum costs
-        O(U Q M K) per environment instead of O(I U M K).
+        O(U Q M K) per environment instead of O(I U M K), where the lists are short enough to
+        pay (:data:`NEAR_MAX_FRACTION`; else the dense sum, then the same mask).
         """
         h = channels.h_direct
         via_ris = self.cfg.system.interference_via_ris
@@ -686,12 +694,12 @@ class BatchedSimulator:
                     hops, Hc = list(parts), H
                 else:
                     hops, Hc = [x.narrow(0, a, n) for x in parts], H.narrow(0, a, n)
-                if via_ris and local is None:
+                near = None if local is None else local[1]
+                if via_ris and near is None:
                     Hc.add_(reflected_channel(*hops))
                 elif via_ris:  # each user's BSs within the radius only
-                    add_near(Hc, reflected_near(*hops, local[1]), local[1])
+                    add_near(Hc, reflected_near(*hops, near), near)
                 else:  # only the blocks the rates read (see the docstring)
-                    near = None if local is None else local[1]
                     own, edge = reflected_rate_blocks(*hops, near)
                     if near is None:
                         Hc.narrow(2, self.I, self.F).add_(edge)
@@ -715,7 +723,7 @@ class BatchedSimulator:
         d2 = (self.bs_xy.unsqueeze(2) - self.user_xy.unsqueeze(1)).square().sum(-1)
         return (d2 > radius_m * radius_m) & ~self.served
 
-    def locality(self) -> tuple[torch.Tensor, NearPairs]:
+    def locality(self) -> tuple[torch.Tensor, NearPairs | None]:
         """The links ``system.interference_radius_m`` keeps, at the current positions
         (recomputed when the users or the layout move, else cached).
 
@@ -726,14 +734,20 @@ class BatchedSimulator:
             own BS's, :func:`~marl_aris.physics.ris.reflected_rate_blocks`), in groups of
             :data:`NEAR_GROUP` users along :attr:`_user_order`. A group's BS list holds every
             BS near one of its users; the far links it also lists get their gain zeroed with
-            ``far``.
+            ``far``. None where the lists would hold more than :data:`NEAR_MAX_FRACTION` of
+            the dense block's pairs (small layouts, where the radius leaves most BSs in): the
+            dense product is cheaper there.
         """
         if self._locality_cache is None:
             far = self.beyond_radius(self.radius_m)
             users = self._user_order
             if not self.cfg.system.interference_via_ris:
                 users = users[users >= self.I]
-            self._locality_cache = (far, near_pairs(~far, users, NEAR_GROUP))
+            near: NearPairs | None = near_pairs(~far, users, NEAR_GROUP)
+            listed = near.bss.numel() * near.users.shape[1]
+            if listed > NEAR_MAX_FRACTION * self.I * users.numel():
+                near = None
+            self._locality_cache = (far, near)
         return self._locality_cache
 
     def phases(self, channels: SlotChannels, theta: PhaseArg) -> torch.Tensor:

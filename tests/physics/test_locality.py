@@ -126,3 +126,36 @@ def test_every_kept_link_is_listed_and_the_lists_are_short(via_ris):
         read[:, : sim.I] = False  # the centre users read their own BS's reflected part alone
     assert ((~far).any(0) & read & ~listed).sum() == 0
     assert sorted(near.users[near.user_valid].tolist()) == sorted(read.any(0).nonzero().flatten().tolist())
+
+
+@pytest.mark.parametrize("via_ris", [False, True])
+@pytest.mark.parametrize("fraction", [0.0, 1e9], ids=["dense", "listed"])
+def test_the_dense_and_the_grouped_sums_give_the_same_gains(monkeypatch, via_ris, fraction):
+    """Where the neighbour lists hold more than NEAR_MAX_FRACTION of the pairs the dense RIS
+    sum is used, then the same mask: both paths give the masked exact gains."""
+    import marl_aris.sim.simulator as simulator
+
+    monkeypatch.setattr(simulator, "NEAR_MAX_FRACTION", fraction)
+    extra = {"scenario.num_cells": 16, "scenario.num_uavs": 4, "scenario.ris_elements": 8}
+    sim, out = _slot(100.0, via_ris, extra)
+    exact_sim, exact = _slot(None, via_ris, extra)
+    assert (sim.locality()[1] is None) == (fraction == 0.0)
+    far = sim.beyond_radius(100.0)
+    gain, gain_int = exact_sim.gains(exact.channels, exact.theta)
+    cut, cut_int = sim.gains(out.channels, out.theta)
+    _close(cut, gain.masked_fill(far, 0.0))
+    _close(cut_int, gain_int.masked_fill(far, 0.0))
+
+
+def test_the_grouped_sum_is_used_only_where_its_lists_are_short():
+    """At 2 inter-site distances the lists cover every BS at hex-8/3 (the dense sum is cheaper)
+    and under half of them at hex-128 (the grouped sum)."""
+    over = {"system.interference_radius_m": 140.0, "scenario.ris_elements": 8}
+    small = BatchedSimulator(load_config(HEX8, over), 1, seed=0, prefetch=False)
+    big = BatchedSimulator(
+        load_config(HEX8, {**over, "scenario.num_cells": 128, "scenario.num_uavs": 2}),
+        1,
+        seed=0,
+        prefetch=False,
+    )
+    assert small.locality()[1] is None and big.locality()[1] is not None
