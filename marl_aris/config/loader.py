@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import difflib
+import functools
 import math
 import reprlib
 import types
@@ -113,16 +114,28 @@ def _sections() -> list[str]:
     return [f.name for f in dataclasses.fields(Config)]
 
 
-def all_keys(cls: type = Config, prefix: str = "") -> list[str]:
-    """Every dotted key of a config dataclass, sections included."""
-    keys = []
+@functools.cache
+def _type_hints(cls: type) -> dict[str, Any]:
+    """``typing.get_type_hints`` of a config dataclass, resolved once (the schema is fixed; the
+    resolution evaluates every annotation string and cost most of a ``load_config`` call)."""
+    return typing.get_type_hints(cls)
+
+
+@functools.cache
+def _keys(cls: type, prefix: str) -> tuple[str, ...]:
+    keys: list[str] = []
     for f in dataclasses.fields(cls):
         name = prefix + f.name
         keys.append(name)
-        hint = typing.get_type_hints(cls)[f.name]
+        hint = _type_hints(cls)[f.name]
         if dataclasses.is_dataclass(hint):
-            keys.extend(all_keys(hint, name + "."))
-    return keys
+            keys.extend(_keys(hint, name + "."))
+    return tuple(keys)
+
+
+def all_keys(cls: type = Config, prefix: str = "") -> list[str]:
+    """Every dotted key of a config dataclass, sections included."""
+    return list(_keys(cls, prefix))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -384,7 +397,7 @@ def _build(cls: type, data: Any, prefix: str):
         data = {}
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: expected a mapping of keys, got {type(data).__name__}")
-    hints = typing.get_type_hints(cls)
+    hints = _type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     for key in data:
         if key not in names:
