@@ -634,8 +634,9 @@ def train(
     as every ``marl-aris`` command does): the networks are small and a second thread only adds
     synchronisation (``marl-aris bench`` measures training throughput).
 
-    The run holds ``out_dir``'s lock (:mod:`marl_aris.runlock`) from before its first file is
-    written to after its last: one writer per run folder.
+    The run holds ``out_dir``'s lock (:mod:`marl_aris.runlock`) from before the trainer is built
+    (its rollout workers started, its first file written) to after its last file: one writer per
+    run folder, and a busy folder is refused before any worker starts.
 
     Raises:
         UserError: ``out_dir`` holds a run and ``resume`` is false.
@@ -644,12 +645,12 @@ def train(
         WorkerDied: a rollout worker's process is gone (the run folder resumes from its last
             checkpoint).
     """
-    trainer = Trainer(cfg, out_dir, device, callbacks, progress, ray_address)
-    try:
-        with hold_run_folder(out_dir):
+    with hold_run_folder(out_dir):  # before the Trainer: a busy folder starts no Ray workers
+        trainer = Trainer(cfg, out_dir, device, callbacks, progress, ray_address)
+        try:
             return trainer.run(resume)
-    finally:
-        trainer.close()  # also when the folder is busy (run() closes it itself otherwise)
+        finally:
+            trainer.close()
 
 
 def training_throughput(cfg: Config, env_steps: int = 25 * 250, device: str | torch.device = "cpu") -> dict:

@@ -21,6 +21,7 @@ import pytest
 import yaml
 
 from marl_aris.cli import main
+from marl_aris.config import load_config
 from marl_aris.errors import UserError
 from marl_aris.io import atomic_write_text, remove_dead_temporaries, writer_pid
 from marl_aris.runlock import LOCK_NAME, RunFolderBusy, hold_run_folder
@@ -225,6 +226,21 @@ def test_train_resume_beside_a_running_train_is_refused_and_nothing_is_lost(tmp_
     )
     with open(run / "metrics.csv", newline="") as fh:
         assert [int(r["episode"]) for r in csv.DictReader(fh)] == episodes
+
+
+def test_train_into_a_busy_folder_is_refused_before_the_trainer_is_built(tmp_path, monkeypatch):
+    """The lock comes first: a refused run starts no rollout workers and runs no search."""
+    from marl_aris.train import trainer as trainer_module
+
+    folder, ready = tmp_path / "run", tmp_path / "ready"
+    holder = _python(HOLD, str(folder), str(ready))
+    try:
+        _wait_for(ready, holder)
+        monkeypatch.setattr(trainer_module, "Trainer", lambda *a, **k: pytest.fail("Trainer built"))
+        with pytest.raises(RunFolderBusy):
+            trainer_module.train(load_config(_tiny_yaml(tmp_path)), folder, progress=False)
+    finally:
+        _stop(holder)
 
 
 def test_a_sweep_job_in_a_busy_run_folder_fails_without_touching_it(tmp_path):
