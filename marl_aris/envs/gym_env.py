@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gymnasium
+import numpy as np
 import torch
 
 from marl_aris.config.loader import ConfigSource
@@ -43,8 +44,10 @@ class ArisCompNomaEnv(gymnasium.Env):
     The paper's state, float32, 9 values for the paper's setup (in a city with
     ``agents.obs_buildings`` / ``agents.state_city_grid`` the UAV's nearest buildings and the
     city grid follow): the ``joint`` observation of
-    :class:`~marl_aris.envs.parallel_env.ArisCompNomaParallelEnv`, whose docstring has the
-    table of indices and bounds.
+    :class:`~marl_aris.envs.parallel_env.ArisCompNomaParallelEnv`, value for value (with
+    ``agents.actor_rates`` / ``actor_lambdas`` false, as in ``configs/default.yaml``, the last
+    slot's rates read 0 / its lambdas 0.75 there, as the actors see them), whose docstring has
+    the table of indices and bounds.
 
     ## Rewards
 
@@ -122,12 +125,18 @@ class ArisCompNomaEnv(gymnasium.Env):
         self._env.check_options(options)
         super().reset(seed=seed)
         self._env.reset(seed)
-        return self._env.state(), {**self._env.reset_info(), **self._env.priors().get(JOINT_AGENT, {})}
+        return self._observation(), {**self._env.reset_info(), **self._env.priors().get(JOINT_AGENT, {})}
+
+    def _observation(self) -> np.ndarray:
+        """The ``joint`` agent's observation (the task's actor view: with ``agents.actor_rates``
+        / ``actor_lambdas`` false its rates / lambdas read as the ParallelEnv's do), not the
+        critic's :meth:`~marl_aris.envs.single.SingleEnv.state`."""
+        return self._env.observations()[JOINT_AGENT]
 
     def step(self, action):
         out = self._env.step({JOINT_AGENT: action})
         return (
-            self._env.state(),
+            self._observation(),
             self._env.reward(out),
             False,
             self._env.truncated(out),

@@ -48,9 +48,17 @@ def test_paper_spaces():
     assert env.action_space["power"].shape == (2,)
 
 
-def test_equals_the_joint_parallel_env():
-    gym_env = marl_aris.gym_env(overrides=SHORT, render_mode="ansi")
-    par_env = marl_aris.parallel_env(overrides=SHORT)
+@pytest.mark.parametrize(
+    "actor_view",
+    [{}, {"agents.actor_rates": False, "agents.actor_lambdas": False}],
+    ids=["paper", "actor_view_of_default_yaml"],
+)
+def test_equals_the_joint_parallel_env(actor_view):
+    """Observation for observation: with the actor-input switches off (configs/default.yaml) the
+    Gymnasium env observes what the joint actor sees, not the critic's state."""
+    over = {**SHORT, **actor_view}
+    gym_env = marl_aris.gym_env(overrides=over, render_mode="ansi")
+    par_env = marl_aris.parallel_env(overrides=over)
     obs_g, _ = gym_env.reset(seed=21)
     obs_p, _ = par_env.reset(seed=21)
     np.testing.assert_array_equal(obs_g, obs_p["joint"])
