@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import difflib
+import functools
 import math
 import reprlib
 import types
@@ -113,16 +114,28 @@ def _sections() -> list[str]:
     return [f.name for f in dataclasses.fields(Config)]
 
 
-def all_keys(cls: type = Config, prefix: str = "") -> list[str]:
-    """Every dotted key of a config dataclass, sections included."""
-    keys = []
+@functools.cache
+def _type_hints(cls: type) -> dict[str, Any]:
+    """``typing.get_type_hints`` of a config dataclass, resolved once (the schema is fixed; the
+    resolution evaluates every annotation string and cost most of a ``load_config`` call)."""
+    return typing.get_type_hints(cls)
+
+
+@functools.cache
+def _keys(cls: type, prefix: str) -> tuple[str, ...]:
+    keys: list[str] = []
     for f in dataclasses.fields(cls):
         name = prefix + f.name
         keys.append(name)
-        hint = typing.get_type_hints(cls)[f.name]
+        hint = _type_hints(cls)[f.name]
         if dataclasses.is_dataclass(hint):
-            keys.extend(all_keys(hint, name + "."))
-    return keys
+            keys.extend(_keys(hint, name + "."))
+    return tuple(keys)
+
+
+def all_keys(cls: type = Config, prefix: str = "") -> list[str]:
+    """Every dotted key of a config dataclass, sections included."""
+    return list(_keys(cls, prefix))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -384,7 +397,7 @@ def _build(cls: type, data: Any, prefix: str):
         data = {}
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: expected a mapping of keys, got {type(data).__name__}")
-    hints = typing.get_type_hints(cls)
+    hints = _type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     for key in data:
         if key not in names:
@@ -535,6 +548,7 @@ def validate(cfg: Config) -> None:
         ("agents.obs_bs", a.obs_bs),
         ("agents.obs_buildings", a.obs_buildings),
         ("agents.state_city_grid", a.state_city_grid),
+        ("agents.move_prior_logit", a.move_prior_logit),
         ("baseline.los_search_seed", b.los_search_seed),
     ]
     for key, value in nonneg:
@@ -718,6 +732,10 @@ them; near 1e38 the float32 loss overflows and the gradients become NaN"""
 MIN_ADAM_EPS = 1e-30
 """smallest train.adam_eps: float32 holds normal numbers down to 1.2e-38, and an eps that rounds
 to 0 gives 0/0 = NaN for a weight whose gradient is 0 (1e-300 did)"""
+MAX_PRIOR_LOGIT = 100.0
+"""largest agents.move_prior_logit, in nats: e^-100 = 4e-44 leaves the other moves below float32's
+smallest normal number (1.2e-38), so larger priors change nothing (4e38 overflows to inf and the
+move probabilities become NaN)"""
 
 
 def _validate_magnitudes(cfg: Config) -> None:
@@ -802,5 +820,11 @@ def _validate_magnitudes(cfg: Config) -> None:
     _require(t.adam_eps >= MIN_ADAM_EPS, "train.adam_eps", f">= {MIN_ADAM_EPS:g}", t.adam_eps)
     for key, value in [("train.vf_coef", t.vf_coef), ("train.ent_coef", t.ent_coef)]:
         _require(value <= MAX_LOSS_COEF, key, f"in [0, {MAX_LOSS_COEF:g}]", value)
+    _require(
+        cfg.agents.move_prior_logit <= MAX_PRIOR_LOGIT,
+        "agents.move_prior_logit",
+        f"in [0, {MAX_PRIOR_LOGIT:g}] nats",
+        cfg.agents.move_prior_logit,
+    )
     for key, value in [("train.seed", t.seed), ("scenario.layout_seed", s.layout_seed)]:
         _require(value >= 0, key, "an integer >= 0", value)
