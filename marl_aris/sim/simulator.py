@@ -140,6 +140,13 @@ NEAR_GROUP = 8
 per group; at I = 128, M K = 480, radius 2 inter-site distances, 8 users per group took 263 us
 per environment against 349 us with 4 and 551 us for the full ``[I, M K] x [M K, F]`` product
 (one thread, the development machine)"""
+NEAR_MAX_FRACTION = 0.5
+"""the grouped RIS sum of :meth:`BatchedSimulator.locality` is used only where its listed
+(BS, user) pairs are at most this fraction of the dense block's (I x the users it covers),
+else the dense product (the far links' gains are zeroed by the same mask either way): at
+hex-64/16 with a radius of 2 inter-site distances the lists hold 0.64 of the pairs and the
+grouped sum cost 0.18-0.20 CPU-s against 0.135 for the dense one over 80 env-slots (row copies
+and a product of 2/3 the size); at I = 128 (0.35) 263 against 551 us per environment"""
 
 
 def z_order(xy: np.ndarray) -> np.ndarray:
@@ -293,6 +300,9 @@ class BatchedSimulator:
         sc = cfg.scenario
         dz_far = [sc.uav_height_m - sc.bs_height_m] * self.I + [sc.uav_height_m] * self.U
         self._far_dz2 = torch.tensor(dz_far, dtype=self.dtype, device=dev).square()
+        self._hop_cache: tuple[torch.Tensor, ...] | None = None
+        """the last slot's ARIS positions and their :meth:`hop_links` (cleared when the far ends
+        move)"""
         # heights of the two ends of every hop, for the blockage test: ARIS, then BSs and users
         self.blockage = ch.blockage and self.use_ris
         self._far_z = torch.tensor([sc.bs_height_m] * self.I + [0.0] * self.U, dtype=self.dtype, device=dev)
@@ -391,6 +401,7 @@ class BatchedSimulator:
         self._direct_scale[rows] = scale
         self._far_xy[rows] = torch.cat([self.bs_xy[rows], self.user_xy[rows]], -2)
         self._locality_cache = None
+        self._hop_cache = None
 
     def place_users(self, user_xy: torch.Tensor) -> None:
         """Put the users at ``user_xy [N, U, 2]`` metres and refresh the channel geometry (for
@@ -504,6 +515,22 @@ class BatchedSimulator:
         )
         return self.draw_channels(self.uav_xy)
 
+    def hop_links(self, uav_xy: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Geometry of both hops of every ARIS at ``uav_xy [N, M, 2]``, far ends BSs then users:
+        ``sin_w``, ``d`` ``[N, M, I + U]`` (:func:`~marl_aris.physics.fading.ris_link_geometry`)
+        and the steering vectors ``a(w)`` ``[N, M, I + U, K]`` complex (eq. 2's line-of-sight
+        part). While neither the ARIS nor the far ends move (hovering UAVs and static users: the
+        LOS lambda search, ``los``, ``trajectory: hover``) the last slot's are returned, the same
+        numbers; callers only read them."""
+        cached = self._hop_cache
+        if cached is not None and torch.equal(cached[0], uav_xy):
+            return cached[1], cached[2], cached[3]
+        self._hop_cache = None  # release the old vectors before the new ones are built
+        sin_w, d = ris_link_geometry(uav_xy, self._far_xy, self._far_dz2)
+        a = steering_vector(sin_w, self.K)
+        self._hop_cache = (uav_xy.clone(), sin_w, d, a)
+        return sin_w, d, a
+
     def draw_channels(self, uav_xy: torch.Tensor, normal: torch.Tensor | None = None) -> SlotChannels:
         """One slot's channels with the ARIS at ``uav_xy`` ``[N, M, 2]``.
 
@@ -521,10 +548,8 @@ class BatchedSimulator:
         h_direct = normal.narrow(1, 0, I * U).view(N, I, U) * self._direct_scale
         if not self.use_ris:
             return self._with_estimate(SlotChannels(uav_xy, h_direct, None, None, None, None))
-        # both hops of every ARIS at once: far ends = BSs then users, [N, M, I + U]
-        sin_w, d = ris_link_geometry(uav_xy, self._far_xy, self._far_dz2)  # [N, M, I + U]
+        sin_w, d, a = self.hop_links(uav_xy)
         # g <- sqrt(kappa) a(w) + g (eq. 2, as rician_normalized_), sin w = dx / d_3D
-        a = steering_vector(sin_w, K)  # [N, M, I + U, K]
         g_br = normal.narrow(1, I * U, I * M * K).view(N, I, M, K)
         g_ru = normal.narrow(1, I * U + I * M * K, M * U * K).view(N, M, U, K)
         blocked = self.blocked_hops(uav_xy) if self.blockage else None  # [N, M, I + U]
@@ -650,7 +675,8 @@ class BatchedSimulator:
         ``system.interference_radius_m`` the links of :meth:`beyond_radius` are 0 in both, and
         the reflected part is computed only for the Q BSs within the radius of each user
         (:meth:`locality`, :func:`~marl_aris.physics.ris.reflected_near`): the RIS sum costs
-        O(U Q M K) per environment instead of O(I U M K).
+        O(U Q M K) per environment instead of O(I U M K), where the lists are short enough to
+        pay (:data:`NEAR_MAX_FRACTION`; else the dense sum, then the same mask).
         """
         h = channels.h_direct
         via_ris = self.cfg.system.interference_via_ris
@@ -668,12 +694,12 @@ class BatchedSimulator:
                     hops, Hc = list(parts), H
                 else:
                     hops, Hc = [x.narrow(0, a, n) for x in parts], H.narrow(0, a, n)
-                if via_ris and local is None:
+                near = None if local is None else local[1]
+                if via_ris and near is None:
                     Hc.add_(reflected_channel(*hops))
                 elif via_ris:  # each user's BSs within the radius only
-                    add_near(Hc, reflected_near(*hops, local[1]), local[1])
+                    add_near(Hc, reflected_near(*hops, near), near)
                 else:  # only the blocks the rates read (see the docstring)
-                    near = None if local is None else local[1]
                     own, edge = reflected_rate_blocks(*hops, near)
                     if near is None:
                         Hc.narrow(2, self.I, self.F).add_(edge)
@@ -697,7 +723,7 @@ class BatchedSimulator:
         d2 = (self.bs_xy.unsqueeze(2) - self.user_xy.unsqueeze(1)).square().sum(-1)
         return (d2 > radius_m * radius_m) & ~self.served
 
-    def locality(self) -> tuple[torch.Tensor, NearPairs]:
+    def locality(self) -> tuple[torch.Tensor, NearPairs | None]:
         """The links ``system.interference_radius_m`` keeps, at the current positions
         (recomputed when the users or the layout move, else cached).
 
@@ -708,14 +734,20 @@ class BatchedSimulator:
             own BS's, :func:`~marl_aris.physics.ris.reflected_rate_blocks`), in groups of
             :data:`NEAR_GROUP` users along :attr:`_user_order`. A group's BS list holds every
             BS near one of its users; the far links it also lists get their gain zeroed with
-            ``far``.
+            ``far``. None where the lists would hold more than :data:`NEAR_MAX_FRACTION` of
+            the dense block's pairs (small layouts, where the radius leaves most BSs in): the
+            dense product is cheaper there.
         """
         if self._locality_cache is None:
             far = self.beyond_radius(self.radius_m)
             users = self._user_order
             if not self.cfg.system.interference_via_ris:
                 users = users[users >= self.I]
-            self._locality_cache = (far, near_pairs(~far, users, NEAR_GROUP))
+            near: NearPairs | None = near_pairs(~far, users, NEAR_GROUP)
+            listed = near.bss.numel() * near.users.shape[1]
+            if listed > NEAR_MAX_FRACTION * self.I * users.numel():
+                near = None
+            self._locality_cache = (far, near)
         return self._locality_cache
 
     def phases(self, channels: SlotChannels, theta: PhaseArg) -> torch.Tensor:
