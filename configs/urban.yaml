@@ -21,3 +21,5 @@ agents:
 train:
   gae_lambda_moves: 0.95     # urban learner: the moves' own GAE(0.95) advantage, a move's effect lasts (URBAN_LEARNER)
   target_kl: null            # urban: all 20 epochs per update (default.yaml's KL early stopping leaves the moves untrained: docs/learner.md)
+  gamma: 0.98                # urban learner: the paper's discount, as measured (default.yaml's 0.01 would hide a move's lasting effect: URBAN_PAPER_LEARNER)
+  log_std_init: 0.0          # urban learner: the paper's lambda exploration, as measured (URBAN_PAPER_LEARNER)

@@ -137,6 +137,12 @@ URBAN_PAPER_LEARNER: dict[str, object] = {
     # on it at 6 (-11 +- 18; after 750 episodes -223 +- 178): the move policy learns no refinement
     # that pays, so the study trains 150
     "agents.move_prior_logit": 6.0,
+    # the urban runs of docs/urban.md were measured with the paper's gamma 0.98 and lambda
+    # exploration (log_std_init 0), not LEARNER's 0.01 and -1 (measured in free space, where a
+    # slot's actions change only that slot's reward): in a city a move's effect lasts until the
+    # UAV is over its user, 60-90 slots, which gamma 0.01 would hide from the moves' advantage
+    "train.gamma": 0.98,
+    "train.log_std_init": 0.0,
 }
 """config key -> value of the marl_aris learner in a city at the paper point (``configs/urban.yaml``),
 on top of :data:`URBAN_LEARNER`"""
