@@ -266,21 +266,23 @@ def test_a_city_too_large_is_a_config_error():
 
 
 @pytest.mark.parametrize(
-    "urban, base",
+    "urban, base, paper_size",
     [
-        ("configs/urban.yaml", "configs/default.yaml"),
-        ("configs/urban_hex8_uav3.yaml", "configs/hex8_uav3.yaml"),
+        ("configs/urban.yaml", "configs/default.yaml", True),
+        ("configs/urban_hex8_uav3.yaml", "configs/hex8_uav3.yaml", False),
     ],
 )
-def test_urban_configs_are_their_base_in_an_urban_city(urban, base):
-    from marl_aris.config.learner import URBAN_LEARNER
+def test_urban_configs_are_their_base_in_an_urban_city(urban, base, paper_size):
+    from marl_aris.config.learner import URBAN_LEARNER, URBAN_PAPER_LEARNER
     from marl_aris.config.loader import config_to_dict
 
     got, want = config_to_dict(load_config(urban)), config_to_dict(load_config(base))
     # the urban learner's keys that differ from the base's (the multi-UAV base has some already;
     # the paper-size one runs all epochs, default.yaml's KL early stopping leaves the moves
-    # untrained, and in a city the path is what it has to learn: docs/learner.md)
-    learner = {k: v for k, v in URBAN_LEARNER.items() if want[k.split(".")[0]][k.split(".")[1]] != v}
+    # untrained, and in a city the path is what it has to learn: docs/learner.md; at the paper
+    # size its moves start on the edge-user path: docs/urban.md)
+    keys = {**URBAN_LEARNER, **(URBAN_PAPER_LEARNER if paper_size else {})}
+    learner = {k: v for k, v in keys.items() if want[k.split(".")[0]][k.split(".")[1]] != v}
     diff = {f"{s}.{k}": v for s in got for k, v in got[s].items() if want[s][k] != v}
     assert diff == {
         "scenario.city": "urban",
