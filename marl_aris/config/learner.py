@@ -118,3 +118,31 @@ URBAN_LEARNER: dict[str, object] = {
 }
 """config key -> value of the marl_aris learner in a city (``configs/urban.yaml``,
 ``configs/urban_hex8_uav3.yaml``), on top of :data:`LEARNER` (and :data:`SCALE_LEARNER`)"""
+
+URBAN_PAPER_LEARNER: dict[str, object] = {
+    # the moves start on the edge-user path: prior logits (agents.move_prior_logit, 2 nats) on the
+    # greedy legal move toward the UAV's assigned edge user, on which the learner learns a residual
+    # (toward the clear spots its building views show). Without it the moves explored per slot do
+    # not find the path that pays in a city (300 episodes closed 16% of the gap from `los` to
+    # `los_map`), while the blind `los` along that path (the prior's own policy) earns +613 over
+    # hovering on 20 held-out cities (edge hops blocked 55% -> 14%: a hop that leaves its user
+    # steeply clears the buildings around it). Not at hex-8/3: there the same path ties hovering in
+    # the city (-40 +- 233 on 20 held-out cities, paired), so the prior would hand the learner
+    # nothing (docs/urban.md)
+    "agents.move_prior": "edge_users",
+    # 6 nats (the prior move's probability 0.99 of the 5 moves at the start), not the default 2: on
+    # validation cities (evaluation seeds 2000 + s, 3 seeds x 10 cities, paired) the learner's
+    # residual drifts below its prior's policy at 2 nats (-326 +- 191 after 150 episodes; KL
+    # early stopping the same) and at 4 (-120 +- 133; -318 +- 196 after 450 episodes), and stays
+    # on it at 6 (-11 +- 18; after 750 episodes -223 +- 178): the move policy learns no refinement
+    # that pays, so the study trains 150
+    "agents.move_prior_logit": 6.0,
+    # the urban runs of docs/urban.md were measured with the paper's gamma 0.98 and lambda
+    # exploration (log_std_init 0), not LEARNER's 0.01 and -1 (measured in free space, where a
+    # slot's actions change only that slot's reward): in a city a move's effect lasts until the
+    # UAV is over its user, 60-90 slots, which gamma 0.01 would hide from the moves' advantage
+    "train.gamma": 0.98,
+    "train.log_std_init": 0.0,
+}
+"""config key -> value of the marl_aris learner in a city at the paper point (``configs/urban.yaml``),
+on top of :data:`URBAN_LEARNER`"""
