@@ -98,8 +98,10 @@ def diagnose(out: Path, seed: int, budget: Budget, device: str | torch.device = 
         "variants": list(VARIANTS),
     }
 
+    rdir = run_dir(out, "mo_ppo", PAPER_POINT, seed)
+
     def compute() -> dict | None:
-        trained = trained_policy(run_dir(out, "mo_ppo", PAPER_POINT, seed))
+        trained = trained_policy(rdir)
         if trained is None:
             return None
         cfg, inner = trained
@@ -119,4 +121,4 @@ def diagnose(out: Path, seed: int, budget: Budget, device: str | torch.device = 
             }
         return result
 
-    return cached(diagnosis_path(out, seed), settings, compute)
+    return cached(diagnosis_path(out, seed), settings, compute, run=rdir)

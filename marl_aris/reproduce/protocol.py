@@ -13,13 +13,15 @@ s. Each cell goes through the same steps, written once here:
 3. the result is stored as JSON, ``{"settings": ..., <the summary>}``, where ``settings`` is
    everything the result depends on beyond the code; a stored result with equal settings is
    reused, so a second call with the same folder recomputes nothing that finished
-   (:func:`cached`);
+   (:func:`cached`; a trained cell's settings hold its checkpoint's digest, so a retrained run
+   is evaluated again);
 4. the study reads the results of a cell over its seeds (mean and Student-t 95% CI) into its
    CSVs, figures and ``summary.md``.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 from collections.abc import Callable
 from pathlib import Path
@@ -44,9 +46,29 @@ def load_result(path: Path, settings: dict) -> dict | None:
     return data if isinstance(data, dict) and data.get("settings") == settings else None
 
 
-def cached(path: Path, settings: dict, compute: Callable[[], dict | None]) -> dict | None:
+def checkpoint_digest(rdir: Path) -> str | None:
+    """SHA-256 of the checkpoint of the finished run in ``rdir`` (None while it has not
+    finished): what a trained cell's result depends on beyond its settings."""
+    if not is_finished(rdir):
+        return None
+    digest = hashlib.sha256()
+    with open(rdir / CHECKPOINT_NAME, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def cached(
+    path: Path, settings: dict, compute: Callable[[], dict | None], run: Path | None = None
+) -> dict | None:
     """The stored result at ``path`` with ``settings``, or ``{"settings": settings, **compute()}``
-    written there atomically (None, and nothing written, when ``compute`` returns None)."""
+    written there atomically (None, and nothing written, when ``compute`` returns None).
+
+    ``run``: the run folder a trained cell evaluates; its checkpoint's digest
+    (:func:`checkpoint_digest`) joins the settings, so a result is never reused for another
+    checkpoint (a run retrained or replaced in the same folder)."""
+    if run is not None:
+        settings = {**settings, "checkpoint_sha256": checkpoint_digest(run)}
     stored = load_result(path, settings)
     if stored is not None:
         return stored

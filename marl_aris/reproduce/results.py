@@ -143,10 +143,12 @@ def evaluate_cell(
     Returns None for a trained method whose run has not finished (its training failed).
     """
 
+    m = METHODS[method]
+    rdir = run_dir(out, method, point, seed) if m.trained else None
+
     def compute() -> dict | None:
-        m = METHODS[method]
-        if m.trained:
-            trained = trained_policy(run_dir(out, method, point, seed))
+        if rdir is not None:
+            trained = trained_policy(rdir)
             if trained is None:
                 return None
             cfg, policy = trained
@@ -166,4 +168,6 @@ def evaluate_cell(
             result["expected_reward"] = plan.expected_return
         return result
 
-    return cached(result_path(out, method, point, seed), cell_settings(method, point, seed, budget), compute)
+    return cached(
+        result_path(out, method, point, seed), cell_settings(method, point, seed, budget), compute, run=rdir
+    )

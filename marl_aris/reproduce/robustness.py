@@ -265,10 +265,12 @@ def evaluate(
         "train_episodes": budget.train_episodes if method == LEARNED else None,
     }
 
+    rdir = run_dir(out, size, setting.speed_mps, seed) if method == LEARNED else None
+
     def compute() -> dict | None:
         cfg = robustness_config(base, size, setting, budget)
-        if method == LEARNED:
-            trained = trained_policy(run_dir(out, size, setting.speed_mps, seed), cfg)
+        if rdir is not None:
+            trained = trained_policy(rdir, cfg)
             if trained is None:
                 return None
             policy: Policy = trained[1]
@@ -288,7 +290,7 @@ def evaluate(
         )
         return summary
 
-    return cached(result_path(out, method, size, setting, seed), settings, compute)
+    return cached(result_path(out, method, size, setting, seed), settings, compute, run=rdir)
 
 
 Key = tuple[str, str, Setting]

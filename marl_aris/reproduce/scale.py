@@ -288,11 +288,13 @@ def evaluate(
     }
     path = result_path(out, method, point, seed, trained_at if method == "mo_ppo_zero_shot" else None)
 
+    rdir = run_dir(out, "mo_ppo", source, seed) if source is not None else None
+
     def compute() -> dict | None:
         cfg = scale_config(base, point, budget)
-        if source is not None:
+        if rdir is not None:
             # the actors, acting at `point`
-            trained = trained_policy(run_dir(out, "mo_ppo", source, seed), cfg)
+            trained = trained_policy(rdir, cfg)
             if trained is None:
                 return None
             policy: Policy = trained[1]
@@ -319,7 +321,7 @@ def evaluate(
         )
         return result
 
-    return cached(path, settings, compute)
+    return cached(path, settings, compute, run=rdir)
 
 
 ScaleCells = dict[tuple[str, ScalePoint, ScalePoint | None], Cell]

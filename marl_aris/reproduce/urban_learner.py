@@ -356,10 +356,12 @@ def evaluate(
         "plan": budget.plan if method in PLANNERS else None,
     }
 
+    rdir = run_dir(out, source, seed) if source is not None else None
+
     def compute() -> dict | None:
         cfg = point_config(base, point, budget)
-        if source is not None:
-            trained = trained_policy(run_dir(out, source, seed), cfg)
+        if rdir is not None:
+            trained = trained_policy(rdir, cfg)
             if trained is None:
                 return None
             policy: Policy = trained[1]
@@ -387,7 +389,7 @@ def evaluate(
             "moved_m": float(rec.moved_m.mean()),
         }
 
-    return cached(result_path(out, method, point, seed, source), settings, compute)
+    return cached(result_path(out, method, point, seed, source), settings, compute, run=rdir)
 
 
 @dataclass
