@@ -40,26 +40,9 @@ from scaling import BASE_CONFIG  # noqa: E402
 
 from marl_aris.config import load_config  # noqa: E402
 from marl_aris.physics.power import LambdaSearch  # noqa: E402
-from marl_aris.physics.rates import NomaTerms, cat_terms  # noqa: E402
+from marl_aris.physics.rates import NomaTerms  # noqa: E402
 from marl_aris.scenario.build import build_layout  # noqa: E402
-from marl_aris.sim.action import Action  # noqa: E402
-from marl_aris.sim.simulator import BatchedSimulator  # noqa: E402
-from marl_aris.task.los import los_moves, los_phase_fn, search_seed  # noqa: E402
-
-
-def search_rows(cfg, layout, seed: int, episodes: int) -> tuple[LambdaSearch, NomaTerms]:
-    """The search's rows (slot-major: row t N + e is slot t of episode e) on ``seed``."""
-    sim = BatchedSimulator(cfg, episodes, "cpu", seed=search_seed(seed), prefetch=False, layout=layout)
-    terms: list[NomaTerms] = []
-
-    def capture(gain: torch.Tensor, gain_int: torch.Tensor) -> torch.Tensor:
-        terms.append(sim.lambda_search.terms(gain, gain_int))
-        return sim.lam
-
-    for _ in range(sim.T):
-        sim.step(Action(los_moves(sim, None), los_phase_fn(sim), capture))
-    sim.close()
-    return sim.lambda_search, cat_terms(terms)
+from marl_aris.task.los import search_terms  # noqa: E402
 
 
 def first_episodes(terms: NomaTerms, episodes: int, E: int) -> NomaTerms:
@@ -92,9 +75,9 @@ def main(argv: list[str] | None = None) -> int:
     over = {"scenario.num_cells": a.cells, "scenario.num_uavs": a.uavs, "channel.csi_nmse_db": None}
     cfg = load_config(BASE_CONFIG, over)
     layout = build_layout(cfg.scenario)
-    search, rows1 = search_rows(cfg, layout, 1, a.episodes)
-    _, rows2 = search_rows(cfg, layout, 2, a.episodes)
-    _, rows3 = search_rows(cfg, layout, 3, a.episodes)
+    search, rows1 = search_terms(cfg, layout, None, "cpu", a.episodes, 1)
+    _, rows2 = search_terms(cfg, layout, None, "cpu", a.episodes, 2)
+    _, rows3 = search_terms(cfg, layout, None, "cpu", a.episodes, 3)
     full1, full2 = search.best_constant_of(rows1), search.best_constant_of(rows2)
     out: dict = {"I": a.cells, "M": a.uavs, "episodes": a.episodes, "subsets": {}}
     E = 1

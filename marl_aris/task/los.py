@@ -32,6 +32,7 @@ import torch
 
 from marl_aris.cache import cached_lambdas
 from marl_aris.config import Config, load_config
+from marl_aris.physics.power import LambdaSearch
 from marl_aris.physics.rates import NomaTerms, cat_terms
 from marl_aris.scenario.build import build_layout
 from marl_aris.scenario.layout import Layout
@@ -111,21 +112,20 @@ def search_lambdas(
     )
 
 
-def _search(
-    cfg: Config, layout: Layout, moves: torch.Tensor | None, device: torch.device | str
-) -> torch.Tensor:
-    """:func:`search_lambdas` without the cache: :func:`search_episodes` episodes of ``T``
-    slots; the search keeps each slot's lambda-independent terms (O(I) numbers per environment
-    and slot, :meth:`~marl_aris.physics.power.LambdaSearch.terms`), not its gains."""
-    b = cfg.baseline
-    sim = BatchedSimulator(
-        cfg,
-        search_episodes(cfg, len(layout.bs_xy)),
-        device,
-        seed=search_seed(b.los_search_seed),
-        prefetch=False,
-        layout=layout,
-    )
+def search_terms(
+    cfg: Config,
+    layout: Layout,
+    moves: torch.Tensor | None,
+    device: torch.device | str,
+    episodes: int,
+    seed: int,
+) -> tuple[LambdaSearch, NomaTerms]:
+    """The search's rows: ``episodes`` episodes of ``T`` slots of ``los`` (its moves, LOS
+    phases) on noise seed :func:`search_seed` of ``seed``, each slot's lambda-independent terms
+    (O(I) numbers per environment and slot, :meth:`~marl_aris.physics.power.LambdaSearch.terms`;
+    slot-major: row ``t episodes + e`` is slot t of episode e), not its gains; and the search
+    that reads them."""
+    sim = BatchedSimulator(cfg, episodes, device, seed=search_seed(seed), prefetch=False, layout=layout)
     terms: list[NomaTerms] = []
 
     def capture(gain: torch.Tensor, gain_int: torch.Tensor) -> torch.Tensor:
@@ -135,4 +135,14 @@ def _search(
     for _ in range(sim.T):
         sim.step(Action(los_moves(sim, moves), los_phase_fn(sim), capture))
     sim.close()
-    return sim.lambda_search.best_constant_of(cat_terms(terms))
+    return sim.lambda_search, cat_terms(terms)
+
+
+def _search(
+    cfg: Config, layout: Layout, moves: torch.Tensor | None, device: torch.device | str
+) -> torch.Tensor:
+    """:func:`search_lambdas` without the cache: the best constant lambdas over
+    :func:`search_episodes` episodes of :func:`search_terms`."""
+    episodes = search_episodes(cfg, len(layout.bs_xy))
+    search, terms = search_terms(cfg, layout, moves, device, episodes, cfg.baseline.los_search_seed)
+    return search.best_constant_of(terms)
