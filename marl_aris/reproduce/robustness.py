@@ -60,7 +60,7 @@ from marl_aris.reproduce.points import METHODS  # noqa: E402
 from marl_aris.reproduce.protocol import cached, evaluate_policy, trained_policy  # noqa: E402
 from marl_aris.reproduce.results import POINTS_DIR  # noqa: E402
 from marl_aris.reproduce.scale import ScalePoint  # noqa: E402
-from marl_aris.reproduce.tables import Finding, fmt  # noqa: E402
+from marl_aris.reproduce.tables import Finding, fmt, run_line  # noqa: E402
 from marl_aris.seeding import eval_seed  # noqa: E402
 from marl_aris.sweep import TrainJob  # noqa: E402
 from marl_aris.sweep.aggregate import ci95_t  # noqa: E402
@@ -453,8 +453,7 @@ def summary_markdown(
     lines = [
         f"# Robustness: learning vs CSI-based optimisation (`{budget.name}` budget)",
         "",
-        f"Run: {info['finished']}, {info['wall_s'] / 60:.1f} min in this call ({info['trained']} "
-        f"training runs trained now, {info['skipped']} found finished, {info['failed']} failed).",
+        run_line(info),
         "",
         f"{LABELS[LEARNED]}: trained once per size and user speed ({budget.train_episodes} "
         "episodes, perfect CSI, which it never sees) and evaluated with that checkpoint at every "

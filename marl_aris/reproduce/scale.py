@@ -61,12 +61,11 @@ from marl_aris.reproduce.paper import Report  # noqa: E402
 from marl_aris.reproduce.points import METHODS  # noqa: E402
 from marl_aris.reproduce.protocol import cached, evaluate_policy, trained_policy  # noqa: E402
 from marl_aris.reproduce.results import result_path  # noqa: E402
-from marl_aris.reproduce.tables import Cell, Finding, finding_lines, fmt  # noqa: E402
+from marl_aris.reproduce.tables import Cell, Finding, finding_lines, fmt, run_line, training_cells  # noqa: E402
 from marl_aris.run_dir import read_summary  # noqa: E402
 from marl_aris.scenario.build import build_layout  # noqa: E402
 from marl_aris.seeding import eval_seed  # noqa: E402
 from marl_aris.sweep import TrainJob  # noqa: E402
-from marl_aris.sweep.aggregate import ci95_t  # noqa: E402
 
 log = logging.getLogger("marl_aris.reproduce")
 
@@ -529,9 +528,7 @@ def summary_markdown(
     lines = [
         f"# Scale-out: shared-critic MO-PPO vs closed form, LOS and no RIS (`{budget.name}` budget)",
         "",
-        f"Run: {info['finished']}, {info['wall_s'] / 60:.1f} min in this call ({info['trained']} "
-        f"training runs trained now, {info['skipped']} found finished, {info['failed']} failed). "
-        f"Layout `{LAYOUT}`, per-entity agents, the paper's config otherwise; MO-PPO: "
+        f"{run_line(info)} Layout `{LAYOUT}`, per-entity agents, the paper's config otherwise; MO-PPO: "
         f"{budget.train_episodes} training episodes per run.",
         "",
         f"Every entry: mean ± 95% CI over {budget.seeds} seeds (Student t); each seed: the mean of "
@@ -576,14 +573,9 @@ def summary_markdown(
         if not runs:
             lines.append(f"| {p.label} | {users} | 0 | — | — | — |")
             continue
-        wall = [r["wall_s"] / 60 for r in runs]
+        wall, rewards = training_cells(runs)
         sps = np.mean([r["train_env_steps_per_s"] for r in runs])
-        first = np.mean([r["reward_first_tenth"] for r in runs])
-        last = np.mean([r["reward_last_tenth"] for r in runs])
-        lines.append(
-            f"| {p.label} | {users} | {len(runs)} | {fmt(float(np.mean(wall)), ci95_t(wall), 1)} "
-            f"| {sps:,.0f} | {first:,.0f} / {last:,.0f} |"
-        )
+        lines.append(f"| {p.label} | {users} | {len(runs)} | {wall} | {sps:,.0f} | {rewards} |")
     lines += ["", "## Findings", ""]
     lines += finding_lines(found)
     return "\n".join(lines) + "\n"

@@ -75,6 +75,24 @@ def fmt(mean: float, ci: float, digits: int) -> str:
     return f"{mean:.{digits}f}" + ("" if math.isnan(ci) else f" ± {ci:.{digits}f}")
 
 
+def run_line(info: dict) -> str:
+    """The first sentence of a study's summary: when it finished, its wall time in this call and
+    what its training did (:func:`~marl_aris.reproduce.jobs.train_all`'s info)."""
+    return (
+        f"Run: {info['finished']}, {info['wall_s'] / 60:.1f} min in this call ({info['trained']} "
+        f"training runs trained now, {info['skipped']} found finished, {info['failed']} failed)."
+    )
+
+
+def training_cells(runs: list[dict]) -> tuple[str, str]:
+    """``(wall time per run [min] as mean ± t CI, "first / last" mean training reward of the
+    first and last tenth)`` over the ``summary.json`` of a point's finished training runs."""
+    wall = [r["wall_s"] / 60 for r in runs]
+    first = np.mean([r["reward_first_tenth"] for r in runs])
+    last = np.mean([r["reward_last_tenth"] for r in runs])
+    return fmt(float(np.mean(wall)), ci95_t(wall), 1), f"{first:,.0f} / {last:,.0f}"
+
+
 def ratio(cells: Cells, num: str, den: str, point: Point, key: str) -> float:
     """Mean of ``num`` over mean of ``den`` at ``point`` (NaN when either is missing)."""
     a, b = cells.get((num, point)), cells.get((den, point))
@@ -353,9 +371,7 @@ def summary_markdown(
     lines = [
         f"# Reproduction of the paper's Figs. 2-5 (`{budget.name}` budget)",
         "",
-        f"Run: {run_info['finished']}, {run_info['wall_s'] / 60:.1f} min in this call "
-        f"({run_info['trained']} training runs trained now, {run_info['skipped']} found finished, "
-        f"{run_info['failed']} failed). Training: {budget.train_episodes} episodes per run. "
+        f"{run_line(run_info)} Training: {budget.train_episodes} episodes per run. "
         f"Exhaustive search: {budget.exhaustive_grid_m:g} m grid, "
         f"{budget.exhaustive_mc_samples} Monte Carlo draws per cell.",
         "",

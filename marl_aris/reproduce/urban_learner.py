@@ -71,7 +71,7 @@ from marl_aris.reproduce.paper import Report
 from marl_aris.reproduce.protocol import cached, evaluate_policy, trained_policy
 from marl_aris.reproduce.results import result_path
 from marl_aris.reproduce.scale import ScalePoint
-from marl_aris.reproduce.tables import Finding, finding_lines, fmt
+from marl_aris.reproduce.tables import Finding, finding_lines, fmt, run_line, training_cells
 from marl_aris.run_dir import read_summary
 from marl_aris.seeding import eval_seed
 from marl_aris.sim.simulator import BatchedSimulator, StepOutput
@@ -579,9 +579,7 @@ def summary_markdown(
     lines = [
         f"# The learner in the city (`{budget.name}` budget)",
         "",
-        f"Run: {info['finished']}, {info['wall_s'] / 60:.1f} min in this call ({info['trained']} "
-        f"training runs trained now, {info['skipped']} found finished, {info['failed']} failed). "
-        "Training: "
+        f"{run_line(info)} Training: "
         + ", ".join(f"{t.seeds} x {t.episodes} episodes at `{t.point.key}`" for t in budget.trained)
         + ", a new city every episode. "
         f"Evaluation: {budget.eval_episodes} held-out cities per seed (evaluation seed 1000 + s)"
@@ -608,13 +606,8 @@ def summary_markdown(
         if not runs:
             lines.append(f"| `{p.key}` | 0 | — | — |")
             continue
-        wall = [r["wall_s"] / 60 for r in runs]
-        first = np.mean([r["reward_first_tenth"] for r in runs])
-        last = np.mean([r["reward_last_tenth"] for r in runs])
-        lines.append(
-            f"| `{p.key}` | {len(runs)} | {fmt(float(np.mean(wall)), ci95_t(wall), 1)} | "
-            f"{first:,.0f} / {last:,.0f} |"
-        )
+        wall, rewards = training_cells(runs)
+        lines.append(f"| `{p.key}` | {len(runs)} | {wall} | {rewards} |")
     lines += ["", "## Findings", ""]
     lines += finding_lines(found)
     return "\n".join(lines) + "\n"
